@@ -54,7 +54,8 @@ class Settings:
     out: str = "results/bench"
     """Output directory (runs.jsonl, settings.json, summary.md, convergence PNGs)."""
     workers: int = 1
-    """Local processes; 1 runs in this process."""
+    """Local processes (1 runs in this process); with ``ray`` and no address, the CPUs of the
+    local Ray."""
     backend: str = "local"
     """``local`` or ``ray``."""
     address: str | None = None
@@ -153,6 +154,15 @@ class Backend:
         raise NotImplementedError
 
 
+def on_one_thread(fn: Callable[[Job], dict], job: Job) -> dict:
+    """``fn(job)`` with numba on one thread: for workers that each own one CPU (a process
+    pool, Ray tasks), where parallel kernels would oversubscribe the cores."""
+    import numba
+
+    numba.set_num_threads(1)
+    return fn(job)
+
+
 class LocalBackend(Backend):
     """This process for one worker, else a pool of ``workers`` spawned processes."""
 
@@ -167,7 +177,7 @@ class LocalBackend(Backend):
             return
         context = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(self.workers, mp_context=context) as pool:
-            futures = [pool.submit(fn, job) for job in jobs]
+            futures = [pool.submit(on_one_thread, fn, job) for job in jobs]
             try:
                 for future in cf.as_completed(futures):
                     yield future.result()
@@ -177,32 +187,40 @@ class LocalBackend(Backend):
 
 
 class RayBackend(Backend):
-    """Ray tasks, one per job, on the cluster at ``address`` or a local Ray."""
+    """Ray tasks, one per job, on the cluster at ``address``, else on a local Ray of
+    ``num_cpus`` CPUs that this backend starts and shuts down again."""
 
-    def __init__(self, address: str | None = None):
+    def __init__(self, address: str | None = None, num_cpus: int | None = None):
         try:
             import ray
         except ImportError:
-            raise RuntimeError(
+            raise ImportError(
                 "--backend ray needs Ray, which is not installed: pip install 'hmenv[dist]'"
             ) from None
-        self.ray, self.address = ray, address
+        self.ray, self.address, self.num_cpus = ray, address, num_cpus
 
     def map_unordered(self, fn, jobs):
         ray = self.ray
-        ray.init(address=self.address, ignore_reinit_error=True)
-        remote = ray.remote(fn)
-        pending = [remote.remote(job) for job in jobs]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+        started = not ray.is_initialized()
+        if started:
+            local = {"num_cpus": self.num_cpus, "include_dashboard": False}
+            ray.init(address=self.address, **({} if self.address else local))
+        try:
+            remote = ray.remote(num_cpus=1)(on_one_thread)
+            pending = [remote.remote(fn, job) for job in jobs]
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            if started:
+                ray.shutdown()
 
 
 def make_backend(settings: Settings) -> Backend:
     if settings.backend == "local":
         return LocalBackend(settings.workers)
     if settings.backend == "ray":
-        return RayBackend(settings.address)
+        return RayBackend(settings.address, settings.workers)
     raise ValueError(f"backend: expected 'local' or 'ray', got {settings.backend!r}")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 
@@ -89,14 +90,28 @@ def test_process_pool_gives_the_same_results(tmp_path):
         )
 
 
-def test_ray_backend_without_ray_says_how_to_install(tmp_path):
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        with pytest.raises(RuntimeError, match=r"pip install 'hmenv\[dist\]'"):
-            benchmark.run_sweep(settings(tmp_path, backend="ray"))
-    else:
-        pytest.skip("ray is installed")
+def test_ray_backend_without_ray_says_how_to_install(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    with pytest.raises(ImportError, match=r"pip install 'hmenv\[dist\]'"):
+        benchmark.run_sweep(settings(tmp_path, backend="ray"))
+
+
+def test_local_ray_with_two_cpus_gives_the_same_results(tmp_path):
+    pytest.importorskip("ray")
+    kwargs = {"agents": ["pso", "sa"], "seeds": [0, 1]}
+    local = benchmark.run_sweep(settings(tmp_path / "local", **kwargs))
+    ray = benchmark.run_sweep(settings(tmp_path / "ray", backend="ray", workers=2, **kwargs))
+    assert len(ray) == 4
+    for a, b in zip(local, ray, strict=True):
+        assert (a["agent"], a["seed"], a["best_error"], a["best_x"], a["n_evaluations"]) == (
+            b["agent"],
+            b["seed"],
+            b["best_error"],
+            b["best_x"],
+            b["n_evaluations"],
+        )
+        a["history"].pop("wall_time"), b["history"].pop("wall_time")
+        assert a["history"] == b["history"]
 
 
 def test_command_line(tmp_path, capsys):
