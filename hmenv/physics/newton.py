@@ -2,7 +2,10 @@
 
 Because the applied field is uniform, every load is conservative and a stable equilibrium is a
 local minimum of the total potential energy. Each field step ramps the field from the previous
-step's value by adaptive load increments (tangent predictor, Newton corrector). An increment whose
+step's value by adaptive load increments (tangent predictor, Newton corrector). Intermediate
+increments correct on the plane normal to the predictor with the load free (Riks), which stays
+quadratic where the path is steep and the load-controlled tangent nearly singular; the last
+increment of a step, and any increment where that fails, corrects at fixed load. An increment whose
 corrector fails, or meets an indefinite tangent, is cut back. When the increment falls below the
 minimum, the path has reached a limit point or left an unstable equilibrium: the solver then
 minimises with a Levenberg-Marquardt shift (pseudo-transient continuation, the path that heavily
@@ -305,6 +308,74 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, model, scratch):
 
 
 @njit(cache=True)
+def _rotation_dot(u, v, dof):
+    """Sum over nodes of the rotation components of u . v (rad^2)."""
+    s = 0.0
+    for node in range(dof.shape[0]):
+        for i in range(3, 6):
+            g = dof[node, i]
+            if g >= 0:
+                s += u[g] * v[g]
+    return s
+
+
+@njit(cache=True)
+def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model, scratch, extra):
+    """Newton corrector with the load free, on the plane normal to the predictor ``tangent``.
+
+    Near a limit point the tangent is almost singular along the path, so a load-controlled
+    corrector takes huge, useless first steps. Here each iteration solves K a = -g and
+    K b = -dg/dload with one factor, and moves by a + dload b with dload chosen so that the
+    correction is normal (in the rotations) to ``tangent`` (Riks' normal-plane method). Every
+    iteration needs a positive definite tangent, so it converges only at a stable equilibrium.
+    ``extra`` = (rate, field) scratch. Returns (outcome, iterations, last step, load).
+    """
+    conn, frames, props, mag, dof, planar, inv_len, diag, n, bw = model
+    grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
+    rate, field = extra
+    size = np.inf
+    best = np.inf
+    stalled = 0
+    for it in range(max_iter):
+        field_at(b_prev, d_field, load, field)
+        energy = assemble(x, r, conn, frames, props, mag, field, dof, planar, 2, grad, band, ws)
+        if not math.isfinite(energy):
+            return _NAN, it, size, load
+        if not _factor(band, work, diag, 0.0, n, bw):
+            return _DIVERGED, it + 1, size, load
+        for i in range(n):
+            delta[i] = -grad[i]
+        cholesky_solve_inplace(work, n, bw, delta)
+        magnetic_gradient(r, conn, props, mag, d_field, dof, rate, ws)
+        for i in range(n):
+            rate[i] = -rate[i]
+        cholesky_solve_inplace(work, n, bw, rate)
+        along = _rotation_dot(tangent, rate, dof)
+        if not along > 0.0:
+            return _DIVERGED, it + 1, size, load  # the path turns back: a limit point
+        d_load = -_rotation_dot(tangent, delta, dof) / along
+        for i in range(n):
+            delta[i] += d_load * rate[i]
+        size = _step_size(delta, dof, inv_len)
+        if not math.isfinite(size):
+            return _NAN, it + 1, size, load
+        if size < best:
+            best = size
+            stalled = 0
+        else:
+            stalled += 1
+            if stalled >= STALL_LIMIT:
+                return _DIVERGED, it + 1, size, load
+        if size > 0.5:
+            return _DIVERGED, it + 1, size, load  # too far from the path for a full step
+        apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
+        load += d_load
+        if size < tol:
+            return _CONVERGED, it + 1, size, load
+    return _DIVERGED, max_iter, size, load
+
+
+@njit(cache=True)
 def field_at(b_prev, d_field, load, out):
     """out = b_prev + load * d_field (T); returns out."""
     for i in range(3):
@@ -373,6 +444,8 @@ def solve(
     delta = np.empty(n)
     field = np.zeros(3)
     zero = np.zeros(3)
+    tangent = np.empty(n)
+    plane_scratch = (np.empty(n), np.empty(3))
     # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
     assemble(x, r, conn, frames, props, mag, zero, dof, planar, 2, grad, band, ws)
     diag = np.empty(n)
@@ -411,11 +484,13 @@ def solve(
         iters = 0
         assemble(x, r, conn, frames, props, mag, b_prev, dof, planar, 2, grad, band, ws)
         have_factor = _factor(band, work, diag, 0.0, n, bw)
+        plane_ok = True
         while load < 1.0:
             trial = min(d_load, 1.0 - load)
             x_back[:, :] = x
             r_back[:, :, :] = r
             # Predictor: d(state)/d(load) = -K^-1 d(gradient)/d(load), from the last factor.
+            on_plane = False
             if have_factor:
                 magnetic_gradient(r, conn, props, mag, d_field, dof, delta, ws)
                 for i in range(n):
@@ -424,22 +499,49 @@ def solve(
                 rate = _max_rotation(delta, dof)
                 if rate * trial > opts[OPT_MAX_ROTATION]:
                     trial = opts[OPT_MAX_ROTATION] / rate
+                # Intermediate increments leave the load free (normal-plane corrector); the
+                # last one must end on the step's field.
+                on_plane = plane_ok and load + trial < 1.0
+                if on_plane:
+                    tangent[:] = delta
                 apply_increment(x, r, dof, delta, trial, rtmp, rout)
                 _follow_rotations(
                     x, x_back, dof, delta, trial, conn, node_index, node_bw, lap, lap_rhs, rtmp
                 )
-            for i in range(3):
-                field[i] = b_prev[i] + (load + trial) * d_field[i]
-            # Intermediate increments only need to stay on the path; the end of the ramp is
-            # solved to full tolerance.
-            tol = opts[OPT_TOL] if load + trial >= 1.0 else opts[OPT_PATH_TOL]
-            outcome, it, size = _minimise(
-                x, r, field, tol, int(opts[OPT_MAX_ITER]), STALL_LIMIT, model, scratch
-            )
-            iters += it
-            far = _max_rotation_between(r, r_back) > 2.0 * opts[OPT_MAX_ROTATION]
-            if outcome == _CONVERGED and far:
-                outcome = _DIVERGED  # left the path: treat as a failure and cut back
+            if on_plane:
+                outcome, it, size, end = _correct_on_plane(
+                    x, r, b_prev, d_field, load + trial, tangent, opts[OPT_PATH_TOL],
+                    int(opts[OPT_MAX_ITER]), model, scratch, plane_scratch,
+                )  # fmt: skip
+                iters += it
+                far = _max_rotation_between(r, r_back) > 2.0 * opts[OPT_MAX_ROTATION]
+                if outcome == _CONVERGED and not far and load < end < 1.0:
+                    trial = end - load
+                else:
+                    # Retry this increment under load control, which cuts back and detects
+                    # limit points; refactor the tangent at the restored state first.
+                    x[:, :] = x_back
+                    r[:, :, :] = r_back
+                    plane_ok = False
+                    assemble(x, r, conn, frames, props, mag, field_at(b_prev, d_field, load, field),
+                             dof, planar, 2, grad, band, ws)  # fmt: skip
+                    have_factor = _factor(band, work, diag, 0.0, n, bw)
+                    if iters > opts[OPT_MAX_TOTAL]:
+                        out_status[k] = MAX_TOTAL
+                        break
+                    continue
+            else:
+                field_at(b_prev, d_field, load + trial, field)
+                # Intermediate increments only need to stay on the path; the end of the ramp
+                # is solved to full tolerance.
+                tol = opts[OPT_TOL] if load + trial >= 1.0 else opts[OPT_PATH_TOL]
+                outcome, it, size = _minimise(
+                    x, r, field, tol, int(opts[OPT_MAX_ITER]), STALL_LIMIT, model, scratch
+                )
+                iters += it
+                far = _max_rotation_between(r, r_back) > 2.0 * opts[OPT_MAX_ROTATION]
+                if outcome == _CONVERGED and far:
+                    outcome = _DIVERGED  # left the path: treat as a failure and cut back
             if outcome != _CONVERGED and trial <= opts[OPT_MIN_LOAD]:
                 # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
                 x[:, :] = x_back
@@ -460,6 +562,7 @@ def solve(
                     it = 0  # the next increment may grow again
             if outcome == _CONVERGED:
                 load += trial
+                plane_ok = True
                 out_incr[k] += 1
                 out_size[k] = size
                 have_factor = True
