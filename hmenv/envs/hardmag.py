@@ -273,7 +273,7 @@ def render_frame(task: Task, targets, info=None) -> np.ndarray:
         if info is not None:
             x = info["nodes"][k] / MM
             ax.plot(x[:, 0], x[:, 2], "-", color="tab:red", lw=2, label="achieved")
-            b = info["fields"][k] * 1e3
+            b = np.round(info["fields"][k] * 1e3, 1) + 0.0  # no "-0.0" in the title
             title += f": {100 * info['step_errors'][k]:.2f} %, B = ({b[0]:.1f}, {b[2]:.1f}) mT"
             if not info["converged"][k]:
                 title += " (not converged)"
