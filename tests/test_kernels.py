@@ -5,14 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import hmenv
 from hmenv.physics.banded import cholesky_inplace, cholesky_solve_inplace
 from hmenv.physics.kernels import (
+    assemble,
     element_terms,
     element_terms_planar,
     element_workspace,
     magnetic_correction,
+    magnetic_gradient,
 )
 from hmenv.physics.rotations import exp_map, jr_inv_into, log_map
+from hmenv.physics.static import DofMap
 
 L0 = 1e-3
 # l0, EA, GJ, EI2, EI3, shear penalty, area: magnetic and elastic terms of similar size.
@@ -157,3 +161,33 @@ def test_banded_cholesky_solves_and_detects_indefinite_matrices():
     band2[:, 0] = 1.0
     band2[7, 0] = -1.0
     assert cholesky_inplace(band2, n, bw) == 7
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_magnetic_gradient_is_the_field_part_of_the_assembled_gradient(planar):
+    """The energy is linear in B: grad(B) - grad(0) of the whole assembly is the magnetic
+    gradient alone (the continuation's d(gradient)/d(load))."""
+    rng = np.random.default_rng(4)
+    beam = hmenv.Beam.cantilever(10e-3, 1e-3, 1e-3, 6, 300e3)
+    n_el = beam.n_elements
+    mag = rng.normal(size=(n_el, 3)) * 1e5
+    field = rng.normal(size=3) * 0.02
+    angles = rng.normal(size=(n_el + 1, 3)) * 0.3
+    if planar:
+        mag[:, 1] = field[1] = 0.0
+        angles[:, [0, 2]] = 0.0
+    rotations = np.stack([exp_map(a) for a in angles])
+    nodes = beam.nodes + rng.normal(size=beam.nodes.shape) * 1e-5 * (not planar)
+    dofs = DofMap.of(beam, planar=planar)
+    props = beam.element_properties()
+    ws = element_workspace()
+    grads = []
+    for b in (field, np.zeros(3)):
+        g = np.empty(dofs.n_dofs)
+        band = np.empty((dofs.n_dofs, dofs.bandwidth + 1))
+        assemble(nodes, rotations, beam.elements, beam.frames, props, mag, b, dofs.index,
+                 planar, 1, g, band, ws)  # fmt: skip
+        grads.append(g)
+    g_mag = np.empty(dofs.n_dofs)
+    magnetic_gradient(rotations, beam.elements, props, mag, field, dofs.index, planar, g_mag, ws)
+    np.testing.assert_allclose(g_mag, grads[0] - grads[1], rtol=1e-9, atol=1e-12 * abs(g_mag).max())

@@ -31,6 +31,8 @@ from .rotations import exp_components_into, jr_inv_coefficients, jr_inv_into, lo
 P_LENGTH, P_EA, P_GJ, P_EI2, P_EI3, P_SHEAR, P_AREA = range(7)
 #: Components kept by the x-z plane symmetry: x and z translations, rotation about y.
 PLANAR_COMPONENTS = (0, 2, 4)
+#: All six components of a node: translations x, y, z and rotations about x, y, z.
+SPATIAL_COMPONENTS = (0, 1, 2, 3, 4, 5)
 N_SCRATCH = 13
 
 
@@ -408,6 +410,32 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
 
 
 @njit(cache=True, inline="always")
+def _planar_magnetic(ra, rb, mag, field, w, sb, cb):
+    """Magnetic potential of a planar element and its derivatives in the nodal rotations.
+
+    ``w`` = A l0 / 2 (m^3), ``sb``, ``cb`` = sin, cos of the relative rotation about y. The
+    trapezoid -w (m_A + m_B) . B plus the end correction (w / 6) sin(dbeta) (p_B - p_A) (see
+    :func:`magnetic_correction`), p = (y x m) . B, dp/dbeta = -m . B. Returns (energy J,
+    d/dbeta_A, d/dbeta_B (N m), m_A . B, m_B . B, p_A, p_B).
+    """
+    # Magnetization in the current configuration, and its couple about y, (y x m) . B.
+    max_ = ra[0, 0] * mag[0] + ra[0, 2] * mag[2]
+    maz = ra[2, 0] * mag[0] + ra[2, 2] * mag[2]
+    mbx = rb[0, 0] * mag[0] + rb[0, 2] * mag[2]
+    mbz = rb[2, 0] * mag[0] + rb[2, 2] * mag[2]
+    mab = max_ * field[0] + maz * field[2]
+    mbb = mbx * field[0] + mbz * field[2]
+    pa = maz * field[0] - max_ * field[2]
+    pb = mbz * field[0] - mbx * field[2]
+    fc = pb - pa
+    wc = w / 6.0
+    energy = -w * (mab + mbb) + wc * sb * fc
+    grad_a = -w * pa + wc * (sb * mab - cb * fc)
+    grad_b = -w * pb + wc * (cb * fc - sb * mbb)
+    return energy, grad_a, grad_b, mab, mbb, pa, pb
+
+
+@njit(cache=True, inline="always")
 def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     """:func:`element_terms` restricted to the x-z plane (same energy, fewer unknowns).
 
@@ -436,23 +464,13 @@ def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     hx = 0.5 * (ax + bx) / l0
     hz = 0.5 * (az + bz) / l0
     gam = hx * cx + hz * cz
-    # Magnetization in the current configuration, and its couple about y, (y x m) . B.
-    max_ = ra[0, 0] * mag[0] + ra[0, 2] * mag[2]
-    maz = ra[2, 0] * mag[0] + ra[2, 2] * mag[2]
-    mbx = rb[0, 0] * mag[0] + rb[0, 2] * mag[2]
-    mbz = rb[2, 0] * mag[0] + rb[2, 2] * mag[2]
-    mab = max_ * field[0] + maz * field[2]
-    mbb = mbx * field[0] + mbz * field[2]
-    # End correction of the magnetic potential (see magnetic_correction), in the plane:
-    # (w / 6) sin(dbeta) (p_B - p_A) with p = (y x m) . B . Derivatives: dp/dbeta = -m . B.
     sb = math.sin(dbeta)
     cb = math.cos(dbeta)
-    pa = maz * field[0] - max_ * field[2]
-    pb = mbz * field[0] - mbx * field[2]
+    e_mag, g_mag_a, g_mag_b, mab, mbb, pa, pb = _planar_magnetic(ra, rb, mag, field, w, sb, cb)
     fc = pb - pa
     wc = w / 6.0
     energy = 0.5 * ea * l0 * eps * eps + 0.5 * ks * l0 * gam * gam
-    energy += 0.5 * ei * dbeta * dbeta / l0 - w * (mab + mbb) + wc * sb * fc
+    energy += 0.5 * ei * dbeta * dbeta / l0 + e_mag
     if mode == 0:
         return energy
     n_ax = ea * eps
@@ -466,10 +484,10 @@ def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     grad = (-hx, -hz, g_ba, hx, hz, g_bb)
     ge[0] = -n_ax * tx - sk * hx
     ge[1] = -n_ax * tz - sk * hz
-    ge[2] = sk * g_ba - m_bend - w * pa + wc * (sb * mab - cb * fc)
+    ge[2] = sk * g_ba - m_bend + g_mag_a
     ge[3] = -ge[0]
     ge[4] = -ge[1]
-    ge[5] = sk * g_bb + m_bend - w * pb + wc * (cb * fc - sb * mbb)
+    ge[5] = sk * g_bb + m_bend + g_mag_b
     if mode == 1:
         return energy
     for i in range(6):
@@ -524,70 +542,99 @@ def assemble(x, r, conn, frames, props, mag, field, dof, planar, mode, grad, ban
     ``dof[node, c]`` is the global index of component c (0-2 translation, 3-5 rotation) of
     ``node``, or -1 where it is held (clamps, symmetry). ``band`` is lower-banded, shape
     (n, bw + 1); see banded.py. ``ws`` is the element workspace from :func:`element_workspace`.
-    ``planar`` selects :func:`element_terms_planar` (the DOF map must then hold only the x-z
-    plane's components 0, 2, 4).
+    ``mode``: 0 energy only, 1 and the gradient, 2 and the Hessian. ``planar`` selects
+    :func:`element_terms_planar` (the DOF map must then hold only the x-z plane's components
+    0, 2, 4).
     """
-    ge, he, s3, v3, g12, sm, vm = ws
     if mode >= 1:
         grad[:] = 0.0
     if mode == 2:
         band[:, :] = 0.0
+    if planar:
+        return _assemble_planar(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws)
+    return _assemble_spatial(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws)
+
+
+@njit(cache=True, inline="always")
+def _scatter(a, b, dof, comps, n_local, mode, ge, he, grad, band):
+    """Add an element's vector ``ge`` and (mode 2) matrix ``he`` into ``grad`` and ``band``;
+    local entry p is component ``comps[p % len(comps)]`` of node a (first half) or b."""
+    per_node = n_local // 2
+    for p in range(n_local):
+        gp = dof[a if p < per_node else b, comps[p % per_node]]
+        if gp < 0:
+            continue
+        grad[gp] += ge[p]
+        if mode < 2:
+            continue
+        for q in range(n_local):
+            gq = dof[a if q < per_node else b, comps[q % per_node]]
+            if 0 <= gq <= gp:
+                band[gp, gp - gq] += he[p, q]
+
+
+@njit(cache=True)
+def _assemble_planar(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws):
+    """:func:`assemble` with :func:`element_terms_planar` (kept apart from the 3-D loop, which
+    would otherwise slow this one down about threefold)."""
+    ge, he = ws[0], ws[1]
     total = 0.0
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]
-        if planar:
-            total += element_terms_planar(
-                x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he
-            )
-            n_local = 6
-        else:
-            total += element_terms(
-                x[a],
-                x[b],
-                r[a],
-                r[b],
-                frames[e],
-                props[e],
-                mag[e],
-                field,
-                mode,
-                ge,
-                he,
-                s3,
-                v3,
-                g12,
-                sm,
-                vm,
-            )
-            n_local = 12
-        if mode == 0:
-            continue
-        per_node = n_local // 2
-        for p in range(n_local):
-            comp = PLANAR_COMPONENTS[p % 3] if planar else p % 6
-            gp = dof[a if p < per_node else b, comp]
-            if gp < 0:
-                continue
-            grad[gp] += ge[p]
-            if mode < 2:
-                continue
-            for q in range(n_local):
-                comp_q = PLANAR_COMPONENTS[q % 3] if planar else q % 6
-                gq = dof[a if q < per_node else b, comp_q]
-                if 0 <= gq <= gp:
-                    band[gp, gp - gq] += he[p, q]
+        total += element_terms_planar(
+            x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he
+        )
+        if mode > 0:
+            _scatter(a, b, dof, PLANAR_COMPONENTS, 6, mode, ge, he, grad, band)
     return total
 
 
 @njit(cache=True)
-def magnetic_gradient(r, conn, props, mag, field, dof, grad, ws):
+def _assemble_spatial(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws):
+    """:func:`assemble` with :func:`element_terms` (full 3-D)."""
+    ge, he, s3, v3, g12, sm, vm = ws
+    total = 0.0
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        total += element_terms(
+            x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he, s3, v3,
+            g12, sm, vm,
+        )  # fmt: skip
+        if mode > 0:
+            _scatter(a, b, dof, SPATIAL_COMPONENTS, 12, mode, ge, he, grad, band)
+    return total
+
+
+@njit(cache=True)
+def magnetic_gradient(r, conn, props, mag, field, dof, planar, grad, ws):
     """grad (n,) = gradient of the magnetic potential alone under ``field`` (no elastic part).
 
     Used as d(gradient)/d(load) for the continuation predictor (the potential is linear in B).
+    ``planar`` as in :func:`assemble`.
     """
-    ge, he, _, _, _, sm, vm = ws
     grad[:] = 0.0
+    if planar:
+        for e in range(conn.shape[0]):
+            a = conn[e, 0]
+            b = conn[e, 1]
+            ra = r[a]
+            rb = r[b]
+            # Relative rotation about y: Lambda = R_A^T R_B (as in element_terms_planar).
+            lam00 = ra[0, 0] * rb[0, 0] + ra[1, 0] * rb[1, 0] + ra[2, 0] * rb[2, 0]
+            lam02 = ra[0, 0] * rb[0, 2] + ra[1, 0] * rb[1, 2] + ra[2, 0] * rb[2, 2]
+            dbeta = math.atan2(lam02, lam00)
+            w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
+            _, g_a, g_b, _, _, _, _ = _planar_magnetic(
+                ra, rb, mag[e], field, w, math.sin(dbeta), math.cos(dbeta)
+            )
+            if dof[a, 4] >= 0:
+                grad[dof[a, 4]] += g_a
+            if dof[b, 4] >= 0:
+                grad[dof[b, 4]] += g_b
+        return
+    ge, he, _, _, _, sm, vm = ws
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]

@@ -346,7 +346,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model
         for i in range(n):
             delta[i] = -grad[i]
         cholesky_solve_inplace(work, n, bw, delta)
-        magnetic_gradient(r, conn, props, mag, d_field, dof, rate, ws)
+        magnetic_gradient(r, conn, props, mag, d_field, dof, planar, rate, ws)
         for i in range(n):
             rate[i] = -rate[i]
         cholesky_solve_inplace(work, n, bw, rate)
@@ -492,7 +492,7 @@ def solve(
             # Predictor: d(state)/d(load) = -K^-1 d(gradient)/d(load), from the last factor.
             on_plane = False
             if have_factor:
-                magnetic_gradient(r, conn, props, mag, d_field, dof, delta, ws)
+                magnetic_gradient(r, conn, props, mag, d_field, dof, planar, delta, ws)
                 for i in range(n):
                     delta[i] = -delta[i]
                 cholesky_solve_inplace(work, n, bw, delta)
