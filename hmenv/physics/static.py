@@ -246,6 +246,15 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
         d.check_fits(structure)
         if d.n_steps != n_steps:
             raise ValueError(f"designs: design {i} has {d.n_steps} field steps, not {n_steps}")
+    if len(designs) == 1:  # no thread pool to wake: several times faster for one design
+        one = solve_static(structure, designs[0], False, options=options, symmetry=symmetry)
+        return BatchResult(
+            nodes=one.nodes[None],
+            converged=one.converged[None],
+            stable=one.stable[None],
+            jumped=one.jumped[None],
+            iterations=one.iterations[None],
+        )
     opts = _options(options)
     dofs, inv_len, default = _kernel_inputs(structure, designs, symmetry)
     n_d, n_nodes = len(designs), structure.n_nodes
