@@ -4,7 +4,7 @@ The forward model (a 3-D hard-magnetic Kirchhoff rod), the paper's shape error, 
 tasks and the ``HardMagBeam-v0`` Gymnasium environment.
 """
 
-from . import spaces, targets, tasks
+from . import robots, spaces, targets, tasks
 from .design import Design
 from .envs import register_envs
 from .objective import relative_error, total_error
@@ -20,6 +20,7 @@ __all__ = [
     "Structure",
     "relative_error",
     "register_envs",
+    "robots",
     "simulate",
     "simulate_batch",
     "spaces",

@@ -3,6 +3,17 @@
 A :class:`Structure` holds only primary data (reference geometry, section sides, moduli, clamps).
 Stiffnesses are derived on demand by :meth:`Structure.element_properties`, never stored.
 All values are SI: metres, pascals.
+
+Networks. Several rods may share nodes: a node's rotation is shared by every element at it, so
+a shared node is a rigid joint. :func:`network` joins straight :class:`Rod` pieces at coincident
+nodes and clamps any of them. A rigid, non-magnetic body (a swimmer's body, a gripper's ring) is
+modelled by elements with a large ``rigidity`` factor, which multiplies every stiffness of the
+element (and, in the explicit solver, its mass and rotary inertia, so that its vibration
+frequencies and hence the critical time step are those of the unscaled element). Such a body
+deforms by ``1 / rigidity`` of what the unscaled elements would: with the default
+:data:`RIGID` = 1e6, the swimmer of :func:`hmenv.robots.swimmer` (body bars 4 times as thick as
+its tentacles, held at its centre) moves its tentacle tips by 3e-9 L against ideally rigid
+roots. Much larger factors gain nothing and lose precision to round-off.
 """
 
 from __future__ import annotations
@@ -20,6 +31,8 @@ PROPERTY_COLUMNS = ("length", "EA", "GJ", "EI2", "EI3", "shear_penalty", "area")
 #: (every uniform-field case) the shear force vanishes and the penalty changes nothing; where shear
 #: forces exist, the residual shear compliance is below the Timoshenko one (EA > 3.6 kappa G A).
 KIRCHHOFF_PENALTY = 1.0
+#: Default rigidity factor of the elements of a rigid body (see the module docstring).
+RIGID = 1e6
 
 
 def saint_venant_torsion_constant(width, thickness):
@@ -49,6 +62,11 @@ class Structure:
         clamped: (c,) int, nodes whose position and rotation are held at the reference.
         torsion: "saint-venant" (default, the rectangle's torsion constant) or "polar"
             (the paper's Eq. 4, I1 = I2 + I3, for comparison).
+        rigidity: (e,) dimensionless factor (default 1) on every stiffness of an element, and
+            on its mass in the explicit solver; a large value (:data:`RIGID`) makes the element
+            part of a rigid body.
+        pinned: (p,) int, nodes whose position is held at the reference while they turn freely
+            (a pin joint; a node both clamped and pinned is clamped).
     """
 
     nodes: np.ndarray
@@ -60,6 +78,8 @@ class Structure:
     poisson_ratio: np.ndarray
     clamped: np.ndarray
     torsion: str = "saint-venant"
+    rigidity: np.ndarray | float = 1.0
+    pinned: np.ndarray = ()
 
     def __post_init__(self):
         nodes = finite_array("nodes", self.nodes, (None, 3))
@@ -82,9 +102,8 @@ class Structure:
             raise ValueError("nodes: an element has zero length")
         if not np.allclose(chord / length[:, None], frames[:, :, 0], atol=1e-9):
             raise ValueError("frames: d1 (first column) must point along each element")
-        clamped = np.unique(finite_array("clamped", self.clamped, (None,), dtype=np.int64))
-        if clamped.size and (clamped.min() < 0 or clamped.max() >= nodes.shape[0]):
-            raise ValueError("clamped: node index out of range")
+        clamped = _node_set("clamped", self.clamped, nodes.shape[0])
+        pinned = _node_set("pinned", self.pinned, nodes.shape[0])
         if self.torsion not in ("saint-venant", "polar"):
             raise ValueError(f"torsion: expected 'saint-venant' or 'polar', got {self.torsion!r}")
         values = {
@@ -96,6 +115,8 @@ class Structure:
             "shear_modulus": per_element("shear_modulus", self.shear_modulus, n_el),
             "poisson_ratio": per_element("poisson_ratio", self.poisson_ratio, n_el),
             "clamped": clamped,
+            "pinned": pinned,
+            "rigidity": per_element("rigidity", self.rigidity, n_el),
         }
         if np.any(values["poisson_ratio"] > 0.5):
             raise ValueError("poisson_ratio: must lie in (0, 0.5]")
@@ -146,9 +167,213 @@ class Structure:
         props[:, 3] = e_mod * i2
         props[:, 4] = e_mod * i3
         props[:, 5] = KIRCHHOFF_PENALTY * e_mod * area
+        props[:, 1:6] *= self.rigidity[:, None]
         props[:, 6] = area
         props.setflags(write=False)  # kernels are compiled for read-only inputs
         return props
+
+    def moved(self, rotation=None, offset=None) -> Structure:
+        """A copy turned by ``rotation`` (3, 3) about the origin, then shifted by ``offset``
+        (3,) m: nodes ``Q X + offset``, frames ``Q E``. Design vectors turn with it: the
+        magnetization (e, 3) becomes ``M Q^T``."""
+        q = np.eye(3) if rotation is None else _rotation("rotation", rotation)
+        shift = np.zeros(3) if offset is None else finite_array("offset", offset, (3,))
+        return Structure(
+            nodes=self.nodes @ q.T + shift,
+            elements=self.elements,
+            frames=np.einsum("ij,ejk->eik", q, self.frames),
+            width=self.width,
+            thickness=self.thickness,
+            shear_modulus=self.shear_modulus,
+            poisson_ratio=self.poisson_ratio,
+            clamped=self.clamped,
+            pinned=self.pinned,
+            torsion=self.torsion,
+            rigidity=self.rigidity,
+        )
+
+
+def _node_set(name, value, n_nodes) -> np.ndarray:
+    """Sorted unique node indices (k,) int64 from ``value``; ValueError naming ``name``."""
+    nodes = np.unique(finite_array(name, value, (None,), dtype=np.int64))
+    if nodes.size and (nodes.min() < 0 or nodes.max() >= n_nodes):
+        raise ValueError(f"{name}: node index out of range")
+    return nodes
+
+
+def _rotation(name, value) -> np.ndarray:
+    q = finite_array(name, value, (3, 3))
+    if not np.allclose(q.T @ q, np.eye(3), atol=1e-9) or np.linalg.det(q) < 0:
+        raise ValueError(f"{name}: expected a proper rotation matrix (orthonormal, det +1)")
+    return q
+
+
+def rotation_about(axis, angle) -> np.ndarray:
+    """(3, 3) rotation by ``angle`` (rad, right-handed) about ``axis`` (3,), Rodrigues' formula."""
+    k = finite_array("axis", axis, (3,))
+    norm = np.linalg.norm(k)
+    if norm == 0:
+        raise ValueError("axis: must be a nonzero vector")
+    k = k / norm
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * kx @ kx
+
+
+def element_frame(direction, width_axis=None) -> np.ndarray:
+    """(3, 3) directors as columns: d1 along ``direction``, d2 the part of ``width_axis`` normal
+    to it (default +y, or -x for a rod along y), d3 = d1 x d2."""
+    d1 = finite_array("direction", direction, (3,))
+    if np.linalg.norm(d1) == 0:
+        raise ValueError("direction: must be a nonzero vector")
+    d1 = d1 / np.linalg.norm(d1)
+    if width_axis is None:
+        width_axis = (0.0, 1.0, 0.0) if abs(d1[1]) < 0.9 else (-1.0, 0.0, 0.0)
+    w = finite_array("width_axis", width_axis, (3,))
+    d2 = w - (w @ d1) * d1
+    if np.linalg.norm(d2) < 1e-9 * max(np.linalg.norm(w), 1e-300):
+        raise ValueError("width_axis: must not be parallel to the rod")
+    d2 /= np.linalg.norm(d2)
+    return np.stack([d1, d2, np.cross(d1, d2)], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Rod:
+    """A straight rod of a :func:`network`, from ``start`` to ``end`` (m) in equal elements.
+
+    Attributes:
+        start, end: (3,) m. n_elements: >= 1.
+        width, thickness: m, section sides along d2 and d3. shear_modulus: Pa.
+        width_axis: (3,) direction of d2 (its part normal to the rod); default as in
+            :func:`element_frame`.
+        rigidity: stiffness factor (:class:`Structure`); :data:`RIGID` for a rigid body.
+    """
+
+    start: tuple
+    end: tuple
+    n_elements: int
+    width: float
+    thickness: float
+    shear_modulus: float
+    width_axis: tuple | None = None
+    rigidity: float = 1.0
+
+    def nodes(self) -> np.ndarray:
+        """(n_elements + 1, 3) m, equally spaced from start to end."""
+        n = _count("n_elements", self.n_elements)
+        a = finite_array("start", self.start, (3,))
+        b = finite_array("end", self.end, (3,))
+        return a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
+
+    def frame(self) -> np.ndarray:
+        """(3, 3) the directors of every element of the rod."""
+        chord = finite_array("end", self.end, (3,)) - finite_array("start", self.start, (3,))
+        return element_frame(chord, self.width_axis)
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """A structure built from rods, with where each rod went.
+
+    Attributes:
+        structure: the :class:`Structure`.
+        rod_elements: per rod, (n_elements,) int, its elements from start to end.
+        rod_nodes: per rod, (n_elements + 1,) int, its nodes from start to end.
+    """
+
+    structure: Structure
+    rod_elements: tuple
+    rod_nodes: tuple
+
+
+def network(
+    rods,
+    clamped=(),
+    *,
+    pinned=(),
+    poisson_ratio=DEFAULT_POISSON_RATIO,
+    torsion="saint-venant",
+    tolerance=1e-6,
+) -> Network:
+    """Join straight rods into one structure: nodes closer than ``tolerance`` times the
+    shortest element merge into one (a rigid joint).
+
+    Args:
+        rods: a sequence of :class:`Rod`; the elements follow in rod order.
+        clamped: points (c, 3) m to clamp; each must be a node.
+        pinned: points (p, 3) m held in place but free to turn (pin joints); each a node.
+        poisson_ratio, torsion: as in :class:`Structure`.
+        tolerance: fraction of the shortest element length within which nodes coincide.
+    """
+    rods = list(rods)
+    if not rods or not all(isinstance(r, Rod) for r in rods):
+        raise ValueError("rods: expected a non-empty sequence of Rod")
+    pieces = [r.nodes() for r in rods]
+    shortest = min(np.linalg.norm(p[1] - p[0]) for p in pieces)
+    if shortest <= 0:
+        raise ValueError("rods: a rod has zero length")
+    tol = float(positive("tolerance", tolerance)) * shortest
+    nodes, rod_nodes, elements, frames = [], [], [], []
+    for rod, pts in zip(rods, pieces, strict=True):
+        index = np.array([_node_index(nodes, p, tol) for p in pts])
+        rod_nodes.append(index)
+        elements.append(np.stack([index[:-1], index[1:]], axis=1))
+        frames.append(np.repeat(rod.frame()[None], len(pts) - 1, axis=0))
+    nodes = np.array(nodes)
+    clamps = _nodes_at("clamped", clamped, nodes, tol)
+    pins = _nodes_at("pinned", pinned, nodes, tol)
+
+    def each(attr):
+        return np.concatenate([np.full(r.n_elements, float(getattr(r, attr))) for r in rods])
+
+    structure = Structure(
+        nodes=nodes,
+        elements=np.concatenate(elements),
+        frames=np.concatenate(frames),
+        width=each("width"),
+        thickness=each("thickness"),
+        shear_modulus=each("shear_modulus"),
+        poisson_ratio=poisson_ratio,
+        clamped=clamps,
+        torsion=torsion,
+        rigidity=each("rigidity"),
+        pinned=pins,
+    )
+    counts = np.cumsum([0] + [r.n_elements for r in rods])
+    rod_elements = tuple(np.arange(a, b) for a, b in zip(counts[:-1], counts[1:], strict=True))
+    return Network(structure, rod_elements, tuple(rod_nodes))
+
+
+def _nodes_at(name, points, nodes, tol) -> np.ndarray:
+    """(k,) int64 indices of the nodes (n, 3) within ``tol`` m of each of ``points`` (k, 3) m."""
+    points = finite_array(name, points, dtype=float)
+    if points.size % 3:
+        raise ValueError(f"{name}: expected points of shape (k, 3), got {points.shape}")
+    found = []
+    for p in points.reshape(-1, 3):
+        dist = np.linalg.norm(nodes - p, axis=1)
+        if dist.min() > tol:
+            raise ValueError(f"{name}: no node at {p.tolist()} m")
+        found.append(int(np.argmin(dist)))
+    return np.array(found, np.int64)
+
+
+def _node_index(nodes, point, tol) -> int:
+    """Index of the node of the list ``nodes`` within ``tol`` of ``point``, appended if none."""
+    if nodes:
+        dist = np.linalg.norm(np.asarray(nodes) - point, axis=1)
+        i = int(np.argmin(dist))
+        if dist[i] <= tol:
+            return i
+    nodes.append(point)
+    return len(nodes) - 1
+
+
+def _count(name, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name}: expected an int, got {value!r}")
+    if value < 1:
+        raise ValueError(f"{name}: must be >= 1, got {value}")
+    return int(value)
 
 
 class Beam(Structure):
@@ -175,11 +400,7 @@ class Beam(Structure):
             torsion: "saint-venant" or "polar" (see :class:`Structure`).
         """
         length = float(positive("length", length))
-        if isinstance(n_elements, bool) or not isinstance(n_elements, int | np.integer):
-            raise ValueError(f"n_elements: expected an int, got {n_elements!r}")
-        if n_elements < 1:
-            raise ValueError(f"n_elements: must be >= 1, got {n_elements}")
-        n = int(n_elements)
+        n = _count("n_elements", n_elements)
         x = np.linspace(0.0, length, n + 1)
         nodes = np.zeros((n + 1, 3))
         nodes[:, 0] = x

@@ -465,9 +465,9 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "description": "Table 6 beam 2: hybrid, B = 30 mT +z, z = 3 sin(0.062 π x)",
     },
     # Beams 3 and 4 run along +z in the network, with x = -/+3 sin(0.062 π z) and B along +z.
-    # Until structures can be oriented freely they are modelled in the beam's own frame, the
-    # rotation (x, y, z) -> (z, y, -x) that takes +z to the cantilever's +x: the target becomes
-    # z = +/-3 sin(0.062 π x) and the field 30 mT along +x (along the beam).
+    # They are designed in the beam's own frame, the rotation (x, y, z) -> (z, y, -x) that
+    # takes +z to the cantilever's +x: the target becomes z = +/-3 sin(0.062 π x) and the field
+    # 30 mT along +x (along the beam). hmenv.robots.chiral_network turns them back upright.
     "network-3": lambda L: {
         "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
         "fields": [(30e-3, 0.0, 0.0)],

@@ -21,7 +21,8 @@ Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
   2000 kg/m^3 keeps the paper's time step at half the stability limit of its beam. Mass is a
   numerical parameter: it changes the path, not the equilibrium. Nodes carry lumped mass
   rho A l0 / 2 and rotary inertia (rho l0 / 2) diag(I2 + I3, I2, I3) (element axes) from each
-  element.
+  element. An element of a rigid body (``Structure.rigidity`` f > 1: stiffness times f) gets
+  density f rho, so its frequencies, and the critical time step, are unchanged.
 * **Magnetic loads.** Each element gives each of its two nodes the couple
   (A l0 / 2) (R_i M) x B (R_i that node's rotation): the trapezoidal rule. (The static solver
   adds the rule's O(h^2) end correction; on the paper's cases the two differ by < 1e-3 L at
@@ -29,8 +30,11 @@ Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
   axial force of Eq. 13 (first line), -A B1 M1 along d1, is off unless
   ``axial_magnetic_force=True``.
 * **Residual.** At the end of each step: the largest out-of-balance force on a free node over
-  EI / l0^2 and the largest moment over EI / l0 (whichever is larger), with EI the smallest
-  bending stiffness of any element and l0 the mean element length. Inertia and damping are
+  EI / l0^2 and the largest moment over EI / l0 (whichever is larger), with l0 the mean
+  element length and EI the node's own bending scale: the largest, over the node's elements,
+  of the element's smaller bending stiffness (one value for a uniform beam). A rigid body's
+  nodes are thus measured against its own stiffness, where the round-off of its large
+  internal forces would otherwise read as an out-of-balance. Inertia and damping are
   not counted, so a residual near zero means static equilibrium.
 * **Stability.** A damped central-difference step on a free node settles only at a stable
   equilibrium, so ``stable`` is ``converged``. (A perfectly symmetric state, such as a
@@ -89,16 +93,24 @@ def _scalar(name, value):
     return v
 
 
+def _element_density(structure, density):
+    """(e,) kg/m^3: ``density`` times each element's rigidity factor, so that a stiffened
+    (rigid-body) element keeps the vibration frequencies, hence the time-step limit, of the
+    unscaled one."""
+    return density * structure.rigidity
+
+
 def _element_rotary_inertia(structure, props, density):
     """(e, 3) kg m^2: each node's share (rho l0 / 2) (I2 + I3, I2, I3) about d1, d2, d3."""
     w, h = structure.width, structure.thickness
     i2, i3 = w * h**3 / 12.0, h * w**3 / 12.0
-    return 0.5 * density * props[:, 0:1] * np.stack([i2 + i3, i2, i3], axis=1)
+    rho = _element_density(structure, density)
+    return 0.5 * (rho * props[:, 0])[:, None] * np.stack([i2 + i3, i2, i3], axis=1)
 
 
 def _lumped(structure, props, density):
     """Node masses (n,) kg and rotary inertias (n, 3, 3) kg m^2 in reference axes."""
-    half = 0.5 * density * props[:, 0] * props[:, 6]
+    half = 0.5 * _element_density(structure, density) * props[:, 0] * props[:, 6]
     diag = _element_rotary_inertia(structure, props, density)
     elem_j = np.einsum("eik,ek,ejk->eij", structure.frames, diag, structure.frames)
     mass = np.zeros(structure.n_nodes)
@@ -141,7 +153,7 @@ def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_
     k_mag = 0.5 * area * l0 * np.linalg.norm(design.magnetization, axis=1) * b_max
     for d in (3, 4, 5, 9, 10, 11):
         k[:, d, d] += k_mag
-    m_t = 0.5 * density * area * l0
+    m_t = 0.5 * _element_density(structure, density) * area * l0
     rot = _element_rotary_inertia(structure, props, density)
     m = np.concatenate([np.repeat(m_t[:, None], 3, 1), rot, np.repeat(m_t[:, None], 3, 1), rot], 1)
     inv = 1.0 / np.sqrt(m)
@@ -167,7 +179,8 @@ def solve_explicit(
     """Equilibria of ``design`` on ``structure`` by the paper's explicit dynamics (Appendix A).
 
     Args:
-        structure: the rod network; clamped nodes keep their reference position and R = I.
+        structure: the rod network; clamped nodes keep their reference position and R = I,
+            pinned nodes their position.
         design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
             the field ramps over the first half and is held over the second.
@@ -214,10 +227,12 @@ def solve_explicit(
 
     props = np.ascontiguousarray(structure.element_properties(design.shear_modulus))
     mass, inertia = _lumped(structure, props, density)
-    free = mass > 0.0
-    free[structure.clamped] = False
+    turns = mass > 0.0  # nodes whose rotation is free
+    turns[structure.clamped] = False
+    free = turns.copy()  # nodes whose position is free
+    free[structure.pinned] = False
     trans_coef, rot_coef = _update_coefficients(
-        mass, inertia, free, damping, damping_model, time_step
+        mass, inertia, free, turns, damping, damping_model, time_step
     )
 
     n, n_steps = structure.n_nodes, design.n_steps
@@ -235,12 +250,11 @@ def solve_explicit(
         np.zeros((structure.n_elements, 6)), structure.elements, props, structure.frames,
         design.magnetization, trans_coef, rot_coef, np.where(free, mass, 0.0), inertia,
         design.fields, time_step, n_time,
-        bool(axial_magnetic_force), stride, out_pos, out_rot, stats, rec_pos, rec_rot,
+        bool(axial_magnetic_force), stride, _residual_scales(structure, props), out_pos, out_rot,
+        stats, rec_pos, rec_rot,
     )  # fmt: skip
 
-    ei = props[:, 3:5].min()
-    l0 = props[:, 0].mean()
-    residual = np.maximum(stats[:, ek.FORCE] * l0**2 / ei, stats[:, ek.MOMENT] * l0 / ei)
+    residual = np.maximum(stats[:, ek.FORCE], stats[:, ek.MOMENT])
     status = stats[:, ek.STATUS].astype(int)
     converged = (status == ek.OK) & (residual < tolerance)
     b_norm = np.linalg.norm(design.fields, axis=1)
@@ -282,11 +296,22 @@ def solve_explicit(
     )
 
 
-def _update_coefficients(mass, inertia, free, damping, damping_model, time_step):
+def _residual_scales(structure, props):
+    """(n, 2): l0^2 / EI and l0 / EI per node (see the module docstring, Residual)."""
+    ei = np.zeros(structure.n_nodes)
+    for end in (0, 1):
+        np.maximum.at(ei, structure.elements[:, end], props[:, 3:5].min(axis=1))
+    l0 = props[:, 0].mean()
+    inv = np.divide(1.0, ei, out=np.zeros_like(ei), where=ei > 0)  # 0: a node of no element
+    return np.stack([l0**2 * inv, l0 * inv], axis=1)
+
+
+def _update_coefficients(mass, inertia, free, turns, damping, damping_model, time_step):
     """Central-difference coefficients with damping folded in, for :func:`ek.node_update`.
 
     Translation: v+ = (m - dt c / 2) / (m + dt c / 2) v- + dt / (m + dt c / 2) f; rotation the
-    same with the inertia tensor J and damping tensor C. Fixed nodes get zeros.
+    same with the inertia tensor J and damping tensor C. ``free`` (n,) and ``turns`` (n,) bool:
+    the nodes whose translation, and whose rotation, is free; held ones get zeros.
     """
     if damping_model == "mass":
         c_t, c_r = damping * mass, damping * inertia
@@ -298,10 +323,10 @@ def _update_coefficients(mass, inertia, free, damping, damping_model, time_step)
     m, c = mass[free], 0.5 * time_step * c_t[free]
     trans_coef[free, 0] = (m - c) / (m + c)
     trans_coef[free, 1] = time_step / (m + c)
-    j, c = inertia[free], 0.5 * time_step * c_r[free]
+    j, c = inertia[turns], 0.5 * time_step * c_r[turns]
     inv = np.linalg.inv(j + c)
-    rot_coef[free, 0] = inv @ (j - c)
-    rot_coef[free, 1] = time_step * inv
+    rot_coef[turns, 0] = inv @ (j - c)
+    rot_coef[turns, 1] = time_step * inv
     return trans_coef, rot_coef
 
 

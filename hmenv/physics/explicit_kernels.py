@@ -33,7 +33,7 @@ CHECK_STRIDE = 1000
 
 #: Status codes written to ``stats[:, STATUS]``.
 OK, BLEW_UP, NOT_RUN = 0, 1, 2
-#: Columns of ``stats``: largest free-node force (N) and moment (N m) at the end of the step,
+#: Columns of ``stats``: largest scaled free-node force and moment at the end of the step,
 #: largest kinetic energy during the step (J), time steps taken, status, index one past the
 #: step's last recorded frame, and the simulated time (s) into the step of the returned state.
 FORCE, MOMENT, KINETIC, STEPS, STATUS, FRAME_END, STATE_TIME = range(7)
@@ -225,7 +225,8 @@ def node_update(
 
     ``trans_coef`` (n, 2): v_new = c0 v_old + c1 f. ``rot_coef`` (n, 2, 3, 3): omega_new =
     A omega_old + B (R^T m - omega x J omega), both with the damping folded in (central
-    velocities, so damping never limits the time step). A node with c1 = 0 is held fixed.
+    velocities, so damping never limits the time step). A node with c1 = 0 is held in place
+    (a clamp or a pin), one with B = 0 does not turn (a clamp).
     ``mass`` (n,) kg and ``inertia`` (n, 3, 3) kg m^2 (node reference frame) give the kinetic
     energy of the velocities before the step. Writes the spatial rotation increment into
     ``dth``. ``work_v`` (3,), ``work_m`` (3, 3) are scratch. Returns inf if the state stopped
@@ -235,18 +236,19 @@ def node_update(
     finite = True
     for i in range(pos.shape[0]):
         c1 = trans_coef[i, 1]
-        if c1 == 0.0:
+        if c1 != 0.0:  # the position is free
+            c0 = trans_coef[i, 0]
+            s2 = 0.0
+            for j in range(3):
+                kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
+                vj = c0 * vel[i, j] + c1 * force[i, j]
+                vel[i, j] = vj
+                pos[i, j] += time_step * vj
+                s2 += vj * vj
+            if not s2 < 1e300:
+                finite = False
+        if rot_coef[i, 1, 0, 0] == 0.0:  # the rotation is held (a clamp)
             continue
-        c0 = trans_coef[i, 0]
-        s2 = 0.0
-        for j in range(3):
-            kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
-            vj = c0 * vel[i, j] + c1 * force[i, j]
-            vel[i, j] = vj
-            pos[i, j] += time_step * vj
-            s2 += vj * vj
-        if not s2 < 1e300:
-            finite = False
         # Body-frame torque minus the gyroscopic term, then the damped update.
         for j in range(3):
             work_v[j] = (
@@ -309,6 +311,7 @@ def solve(
     n_time,
     axial_magnetic,
     record_stride,
+    node_scale,
     out_pos,
     out_rot,
     stats,
@@ -321,7 +324,8 @@ def solve(
     ``fields[k]`` over its first ``n_time // 2`` time steps and holds it over the rest, starting
     from the state the previous step ended in. Writes the state at the end of each step into
     ``out_pos`` (k, n, 3) and ``out_rot`` (k, n, 3, 3), the step's figures into ``stats``
-    (k, N_STATS), and every ``record_stride``-th state (and each step's last; none if
+    (k, N_STATS) (the end forces and moments of node i scaled by ``node_scale[i, 0]`` and
+    ``node_scale[i, 1]``), and every ``record_stride``-th state (and each step's last; none if
     ``record_stride`` is 0) into ``rec_pos`` (F, n, 3), ``rec_rot`` (F, n, 3, 3). On a
     non-finite state the step stops, the last finite snapshot of positions and rotations
     (taken every CHECK_STRIDE time steps) is returned, and later steps are marked NOT_RUN.
@@ -396,10 +400,14 @@ def solve(
             fmax = 0.0
             mmax = 0.0
             for i in range(n):
-                if trans_coef[i, 1] == 0.0:
-                    continue
-                f2 = force[i, 0] ** 2 + force[i, 1] ** 2 + force[i, 2] ** 2
-                m2 = torque[i, 0] ** 2 + torque[i, 1] ** 2 + torque[i, 2] ** 2
+                f2 = 0.0  # held components carry reactions, not out-of-balance loads
+                m2 = 0.0
+                if trans_coef[i, 1] != 0.0:
+                    f2 = force[i, 0] ** 2 + force[i, 1] ** 2 + force[i, 2] ** 2
+                    f2 *= node_scale[i, 0] ** 2
+                if rot_coef[i, 1, 0, 0] != 0.0:
+                    m2 = torque[i, 0] ** 2 + torque[i, 1] ** 2 + torque[i, 2] ** 2
+                    m2 *= node_scale[i, 1] ** 2
                 if f2 > fmax or f2 != f2:  # a NaN sticks
                     fmax = f2
                 if m2 > mmax or m2 != m2:

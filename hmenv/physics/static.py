@@ -79,9 +79,10 @@ DEFAULT_OPTIONS = StaticOptions()
 @dataclass(frozen=True, eq=False)
 class DofMap:
     """Free-DOF numbering: ``index[node, c]`` is the equation of component c of ``node``
-    (0-2: translations, N; 3-5: rotations, N m), or -1 where it is held (a clamp, or the
-    symmetry of a planar problem). Nodes are ordered by reverse Cuthill-McKee for a narrow band;
-    ``node_index`` numbers the nodes that can move (-1: fixed in place) in the same order.
+    (0-2: translations, N; 3-5: rotations, N m), or -1 where it is held (a clamp, a pin's
+    translations, or the symmetry of a planar problem). Nodes are ordered by reverse
+    Cuthill-McKee for a narrow band; ``node_index`` numbers the nodes that can move (-1: fixed
+    in place) in the same order.
     """
 
     index: np.ndarray
@@ -103,6 +104,7 @@ class DofMap:
         active = np.ones((structure.n_nodes, 6), bool)
         if planar:
             active[:, [c for c in range(6) if c not in PLANAR_COMPONENTS]] = False
+        active[structure.pinned, :3] = False
         active[structure.clamped] = False
         index = -np.ones((structure.n_nodes, 6), np.int64)
         ordered = active[order]
