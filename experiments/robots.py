@@ -34,6 +34,7 @@ import numpy as np
 import hmenv
 from experiments import benchmark
 from hmenv import rerun_log, robots
+from hmenv.design import millitesla
 
 logger = logging.getLogger(__name__)
 
@@ -142,7 +143,7 @@ def _record(out, name, robot, result, targets) -> None:
 
 
 def _field_label(b) -> str:
-    return "B = (" + ", ".join(f"{v * 1e3:.1f}" for v in b) + ") mT"
+    return "B = (" + ", ".join(f"{v:.1f}" for v in millitesla(b)) + ") mT"
 
 
 def simulate_robot(name, robot, beam_tasks, out, settings) -> dict:

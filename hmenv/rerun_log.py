@@ -38,6 +38,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
 
+from .design import millitesla
 from .objective import relative_error
 from .physics.simulate import simulate
 
@@ -239,7 +240,9 @@ def log_morph(
             origins=anchor - 0.5 * b_vec,
             colors=np.tile(np.array(FIELD_COLOR, np.uint8), (n, 1)),
             radii=np.full(n, 0.02 * FIELD_ARROW_LENGTH * extent, np.float32),
-            labels=[f"B = ({b[0]:.1f}, {b[1]:.1f}, {b[2]:.1f}) mT" for b in path.fields * 1e3],
+            labels=[
+                f"B = ({b[0]:.1f}, {b[1]:.1f}, {b[2]:.1f}) mT" for b in millitesla(path.fields)
+            ],
         ),
     )
     rec.log(f"{prefix}/load", rr.SeriesLines(names="load λ"), static=True)

@@ -10,6 +10,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..design import millitesla
 from ..physics.simulate import SOLVERS
 from ..targets import MM
 from ..tasks import FAMILIES, Task, check_families, make, sample_targets
@@ -273,7 +274,7 @@ def render_frame(task: Task, targets, info=None) -> np.ndarray:
         if info is not None:
             x = info["nodes"][k] / MM
             ax.plot(x[:, 0], x[:, 2], "-", color="tab:red", lw=2, label="achieved")
-            b = np.round(info["fields"][k] * 1e3, 1) + 0.0  # no "-0.0" in the title
+            b = millitesla(info["fields"][k])
             title += f": {100 * info['step_errors'][k]:.2f} %, B = ({b[0]:.1f}, {b[2]:.1f}) mT"
             if not info["converged"][k]:
                 title += " (not converged)"
