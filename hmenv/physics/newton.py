@@ -366,7 +366,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model
             stalled += 1
             if stalled >= STALL_LIMIT:
                 return _DIVERGED, it + 1, size, load
-        if size > 0.5:
+        if _max_rotation(delta, dof) > 0.5:
             return _DIVERGED, it + 1, size, load  # too far from the path for a full step
         apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
         load += d_load
