@@ -6,6 +6,8 @@ overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult
 - ``ga``, ``pso``, ``sa``: the paper's three (:class:`GA`, :class:`PSO`, :class:`SA`).
 - ``cmaes``: CMA-ES from ``cma`` (:class:`CMAES`); ``de``: scipy's differential evolution
   (:class:`DE`); ``random``: uniform random search (:class:`RandomSearch`).
+- ``sac``, ``ppo``: stable-baselines3 policies trained on ``HardMagBeam-v0`` (:mod:`agents.rl`,
+  the optional ``rl`` extra; without it, making one raises ImportError with install steps).
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ from .de import DE
 from .ga import GA
 from .pso import PSO
 from .random_search import RandomSearch
+from .rl import PPO, SAC
 from .sa import SA
 
-_AGENTS = {cls.name: cls for cls in (GA, PSO, SA, CMAES, DE, RandomSearch)}
+_AGENTS = {cls.name: cls for cls in (GA, PSO, SA, CMAES, DE, RandomSearch, SAC, PPO)}
 
 
 def names() -> tuple[str, ...]:
@@ -37,8 +40,10 @@ __all__ = [
     "CMAES",
     "DE",
     "GA",
+    "PPO",
     "PSO",
     "SA",
+    "SAC",
     "Agent",
     "History",
     "RandomSearch",

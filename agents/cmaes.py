@@ -75,20 +75,30 @@ class CMAES(Agent):
         sigma0: initial step size in [-1, 1] units (> 0; default 0.5, a quarter of the range).
         popsize: candidates per generation; None: cma's default 4 + floor(3 ln d).
         restarts: IPOP restarts allowed (>= 0).
+        x0: warm start: the first mean, a design vector (d,) in [-1, 1] (discrete coordinates
+            start in the bin that holds them); None: uniform at random. Restarts are uniform.
     """
 
     name = "cmaes"
     sigma0: float = 0.5
     popsize: int | None = None
     restarts: int = 9
+    x0: tuple[float, ...] | None = None
 
     def __post_init__(self):
         check_float("sigma0", self.sigma0, 0.0, open_low=True)
         if self.popsize is not None:
             check_int("popsize", self.popsize, 2)
         check_int("restarts", self.restarts, 0)
+        if self.x0 is not None:
+            x0 = np.asarray(self.x0, dtype=float)
+            if x0.ndim != 1 or not np.all(np.abs(x0) <= 1.0):
+                raise ValueError(f"x0: expected a vector in [-1, 1]^d, got {self.x0!r}")
+            object.__setattr__(self, "x0", tuple(x0.tolist()))
 
     def search(self, dimension, levels, budget, rng):
+        if self.x0 is not None and len(self.x0) != dimension:
+            raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
         return CMAESearch(self, dimension, levels, rng)
 
 
@@ -104,7 +114,11 @@ class CMAESearch(Search):
 
     def _start(self):
         lower, upper, scales, integer = integer_genotype(self.levels)
-        x0 = lower + (upper - lower) * self.rng.random(self.dimension)
+        if self.restart == 0 and self.agent.x0 is not None:
+            u, k = np.asarray(self.agent.x0), self.levels  # the bin index of a discrete one
+            x0 = np.where(k > 0, np.clip(np.floor((u + 1.0) * k / 2.0), 0, upper), u)
+        else:
+            x0 = lower + (upper - lower) * self.rng.random(self.dimension)
         opts = {
             "bounds": [lower.tolist(), upper.tolist()],
             "CMA_stds": scales.tolist(),

@@ -140,7 +140,7 @@ def _design(args) -> int:
     params = dict(args.param)
     try:
         agent = agents.make(args.agent, **params)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
         raise CommandError(f"agent: {exc}") from None
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)

@@ -56,7 +56,7 @@ class Quadratic:
 
 
 def test_registry():
-    assert agents.names() == ALL
+    assert agents.names() == (*ALL, "sac", "ppo")  # the RL agents: tests/test_rl.py
     for name in ALL:
         agent = agents.make(name)
         assert agent.name == name and isinstance(agent.settings, dict)

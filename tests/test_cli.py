@@ -228,3 +228,12 @@ def test_benchmark_forwards_its_arguments(monkeypatch, capsys):
     assert "experiments.benchmark is not available" in capsys.readouterr().err
     assert cli.main(["benchmark", "--help"]) == 0
     assert "usage: hmenv benchmark" in capsys.readouterr().out
+
+
+def test_an_rl_agent_without_its_extra_exits_with_the_install_command(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import now raises
+    argv = ["design", "table3", "--agent", "sac", "--budget", "3", "--out", str(tmp_path)]
+    assert cli.main(argv) == 2
+    assert "pip install" in capsys.readouterr().err

@@ -1,0 +1,392 @@
+"""Reinforcement-learning agents: SAC and PPO from stable-baselines3 on the agents' interface.
+
+``agents.make("sac")`` and ``agents.make("ppo")`` train a policy on ``HardMagBeam-v0``
+(one-step episodes: the observation is the target, the action the design vector) and return
+the same :class:`~agents.base.RunResult` as the search agents, so the benchmark compares them
+on the same budget::
+
+    run = agents.make("sac").run(hmenv.tasks.make("table1"), budget=3000, seed=0)
+    run.best_error, run.policy_error, run.model       # best evaluated; deterministic policy's
+
+**Budget.** It counts environment steps, which are forward solves. Training takes whole
+vector steps of ``n_envs`` solves and stops before a step would pass ``budget - 1`` solves;
+the last solve scores the deterministic policy's design. So ``n_evaluations <= budget``,
+equal when ``budget - 1`` is a multiple of ``n_envs``.
+
+**Vector envs.** SB3's ``DummyVecEnv`` of ``gym.make("hmenv:HardMagBeam-v0", task=...)``
+(``make_vec_env``); it resets a finished episode in the same step, which is what a one-step
+env needs.
+
+**Callback and history.** After every vector step a step callback records the step's designs
+X (n_envs, d) and errors (one history row per vector step) and calls the run's
+``callback(step_index, X, errors, model)``; a :class:`hmenv.rerun_log.SearchRecorder` is one,
+so the recording shows training like a search. Returning True stops training.
+
+**Goal-conditioned training.** :meth:`RLAgent.train` with ``random_targets=True`` draws new
+targets at every reset (:func:`hmenv.tasks.sample_targets`), or with ``target_pool`` each
+step's target from a pool of curves drawn beforehand (sampling a curve costs several solves);
+:func:`propose` then gives the policy's design for any target in one forward pass
+(``experiments/amortized.py``).
+
+**Reproducibility.** The seed sets torch's, numpy's and Python's generators (SB3's
+``set_random_seed``) and env i's (seed + i); the callers' global generator states are restored
+afterwards. The same seed gives the identical result on the same machine and thread count.
+
+stable-baselines3 and torch are the optional ``rl`` extra; without them, making an RL agent
+raises an ImportError that says how to install them (:func:`require_rl`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import random
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from .base import Agent, Callback, History, RunResult, check_float, check_int
+
+log = logging.getLogger(__name__)
+
+#: The env id with its module, so that any process imports hmenv before making it.
+ENV_ID = "hmenv:HardMagBeam-v0"
+INSTALL = (
+    "the RL agents need stable-baselines3 and torch, the optional 'rl' extra: "
+    "pip install -e '.[rl]' in a checkout (or pip install 'hmenv[rl]'), which pins the CPU "
+    "build torch==2.13.0; with a GPU, first install the CUDA build of torch 2.13.0 by "
+    "PyTorch's instructions"
+)
+
+
+def require_rl():
+    """Import stable-baselines3 and torch; ImportError saying how to install them if missing."""
+    try:
+        import stable_baselines3
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(f"{INSTALL} ({exc})") from exc
+    return stable_baselines3
+
+
+@contextlib.contextmanager
+def _global_random_restored():
+    """Restore Python's, numpy's and torch's global generators after the block (SB3 seeds
+    them), so that a run neither disturbs nor depends on other users of them."""
+    import torch
+
+    states = random.getstate(), np.random.get_state(), torch.get_rng_state()  # noqa: NPY002
+    try:
+        yield
+    finally:
+        random.setstate(states[0])
+        np.random.set_state(states[1])  # noqa: NPY002
+        torch.set_rng_state(states[2])
+
+
+class PooledTargets(gym.Wrapper):
+    """Each reset draws every step's target from ``pool`` (K, N + 1, 3) m, a curve per step,
+    with the env's own generator (the env runs in fixed-target mode)."""
+
+    def __init__(self, env, pool: np.ndarray):
+        super().__init__(env)
+        self.pool = pool
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.env.reset(seed=seed)
+        base = self.env.unwrapped
+        index = base.np_random.integers(len(self.pool), size=base.task.n_steps)
+        return self.env.reset(options={"targets": self.pool[index]})
+
+
+class _Tracker:
+    """SB3 step callback (called with the algorithm's locals): solves used, the best design,
+    the history rows and the run's callback; stops training before a vector step would pass
+    ``limit`` solves."""
+
+    def __init__(self, task, limit: int, callback: Callback | None):
+        self.task, self.limit, self.callback = task, limit, callback
+        self.used, self.best_error, self.best_x, self.rows = 0, np.inf, None, []
+        self.stopped = False
+        self.start = time.perf_counter()
+
+    def __call__(self, locals_, globals_) -> bool:
+        env = locals_["env"]
+        X = self.task.space.clip(locals_["actions"], "actions", batched=True)
+        errors = np.array([info["error"] for info in locals_["infos"]])
+        self.add(X, errors, locals_["self"])
+        return not self.stopped and self.used + env.num_envs <= self.limit
+
+    def add(self, X: np.ndarray, errors: np.ndarray, model) -> None:
+        self.used += len(errors)
+        i = int(np.argmin(errors))
+        if errors[i] < self.best_error:
+            self.best_error, self.best_x = float(errors[i]), X[i].copy()
+        now = time.perf_counter() - self.start
+        self.rows.append((self.used, self.best_error, float(errors.mean()), now))
+        if self.callback is not None and self.callback(len(self.rows) - 1, X, errors, model):
+            self.stopped = True
+
+    def history(self) -> History:
+        n, best, mean, wall = np.array(self.rows, float).reshape(-1, 4).T
+        return History(n.astype(np.int64), best, mean, wall)
+
+
+@dataclass(frozen=True)
+class RLRunResult(RunResult):
+    """A :class:`~agents.base.RunResult` and the trained policy.
+
+    Attributes (besides RunResult's; ``best_*`` is the best design evaluated, in training
+    or the policy's own):
+        policy_error: error of the deterministic policy's design (the run's last solve).
+        policy_x: (d,) that design vector.
+        model: the trained stable-baselines3 model (not in :meth:`to_dict`).
+    """
+
+    policy_error: float
+    policy_x: np.ndarray
+    model: Any = field(repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        return {
+            **super().to_dict(),
+            "policy_error": self.policy_error,
+            "policy_x": self.policy_x.tolist(),
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class RLAgent(Agent):
+    """Base of the SB3 agents: a policy trained on ``HardMagBeam-v0``, then asked once.
+
+    Args:
+        n_envs: envs of the vector env (solves per vector step, >= 1).
+        net_arch: hidden layer sizes of the policy's (and critics') MLP.
+        learning_rate: Adam's step size (> 0).
+        device: torch device of the networks (``"cpu"``: small MLPs are fastest there).
+    """
+
+    algorithm: ClassVar[type]
+    n_envs: int = 8
+    net_arch: tuple[int, ...] = (64, 64)
+    learning_rate: float = 1e-3
+    device: str = "cpu"
+
+    def __post_init__(self):
+        require_rl()
+        check_int("n_envs", self.n_envs, 1)
+        arch = tuple(self.net_arch) if isinstance(self.net_arch, Sequence) else None
+        if not arch or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in arch):
+            raise ValueError(f"net_arch: expected a sequence of ints >= 1, got {self.net_arch!r}")
+        object.__setattr__(self, "net_arch", arch)
+        check_float("learning_rate", self.learning_rate, 0.0, open_low=True)
+        if not isinstance(self.device, str):
+            raise ValueError(f"device: expected a torch device name, got {self.device!r}")
+
+    def model_kwargs(self) -> dict:
+        """Keyword arguments of the SB3 algorithm (besides policy, env, seed)."""
+        return {
+            "learning_rate": self.learning_rate,
+            "policy_kwargs": {"net_arch": list(self.net_arch)},
+            "device": self.device,
+            "verbose": 0,
+        }
+
+    def make_env(self, task, seed: int, random_targets=False, families=None, target_pool=None):
+        """SB3 ``DummyVecEnv`` of ``n_envs`` copies of ``HardMagBeam-v0`` on ``task``; env i is
+        seeded ``seed + i`` at its first reset (arguments as in :meth:`train`)."""
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from hmenv.tasks import FAMILIES
+
+        kwargs = {
+            "task": task,
+            "random_targets": random_targets,
+            "families": FAMILIES if families is None else tuple(families),
+        }
+        wrapper_kwargs = None
+        if target_pool is not None:
+            pool = np.asarray(target_pool, float)
+            if random_targets or pool.ndim != 3 or pool.shape[1:] != task.targets.shape[1:]:
+                raise ValueError(
+                    f"target_pool: expected (K, {task.targets.shape[1]}, 3) nodes in m, and "
+                    f"random_targets=False, got shape {pool.shape}"
+                )
+            wrapper_kwargs = {"pool": pool}
+        return make_vec_env(
+            ENV_ID, self.n_envs, seed, env_kwargs=kwargs, vec_env_cls=DummyVecEnv,
+            wrapper_class=None if wrapper_kwargs is None else PooledTargets,
+            wrapper_kwargs=wrapper_kwargs,
+        )  # fmt: skip
+
+    def train(
+        self,
+        task,
+        steps: int,
+        seed: int = 0,
+        *,
+        random_targets: bool = False,
+        families: Sequence[str] | None = None,
+        target_pool: np.ndarray | None = None,
+        callback: Callback | None = None,
+    ):
+        """Train a fresh model for at most ``steps`` solves (whole vector steps).
+
+        ``random_targets``: goal-conditioned training on new targets at every reset, from
+        ``families`` (default: all of :data:`hmenv.tasks.FAMILIES`). ``target_pool``: (K,
+        N + 1, 3) m curves instead, each step of an episode drawing one at random (from the
+        env's generator). Returns ``(model, tracker)``; the tracker holds ``used`` (solves),
+        ``best_error``/``best_x`` (the best evaluated; with random targets, against different
+        targets) and ``history()``.
+        """
+        check_int("steps", steps, 0)
+        check_int("seed", seed, 0)
+        tracker = _Tracker(task, steps, callback)
+        with _global_random_restored():
+            env = self.make_env(task, seed, random_targets, families, target_pool)
+            model = self.algorithm("MlpPolicy", env, seed=seed, **self.model_kwargs())
+            vector_steps = steps // self.n_envs
+            if vector_steps:
+                model.learn(vector_steps * self.n_envs, callback=tracker)
+        log.debug("%s seed %d: trained on %d solves", self.name, seed, tracker.used)
+        return model, tracker
+
+    def run(
+        self, task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+    ) -> RLRunResult:
+        """Train on ``task``'s targets with at most ``budget - 1`` solves (default
+        ``task.budget``), then score the deterministic policy's design with the last one.
+
+        ``callback(step_index, X, errors, model)`` runs after each vector step and after the
+        policy's solve; returning True stops training (the policy's solve still follows).
+        """
+        budget = task.budget if budget is None else budget
+        check_int("budget", budget, 1)
+        check_int("seed", seed, 0)
+        model, tracker = self.train(task, budget - 1, seed, callback=callback)
+        x = propose(model, task, task.targets[None])
+        tracker.add(x, np.asarray(task.evaluate(x), float), model)
+        history = tracker.history()
+        return RLRunResult(
+            self.name,
+            seed,
+            self.settings,
+            tracker.best_error,
+            tracker.best_x,
+            task.space.decode(tracker.best_x),
+            tracker.used,
+            history,
+            float(history.wall_time[-1]),
+            policy_error=float(history.mean_error[-1]),
+            policy_x=x[0],
+            model=model,
+        )
+
+
+def propose(model, task, targets) -> np.ndarray:
+    """(n, d) the deterministic policy's design vectors for ``targets`` (n, n_steps, N + 1, 3)
+    m, one forward pass of the policy (no solve)."""
+    from hmenv.envs import HardMagBeamEnv
+
+    env = HardMagBeamEnv(task)
+    obs = np.stack([env.reset(options={"targets": t})[0] for t in np.asarray(targets, float)])
+    actions, _ = model.predict(obs, deterministic=True)
+    return task.space.clip(actions, "actions", batched=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SAC(RLAgent):
+    """Soft actor-critic (``stable_baselines3.SAC``), automatic entropy tuning.
+
+    Episodes are one step, so the critic's target is the reward itself (no bootstrap).
+
+    Args (besides :class:`RLAgent`'s):
+        learning_starts: solves of uniform random actions before the first update (>= 0).
+        batch_size: transitions per gradient step (>= 1).
+        gradient_steps: gradient steps per vector step of ``n_envs`` solves (>= 1).
+        buffer_size: replay buffer capacity, transitions (>= 1).
+        tau: soft update coefficient of the target critics, in (0, 1].
+    """
+
+    name = "sac"
+    learning_starts: int = 256
+    batch_size: int = 256
+    gradient_steps: int = 1
+    buffer_size: int = 200_000
+    tau: float = 0.005
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_int("learning_starts", self.learning_starts, 0)
+        check_int("batch_size", self.batch_size, 1)
+        check_int("gradient_steps", self.gradient_steps, 1)
+        check_int("buffer_size", self.buffer_size, 1)
+        check_float("tau", self.tau, 0.0, 1.0, open_low=True)
+
+    @property
+    def algorithm(self):
+        return require_rl().SAC
+
+    def model_kwargs(self) -> dict:
+        return {
+            **super().model_kwargs(),
+            "learning_starts": self.learning_starts,
+            "batch_size": self.batch_size,
+            "train_freq": 1,
+            "gradient_steps": self.gradient_steps,
+            "buffer_size": self.buffer_size,
+            "tau": self.tau,
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class PPO(RLAgent):
+    """Proximal policy optimisation (``stable_baselines3.PPO``), Gaussian policy.
+
+    Episodes are one step, so the advantage is the reward less the value (GAE does not act).
+
+    Args (besides :class:`RLAgent`'s):
+        n_steps: vector steps per rollout (a rollout is ``n_steps * n_envs`` solves, >= 1).
+        batch_size: minibatch size (>= 2).
+        n_epochs: passes over each rollout (>= 1).
+        ent_coef: entropy bonus (>= 0).
+        log_std_init: initial log standard deviation of the actions.
+    """
+
+    name = "ppo"
+    n_steps: int = 32
+    batch_size: int = 64
+    n_epochs: int = 10
+    ent_coef: float = 0.0
+    log_std_init: float = -0.5
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_int("n_steps", self.n_steps, 1)
+        if self.n_steps * self.n_envs < 2:
+            raise ValueError("n_steps: a rollout of n_steps * n_envs needs at least 2 solves")
+        check_int("batch_size", self.batch_size, 2)
+        check_int("n_epochs", self.n_epochs, 1)
+        check_float("ent_coef", self.ent_coef, 0.0)
+        check_float("log_std_init", self.log_std_init, -np.inf)
+
+    @property
+    def algorithm(self):
+        return require_rl().PPO
+
+    def model_kwargs(self) -> dict:
+        kwargs = super().model_kwargs()
+        kwargs["policy_kwargs"]["log_std_init"] = self.log_std_init
+        return {
+            **kwargs,
+            "n_steps": self.n_steps,
+            "batch_size": self.batch_size,
+            "n_epochs": self.n_epochs,
+            "ent_coef": self.ent_coef,
+        }
