@@ -16,7 +16,7 @@ from scipy.optimize import brentq
 from hmenv.design import Design
 from hmenv.physics.explicit import critical_time_step, solve_explicit, solve_explicit_batch
 from hmenv.physics.rotations import exp_map
-from hmenv.structure import Beam, Structure
+from hmenv.structure import Beam
 
 L, W, H, G = 17.5e-3, 0.875e-3, 0.875e-3, 303e3
 N_EL = 20
@@ -241,16 +241,7 @@ def test_frame_invariance_in_3d():
     mag = rng.normal(size=(N_EL, 3)) * 80e3
     fields = np.array([[0.01, 0.02, -0.015]])
     q = exp_map([0.3, -1.1, 0.7])
-    turned = Structure(
-        nodes=beam.nodes @ q.T,
-        elements=beam.elements,
-        frames=np.einsum("ij,ejk->eik", q, beam.frames),
-        width=beam.width,
-        thickness=beam.thickness,
-        shear_modulus=beam.shear_modulus,
-        poisson_ratio=beam.poisson_ratio,
-        clamped=beam.clamped,
-    )
+    turned = beam.moved(q)
     kw = dict(duration=1.0, record_path=False)
     a = solve_explicit(beam, Design(mag, fields), **kw)
     b = solve_explicit(turned, Design(mag @ q.T, fields @ q.T), **kw)

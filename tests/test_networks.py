@@ -8,6 +8,7 @@ whole network, and the explicit solver against the static one on the chiral netw
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -364,12 +365,7 @@ def test_the_robot_experiment_runs_and_resumes(tmp_path):
 
 def simply_supported(n_elements):
     """The paper's beam along +x on pins at both ends (held in place, free to turn)."""
-    beam = paper_beam(n_elements)
-    return hmenv.Structure(
-        nodes=beam.nodes, elements=beam.elements, frames=beam.frames, width=beam.width,
-        thickness=beam.thickness, shear_modulus=beam.shear_modulus,
-        poisson_ratio=beam.poisson_ratio, clamped=[], pinned=[0, n_elements],
-    )  # fmt: skip
+    return dataclasses.replace(paper_beam(n_elements), clamped=[], pinned=[0, n_elements])
 
 
 def antisymmetric_design(n_elements, m0, b):
@@ -406,14 +402,8 @@ def test_a_beam_on_two_pins_matches_small_deflection_theory(solver):
 
 def test_pins_are_checked_and_join_a_network():
     with pytest.raises(ValueError, match="pinned"):
-        hmenv.Structure(**{**vars_of(paper_beam(4)), "pinned": [7]})
+        dataclasses.replace(paper_beam(4), pinned=[7])
     net = network([paper_rod((0, 0, 0), (LENGTH, 0, 0), 4)], pinned=[(LENGTH, 0, 0)])
     assert net.structure.pinned.tolist() == [4]
     with pytest.raises(ValueError, match="pinned: no node"):
         network([paper_rod((0, 0, 0), (LENGTH, 0, 0), 4)], pinned=[(1.0, 0, 0)])
-
-
-def vars_of(structure):
-    names = ("nodes", "elements", "frames", "width", "thickness", "shear_modulus",
-             "poisson_ratio", "clamped", "torsion", "rigidity")  # fmt: skip
-    return {k: getattr(structure, k) for k in names}
