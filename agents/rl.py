@@ -24,7 +24,7 @@ so the recording shows training like a search. Returning True stops training.
 
 **Goal-conditioned training.** :meth:`RLAgent.train` with ``random_targets=True`` draws new
 targets at every reset (:func:`hmenv.tasks.sample_targets`), or with ``target_pool`` each
-step's target from a pool of curves drawn beforehand (sampling a curve costs several solves);
+step's target from a pool of curves drawn beforehand (sampling a curve costs about two solves);
 :func:`propose` then gives the policy's design for any target in one forward pass
 (``experiments/amortized.py``).
 

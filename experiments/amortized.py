@@ -9,7 +9,7 @@ For each task of :attr:`Settings.tasks` (its beam and design space; one- and two
 1. Train a policy (``agents.make(algorithm)``) on random targets: every episode draws new
    targets from ``families`` (parabolas, cosines, sines and arcs with random coefficients,
    :func:`hmenv.tasks.sample_targets`), and the observation is the target. Drawing a curve
-   costs about 10 solves, so by default each step's curve comes from a pool of
+   costs about two solves, so by default each step's curve comes from a pool of
    ``target_pool`` curves drawn beforehand by sample_targets (a two-step episode picks two);
    ``target_pool=None`` uses the env's own random-target mode, a fresh draw per reset. The
    model is saved to ``<out>/<task>/model.zip`` with ``training.json`` (the agent's settings,

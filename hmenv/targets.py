@@ -15,7 +15,7 @@ import numpy as np
 from .validation import finite_array, positive
 
 MM = 1e-3
-_DENSE = 20001  # points of the dense polyline used to measure arc length
+_DENSE = 4001  # points of the dense polyline used to measure arc length
 
 
 def resample_polyline(points, length, n_elements) -> np.ndarray:
@@ -25,9 +25,16 @@ def resample_polyline(points, length, n_elements) -> np.ndarray:
     ``length`` long.
     """
     pts = finite_array("points", points, (None, 3))
-    length = float(positive("length", length))
     if pts.shape[0] < 2:
         raise ValueError("points: a curve needs at least two points")
+    s, s_nodes = _arc_lengths(pts, length, n_elements)
+    return np.stack([np.interp(s_nodes, s, pts[:, k]) for k in range(3)], axis=1)
+
+
+def _arc_lengths(pts, length, n_elements):
+    """Arc length (K,) m at each point of the polyline ``pts`` (K, 3) m, and the nodes' arc
+    lengths (n_elements + 1,) m; ValueError if the polyline is shorter than ``length``."""
+    length = float(positive("length", length))
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     if s[-1] < length * (1.0 - 1e-6):
@@ -37,7 +44,7 @@ def resample_polyline(points, length, n_elements) -> np.ndarray:
         )
     s_nodes = np.linspace(0.0, length, n_elements + 1)
     s_nodes[-1] = min(s_nodes[-1], s[-1])
-    return np.stack([np.interp(s_nodes, s, pts[:, k]) for k in range(3)], axis=1)
+    return s, s_nodes
 
 
 def parametric(
@@ -50,7 +57,11 @@ def parametric(
     """
     t = np.linspace(0.0, float(t_end), _DENSE)
     a, b = (np.asarray(c, float) * unit for c in curve(t))
-    return resample_polyline(_embed(a, b, plane), length, n_elements)
+    s, s_nodes = _arc_lengths(_embed(a, b, plane), length, n_elements)
+    # The nodes' parameters from a dense polyline, then the curve itself at them: the nodes lie
+    # on the curve exactly, at arc lengths within ~1e-7 of equal spacing.
+    a, b = (np.asarray(c, float) * unit for c in curve(np.interp(s_nodes, s, t)))
+    return _embed(a, b, plane)
 
 
 def explicit(func: Callable, length, n_elements, unit=MM, axis="x", plane="xz") -> np.ndarray:
@@ -71,7 +82,12 @@ def explicit(func: Callable, length, n_elements, unit=MM, axis="x", plane="xz") 
             _embed(a * unit, b * unit, plane) if axis == "x" else _embed(b * unit, a * unit, plane)
         )
         if np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() >= length:
-            return resample_polyline(pts, length, n_elements)
+            s, s_nodes = _arc_lengths(pts, length, n_elements)
+            a_nodes = np.interp(s_nodes, s, a)  # then on the curve exactly (as in parametric)
+            b_nodes = np.asarray(func(a_nodes), float)
+            if axis == "x":
+                return _embed(a_nodes * unit, b_nodes * unit, plane)
+            return _embed(b_nodes * unit, a_nodes * unit, plane)
         a_end *= 1.5
     raise ValueError("func: the curve never reaches the beam length")
 
