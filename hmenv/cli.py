@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from . import spaces, tasks
-from .designio import load_design, save_design, write_magnetization_table
+from .designio import load_task_design, save_design, write_magnetization_table
 from .physics.simulate import SOLVERS, simulate
 
 EXIT_BAD_INPUT = 2
@@ -200,10 +200,9 @@ def _finish(rec, serving) -> None:
 
 def _load(path):
     try:
-        name, design, meta = load_design(path)
+        return load_task_design(path)
     except (ValueError, OSError) as exc:
         raise CommandError(f"{path}: {exc}") from None
-    return tasks.make(name), design, meta
 
 
 def _replay(args) -> int:

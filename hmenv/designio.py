@@ -6,6 +6,7 @@ A design file is a JSON object::
       "format": "hmenv-design",
       "version": 1,
       "task": "table3",                        # a name from hmenv.tasks.names()
+      "task_overrides": {"n_elements": 40},    # optional: keywords of hmenv.tasks.make
       "units": {"magnetization": "A/m", "fields": "T", "shear_modulus": "Pa"},
       "magnetization": [[Mx, My, Mz], ...],   # (n_elements, 3) A/m, reference configuration
       "fields": [[Bx, By, Bz], ...],          # (n_steps, 3) T, applied one after another
@@ -58,18 +59,22 @@ def _jsonable(value):
     return value
 
 
-def save_design(path, task_name: str, design: Design, **meta) -> Path:
+def save_design(path, task_name: str, design: Design, *, task_overrides=None, **meta) -> Path:
     """Write ``design`` for the registered task ``task_name`` to ``path`` (JSON, SI units).
 
+    ``task_overrides``: keywords of :func:`hmenv.tasks.make` that made the task (JSON scalars,
+    e.g. ``{"n_elements": 40, "segments": 20}``), so that loading rebuilds the same task.
     ``meta``: extra JSON-able values (numpy arrays allowed), e.g. ``error=0.004, agent="pso"``.
     The design is checked against the task first (see :func:`check_design`). Returns the path.
     """
-    check_design(_task(task_name), design)
+    overrides = _overrides(task_overrides)
+    check_design(_task(task_name, overrides), design)
     g = design.shear_modulus
     doc = {
         "format": FORMAT,
         "version": VERSION,
         "task": task_name,
+        **({"task_overrides": overrides} if overrides else {}),
         "units": UNITS,
         "magnetization": design.magnetization.tolist(),
         "fields": design.fields.tolist(),
@@ -96,10 +101,16 @@ def _dumps(doc: dict) -> str:
 
 
 def load_design(path) -> tuple[str, Design, dict]:
-    """(task name, Design, meta) from a design file; ValueError naming the field if malformed.
+    """(task name, Design, meta) from a design file; see :func:`load_task_design`."""
+    task, design, meta = load_task_design(path)
+    return task.name, design, meta
 
-    Also raises ValueError if the design does not fit its task (:func:`check_design`). An
-    unreadable file raises OSError.
+
+def load_task_design(path) -> tuple[tasks.Task, Design, dict]:
+    """(task, Design, meta) from a design file; ValueError naming the field if malformed.
+
+    The task is the registered one with the file's ``task_overrides``. Also raises ValueError
+    if the design does not fit it (:func:`check_design`). An unreadable file raises OSError.
     """
     try:
         doc = json.loads(Path(path).read_text())
@@ -123,10 +134,10 @@ def load_design(path) -> tuple[str, Design, dict]:
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError("meta: expected an object")
-    task = _task(doc["task"])
+    task = _task(doc["task"], _overrides(doc.get("task_overrides")))
     design = Design(doc["magnetization"], doc["fields"], doc.get("shear_modulus"))
     check_design(task, design)
-    return doc["task"], design, meta
+    return task, design, meta
 
 
 def check_design(task: tasks.Task, design: Design) -> None:
@@ -158,10 +169,25 @@ def check_design(task: tasks.Task, design: Design) -> None:
             )
 
 
-def _task(name) -> tasks.Task:
+def _task(name, overrides) -> tasks.Task:
     if not isinstance(name, str) or name not in tasks.names():
         raise ValueError(f"task: unknown task {name!r}; registered: {', '.join(tasks.names())}")
-    return tasks.make(name)
+    try:
+        return tasks.make(name, **overrides)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"task_overrides: {exc}") from None
+
+
+def _overrides(value) -> dict:
+    """``task_overrides`` as a dict of JSON scalars ({} for None); ValueError otherwise."""
+    if value is None:
+        return {}
+    scalars = bool | int | float | str | type(None)
+    if not isinstance(value, dict) or not all(
+        isinstance(k, str) and isinstance(v, scalars) for k, v in value.items()
+    ):
+        raise ValueError(f"task_overrides: expected an object of scalar keywords, got {value!r}")
+    return dict(value)
 
 
 def write_magnetization_table(path, task: tasks.Task, design: Design) -> Path:

@@ -208,6 +208,25 @@ def test_bad_design_file_exits_2_naming_the_field(design_file, changes, field, c
         assert f"{design_file}: {field}" in err, err
 
 
+def test_a_design_for_an_overridden_task_replays_on_that_task(tmp_path, capsys):
+    overrides = {"n_elements": 40, "segments": 20}
+    task = hmenv.tasks.make("table3", **overrides)
+    design = task.space.decode(np.random.default_rng(2).uniform(-1, 1, task.dimension))
+    path = designio.save_design(tmp_path / "d.json", "table3", design, task_overrides=overrides)
+    back_task, back, _ = designio.load_task_design(path)
+    assert back_task.structure.n_elements == 40 and back_task.space.dimension == task.dimension
+    np.testing.assert_array_equal(back.magnetization, design.magnetization)
+    with pytest.raises(ValueError, match="magnetization|elements"):
+        designio.save_design(tmp_path / "e.json", "table3", design)  # 40 rows, 20 elements
+    with pytest.raises(ValueError, match="task_overrides"):
+        designio.save_design(tmp_path / "e.json", "table3", design, task_overrides={"bad": 1})
+    assert cli.main(["simulate", str(path)]) == 0
+    assert "total error" in capsys.readouterr().out
+    _edit(path, task_overrides={"n_elements": [40]})
+    assert cli.main(["simulate", str(path)]) == 2
+    assert f"{path}: task_overrides" in capsys.readouterr().err
+
+
 def test_unreadable_design_files_exit_2(tmp_path, capsys):
     (tmp_path / "bad.json").write_text("{not json")
     (tmp_path / "list.json").write_text("[]")
