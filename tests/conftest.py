@@ -87,3 +87,9 @@ PUBLISHED = {
 @pytest.fixture(scope="session")
 def beam():
     return paper_beam()
+
+
+def published_design(name, n_elements=20):
+    """The published design ``name`` of :data:`PUBLISHED` as a Design on ``n_elements``."""
+    mag, angle, fields, *_ = PUBLISHED[name]
+    return hmenv.Design(hybrid_magnetization(mag, angle, n_elements), fields)

@@ -2,7 +2,7 @@
 
 References: the small-deflection formulas and the closed-form elastica (SPEC section 5), an
 exact planar ODE solved by shooting (SPEC section 1), rigid-rotation invariance, and the static
-solver (issue 3's agreement tests; skipped while the static solver cannot run). Unless a test
+solver (issue 3's agreement tests). Unless a test
 says otherwise it runs at the paper's settings: 2 s per field step, time step 1e-5 s, zeta = 20.
 """
 
@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import PUBLISHED, hybrid_magnetization, published_design
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+import hmenv
 from hmenv.design import Design
 from hmenv.physics.explicit import critical_time_step, solve_explicit, solve_explicit_batch
 from hmenv.physics.rotations import exp_map
@@ -35,45 +37,13 @@ def section(beam):
     return props[0, 3], props[0, 6]
 
 
-def hybrid(magnitude_ka, theta_deg, n_elements=N_EL):
-    """(n_elements, 3) A/m from 10 segments: M = |M| (cos t, 0, sin t)."""
-    m = np.asarray(magnitude_ka, float) * 1e3
-    t = np.deg2rad(theta_deg)
-    seg = np.stack([m * np.cos(t), np.zeros_like(m), m * np.sin(t)], axis=1)
-    return np.repeat(seg, n_elements // len(m), axis=0)
-
-
 def z_fields(*millitesla):
     return np.array([[0.0, 0.0, b * 1e-3] for b in millitesla])
 
 
-TABLE3_PSO = (
-    [114, 76, 114, 76, 114, 114, 76, 114, 114, 114],
-    [148.5, 225.5, 0.5, 224.0, 331.9, 215.4, 282.0, 225.3, 135.0, 100.0],
-)
-TABLE3_FIELD = np.array([[0.03, 0.0, 0.0]])
-TABLE4 = {
-    "parabola-pso": (
-        [114, 114, 114, 114, 0, 0, 0, 0, 0, 114],
-        [0, 0, 105.3, 39.7, 0, 0, 0, 0, 0, 359.5],
-        (23.4, -25.8),
-    ),
-    "parabola-ga": (
-        [114, 0, 114, 114, 38, 0, 76, 76, 38, 114],
-        [312.1, 217.0, 27.3, 72.2, 33.6, 0, 248.4, 27.5, 276.3, 17.2],
-        (15.8, -29.5),
-    ),
-    "sine-ga": (
-        [76, 0, 114, 114, 114, 76, 0, 38, 76, 76],
-        [55.4, 0, 63.5, 32.2, 36.2, 310.4, 0, 34.4, 242.2, 146.7],
-        (20.8, -24.3),
-    ),
-    "sine-pso": (
-        [114, 114, 0, 0, 38, 114, 114, 0, 0, 76],
-        [15.3, 14.8, 0, 0, 12.4, 353.7, 104.6, 0, 0, 236.0],
-        (23.4, -29.9),
-    ),
-}
+TABLE3_PSO = PUBLISHED["table3-pso"][:2]  # (|M| kA/m, theta_M deg) per segment
+TABLE3_FIELD = np.array(PUBLISHED["table3-pso"][2])
+TABLE4 = ("parabola-pso", "parabola-ga", "sine-ga", "sine-pso")
 
 
 def random_hybrid_designs(n, seed=0):
@@ -86,7 +56,7 @@ def random_hybrid_designs(n, seed=0):
         theta = rng.uniform(0.0, 360.0, 10)
         b, phi = rng.uniform(5e-3, 30e-3), rng.uniform(0.0, 2 * np.pi)
         field = [[b * np.cos(phi), 0.0, b * np.sin(phi)]]
-        designs.append(Design(magnetization=hybrid(mag, theta), fields=field))
+        designs.append(Design(magnetization=hybrid_magnetization(mag, theta), fields=field))
     return designs
 
 
@@ -158,7 +128,7 @@ def beam():
 
 @pytest.fixture(scope="module")
 def table3(beam):
-    design = Design(magnetization=hybrid(*TABLE3_PSO), fields=TABLE3_FIELD)
+    design = published_design("table3-pso")
     return design, solve_explicit(beam, design)
 
 
@@ -225,7 +195,7 @@ def test_table3_pso_mesh_convergence_against_the_planar_ode():
     for n_el, dt in ((20, 1e-5), (40, 7e-6)):
         beam = cantilever(n_el)
         ei, area = section(beam)
-        design = Design(magnetization=hybrid(*TABLE3_PSO, n_elements=n_el), fields=TABLE3_FIELD)
+        design = published_design("table3-pso", n_el)
         res = solve_explicit(beam, design, time_step=dt, record_path=False)
         mag = np.array(TABLE3_PSO[0]) * 1e3
         theta = np.deg2rad(TABLE3_PSO[1])
@@ -290,7 +260,7 @@ def test_a_3d_load_cycle_keeps_only_a_small_incremental_drift():
 
 
 def test_the_path_follows_the_ramp(beam):
-    design = Design(magnetization=hybrid(*TABLE4["sine-ga"][:2]), fields=z_fields(20.8, -24.3))
+    design = published_design("sine-ga")
     res = solve_explicit(beam, design, duration=0.4, record_every=2e-3)
     path = res.path
     assert path.n_frames == 2 * 200
@@ -390,22 +360,12 @@ def test_a_blow_up_returns_the_last_finite_state(beam):
 
 @pytest.fixture(scope="module")
 def static():
-    """hmenv.simulate(..., solver="static"), or skip while it is missing or cannot run."""
-    hmenv = pytest.importorskip("hmenv")
-    if not hasattr(hmenv, "simulate"):
-        pytest.skip("hmenv.simulate is not there yet")
-    probe = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[0, 0, 1e-3]])
-    try:
-        hmenv.simulate(cantilever(), probe, solver="static")
-    except (ImportError, NotImplementedError) as exc:
-        pytest.skip(f"the static solver cannot run yet: {exc}")
+    """hmenv.simulate(..., solver="static")."""
     return lambda structure, design: hmenv.simulate(structure, design, solver="static")
 
 
 def agreement_designs():
-    cases = {"table3-pso": Design(magnetization=hybrid(*TABLE3_PSO), fields=TABLE3_FIELD)}
-    for name, (mag, theta, b) in TABLE4.items():
-        cases[name] = Design(magnetization=hybrid(mag, theta), fields=z_fields(*b))
+    cases = {name: published_design(name) for name in ("table3-pso", *TABLE4)}
     for k, d in enumerate(random_hybrid_designs(5, seed=2024)):
         cases[f"random-{k}"] = d
     return cases
@@ -456,7 +416,7 @@ def test_snap_through_off_a_vanishing_branch_is_flagged_by_both(beam, static):
 def test_simulate_dispatches_to_the_explicit_solver(beam, static):
     import hmenv
 
-    design = Design(magnetization=hybrid(*TABLE3_PSO), fields=TABLE3_FIELD)
+    design = published_design("table3-pso")
     res = hmenv.simulate(beam, design, solver="explicit", duration=0.2, record_path=False)
     assert res.solver == "explicit" and res.path is None
     np.testing.assert_array_equal(res.iterations, [20_000])

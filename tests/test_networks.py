@@ -13,7 +13,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import LENGTH, PUBLISHED, SHEAR_MODULUS, SIDE, hybrid_magnetization, paper_beam
+from conftest import (
+    LENGTH,
+    PUBLISHED,
+    SHEAR_MODULUS,
+    SIDE,
+    hybrid_magnetization,
+    paper_beam,
+    published_design,
+)
 
 import hmenv
 from hmenv import robots
@@ -37,11 +45,6 @@ TABLE6_PSO = [
 ]  # fmt: skip
 
 
-def published(name):
-    mag, angle, fields, *_ = PUBLISHED[name]
-    return hmenv.Design(hybrid_magnetization(mag, angle), fields)
-
-
 def network_designs(n_elements=20):
     designs = []
     for k, (mag, angle) in enumerate(TABLE6_PSO):
@@ -59,7 +62,7 @@ def paper_rod(start, end, n_elements=20, width_axis=None, **kwargs):
 
 @pytest.mark.parametrize("solver", ["static", "explicit"])
 def test_a_network_of_one_beam_equals_the_cantilever(solver):
-    design = published("sine-ga")
+    design = published_design("sine-ga")
     net = network([paper_rod((0, 0, 0), (LENGTH, 0, 0))], clamped=[(0, 0, 0)])
     kw = {"record_path": False} if solver == "explicit" else {}
     base = hmenv.simulate(paper_beam(), design, solver=solver, **kw)
@@ -127,7 +130,7 @@ def test_a_star_from_a_rigid_hub_gives_each_arm_the_single_beam_shape_turned():
 
 @pytest.mark.parametrize("name", ["parabola-pso", "sine-ga"])
 def test_the_swimmer_tentacles_take_the_single_beam_shape_to_1e_6_of_L(name):
-    design = published(name)
+    design = published_design(name)
     swimmer = robots.swimmer(design)
     single = hmenv.simulate(paper_beam(), design)
     res = hmenv.simulate(swimmer.structure, swimmer.design)
@@ -156,7 +159,7 @@ def test_the_gripper_fingers_take_the_single_beam_shape():
 
 
 def test_rigid_bodies_keep_the_explicit_time_step_limit_and_agree_with_static():
-    design = published("parabola-pso")
+    design = published_design("parabola-pso")
     swimmer = robots.swimmer(design)
     assert critical_time_step(swimmer.structure, swimmer.design) == pytest.approx(
         critical_time_step(paper_beam(), design), rel=1e-12
@@ -220,7 +223,7 @@ def test_an_l_frame_under_small_couples_matches_linear_frame_theory():
 
 
 def test_frame_invariance_of_a_whole_network():
-    swimmer = robots.swimmer(published("sine-pso"))
+    swimmer = robots.swimmer(published_design("sine-pso"))
     q = exp_map([0.4, -0.9, 1.3])
     base = hmenv.simulate(swimmer.structure, swimmer.design)
     moved = swimmer.structure.moved(q)
@@ -321,7 +324,7 @@ def test_bad_arguments_raise_naming_them():
         network([paper_rod((0, 0, 0), (LENGTH, 0, 0), rigidity=0.0)])
     with pytest.raises(ValueError, match="rotation"):
         paper_beam().moved(2 * np.eye(3))
-    design = published("parabola-pso")
+    design = published_design("parabola-pso")
     with pytest.raises(ValueError, match="tentacle_design"):
         robots.swimmer("not a design")
     with pytest.raises(ValueError, match="body_length"):
