@@ -264,6 +264,12 @@ def _benchmark(argv) -> int:
 # --- the parser -----------------------------------------------------------------------------
 
 
+def _design_file_arguments(p):
+    """The design file and the forward solver, for the commands that solve a design file."""
+    p.add_argument("design", help="a design file (hmenv design writes OUT/design.json)")
+    p.add_argument("--solver", choices=SOLVERS, default="static", help="forward solver")
+
+
 def _viewer_options(parser) -> None:
     live = parser.add_mutually_exclusive_group()
     live.add_argument(
@@ -319,8 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="replay a design file's morphing sequence into a Rerun recording",
         description="Solve a design file with its path and record the morphing sequence.",
     )
-    p.add_argument("design", help="a design file (hmenv design writes OUT/design.json)")
-    p.add_argument("--solver", choices=SOLVERS, default="static", help="forward solver")
+    _design_file_arguments(p)
     p.add_argument("--rrd", help="recording file (default: the design file with .rrd)")
     _viewer_options(p)
     p.set_defaults(func=_replay)
@@ -330,8 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="one forward solve of a design file; print the per-step errors",
         description="Solve a design file and print each step's error and convergence.",
     )
-    p.add_argument("design", help="a design file")
-    p.add_argument("--solver", choices=SOLVERS, default="static", help="forward solver")
+    _design_file_arguments(p)
     p.set_defaults(func=_simulate)
 
     # Listed for the help text only: main() forwards "benchmark ..." before parsing.
