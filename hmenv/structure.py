@@ -23,10 +23,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .materials import DEFAULT_POISSON_RATIO, young_modulus
+from .physics.layout import (
+    P_AREA,
+    P_EA,
+    P_EI2,
+    P_EI3,
+    P_GJ,
+    P_LENGTH,
+    P_SHEAR,
+    PROPERTY_COLUMNS,
+    STIFFNESS_COLUMNS,
+)
 from .validation import finite_array, per_element, positive
 
-#: Columns of the array returned by :meth:`Structure.element_properties`.
-PROPERTY_COLUMNS = ("length", "EA", "GJ", "EI2", "EI3", "shear_penalty", "area")
 #: Shear stiffness of the Kirchhoff (no-shear) penalty, as a multiple of EA. Under couples alone
 #: (every uniform-field case) the shear force vanishes and the penalty changes nothing; where shear
 #: forces exist, the residual shear compliance is below the Timoshenko one (EA > 3.6 kappa G A).
@@ -161,14 +170,14 @@ class Structure:
         else:
             j = saint_venant_torsion_constant(w, h)
         props = np.empty((self.n_elements, len(PROPERTY_COLUMNS)))
-        props[:, 0] = self.element_lengths()
-        props[:, 1] = e_mod * area
-        props[:, 2] = g * j
-        props[:, 3] = e_mod * i2
-        props[:, 4] = e_mod * i3
-        props[:, 5] = KIRCHHOFF_PENALTY * e_mod * area
-        props[:, 1:6] *= self.rigidity[:, None]
-        props[:, 6] = area
+        props[:, P_LENGTH] = self.element_lengths()
+        props[:, P_EA] = e_mod * area
+        props[:, P_GJ] = g * j
+        props[:, P_EI2] = e_mod * i2
+        props[:, P_EI3] = e_mod * i3
+        props[:, P_SHEAR] = KIRCHHOFF_PENALTY * e_mod * area
+        props[:, STIFFNESS_COLUMNS] *= self.rigidity[:, None]
+        props[:, P_AREA] = area
         props.setflags(write=False)  # kernels are compiled for read-only inputs
         return props
 

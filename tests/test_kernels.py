@@ -8,6 +8,7 @@ import pytest
 import hmenv
 from hmenv.physics.banded import cholesky_inplace, cholesky_solve_inplace
 from hmenv.physics.kernels import (
+    Rod,
     assemble,
     element_terms,
     element_terms_planar,
@@ -181,13 +182,13 @@ def test_magnetic_gradient_is_the_field_part_of_the_assembled_gradient(planar):
     dofs = DofMap.of(beam, planar=planar)
     props = beam.element_properties()
     ws = element_workspace()
+    rod = Rod(beam.elements, beam.frames, props, mag, dofs.index, planar)
     grads = []
     for b in (field, np.zeros(3)):
         g = np.empty(dofs.n_dofs)
         band = np.empty((dofs.n_dofs, dofs.bandwidth + 1))
-        assemble(nodes, rotations, beam.elements, beam.frames, props, mag, b, dofs.index,
-                 planar, 1, g, band, ws)  # fmt: skip
+        assemble(nodes, rotations, rod, b, 1, g, band, ws)
         grads.append(g)
     g_mag = np.empty(dofs.n_dofs)
-    magnetic_gradient(rotations, beam.elements, props, mag, field, dofs.index, planar, g_mag, ws)
+    magnetic_gradient(rotations, rod, field, g_mag, ws)
     np.testing.assert_allclose(g_mag, grads[0] - grads[1], rtol=1e-9, atol=1e-12 * abs(g_mag).max())

@@ -69,6 +69,7 @@ import numpy as np
 from ..design import Design
 from ..structure import Structure
 from . import explicit_kernels as ek
+from .layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from .result import BatchResult, Path, SimulationResult
 
 #: kg/m^3, default mass density.
@@ -105,12 +106,12 @@ def _element_rotary_inertia(structure, props, density):
     w, h = structure.width, structure.thickness
     i2, i3 = w * h**3 / 12.0, h * w**3 / 12.0
     rho = _element_density(structure, density)
-    return 0.5 * (rho * props[:, 0])[:, None] * np.stack([i2 + i3, i2, i3], axis=1)
+    return 0.5 * (rho * props[:, P_LENGTH])[:, None] * np.stack([i2 + i3, i2, i3], axis=1)
 
 
 def _lumped(structure, props, density):
     """Node masses (n,) kg and rotary inertias (n, 3, 3) kg m^2 in reference axes."""
-    half = 0.5 * _element_density(structure, density) * props[:, 0] * props[:, 6]
+    half = 0.5 * _element_density(structure, density) * props[:, P_LENGTH] * props[:, P_AREA]
     diag = _element_rotary_inertia(structure, props, density)
     elem_j = np.einsum("eik,ek,ejk->eij", structure.frames, diag, structure.frames)
     mass = np.zeros(structure.n_nodes)
@@ -259,7 +260,8 @@ def solve_explicit(
     converged = (status == ek.OK) & (residual < tolerance)
     b_norm = np.linalg.norm(design.fields, axis=1)
     b_scale = np.maximum(b_norm, np.concatenate([[0.0], b_norm[:-1]]))
-    e_mag = (props[:, 6] * props[:, 0] * np.linalg.norm(design.magnetization, axis=1)).sum()
+    volume = props[:, P_AREA] * props[:, P_LENGTH]
+    e_mag = (volume * np.linalg.norm(design.magnetization, axis=1)).sum()
     jumped = (status == ek.OK) & (stats[:, ek.KINETIC] > jump_energy * e_mag * b_scale)
     reasons = []
     for k in range(n_steps):
@@ -300,8 +302,8 @@ def _residual_scales(structure, props):
     """(n, 2): l0^2 / EI and l0 / EI per node (see the module docstring, Residual)."""
     ei = np.zeros(structure.n_nodes)
     for end in (0, 1):
-        np.maximum.at(ei, structure.elements[:, end], props[:, 3:5].min(axis=1))
-    l0 = props[:, 0].mean()
+        np.maximum.at(ei, structure.elements[:, end], props[:, [P_EI2, P_EI3]].min(axis=1))
+    l0 = props[:, P_LENGTH].mean()
     inv = np.divide(1.0, ei, out=np.zeros_like(ei), where=ei > 0)  # 0: a node of no element
     return np.stack([l0**2 * inv, l0 * inv], axis=1)
 

@@ -23,6 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .kernels import magnetic_couple
+from .layout import P_AREA, P_EA, P_EI2, P_EI3, P_GJ, P_LENGTH
 from .rotations import exp_into
 
 #: LLVM fast-math flags: reassociation and fused multiply-add, but NaN and inf stay honest
@@ -60,7 +62,7 @@ def element_forces(
 
     Advances each element's co-rotated triad and its local forces by the increments from the
     previous state (Eq. 18-26): ``dth`` is consumed as the rotation increment of every node.
-    ``props`` (e, 7) has the columns of ``hmenv.structure.PROPERTY_COLUMNS``; ``frames``
+    ``props`` (e, 7) has the columns of ``layout.PROPERTY_COLUMNS``; ``frames``
     (e, 3, 3) the reference triads; ``mag`` (e, 3) A/m the reference magnetization; ``field``
     (3,) T the applied field. The result is external minus internal force (Eq. 28, no damping).
     """
@@ -69,7 +71,7 @@ def element_forces(
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]
-        l0 = props[e, 0]
+        l0 = props[e, P_LENGTH]
         # Eq. 18-19: current chord length and direction.
         cx = pos[b, 0] - pos[a, 0]
         cy = pos[b, 1] - pos[a, 1]
@@ -112,15 +114,15 @@ def element_forces(
         rot_by = ux * p2x + uy * p2y + uz * p2z
         rot_bz = ux * p3x + uy * p3y + uz * p3z
         # Eq. 23-25 in Eq. 5: linear increments of the local forces (cubic bending).
-        k2 = props[e, 3] / l0
-        k3 = props[e, 4] / l0
-        tor = elem_force[e, 1] + props[e, 2] / l0 * rot_bx
+        k2 = props[e, P_EI2] / l0
+        k3 = props[e, P_EI3] / l0
+        tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
         m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
         m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
         m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
         m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
         # Axial: the sum of the increments EA dl / l0 is EA (l - l0) / l0 exactly.
-        axial = props[e, 1] * (length - l0) / l0
+        axial = props[e, P_EA] * (length - l0) / l0
         elem_force[e, 0] = axial
         elem_force[e, 1] = tor
         elem_force[e, 2] = m_ay
@@ -132,7 +134,7 @@ def element_forces(
             b1 = field[0] * e1x + field[1] * e1y + field[2] * e1z
             m1 = mag[e, 0] * frames[e, 0, 0] + mag[e, 1] * frames[e, 1, 0]
             m1 += mag[e, 2] * frames[e, 2, 0]
-            axial -= props[e, 6] * b1 * m1
+            axial -= props[e, P_AREA] * b1 * m1
         # New triad: twist d2 about d1^a, then swing it with the smallest rotation taking d1^a
         # to d1^b, I + [s]x + [s]x^2 / (1 + cos_ab) with s = d1^a x d1^b; re-orthogonalise.
         if abs(twist) < 1e-4:  # cos and sin by their series, exact to double precision
@@ -191,17 +193,11 @@ def element_forces(
         torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
         torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
         # Eq. 13, second line, lumped: each node gets (A l0 / 2) (R_i M) x B.
-        half = 0.5 * props[e, 6] * l0
+        half = 0.5 * props[e, P_AREA] * l0
         for node in (a, b):
-            mx = rot[node, 0, 0] * mag[e, 0] + rot[node, 0, 1] * mag[e, 1]
-            mx += rot[node, 0, 2] * mag[e, 2]
-            my = rot[node, 1, 0] * mag[e, 0] + rot[node, 1, 1] * mag[e, 1]
-            my += rot[node, 1, 2] * mag[e, 2]
-            mz = rot[node, 2, 0] * mag[e, 0] + rot[node, 2, 1] * mag[e, 1]
-            mz += rot[node, 2, 2] * mag[e, 2]
-            torque[node, 0] += half * (my * field[2] - mz * field[1])
-            torque[node, 1] += half * (mz * field[0] - mx * field[2])
-            torque[node, 2] += half * (mx * field[1] - my * field[0])
+            couple, _ = magnetic_couple(rot[node], mag[e], field)
+            for i in range(3):
+                torque[node, i] += half * couple[i]
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")

@@ -21,19 +21,32 @@ moments (N m); the Hessian is exact in these coordinates, hence Newton converges
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
+from .layout import (
+    P_AREA,
+    P_EA,
+    P_EI2,
+    P_EI3,
+    P_GJ,
+    P_LENGTH,
+    P_SHEAR,
+    PLANAR_COMPONENTS,
+    SPATIAL_COMPONENTS,
+)
 from .rotations import exp_components_into, jr_inv_coefficients, jr_inv_into, log_into
 
-# Column indices of the element property array (see hmenv.structure.PROPERTY_COLUMNS).
-P_LENGTH, P_EA, P_GJ, P_EI2, P_EI3, P_SHEAR, P_AREA = range(7)
-#: Components kept by the x-z plane symmetry: x and z translations, rotation about y.
-PLANAR_COMPONENTS = (0, 2, 4)
-#: All six components of a node: translations x, y, z and rotations about x, y, z.
-SPATIAL_COMPONENTS = (0, 1, 2, 3, 4, 5)
 N_SCRATCH = 13
+
+#: What one assembly reads besides the state and the field (e elements, n_nodes nodes):
+#: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,
+#: d3); ``props`` (e, 7) element constants (columns: layout.PROPERTY_COLUMNS); ``mag`` (e, 3)
+#: A/m reference magnetization; ``dof`` (n_nodes, 6) int equation of each node component, -1
+#: where held; ``planar``: the DOF map holds only the x-z plane's components 0, 2, 4.
+Rod = namedtuple("Rod", ["conn", "frames", "props", "mag", "dof", "planar"])
 
 
 @njit(cache=True)
@@ -71,6 +84,53 @@ def _trace_skew_into(pm, t, out):
         out[i, 0] = pm[i, 1] * t[2] - pm[i, 2] * t[1]
         out[i, 1] = pm[i, 2] * t[0] - pm[i, 0] * t[2]
         out[i, 2] = pm[i, 0] * t[1] - pm[i, 1] * t[0]
+
+
+@njit(cache=True, inline="always")
+def magnetic_couple(rot, mag, field):
+    """((R M) x B, R M . B): the ideal hard-magnetic couple per unit volume (N m / m^3, three
+    floats) and minus the potential density (J / m^3). ``rot`` (3, 3) the node rotation,
+    ``mag`` (3,) A/m the reference magnetization, ``field`` (3,) T."""
+    m0 = rot[0, 0] * mag[0] + rot[0, 1] * mag[1] + rot[0, 2] * mag[2]
+    m1 = rot[1, 0] * mag[0] + rot[1, 1] * mag[1] + rot[1, 2] * mag[2]
+    m2 = rot[2, 0] * mag[0] + rot[2, 1] * mag[1] + rot[2, 2] * mag[2]
+    couple = (m1 * field[2] - m2 * field[1], m2 * field[0] - m0 * field[2],
+              m0 * field[1] - m1 * field[0])  # fmt: skip
+    return couple, m0 * field[0] + m1 * field[1] + m2 * field[2]
+
+
+@njit(cache=True)
+def magnetic_terms(ra, rb, mag, field, w, mode, ge, he, sm, vm):
+    """Magnetic potential of one element (J), fourth-order in h; adds its derivatives.
+
+    The trapezoidal rule on the nodal rotations, ``-w (m_A + m_B) . B`` with m = R M and
+    ``w = A l0 / 2`` (m^3), plus the Euler-Maclaurin end correction of
+    :func:`magnetic_correction`. Adds the gradient (mode >= 1) and Hessian (mode 2) to the
+    rotation entries (3-5, 9-11) of ``ge`` (12,) and ``he`` (12, 12), which the caller zeroes.
+    The potential is bilinear in M and B, so calls with unit M or B give its exact partial
+    derivatives in them. ``sm`` (8, 3, 3) and ``vm`` (8, 3) are scratch.
+    """
+    energy = 0.0
+    for side in range(2):
+        rot = ra if side == 0 else rb
+        couple, mb_ = magnetic_couple(rot, mag, field)
+        energy -= w * mb_
+        if mode == 0:
+            continue
+        o = 3 + 6 * side
+        for i in range(3):
+            ge[o + i] -= w * couple[i]
+        if mode == 2:
+            # w [(m . B) I - sym(m B^T)] at the node.
+            m0 = rot[0, 0] * mag[0] + rot[0, 1] * mag[1] + rot[0, 2] * mag[2]
+            m1 = rot[1, 0] * mag[0] + rot[1, 1] * mag[1] + rot[1, 2] * mag[2]
+            m2 = rot[2, 0] * mag[0] + rot[2, 1] * mag[1] + rot[2, 2] * mag[2]
+            m = (m0, m1, m2)
+            for i in range(3):
+                for j in range(3):
+                    he[o + i, o + j] -= w * 0.5 * (m[i] * field[j] + field[i] * m[j])
+                he[o + i, o + i] += w * mb_
+    return energy + magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm)
 
 
 @njit(cache=True)
@@ -240,16 +300,6 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
     mu[2] = prop[P_EI3] * psi[2] / l0
     energy += 0.5 * (psi[0] * mu[0] + psi[1] * mu[1] + psi[2] * mu[2])
 
-    # Magnetic potential, nodal rotations applied to the reference magnetization.
-    ma = v3[3]
-    mb = v3[4]
-    for i in range(3):
-        ma[i] = ra[i, 0] * mag[0] + ra[i, 1] * mag[1] + ra[i, 2] * mag[2]
-        mb[i] = rb[i, 0] * mag[0] + rb[i, 1] * mag[1] + rb[i, 2] * mag[2]
-    mab = ma[0] * field[0] + ma[1] * field[1] + ma[2] * field[2]
-    mbb = mb[0] * field[0] + mb[1] * field[1] + mb[2] * field[2]
-    energy -= w * (mab + mbb)
-
     gam = v3[5]
     for k in range(2):
         g = 0.0
@@ -258,7 +308,7 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         gam[k] = g / l0
         energy += 0.5 * ks * l0 * gam[k] * gam[k]
     if mode == 0:
-        return energy + magnetic_correction(ra, rb, mag, field, w, 0, ge, he, sm, vm)
+        return energy + magnetic_terms(ra, rb, mag, field, w, 0, ge, he, sm, vm)
 
     for i in range(12):
         ge[i] = 0.0
@@ -321,16 +371,8 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
         ge[9 + i] += ms[i]
         ge[3 + i] -= ms[i]
-    # Magnetic couples.
-    fb = v3[7]
-    _cross(ma, field, fb)
-    for i in range(3):
-        ge[3 + i] -= w * fb[i]
-    _cross(mb, field, fb)
-    for i in range(3):
-        ge[9 + i] -= w * fb[i]
     if mode == 1:
-        return energy + magnetic_correction(ra, rb, mag, field, w, 1, ge, he, sm, vm)
+        return energy + magnetic_terms(ra, rb, mag, field, w, 1, ge, he, sm, vm)
 
     # Stretch Hessian.
     n_axial = ea * eps
@@ -399,14 +441,7 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
             he[9 + i, 3 + j] -= ksij
     _add_skew_block(he, 3, 9, ms, 0.5)
     _add_skew_block(he, 9, 3, ms, -0.5)
-    # Magnetic Hessian: w [(m . B) I - sym(m B^T)] at each node.
-    for i in range(3):
-        for j in range(3):
-            he[3 + i, 3 + j] -= w * 0.5 * (ma[i] * field[j] + field[i] * ma[j])
-            he[9 + i, 9 + j] -= w * 0.5 * (mb[i] * field[j] + field[i] * mb[j])
-        he[3 + i, 3 + i] += w * mab
-        he[9 + i, 9 + i] += w * mbb
-    return energy + magnetic_correction(ra, rb, mag, field, w, 2, ge, he, sm, vm)
+    return energy + magnetic_terms(ra, rb, mag, field, w, 2, ge, he, sm, vm)
 
 
 @njit(cache=True, inline="always")
@@ -452,10 +487,7 @@ def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     cz = xb[2] - xa[2]
     clen = math.sqrt(cx * cx + cz * cz)
     eps = clen / l0 - 1.0
-    # Relative rotation about y: Lambda = R_A^T R_B.
-    lam00 = ra[0, 0] * rb[0, 0] + ra[1, 0] * rb[1, 0] + ra[2, 0] * rb[2, 0]
-    lam02 = ra[0, 0] * rb[0, 2] + ra[1, 0] * rb[1, 2] + ra[2, 0] * rb[2, 2]
-    dbeta = math.atan2(lam02, lam00)
+    dbeta = planar_relative_rotation(ra, rb)
     # Current thickness directors d3 = R d3_0 (x-z components) and y x d3 = (d3_z, -d3_x).
     ax = ra[0, 0] * frame[0, 2] + ra[0, 2] * frame[2, 2]
     az = ra[2, 0] * frame[0, 2] + ra[2, 2] * frame[2, 2]
@@ -536,23 +568,24 @@ def element_workspace():
 
 
 @njit(cache=True)
-def assemble(x, r, conn, frames, props, mag, field, dof, planar, mode, grad, band, ws):
+def assemble(x, r, rod, field, mode, grad, band, ws):
     """Total energy (J); fills the free-DOF gradient ``grad`` (n,) and banded Hessian ``band``.
 
-    ``dof[node, c]`` is the global index of component c (0-2 translation, 3-5 rotation) of
-    ``node``, or -1 where it is held (clamps, symmetry). ``band`` is lower-banded, shape
-    (n, bw + 1); see banded.py. ``ws`` is the element workspace from :func:`element_workspace`.
-    ``mode``: 0 energy only, 1 and the gradient, 2 and the Hessian. ``planar`` selects
-    :func:`element_terms_planar` (the DOF map must then hold only the x-z plane's components
-    0, 2, 4).
+    ``x`` (n_nodes, 3) m and ``r`` (n_nodes, 3, 3) the state, ``rod`` a :data:`Rod`, ``field``
+    (3,) T. ``band`` is lower-banded, shape (n, bw + 1); see banded.py. ``ws`` is the element
+    workspace from :func:`element_workspace`. ``mode``: 0 energy only, 1 and the gradient, 2
+    and the Hessian. ``rod.planar`` selects :func:`element_terms_planar`.
     """
     if mode >= 1:
         grad[:] = 0.0
     if mode == 2:
         band[:, :] = 0.0
-    if planar:
-        return _assemble_planar(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws)
-    return _assemble_spatial(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws)
+    # The element loops take the rod's arrays one by one (numba passes named tuples between
+    # compiled functions more slowly than plain arguments).
+    conn, frames, props, mag, dof = rod.conn, rod.frames, rod.props, rod.mag, rod.dof
+    if rod.planar:
+        return _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws)
+    return _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws)
 
 
 @njit(cache=True, inline="always")
@@ -574,7 +607,7 @@ def _scatter(a, b, dof, comps, n_local, mode, ge, he, grad, band):
 
 
 @njit(cache=True)
-def _assemble_planar(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws):
+def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws):
     """:func:`assemble` with :func:`element_terms_planar` (kept apart from the 3-D loop, which
     would otherwise slow this one down about threefold)."""
     ge, he = ws[0], ws[1]
@@ -591,7 +624,7 @@ def _assemble_planar(x, r, conn, frames, props, mag, field, dof, mode, grad, ban
 
 
 @njit(cache=True)
-def _assemble_spatial(x, r, conn, frames, props, mag, field, dof, mode, grad, band, ws):
+def _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws):
     """:func:`assemble` with :func:`element_terms` (full 3-D)."""
     ge, he, s3, v3, g12, sm, vm = ws
     total = 0.0
@@ -607,51 +640,62 @@ def _assemble_spatial(x, r, conn, frames, props, mag, field, dof, mode, grad, ba
     return total
 
 
+@njit(cache=True, inline="always")
+def planar_relative_rotation(ra, rb):
+    """Angle (rad) of the rotation about y from node A to node B of a planar element."""
+    # Lambda = R_A^T R_B.
+    lam00 = ra[0, 0] * rb[0, 0] + ra[1, 0] * rb[1, 0] + ra[2, 0] * rb[2, 0]
+    lam02 = ra[0, 0] * rb[0, 2] + ra[1, 0] * rb[1, 2] + ra[2, 0] * rb[2, 2]
+    return math.atan2(lam02, lam00)
+
+
 @njit(cache=True)
-def magnetic_gradient(r, conn, props, mag, field, dof, planar, grad, ws):
+def element_magnetic_gradient(r, rod, e, mag, field, ge, ws):
+    """Gradient (N m) of element ``e``'s magnetic potential under ``mag`` (3,) A/m and ``field``
+    (3,) T, into ``ge``: 12 local entries [x_A, theta_A, x_B, theta_B] in 3-D, the leading 6
+    [x_A, z_A, beta_A, x_B, z_B, beta_B] in a planar rod. Bilinear in ``mag`` and ``field``."""
+    a = rod.conn[e, 0]
+    b = rod.conn[e, 1]
+    w = 0.5 * rod.props[e, P_AREA] * rod.props[e, P_LENGTH]
+    ge[:] = 0.0
+    if rod.planar:
+        dbeta = planar_relative_rotation(r[a], r[b])
+        _, g_a, g_b, _, _, _, _ = _planar_magnetic(
+            r[a], r[b], mag, field, w, math.sin(dbeta), math.cos(dbeta)
+        )
+        ge[2] = g_a
+        ge[5] = g_b
+        return
+    he, sm, vm = ws[1], ws[5], ws[6]
+    magnetic_terms(r[a], r[b], mag, field, w, 1, ge, he, sm, vm)
+
+
+@njit(cache=True)
+def magnetic_gradient(r, rod, field, grad, ws):
     """grad (n,) = gradient of the magnetic potential alone under ``field`` (no elastic part).
 
     Used as d(gradient)/d(load) for the continuation predictor (the potential is linear in B).
-    ``planar`` as in :func:`assemble`.
     """
     grad[:] = 0.0
-    if planar:
+    conn, dof = rod.conn, rod.dof
+    ge = ws[4]
+    if rod.planar:
         for e in range(conn.shape[0]):
             a = conn[e, 0]
             b = conn[e, 1]
-            ra = r[a]
-            rb = r[b]
-            # Relative rotation about y: Lambda = R_A^T R_B (as in element_terms_planar).
-            lam00 = ra[0, 0] * rb[0, 0] + ra[1, 0] * rb[1, 0] + ra[2, 0] * rb[2, 0]
-            lam02 = ra[0, 0] * rb[0, 2] + ra[1, 0] * rb[1, 2] + ra[2, 0] * rb[2, 2]
-            dbeta = math.atan2(lam02, lam00)
-            w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
+            dbeta = planar_relative_rotation(r[a], r[b])
+            w = 0.5 * rod.props[e, P_AREA] * rod.props[e, P_LENGTH]
             _, g_a, g_b, _, _, _, _ = _planar_magnetic(
-                ra, rb, mag[e], field, w, math.sin(dbeta), math.cos(dbeta)
+                r[a], r[b], rod.mag[e], field, w, math.sin(dbeta), math.cos(dbeta)
             )
             if dof[a, 4] >= 0:
                 grad[dof[a, 4]] += g_a
             if dof[b, 4] >= 0:
                 grad[dof[b, 4]] += g_b
         return
-    ge, he, _, _, _, sm, vm = ws
     for e in range(conn.shape[0]):
-        a = conn[e, 0]
-        b = conn[e, 1]
-        w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
-        ge[:] = 0.0
-        magnetic_correction(r[a], r[b], mag[e], field, w, 1, ge, he, sm, vm)
-        for side in range(2):
-            node = conn[e, side]
-            m0 = r[node, 0, 0] * mag[e, 0] + r[node, 0, 1] * mag[e, 1] + r[node, 0, 2] * mag[e, 2]
-            m1 = r[node, 1, 0] * mag[e, 0] + r[node, 1, 1] * mag[e, 1] + r[node, 1, 2] * mag[e, 2]
-            m2 = r[node, 2, 0] * mag[e, 0] + r[node, 2, 1] * mag[e, 1] + r[node, 2, 2] * mag[e, 2]
-            couple = (m1 * field[2] - m2 * field[1], m2 * field[0] - m0 * field[2],
-                      m0 * field[1] - m1 * field[0])  # fmt: skip
-            for i in range(3):
-                g = dof[node, 3 + i]
-                if g >= 0:
-                    grad[g] += ge[3 + 6 * side + i] - w * couple[i]
+        element_magnetic_gradient(r, rod, e, rod.mag[e], field, ge, ws)
+        _scatter(conn[e, 0], conn[e, 1], dof, SPATIAL_COMPONENTS, 12, 1, ge, ws[1], grad, ws[1])
 
 
 @njit(cache=True)

@@ -15,30 +15,48 @@ damped dynamics would take) to the next stable equilibrium, and flags the jump.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
 from .banded import cholesky_inplace, cholesky_solve_inplace
-from .kernels import (
-    apply_increment,
-    assemble,
-    element_workspace,
-    magnetic_gradient,
-)
+from .kernels import Rod, apply_increment, assemble, element_workspace, magnetic_gradient
 from .rotations import exp_components_into
 
-# Solver options, in the order of the ``options`` array (see static.py for meanings).
-(
-    OPT_TOL,
-    OPT_PATH_TOL,
-    OPT_MAX_ROTATION,
-    OPT_MIN_LOAD,
-    OPT_MAX_ITER,
-    OPT_MAX_TOTAL,
-    OPT_MAX_SHIFTED,
-) = range(7)
-N_OPTIONS = 7
+#: The structure's kernel inputs, the same for every design: ``nodes0`` (n_nodes, 3) m the
+#: reference positions; ``conn``, ``frames``, ``dof`` and ``planar`` as in :data:`kernels.Rod`;
+#: ``n`` free DOFs and ``bw`` their half-bandwidth; ``node_index`` (n_nodes,) int the number of
+#: each movable node (-1: fixed in place) and ``node_bw`` its half-bandwidth; ``inv_len``
+#: (n_nodes,) 1/m from :func:`inverse_node_lengths`.
+Model = namedtuple(
+    "Model", ["nodes0", "conn", "frames", "dof", "n", "bw", "planar", "node_index", "node_bw",
+              "inv_len"],
+)  # fmt: skip
+#: One design's kernel inputs: ``props`` (e, 7) element constants (layout.PROPERTY_COLUMNS),
+#: ``mag`` (e, 3) A/m reference magnetization, ``fields`` (n_steps, 3) T.
+Loads = namedtuple("Loads", ["props", "mag", "fields"])
+#: Solver options by name, all float64: the fields of :class:`static.StaticOptions`.
+Options = namedtuple(
+    "Options",
+    ["tolerance", "path_tolerance", "max_rotation_increment", "min_load_increment",
+     "max_iterations", "max_total_iterations", "max_shifted_iterations"],
+)  # fmt: skip
+#: Results per field step (leading axis n_steps): ``x`` (., n_nodes, 3) m, ``r`` (., n_nodes,
+#: 3, 3), ``status`` int (OK, ...), ``iterations`` int Newton iterations, ``stable`` and
+#: ``jumped`` bool, ``residual`` float the last Newton step's size.
+Outputs = namedtuple("Outputs", ["x", "r", "status", "iterations", "stable", "jumped", "residual"])
+#: The converged increments along the ramps (capacity F = x.shape[0]): ``x`` (F, n_nodes, 3),
+#: ``r`` (F, n_nodes, 3, 3), ``step`` (F,) int, ``load`` (F,) in [0, 1], ``count`` (1,) int
+#: the number written.
+PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
+# Inside one solve, two plain tuples travel between the kernels below (numba passes named
+# tuples between compiled functions about 1.5 times slower, measured on the whole solve):
+# ``system`` = (rod, inv_len, diag, n, bw): the design's kernels.Rod, inv_len as in Model,
+#     diag (n,) the Levenberg-Marquardt metric, n and bw;
+# ``scratch`` = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout): grad and delta (n,),
+#     band and work (n, bw + 1), x_try (n_nodes, 3), r_try (n_nodes, 3, 3), ws the element
+#     workspace, rtmp and rout (3, 3).
 
 # Status codes per step (see static.py: REASONS).
 OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED = 0, 1, 2, 3, 4
@@ -171,16 +189,17 @@ def _factor(band, work, diag, shift, n, bw):
 
 
 @njit(cache=True)
-def _negative_curvature_step(x, r, field, energy, model, scratch):
+def _negative_curvature_step(x, r, field, energy, system, scratch):
     """Move (x, r) along the tangent's most negative curvature direction to lower energy.
 
     ``work`` holds the Cholesky factor of the tangent shifted just enough to be positive
     definite, so a few inverse iterations isolate the unstable mode. The direction's sign is
     fixed by a deterministic rule, so the same problem always takes the same branch.
-    Returns False if no step along it lowers the energy. ``model`` and ``scratch`` as in
+    Returns False if no step along it lowers the energy. ``system`` and ``scratch`` as in
     :func:`_minimise`; uses ``delta`` and ``grad`` of the scratch as work space.
     """
-    conn, frames, props, mag, dof, planar, inv_len, diag, n, bw = model
+    rod, inv_len, diag, n, bw = system
+    dof = rod.dof
     tmp, band, work, v, x_try, r_try, ws, rtmp, rout = scratch
     for i in range(n):
         v[i] = math.sin(12.9898 * (i + 1) + 78.233)  # deterministic, generic start
@@ -200,8 +219,7 @@ def _negative_curvature_step(x, r, field, energy, model, scratch):
             x_try[:, :] = x
             r_try[:, :, :] = r
             apply_increment(x_try, r_try, dof, v, sign * scale, rtmp, rout)
-            e_try = assemble(x_try, r_try, conn, frames, props, mag, field, dof, planar, 0, tmp,
-                             band, ws)  # fmt: skip
+            e_try = assemble(x_try, r_try, rod, field, 0, tmp, band, ws)  # fmt: skip
             if e_try < energy:
                 x[:, :] = x_try
                 r[:, :, :] = r_try
@@ -211,7 +229,7 @@ def _negative_curvature_step(x, r, field, energy, model, scratch):
 
 
 @njit(cache=True)
-def _minimise(x, r, field, tol, max_iter, stall_limit, model, scratch):
+def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
     """Newton iterations at a fixed field from (x, r). Returns (outcome, iterations, last step).
 
     Where the tangent is indefinite, a Levenberg-Marquardt shift (a multiple of ``diag``) makes
@@ -222,10 +240,10 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, model, scratch):
     last Newton step (rad, fraction of element length). It gives up after ``max_iter``
     iterations, or after ``stall_limit`` steps in a row that do not shrink the smallest step.
 
-    ``model`` = (conn, frames, props, mag, dof, planar, inv_len, diag, n, bw): the structure's
-    kernel inputs; ``scratch`` = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout).
+    ``system`` and ``scratch`` are the tuples described at the top of this module.
     """
-    conn, frames, props, mag, dof, planar, inv_len, diag, n, bw = model
+    rod, inv_len, diag, n, bw = system
+    dof = rod.dof
     grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
     shift = 0.0
     size = np.inf
@@ -236,7 +254,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, model, scratch):
     slope = 0.0
     alpha = 1.0
     for it in range(max_iter):
-        energy = assemble(x, r, conn, frames, props, mag, field, dof, planar, 2, grad, band, ws)
+        energy = assemble(x, r, rod, field, 2, grad, band, ws)
         if pending:
             if math.isfinite(energy) and energy <= e_prev + 1e-4 * alpha * slope:  # Armijo
                 pending = False
@@ -268,7 +286,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, model, scratch):
                 # Close to a stationary point that is not a minimum (a bifurcation, or a limit
                 # point): leave it along the direction of negative curvature, as any
                 # imperfection would make damped dynamics do.
-                if not _negative_curvature_step(x, r, field, energy, model, scratch):
+                if not _negative_curvature_step(x, r, field, energy, system, scratch):
                     return _DIVERGED, it + 1, size
                 continue
         else:
@@ -320,7 +338,7 @@ def _rotation_dot(u, v, dof):
 
 
 @njit(cache=True)
-def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model, scratch, extra):
+def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, system, scratch, extra):
     """Newton corrector with the load free, on the plane normal to the predictor ``tangent``.
 
     Near a limit point the tangent is almost singular along the path, so a load-controlled
@@ -330,7 +348,8 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model
     iteration needs a positive definite tangent, so it converges only at a stable equilibrium.
     ``extra`` = (rate, field) scratch. Returns (outcome, iterations, last step, load).
     """
-    conn, frames, props, mag, dof, planar, inv_len, diag, n, bw = model
+    rod, inv_len, diag, n, bw = system
+    dof = rod.dof
     grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
     rate, field = extra
     size = np.inf
@@ -338,7 +357,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model
     stalled = 0
     for it in range(max_iter):
         field_at(b_prev, d_field, load, field)
-        energy = assemble(x, r, conn, frames, props, mag, field, dof, planar, 2, grad, band, ws)
+        energy = assemble(x, r, rod, field, 2, grad, band, ws)
         if not math.isfinite(energy):
             return _NAN, it, size, load
         if not _factor(band, work, diag, 0.0, n, bw):
@@ -346,7 +365,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, model
         for i in range(n):
             delta[i] = -grad[i]
         cholesky_solve_inplace(work, n, bw, delta)
-        magnetic_gradient(r, conn, props, mag, d_field, dof, planar, rate, ws)
+        magnetic_gradient(r, rod, d_field, rate, ws)
         for i in range(n):
             rate[i] = -rate[i]
         cholesky_solve_inplace(work, n, bw, rate)
@@ -384,40 +403,17 @@ def field_at(b_prev, d_field, load, out):
 
 
 @njit(cache=True)
-def solve(
-    nodes0,
-    conn,
-    frames,
-    props,
-    dof,
-    n,
-    bw,
-    planar,
-    node_index,
-    node_bw,
-    inv_len,
-    mag,
-    fields,
-    opts,
-    out_x,
-    out_r,
-    out_status,
-    out_iters,
-    out_incr,
-    out_stable,
-    out_jumped,
-    out_size,
-    path_x,
-    path_r,
-    path_step,
-    path_load,
-    path_count,
-):
-    """All field steps of one design. Writes the end state of step k into out_*[k].
+def solve(model, loads, opts, out, path):
+    """All field steps of one design: a :data:`Model`, its :data:`Loads`, :data:`Options`.
 
-    ``path_*`` receive the converged increments (capacity path_x.shape[0]); path_count[0] is the
-    number written. Returns nothing; errors are reported through out_status, never raised.
+    Writes the end state of step k into ``out`` (:data:`Outputs`) at k, and the converged
+    increments into ``path`` (:data:`PathBuffer`, capacity 0 for none). Returns nothing; errors
+    are reported through ``out.status``, never raised.
     """
+    nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
+    node_index, node_bw = model.node_index, model.node_bw
+    fields = loads.fields
+    rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar)
     n_nodes = nodes0.shape[0]
     n_steps = fields.shape[0]
     ws = element_workspace()
@@ -447,42 +443,41 @@ def solve(
     tangent = np.empty(n)
     plane_scratch = (np.empty(n), np.empty(3))
     # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
-    assemble(x, r, conn, frames, props, mag, zero, dof, planar, 2, grad, band, ws)
+    assemble(x, r, rod, zero, 2, grad, band, ws)
     diag = np.empty(n)
     for i in range(n):
         diag[i] = max(band[i, 0], 1e-300)
-    model = (conn, frames, props, mag, dof, planar, inv_len, diag, n, bw)
+    system = (rod, model.inv_len, diag, n, bw)
     scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
-    capacity = path_x.shape[0]
-    path_count[0] = 0
+    capacity = path.x.shape[0]
+    path.count[0] = 0
     if capacity > 0:
-        path_x[0] = x
-        path_r[0] = r
-        path_step[0] = 0
-        path_load[0] = 0.0
-        path_count[0] = 1
+        path.x[0] = x
+        path.r[0] = r
+        path.step[0] = 0
+        path.load[0] = 0.0
+        path.count[0] = 1
     b_prev = np.zeros(3)
     d_field = np.empty(3)
     failed = False
     for k in range(n_steps):
-        out_status[k] = OK
-        out_stable[k] = True
-        out_jumped[k] = False
-        out_iters[k] = 0
-        out_incr[k] = 0
-        out_size[k] = 0.0
+        out.status[k] = OK
+        out.stable[k] = True
+        out.jumped[k] = False
+        out.iterations[k] = 0
+        out.residual[k] = 0.0
         if failed:
-            out_status[k] = SKIPPED
-            out_stable[k] = False
-            out_x[k] = x
-            out_r[k] = r
+            out.status[k] = SKIPPED
+            out.stable[k] = False
+            out.x[k] = x
+            out.r[k] = r
             continue
         for i in range(3):
             d_field[i] = fields[k, i] - b_prev[i]
         load = 0.0
         d_load = 1.0
         iters = 0
-        assemble(x, r, conn, frames, props, mag, b_prev, dof, planar, 2, grad, band, ws)
+        assemble(x, r, rod, b_prev, 2, grad, band, ws)
         have_factor = _factor(band, work, diag, 0.0, n, bw)
         plane_ok = True
         while load < 1.0:
@@ -492,13 +487,13 @@ def solve(
             # Predictor: d(state)/d(load) = -K^-1 d(gradient)/d(load), from the last factor.
             on_plane = False
             if have_factor:
-                magnetic_gradient(r, conn, props, mag, d_field, dof, planar, delta, ws)
+                magnetic_gradient(r, rod, d_field, delta, ws)
                 for i in range(n):
                     delta[i] = -delta[i]
                 cholesky_solve_inplace(work, n, bw, delta)
                 rate = _max_rotation(delta, dof)
-                if rate * trial > opts[OPT_MAX_ROTATION]:
-                    trial = opts[OPT_MAX_ROTATION] / rate
+                if rate * trial > opts.max_rotation_increment:
+                    trial = opts.max_rotation_increment / rate
                 # Intermediate increments leave the load free (normal-plane corrector); the
                 # last one must end on the step's field.
                 on_plane = plane_ok and load + trial < 1.0
@@ -510,11 +505,11 @@ def solve(
                 )
             if on_plane:
                 outcome, it, size, end = _correct_on_plane(
-                    x, r, b_prev, d_field, load + trial, tangent, opts[OPT_PATH_TOL],
-                    int(opts[OPT_MAX_ITER]), model, scratch, plane_scratch,
+                    x, r, b_prev, d_field, load + trial, tangent, opts.path_tolerance,
+                    int(opts.max_iterations), system, scratch, plane_scratch,
                 )  # fmt: skip
                 iters += it
-                far = _max_rotation_between(r, r_back) > 2.0 * opts[OPT_MAX_ROTATION]
+                far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
                 if outcome == _CONVERGED and not far and load < end < 1.0:
                     trial = end - load
                 else:
@@ -523,26 +518,26 @@ def solve(
                     x[:, :] = x_back
                     r[:, :, :] = r_back
                     plane_ok = False
-                    assemble(x, r, conn, frames, props, mag, field_at(b_prev, d_field, load, field),
-                             dof, planar, 2, grad, band, ws)  # fmt: skip
+                    field_at(b_prev, d_field, load, field)
+                    assemble(x, r, rod, field, 2, grad, band, ws)
                     have_factor = _factor(band, work, diag, 0.0, n, bw)
-                    if iters > opts[OPT_MAX_TOTAL]:
-                        out_status[k] = MAX_TOTAL
+                    if iters > opts.max_total_iterations:
+                        out.status[k] = MAX_TOTAL
                         break
                     continue
             else:
                 field_at(b_prev, d_field, load + trial, field)
                 # Intermediate increments only need to stay on the path; the end of the ramp
                 # is solved to full tolerance.
-                tol = opts[OPT_TOL] if load + trial >= 1.0 else opts[OPT_PATH_TOL]
+                tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
                 outcome, it, size = _minimise(
-                    x, r, field, tol, int(opts[OPT_MAX_ITER]), STALL_LIMIT, model, scratch
+                    x, r, field, tol, int(opts.max_iterations), STALL_LIMIT, system, scratch
                 )
                 iters += it
-                far = _max_rotation_between(r, r_back) > 2.0 * opts[OPT_MAX_ROTATION]
+                far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
                 if outcome == _CONVERGED and far:
                     outcome = _DIVERGED  # left the path: treat as a failure and cut back
-            if outcome != _CONVERGED and trial <= opts[OPT_MIN_LOAD]:
+            if outcome != _CONVERGED and trial <= opts.min_load_increment:
                 # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
                 x[:, :] = x_back
                 r[:, :, :] = r_back
@@ -551,131 +546,79 @@ def solve(
                     r,
                     field,
                     tol,
-                    int(opts[OPT_MAX_SHIFTED]),
-                    int(opts[OPT_MAX_SHIFTED]),
-                    model,
+                    int(opts.max_shifted_iterations),
+                    int(opts.max_shifted_iterations),
+                    system,
                     scratch,
                 )
                 iters += it
                 if outcome == _CONVERGED:
-                    out_jumped[k] = True
+                    out.jumped[k] = True
                     it = 0  # the next increment may grow again
             if outcome == _CONVERGED:
                 load += trial
                 plane_ok = True
-                out_incr[k] += 1
-                out_size[k] = size
+                out.residual[k] = size
                 have_factor = True
                 if it <= 4:
                     d_load = min(2.0 * trial, 1.0)
                 else:
                     d_load = trial
-                if path_count[0] < capacity:
-                    j = path_count[0]
-                    path_x[j] = x
-                    path_r[j] = r
-                    path_step[j] = k
-                    path_load[j] = load
-                    path_count[0] = j + 1
+                if path.count[0] < capacity:
+                    j = path.count[0]
+                    path.x[j] = x
+                    path.r[j] = r
+                    path.step[j] = k
+                    path.load[j] = load
+                    path.count[0] = j + 1
             else:
                 x[:, :] = x_back
                 r[:, :, :] = r_back
-                if trial <= opts[OPT_MIN_LOAD]:
-                    out_status[k] = NOT_FINITE if outcome == _NAN else STALLED
+                if trial <= opts.min_load_increment:
+                    out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
                     break
-                d_load = max(0.5 * trial, opts[OPT_MIN_LOAD])
+                d_load = max(0.5 * trial, opts.min_load_increment)
                 # Refactor the tangent at the restored, converged state for the next predictor.
-                assemble(
-                    x,
-                    r,
-                    conn,
-                    frames,
-                    props,
-                    mag,
-                    field_at(b_prev, d_field, load, field),
-                    dof,
-                    planar,
-                    2,
-                    grad,
-                    band,
-                    ws,
-                )
+                assemble(x, r, rod, field_at(b_prev, d_field, load, field), 2, grad, band, ws)
                 have_factor = _factor(band, work, diag, 0.0, n, bw)
-            if iters > opts[OPT_MAX_TOTAL]:
-                out_status[k] = MAX_TOTAL
+            if iters > opts.max_total_iterations:
+                out.status[k] = MAX_TOTAL
                 break
-        out_iters[k] = iters
-        if out_status[k] != OK:
-            out_stable[k] = False
+        out.iterations[k] = iters
+        if out.status[k] != OK:
+            out.stable[k] = False
             failed = True
-        out_x[k] = x
-        out_r[k] = r
+        out.x[k] = x
+        out.r[k] = r
         for i in range(3):
             b_prev[i] = fields[k, i]
 
 
 @njit(cache=True, parallel=True)
-def solve_many(
-    nodes0,
-    conn,
-    frames,
-    props,
-    dof,
-    n,
-    bw,
-    planar,
-    node_index,
-    node_bw,
-    inv_len,
-    mags,
-    fields,
-    opts,
-    out_x,
-    out_r,
-    out_status,
-    out_iters,
-    out_incr,
-    out_stable,
-    out_jumped,
-    out_size,
-):
-    """:func:`solve` over a population in parallel. ``props`` (D, e, 7), ``mags`` (D, e, 3),
-    ``fields`` (D, n_steps, 3); outputs gain a leading D axis. No path is recorded."""
-    n_designs = mags.shape[0]
-    for d in prange(n_designs):
-        path_x = np.empty((0, nodes0.shape[0], 3))
-        path_r = np.empty((0, nodes0.shape[0], 3, 3))
-        path_step = np.empty(0, np.int64)
-        path_load = np.empty(0)
-        count = np.zeros(1, np.int64)
+def solve_many(model, loads, opts, out):
+    """:func:`solve` over a population in parallel: ``loads`` and ``out`` gain a leading design
+    axis D (``loads.props`` (D, e, 7), ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps,
+    3)). No path is recorded."""
+    n_nodes = model.nodes0.shape[0]
+    for d in prange(loads.mag.shape[0]):
+        path = PathBuffer(
+            np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
+            np.empty(0), np.zeros(1, np.int64),
+        )  # fmt: skip
         solve(
-            nodes0,
-            conn,
-            frames,
-            props[d],
-            dof,
-            n,
-            bw,
-            planar,
-            node_index,
-            node_bw,
-            inv_len,
-            mags[d],
-            fields[d],
+            model,
+            Loads(loads.props[d], loads.mag[d], loads.fields[d]),
             opts,
-            out_x[d],
-            out_r[d],
-            out_status[d],
-            out_iters[d],
-            out_incr[d],
-            out_stable[d],
-            out_jumped[d],
-            out_size[d],
-            path_x,
-            path_r,
-            path_step,
-            path_load,
-            count,
+            Outputs(
+                out.x[d],
+                out.r[d],
+                out.status[d],
+                out.iterations[d],
+                out.stable[d],
+                out.jumped[d],
+                out.residual[d],
+            ),  # fmt: skip
+            path,
         )
 
 

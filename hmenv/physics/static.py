@@ -16,7 +16,8 @@ from numba import parallel_chunksize
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from . import newton
-from .kernels import PLANAR_COMPONENTS, assemble, element_workspace
+from .kernels import Rod, assemble, element_workspace
+from .layout import PLANAR_COMPONENTS
 from .result import BatchResult, Path, SimulationResult
 
 REASONS = {
@@ -60,17 +61,14 @@ class StaticOptions:
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
 
-    def as_array(self) -> np.ndarray:
-        """(N_OPTIONS,) float64 in the kernel's order (newton.OPT_*)."""
-        return _options_array(self)
+    def as_kernel(self) -> newton.Options:
+        """The options as the kernel reads them, by name (all float64)."""
+        return newton.Options(**{name: float(getattr(self, name)) for name in _OPTION_NAMES})
 
 
-@lru_cache(maxsize=32)
-def _options_array(options):
-    opts = np.array([getattr(options, name) for name in options.__dataclass_fields__], float)
-    assert opts.shape == (newton.N_OPTIONS,)
-    opts.setflags(write=False)
-    return opts
+_OPTION_NAMES = tuple(StaticOptions.__dataclass_fields__)
+if set(_OPTION_NAMES) != set(newton.Options._fields):  # one list of names, checked at import
+    raise ImportError(f"StaticOptions {_OPTION_NAMES} and newton.Options differ")
 
 
 DEFAULT_OPTIONS = StaticOptions()
@@ -146,10 +144,22 @@ def _structure_is_planar(structure) -> bool:
 
 @lru_cache(maxsize=64)
 def _prepared(structure, planar):
-    """DOF map, inverse node lengths and default element constants (structures are immutable)."""
+    """The kernel :data:`newton.Model` and the default element constants (structures are
+    immutable, so both are made once per structure)."""
     dofs = DofMap.of(structure, planar=planar)
-    inv_len = newton.inverse_node_lengths(structure.nodes, structure.elements)
-    return dofs, inv_len, structure.element_properties()
+    model = newton.Model(
+        nodes0=structure.nodes,
+        conn=structure.elements,
+        frames=structure.frames,
+        dof=dofs.index,
+        n=dofs.n_dofs,
+        bw=dofs.bandwidth,
+        planar=dofs.planar,
+        node_index=dofs.node_index,
+        node_bw=dofs.node_bandwidth,
+        inv_len=newton.inverse_node_lengths(structure.nodes, structure.elements),
+    )
+    return model, structure.element_properties()
 
 
 def _kernel_inputs(structure, designs, symmetry):
@@ -165,12 +175,15 @@ def _properties(structure, design, default):
     return structure.element_properties(design.shear_modulus)
 
 
-def _options(options) -> np.ndarray:
+def _options(options) -> newton.Options:
     if options is None:
-        return DEFAULT_OPTIONS.as_array()
+        return _DEFAULT_KERNEL_OPTIONS
     if isinstance(options, StaticOptions):
-        return options.as_array()
-    return StaticOptions(**options).as_array()
+        return options.as_kernel()
+    return StaticOptions(**options).as_kernel()
+
+
+_DEFAULT_KERNEL_OPTIONS = DEFAULT_OPTIONS.as_kernel()
 
 
 def solve_static(
@@ -191,50 +204,53 @@ def solve_static(
     """
     design.check_fits(structure)
     opts = _options(options)
-    dofs, inv_len, props = _kernel_inputs(structure, [design], symmetry)
-    n_steps, n_nodes = design.n_steps, structure.n_nodes
-    out_x = np.empty((n_steps, n_nodes, 3))
-    out_r = np.empty((n_steps, n_nodes, 3, 3))
-    status = np.empty(n_steps, np.int64)
-    iters = np.empty(n_steps, np.int64)
-    incr = np.empty(n_steps, np.int64)
-    stable = np.empty(n_steps, np.bool_)
-    jumped = np.empty(n_steps, np.bool_)
-    size = np.empty(n_steps)
+    model, props = _kernel_inputs(structure, [design], symmetry)
+    out = _outputs((), design.n_steps, structure.n_nodes)
     cap = int(max_path_frames) if record_path else 0
-    path_x = np.empty((cap, n_nodes, 3))
-    path_r = np.empty((cap, n_nodes, 3, 3))
-    path_step = np.empty(cap, np.int64)
-    path_load = np.empty(cap)
-    count = np.zeros(1, np.int64)
-    newton.solve(
-        structure.nodes, structure.elements, structure.frames,
-        _properties(structure, design, props), dofs.index, dofs.n_dofs,
-        dofs.bandwidth, dofs.planar, dofs.node_index, dofs.node_bandwidth, inv_len,
-        design.magnetization, design.fields, opts,
-        out_x, out_r, status, iters, incr, stable, jumped, size,
-        path_x, path_r, path_step, path_load, count,
-    )  # fmt: skip
+    n_nodes = structure.n_nodes
+    buf = newton.PathBuffer(
+        x=np.empty((cap, n_nodes, 3)),
+        r=np.empty((cap, n_nodes, 3, 3)),
+        step=np.empty(cap, np.int64),
+        load=np.empty(cap),
+        count=np.zeros(1, np.int64),
+    )
+    loads = newton.Loads(_properties(structure, design, props), design.magnetization, design.fields)
+    newton.solve(model, loads, opts, out, buf)
     path = None
     if record_path:
-        f = int(count[0])
-        steps = path_step[:f]
+        f = int(buf.count[0])
+        steps = buf.step[:f]
         starts = np.vstack([np.zeros((1, 3)), design.fields[:-1]])
-        loads = path_load[:f]
-        fields = starts[steps] + loads[:, None] * (design.fields[steps] - starts[steps])
-        path = Path(steps, loads, fields, path_x[:f], path_r[:f])
-    converged = status == newton.OK
+        load = buf.load[:f]
+        fields = starts[steps] + load[:, None] * (design.fields[steps] - starts[steps])
+        path = Path(steps, load, fields, buf.x[:f], buf.r[:f])
+    converged = out.status == newton.OK
     return SimulationResult(
-        nodes=out_x,
-        rotations=out_r,
+        nodes=out.x,
+        rotations=out.r,
         converged=converged,
-        stable=stable & converged,
-        jumped=jumped,
-        iterations=iters,
-        residual=size,
-        reason=tuple(REASONS[int(s)] for s in status),
+        stable=out.stable & converged,
+        jumped=out.jumped,
+        iterations=out.iterations,
+        residual=out.residual,
+        reason=tuple(REASONS[int(s)] for s in out.status),
         path=path,
         solver="static",
+    )
+
+
+def _outputs(lead, n_steps, n_nodes) -> newton.Outputs:
+    """Empty :data:`newton.Outputs` with leading axes ``lead`` (a tuple) before n_steps."""
+    shape = (*lead, n_steps)
+    return newton.Outputs(
+        x=np.empty((*shape, n_nodes, 3)),
+        r=np.empty((*shape, n_nodes, 3, 3)),
+        status=np.empty(shape, np.int64),
+        iterations=np.empty(shape, np.int64),
+        stable=np.empty(shape, np.bool_),
+        jumped=np.empty(shape, np.bool_),
+        residual=np.empty(shape),
     )
 
 
@@ -258,33 +274,22 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
             iterations=one.iterations[None],
         )
     opts = _options(options)
-    dofs, inv_len, default = _kernel_inputs(structure, designs, symmetry)
-    n_d, n_nodes = len(designs), structure.n_nodes
-    props = np.stack([_properties(structure, d, default) for d in designs])
-    mags = np.stack([d.magnetization for d in designs])
-    fields = np.stack([d.fields for d in designs])
-    out_x = np.empty((n_d, n_steps, n_nodes, 3))
-    out_r = np.empty((n_d, n_steps, n_nodes, 3, 3))
-    status = np.empty((n_d, n_steps), np.int64)
-    iters = np.empty((n_d, n_steps), np.int64)
-    incr = np.empty((n_d, n_steps), np.int64)
-    stable = np.empty((n_d, n_steps), np.bool_)
-    jumped = np.empty((n_d, n_steps), np.bool_)
-    size = np.empty((n_d, n_steps))
+    model, default = _kernel_inputs(structure, designs, symmetry)
+    loads = newton.Loads(
+        props=np.stack([_properties(structure, d, default) for d in designs]),
+        mag=np.stack([d.magnetization for d in designs]),
+        fields=np.stack([d.fields for d in designs]),
+    )
+    out = _outputs((len(designs),), n_steps, structure.n_nodes)
     with parallel_chunksize(1):  # designs differ in cost: hand them to threads one at a time
-        newton.solve_many(
-            structure.nodes, structure.elements, structure.frames, props, dofs.index, dofs.n_dofs,
-            dofs.bandwidth, dofs.planar, dofs.node_index, dofs.node_bandwidth, inv_len, mags,
-            fields, opts,
-            out_x, out_r, status, iters, incr, stable, jumped, size,
-        )  # fmt: skip
-    converged = status == newton.OK
+        newton.solve_many(model, loads, opts, out)
+    converged = out.status == newton.OK
     return BatchResult(
-        nodes=out_x,
+        nodes=out.x,
         converged=converged,
-        stable=stable & converged,
-        jumped=jumped,
-        iterations=iters,
+        stable=out.stable & converged,
+        jumped=out.jumped,
+        iterations=out.iterations,
     )
 
 
@@ -301,12 +306,13 @@ def tangent_stiffness(structure, design, nodes, rotations, field, planar=False):
     n, bw = dofs.n_dofs, dofs.bandwidth
     grad = np.empty(n)
     band = np.empty((n, bw + 1))
-    assemble(
-        np.ascontiguousarray(nodes, float), np.ascontiguousarray(rotations, float),
+    rod = Rod(
         structure.elements, structure.frames, structure.element_properties(design.shear_modulus),
-        design.magnetization, np.ascontiguousarray(field, float), dofs.index, planar, 2, grad,
-        band,
-        element_workspace(),
+        design.magnetization, dofs.index, planar,
+    )  # fmt: skip
+    assemble(
+        np.ascontiguousarray(nodes, float), np.ascontiguousarray(rotations, float), rod,
+        np.ascontiguousarray(field, float), 2, grad, band, element_workspace(),
     )  # fmt: skip
     rows, offsets = np.nonzero(band)
     lower = sp.coo_matrix((band[rows, offsets], (rows, rows - offsets)), shape=(n, n))
