@@ -139,8 +139,10 @@ def test_reversal_snaps_through_a_limit_point_onto_the_other_branch():
 
     mag = np.tile([M_AXIAL, 0.0, 0.0], (40, 1))
     fields = [at(2.0, 175.0), at(12.0, 185.0), at(2.0, 185.0)]
-    res = hmenv.simulate(paper_beam(40), hmenv.Design(mag, fields))
-    assert res.all_converged and res.stable.all()
+    # The planar elastica is the reference: a square section leaves the plane in 3-D (the
+    # certificate says so, checked in test_stability.py), so the plane is imposed here.
+    res = hmenv.simulate(paper_beam(40), hmenv.Design(mag, fields), symmetry="planar")
+    assert res.all_converged
     assert list(res.jumped) == [False, False, True]
     lower = elastica_tip(2.0, np.radians(175.0))
     upper = elastica_tip(12.0, np.radians(185.0))

@@ -60,6 +60,7 @@ static solver for 3-D work.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -71,6 +72,11 @@ from ..structure import Structure
 from . import explicit_kernels as ek
 from .layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from .result import BatchResult, Path, SimulationResult
+from .static import left_plane
+
+_log = logging.getLogger(__name__)
+#: s, the paper's time step (Appendix A).
+PAPER_TIME_STEP = 1e-5
 
 #: kg/m^3, default mass density.
 DEFAULT_DENSITY = 2000.0
@@ -167,7 +173,7 @@ def solve_explicit(
     design: Design,
     *,
     duration=2.0,
-    time_step=1e-5,
+    time_step=None,
     damping=20.0,
     density=DEFAULT_DENSITY,
     record_every=1e-3,
@@ -176,6 +182,7 @@ def solve_explicit(
     axial_magnetic_force=False,
     tolerance=DEFAULT_TOLERANCE,
     jump_energy=DEFAULT_JUMP_ENERGY,
+    imperfection=0.0,
 ) -> SimulationResult:
     """Equilibria of ``design`` on ``structure`` by the paper's explicit dynamics (Appendix A).
 
@@ -185,7 +192,9 @@ def solve_explicit(
         design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
             the field ramps over the first half and is held over the second.
-        time_step: s (paper: 1e-5); above :func:`critical_time_step` raises ValueError.
+        time_step: s. None (the default) takes the paper's 1e-5 s where it is stable, and
+            otherwise 0.9 of :func:`critical_time_step`, with a logged warning; a given time
+            step above the limit raises ValueError.
         damping: zeta (paper: 20); 1/s for ``damping_model="mass"`` (f = zeta m v), N s/m
             and N m s for ``"absolute"`` (f = zeta v, m = zeta omega). See the module docstring.
         density: kg/m^3 of the lumped mass and rotary inertia.
@@ -196,6 +205,10 @@ def solve_explicit(
         axial_magnetic_force: add Eq. 13's axial force -A B1 M1 along each element.
         tolerance: a step is ``converged`` when its end residual is below this.
         jump_energy: threshold of the jump rule (module docstring).
+        imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
+            (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
+            leave it where the plane is unstable, as a real beam would (the perfect dynamics
+            never does). 0 (the default) keeps the paper's fields.
 
     Returns:
         A :class:`SimulationResult` with solver "explicit": ``iterations`` counts time steps,
@@ -208,18 +221,33 @@ def solve_explicit(
         raise ValueError(f"design: expected a Design, got {type(design).__name__}")
     design.check_fits(structure)
     duration = _scalar("duration", duration)
-    time_step = _scalar("time_step", time_step)
     damping = _scalar("damping", damping)
     density = _scalar("density", density)
     tolerance = _scalar("tolerance", tolerance)
     jump_energy = _scalar("jump_energy", jump_energy)
     record_every = _scalar("record_every", record_every)
+    imperfection = float(imperfection)
+    if not math.isfinite(imperfection) or imperfection < 0:
+        raise ValueError(f"imperfection: expected a finite number >= 0, got {imperfection!r}")
+    perfect = design
+    if imperfection:
+        tilt = imperfection * np.linalg.norm(design.fields, axis=1)
+        design = Design(design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0],
+                        design.shear_modulus)  # fmt: skip
     if damping_model not in DAMPING_MODELS:
         raise ValueError(f"damping_model: expected one of {DAMPING_MODELS}, got {damping_model!r}")
+    dt_crit = critical_time_step(structure, design, density=density)
+    if time_step is None:
+        time_step = PAPER_TIME_STEP if PAPER_TIME_STEP <= dt_crit else 0.9 * dt_crit
+        if time_step != PAPER_TIME_STEP:
+            _log.warning(
+                "explicit solver: the paper's time step %.3g s is above this structure's "
+                "stability limit %.3g s; using %.3g s", PAPER_TIME_STEP, dt_crit, time_step,
+            )  # fmt: skip
+    time_step = _scalar("time_step", time_step)
     n_time = int(round(duration / time_step))
     if n_time < 2:
         raise ValueError(f"duration: {duration} s is shorter than two time steps ({time_step} s)")
-    dt_crit = critical_time_step(structure, design, density=density)
     if time_step > dt_crit:
         raise ValueError(
             f"time_step: {time_step:.3g} s is above the stability limit; the largest stable "
@@ -295,6 +323,8 @@ def solve_explicit(
         reason=tuple(reasons),
         path=path,
         solver="explicit",
+        left_plane=left_plane(structure, out_pos, out_rot, [perfect]),
+        exit_load=np.full(n_steps, np.nan),
     )
 
 
@@ -371,4 +401,5 @@ def solve_explicit_batch(structure: Structure, designs, **options) -> BatchResul
         stable=np.stack([r.stable for r in results]),
         jumped=np.stack([r.jumped for r in results]),
         iterations=np.stack([r.iterations for r in results]),
+        left_plane=np.stack([r.left_plane for r in results]),
     )

@@ -28,24 +28,33 @@ from .rotations import exp_components_into
 #: reference positions; ``conn``, ``frames``, ``dof`` and ``planar`` as in :data:`kernels.Rod`;
 #: ``n`` free DOFs and ``bw`` their half-bandwidth; ``node_index`` (n_nodes,) int the number of
 #: each movable node (-1: fixed in place) and ``node_bw`` its half-bandwidth; ``inv_len``
-#: (n_nodes,) 1/m from :func:`inverse_node_lengths`.
+#: (n_nodes,) 1/m from :func:`inverse_node_lengths`; ``dof_out`` (n_nodes, 6) int, ``n_out``,
+#: ``bw_out``: the numbering of the out-of-plane components (1, 3, 5) of a planar model, whose
+#: tangent block certifies 3-D stability (n_out = 0 for a 3-D model).
 Model = namedtuple(
     "Model", ["nodes0", "conn", "frames", "dof", "n", "bw", "planar", "node_index", "node_bw",
-              "inv_len"],
+              "inv_len", "dof_out", "n_out", "bw_out"],
 )  # fmt: skip
 #: One design's kernel inputs: ``props`` (e, 7) element constants (layout.PROPERTY_COLUMNS),
-#: ``mag`` (e, 3) A/m reference magnetization, ``fields`` (n_steps, 3) T.
-Loads = namedtuple("Loads", ["props", "mag", "fields"])
+#: ``mag`` (e, 3) A/m reference magnetization, ``fields`` (n_steps, 3) T; the solve starts from
+#: the state ``x0`` (n_nodes, 3) m, ``r0`` (n_nodes, 3, 3) under the field ``b0`` (3,) T (the
+#: reference configuration and zero field, or where a planar path left the plane).
+Loads = namedtuple("Loads", ["props", "mag", "fields", "x0", "r0", "b0"])
 #: Solver options by name, all float64: the fields of :class:`static.StaticOptions`.
 Options = namedtuple(
     "Options",
     ["tolerance", "path_tolerance", "max_rotation_increment", "min_load_increment",
-     "max_iterations", "max_total_iterations", "max_shifted_iterations"],
+     "max_iterations", "max_total_iterations", "max_shifted_iterations",
+     "exit_load_tolerance"],
 )  # fmt: skip
 #: Results per field step (leading axis n_steps): ``x`` (., n_nodes, 3) m, ``r`` (., n_nodes,
 #: 3, 3), ``status`` int (OK, ...), ``iterations`` int Newton iterations, ``stable`` and
-#: ``jumped`` bool, ``residual`` float the last Newton step's size.
-Outputs = namedtuple("Outputs", ["x", "r", "status", "iterations", "stable", "jumped", "residual"])
+#: ``jumped`` bool, ``residual`` float the last Newton step's size, ``exit_load`` float the
+#: fraction of the step's ramp at which a certified planar path first lost out-of-plane
+#: stability (NaN: it did not).
+Outputs = namedtuple(
+    "Outputs", ["x", "r", "status", "iterations", "stable", "jumped", "residual", "exit_load"]
+)
 #: The converged increments along the ramps (capacity F = x.shape[0]): ``x`` (F, n_nodes, 3),
 #: ``r`` (F, n_nodes, 3, 3), ``step`` (F,) int, ``load`` (F,) in [0, 1], ``count`` (1,) int
 #: the number written.
@@ -58,8 +67,13 @@ PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
 #     band and work (n, bw + 1), x_try (n_nodes, 3), r_try (n_nodes, 3, 3), ws the element
 #     workspace, rtmp and rout (3, 3).
 
-# Status codes per step (see static.py: REASONS).
-OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED = 0, 1, 2, 3, 4
+# Status codes per step (see static.py: REASONS). LEFT_PLANE: a planar path lost out-of-plane
+# stability and the solve stopped there, for the caller to continue in 3-D.
+OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE = 0, 1, 2, 3, 4, 5
+#: ``certify`` values of :func:`solve`: no out-of-plane check (3-D models); check every
+#: converged increment and go on in the plane (the planar idealisation); check and stop at the
+#: first loss of stability.
+NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = 0, 1, 2
 #: Newton steps in a row that may fail to shrink the smallest step so far before giving up.
 STALL_LIMIT = 3
 # Corrector outcomes.
@@ -395,6 +409,22 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
 
 
 @njit(cache=True)
+def out_of_plane_stable(x, r, rod_out, field, grad_out, band_out, bw_out, ws):
+    """True if the tangent's out-of-plane block at a planar state (x, r) is positive definite.
+
+    At a state symmetric about the x-z plane the 3-D tangent splits into the in-plane block
+    (x, z, rotation about y) and the out-of-plane block (y, rotations about x and z), so the
+    state is stable in 3-D exactly when both are positive definite. ``rod_out`` is the design's
+    :data:`kernels.Rod` with the out-of-plane DOF map and ``planar`` False; ``grad_out`` (n_out,)
+    and ``band_out`` (n_out, bw_out + 1) are scratch.
+    """
+    if grad_out.shape[0] == 0:
+        return True
+    assemble(x, r, rod_out, field, 2, grad_out, band_out, ws)
+    return cholesky_inplace(band_out, grad_out.shape[0], bw_out) < 0
+
+
+@njit(cache=True)
 def field_at(b_prev, d_field, load, out):
     """out = b_prev + load * d_field (T); returns out."""
     for i in range(3):
@@ -403,17 +433,24 @@ def field_at(b_prev, d_field, load, out):
 
 
 @njit(cache=True)
-def solve(model, loads, opts, out, path):
+def solve(model, loads, opts, certify, out, path):
     """All field steps of one design: a :data:`Model`, its :data:`Loads`, :data:`Options`.
 
     Writes the end state of step k into ``out`` (:data:`Outputs`) at k, and the converged
     increments into ``path`` (:data:`PathBuffer`, capacity 0 for none). Returns nothing; errors
-    are reported through ``out.status``, never raised.
+    are reported through ``out.status``, never raised. ``certify`` (NO_CERTIFICATE, CERTIFY,
+    CERTIFY_AND_STOP) checks a planar model's out-of-plane stability at every converged
+    increment; where it is lost, the increment is cut back until the load where it happens is
+    known to ``opts.exit_load_tolerance``, and ``out.exit_load`` records it.
     """
     nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
     node_index, node_bw = model.node_index, model.node_bw
     fields = loads.fields
     rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar)
+    checking = certify != NO_CERTIFICATE and model.n_out > 0
+    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False)
+    grad_out = np.empty(model.n_out if checking else 0)
+    band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
     n_nodes = nodes0.shape[0]
     n_steps = fields.shape[0]
     ws = element_workspace()
@@ -428,25 +465,27 @@ def solve(model, loads, opts, out, path):
     for i in range(n_nodes):
         for k in range(3):
             r[i, k, k] = 1.0
+    # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
+    grad = np.empty(n)
+    band = np.empty((n, bw + 1))
+    ws = element_workspace()
+    assemble(x, r, rod, np.zeros(3), 2, grad, band, ws)
+    diag = np.empty(n)
+    for i in range(n):
+        diag[i] = max(band[i, 0], 1e-300)
+    x[:, :] = loads.x0
+    r[:, :, :] = loads.r0
     x_back = x.copy()
     r_back = r.copy()
     x_try = x.copy()
     r_try = r.copy()
     rtmp = np.empty((3, 3))
     rout = np.empty((3, 3))
-    grad = np.empty(n)
-    band = np.empty((n, bw + 1))
     work = np.empty((n, bw + 1))
     delta = np.empty(n)
     field = np.zeros(3)
-    zero = np.zeros(3)
     tangent = np.empty(n)
     plane_scratch = (np.empty(n), np.empty(3))
-    # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
-    assemble(x, r, rod, zero, 2, grad, band, ws)
-    diag = np.empty(n)
-    for i in range(n):
-        diag[i] = max(band[i, 0], 1e-300)
     system = (rod, model.inv_len, diag, n, bw)
     scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
     capacity = path.x.shape[0]
@@ -457,7 +496,7 @@ def solve(model, loads, opts, out, path):
         path.step[0] = 0
         path.load[0] = 0.0
         path.count[0] = 1
-    b_prev = np.zeros(3)
+    b_prev = loads.b0.copy()
     d_field = np.empty(3)
     failed = False
     for k in range(n_steps):
@@ -466,6 +505,8 @@ def solve(model, loads, opts, out, path):
         out.jumped[k] = False
         out.iterations[k] = 0
         out.residual[k] = 0.0
+        out.exit_load[k] = np.nan
+        plane_stable = True
         if failed:
             out.status[k] = SKIPPED
             out.stable[k] = False
@@ -555,6 +596,18 @@ def solve(model, loads, opts, out, path):
                 if outcome == _CONVERGED:
                     out.jumped[k] = True
                     it = 0  # the next increment may grow again
+            stop = False
+            if outcome == _CONVERGED and checking:
+                field_at(b_prev, d_field, load + trial, field)
+                plane_stable = out_of_plane_stable(
+                    x, r, rod_out, field, grad_out, band_out, model.bw_out, ws
+                )
+                if not plane_stable and np.isnan(out.exit_load[k]):
+                    if trial > opts.exit_load_tolerance:
+                        outcome = _DIVERGED  # cut back to find where the plane is lost
+                    else:
+                        out.exit_load[k] = load + trial
+                        stop = certify == CERTIFY_AND_STOP
             if outcome == _CONVERGED:
                 load += trial
                 plane_ok = True
@@ -571,6 +624,9 @@ def solve(model, loads, opts, out, path):
                     path.step[j] = k
                     path.load[j] = load
                     path.count[0] = j + 1
+                if stop:
+                    out.status[k] = LEFT_PLANE
+                    break
             else:
                 x[:, :] = x_back
                 r[:, :, :] = r_back
@@ -585,8 +641,9 @@ def solve(model, loads, opts, out, path):
                 out.status[k] = MAX_TOTAL
                 break
         out.iterations[k] = iters
-        if out.status[k] != OK:
+        if out.status[k] != OK or not plane_stable:
             out.stable[k] = False
+        if out.status[k] != OK:
             failed = True
         out.x[k] = x
         out.r[k] = r
@@ -595,7 +652,7 @@ def solve(model, loads, opts, out, path):
 
 
 @njit(cache=True, parallel=True)
-def solve_many(model, loads, opts, out):
+def solve_many(model, loads, opts, certify, out):
     """:func:`solve` over a population in parallel: ``loads`` and ``out`` gain a leading design
     axis D (``loads.props`` (D, e, 7), ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps,
     3)). No path is recorded."""
@@ -607,8 +664,11 @@ def solve_many(model, loads, opts, out):
         )  # fmt: skip
         solve(
             model,
-            Loads(loads.props[d], loads.mag[d], loads.fields[d]),
+            Loads(
+                loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d], loads.b0[d]
+            ),  # fmt: skip
             opts,
+            certify,
             Outputs(
                 out.x[d],
                 out.r[d],
@@ -617,6 +677,7 @@ def solve_many(model, loads, opts, out):
                 out.stable[d],
                 out.jumped[d],
                 out.residual[d],
+                out.exit_load[d],
             ),  # fmt: skip
             path,
         )

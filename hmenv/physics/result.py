@@ -40,7 +40,8 @@ class SimulationResult:
         nodes: (n_steps, n_nodes, 3) m, equilibrium node positions at the end of each step.
         rotations: (n_steps, n_nodes, 3, 3), node frames: rotation from the reference.
         converged: (n_steps,) bool, the step reached equilibrium within tolerance.
-        stable: (n_steps,) bool, the equilibrium is stable (positive-definite tangent).
+        stable: (n_steps,) bool, the equilibrium is stable in 3-D (positive-definite tangent;
+            a planar solve's out-of-plane block is checked too).
         jumped: (n_steps,) bool, the ramp into this step passed a limit point (snap-through)
             or left an unstable equilibrium.
         iterations: (n_steps,) int, Newton iterations (static) or time steps (explicit).
@@ -50,6 +51,10 @@ class SimulationResult:
         reason: per step, "" when converged, otherwise why not.
         path: the frames along the ramp, or None if not recorded.
         solver: "static" or "explicit".
+        left_plane: (n_steps,) bool, a problem symmetric about the x-z plane ended the step
+            out of that plane (always False without that symmetry).
+        exit_load: (n_steps,) fraction of the ramp into the step at which a planar path lost
+            out-of-plane stability (static solver; NaN where it did not, or was not checked).
     """
 
     nodes: np.ndarray
@@ -62,6 +67,8 @@ class SimulationResult:
     reason: tuple
     path: Path | None
     solver: str
+    left_plane: np.ndarray
+    exit_load: np.ndarray
 
     @property
     def n_steps(self) -> int:
@@ -78,7 +85,7 @@ class BatchResult:
 
     Attributes:
         nodes: (D, n_steps, n_nodes, 3) m.
-        converged, stable, jumped: (D, n_steps) bool.
+        converged, stable, jumped, left_plane: (D, n_steps) bool, as in SimulationResult.
         iterations: (D, n_steps) int.
     """
 
@@ -87,6 +94,7 @@ class BatchResult:
     stable: np.ndarray
     jumped: np.ndarray
     iterations: np.ndarray
+    left_plane: np.ndarray
 
     def __len__(self) -> int:
         return self.nodes.shape[0]

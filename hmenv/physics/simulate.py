@@ -7,6 +7,13 @@ from .result import BatchResult, SimulationResult
 SOLVERS = ("static", "explicit")
 
 
+def _check_symmetry(symmetry):
+    from .static import SYMMETRIES
+
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
+
+
 def _check_solver(solver):
     if solver not in SOLVERS:
         raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
@@ -23,8 +30,12 @@ def simulate(structure, design, solver="static", record_path=True, **options) ->
         record_path: keep the morphing sequence along each ramp in ``result.path``.
         **options: solver options: for "static" the fields of
             :class:`hmenv.physics.static.StaticOptions` (or ``options=StaticOptions(...)``),
-            ``max_path_frames`` and ``symmetry``; for "explicit" the keywords of
-            :func:`hmenv.physics.explicit.solve_explicit`.
+            ``max_path_frames`` and ``symmetry`` ("auto", the default: planar where stable in
+            3-D, else 3-D; "planar": the paper's planar idealisation; "none": 3-D throughout;
+            see :func:`hmenv.physics.static.solve_static`); for "explicit" the keywords of
+            :func:`hmenv.physics.explicit.solve_explicit`. The explicit dynamics of a problem
+            symmetric about the x-z plane never leaves it unless given an ``imperfection``, so
+            it takes ``symmetry`` only to check it.
     """
     _check_solver(solver)
     if solver == "static":
@@ -36,6 +47,7 @@ def simulate(structure, design, solver="static", record_path=True, **options) ->
         return solve_static(structure, design, record_path, frames, opts, symmetry)
     from .explicit import solve_explicit
 
+    _check_symmetry(options.pop("symmetry", "auto"))
     return solve_explicit(structure, design, record_path=record_path, **options)
 
 
@@ -54,4 +66,5 @@ def simulate_batch(structure, designs, solver="static", **options) -> BatchResul
         return solve_static_batch(structure, designs, opts, symmetry)
     from .explicit import solve_explicit_batch
 
+    _check_symmetry(options.pop("symmetry", "auto"))
     return solve_explicit_batch(structure, designs, **options)

@@ -15,9 +15,10 @@ import scipy.sparse as sp
 from numba import parallel_chunksize
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ..design import Design
 from . import newton
 from .kernels import Rod, assemble, element_workspace
-from .layout import PLANAR_COMPONENTS
+from .layout import OUT_OF_PLANE_COMPONENTS, PLANAR_COMPONENTS, SPATIAL_COMPONENTS
 from .result import BatchResult, Path, SimulationResult
 
 REASONS = {
@@ -26,7 +27,16 @@ REASONS = {
     newton.NOT_FINITE: "the state became non-finite",
     newton.STALLED: "no equilibrium found: the load increment fell below its minimum",
     newton.SKIPPED: "not attempted: an earlier field step failed",
+    newton.LEFT_PLANE: "the planar path lost out-of-plane stability",
 }
+#: Values of ``symmetry``: "auto" solves a problem symmetric about the x-z plane in that plane
+#: while it is stable in 3-D, and in full 3-D from where it is not; "planar" keeps it in the
+#: plane throughout (the paper's idealisation: its dynamics never leaves the plane); "none" solves
+#: in full 3-D from the start. Problems without that symmetry are solved in 3-D by all three.
+SYMMETRIES = ("auto", "planar", "none")
+#: A returned state has left the x-z plane when a node is this far from it (fraction of the
+#: structure's length), or turned this far out of it (rad).
+PLANE_DEPARTURE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,8 @@ class StaticOptions:
         max_iterations: Newton iterations per load increment before it is cut back.
         max_total_iterations: Newton iterations per field step before giving up.
         max_shifted_iterations: iterations of the damped (shifted) descent after a limit point.
+        exit_load_tolerance: where a planar path loses out-of-plane stability, the load (as
+            a fraction of the field step) at which it does so is located to within this.
     """
 
     tolerance: float = 1e-6
@@ -54,6 +66,7 @@ class StaticOptions:
     max_iterations: int = 12
     max_total_iterations: int = 3000
     max_shifted_iterations: int = 2000
+    exit_load_tolerance: float = 1e-3
 
     def __post_init__(self):
         for name in self.__dataclass_fields__:
@@ -91,7 +104,9 @@ class DofMap:
     node_bandwidth: int
 
     @classmethod
-    def of(cls, structure, planar=False) -> DofMap:
+    def of(cls, structure, planar=False, components=None) -> DofMap:
+        """The numbering of ``structure``'s free DOFs: the x-z plane's (``planar``), all six
+        per node, or the node ``components`` given (e.g. layout.OUT_OF_PLANE_COMPONENTS)."""
         conn = structure.elements
         adj = sp.coo_matrix(
             (np.ones(conn.shape[0]), (conn[:, 0], conn[:, 1])), shape=(structure.n_nodes,) * 2
@@ -99,9 +114,10 @@ class DofMap:
         order = reverse_cuthill_mckee((adj + adj.T).tocsr(), symmetric_mode=True)
         if order[0] > order[-1]:
             order = order[::-1]  # a chain keeps its natural order (same bandwidth)
-        active = np.ones((structure.n_nodes, 6), bool)
-        if planar:
-            active[:, [c for c in range(6) if c not in PLANAR_COMPONENTS]] = False
+        if components is None:
+            components = PLANAR_COMPONENTS if planar else SPATIAL_COMPONENTS
+        active = np.zeros((structure.n_nodes, 6), bool)
+        active[:, list(components)] = True
         active[structure.pinned, :3] = False
         active[structure.clamped] = False
         index = -np.ones((structure.n_nodes, 6), np.int64)
@@ -147,6 +163,7 @@ def _prepared(structure, planar):
     """The kernel :data:`newton.Model` and the default element constants (structures are
     immutable, so both are made once per structure)."""
     dofs = DofMap.of(structure, planar=planar)
+    out = DofMap.of(structure, components=OUT_OF_PLANE_COMPONENTS) if planar else None
     model = newton.Model(
         nodes0=structure.nodes,
         conn=structure.elements,
@@ -158,15 +175,50 @@ def _prepared(structure, planar):
         node_index=dofs.node_index,
         node_bw=dofs.node_bandwidth,
         inv_len=newton.inverse_node_lengths(structure.nodes, structure.elements),
+        dof_out=dofs.index if out is None else out.index,
+        n_out=0 if out is None else out.n_dofs,
+        bw_out=0 if out is None else out.bandwidth,
     )
     return model, structure.element_properties()
 
 
-def _kernel_inputs(structure, designs, symmetry):
-    if symmetry not in ("auto", "none"):
-        raise ValueError(f"symmetry: expected 'auto' or 'none', got {symmetry!r}")
-    planar = symmetry == "auto" and is_planar(structure, designs)
-    return _prepared(structure, planar)
+def _plan(structure, designs, symmetry):
+    """(planar, certify): whether to solve in the x-z plane, and the kernel's ``certify``."""
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
+    if symmetry == "none" or not is_planar(structure, designs):
+        return False, newton.NO_CERTIFICATE
+    return True, newton.CERTIFY_AND_STOP if symmetry == "auto" else newton.CERTIFY
+
+
+def left_plane(structure, nodes, rotations, designs) -> np.ndarray:
+    """(..., n_steps) bool: the state has left the x-z plane (by :data:`PLANE_DEPARTURE`).
+
+    ``nodes`` (..., n_steps, n_nodes, 3) m, ``rotations`` (..., n_steps, n_nodes, 3, 3). Always
+    False for a problem without the plane's symmetry, which has no plane to leave.
+    """
+    shape = nodes.shape[:-2]
+    if not is_planar(structure, designs):
+        return np.zeros(shape, bool)
+    length = float(structure.element_lengths().sum())
+    off = np.abs(nodes[..., 1]).max(axis=-1) > PLANE_DEPARTURE * length
+    # sin of the angle a node's y axis has turned out of y: |R e_y - e_y| to first order.
+    turn = np.hypot(rotations[..., 0, 1], rotations[..., 2, 1]).max(axis=-1)
+    return off | (turn > PLANE_DEPARTURE)
+
+
+def _reference_state(structure, lead=()):
+    """(x0, r0, b0) of the reference configuration under no field, with leading axes."""
+    n = structure.n_nodes
+    x0 = np.broadcast_to(structure.nodes, (*lead, n, 3))
+    r0 = np.broadcast_to(np.eye(3), (*lead, n, 3, 3))
+    return x0, r0, np.zeros((*lead, 3))
+
+
+def _exit_field(fields, k, exit_load):
+    """(3,) T: the field at ``exit_load`` of the ramp into step k of ``fields`` (n_steps, 3)."""
+    start = fields[k - 1] if k > 0 else np.zeros(3)
+    return start + exit_load * (fields[k] - start)
 
 
 def _properties(structure, design, default):
@@ -198,33 +250,41 @@ def solve_static(
             ``result.path``.
         max_path_frames: capacity of the path, frames beyond it are dropped.
         options: a :class:`StaticOptions` or a dict of its fields.
-        symmetry: "auto" solves a problem symmetric about the x-z plane (see
-            :func:`is_planar`) in that plane, as the paper's dynamics would; "none" always
-            solves in full 3-D, where a planar path may lose stability out of the plane.
+        symmetry: one of :data:`SYMMETRIES`. With "auto" (the default) a problem symmetric
+            about the x-z plane (see :func:`is_planar`) is solved in that plane while its
+            out-of-plane tangent stays positive definite, which is checked at every converged
+            increment; where it stops being so, the solve goes on in full 3-D from that state
+            and leaves the plane along the unstable mode, as a slightly imperfect beam would.
+            Of the two mirror-image branches it takes the one a fixed rule picks: both have the
+            same shape error against a planar target. "planar" stays in the plane (the paper's
+            idealisation) and reports the loss of stability in ``stable`` and ``exit_load``;
+            "none" solves in 3-D from the start.
     """
     design.check_fits(structure)
     opts = _options(options)
-    model, props = _kernel_inputs(structure, [design], symmetry)
-    out = _outputs((), design.n_steps, structure.n_nodes)
+    planar, certify = _plan(structure, [design], symmetry)
+    model, props = _prepared(structure, planar)
+    props = _properties(structure, design, props)
     cap = int(max_path_frames) if record_path else 0
-    n_nodes = structure.n_nodes
-    buf = newton.PathBuffer(
-        x=np.empty((cap, n_nodes, 3)),
-        r=np.empty((cap, n_nodes, 3, 3)),
-        step=np.empty(cap, np.int64),
-        load=np.empty(cap),
-        count=np.zeros(1, np.int64),
+    out = _outputs((), design.n_steps, structure.n_nodes)
+    buf = _path_buffer(cap, structure.n_nodes)
+    newton.solve(
+        model, _loads(props, design, *_reference_state(structure)), opts, certify, out, buf
     )
-    loads = newton.Loads(_properties(structure, design, props), design.magnetization, design.fields)
-    newton.solve(model, loads, opts, out, buf)
-    path = None
-    if record_path:
-        f = int(buf.count[0])
-        steps = buf.step[:f]
-        starts = np.vstack([np.zeros((1, 3)), design.fields[:-1]])
-        load = buf.load[:f]
-        fields = starts[steps] + load[:, None] * (design.fields[steps] - starts[steps])
-        path = Path(steps, load, fields, buf.x[:f], buf.r[:f])
+    parts = [(0, 0.0, buf)]
+    left = np.flatnonzero(out.status == newton.LEFT_PLANE)
+    if left.size:  # go on in 3-D from where the plane was lost
+        k = int(left[0])
+        load = float(out.exit_load[k])
+        start = (out.x[k].copy(), out.r[k].copy(), _exit_field(design.fields, k, load))
+        rest = _outputs((), design.n_steps - k, structure.n_nodes)
+        buf3 = _path_buffer(max(cap - int(buf.count[0]), 0), structure.n_nodes)
+        model3, _ = _prepared(structure, False)
+        sub = Design(design.magnetization, design.fields[k:], design.shear_modulus)
+        newton.solve(model3, _loads(props, sub, *start), opts, newton.NO_CERTIFICATE, rest, buf3)
+        _merge(out, rest, k)
+        parts.append((k, load, buf3))
+    path = _path(parts, design.fields) if record_path else None
     converged = out.status == newton.OK
     return SimulationResult(
         nodes=out.x,
@@ -237,7 +297,53 @@ def solve_static(
         reason=tuple(REASONS[int(s)] for s in out.status),
         path=path,
         solver="static",
+        left_plane=left_plane(structure, out.x, out.r, [design]),
+        exit_load=out.exit_load,
     )
+
+
+def _loads(props, design, x0, r0, b0) -> newton.Loads:
+    return newton.Loads(props, design.magnetization, design.fields, x0, r0, b0)
+
+
+def _merge(out, rest, k):
+    """Write the 3-D continuation ``rest`` (from step k on) into ``out`` (both Outputs)."""
+    iterations, jumped = out.iterations[k], out.jumped[k]
+    for name in ("x", "r", "status", "iterations", "stable", "jumped", "residual"):
+        getattr(out, name)[k:] = getattr(rest, name)
+    out.iterations[k] += iterations
+    out.jumped[k] |= jumped
+
+
+def _path_buffer(capacity, n_nodes) -> newton.PathBuffer:
+    return newton.PathBuffer(
+        x=np.empty((capacity, n_nodes, 3)),
+        r=np.empty((capacity, n_nodes, 3, 3)),
+        step=np.empty(capacity, np.int64),
+        load=np.empty(capacity),
+        count=np.zeros(1, np.int64),
+    )
+
+
+def _path(parts, fields) -> Path:
+    """One :class:`Path` from the kernel's buffers: ``parts`` = [(first step, its start load,
+    buffer)], a continuation's loads rescaled to the whole ramp of its first step."""
+    steps, loads, xs, rs = [], [], [], []
+    for first, start_load, buf in parts:
+        f = int(buf.count[0])
+        step = buf.step[:f] + first
+        load = buf.load[:f].copy()
+        head = step == first
+        load[head] = start_load + (1.0 - start_load) * load[head]
+        steps.append(step)
+        loads.append(load)
+        xs.append(buf.x[:f])
+        rs.append(buf.r[:f])
+    step = np.concatenate(steps)
+    load = np.concatenate(loads)
+    starts = np.vstack([np.zeros((1, 3)), fields[:-1]])
+    field = starts[step] + load[:, None] * (fields[step] - starts[step])
+    return Path(step, load, field, np.concatenate(xs), np.concatenate(rs))
 
 
 def _outputs(lead, n_steps, n_nodes) -> newton.Outputs:
@@ -251,6 +357,7 @@ def _outputs(lead, n_steps, n_nodes) -> newton.Outputs:
         stable=np.empty(shape, np.bool_),
         jumped=np.empty(shape, np.bool_),
         residual=np.empty(shape),
+        exit_load=np.empty(shape),
     )
 
 
@@ -272,17 +379,30 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
             stable=one.stable[None],
             jumped=one.jumped[None],
             iterations=one.iterations[None],
+            left_plane=one.left_plane[None],
         )
     opts = _options(options)
-    model, default = _kernel_inputs(structure, designs, symmetry)
-    loads = newton.Loads(
-        props=np.stack([_properties(structure, d, default) for d in designs]),
-        mag=np.stack([d.magnetization for d in designs]),
-        fields=np.stack([d.fields for d in designs]),
-    )
+    planar, certify = _plan(structure, designs, symmetry)
+    model, default = _prepared(structure, planar)
+    props = np.stack([_properties(structure, d, default) for d in designs])
+    mags = np.stack([d.magnetization for d in designs])
+    fields = np.stack([d.fields for d in designs])
     out = _outputs((len(designs),), n_steps, structure.n_nodes)
-    with parallel_chunksize(1):  # designs differ in cost: hand them to threads one at a time
-        newton.solve_many(model, loads, opts, out)
+    _solve_many(model, props, mags, fields, _reference_state(structure, (len(designs),)), opts,
+                certify, out)  # fmt: skip
+    left = out.status == newton.LEFT_PLANE
+    model3 = _prepared(structure, False)[0] if left.any() else None
+    for k in range(n_steps):  # designs that lost the plane in step k go on in 3-D together
+        group = np.flatnonzero(left[:, k])
+        if group.size == 0:
+            continue
+        rest = _outputs((group.size,), n_steps - k, structure.n_nodes)
+        b_exit = np.stack([_exit_field(fields[g], k, out.exit_load[g, k]) for g in group])
+        start = (out.x[group, k].copy(), out.r[group, k].copy(), b_exit)
+        _solve_many(model3, props[group], mags[group], fields[group, k:], start, opts,
+                    newton.NO_CERTIFICATE, rest)  # fmt: skip
+        for i, g in enumerate(group):
+            _merge(newton.Outputs(*(a[g] for a in out)), newton.Outputs(*(a[i] for a in rest)), k)
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,
@@ -290,7 +410,15 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
         stable=out.stable & converged,
         jumped=out.jumped,
         iterations=out.iterations,
+        left_plane=left_plane(structure, out.x, out.r, designs),
     )
+
+
+def _solve_many(model, props, mags, fields, start, opts, certify, out):
+    x0, r0, b0 = (np.ascontiguousarray(a) for a in start)
+    loads = newton.Loads(props, mags, np.ascontiguousarray(fields), x0, r0, b0)
+    with parallel_chunksize(1):  # designs differ in cost: hand them to threads one at a time
+        newton.solve_many(model, loads, opts, certify, out)
 
 
 def tangent_stiffness(structure, design, nodes, rotations, field, planar=False):
