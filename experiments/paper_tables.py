@@ -10,15 +10,10 @@ algorithm, our median best error over the seeds beside the paper's.
 from __future__ import annotations
 
 from experiments import benchmark
+from hmenv import paper
 
 #: Published errors (fractions) per task and algorithm: paper Tables 1-4.
-PUBLISHED = {
-    "table1": {"ga": 0.0066, "pso": 0.0017, "sa": 0.0040},
-    "table2": {"ga": 0.0075, "pso": 0.0034, "sa": 0.0071},
-    "table3": {"ga": 0.0180, "pso": 0.0040, "sa": 0.0178},
-    "swimmer-parabola": {"ga": 0.0414, "pso": 0.0352, "sa": 0.0425},
-    "swimmer-sine": {"ga": 0.0285, "pso": 0.0369, "sa": 0.0369},
-}
+PUBLISHED = paper.ALGORITHM_ERRORS
 ALGORITHMS = ("ga", "pso", "sa")
 
 

@@ -34,7 +34,7 @@ import numpy as np
 import hmenv
 from experiments import benchmark
 from hmenv import rerun_log, robots
-from hmenv.design import millitesla
+from hmenv.plotting import millitesla
 
 logger = logging.getLogger(__name__)
 

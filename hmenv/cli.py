@@ -22,6 +22,7 @@ from pathlib import Path
 from . import spaces, tasks
 from .designio import load_task_design, save_design, write_magnetization_table
 from .physics.simulate import SOLVERS, simulate
+from .plotting import write_shapes_png
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 1
@@ -115,19 +116,6 @@ def _import(module, what):
         return importlib.import_module(module)
     except ImportError as exc:
         raise CommandError(f"{what} is not available ({exc})", EXIT_UNAVAILABLE) from None
-
-
-def write_shapes_png(path, task, info) -> Path:
-    """PNG of the target (dashed) against the achieved shape (solid) of each step, in mm.
-
-    ``info``: a step info of :meth:`hmenv.tasks.Task.evaluate_one`.
-    """
-    from matplotlib.image import imsave
-
-    from .envs.hardmag import render_frame
-
-    imsave(path, render_frame(task, task.targets, info))
-    return Path(path)
 
 
 def _design(args) -> int:

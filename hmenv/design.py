@@ -47,8 +47,3 @@ class Design:
                 f"magnetization: expected shape ({structure.n_elements}, 3) for this structure, "
                 f"got {self.magnetization.shape}"
             )
-
-
-def millitesla(fields) -> np.ndarray:
-    """Fields (..., 3) T in mT rounded to 0.1 mT, for labels (no "-0.0")."""
-    return np.round(np.asarray(fields, float) * 1e3, 1) + 0.0

@@ -38,9 +38,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
 
-from .design import millitesla
 from .objective import relative_error
 from .physics.simulate import simulate
+from .plotting import millitesla
 
 logger = logging.getLogger(__name__)
 

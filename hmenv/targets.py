@@ -1,4 +1,4 @@
-"""Target shapes: curves from the clamp, sampled at equal arc length (SPEC section 2).
+"""Target shapes: curves from the clamp, sampled at equal arc length (docs/model.md, "Conventions").
 
 The paper gives its targets as formulas in millimetres (``z = 0.03 x^2``). Every function here
 takes such a formula, with ``unit`` the size of one formula unit in metres (1e-3 by default), and

@@ -1,8 +1,9 @@
 """Tasks: a structure, a design space and one target shape per field step; the paper's cases.
 
-``make("table3")`` builds a registered case (:func:`names` lists them, parameters from SPEC
-section 3); :meth:`Task.custom` builds one from any target curves, field steps and segments.
-:meth:`Task.evaluate` scores a population of design vectors with paper Eq. 17.
+``make("table3")`` builds a registered case (:func:`names` lists them; the paper's data are
+in :mod:`hmenv.paper`, the cases in docs/model.md, "The paper's cases"); :meth:`Task.custom`
+builds one from any target curves, field steps and segments. :meth:`Task.evaluate` scores a
+population of design vectors with paper Eq. 17.
 
 Targets are given as curves in the paper's millimetre formulas and sampled at equal arc length
 from the clamp (:mod:`hmenv.targets`): :class:`Graph` (``z = f(x)``), :class:`Parametric`,
@@ -24,8 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import paper
 from . import targets as _targets
-from .materials import DEFAULT_SHEAR_MODULUS
 from .objective import relative_error
 from .physics.simulate import simulate_batch
 from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, Hybrid
@@ -33,10 +34,10 @@ from .structure import Beam, Structure
 from .targets import MM
 from .validation import finite_array
 
-#: The paper's beam length, m (all cases).
-PAPER_LENGTH = 17.5e-3
-#: Forward solves per optimisation run in the paper (GA 100 x 50, PSO 100 x 50, SA 5000).
-PAPER_BUDGET = 5000
+#: The paper's beam length, m (all cases): :data:`hmenv.paper.LENGTH`.
+PAPER_LENGTH = paper.LENGTH
+#: Forward solves per optimisation run in the paper: :data:`hmenv.paper.BUDGET`.
+PAPER_BUDGET = paper.BUDGET
 #: Random target families of :func:`sample_targets`.
 FAMILIES = ("parabola", "cosine", "sine", "arc")
 
@@ -345,11 +346,11 @@ class Task:
         magnetization=None,
         *,
         length=PAPER_LENGTH,
-        width=0.875e-3,
-        thickness=0.875e-3,
-        n_elements=20,
-        segments=10,
-        shear_modulus=DEFAULT_SHEAR_MODULUS,
+        width=paper.WIDTH,
+        thickness=paper.THICKNESS,
+        n_elements=paper.N_ELEMENTS,
+        segments=paper.SEGMENTS,
+        shear_modulus=paper.SHEAR_MODULUS,
         graded=False,
         torsion="saint-venant",
         budget=PAPER_BUDGET,
@@ -380,11 +381,12 @@ class Task:
         return cls(name, beam, space, nodes, budget, published_error, description)
 
 
-# --- the paper's cases (SPEC section 3) -----------------------------------------------------
+# --- the paper's cases (docs/model.md, "The paper's cases") ----------------------------------
 
 _HYBRID_SWIMMER = [FieldAlong(0.0, 0.03), FieldAlong(-0.03, 0.0)]  # Table 4, along +z
 _HYBRID_GRIPPER = [FieldAlong(0.0, 0.1, (1, 0, 0)), FieldAlong(0.0, 0.1, (1, 0, 0))]  # Table 5
-_NETWORK = {"width": 8.75e-3, "thickness": 0.875e-3}
+_NETWORK = {"width": 10 * paper.WIDTH, "thickness": paper.THICKNESS}  # Table 6
+_GRIPPER = {"width": paper.WIDTH / 2, "thickness": paper.THICKNESS / 2}  # Table 5
 
 
 def _semicircle_up(length):  # Table 5 step 2: z = sqrt(R2² - (x - R2)²), R2 = L / π
@@ -397,7 +399,6 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "fields": [(0.0, 0.0, 10e-3)],
         "magnetization": Continuous(0.0, 114e3),
         "graded": True,
-        "published_error": 0.0017,
         "description": "Table 1: continuous |M| along +x, graded G (Eq. 15), B = 10 mT +z, "
         "z = 0.03 x²",
     },
@@ -405,20 +406,17 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: 3 * (1 - np.cos(0.06 * np.pi * x)))],
         "fields": [(0.0, 0.0, 20e-3)],
         "magnetization": Discrete((-114e3, -76e3, -38e3, 0.0, 38e3, 76e3, 114e3)),
-        "published_error": 0.0034,
         "description": "Table 2: discrete Mx in {-114..114} kA/m, B = 20 mT +z, "
         "z = 3 (1 - cos(0.06 π x))",
     },
     "table3": lambda L: {
         "targets": [Arc(L / MM / np.pi)],
         "fields": [(30e-3, 0.0, 0.0)],
-        "published_error": 0.0040,
         "description": "Table 3: hybrid, B = 30 mT +x, semicircle x = sqrt(R² - (z - R)²), R = L/π",
     },
     "swimmer-parabola": lambda L: {
         "targets": [Graph(lambda x: 0.05 * x**2), Graph(lambda x: -0.2 * x**2)],
         "fields": _HYBRID_SWIMMER,
-        "published_error": 0.0352,
         "description": "Table 4 parabola: hybrid, B1 in [0, 30] mT, B2 in [-30, 0] mT along z, "
         "z1 = 0.05 x², z2 = -0.2 x²",
     },
@@ -428,25 +426,20 @@ _CASES: dict[str, Callable[[float], dict]] = {
             Graph(lambda x: -6 * (1 - np.cos(0.07 * np.pi * x))),
         ],
         "fields": _HYBRID_SWIMMER,
-        "published_error": 0.0285,
         "description": "Table 4 sine: hybrid, B1 in [0, 30] mT, B2 in [-30, 0] mT along z, "
         "z1 = 3 (1 - cos(0.06 π x)), z2 = -6 (1 - cos(0.07 π x))",
     },
     "gripper-sine": lambda L: {
         "targets": [Graph(lambda x: 5.69 * np.sin(0.0306 * np.pi * x)), _semicircle_up(L)],
         "fields": _HYBRID_GRIPPER,
-        "width": 0.4375e-3,
-        "thickness": 0.4375e-3,
-        "published_error": 0.0617,
+        **_GRIPPER,
         "description": "Table 5 case 1: hybrid, B1, B2 in [0, 100] mT along x, "
         "z1 = 5.69 sin(0.0306 π x), z2 = semicircle of radius L/π",
     },
     "gripper-quarter": lambda L: {
         "targets": [Arc(-2 * L / MM / np.pi, start_angle=90.0), _semicircle_up(L)],
         "fields": _HYBRID_GRIPPER,
-        "width": 0.4375e-3,
-        "thickness": 0.4375e-3,
-        "published_error": 0.0174,
+        **_GRIPPER,
         "description": "Table 5 case 2: hybrid, B1, B2 in [0, 100] mT along x, "
         "z1 = quarter circle of radius 2L/π, z2 = semicircle of radius L/π",
     },
@@ -454,14 +447,12 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: -3 * np.sin(0.062 * np.pi * x))],
         "fields": [(0.0, 0.0, 30e-3)],
         **_NETWORK,
-        "published_error": 0.0095,
         "description": "Table 6 beam 1: hybrid, B = 30 mT +z, z = -3 sin(0.062 π x)",
     },
     "network-2": lambda L: {
         "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
         "fields": [(0.0, 0.0, 30e-3)],
         **_NETWORK,
-        "published_error": 0.0100,
         "description": "Table 6 beam 2: hybrid, B = 30 mT +z, z = 3 sin(0.062 π x)",
     },
     # Beams 3 and 4 run along +z in the network, with x = -/+3 sin(0.062 π z) and B along +z.
@@ -472,7 +463,6 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
         "fields": [(30e-3, 0.0, 0.0)],
         **_NETWORK,
-        "published_error": 0.0110,
         "description": "Table 6 beam 3: hybrid, x = -3 sin(0.062 π z) with B = 30 mT +z, in "
         "the beam's own frame: z = 3 sin(0.062 π x), B = 30 mT +x",
     },
@@ -480,7 +470,6 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: -3 * np.sin(0.062 * np.pi * x))],
         "fields": [(30e-3, 0.0, 0.0)],
         **_NETWORK,
-        "published_error": 0.0112,
         "description": "Table 6 beam 4: hybrid, x = 3 sin(0.062 π z) with B = 30 mT +z, in "
         "the beam's own frame: z = -3 sin(0.062 π x), B = 30 mT +x",
     },
@@ -506,5 +495,6 @@ def make(name: str, **overrides) -> Task:
         raise ValueError(
             f"overrides: unknown keyword(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
         )
-    kwargs = {"name": name, **_CASES[name](overrides.get("length", PAPER_LENGTH))}
+    case = _CASES[name](overrides.get("length", PAPER_LENGTH))
+    kwargs = {"name": name, "published_error": paper.BEST_ERRORS[name], **case}
     return Task.custom(**{**kwargs, **overrides})

@@ -1,7 +1,8 @@
 """Independent references for the forward model. Nothing here calls hmenv's physics.
 
-* The closed-form elastica of a rod with uniform axial magnetization (SPEC section 5).
-* A planar shooting solver of the exact rod ODE (SPEC section 1):
+* The closed-form elastica of a rod with uniform axial magnetization (docs/model.md,
+  "Reference solutions").
+* A planar shooting solver of the exact rod ODE (docs/model.md, "The rod model"):
   ``EI theta'' + A |M| (cos(theta + theta_M) Bz - sin(theta + theta_M) Bx) = 0``,
   theta(0) = 0, theta'(L) = 0, with the field ramped by continuation.
 """

@@ -1,16 +1,17 @@
 """The paper's explicit solver (Appendix A) against references it did not produce.
 
-References: the small-deflection formulas and the closed-form elastica (SPEC section 5), an
-exact planar ODE solved by shooting (SPEC section 1), rigid-rotation invariance, and the static
-solver (issue 3's agreement tests). Unless a test
-says otherwise it runs at the paper's settings: 2 s per field step, time step 1e-5 s, zeta = 20.
+References: the small-deflection formulas and the closed-form elastica (docs/model.md,
+"Reference solutions"), an exact planar ODE solved by shooting (docs/model.md, "The rod
+model"), rigid-rotation invariance, and the static solver (issue 3's agreement tests). Unless
+a test says otherwise it runs at the paper's settings: 2 s per field step, time step 1e-5 s,
+zeta = 20.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import PUBLISHED, hybrid_magnetization, published_design
+from helpers import PUBLISHED_DESIGNS, hybrid_magnetization, published_design
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
@@ -41,14 +42,15 @@ def z_fields(*millitesla):
     return np.array([[0.0, 0.0, b * 1e-3] for b in millitesla])
 
 
-TABLE3_PSO = PUBLISHED["table3-pso"][:2]  # (|M| kA/m, theta_M deg) per segment
-TABLE3_FIELD = np.array(PUBLISHED["table3-pso"][2])
+_PSO = PUBLISHED_DESIGNS["table3-pso"]
+TABLE3_PSO = (_PSO.magnitudes_ka_m, _PSO.angles_deg)  # (|M| kA/m, theta_M deg) per segment
+TABLE3_FIELD = np.array(_PSO.fields)
 TABLE4 = ("parabola-pso", "parabola-ga", "sine-ga", "sine-pso")
 
 
 def random_hybrid_designs(n, seed=0):
-    """Hybrid designs (SPEC section 3): |M| in {0, 38, 76, 114} kA/m, theta uniform, one field
-    of 5 to 30 mT at a uniform angle in the x-z plane."""
+    """Hybrid designs (docs/model.md, "The paper's cases"): |M| in {0, 38, 76, 114} kA/m,
+    theta uniform, one field of 5 to 30 mT at a uniform angle in the x-z plane."""
     rng = np.random.default_rng(seed)
     designs = []
     for _ in range(n):
@@ -71,7 +73,8 @@ def mean_distance(a, b):
 
 
 def planar_reference(magnitude, theta, field, ei, area, n_nodes, tip_guess):
-    """Nodes (n_nodes, 3) m of the exact planar equilibrium (SPEC section 1) nearest tip_guess.
+    """Nodes (n_nodes, 3) m of the exact planar equilibrium nearest tip_guess (docs/model.md,
+    "The rod model").
 
     ``(EI th')' + A |M| (cos(th + thM) Bz - sin(th + thM) Bx) = 0``, th(0) = 0, th'(L) = 0,
     solved by shooting on the tip angle from the free end, segment by segment.
@@ -155,7 +158,8 @@ def test_small_deflection_two_halves(beam):
 
 
 def test_closed_form_elastica_q1(beam):
-    # SPEC section 5: uniform axial M, field across the thickness (phi = 90 deg), q = 1.
+    # docs/model.md, "Reference solutions": uniform axial M, field across the thickness
+    # (phi = 90 deg), q = 1.
     ei, area = section(beam)
     b = 1.0 * ei / (area * M_MAX * L**2)
     res = solve_explicit(beam, Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[0, 0, b]]))
@@ -390,8 +394,8 @@ REVERSED = 30e-3 * np.array([-np.cos(TILT), 0.0, np.sin(TILT)])
     ids=["ramped-antiparallel", "reversed-from-parallel"],
 )
 def test_reversal_with_a_5_degree_tilt_lands_on_the_same_branch(beam, static, fields):
-    # SPEC section 5: field antiparallel to M, tilted 5 deg towards +z: the beam flips over
-    # towards +z (tip angle near 169 deg) in both solvers.
+    # docs/model.md, "Reference solutions": field antiparallel to M, tilted 5 deg towards +z:
+    # the beam flips over towards +z (tip angle near 169 deg) in both solvers.
     design = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), fields)
     expl = solve_explicit(beam, design, record_path=False)
     stat = static(beam, design)

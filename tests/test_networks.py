@@ -13,9 +13,9 @@ import json
 
 import numpy as np
 import pytest
-from conftest import (
+from helpers import (
     LENGTH,
-    PUBLISHED,
+    PUBLISHED_DESIGNS,
     SHEAR_MODULUS,
     SIDE,
     hybrid_magnetization,
@@ -32,7 +32,8 @@ from hmenv.structure import RIGID, Rod, network, rotation_about
 from hmenv.tasks import make
 
 # Table 6 PSO rows (|M| kA/m, theta_M deg), used as test designs of the 4 network beams in
-# their tasks' frames (the paper's own errors are not reproduced: SPEC section 4).
+# their tasks' frames (the paper's own errors are not reproduced: docs/model.md, "The paper's
+# cases").
 TABLE6_PSO = [
     ([114, 114, 114, 76, 0, 38, 38, 76, 38, 38],
      [183.6, 182.6, 102.6, 100.4, 0, 84.2, 73.9, 66.7, 55.5, 32.7]),
@@ -142,7 +143,7 @@ def test_the_swimmer_tentacles_take_the_single_beam_shape_to_1e_6_of_L(name):
     np.testing.assert_allclose(left, right * [-1, 1, 1], rtol=0, atol=1e-6 * LENGTH)
     task = make(f"swimmer-{name.split('-')[0]}")
     errors = hmenv.relative_error(shapes, task.targets[:, None]).sum(axis=0)
-    assert errors == pytest.approx(PUBLISHED[name][5] / 100, abs=2e-3)  # SPEC section 4
+    assert errors == pytest.approx(PUBLISHED_DESIGNS[name].independent_error, abs=2e-3)
 
 
 def test_the_gripper_fingers_take_the_single_beam_shape():

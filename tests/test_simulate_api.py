@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LENGTH, PUBLISHED, hybrid_magnetization
+from helpers import LENGTH, hybrid_magnetization, published_design
 
 import hmenv
 from hmenv.physics.static import tangent_stiffness
@@ -70,8 +70,8 @@ def test_a_design_that_does_not_fit_the_structure_is_refused(beam):
 
 
 def test_a_failed_solve_reports_why_and_returns_finite_nodes(beam):
-    row = PUBLISHED["table3-pso"]
-    design = hmenv.Design(hybrid_magnetization(row[0], row[1]), [[0.03, 0, 0], [0.0, 0, 0]])
+    mag = published_design("table3-pso").magnetization
+    design = hmenv.Design(mag, [[0.03, 0, 0], [0.0, 0, 0]])
     res = hmenv.simulate(beam, design, max_total_iterations=3)
     assert not res.converged.any()
     assert "iteration limit" in res.reason[0]

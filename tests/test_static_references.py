@@ -1,10 +1,11 @@
-"""The static solver against references it did not produce (SPEC section 5)."""
+"""The static solver against references it did not produce (docs/model.md,
+"Reference solutions")."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LENGTH, SIDE, hybrid_magnetization, paper_beam, semicircle
+from helpers import LENGTH, SIDE, hybrid_magnetization, paper_beam, semicircle
 from reference import elastica_tip, planar_shape
 from scipy.special import ellipk
 
@@ -36,7 +37,7 @@ def tip_angle(result, step=-1):
     return np.arctan2(d1[2], d1[0])
 
 
-# SPEC section 5, phi = 90 degrees: q, tip angle (deg), x_L / L, z_L / L.
+# docs/model.md, "Reference solutions", phi = 90 degrees: q, tip angle (deg), x_L / L, z_L / L.
 ELASTICA = [(1, 26.434, 0.94357, 0.30172), (2, 44.791, 0.83936, 0.49346),
             (5, 69.636, 0.61237, 0.71379)]  # fmt: skip
 
@@ -50,8 +51,9 @@ def test_elastica_tip_within_0p2_percent_of_length(q, angle, x_tip, z_tip):
     assert np.degrees(tip_angle(res)) == pytest.approx(angle, abs=0.2)
 
 
-def test_elastica_closed_form_reproduces_the_spec_table():
-    # Guards the reference itself: the quadrature of the first integral against SPEC's values.
+def test_elastica_closed_form_reproduces_the_tabulated_values():
+    # Guards the reference itself: the quadrature of the first integral against the
+    # tabulated values of docs/model.md.
     for q, angle, x_tip, z_tip in ELASTICA:
         theta, x, z = elastica_tip(q, np.pi / 2)
         assert np.degrees(theta) == pytest.approx(angle, abs=2e-3)

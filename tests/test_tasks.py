@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hmenv import tasks
+from hmenv import paper, tasks
 from hmenv.design import Design
 from hmenv.objective import total_error
 from hmenv.physics.simulate import simulate_batch
@@ -26,13 +26,6 @@ CASES = {
     "network-3": (1, 20, 8.75e-3, 0.0110),
     "network-4": (1, 20, 8.75e-3, 0.0112),
 }
-
-
-def _hybrid_design(mag_ka, theta_deg, fields):
-    """A paper-table design: per-segment |M| (kA/m) and θᴹ (deg), 2 elements per segment."""
-    m = np.repeat(np.asarray(mag_ka) * 1e3, 2)
-    th = np.radians(np.repeat(theta_deg, 2))
-    return Design(np.stack([m * np.cos(th), 0 * m, m * np.sin(th)], 1), fields)
 
 
 def _assert_chords_of_equal_arcs(nodes):
@@ -168,29 +161,13 @@ def test_evaluate_is_eq17_over_one_batch_solve():
 
 
 @pytest.mark.parametrize(
-    ("name", "design", "expected"),
-    [  # SPEC section 4: the independent planar solver's error of the published designs
-        (
-            "table3",
-            _hybrid_design(
-                [38, 76, 0, 76, 38, 76, 76, 114, 114, 114],
-                [198.3, 158.8, 0, 16.6, 224.5, 240.5, 194.3, 226.3, 168.3, 161.8],
-                [[0.03, 0, 0]],
-            ),
-            0.0178,
-        ),
-        (
-            "swimmer-parabola",
-            _hybrid_design(
-                [114, 114, 114, 114, 0, 0, 0, 0, 0, 114],
-                [0, 0, 105.3, 39.7, 0, 0, 0, 0, 0, 359.5],
-                [[0, 0, 0.0234], [0, 0, -0.0258]],
-            ),
-            0.0360,
-        ),
-    ],
+    ("name", "published"),
+    [("table3", "table3-ga"), ("swimmer-parabola", "parabola-pso")],
 )
-def test_published_designs_reproduce(name, design, expected):
+def test_published_designs_reproduce(name, published):
+    # docs/model.md, "The paper's cases": the independent planar solver's error of the design
+    design = paper.published_design(published)
+    expected = paper.PUBLISHED_DESIGNS[published].independent_error
     task = tasks.make(name)
     error, info = task.evaluate_one(task.space.encode(design))
     assert info["converged"].all()

@@ -10,9 +10,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..design import millitesla
 from ..physics.simulate import SOLVERS
-from ..targets import MM
+from ..plotting import render_frame
 from ..tasks import FAMILIES, Task, check_families, make, sample_targets
 
 RENDER_MODES = ("rgb_array",)
@@ -252,37 +251,3 @@ def _as_task(task) -> Task:
     if not isinstance(task, Task):
         raise ValueError(f"task: expected a task name or a hmenv.tasks.Task, got {task!r}")
     return task
-
-
-def render_frame(task: Task, targets, info=None) -> np.ndarray:
-    """(H, W, 3) uint8: target (dashed) and achieved (solid) x-z shapes of each step, in mm.
-
-    ``targets``: (n_steps, N + 1, 3) m; ``info``: a step info (nodes, step errors, fields) or
-    None to draw the targets only. Uses matplotlib's Agg canvas (no display, no pyplot).
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    n_steps = targets.shape[0]
-    fig = Figure(figsize=(3.2 * n_steps, 3.4), dpi=80, layout="constrained")
-    canvas = FigureCanvasAgg(fig)
-    half = task.length / MM
-    for k, ax in enumerate(fig.subplots(1, n_steps, squeeze=False)[0]):
-        t = targets[k] / MM
-        ax.plot(t[:, 0], t[:, 2], "o--", color="0.5", ms=3, label="target")
-        title = f"step {k + 1}"
-        if info is not None:
-            x = info["nodes"][k] / MM
-            ax.plot(x[:, 0], x[:, 2], "-", color="tab:red", lw=2, label="achieved")
-            b = millitesla(info["fields"][k])
-            title += f": {100 * info['step_errors'][k]:.2f} %, B = ({b[0]:.1f}, {b[2]:.1f}) mT"
-            if not info["converged"][k]:
-                title += " (not converged)"
-        ax.set(xlim=(-half, half), ylim=(-half, half), xlabel="x (mm)", ylabel="z (mm)")
-        ax.set_aspect("equal")
-        ax.set_title(title, fontsize=8)
-        ax.legend(fontsize=7, loc="lower left")
-    if info is not None:
-        fig.suptitle(f"{task.name}: error {100 * info['error']:.2f} %", fontsize=9)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()

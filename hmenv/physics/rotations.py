@@ -14,20 +14,6 @@ from numba import njit
 _SMALL = 0.05  # below this angle (rad) series expansions replace the closed forms
 
 
-@njit(cache=True, inline="always")
-def skew_into(v, out):
-    """out = [v]x, the cross-product matrix of v, so that [v]x w = v x w."""
-    out[0, 0] = 0.0
-    out[0, 1] = -v[2]
-    out[0, 2] = v[1]
-    out[1, 0] = v[2]
-    out[1, 1] = 0.0
-    out[1, 2] = -v[0]
-    out[2, 0] = -v[1]
-    out[2, 1] = v[0]
-    out[2, 2] = 0.0
-
-
 @njit(cache=True)
 def exp_into(v, out):
     """out = exp([v]x) (Rodrigues' formula)."""

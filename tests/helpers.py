@@ -1,0 +1,59 @@
+"""Helpers shared by the tests: the paper's beam and designs (from :mod:`hmenv.paper`) and
+target nodes built straight from the paper's formulas, apart from :mod:`hmenv.tasks`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import hmenv
+from hmenv.paper import (
+    LENGTH,
+    PUBLISHED_DESIGNS,
+    SHEAR_MODULUS,
+    hybrid_magnetization,
+    published_design,
+)
+from hmenv.paper import WIDTH as SIDE  # the paper's beam has a square section
+from hmenv.paper import beam as paper_beam
+
+__all__ = [
+    "LENGTH",
+    "PUBLISHED_DESIGNS",
+    "SHEAR_MODULUS",
+    "SIDE",
+    "graph",
+    "hybrid_magnetization",
+    "paper_beam",
+    "paper_targets",
+    "published_design",
+    "semicircle",
+]
+
+
+def semicircle(n_elements: int = 20) -> np.ndarray:
+    """(n_elements + 1, 3) m: Table 3's semicircle of radius L / π, at equal arc length."""
+    r = 17.5 / np.pi
+    return hmenv.targets.parametric(
+        lambda t: (r * np.sin(t), r * (1 - np.cos(t))), np.pi, LENGTH, n_elements
+    )
+
+
+def graph(func, n_elements: int = 20) -> np.ndarray:
+    """(n_elements + 1, 3) m: the graph z = func(x) (mm) at equal arc length."""
+    return hmenv.targets.explicit(func, LENGTH, n_elements)
+
+
+def paper_targets(task: str, n_elements: int = 20) -> np.ndarray:
+    """(n_steps, n_elements + 1, 3) m: the targets of a published design's task (Tables 3-4)."""
+    if task == "table3":
+        return np.stack([semicircle(n_elements)])
+    if task == "swimmer-parabola":
+        curves = [lambda x: 0.05 * x**2, lambda x: -0.2 * x**2]
+    elif task == "swimmer-sine":
+        curves = [
+            lambda x: 3 * (1 - np.cos(0.06 * np.pi * x)),
+            lambda x: -6 * (1 - np.cos(0.07 * np.pi * x)),
+        ]
+    else:
+        raise ValueError(f"task: no published design for {task!r}")
+    return np.stack([graph(c, n_elements) for c in curves])
