@@ -19,7 +19,8 @@ import logging
 import sys
 from pathlib import Path
 
-from . import spaces, tasks
+from . import tasks
+from .describe import describe_domain, describe_field, vector
 from .designio import load_task_design, save_design, write_magnetization_table
 from .physics.simulate import SOLVERS, simulate
 from .plotting import write_shapes_png
@@ -36,36 +37,7 @@ class CommandError(Exception):
         self.code = code
 
 
-# --- describing tasks -----------------------------------------------------------------------
-
-
-def _vec(v, scale=1.0) -> str:
-    return "(" + ", ".join(f"{scale * c + 0.0:g}" for c in v) + ")"  # + 0.0: no "-0"
-
-
-def _ka(values) -> str:
-    return ", ".join(f"{v / 1e3:g}" for v in values)
-
-
-def describe_domain(domain) -> str:
-    """One line on a per-segment magnetization domain, in kA/m."""
-    if isinstance(domain, spaces.Continuous):
-        bounds = _ka([domain.low, domain.high])
-        return f"continuous M in [{bounds}] kA/m along {_vec(domain.direction)}"
-    if isinstance(domain, spaces.Discrete):
-        return f"discrete M in {{{_ka(domain.values)}}} kA/m along {_vec(domain.direction)}"
-    if isinstance(domain, spaces.Hybrid):
-        return f"hybrid |M| in {{{_ka(domain.magnitudes)}}} kA/m, θᴹ in [0°, 360°) in x-z"
-    return f"free 3-D |M| in [0, {domain.high / 1e3:g}] kA/m, any direction"
-
-
-def describe_field(spec) -> str:
-    """One line on a field-step spec, in mT."""
-    if isinstance(spec, spaces.FixedField):
-        return f"fixed {_vec(spec.field, 1e3)} mT"
-    if isinstance(spec, spaces.FieldAlong):
-        return f"B in [{1e3 * spec.low:g}, {1e3 * spec.high:g}] mT along {_vec(spec.direction)}"
-    return f"|B| in [0, {1e3 * spec.high:g}] mT, any direction"
+# --- tasks ---------------------------------------------------------------------------------
 
 
 def _tasks(args) -> int:
@@ -215,7 +187,7 @@ def _simulate(args) -> int:
     for k in range(result.n_steps):
         reason = f"  {result.reason[k]}" if result.reason[k] else ""
         print(
-            f"{k + 1:>4}  {_vec(design.fields[k], 1e3):<22}  {100 * sc.step_errors[0, k]:>7.3f}"
+            f"{k + 1:>4}  {vector(design.fields[k], 1e3):<22}  {100 * sc.step_errors[0, k]:>7.3f}"
             f"  {str(bool(result.converged[k])):>9}  {str(bool(result.stable[k])):>6}"
             f"  {int(result.iterations[k]):>10}  {result.residual[k]:>8.2e}{reason}"
         )

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import tasks
+from .describe import describe_field, vector
 from .design import Design
 
 FORMAT = "hmenv-design"
@@ -45,6 +46,21 @@ TABLE_COLUMNS = (
     "Mz_A_per_m",
     "G_kPa",
 )
+#: The keys of a design file, and those it must have.
+KEYS = (
+    "format",
+    "version",
+    "task",
+    "task_overrides",
+    "units",
+    "magnetization",
+    "fields",
+    "shear_modulus",
+    "meta",
+)
+REQUIRED_KEYS = ("format", "version", "task", "units", "magnetization", "fields")
+#: Largest number of field steps a design file may hold.
+MAX_FIELD_STEPS = 1000
 _RELATIVE_TOLERANCE = 1e-9
 
 
@@ -116,28 +132,66 @@ def load_task_design(path) -> tuple[tasks.Task, Design, dict]:
         doc = json.loads(Path(path).read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"file: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError("file: nested too deeply to be a design file") from None
     if not isinstance(doc, dict):
         raise ValueError("file: expected a JSON object")
-    for key in ("format", "version", "task", "units", "magnetization", "fields"):
-        if key not in doc:
-            raise ValueError(f"{key}: missing")
+    _check_keys("file", doc, KEYS, REQUIRED_KEYS)
     if doc["format"] != FORMAT:
         raise ValueError(f"format: expected {FORMAT!r}, got {doc['format']!r}")
-    if doc["version"] != VERSION:
-        raise ValueError(f"version: expected {VERSION}, got {doc['version']!r}")
+    version = doc["version"]
+    if isinstance(version, bool) or version != VERSION or not isinstance(version, int):
+        raise ValueError(f"version: expected {VERSION}, got {version!r}")
     units = doc["units"]
     if not isinstance(units, dict):
         raise ValueError("units: expected an object")
+    _check_keys("units", units, tuple(UNITS), tuple(UNITS))
     for key, unit in UNITS.items():
-        if units.get(key) != unit:
-            raise ValueError(f"units.{key}: expected {unit!r}, got {units.get(key)!r}")
+        if units[key] != unit:
+            raise ValueError(f"units.{key}: expected {unit!r}, got {units[key]!r}")
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError("meta: expected an object")
-    task = _task(doc["task"], _overrides(doc.get("task_overrides")))
+    name, overrides = doc["task"], _overrides(doc.get("task_overrides"))
+    _check_sizes(doc, name, overrides)  # before the task or the design is built
+    task = _task(name, overrides)
     design = Design(doc["magnetization"], doc["fields"], doc.get("shear_modulus"))
     check_design(task, design)
     return task, design, meta
+
+
+def _check_keys(where: str, doc: dict, known: tuple[str, ...], required: tuple[str, ...]) -> None:
+    """ValueError naming the unknown (misspelt) or missing keys of ``doc``."""
+    unknown = [k for k in doc if k not in known]
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; known: {', '.join(known)}"
+        )
+    missing = [k for k in required if k not in doc]
+    if missing:
+        prefix = "" if where == "file" else f"{where}."
+        raise ValueError(f"{prefix}{missing[0]}: missing")
+
+
+def _check_sizes(doc: dict, name: object, overrides: dict) -> None:
+    """ValueError unless the task's element count is bounded and the arrays of ``doc`` have
+    one row per element (magnetization, shear_modulus) and at most one per field step."""
+    _check_task_name(name)
+    try:
+        n_elements = tasks.element_count(name, **overrides)
+    except ValueError as exc:
+        raise ValueError(f"task_overrides: {exc}") from None
+    for key in ("magnetization", "shear_modulus"):
+        value = doc.get(key)
+        if key == "shear_modulus" and value is None:
+            continue
+        if not isinstance(value, list) or len(value) != n_elements:
+            got = f"{len(value)} rows" if isinstance(value, list) else type(value).__name__
+            raise ValueError(
+                f"{key}: expected a list of {n_elements} rows (one per element), got {got}"
+            )
+    if not isinstance(doc["fields"], list) or len(doc["fields"]) > MAX_FIELD_STEPS:
+        raise ValueError(f"fields: expected a list of at most {MAX_FIELD_STEPS} field steps")
 
 
 def check_design(task: tasks.Task, design: Design) -> None:
@@ -164,14 +218,18 @@ def check_design(task: tasks.Task, design: Design) -> None:
         scale = max(float(np.linalg.norm(b)), 1.0)
         if not np.allclose(spec.decode(spec.encode(b)), b, rtol=0.0, atol=1e-9 * scale):
             raise ValueError(
-                f"fields: step {k + 1} = {tuple(b.tolist())} T is outside task "
-                f"{task.name!r}'s range for that step: {spec!r}"
+                f"fields: step {k + 1} = {vector(b, 1e3)} mT is outside task "
+                f"{task.name!r}'s range for that step: {describe_field(spec)}"
             )
 
 
-def _task(name, overrides) -> tasks.Task:
+def _check_task_name(name: object) -> None:
     if not isinstance(name, str) or name not in tasks.names():
         raise ValueError(f"task: unknown task {name!r}; registered: {', '.join(tasks.names())}")
+
+
+def _task(name: str, overrides: dict) -> tasks.Task:
+    _check_task_name(name)
     try:
         return tasks.make(name, **overrides)
     except (TypeError, ValueError) as exc:

@@ -38,7 +38,7 @@ import numpy as np
 
 from .design import Design
 from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus
-from .validation import finite_array
+from .validation import finite_array, real_array
 
 #: |M| values of the paper's hybrid domain (Tables 3-6), A/m.
 PAPER_MAGNITUDES = (0.0, 38e3, 76e3, 114e3)
@@ -435,10 +435,7 @@ class DesignSpace:
 
         Raises ValueError naming ``name`` if u is not numeric, has the wrong shape or holds NaN.
         """
-        try:
-            arr = np.array(u, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: cannot be read as a float array ({exc})") from None
+        arr = real_array(name, u)  # text and complex values are refused
         d = self.dimension
         ok = arr.ndim == 2 and arr.shape[1] == d if batched else arr.shape == (d,)
         if not ok:

@@ -21,14 +21,16 @@ import dataclasses
 import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from . import paper
 from . import targets as _targets
+from .design import Design
 from .objective import relative_error
-from .physics.simulate import simulate_batch
+from .physics.result import SimulationResult
+from .physics.simulate import simulate, simulate_batch
 from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, Hybrid
 from .structure import Beam, Structure
 from .targets import MM
@@ -38,6 +40,8 @@ from .validation import finite_array
 PAPER_LENGTH = paper.LENGTH
 #: Forward solves per optimisation run in the paper: :data:`hmenv.paper.BUDGET`.
 PAPER_BUDGET = paper.BUDGET
+#: Largest element count of a task, checked before anything is allocated.
+MAX_ELEMENTS = 100_000
 #: Random target families of :func:`sample_targets`.
 FAMILIES = ("parabola", "cosine", "sine", "arc")
 
@@ -191,6 +195,15 @@ def nonconverged_error(targets, length) -> np.ndarray:
     return 1.0 + t.shape[-2] * float(length) / np.linalg.norm(t, axis=-1).sum(axis=-1)
 
 
+class Solution(NamedTuple):
+    """One solved design (:meth:`Task.solve`): its penalised error, its info dict (keys as in
+    :meth:`Task.evaluate_detailed`) and the solver's result (with ``path`` if recorded)."""
+
+    error: float
+    info: dict[str, Any]
+    result: SimulationResult
+
+
 class Score(NamedTuple):
     """Penalised errors of D designs over S steps (dimensionless)."""
 
@@ -314,29 +327,55 @@ class Task:
         (n_steps, n_nodes, 3) m as the solver returned them.
         """
         designs, res, sc = self._solve(X, solver, targets)
-        infos = []
-        for i, d in enumerate(designs):
-            g = self.structure.shear_modulus if d.shear_modulus is None else d.shear_modulus
-            infos.append(
-                {
-                    "error": float(sc.error[i]),
-                    "shape_error": float(sc.shape_error[i]),
-                    "penalty": float(sc.penalty[i]),
-                    "step_errors": sc.step_errors[i],
-                    "converged": sc.converged[i],
-                    "stable": np.asarray(res.stable[i], bool),
-                    "magnetization": d.magnetization,
-                    "fields": d.fields,
-                    "shear_modulus": g.copy(),
-                    "nodes": res.nodes[i],
-                }
-            )
+        infos = [self._info(d, sc, i, res.stable[i], res.nodes[i]) for i, d in enumerate(designs)]
         return sc.error, infos
+
+    def _info(self, design: Design, sc: Score, i: int, stable, nodes) -> dict[str, Any]:
+        """The info dict of design ``i`` of a score (keys as in :meth:`evaluate_detailed`)."""
+        g = self.structure.shear_modulus if design.shear_modulus is None else design.shear_modulus
+        return {
+            "error": float(sc.error[i]),
+            "shape_error": float(sc.shape_error[i]),
+            "penalty": float(sc.penalty[i]),
+            "step_errors": sc.step_errors[i],
+            "converged": sc.converged[i],
+            "stable": np.asarray(stable, bool),
+            "magnetization": design.magnetization,
+            "fields": design.fields,
+            "shear_modulus": g.copy(),
+            "nodes": nodes,
+        }
 
     def evaluate_one(self, x, solver="static") -> tuple[float, dict]:
         """(error, info) of one design vector (d,); info as in :meth:`evaluate_detailed`."""
         _, infos = self.evaluate_detailed(self.space.clip(x, "x")[None], solver)
         return infos[0]["error"], infos[0]
+
+    def solve(
+        self, x: np.ndarray | Design, solver: str = "static", *, record_path: bool = True, **options
+    ) -> Solution:
+        """One forward solve of a design: its score and its :class:`SimulationResult` together.
+
+        ``x``: a design vector (d,) (clipped to [-1, 1]) or a :class:`~hmenv.design.Design`
+        that fits the structure and has one field per step. ``record_path`` keeps the morphing
+        sequence in ``result.path``; ``options`` go to :func:`hmenv.simulate` (e.g.
+        ``time_step=`` for the explicit solver). The error and info equal those of
+        :meth:`evaluate_one` for the same design.
+        """
+        if isinstance(x, Design):
+            design = x
+            design.check_fits(self.structure)
+            if design.n_steps != self.n_steps:
+                raise ValueError(
+                    f"x: task {self.name!r} has {self.n_steps} field step(s), "
+                    f"the design has {design.n_steps}"
+                )
+        else:
+            design = self.space.decode(self.space.clip(x, "x"))
+        result = simulate(self.structure, design, solver, record_path, **options)
+        sc = score(result.nodes[None], result.converged[None], self.targets, self.length)
+        info = self._info(design, sc, 0, result.stable, result.nodes)
+        return Solution(info["error"], info, result)
 
     @classmethod
     def custom(
@@ -374,6 +413,17 @@ class Task:
                 ``graded``: Eq. 15 sets it from |M|). torsion: see :class:`Structure`.
             budget, published_error, name, description: as in :class:`Task`.
         """
+        check_count("n_elements", n_elements, MAX_ELEMENTS)  # before the beam is built
+        if isinstance(segments, int | np.integer):
+            check_count("segments", segments, n_elements)
+        elif (
+            not isinstance(segments, Sequence | np.ndarray)
+            or isinstance(segments, str | bytes)
+            or not all(
+                isinstance(k, int | np.integer) and not isinstance(k, bool) for k in segments
+            )
+        ):
+            raise ValueError(f"segments: expected an int or a sequence of ints, got {segments!r}")
         beam = Beam.cantilever(length, width, thickness, n_elements, shear_modulus, torsion=torsion)
         domain = Hybrid() if magnetization is None else magnetization
         space = DesignSpace(n_elements, segments, domain, fields, graded)
@@ -474,6 +524,24 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "the beam's own frame: z = -3 sin(0.062 π x), B = 30 mT +x",
     },
 }
+
+
+def check_count(name: str, value: Any, high: int) -> int:
+    """``value`` as an int, or ValueError naming ``name`` unless it is an int in [1, high]."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 1 <= value <= high:
+        raise ValueError(f"{name}: expected an int in [1, {high}], got {value!r}")
+    return int(value)
+
+
+def element_count(name: str, **overrides: Any) -> int:
+    """The element count of ``make(name, **overrides)``, checked, without building the task."""
+    if name not in _CASES:
+        raise ValueError(f"name: unknown task {name!r}; registered: {', '.join(_CASES)}")
+    case = _CASES[name](PAPER_LENGTH)
+    default = inspect.signature(Task.custom).parameters["n_elements"].default
+    return check_count(
+        "n_elements", overrides.get("n_elements", case.get("n_elements", default)), MAX_ELEMENTS
+    )
 
 
 def names() -> tuple[str, ...]:

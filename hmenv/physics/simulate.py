@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..design import Design
+from ..structure import Structure
 from .result import BatchResult, SimulationResult
 
 SOLVERS = ("static", "explicit")
@@ -10,6 +12,16 @@ SOLVERS = ("static", "explicit")
 def _check_solver(solver):
     if solver not in SOLVERS:
         raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+
+
+def _check_types(structure, *designs) -> None:
+    """ValueError naming the argument unless ``structure`` is a Structure and each of
+    ``designs`` a Design."""
+    if not isinstance(structure, Structure):
+        raise ValueError(f"structure: expected a hmenv.Structure, got {type(structure).__name__}")
+    for design in designs:
+        if not isinstance(design, Design):
+            raise ValueError(f"design: expected a hmenv.Design, got {type(design).__name__}")
 
 
 def simulate(structure, design, solver="static", record_path=True, **options) -> SimulationResult:
@@ -26,6 +38,7 @@ def simulate(structure, design, solver="static", record_path=True, **options) ->
             ``max_path_frames`` and ``symmetry``; for "explicit" the keywords of
             :func:`hmenv.physics.explicit.solve_explicit`.
     """
+    _check_types(structure, design)
     _check_solver(solver)
     if solver == "static":
         from .static import solve_static
@@ -45,6 +58,9 @@ def simulate_batch(structure, designs, solver="static", **options) -> BatchResul
     ``designs`` is a sequence of :class:`hmenv.Design` with the same number of field steps.
     Returns a :class:`BatchResult` whose arrays gain a leading design axis.
     """
+    _check_types(structure)
+    if isinstance(designs, Design):
+        raise ValueError("designs: expected a sequence of designs, got one Design (use simulate)")
     _check_solver(solver)
     if solver == "static":
         from .static import solve_static_batch
