@@ -31,6 +31,8 @@ step's target from a pool of curves drawn beforehand (sampling a curve costs abo
 **Reproducibility.** The seed sets torch's, numpy's and Python's generators (SB3's
 ``set_random_seed``) and env i's (seed + i); the callers' global generator states are restored
 afterwards. The same seed gives the identical result on the same machine and thread count.
+Any int >= 0 is a seed, ``np.int64`` too; one of 2**32 or more is first mapped to a 32-bit seed
+by numpy's ``SeedSequence`` (SB3 seeds numpy's legacy generator, which takes 32 bits).
 
 stable-baselines3 and torch are the optional ``rl`` extra; without them, making an RL agent
 raises an ImportError that says how to install them (:func:`require_rl`).
@@ -86,6 +88,13 @@ def _global_random_restored():
         random.setstate(states[0])
         np.random.set_state(states[1])  # noqa: NPY002
         torch.set_rng_state(states[2])
+
+
+def _sb3_seed(seed: int | np.integer) -> int:
+    """A seed SB3 and Gymnasium take (a Python int below 2**32, as ``np.random.seed`` needs):
+    ``seed`` itself when it is one, else a 32-bit seed drawn from it by numpy's SeedSequence."""
+    seed = int(seed)
+    return seed if seed < 2**32 else int(np.random.SeedSequence(seed).generate_state(1)[0])
 
 
 class PooledTargets(gym.Wrapper):
@@ -248,9 +257,10 @@ class RLAgent(Agent):
         check_int("steps", steps, 0)
         check_int("seed", seed, 0)
         tracker = _Tracker(task, steps, callback)
+        sb3_seed = _sb3_seed(seed)
         with _global_random_restored():
-            env = self.make_env(task, seed, random_targets, families, target_pool)
-            model = self.algorithm("MlpPolicy", env, seed=seed, **self.model_kwargs())
+            env = self.make_env(task, sb3_seed, random_targets, families, target_pool)
+            model = self.algorithm("MlpPolicy", env, seed=sb3_seed, **self.model_kwargs())
             vector_steps = steps // self.n_envs
             if vector_steps:
                 model.learn(vector_steps * self.n_envs, callback=tracker)

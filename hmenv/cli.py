@@ -2,12 +2,13 @@
 
     hmenv tasks
     hmenv design TASK --agent NAME --budget N --seed S [--rrd PATH] [--out DIR]
-    hmenv replay DESIGN.json [--solver explicit] [--rrd PATH]
-    hmenv simulate DESIGN.json [--solver explicit]
+    hmenv replay DESIGN.json [--solver explicit [--time-step DT]] [--rrd PATH]
+    hmenv simulate DESIGN.json [--solver explicit [--time-step DT]]
     hmenv benchmark ...   (forwarded to experiments.benchmark)
 
-Design files are described in :mod:`hmenv.designio`. A bad design file exits with code 2 and
-its message on stderr.
+Design files are described in :mod:`hmenv.designio`. Exit codes: 0 done, 2 a command-line
+mistake or a bad file (one line on stderr), 1 a missing optional package, 130 interrupted
+(Ctrl-C; ``hmenv design`` first writes the best design so far).
 """
 
 from __future__ import annotations
@@ -16,25 +17,44 @@ import argparse
 import importlib
 import json
 import logging
+import math
+import os
 import sys
 from pathlib import Path
+from typing import NoReturn
+
+import numpy as np
 
 from . import tasks
 from .describe import describe_domain, describe_field, vector
 from .designio import load_task_design, save_design, write_magnetization_table
-from .physics.simulate import SOLVERS, simulate
+from .physics.simulate import SOLVERS
 from .plotting import write_shapes_png
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 1
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away (``hmenv tasks | head``)
+#: The compiled modules of hmenv.physics each solver needs (for the cold-cache message).
+_SOLVER_MODULES = {
+    "static": ("banded", "kernels", "newton", "rotations"),
+    "explicit": ("explicit_kernels", "rotations"),
+}
 
 
 class CommandError(Exception):
     """A failure reported as ``hmenv: error: ...`` on stderr with ``code`` as the exit code."""
 
-    def __init__(self, message, code=EXIT_BAD_INPUT):
+    def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
         super().__init__(message)
         self.code = code
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose mistakes are one line on stderr and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 # --- tasks ---------------------------------------------------------------------------------
@@ -68,6 +88,8 @@ def _hyperparameter(text) -> tuple[str, object]:
         return key, json.loads(value)
     except json.JSONDecodeError:
         return key, value
+    except RecursionError:
+        raise argparse.ArgumentTypeError(f"{key}: value nested too deeply") from None
 
 
 def _int_at_least(low):
@@ -81,6 +103,43 @@ def _int_at_least(low):
         return value
 
     return parse
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive time in s, got {text!r}")
+    return value
+
+
+def kernels_cached(solver: str = "static") -> bool:
+    """Whether numba's on-disk cache holds up-to-date compiled kernels for ``solver``.
+
+    A heuristic on the cache index files (``__pycache__/MODULE.*.nbi``, or under
+    ``NUMBA_CACHE_DIR``): each module ``solver`` needs has an index newer than its source.
+    """
+    from . import physics
+
+    source_dir = Path(physics.__file__).parent
+    cache_dirs = [source_dir / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        cache_dirs += [
+            p for p in Path(os.environ["NUMBA_CACHE_DIR"]).rglob("physics") if p.is_dir()
+        ]
+    for module in _SOLVER_MODULES[solver]:
+        source = (source_dir / f"{module}.py").stat().st_mtime
+        index = [f for d in cache_dirs if d.is_dir() for f in d.glob(f"{module}.*.nbi")]
+        if not any(f.stat().st_mtime >= source for f in index):
+            return False
+    return True
+
+
+def _announce_compilation(solver: str = "static") -> None:
+    if not kernels_cached(solver):
+        print("hmenv: compiling kernels (once, about a minute)", file=sys.stderr, flush=True)
 
 
 def _import(module, what):
@@ -105,41 +164,67 @@ def _design(args) -> int:
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
+    _announce_compilation()
+    task.evaluate(np.zeros((1, task.dimension)))  # compile (or load) before the ETA starts
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
     recorder = rerun_log.SearchRecorder(rec, task)
-    with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
+    run = None
+    try:
+        with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
 
-        def callback(generation, X, errors, state=None):
-            recorder(generation, X, errors, state)
-            bar.update(len(errors))
-            bar.set_postfix(best=f"{100 * recorder.best_error:.3g} %", refresh=False)
+            def callback(generation, X, errors, state=None):
+                recorder(generation, X, errors, state)
+                bar.update(len(errors))
+                bar.set_postfix(best=f"{100 * recorder.best_error:.3g} %", refresh=False)
 
-        run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback)
+            run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback)
+    except KeyboardInterrupt:
+        if recorder.best_x is None:
+            rerun_log.close_recording(rec)
+            print("hmenv: interrupted before the first solve; nothing written", file=sys.stderr)
+            return EXIT_INTERRUPTED
     recorder.close()
-    design = run.best_design
-    error, info = task.evaluate_one(run.best_x)
-    rerun_log.log_morph(rec, task.structure, design, simulate(task.structure, design), task.targets)
+    if run is None:  # interrupted: the best the search had evaluated
+        best_x, n_evaluations, search_best = (
+            recorder.best_x,
+            recorder.n_evaluations,
+            recorder.best_error,
+        )
+    else:
+        best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
+    design = task.space.decode(best_x)
+    solved = task.solve(design)
+    rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
     files = {
         "design": save_design(
             out / "design.json",
             task.name,
             design,
-            error=error,
-            step_errors=info["step_errors"],
-            converged=info["converged"],
+            error=solved.error,
+            step_errors=solved.info["step_errors"],
+            converged=solved.info["converged"],
             agent=args.agent,
             hyperparameters=params,
             seed=args.seed,
             budget=args.budget,
-            n_evaluations=run.n_evaluations,
-            search_best_error=run.best_error,
-            x=run.best_x,
+            n_evaluations=n_evaluations,
+            search_best_error=search_best,
+            interrupted=run is None,
+            x=best_x,
         ),
         "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
-        "shapes": write_shapes_png(out / "shapes.png", task, info),
+        "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
         "recording": rrd,
     }
-    print(f"{task.name}: best error {100 * error:.3f} % after {run.n_evaluations} solves")
+    if run is None:
+        rerun_log.close_recording(rec)
+        print(
+            f"hmenv: interrupted after {n_evaluations} solves; the best design so far "
+            f"({100 * solved.error:.3f} %) is in {files['design']}",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    print(f"{task.name}: best error {100 * solved.error:.3f} % after {n_evaluations} solves")
     for what, path in files.items():
         print(f"  {what}: {path}")
     _finish(rec, args.serve)
@@ -165,33 +250,48 @@ def _load(path):
         raise CommandError(f"{path}: {exc}") from None
 
 
+def _solve_file(args, record_path: bool):
+    """(task, design, Solution) of the design file of ``args`` with its solver options."""
+    options = {}
+    if args.time_step is not None:
+        if args.solver != "explicit":
+            raise CommandError("--time-step: applies to --solver explicit only")
+        options["time_step"] = args.time_step
+    task, design, _ = _load(args.design)
+    _announce_compilation(args.solver)
+    try:
+        solved = task.solve(design, args.solver, record_path=record_path, **options)
+    except ValueError as exc:  # e.g. a time step above the explicit solver's stability limit
+        hint = " (set --time-step)" if "time_step" in str(exc) else ""
+        raise CommandError(f"{args.design}: {exc}{hint}") from None
+    return task, design, solved
+
+
 def _replay(args) -> int:
     from . import rerun_log
 
-    task, design, _ = _load(args.design)
-    result = simulate(task.structure, design, solver=args.solver)
+    task, design, solved = _solve_file(args, record_path=True)
     rrd = Path(args.rrd) if args.rrd else Path(args.design).with_suffix(".rrd")
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
-    frames = rerun_log.log_morph(rec, task.structure, design, result, task.targets)
+    frames = rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
     print(f"{task.name}: {frames} frames ({args.solver} solver) written to {rrd}")
     _finish(rec, args.serve)
     return 0
 
 
 def _simulate(args) -> int:
-    task, design, _ = _load(args.design)
-    result = simulate(task.structure, design, solver=args.solver, record_path=False)
-    sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
+    task, design, solved = _solve_file(args, record_path=False)
+    result, info = solved.result, solved.info
     print(f"{task.name} ({args.solver} solver)")
     print("step  B (mT)                  error %  converged  stable  iterations  residual")
     for k in range(result.n_steps):
         reason = f"  {result.reason[k]}" if result.reason[k] else ""
         print(
-            f"{k + 1:>4}  {vector(design.fields[k], 1e3):<22}  {100 * sc.step_errors[0, k]:>7.3f}"
+            f"{k + 1:>4}  {vector(design.fields[k], 1e3):<22}  {100 * info['step_errors'][k]:>7.3f}"
             f"  {str(bool(result.converged[k])):>9}  {str(bool(result.stable[k])):>6}"
             f"  {int(result.iterations[k]):>10}  {result.residual[k]:>8.2e}{reason}"
         )
-    print(f"total error (Eq. 17, non-converged steps penalised): {100 * sc.error[0]:.3f} %")
+    print(f"total error (Eq. 17, non-converged steps penalised): {100 * solved.error:.3f} %")
     return 0
 
 
@@ -228,6 +328,13 @@ def _design_file_arguments(p):
     """The design file and the forward solver, for the commands that solve a design file."""
     p.add_argument("design", help="a design file (hmenv design writes OUT/design.json)")
     p.add_argument("--solver", choices=SOLVERS, default="static", help="forward solver")
+    p.add_argument(
+        "--time-step",
+        type=_positive_seconds,
+        metavar="DT",
+        help="explicit solver's time step, s (default 1e-5, the paper's; it must be below the "
+        "stability limit, which the error message gives)",
+    )
 
 
 def _viewer_options(parser) -> None:
@@ -244,9 +351,7 @@ def _viewer_options(parser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="hmenv", description="Inverse design of hard-magnetic soft beams."
-    )
+    parser = _Parser(prog="hmenv", description="Inverse design of hard-magnetic soft beams.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("tasks", help="list the tasks with their domains and fields")
@@ -318,10 +423,24 @@ def main(argv=None) -> int:
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     try:
-        return command(args)
+        code = command(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
     except CommandError as exc:
         print(f"hmenv: error: {exc}", file=sys.stderr)
         return exc.code
+    except KeyboardInterrupt:
+        print("hmenv: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader stopped (``hmenv tasks | head``): point stdout at /dev/null so that the
+        # interpreter's last flush does not fail again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except OSError as exc:  # an unwritable --out or --rrd, a full disk
+        print(f"hmenv: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     finally:
         log.removeHandler(handler)
         log.setLevel(level)
