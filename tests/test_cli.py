@@ -256,3 +256,183 @@ def test_an_rl_agent_without_its_extra_exits_with_the_install_command(
     argv = ["design", "table3", "--agent", "sac", "--budget", "3", "--out", str(tmp_path)]
     assert cli.main(argv) == 2
     assert "pip install" in capsys.readouterr().err
+
+
+# --- the edges: every mistake is one line and exit code 2 -----------------------------------
+
+
+def run_cli(argv, capsys) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of ``hmenv argv`` run in this process."""
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_exit_2(code, err, *needles):
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    for needle in needles:
+        assert needle in err, err
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["design", "table3", "--agent", "pso", "--budget", "0"], "--budget"),
+        (["design", "table3", "--agent", "pso", "--seed", "-1"], "--seed"),
+        (["design", "table3", "--agent", "pso", "--budget", "1e3"], "--budget"),
+        (["design", "table9", "--agent", "pso"], "TASK"),
+        (["design", "table3"], "--agent"),
+        (["simulate"], "design"),
+        (["simulate", "d.json", "--time-step", "-1"], "--time-step"),
+        (["simulate", "d.json", "--time-step", "nan"], "--time-step"),
+        (["replay", "d.json", "--solver", "implicit"], "--solver"),
+        (["nosuch"], "COMMAND"),
+    ],
+)
+def test_command_line_mistakes_are_one_line_and_exit_2(argv, needle, capsys):
+    code, _, err = run_cli(argv, capsys)
+    assert_one_line_exit_2(code, err, needle)
+
+
+def test_time_step_only_with_the_explicit_solver(design_file, capsys):
+    code, _, err = run_cli(["simulate", str(design_file), "--time-step", "1e-6"], capsys)
+    assert_one_line_exit_2(code, err, "--time-step: applies to --solver explicit only")
+
+
+def test_explicit_on_a_network_beam_needs_and_takes_a_time_step(tmp_path, capsys):
+    # Table 6's 8.75 mm wide beams bend fast in their plane: 1e-5 s is above their limit.
+    task = hmenv.tasks.make("network-1")
+    design = task.space.decode(np.zeros(task.dimension))
+    path = designio.save_design(tmp_path / "n1.json", task.name, design)
+    code, _, err = run_cli(["simulate", str(path), "--solver", "explicit"], capsys)
+    assert_one_line_exit_2(code, err, "stability limit", "(set --time-step)")
+    code, out, err = run_cli(
+        ["simulate", str(path), "--solver", "explicit", "--time-step", "4e-6"], capsys
+    )
+    assert code == 0, err
+    assert "network-1 (explicit solver)" in out and "500000" in out  # 2 s at 4e-6 s
+
+
+def test_deep_nesting_is_one_line(tmp_path, capsys):
+    path = tmp_path / "deep.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    code, _, err = run_cli(["simulate", str(path)], capsys)
+    assert_one_line_exit_2(code, err, "nested too deeply")
+    deep = "[" * 100_000 + "]" * 100_000
+    code, _, err = run_cli(["design", "table3", "--agent", "pso", "-p", f"x={deep}"], capsys)
+    assert_one_line_exit_2(code, err, "nested too deeply")
+
+
+def test_an_oversize_task_override_is_refused_at_once(design_file, capsys):
+    _edit(design_file, task_overrides={"n_elements": 20_000_000})
+    code, _, err = run_cli(["replay", str(design_file)], capsys)
+    assert_one_line_exit_2(code, err, "task_overrides: n_elements")
+
+
+def test_an_unwritable_out_is_one_line(tmp_path, fake_agents, capsys):
+    (tmp_path / "file").write_text("")
+    argv = [
+        "design",
+        "table3",
+        "--agent",
+        "fake",
+        "--budget",
+        "10",
+        "--out",
+        str(tmp_path / "file"),
+    ]
+    code, _, err = run_cli(argv, capsys)
+    assert_one_line_exit_2(code, err)
+
+
+class InterruptedAgent(FakeAgent):
+    """A FakeAgent on which Ctrl-C lands after ``after`` generations."""
+
+    def __init__(self, after):
+        self.after = after
+
+    def run(self, task, budget, seed, callback=None):
+        def interrupting(generation, X, errors, state):
+            if generation >= self.after:
+                raise KeyboardInterrupt
+            return callback(generation, X, errors, state)
+
+        return super().run(task, budget, seed, interrupting)
+
+
+def test_ctrl_c_writes_the_best_design_so_far_and_exits_130(tmp_path, monkeypatch, capsys):
+    module = types.ModuleType("agents")
+    module.make = lambda name, **kwargs: InterruptedAgent(after=2)
+    monkeypatch.setitem(sys.modules, "agents", module)
+    out = tmp_path / "run"
+    argv = ["design", "table3", "--agent", "fake", "--budget", "100", "--out", str(out)]
+    code, stdout, err = run_cli(argv, capsys)
+    assert code == 130
+    assert err.strip().splitlines()[-1].startswith("hmenv: interrupted after 20 solves")
+    assert "Traceback" not in err and "best error" not in stdout
+    name, design, meta = designio.load_design(out / "design.json")
+    assert meta["interrupted"] is True and meta["n_evaluations"] == 20
+    task = hmenv.tasks.make("table3")
+    assert meta["error"] == pytest.approx(task.evaluate(np.array([meta["x"]]))[0])
+    assert meta["error"] == pytest.approx(meta["search_best_error"])
+    assert (out / "magnetization.csv").exists() and (out / "shapes.png").exists()
+
+
+def test_ctrl_c_before_the_first_solve_writes_nothing(tmp_path, monkeypatch, capsys):
+    module = types.ModuleType("agents")
+    module.make = lambda name, **kwargs: InterruptedAgent(after=0)
+    monkeypatch.setitem(sys.modules, "agents", module)
+    out = tmp_path / "run"
+    argv = ["design", "table3", "--agent", "fake", "--budget", "100", "--out", str(out)]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 130 and "before the first solve" in err
+    assert not (out / "design.json").exists()
+
+
+def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
+    tmp_path, fake_agents, monkeypatch, capsys
+):
+    import tqdm
+
+    order = []
+    evaluate, bar = hmenv.tasks.Task.evaluate, tqdm.tqdm
+
+    def counted_evaluate(self, X, solver="static"):
+        order.append("solve")
+        return evaluate(self, X, solver)
+
+    class CountedBar(bar):
+        def __init__(self, *args, **kwargs):
+            order.append("bar")
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(hmenv.tasks.Task, "evaluate", counted_evaluate)
+    monkeypatch.setattr(tqdm, "tqdm", CountedBar)
+    monkeypatch.setattr(cli, "kernels_cached", lambda solver="static": False)
+    argv = ["design", "table3", "--agent", "fake", "--budget", "10", "--out", str(tmp_path)]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 0
+    assert "hmenv: compiling kernels (once, about a minute)" in err
+    assert order[:2] == ["solve", "bar"]  # the ETA starts after the compilation
+
+
+def test_kernels_cached_after_a_solve():
+    task = hmenv.tasks.make("table3")
+    task.evaluate(np.zeros((1, task.dimension)))
+    assert cli.kernels_cached("static")
+
+
+def test_a_closed_pipe_is_no_traceback():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hmenv.cli", "tasks", "-v"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # the reader is gone before anything is written (`hmenv tasks | head`)
+    err = proc.stderr.read().decode()
+    assert proc.wait() == cli.EXIT_BROKEN_PIPE
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
