@@ -427,7 +427,7 @@ class SearchRecorder:
 
     def _log_morph(self, x, name, frame_timeline, **times) -> None:
         design = self.task.space.decode(x)
-        result = simulate(self.task.structure, design, solver=self.solver)
+        result = self.task.solve(design, self.solver).result
         self._frames[frame_timeline] += log_morph(
             self.rec,
             self.task.structure,

@@ -245,6 +245,23 @@ def test_invalid_arguments():
             HardMagBeamEnv(**kwargs)
 
 
+def test_complex_or_text_actions_are_refused():
+    env = HardMagBeamEnv("table3")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action: expected real numbers, got complex"):
+        env.step(np.zeros(env.action_space.shape) + 0.5j)
+    with pytest.raises(ValueError, match="action: expected numbers, got text"):
+        env.step(["0.5"] * env.action_space.shape[0])
+
+
+@pytest.mark.parametrize("name", ["network-1", "table1"])
+def test_explicit_env_refuses_at_make_a_task_its_time_step_cannot_solve(name):
+    # network-1: 8.75 mm wide walls; table1: the stiffest graded G (Eq. 15 at 114 kA/m).
+    with pytest.raises(ValueError, match=r"solver: .*above the stability limit of task"):
+        gym.make(ENV_ID, task=name, solver="explicit")
+    gym.make(ENV_ID, task="swimmer-parabola", solver="explicit")  # the paper's beam is fine
+
+
 def test_registered_on_import_hmenv_in_a_fresh_process():
     code = (
         "import gymnasium as gym\n"

@@ -119,6 +119,19 @@ def test_budget_is_never_exceeded(sb3, task, monkeypatch, name, budget):
 
 
 @pytest.mark.parametrize("name", ["sac", "ppo"])
+def test_numpy_and_64_bit_seeds_are_taken_as_by_every_other_agent(sb3, task, name):
+    a = small(name).run(task, 9, seed=np.int64(3))
+    b = small(name).run(task, 9, seed=3)
+    np.testing.assert_array_equal(a.policy_x, b.policy_x)
+    assert a.seed == 3
+    big = small(name).run(task, 9, seed=2**32 + 3)
+    assert big.seed == 2**32 + 3 and np.isfinite(big.best_error)
+    assert not np.array_equal(big.policy_x, b.policy_x)  # not folded onto seed 3
+    again = small(name).run(task, 9, seed=2**40)
+    np.testing.assert_array_equal(again.policy_x, small(name).run(task, 9, seed=2**40).policy_x)
+
+
+@pytest.mark.parametrize("name", ["sac", "ppo"])
 def test_same_seed_same_result_other_seed_differs(sb3, task, name):
     import torch
 

@@ -225,3 +225,21 @@ def test_sample_targets_is_seeded_and_well_formed():
     assert seen == set(tasks.FAMILIES)
     with pytest.raises(ValueError, match="families"):
         tasks.sample_targets(rng, 1, L, N, families=("spiral",))
+
+
+def test_solve_returns_the_score_and_the_path_of_one_solve():
+    task = tasks.make("swimmer-parabola")
+    x = np.random.default_rng(4).uniform(-1, 1, task.dimension)
+    error, info = task.evaluate_one(x)
+    solved = task.solve(x)
+    assert solved.error == pytest.approx(error, rel=1e-12)
+    np.testing.assert_allclose(solved.info["step_errors"], info["step_errors"], rtol=1e-12)
+    np.testing.assert_allclose(solved.result.nodes, info["nodes"], rtol=0, atol=1e-15)
+    assert solved.result.path is not None and solved.result.path.n_frames > 2
+    # the same from the decoded Design, and without the path
+    again = task.solve(task.space.decode(x), record_path=False)
+    assert again.error == solved.error and again.result.path is None
+    with pytest.raises(ValueError, match="x: task 'swimmer-parabola' has 2 field step"):
+        task.solve(Design(info["magnetization"], info["fields"][:1]))
+    with pytest.raises(ValueError, match="x: expected shape"):
+        task.solve(np.zeros(3))
