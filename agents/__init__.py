@@ -12,6 +12,8 @@ overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult
 
 from __future__ import annotations
 
+from typing import Any
+
 from .base import Agent, History, RunResult, Search
 from .cmaes import CMAES
 from .de import DE
@@ -29,7 +31,7 @@ def names() -> tuple[str, ...]:
     return tuple(_AGENTS)
 
 
-def make(name: str, **hyperparameters) -> Agent:
+def make(name: str, **hyperparameters: Any) -> Agent:
     """The agent ``name`` with its hyperparameters (see each class's docstring)."""
     if name not in _AGENTS:
         raise ValueError(f"name: unknown agent {name!r}; registered: {', '.join(_AGENTS)}")

@@ -20,11 +20,14 @@ import dataclasses
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from hmenv.tasks import Task
 
 log = logging.getLogger(__name__)
 
@@ -120,17 +123,19 @@ class Agent:
 
     name: ClassVar[str]
 
-    def search(self, dimension: int, levels: np.ndarray, budget: int, rng) -> Search:
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> Search:
         """A fresh :class:`Search` for d = ``dimension`` coordinates and ``budget`` solves."""
         raise NotImplementedError
 
     @property
     def settings(self) -> dict:
         """The hyperparameters as a dict (JSON-ready)."""
-        return dataclasses.asdict(self)
+        return dataclasses.asdict(self)  # type: ignore[call-overload]  # subclasses are dataclasses
 
     def run(
-        self, task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self, task: Task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
     ) -> RunResult:
         """Minimise ``task.evaluate`` with at most ``budget`` forward solves (default
         ``task.budget``), drawing all randomness from ``np.random.Generator(seed)``.
@@ -188,13 +193,15 @@ class Agent:
 # --- validation and shared pieces -----------------------------------------------------------
 
 
-def check_int(name: str, value, low: int) -> None:
+def check_int(name: str, value: Any, low: int) -> None:
     """ValueError naming ``name`` unless ``value`` is an int >= ``low``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
         raise ValueError(f"{name}: expected an int >= {low}, got {value!r}")
 
 
-def check_float(name: str, value, low: float, high: float = math.inf, open_low=False) -> None:
+def check_float(
+    name: str, value: Any, low: float, high: float = math.inf, open_low: bool = False
+) -> None:
     """ValueError naming ``name`` unless ``value`` is a real in [low, high] ((low, high] if
     ``open_low``)."""
     ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
@@ -205,7 +212,7 @@ def check_float(name: str, value, low: float, high: float = math.inf, open_low=F
         raise ValueError(f"{name}: expected a number in {interval}, got {value!r}")
 
 
-def check_choice(name: str, value, choices) -> None:
+def check_choice(name: str, value: Any, choices: Sequence[Any]) -> None:
     """ValueError naming ``name`` unless ``value`` is one of ``choices``."""
     if value not in choices:
         raise ValueError(f"{name}: expected one of {choices}, got {value!r}")

@@ -11,7 +11,9 @@ import numpy as np
 from .base import Agent, Search, check_float, check_int
 
 
-def integer_genotype(levels: np.ndarray):
+def integer_genotype(
+    levels: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
     """Bounds (lower (d,), upper (d,)), per-coordinate scales (d,) and integer indices.
 
     A continuous coordinate (level 0) is searched as u in [-1, 1]; a discrete one with k
@@ -96,7 +98,9 @@ class CMAES(Agent):
                 raise ValueError(f"x0: expected a vector in [-1, 1]^d, got {self.x0!r}")
             object.__setattr__(self, "x0", tuple(x0.tolist()))
 
-    def search(self, dimension, levels, budget, rng):
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> CMAESearch:
         if self.x0 is not None and len(self.x0) != dimension:
             raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
         return CMAESearch(self, dimension, levels, rng)
@@ -105,7 +109,7 @@ class CMAES(Agent):
 class CMAESearch(Search):
     """Attributes: ``es`` the current ``cma.CMAEvolutionStrategy``; ``restart`` its index."""
 
-    def __init__(self, agent: CMAES, dimension: int, levels, rng: np.random.Generator):
+    def __init__(self, agent: CMAES, dimension: int, levels: np.ndarray, rng: np.random.Generator):
         self.agent, self.dimension, self.rng = agent, dimension, rng
         self.levels = np.asarray(levels, np.int64)
         self.random = _PrivateGlobalRandom(int(rng.integers(1, 2**31 - 1)))
@@ -133,18 +137,18 @@ class CMAESearch(Search):
         self.popsize = self.es.popsize
         self._asked = None
 
-    def ask(self):
+    def ask(self) -> np.ndarray:
         if self.es.stop():
             if self.restart == self.agent.restarts:
                 return np.empty((0, self.dimension))
             self.restart += 1
-            self.popsize *= 2
+            self.popsize = 2 * self.es.popsize
             self._start()
         with self.random.active():
             self._asked = self.es.ask()
         return to_unit(np.array(self._asked), self.levels)
 
-    def tell(self, X, errors):
+    def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         if len(errors) < len(self._asked):
             return
         with self.random.active():

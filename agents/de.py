@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import queue
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,10 @@ class _Stop(Exception):
     """Raised inside the objective to end the optimiser's thread."""
 
 
+#: objective(X (n, d)) -> errors (n,), as the wrapped optimiser calls it.
+Objective = Callable[[np.ndarray], np.ndarray]
+
+
 class ThreadedSearch(Search):
     """Ask/tell over an optimiser that calls its objective itself (as scipy's do).
 
@@ -27,9 +32,10 @@ class ThreadedSearch(Search):
     two threads never run at once, so the run stays deterministic.
     """
 
-    def __init__(self, minimise, dimension: int):
+    def __init__(self, minimise: Callable[[Objective], object], dimension: int):
         self.dimension = dimension
-        self._requests, self._replies = queue.Queue(), queue.Queue()
+        self._requests: queue.Queue[np.ndarray | None] = queue.Queue()
+        self._replies: queue.Queue[np.ndarray | None] = queue.Queue()
         self._error, self._pending = None, 0
         self._thread = threading.Thread(target=self._work, args=(minimise,), daemon=True)
         self._thread.start()
@@ -51,7 +57,7 @@ class ThreadedSearch(Search):
             raise _Stop
         return errors
 
-    def ask(self):
+    def ask(self) -> np.ndarray:
         X = self._requests.get()
         if X is None:
             self._thread.join()
@@ -61,12 +67,12 @@ class ThreadedSearch(Search):
         self._pending = len(X)
         return X
 
-    def tell(self, X, errors):
+    def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         full = np.full(self._pending, np.inf)
         full[: len(errors)] = errors
         self._replies.put(full)
 
-    def close(self):
+    def close(self) -> None:
         self._replies.put(None)
         self._thread.join()
 
@@ -108,7 +114,9 @@ class DE(Agent):
         object.__setattr__(self, "mutation", m)
         check_float("recombination", self.recombination, 0.0, 1.0)
 
-    def search(self, dimension, levels, budget, rng):
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> ThreadedSearch:
         init = uniform(rng, self.population, dimension)
         lo, hi = self.mutation
 

@@ -31,7 +31,7 @@ def roulette(weights: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarra
     return np.minimum(picks, len(weights) - 1)
 
 
-def single_point_crossover(parents: np.ndarray, pc: float, rng) -> np.ndarray:
+def single_point_crossover(parents: np.ndarray, pc: float, rng: np.random.Generator) -> np.ndarray:
     """Children (n, d) of parents (n, d) paired as rows (0, 1), (2, 3), ...
 
     Each pair crosses with probability ``pc``: one cut c uniform in 1..d-1, the children take
@@ -49,7 +49,9 @@ def single_point_crossover(parents: np.ndarray, pc: float, rng) -> np.ndarray:
     return children
 
 
-def mutate(X: np.ndarray, pm: float, rng: np.random.Generator, scale: float | None = None):
+def mutate(
+    X: np.ndarray, pm: float, rng: np.random.Generator, scale: float | None = None
+) -> np.ndarray:
     """A copy of X (n, d) whose genes each mutate independently with probability ``pm``.
 
     ``scale`` None: the gene is redrawn uniformly from [-1, 1] (the real-coded analogue of a
@@ -112,7 +114,9 @@ class GA(Agent):
         if self.mutation_scale is not None:
             check_float("mutation_scale", self.mutation_scale, 0.0, open_low=True)
 
-    def search(self, dimension, levels, budget, rng):
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> GASearch:
         return GASearch(self, dimension, rng)
 
 
@@ -124,7 +128,7 @@ class GASearch(Search):
         self.agent, self.dimension, self.rng = agent, dimension, rng
         self.population = self.errors = None
 
-    def ask(self):
+    def ask(self) -> np.ndarray:
         a = self.agent
         if self.population is None:
             return uniform(self.rng, a.population, self.dimension)
@@ -133,7 +137,7 @@ class GASearch(Search):
         children = single_point_crossover(parents, a.pc, self.rng)
         return mutate(children, a.pm, self.rng, a.mutation_scale)
 
-    def tell(self, X, errors):
+    def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         if self.population is None:
             self.population, self.errors = X.copy(), errors.copy()
             return

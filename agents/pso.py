@@ -21,7 +21,17 @@ def inertia(k: int, n_updates: int, w_max: float = 0.9, w_min: float = 0.4) -> f
     return w_max - (w_max - w_min) * k / (n_updates - 1)
 
 
-def pso_step(X, V, pbest, gbest, w, c1, c2, v_max, rng):
+def pso_step(
+    X: np.ndarray,
+    V: np.ndarray,
+    pbest: np.ndarray,
+    gbest: np.ndarray,
+    w: float,
+    c1: float,
+    c2: float,
+    v_max: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
     """One move of the swarm: returns the new positions and velocities, each (n, d).
 
     ``V' = w V + c1 r1 (pbest - X) + c2 r2 (gbest - X)`` with r1, r2 uniform in [0, 1] drawn
@@ -74,7 +84,9 @@ class PSO(Agent):
         check_float("w_min", self.w_min, 0.0, self.w_max)
         check_float("v_max", self.v_max, 0.0, open_low=True)
 
-    def search(self, dimension, levels, budget, rng):
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> PSOSearch:
         return PSOSearch(self, dimension, budget, rng)
 
 
@@ -93,7 +105,7 @@ class PSOSearch(Search):
         self.n_updates = math.ceil(budget / n) - 1
         self.k, self.w, self.told = 0, agent.w_max, False
 
-    def ask(self):
+    def ask(self) -> np.ndarray:
         a = self.agent
         if self.told:
             self.w = inertia(self.k, self.n_updates, a.w_max, a.w_min)
@@ -103,7 +115,7 @@ class PSOSearch(Search):
             self.k += 1
         return self.X
 
-    def tell(self, X, errors):
+    def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         m = len(errors)
         better = errors < self.pbest_error[:m]
         self.pbest[:m][better] = X[better]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .base import Agent, Search, check_int, uniform
 
 
@@ -21,18 +23,20 @@ class RandomSearch(Agent):
     def __post_init__(self):
         check_int("batch", self.batch, 1)
 
-    def search(self, dimension, levels, budget, rng):
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> RandomSearchState:
         return RandomSearchState(self.batch, dimension, rng)
 
 
 class RandomSearchState(Search):
     """No state beyond the Generator."""
 
-    def __init__(self, batch: int, dimension: int, rng):
+    def __init__(self, batch: int, dimension: int, rng: np.random.Generator):
         self.batch, self.dimension, self.rng = batch, dimension, rng
 
-    def ask(self):
+    def ask(self) -> np.ndarray:
         return uniform(self.rng, self.batch, self.dimension)
 
-    def tell(self, X, errors):
+    def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         pass

@@ -46,12 +46,20 @@ import random
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 
 from .base import Agent, Callback, History, RunResult, check_float, check_int
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from hmenv.tasks import Task
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +73,7 @@ INSTALL = (
 )
 
 
-def require_rl():
+def require_rl() -> ModuleType:
     """Import stable-baselines3 and torch; ImportError saying how to install them if missing."""
     try:
         import stable_baselines3
@@ -101,14 +109,16 @@ class PooledTargets(gym.Wrapper):
     """Each reset draws every step's target from ``pool`` (K, N + 1, 3) m, a curve per step,
     with the env's own generator (the env runs in fixed-target mode)."""
 
-    def __init__(self, env, pool: np.ndarray):
+    def __init__(self, env: gym.Env, pool: np.ndarray):
         super().__init__(env)
         self.pool = pool
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is not None:
             self.env.reset(seed=seed)
-        base = self.env.unwrapped
+        base: Any = self.env.unwrapped  # a HardMagBeamEnv
         index = base.np_random.integers(len(self.pool), size=base.task.n_steps)
         return self.env.reset(options={"targets": self.pool[index]})
 
@@ -120,7 +130,9 @@ class _Tracker:
 
     def __init__(self, task, limit: int, callback: Callback | None):
         self.task, self.limit, self.callback = task, limit, callback
-        self.used, self.best_error, self.best_x, self.rows = 0, np.inf, None, []
+        self.used, self.best_error = 0, np.inf
+        self.best_x: np.ndarray | None = None
+        self.rows: list[tuple[int, float, float, float]] = []  # used, best, mean, time
         self.stopped = False
         self.start = time.perf_counter()
 
@@ -206,7 +218,14 @@ class RLAgent(Agent):
             "verbose": 0,
         }
 
-    def make_env(self, task, seed: int, random_targets=False, families=None, target_pool=None):
+    def make_env(
+        self,
+        task: Task,
+        seed: int,
+        random_targets: bool = False,
+        families: Sequence[str] | None = None,
+        target_pool: np.ndarray | None = None,
+    ) -> VecEnv:
         """SB3 ``DummyVecEnv`` of ``n_envs`` copies of ``HardMagBeam-v0`` on ``task``; env i is
         seeded ``seed + i`` at its first reset (arguments as in :meth:`train`)."""
         from stable_baselines3.common.env_util import make_vec_env
@@ -230,13 +249,13 @@ class RLAgent(Agent):
             wrapper_kwargs = {"pool": pool}
         return make_vec_env(
             ENV_ID, self.n_envs, seed, env_kwargs=kwargs, vec_env_cls=DummyVecEnv,
-            wrapper_class=None if wrapper_kwargs is None else PooledTargets,
+            wrapper_class=None if wrapper_kwargs is None else PooledTargets,  # type: ignore[arg-type]
             wrapper_kwargs=wrapper_kwargs,
         )  # fmt: skip
 
     def train(
         self,
-        task,
+        task: Task,
         steps: int,
         seed: int = 0,
         *,
@@ -244,7 +263,7 @@ class RLAgent(Agent):
         families: Sequence[str] | None = None,
         target_pool: np.ndarray | None = None,
         callback: Callback | None = None,
-    ):
+    ) -> tuple[BaseAlgorithm, _Tracker]:
         """Train a fresh model for at most ``steps`` solves (whole vector steps).
 
         ``random_targets``: goal-conditioned training on new targets at every reset, from
@@ -268,7 +287,7 @@ class RLAgent(Agent):
         return model, tracker
 
     def run(
-        self, task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self, task: Task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
     ) -> RLRunResult:
         """Train on ``task``'s targets with at most ``budget - 1`` solves (default
         ``task.budget``), then score the deterministic policy's design with the last one.
@@ -283,13 +302,14 @@ class RLAgent(Agent):
         x = propose(model, task, task.targets[None])
         tracker.add(x, np.asarray(task.evaluate(x), float), model)
         history = tracker.history()
+        best_x = cast(np.ndarray, tracker.best_x)  # set by the policy's own solve at least
         return RLRunResult(
             self.name,
             seed,
             self.settings,
             tracker.best_error,
-            tracker.best_x,
-            task.space.decode(tracker.best_x),
+            best_x,
+            task.space.decode(best_x),
             tracker.used,
             history,
             float(history.wall_time[-1]),
@@ -299,7 +319,7 @@ class RLAgent(Agent):
         )
 
 
-def propose(model, task, targets) -> np.ndarray:
+def propose(model: BaseAlgorithm, task: Task, targets: npt.ArrayLike) -> np.ndarray:
     """(n, d) the deterministic policy's design vectors for ``targets`` (n, n_steps, N + 1, 3)
     m, one forward pass of the policy (no solve)."""
     from hmenv.envs import HardMagBeamEnv
@@ -340,7 +360,7 @@ class SAC(RLAgent):
         check_float("tau", self.tau, 0.0, 1.0, open_low=True)
 
     @property
-    def algorithm(self):
+    def algorithm(self) -> type[BaseAlgorithm]:  # type: ignore[override]
         return require_rl().SAC
 
     def model_kwargs(self) -> dict:
@@ -387,7 +407,7 @@ class PPO(RLAgent):
         check_float("log_std_init", self.log_std_init, -np.inf)
 
     @property
-    def algorithm(self):
+    def algorithm(self) -> type[BaseAlgorithm]:  # type: ignore[override]
         return require_rl().PPO
 
     def model_kwargs(self) -> dict:

@@ -66,7 +66,9 @@ class SA(Agent):
         check_float("step_scale", self.step_scale, 0.0, open_low=True)
         check_float("error_scale", self.error_scale, 0.0, open_low=True)
 
-    def search(self, dimension, levels, budget, rng):
+    def search(
+        self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
+    ) -> SASearch:
         return SASearch(self, dimension, rng)
 
 
@@ -77,17 +79,18 @@ class SASearch(Search):
 
     def __init__(self, agent: SA, dimension: int, rng: np.random.Generator):
         self.agent, self.dimension, self.rng = agent, dimension, rng
-        self.x, self.error = None, None
+        self.x: np.ndarray | None = None
+        self.error = math.inf  # of x, once the first tell sets it
         self.k, self.proposals, self.accepted = 0, 0, 0
         self.T = agent.t0
 
-    def ask(self):
+    def ask(self) -> np.ndarray:
         if self.x is None:
             return uniform(self.rng, 1, self.dimension)
         r = self.rng.uniform(-1.0, 1.0, size=self.dimension)
         return reflect(self.x + r * self.T * self.agent.step_scale)[None]
 
-    def tell(self, X, errors):
+    def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         a = self.agent
         if self.x is None:
             self.x, self.error = X[0].copy(), float(errors[0])

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .validation import finite_array, positive
+
+if TYPE_CHECKING:
+    from .structure import Structure
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,7 +44,7 @@ class Design:
     def n_steps(self) -> int:
         return self.fields.shape[0]
 
-    def check_fits(self, structure) -> None:
+    def check_fits(self, structure: Structure) -> None:
         """Raise ValueError if this design does not fit ``structure``'s element count."""
         if self.magnetization.shape[0] != structure.n_elements:
             raise ValueError(

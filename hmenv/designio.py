@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,14 @@ def _jsonable(value):
     return value
 
 
-def save_design(path, task_name: str, design: Design, *, task_overrides=None, **meta) -> Path:
+def save_design(
+    path: str | Path,
+    task_name: str,
+    design: Design,
+    *,
+    task_overrides: dict[str, Any] | None = None,
+    **meta: Any,
+) -> Path:
     """Write ``design`` for the registered task ``task_name`` to ``path`` (JSON, SI units).
 
     ``task_overrides``: keywords of :func:`hmenv.tasks.make` that made the task (JSON scalars,
@@ -116,13 +124,13 @@ def _dumps(doc: dict) -> str:
     return "{\n" + items + "\n}\n"
 
 
-def load_design(path) -> tuple[str, Design, dict]:
+def load_design(path: str | Path) -> tuple[str, Design, dict[str, Any]]:
     """(task name, Design, meta) from a design file; see :func:`load_task_design`."""
     task, design, meta = load_task_design(path)
     return task.name, design, meta
 
 
-def load_task_design(path) -> tuple[tasks.Task, Design, dict]:
+def load_task_design(path: str | Path) -> tuple[tasks.Task, Design, dict[str, Any]]:
     """(task, Design, meta) from a design file; ValueError naming the field if malformed.
 
     The task is the registered one with the file's ``task_overrides``. Also raises ValueError
@@ -176,9 +184,8 @@ def _check_keys(where: str, doc: dict, known: tuple[str, ...], required: tuple[s
 def _check_sizes(doc: dict, name: object, overrides: dict) -> None:
     """ValueError unless the task's element count is bounded and the arrays of ``doc`` have
     one row per element (magnetization, shear_modulus) and at most one per field step."""
-    _check_task_name(name)
     try:
-        n_elements = tasks.element_count(name, **overrides)
+        n_elements = tasks.element_count(_check_task_name(name), **overrides)
     except ValueError as exc:
         raise ValueError(f"task_overrides: {exc}") from None
     for key in ("magnetization", "shear_modulus"):
@@ -223,9 +230,10 @@ def check_design(task: tasks.Task, design: Design) -> None:
             )
 
 
-def _check_task_name(name: object) -> None:
+def _check_task_name(name: object) -> str:
     if not isinstance(name, str) or name not in tasks.names():
         raise ValueError(f"task: unknown task {name!r}; registered: {', '.join(tasks.names())}")
+    return name
 
 
 def _task(name: str, overrides: dict) -> tasks.Task:
@@ -240,7 +248,7 @@ def _overrides(value) -> dict:
     """``task_overrides`` as a dict of JSON scalars ({} for None); ValueError otherwise."""
     if value is None:
         return {}
-    scalars = bool | int | float | str | type(None)
+    scalars = (bool, int, float, str, type(None))
     if not isinstance(value, dict) or not all(
         isinstance(k, str) and isinstance(v, scalars) for k, v in value.items()
     ):
@@ -248,7 +256,7 @@ def _overrides(value) -> dict:
     return dict(value)
 
 
-def write_magnetization_table(path, task: tasks.Task, design: Design) -> Path:
+def write_magnetization_table(path: str | Path, task: tasks.Task, design: Design) -> Path:
     """Write the per-segment magnetization of ``design`` as CSV (:data:`TABLE_COLUMNS`).
 
     One row per segment of ``task.space``: its element range (1-based, inclusive), |M| (kA/m),
@@ -261,7 +269,7 @@ def write_magnetization_table(path, task: tasks.Task, design: Design) -> Path:
         writer = csv.writer(fh)
         writer.writerow(TABLE_COLUMNS)
         start = 0
-        for s, size in enumerate(task.space.segments):
+        for s, size in enumerate(task.space.segment_sizes):
             m = design.magnetization[start : start + size].mean(axis=0)
             theta = np.degrees(np.arctan2(m[2], m[0])) % 360.0
             writer.writerow(

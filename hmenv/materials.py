@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from . import paper
 
@@ -16,16 +17,18 @@ DEFAULT_SHEAR_MODULUS = paper.SHEAR_MODULUS
 DEFAULT_POISSON_RATIO = 0.5
 
 
-def young_modulus(shear_modulus, poisson_ratio=DEFAULT_POISSON_RATIO):
+def young_modulus(
+    shear_modulus: npt.ArrayLike, poisson_ratio: npt.ArrayLike = DEFAULT_POISSON_RATIO
+) -> np.ndarray:
     """E = 2 (1 + nu) G, in Pa (same shape as the inputs)."""
     return 2.0 * (1.0 + np.asarray(poisson_ratio, float)) * np.asarray(shear_modulus, float)
 
 
 def graded_shear_modulus(
-    magnetization_magnitude,
-    matrix_shear_modulus=MATRIX_SHEAR_MODULUS,
-    particle_magnetization=PARTICLE_MAGNETIZATION,
-):
+    magnetization_magnitude: npt.ArrayLike,
+    matrix_shear_modulus: float = MATRIX_SHEAR_MODULUS,
+    particle_magnetization: float = PARTICLE_MAGNETIZATION,
+) -> np.ndarray:
     """Shear modulus of a particle-filled elastomer, paper Eq. 15, in Pa.
 
     ``phi = |M| / Mp`` is the particle volume fraction and

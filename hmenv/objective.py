@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 
-def relative_error(nodes, target_nodes) -> np.ndarray:
+def relative_error(nodes: npt.ArrayLike, target_nodes: npt.ArrayLike) -> np.ndarray:
     """Eq. 14: ``sum_i |x_target_i - x_i| / sum_i |x_target_i|`` (3-D Euclidean norms).
 
     ``nodes``: (..., n_nodes, 3) m; ``target_nodes``: (n_nodes, 3) or broadcastable. Returns a
@@ -20,7 +21,7 @@ def relative_error(nodes, target_nodes) -> np.ndarray:
     return num / den
 
 
-def total_error(nodes, targets) -> np.ndarray:
+def total_error(nodes: npt.ArrayLike, targets: npt.ArrayLike) -> np.ndarray:
     """Eq. 17: the sum over field steps of Eq. 14.
 
     ``nodes``: (..., n_steps, n_nodes, 3) m; ``targets``: (n_steps, n_nodes, 3) m.

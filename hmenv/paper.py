@@ -13,9 +13,10 @@ model and the paper's disagree on that design.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 if TYPE_CHECKING:
     from .design import Design
@@ -63,7 +64,9 @@ ALGORITHM_ERRORS = {
 }
 
 
-def hybrid_magnetization(magnitude_ka_m, angle_deg, n_elements: int = N_ELEMENTS) -> np.ndarray:
+def hybrid_magnetization(
+    magnitude_ka_m: npt.ArrayLike, angle_deg: npt.ArrayLike, n_elements: int = N_ELEMENTS
+) -> np.ndarray:
     """(n_elements, 3) A/m from per-segment |M| (kA/m) and θᴹ (degrees from +x towards +z).
 
     ``M = |M| (cos θᴹ, 0, sin θᴹ)`` per segment (Eq. 16), repeated over the segment's
@@ -86,7 +89,7 @@ def hybrid_magnetization(magnitude_ka_m, angle_deg, n_elements: int = N_ELEMENTS
     return np.repeat(segment, n_elements // mag.size, axis=0)
 
 
-def beam(n_elements: int = N_ELEMENTS, **kwargs) -> Beam:
+def beam(n_elements: int = N_ELEMENTS, **kwargs: Any) -> Beam:
     """The paper's cantilever (L, W, H, G above) on ``n_elements``; ``kwargs`` go to
     :meth:`hmenv.Beam.cantilever` (e.g. ``torsion="polar"``)."""
     from .structure import Beam
@@ -117,7 +120,7 @@ class PublishedDesign:
         from .design import Design
 
         mag = hybrid_magnetization(self.magnitudes_ka_m, self.angles_deg, n_elements)
-        return Design(mag, self.fields)
+        return Design(mag, np.array(self.fields, float))
 
 
 #: The best designs of Tables 3 (semicircle, B = 30 mT along +x) and 4 (swimmer tentacle).

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .targets import MM
 
@@ -13,7 +14,7 @@ if TYPE_CHECKING:
     from .tasks import Task
 
 
-def millitesla(fields) -> np.ndarray:
+def millitesla(fields: npt.ArrayLike) -> np.ndarray:
     """Fields (..., 3) T in mT rounded to 0.1 mT, for labels (no "-0.0")."""
     return np.round(np.asarray(fields, float) * 1e3, 1) + 0.0
 

@@ -22,9 +22,11 @@ the paper does not give are keyword arguments (defaults documented below).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .design import Design
 from .structure import RIGID, Beam, Rod, Structure, network, rotation_about
@@ -58,7 +60,7 @@ class Robot:
         """(k, 3) m, reference positions of the arms' roots."""
         return self.structure.nodes[self.arm_nodes[:, 0]]
 
-    def arm_shapes(self, nodes) -> np.ndarray:
+    def arm_shapes(self, nodes: npt.ArrayLike) -> np.ndarray:
         """Each arm's nodes in its single beam's frame, ``Q^T (x - root)``.
 
         ``nodes``: (..., n_nodes, 3) m of the whole structure (e.g. ``result.nodes``);
@@ -67,7 +69,7 @@ class Robot:
         x = np.asarray(nodes, float)[..., self.arm_nodes, :] - self.arm_roots[:, None]
         return np.einsum("kji,...knj->...kni", self.arm_rotations, x)
 
-    def targets(self, beam_targets) -> np.ndarray:
+    def targets(self, beam_targets: Sequence[npt.ArrayLike]) -> np.ndarray:
         """(n_steps, n_nodes, 3) m whole-structure targets: each arm's beam target placed
         where the arm is, every other node at its reference position.
 
@@ -151,14 +153,14 @@ def _default_beam(task_name):
 
 
 def swimmer(
-    tentacle_design,
+    tentacle_design: Design,
     *,
     tentacle: Beam | None = None,
-    body_length=10e-3,
-    body_width=15e-3,
-    body_elements=2,
-    body_side=None,
-    rigidity=RIGID,
+    body_length: float = 10e-3,
+    body_width: float = 15e-3,
+    body_elements: int = 2,
+    body_side: float | None = None,
+    rigidity: float = RIGID,
 ) -> Robot:
     """The swimmer of paper Fig. 6: a rigid, non-magnetic body and 4 identical tentacles.
 
@@ -200,14 +202,14 @@ def swimmer(
 
 
 def gripper(
-    finger_design,
+    finger_design: Design,
     *,
     finger: Beam | None = None,
-    n_fingers=5,
-    ring_radius=12e-3,
-    ring_elements=4,
-    ring_side=None,
-    rigidity=RIGID,
+    n_fingers: int = 5,
+    ring_radius: float = 12e-3,
+    ring_elements: int = 4,
+    ring_side: float | None = None,
+    rigidity: float = RIGID,
 ) -> Robot:
     """The gripper of paper Fig. 7: identical fingers set symmetrically on a rigid ring.
 
@@ -258,12 +260,12 @@ UPRIGHT = rotation_about((0, 1, 0), -np.pi / 2)
 
 
 def chiral_network(
-    beam_designs,
+    beam_designs: Sequence[Design],
     *,
-    fields=None,
+    fields: npt.ArrayLike | None = None,
     beam: Beam | None = None,
-    cells=(2, 2),
-    clamp="bottom",
+    cells: Sequence[int] = (2, 2),
+    clamp: str = "bottom",
 ) -> Robot:
     """The chiral network of paper Fig. 8: a square lattice of the 4 Table 6 beam types.
 

@@ -33,8 +33,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
+import numpy.typing as npt
 
 from .design import Design
 from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus
@@ -49,38 +51,38 @@ PAPER_MAX_MAGNETIZATION = 114e3
 # --- coordinate maps ------------------------------------------------------------------------
 
 
-def interval_decode(u, low, high):
+def interval_decode(u: npt.ArrayLike, low: float, high: float) -> np.ndarray:
     """Map u in [-1, 1] linearly onto [low, high]."""
     return low + (np.asarray(u, float) + 1.0) * 0.5 * (high - low)
 
 
-def interval_encode(v, low, high):
+def interval_encode(v: npt.ArrayLike, low: float, high: float) -> np.ndarray:
     """Inverse of :func:`interval_decode`, v clipped to [low, high] first."""
     return 2.0 * (np.clip(v, low, high) - low) / (high - low) - 1.0
 
 
-def bin_index(u, k):
+def bin_index(u: npt.ArrayLike, k: int) -> np.ndarray:
     """Index in 0..k-1 of the equal bin of [-1, 1] that holds u (int array, shape of u)."""
     i = np.floor((np.asarray(u, float) + 1.0) * (0.5 * k)).astype(np.int64)
     return np.clip(i, 0, k - 1)
 
 
-def bin_centre(i, k):
+def bin_centre(i: npt.ArrayLike, k: int) -> np.ndarray:
     """Centre of bin i of k equal bins of [-1, 1]."""
     return -1.0 + (2.0 * np.asarray(i, float) + 1.0) / k
 
 
-def angle_decode(u):
+def angle_decode(u: npt.ArrayLike) -> np.ndarray:
     """θ = π (u + 1) in rad, in [0, 2π]."""
     return np.pi * (np.asarray(u, float) + 1.0)
 
 
-def angle_encode(theta):
+def angle_encode(theta: npt.ArrayLike) -> np.ndarray:
     """Inverse of :func:`angle_decode` with θ wrapped to [0, 2π): u in [-1, 1)."""
     return np.mod(theta, 2.0 * np.pi) / np.pi - 1.0
 
 
-def sphere_decode(u_azimuth, u_y):
+def sphere_decode(u_azimuth: npt.ArrayLike, u_y: npt.ArrayLike) -> np.ndarray:
     """(..., 3) unit vectors from the two direction coordinates (see the module docstring)."""
     phi = angle_decode(u_azimuth)
     c = np.asarray(u_y, float)
@@ -88,7 +90,7 @@ def sphere_decode(u_azimuth, u_y):
     return np.stack([s * np.cos(phi), c, s * np.sin(phi)], axis=-1)
 
 
-def sphere_encode(vectors):
+def sphere_encode(vectors: npt.ArrayLike) -> np.ndarray:
     """(..., 2) direction coordinates (u_azimuth, u_y) of (..., 3) vectors (zero -> (-1, 0))."""
     v = np.asarray(vectors, float)
     norm = np.linalg.norm(v, axis=-1)
@@ -155,11 +157,11 @@ class Continuous:
     def max_magnitude(self) -> float:
         return max(abs(self.low), abs(self.high))
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         """(..., 1) coordinates -> (..., 3) A/m."""
         return interval_decode(u[..., 0], self.low, self.high)[..., None] * np.array(self.direction)
 
-    def encode(self, m):
+    def encode(self, m: np.ndarray) -> np.ndarray:
         """(..., 3) A/m -> (..., 1): the component along ``direction``, clipped."""
         return interval_encode(m @ np.array(self.direction), self.low, self.high)[..., None]
 
@@ -181,19 +183,19 @@ class Discrete:
         object.__setattr__(self, "direction", tuple(_unit_vector("direction", self.direction)))
 
     @property
-    def levels(self):
+    def levels(self) -> tuple[int, ...]:
         return (len(self.values),)
 
     @property
     def max_magnitude(self) -> float:
         return max(abs(v) for v in self.values)
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         k = len(self.values)
         v = np.asarray(self.values)[bin_index(u[..., 0], k)]
         return v[..., None] * np.array(self.direction)
 
-    def encode(self, m):
+    def encode(self, m: np.ndarray) -> np.ndarray:
         i = _nearest(self.values, m @ np.array(self.direction))
         return bin_centre(i, len(self.values))[..., None]
 
@@ -215,19 +217,19 @@ class Hybrid:
         object.__setattr__(self, "magnitudes", mags)
 
     @property
-    def levels(self):
+    def levels(self) -> tuple[int, ...]:
         return (len(self.magnitudes), 0)
 
     @property
     def max_magnitude(self) -> float:
         return self.magnitudes[-1]
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         mag = np.asarray(self.magnitudes)[bin_index(u[..., 0], len(self.magnitudes))]
         theta = angle_decode(u[..., 1])
         return mag[..., None] * np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], -1)
 
-    def encode(self, m):
+    def encode(self, m: np.ndarray) -> np.ndarray:
         i = _nearest(self.magnitudes, np.linalg.norm(m, axis=-1))
         u_theta = angle_encode(np.arctan2(m[..., 2], m[..., 0]))
         return np.stack([bin_centre(i, len(self.magnitudes)), u_theta], axis=-1)
@@ -252,11 +254,11 @@ class Free3D:
     def max_magnitude(self) -> float:
         return self.high
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         mag = interval_decode(u[..., 0], 0.0, self.high)
         return mag[..., None] * sphere_decode(u[..., 1], u[..., 2])
 
-    def encode(self, m):
+    def encode(self, m: np.ndarray) -> np.ndarray:
         u_mag = interval_encode(np.linalg.norm(m, axis=-1), 0.0, self.high)
         return np.concatenate([u_mag[..., None], sphere_encode(m)], axis=-1)
 
@@ -277,10 +279,10 @@ class FixedField:
 
     levels = ()
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         return np.broadcast_to(np.array(self.field), (*u.shape[:-1], 3))
 
-    def encode(self, b):
+    def encode(self, b: np.ndarray) -> np.ndarray:
         return np.zeros((*np.shape(b)[:-1], 0))
 
 
@@ -305,10 +307,10 @@ class FieldAlong:
 
     levels = (0,)
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         return interval_decode(u[..., 0], self.low, self.high)[..., None] * np.array(self.direction)
 
-    def encode(self, b):
+    def encode(self, b: np.ndarray) -> np.ndarray:
         return interval_encode(np.asarray(b) @ np.array(self.direction), self.low, self.high)[
             ..., None
         ]
@@ -327,11 +329,11 @@ class FreeField:
 
     levels = (0, 0, 0)
 
-    def decode(self, u):
+    def decode(self, u: np.ndarray) -> np.ndarray:
         mag = interval_decode(u[..., 0], 0.0, self.high)
         return mag[..., None] * sphere_decode(u[..., 1], u[..., 2])
 
-    def encode(self, b):
+    def encode(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, float)
         u_mag = interval_encode(np.linalg.norm(b, axis=-1), 0.0, self.high)
         return np.concatenate([u_mag[..., None], sphere_encode(b)], axis=-1)
@@ -402,8 +404,13 @@ class DesignSpace:
         object.__setattr__(self, "fields", fields)
 
     @property
+    def segment_sizes(self) -> tuple[int, ...]:
+        """Elements per segment (``segments`` as a tuple of sizes, as ``__post_init__`` sets)."""
+        return cast(tuple[int, ...], self.segments)
+
+    @property
     def n_segments(self) -> int:
-        return len(self.segments)
+        return len(self.segment_sizes)
 
     @property
     def n_steps(self) -> int:
@@ -430,7 +437,7 @@ class DesignSpace:
         """(n_elements,) int, the segment of each element."""
         return np.repeat(np.arange(self.n_segments), self.segments)
 
-    def clip(self, u, name="u", batched=False) -> np.ndarray:
+    def clip(self, u: npt.ArrayLike, name: str = "u", batched: bool = False) -> np.ndarray:
         """``u`` as a float64 copy clipped to [-1, 1]: shape (d,), or (n, d) if ``batched``.
 
         Raises ValueError naming ``name`` if u is not numeric, has the wrong shape or holds NaN.
@@ -445,7 +452,7 @@ class DesignSpace:
             raise ValueError(f"{name}: contains NaN")
         return np.clip(arr, -1.0, 1.0, out=arr)
 
-    def decode_arrays(self, u):
+    def decode_arrays(self, u: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Decode a population without building Designs.
 
         ``u``: (n, d). Returns magnetization (n, n_elements, 3) A/m, fields (n, n_steps, 3) T
@@ -463,12 +470,12 @@ class DesignSpace:
         g = graded_shear_modulus(np.linalg.norm(mag, axis=-1)) if self.graded else None
         return mag, fields, g
 
-    def decode_batch(self, u) -> list[Design]:
+    def decode_batch(self, u: npt.ArrayLike) -> list[Design]:
         """(n, d) -> n Designs."""
         mag, fields, g = self.decode_arrays(u)
         return [Design(mag[i], fields[i], None if g is None else g[i]) for i in range(mag.shape[0])]
 
-    def decode(self, u) -> Design:
+    def decode(self, u: npt.ArrayLike) -> Design:
         """(d,) -> one Design."""
         return self.decode_batch(self.clip(u, "u")[None])[0]
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import numpy.typing as npt
 
 from .validation import finite_array, positive
 
@@ -18,7 +19,7 @@ MM = 1e-3
 _DENSE = 4001  # points of the dense polyline used to measure arc length
 
 
-def resample_polyline(points, length, n_elements) -> np.ndarray:
+def resample_polyline(points: npt.ArrayLike, length: float, n_elements: int) -> np.ndarray:
     """(n_elements + 1, 3) m: nodes at equal arc length ``length / n_elements`` along ``points``.
 
     ``points`` is a (K, 3) polyline in metres starting at the clamp; it must be at least
@@ -48,7 +49,12 @@ def _arc_lengths(pts, length, n_elements):
 
 
 def parametric(
-    curve: Callable, t_end: float, length, n_elements, unit=MM, plane="xz"
+    curve: Callable,
+    t_end: float,
+    length: float,
+    n_elements: int,
+    unit: float = MM,
+    plane: str = "xz",
 ) -> np.ndarray:
     """Target nodes of a parametric curve ``curve(t) -> (a, b)`` for t in [0, t_end].
 
@@ -64,7 +70,14 @@ def parametric(
     return _embed(a, b, plane)
 
 
-def explicit(func: Callable, length, n_elements, unit=MM, axis="x", plane="xz") -> np.ndarray:
+def explicit(
+    func: Callable,
+    length: float,
+    n_elements: int,
+    unit: float = MM,
+    axis: str = "x",
+    plane: str = "xz",
+) -> np.ndarray:
     """Target nodes of a graph ``b = func(a)`` from a = 0, e.g. ``z = 0.03 x^2`` (axis="x").
 
     ``axis="z"`` reads the formula as ``x = func(z)`` instead. The range of a is extended until

@@ -19,17 +19,19 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from . import paper
 from . import targets as _targets
+from .describe import Domain, FieldSpec
 from .design import Design
 from .objective import relative_error
-from .physics.result import SimulationResult
+from .physics.result import BatchResult, SimulationResult
 from .physics.simulate import simulate, simulate_batch
 from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, Hybrid
 from .structure import Beam, Structure
@@ -60,7 +62,7 @@ class Graph:
     axis: str = "x"
     unit: float = MM
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         return _targets.explicit(self.func, length, n_elements, unit=self.unit, axis=self.axis)
 
 
@@ -72,7 +74,7 @@ class Parametric:
     t_end: float
     unit: float = MM
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         return _targets.parametric(self.curve, self.t_end, length, n_elements, unit=self.unit)
 
 
@@ -90,12 +92,12 @@ class Arc:
     start_angle: float = 0.0
     unit: float = MM
 
-    def point(self, s):
+    def point(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(x, z) in formula units at arc length s (formula units) from the clamp."""
         r, a = float(self.radius), np.radians(self.start_angle)
         return r * (np.sin(a + s / r) - np.sin(a)), r * (np.cos(a) - np.cos(a + s / r))
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         if not np.isfinite(self.radius) or self.radius == 0:
             raise ValueError(f"radius: expected a finite nonzero radius, got {self.radius}")
         t_end = 1.05 * length / self.unit  # a little past the beam's length
@@ -109,7 +111,7 @@ class Points:
     points: np.ndarray
     unit: float = MM
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         pts = finite_array("points", self.points) * self.unit
         if pts.ndim == 2 and pts.shape[1] == 2:
             pts = np.stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]], axis=1)
@@ -117,9 +119,11 @@ class Points:
 
 
 CURVES = (Graph, Parametric, Arc, Points)
+#: A target curve: one of :data:`CURVES`, or a function z(x) in mm (read as a :class:`Graph`).
+Curve = Graph | Parametric | Arc | Points | Callable[[np.ndarray], np.ndarray]
 
 
-def curve_nodes(curve, length, n_elements) -> np.ndarray:
+def curve_nodes(curve: Curve, length: float, n_elements: int) -> np.ndarray:
     """(n_elements + 1, 3) m: nodes of one curve spec; a bare callable is a :class:`Graph`."""
     if isinstance(curve, CURVES):
         return curve.nodes(length, n_elements)
@@ -134,21 +138,20 @@ def _is_curve(value) -> bool:
     return isinstance(value, CURVES) or callable(value)
 
 
-def resolve_targets(targets, n_steps, length, n_elements) -> np.ndarray:
+def resolve_targets(
+    targets: Curve | Sequence[Curve] | npt.ArrayLike, n_steps: int, length: float, n_elements: int
+) -> np.ndarray:
     """(n_steps, n_elements + 1, 3) m target nodes from one curve per step (a single curve for
     one step) or from an array of nodes in m, returned as given."""
-    if _is_curve(targets):
-        targets = [targets]
-    if isinstance(targets, Sequence) and all(_is_curve(c) for c in targets):
-        if len(targets) != n_steps:
-            raise ValueError(
-                f"targets: expected {n_steps} curves, one per step, got {len(targets)}"
-            )
-        return np.stack([curve_nodes(c, length, n_elements) for c in targets])
+    curves = [targets] if _is_curve(targets) else targets
+    if isinstance(curves, Sequence) and all(_is_curve(c) for c in curves):
+        if len(curves) != n_steps:
+            raise ValueError(f"targets: expected {n_steps} curves, one per step, got {len(curves)}")
+        return np.stack([curve_nodes(c, length, n_elements) for c in curves])  # type: ignore[arg-type]
     return finite_array("targets", targets, (n_steps, n_elements + 1, 3))
 
 
-def check_families(families) -> tuple[str, ...]:
+def check_families(families: Iterable[str]) -> tuple[str, ...]:
     """``families`` as a tuple, or ValueError unless it is a non-empty subset of FAMILIES."""
     families = tuple(families)
     if not families or not set(families) <= set(FAMILIES):
@@ -156,7 +159,13 @@ def check_families(families) -> tuple[str, ...]:
     return families
 
 
-def sample_targets(rng: np.random.Generator, n_steps, length, n_elements, families=FAMILIES):
+def sample_targets(
+    rng: np.random.Generator,
+    n_steps: int,
+    length: float,
+    n_elements: int,
+    families: Iterable[str] = FAMILIES,
+) -> tuple[np.ndarray, tuple[str, ...]]:
     """Random target nodes (n_steps, n_elements + 1, 3) m, and each step's family name.
 
     Each step draws a family from ``families`` and its coefficients (x, z and L in mm):
@@ -170,6 +179,7 @@ def sample_targets(rng: np.random.Generator, n_steps, length, n_elements, famili
     for _ in range(n_steps):
         family = families[int(rng.integers(len(families)))]
         sign = 1.0 if rng.random() < 0.5 else -1.0
+        curve: Curve
         if family == "parabola":
             a = sign * rng.uniform(0.01, 0.2)
             curve = Graph(lambda x, a=a: a * x**2)
@@ -186,7 +196,7 @@ def sample_targets(rng: np.random.Generator, n_steps, length, n_elements, famili
     return np.stack(nodes), tuple(picked)
 
 
-def nonconverged_error(targets, length) -> np.ndarray:
+def nonconverged_error(targets: npt.ArrayLike, length: float) -> np.ndarray:
     """Error charged to a non-converged step: ``1 + (N + 1) L / sum_i |x_target_i|``.
 
     ``targets``: (..., n_steps, n_nodes, 3) m; returns (..., n_steps).
@@ -214,7 +224,9 @@ class Score(NamedTuple):
     converged: np.ndarray  # (D, S) bool: converged with finite nodes and error
 
 
-def score(nodes, converged, targets, length) -> Score:
+def score(
+    nodes: npt.ArrayLike, converged: npt.ArrayLike, targets: npt.ArrayLike, length: float
+) -> Score:
     """Eq. 17 with non-converged steps charged :func:`nonconverged_error`; never NaN.
 
     ``nodes``: (D, S, n_nodes, 3) m; ``converged``: (D, S) bool; ``targets``: (S, n_nodes, 3)
@@ -293,12 +305,12 @@ class Task:
         """L, m: total reference length of the structure."""
         return float(self.structure.element_lengths().sum())
 
-    def with_targets(self, targets) -> Task:
+    def with_targets(self, targets: Curve | Sequence[Curve] | npt.ArrayLike) -> Task:
         """A copy with new targets (as in :func:`resolve_targets`)."""
         nodes = resolve_targets(targets, self.n_steps, self.length, self.structure.n_elements)
         return dataclasses.replace(self, targets=nodes)
 
-    def _solve(self, X, solver, targets):
+    def _solve(self, X, solver, targets) -> tuple[list[Design], BatchResult, Score]:
         X = self.space.clip(X, "X", batched=True)
         if targets is None:
             targets = self.targets
@@ -308,14 +320,16 @@ class Task:
         res = simulate_batch(self.structure, designs, solver=solver)
         return designs, res, score(res.nodes, res.converged, targets, self.length)
 
-    def evaluate(self, X, solver="static") -> np.ndarray:
+    def evaluate(self, X: npt.ArrayLike, solver: str = "static") -> np.ndarray:
         """(n,) penalised Eq. 17 errors of the design vectors ``X`` (n, d), one batch solve.
 
         X is clipped to [-1, 1]; NaN raises ValueError.
         """
         return self._solve(X, solver, None)[2].error
 
-    def evaluate_detailed(self, X, solver="static", targets=None) -> tuple[np.ndarray, list]:
+    def evaluate_detailed(
+        self, X: npt.ArrayLike, solver: str = "static", targets: npt.ArrayLike | None = None
+    ) -> tuple[np.ndarray, list[dict[str, Any]]]:
         """Errors (n,) and one info dict per design; ``targets`` (n, n_steps, n_nodes, 3) m
         optionally replaces the task's targets per design.
 
@@ -346,13 +360,20 @@ class Task:
             "nodes": nodes,
         }
 
-    def evaluate_one(self, x, solver="static") -> tuple[float, dict]:
+    def evaluate_one(
+        self, x: npt.ArrayLike, solver: str = "static"
+    ) -> tuple[float, dict[str, Any]]:
         """(error, info) of one design vector (d,); info as in :meth:`evaluate_detailed`."""
         _, infos = self.evaluate_detailed(self.space.clip(x, "x")[None], solver)
         return infos[0]["error"], infos[0]
 
     def solve(
-        self, x: np.ndarray | Design, solver: str = "static", *, record_path: bool = True, **options
+        self,
+        x: npt.ArrayLike | Design,
+        solver: str = "static",
+        *,
+        record_path: bool = True,
+        **options: Any,
     ) -> Solution:
         """One forward solve of a design: its score and its :class:`SimulationResult` together.
 
@@ -380,22 +401,22 @@ class Task:
     @classmethod
     def custom(
         cls,
-        targets,
-        fields,
-        magnetization=None,
+        targets: Curve | Sequence[Curve] | npt.ArrayLike,
+        fields: Sequence[FieldSpec | npt.ArrayLike],
+        magnetization: Domain | None = None,
         *,
-        length=PAPER_LENGTH,
-        width=paper.WIDTH,
-        thickness=paper.THICKNESS,
-        n_elements=paper.N_ELEMENTS,
-        segments=paper.SEGMENTS,
-        shear_modulus=paper.SHEAR_MODULUS,
-        graded=False,
-        torsion="saint-venant",
-        budget=PAPER_BUDGET,
-        published_error=None,
-        name="custom",
-        description="",
+        length: float = PAPER_LENGTH,
+        width: float = paper.WIDTH,
+        thickness: float = paper.THICKNESS,
+        n_elements: int = paper.N_ELEMENTS,
+        segments: int | Sequence[int] = paper.SEGMENTS,
+        shear_modulus: float = paper.SHEAR_MODULUS,
+        graded: bool = False,
+        torsion: str = "saint-venant",
+        budget: int = PAPER_BUDGET,
+        published_error: float | None = None,
+        name: str = "custom",
+        description: str = "",
     ) -> Task:
         """A cantilever task from target curves and field steps (defaults: the paper's beam).
 
@@ -549,7 +570,7 @@ def names() -> tuple[str, ...]:
     return tuple(_CASES)
 
 
-def make(name: str, **overrides) -> Task:
+def make(name: str, **overrides: Any) -> Task:
     """The registered task ``name``; ``overrides`` are keywords of :meth:`Task.custom`.
 
     E.g. ``make("table3", n_elements=40, segments=20)``. Targets that depend on L (the arcs)

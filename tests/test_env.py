@@ -195,7 +195,7 @@ def test_fuzz_actions_never_crash_or_give_nan():
     for bad in (np.zeros(21), np.zeros((1, 22)), 0.5):
         with pytest.raises(ValueError, match=r"action: expected shape \(22,\)"):
             env.step(bad)
-    with pytest.raises(ValueError, match="action: cannot be read"):
+    with pytest.raises(ValueError, match="action: expected numbers, got text"):
         env.step(["x"] * 22)
 
 

@@ -151,7 +151,7 @@ def test_clipping_and_invalid_input():
         space.clip(x[:2], "action")
     with pytest.raises(ValueError, match=r"u: expected shape \(n, 22\)"):
         space.decode_batch(x[0])
-    with pytest.raises(ValueError, match="u: cannot be read"):
+    with pytest.raises(ValueError, match="u: expected numbers, got text"):
         space.decode(["a"] * 22)
 
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -119,7 +121,9 @@ class HardMagBeamEnv(gym.Env):
         self._targets = self.task.targets
         self._info = None  # the last step's info, for render
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = {} if options is None else dict(options)
         unknown = set(options) - set(_RESET_OPTIONS)
@@ -138,12 +142,12 @@ class HardMagBeamEnv(gym.Env):
         self._info = None
         return self._observation(), info
 
-    def step(self, action):
+    def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         x = self.task.space.clip(action, "action")
         _, infos = self.task.evaluate_detailed(x[None], self.solver, self._targets[None])
         return self._conclude(infos[0])
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render: no render_mode was set (use render_mode='rgb_array')")
             return None
@@ -200,17 +204,24 @@ class HardMagBeamVectorEnv(VectorEnv):
         self.single_observation_space = self.envs[0].observation_space
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._final = [None] * self.num_envs  # (targets, info) of each copy's last episode
+        # (targets, info) of each copy's last episode
+        self._final: list[tuple[np.ndarray, dict[str, Any]] | None] = [None] * self.num_envs
 
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)  # type: ignore[arg-type]
         if seed is None or isinstance(seed, int | np.integer):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
-        obs, infos = [], {}
+        obs: list[np.ndarray] = []
+        infos: dict[str, Any] = {}
         for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
             o, info = env.reset(seed=s, options=options)
             obs.append(o)
@@ -218,15 +229,17 @@ class HardMagBeamVectorEnv(VectorEnv):
         self._final = [None] * self.num_envs
         return np.stack(obs), infos
 
-    def step(self, actions):
+    def step(
+        self, actions: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         x = self.task.space.clip(actions, "actions", batched=True)
         if x.shape[0] != self.num_envs:
             raise ValueError(f"actions: expected {self.num_envs} rows, got {x.shape[0]}")
         targets = np.stack([env._targets for env in self.envs])
         _, step_infos = self.task.evaluate_detailed(x, self.solver, targets)
-        obs = np.empty((self.num_envs, *self.single_observation_space.shape), np.float32)
+        obs = np.empty((self.num_envs, self.task.targets.size), np.float32)
         rewards = np.empty(self.num_envs)
-        infos = {}
+        infos: dict[str, Any] = {}
         for i, (env, info) in enumerate(zip(self.envs, step_infos, strict=True)):
             final_obs, rewards[i], _, _, final_info = env._conclude(info)
             self._final[i] = (env._targets, final_info)
@@ -236,7 +249,7 @@ class HardMagBeamVectorEnv(VectorEnv):
         done = np.ones(self.num_envs, bool)
         return obs, rewards, done, ~done, infos
 
-    def render(self):
+    def render(self) -> tuple[np.ndarray, ...] | None:
         """One frame per copy: its last finished episode (or its current targets)."""
         if self.render_mode is None:
             gym.logger.warn("render: no render_mode was set (use render_mode='rgb_array')")
@@ -270,7 +283,7 @@ def _check_explicit_time_step(task: Task) -> None:
     n_el = task.structure.n_elements
     worst = Design(
         np.tile([m_max, 0.0, 0.0], (n_el, 1)),
-        [[0.0, 0.0, b] for b in b_max],
+        np.array([[0.0, 0.0, b] for b in b_max]),
         np.full(n_el, graded_shear_modulus(m_max)) if space.graded else None,
     )
     limit = critical_time_step(task.structure, worst)
