@@ -9,6 +9,7 @@ import time
 
 import hmenv
 from experiments.cases import table3_pso
+from hmenv import paper
 
 
 def main():
@@ -28,7 +29,11 @@ def main():
         f"Newton iterations: {int(result.iterations.sum())}, path frames: {result.path.n_frames}"
     )
     print(f"  tip at x = {tip[0]:.3f} mm, z = {tip[2]:.3f} mm")
-    print(f"  shape error against the semicircle (Eq. 14): {100 * error:.3f} % (published 0.40 %)")
+    published = paper.PUBLISHED_DESIGNS["table3-pso"].published_error
+    print(
+        f"  shape error against the semicircle (Eq. 14): {100 * error:.3f} % "
+        f"(published {100 * published:.2f} %)"
+    )
     print(f"  solve time: {1e3 * again:.2f} ms (first call, with numba compilation: {first:.1f} s)")
 
 
