@@ -119,21 +119,20 @@ def _positive_seconds(text: str) -> float:
 def kernels_cached(solver: str = "static") -> bool:
     """Whether numba's on-disk cache holds up-to-date compiled kernels for ``solver``.
 
-    A heuristic on the cache index files (``__pycache__/MODULE.*.nbi``, or under
-    ``NUMBA_CACHE_DIR``): each module ``solver`` needs has an index newer than its source.
+    A heuristic on the cache index files (``MODULE.*.nbi`` where numba keeps that module's
+    cache: its ``__pycache__``, or a user-wide or ``NUMBA_CACHE_DIR`` folder): each module
+    ``solver`` needs has an index newer than its source.
     """
-    from . import physics
-
-    source_dir = Path(physics.__file__).parent
-    cache_dirs = [source_dir / "__pycache__"]
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        cache_dirs += [
-            p for p in Path(os.environ["NUMBA_CACHE_DIR"]).rglob("physics") if p.is_dir()
-        ]
-    for module in _SOLVER_MODULES[solver]:
-        source = (source_dir / f"{module}.py").stat().st_mtime
-        index = [f for d in cache_dirs if d.is_dir() for f in d.glob(f"{module}.*.nbi")]
-        if not any(f.stat().st_mtime >= source for f in index):
+    for name in _SOLVER_MODULES[solver]:
+        module = importlib.import_module(f"{__package__}.physics.{name}")
+        source = Path(module.__file__ or "")
+        folders = {
+            Path(path)
+            for value in vars(module).values()
+            if (path := getattr(getattr(value, "_cache", None), "_cache_path", None))
+        } or {source.parent / "__pycache__"}
+        stamp = source.stat().st_mtime
+        if not any(f.stat().st_mtime >= stamp for d in folders for f in d.glob(f"{name}.*.nbi")):
             return False
     return True
 
