@@ -168,7 +168,6 @@ def _design(args) -> int:
     task.evaluate(np.zeros((1, task.dimension)))  # compile (or load) before the ETA starts
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
     recorder = rerun_log.SearchRecorder(rec, task)
-    run = None
     try:
         with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
 
@@ -178,45 +177,39 @@ def _design(args) -> int:
                 bar.set_postfix(best=f"{100 * recorder.best_error:.3g} %", refresh=False)
 
             run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback)
-    except KeyboardInterrupt:
+        best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
+        interrupted = False
+    except KeyboardInterrupt:  # keep the best the search had evaluated
         if recorder.best_x is None:
             rerun_log.close_recording(rec)
             print("hmenv: interrupted before the first solve; nothing written", file=sys.stderr)
             return EXIT_INTERRUPTED
+        best_x, n_evaluations = recorder.best_x, recorder.n_evaluations
+        search_best, interrupted = recorder.best_error, True
     recorder.close()
-    if run is None:  # interrupted: the best the search had evaluated
-        best_x, n_evaluations, search_best = (
-            recorder.best_x,
-            recorder.n_evaluations,
-            recorder.best_error,
-        )
-    else:
-        best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
     design = task.space.decode(best_x)
-    solved = task.solve(design)
+    solved = task.solve(design)  # one solve gives the file's errors and the recorded morph
     rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
+    meta = {
+        "error": solved.error,
+        "step_errors": solved.info["step_errors"],
+        "converged": solved.info["converged"],
+        "agent": args.agent,
+        "hyperparameters": params,
+        "seed": args.seed,
+        "budget": args.budget,
+        "n_evaluations": n_evaluations,
+        "search_best_error": search_best,
+        "interrupted": interrupted,
+        "x": best_x,
+    }
     files = {
-        "design": save_design(
-            out / "design.json",
-            task.name,
-            design,
-            error=solved.error,
-            step_errors=solved.info["step_errors"],
-            converged=solved.info["converged"],
-            agent=args.agent,
-            hyperparameters=params,
-            seed=args.seed,
-            budget=args.budget,
-            n_evaluations=n_evaluations,
-            search_best_error=search_best,
-            interrupted=run is None,
-            x=best_x,
-        ),
+        "design": save_design(out / "design.json", task.name, design, **meta),
         "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
         "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
         "recording": rrd,
     }
-    if run is None:
+    if interrupted:
         rerun_log.close_recording(rec)
         print(
             f"hmenv: interrupted after {n_evaluations} solves; the best design so far "
