@@ -4,10 +4,9 @@
 *Programmable inverse design framework for morphing hard-magnetic soft materials*: the beam of
 Sec. 4 (all cases), the material constants of Eq. 15 (Sec. 4.1.1), the optimisers' budget
 (Appendix B), and the best designs of Tables 3 and 4 with the errors the paper reports. The
-``independent_error`` of a published design is its Eq. 17 error from a planar solver of the
-exact rod equations written apart from hmenv (160 elements' accuracy; docs/model.md, "The
-paper's cases"): where it differs from ``published_error`` by more than the mesh error, our
-model and the paper's disagree on that design.
+``independent_error`` of a published design is its Eq. 17 error from a planar shooting solver
+of the exact rod equations, written apart from hmenv (docs/model.md, "The paper's cases").
+hmenv's refined meshes converge to it.
 """
 
 from __future__ import annotations
