@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .plotting import millitesla  # noqa: F401  (its home is hmenv.plotting; kept importable)
 from .validation import finite_array, positive
+
+if TYPE_CHECKING:
+    from .structure import Structure
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,15 +45,10 @@ class Design:
     def n_steps(self) -> int:
         return self.fields.shape[0]
 
-    def check_fits(self, structure) -> None:
+    def check_fits(self, structure: Structure) -> None:
         """Raise ValueError if this design does not fit ``structure``'s element count."""
         if self.magnetization.shape[0] != structure.n_elements:
             raise ValueError(
                 f"magnetization: expected shape ({structure.n_elements}, 3) for this structure, "
                 f"got {self.magnetization.shape}"
             )
-
-
-def millitesla(fields) -> np.ndarray:
-    """Fields (..., 3) T in mT rounded to 0.1 mT, for labels (no "-0.0")."""
-    return np.round(np.asarray(fields, float) * 1e3, 1) + 0.0

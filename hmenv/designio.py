@@ -25,10 +25,12 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from . import tasks
+from .describe import describe_field, vector
 from .design import Design
 
 FORMAT = "hmenv-design"
@@ -45,6 +47,21 @@ TABLE_COLUMNS = (
     "Mz_A_per_m",
     "G_kPa",
 )
+#: The keys of a design file, and those it must have.
+KEYS = (
+    "format",
+    "version",
+    "task",
+    "task_overrides",
+    "units",
+    "magnetization",
+    "fields",
+    "shear_modulus",
+    "meta",
+)
+REQUIRED_KEYS = ("format", "version", "task", "units", "magnetization", "fields")
+#: Largest number of field steps a design file may hold.
+MAX_FIELD_STEPS = 1000
 _RELATIVE_TOLERANCE = 1e-9
 
 
@@ -59,7 +76,14 @@ def _jsonable(value):
     return value
 
 
-def save_design(path, task_name: str, design: Design, *, task_overrides=None, **meta) -> Path:
+def save_design(
+    path: str | Path,
+    task_name: str,
+    design: Design,
+    *,
+    task_overrides: dict[str, Any] | None = None,
+    **meta: Any,
+) -> Path:
     """Write ``design`` for the registered task ``task_name`` to ``path`` (JSON, SI units).
 
     ``task_overrides``: keywords of :func:`hmenv.tasks.make` that made the task (JSON scalars,
@@ -100,13 +124,13 @@ def _dumps(doc: dict) -> str:
     return "{\n" + items + "\n}\n"
 
 
-def load_design(path) -> tuple[str, Design, dict]:
+def load_design(path: str | Path) -> tuple[str, Design, dict[str, Any]]:
     """(task name, Design, meta) from a design file; see :func:`load_task_design`."""
     task, design, meta = load_task_design(path)
     return task.name, design, meta
 
 
-def load_task_design(path) -> tuple[tasks.Task, Design, dict]:
+def load_task_design(path: str | Path) -> tuple[tasks.Task, Design, dict[str, Any]]:
     """(task, Design, meta) from a design file; ValueError naming the field if malformed.
 
     The task is the registered one with the file's ``task_overrides``. Also raises ValueError
@@ -116,28 +140,65 @@ def load_task_design(path) -> tuple[tasks.Task, Design, dict]:
         doc = json.loads(Path(path).read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"file: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError("file: nested too deeply to be a design file") from None
     if not isinstance(doc, dict):
         raise ValueError("file: expected a JSON object")
-    for key in ("format", "version", "task", "units", "magnetization", "fields"):
-        if key not in doc:
-            raise ValueError(f"{key}: missing")
+    _check_keys("file", doc, KEYS, REQUIRED_KEYS)
     if doc["format"] != FORMAT:
         raise ValueError(f"format: expected {FORMAT!r}, got {doc['format']!r}")
-    if doc["version"] != VERSION:
-        raise ValueError(f"version: expected {VERSION}, got {doc['version']!r}")
+    version = doc["version"]
+    if isinstance(version, bool) or version != VERSION or not isinstance(version, int):
+        raise ValueError(f"version: expected {VERSION}, got {version!r}")
     units = doc["units"]
     if not isinstance(units, dict):
         raise ValueError("units: expected an object")
+    _check_keys("units", units, tuple(UNITS), tuple(UNITS))
     for key, unit in UNITS.items():
-        if units.get(key) != unit:
-            raise ValueError(f"units.{key}: expected {unit!r}, got {units.get(key)!r}")
+        if units[key] != unit:
+            raise ValueError(f"units.{key}: expected {unit!r}, got {units[key]!r}")
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError("meta: expected an object")
-    task = _task(doc["task"], _overrides(doc.get("task_overrides")))
+    name, overrides = doc["task"], _overrides(doc.get("task_overrides"))
+    _check_sizes(doc, name, overrides)  # before the task or the design is built
+    task = _task(name, overrides)
     design = Design(doc["magnetization"], doc["fields"], doc.get("shear_modulus"))
     check_design(task, design)
     return task, design, meta
+
+
+def _check_keys(where: str, doc: dict, known: tuple[str, ...], required: tuple[str, ...]) -> None:
+    """ValueError naming the unknown (misspelt) or missing keys of ``doc``."""
+    unknown = [k for k in doc if k not in known]
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; known: {', '.join(known)}"
+        )
+    missing = [k for k in required if k not in doc]
+    if missing:
+        prefix = "" if where == "file" else f"{where}."
+        raise ValueError(f"{prefix}{missing[0]}: missing")
+
+
+def _check_sizes(doc: dict, name: object, overrides: dict) -> None:
+    """ValueError unless the task's element count is bounded and the arrays of ``doc`` have
+    one row per element (magnetization, shear_modulus) and at most one per field step."""
+    try:
+        n_elements = tasks.element_count(_check_task_name(name), **overrides)
+    except ValueError as exc:
+        raise ValueError(f"task_overrides: {exc}") from None
+    for key in ("magnetization", "shear_modulus"):
+        value = doc.get(key)
+        if key == "shear_modulus" and value is None:
+            continue
+        if not isinstance(value, list) or len(value) != n_elements:
+            got = f"{len(value)} rows" if isinstance(value, list) else type(value).__name__
+            raise ValueError(
+                f"{key}: expected a list of {n_elements} rows (one per element), got {got}"
+            )
+    if not isinstance(doc["fields"], list) or len(doc["fields"]) > MAX_FIELD_STEPS:
+        raise ValueError(f"fields: expected a list of at most {MAX_FIELD_STEPS} field steps")
 
 
 def check_design(task: tasks.Task, design: Design) -> None:
@@ -164,14 +225,19 @@ def check_design(task: tasks.Task, design: Design) -> None:
         scale = max(float(np.linalg.norm(b)), 1.0)
         if not np.allclose(spec.decode(spec.encode(b)), b, rtol=0.0, atol=1e-9 * scale):
             raise ValueError(
-                f"fields: step {k + 1} = {tuple(b.tolist())} T is outside task "
-                f"{task.name!r}'s range for that step: {spec!r}"
+                f"fields: step {k + 1} = {vector(b, 1e3)} mT is outside task "
+                f"{task.name!r}'s range for that step: {describe_field(spec)}"
             )
 
 
-def _task(name, overrides) -> tasks.Task:
+def _check_task_name(name: object) -> str:
     if not isinstance(name, str) or name not in tasks.names():
         raise ValueError(f"task: unknown task {name!r}; registered: {', '.join(tasks.names())}")
+    return name
+
+
+def _task(name: str, overrides: dict) -> tasks.Task:
+    _check_task_name(name)
     try:
         return tasks.make(name, **overrides)
     except (TypeError, ValueError) as exc:
@@ -182,7 +248,7 @@ def _overrides(value) -> dict:
     """``task_overrides`` as a dict of JSON scalars ({} for None); ValueError otherwise."""
     if value is None:
         return {}
-    scalars = bool | int | float | str | type(None)
+    scalars = (bool, int, float, str, type(None))
     if not isinstance(value, dict) or not all(
         isinstance(k, str) and isinstance(v, scalars) for k, v in value.items()
     ):
@@ -190,7 +256,7 @@ def _overrides(value) -> dict:
     return dict(value)
 
 
-def write_magnetization_table(path, task: tasks.Task, design: Design) -> Path:
+def write_magnetization_table(path: str | Path, task: tasks.Task, design: Design) -> Path:
     """Write the per-segment magnetization of ``design`` as CSV (:data:`TABLE_COLUMNS`).
 
     One row per segment of ``task.space``: its element range (1-based, inclusive), |M| (kA/m),
@@ -203,7 +269,7 @@ def write_magnetization_table(path, task: tasks.Task, design: Design) -> Path:
         writer = csv.writer(fh)
         writer.writerow(TABLE_COLUMNS)
         start = 0
-        for s, size in enumerate(task.space.segments):
+        for s, size in enumerate(task.space.segment_sizes):
             m = design.magnetization[start : start + size].mean(axis=0)
             theta = np.degrees(np.arctan2(m[2], m[0])) % 360.0
             writer.writerow(

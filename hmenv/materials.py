@@ -3,27 +3,32 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
-#: Magnetization of the pure magnetic particles, A/m (paper Sec. 4.1.1).
-PARTICLE_MAGNETIZATION = 513e3
-#: Shear modulus of the particle-free matrix, Pa (paper Sec. 4.1.1).
-MATRIX_SHEAR_MODULUS = 137e3
-#: Shear modulus of the paper's fixed-material cases, Pa.
-DEFAULT_SHEAR_MODULUS = 303e3
+from . import paper
+
+#: Magnetization of the pure magnetic particles, A/m (:data:`hmenv.paper.PARTICLE_MAGNETIZATION`).
+PARTICLE_MAGNETIZATION = paper.PARTICLE_MAGNETIZATION
+#: Shear modulus of the particle-free matrix, Pa (:data:`hmenv.paper.MATRIX_SHEAR_MODULUS`).
+MATRIX_SHEAR_MODULUS = paper.MATRIX_SHEAR_MODULUS
+#: Shear modulus of the paper's fixed-material cases, Pa (:data:`hmenv.paper.SHEAR_MODULUS`).
+DEFAULT_SHEAR_MODULUS = paper.SHEAR_MODULUS
 #: Poisson's ratio of an incompressible elastomer (E = 3 G).
 DEFAULT_POISSON_RATIO = 0.5
 
 
-def young_modulus(shear_modulus, poisson_ratio=DEFAULT_POISSON_RATIO):
+def young_modulus(
+    shear_modulus: npt.ArrayLike, poisson_ratio: npt.ArrayLike = DEFAULT_POISSON_RATIO
+) -> np.ndarray:
     """E = 2 (1 + nu) G, in Pa (same shape as the inputs)."""
     return 2.0 * (1.0 + np.asarray(poisson_ratio, float)) * np.asarray(shear_modulus, float)
 
 
 def graded_shear_modulus(
-    magnetization_magnitude,
-    matrix_shear_modulus=MATRIX_SHEAR_MODULUS,
-    particle_magnetization=PARTICLE_MAGNETIZATION,
-):
+    magnetization_magnitude: npt.ArrayLike,
+    matrix_shear_modulus: float = MATRIX_SHEAR_MODULUS,
+    particle_magnetization: float = PARTICLE_MAGNETIZATION,
+) -> np.ndarray:
     """Shear modulus of a particle-filled elastomer, paper Eq. 15, in Pa.
 
     ``phi = |M| / Mp`` is the particle volume fraction and

@@ -1,8 +1,9 @@
 """Tasks: a structure, a design space and one target shape per field step; the paper's cases.
 
-``make("table3")`` builds a registered case (:func:`names` lists them, parameters from SPEC
-section 3); :meth:`Task.custom` builds one from any target curves, field steps and segments.
-:meth:`Task.evaluate` scores a population of design vectors with paper Eq. 17.
+``make("table3")`` builds a registered case (:func:`names` lists them; the paper's data are
+in :mod:`hmenv.paper`, the cases in docs/model.md, "The paper's cases"); :meth:`Task.custom`
+builds one from any target curves, field steps and segments. :meth:`Task.evaluate` scores a
+population of design vectors with paper Eq. 17.
 
 Targets are given as curves in the paper's millimetre formulas and sampled at equal arc length
 from the clamp (:mod:`hmenv.targets`): :class:`Graph` (``z = f(x)``), :class:`Parametric`,
@@ -18,25 +19,31 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
+from . import paper
 from . import targets as _targets
-from .materials import DEFAULT_SHEAR_MODULUS
+from .describe import Domain, FieldSpec
+from .design import Design
 from .objective import relative_error
-from .physics.simulate import simulate_batch
+from .physics.result import BatchResult, SimulationResult
+from .physics.simulate import simulate, simulate_batch
 from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, Hybrid
 from .structure import Beam, Structure
 from .targets import MM
 from .validation import finite_array
 
-#: The paper's beam length, m (all cases).
-PAPER_LENGTH = 17.5e-3
-#: Forward solves per optimisation run in the paper (GA 100 x 50, PSO 100 x 50, SA 5000).
-PAPER_BUDGET = 5000
+#: The paper's beam length, m (all cases): :data:`hmenv.paper.LENGTH`.
+PAPER_LENGTH = paper.LENGTH
+#: Forward solves per optimisation run in the paper: :data:`hmenv.paper.BUDGET`.
+PAPER_BUDGET = paper.BUDGET
+#: Largest element count of a task, checked before anything is allocated.
+MAX_ELEMENTS = 100_000
 #: Random target families of :func:`sample_targets`.
 FAMILIES = ("parabola", "cosine", "sine", "arc")
 
@@ -55,7 +62,7 @@ class Graph:
     axis: str = "x"
     unit: float = MM
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         return _targets.explicit(self.func, length, n_elements, unit=self.unit, axis=self.axis)
 
 
@@ -67,7 +74,7 @@ class Parametric:
     t_end: float
     unit: float = MM
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         return _targets.parametric(self.curve, self.t_end, length, n_elements, unit=self.unit)
 
 
@@ -85,12 +92,12 @@ class Arc:
     start_angle: float = 0.0
     unit: float = MM
 
-    def point(self, s):
+    def point(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(x, z) in formula units at arc length s (formula units) from the clamp."""
         r, a = float(self.radius), np.radians(self.start_angle)
         return r * (np.sin(a + s / r) - np.sin(a)), r * (np.cos(a) - np.cos(a + s / r))
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         if not np.isfinite(self.radius) or self.radius == 0:
             raise ValueError(f"radius: expected a finite nonzero radius, got {self.radius}")
         t_end = 1.05 * length / self.unit  # a little past the beam's length
@@ -104,7 +111,7 @@ class Points:
     points: np.ndarray
     unit: float = MM
 
-    def nodes(self, length, n_elements) -> np.ndarray:
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
         pts = finite_array("points", self.points) * self.unit
         if pts.ndim == 2 and pts.shape[1] == 2:
             pts = np.stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]], axis=1)
@@ -112,9 +119,11 @@ class Points:
 
 
 CURVES = (Graph, Parametric, Arc, Points)
+#: A target curve: one of :data:`CURVES`, or a function z(x) in mm (read as a :class:`Graph`).
+Curve = Graph | Parametric | Arc | Points | Callable[[np.ndarray], np.ndarray]
 
 
-def curve_nodes(curve, length, n_elements) -> np.ndarray:
+def curve_nodes(curve: Curve, length: float, n_elements: int) -> np.ndarray:
     """(n_elements + 1, 3) m: nodes of one curve spec; a bare callable is a :class:`Graph`."""
     if isinstance(curve, CURVES):
         return curve.nodes(length, n_elements)
@@ -129,21 +138,20 @@ def _is_curve(value) -> bool:
     return isinstance(value, CURVES) or callable(value)
 
 
-def resolve_targets(targets, n_steps, length, n_elements) -> np.ndarray:
+def resolve_targets(
+    targets: Curve | Sequence[Curve] | npt.ArrayLike, n_steps: int, length: float, n_elements: int
+) -> np.ndarray:
     """(n_steps, n_elements + 1, 3) m target nodes from one curve per step (a single curve for
     one step) or from an array of nodes in m, returned as given."""
-    if _is_curve(targets):
-        targets = [targets]
-    if isinstance(targets, Sequence) and all(_is_curve(c) for c in targets):
-        if len(targets) != n_steps:
-            raise ValueError(
-                f"targets: expected {n_steps} curves, one per step, got {len(targets)}"
-            )
-        return np.stack([curve_nodes(c, length, n_elements) for c in targets])
+    curves = [targets] if _is_curve(targets) else targets
+    if isinstance(curves, Sequence) and all(_is_curve(c) for c in curves):
+        if len(curves) != n_steps:
+            raise ValueError(f"targets: expected {n_steps} curves, one per step, got {len(curves)}")
+        return np.stack([curve_nodes(c, length, n_elements) for c in curves])  # type: ignore[arg-type]
     return finite_array("targets", targets, (n_steps, n_elements + 1, 3))
 
 
-def check_families(families) -> tuple[str, ...]:
+def check_families(families: Iterable[str]) -> tuple[str, ...]:
     """``families`` as a tuple, or ValueError unless it is a non-empty subset of FAMILIES."""
     families = tuple(families)
     if not families or not set(families) <= set(FAMILIES):
@@ -151,7 +159,13 @@ def check_families(families) -> tuple[str, ...]:
     return families
 
 
-def sample_targets(rng: np.random.Generator, n_steps, length, n_elements, families=FAMILIES):
+def sample_targets(
+    rng: np.random.Generator,
+    n_steps: int,
+    length: float,
+    n_elements: int,
+    families: Iterable[str] = FAMILIES,
+) -> tuple[np.ndarray, tuple[str, ...]]:
     """Random target nodes (n_steps, n_elements + 1, 3) m, and each step's family name.
 
     Each step draws a family from ``families`` and its coefficients (x, z and L in mm):
@@ -165,6 +179,7 @@ def sample_targets(rng: np.random.Generator, n_steps, length, n_elements, famili
     for _ in range(n_steps):
         family = families[int(rng.integers(len(families)))]
         sign = 1.0 if rng.random() < 0.5 else -1.0
+        curve: Curve
         if family == "parabola":
             a = sign * rng.uniform(0.01, 0.2)
             curve = Graph(lambda x, a=a: a * x**2)
@@ -181,13 +196,22 @@ def sample_targets(rng: np.random.Generator, n_steps, length, n_elements, famili
     return np.stack(nodes), tuple(picked)
 
 
-def nonconverged_error(targets, length) -> np.ndarray:
+def nonconverged_error(targets: npt.ArrayLike, length: float) -> np.ndarray:
     """Error charged to a non-converged step: ``1 + (N + 1) L / sum_i |x_target_i|``.
 
     ``targets``: (..., n_steps, n_nodes, 3) m; returns (..., n_steps).
     """
     t = np.asarray(targets, float)
     return 1.0 + t.shape[-2] * float(length) / np.linalg.norm(t, axis=-1).sum(axis=-1)
+
+
+class Solution(NamedTuple):
+    """One solved design (:meth:`Task.solve`): its penalised error, its info dict (keys as in
+    :meth:`Task.evaluate_detailed`) and the solver's result (with ``path`` if recorded)."""
+
+    error: float
+    info: dict[str, Any]
+    result: SimulationResult
 
 
 class Score(NamedTuple):
@@ -200,7 +224,9 @@ class Score(NamedTuple):
     converged: np.ndarray  # (D, S) bool: converged with finite nodes and error
 
 
-def score(nodes, converged, targets, length) -> Score:
+def score(
+    nodes: npt.ArrayLike, converged: npt.ArrayLike, targets: npt.ArrayLike, length: float
+) -> Score:
     """Eq. 17 with non-converged steps charged :func:`nonconverged_error`; never NaN.
 
     ``nodes``: (D, S, n_nodes, 3) m; ``converged``: (D, S) bool; ``targets``: (S, n_nodes, 3)
@@ -279,12 +305,12 @@ class Task:
         """L, m: total reference length of the structure."""
         return float(self.structure.element_lengths().sum())
 
-    def with_targets(self, targets) -> Task:
+    def with_targets(self, targets: Curve | Sequence[Curve] | npt.ArrayLike) -> Task:
         """A copy with new targets (as in :func:`resolve_targets`)."""
         nodes = resolve_targets(targets, self.n_steps, self.length, self.structure.n_elements)
         return dataclasses.replace(self, targets=nodes)
 
-    def _solve(self, X, solver, targets):
+    def _solve(self, X, solver, targets) -> tuple[list[Design], BatchResult, Score]:
         X = self.space.clip(X, "X", batched=True)
         if targets is None:
             targets = self.targets
@@ -294,14 +320,16 @@ class Task:
         res = simulate_batch(self.structure, designs, solver=solver)
         return designs, res, score(res.nodes, res.converged, targets, self.length)
 
-    def evaluate(self, X, solver="static") -> np.ndarray:
+    def evaluate(self, X: npt.ArrayLike, solver: str = "static") -> np.ndarray:
         """(n,) penalised Eq. 17 errors of the design vectors ``X`` (n, d), one batch solve.
 
         X is clipped to [-1, 1]; NaN raises ValueError.
         """
         return self._solve(X, solver, None)[2].error
 
-    def evaluate_detailed(self, X, solver="static", targets=None) -> tuple[np.ndarray, list]:
+    def evaluate_detailed(
+        self, X: npt.ArrayLike, solver: str = "static", targets: npt.ArrayLike | None = None
+    ) -> tuple[np.ndarray, list[dict[str, Any]]]:
         """Errors (n,) and one info dict per design; ``targets`` (n, n_steps, n_nodes, 3) m
         optionally replaces the task's targets per design.
 
@@ -313,49 +341,82 @@ class Task:
         (n_steps, n_nodes, 3) m as the solver returned them.
         """
         designs, res, sc = self._solve(X, solver, targets)
-        infos = []
-        for i, d in enumerate(designs):
-            g = self.structure.shear_modulus if d.shear_modulus is None else d.shear_modulus
-            infos.append(
-                {
-                    "error": float(sc.error[i]),
-                    "shape_error": float(sc.shape_error[i]),
-                    "penalty": float(sc.penalty[i]),
-                    "step_errors": sc.step_errors[i],
-                    "converged": sc.converged[i],
-                    "stable": np.asarray(res.stable[i], bool),
-                    "magnetization": d.magnetization,
-                    "fields": d.fields,
-                    "shear_modulus": g.copy(),
-                    "nodes": res.nodes[i],
-                }
-            )
+        infos = [self._info(d, sc, i, res.stable[i], res.nodes[i]) for i, d in enumerate(designs)]
         return sc.error, infos
 
-    def evaluate_one(self, x, solver="static") -> tuple[float, dict]:
+    def _info(self, design: Design, sc: Score, i: int, stable, nodes) -> dict[str, Any]:
+        """The info dict of design ``i`` of a score (keys as in :meth:`evaluate_detailed`)."""
+        g = self.structure.shear_modulus if design.shear_modulus is None else design.shear_modulus
+        return {
+            "error": float(sc.error[i]),
+            "shape_error": float(sc.shape_error[i]),
+            "penalty": float(sc.penalty[i]),
+            "step_errors": sc.step_errors[i],
+            "converged": sc.converged[i],
+            "stable": np.asarray(stable, bool),
+            "magnetization": design.magnetization,
+            "fields": design.fields,
+            "shear_modulus": g.copy(),
+            "nodes": nodes,
+        }
+
+    def evaluate_one(
+        self, x: npt.ArrayLike, solver: str = "static"
+    ) -> tuple[float, dict[str, Any]]:
         """(error, info) of one design vector (d,); info as in :meth:`evaluate_detailed`."""
         _, infos = self.evaluate_detailed(self.space.clip(x, "x")[None], solver)
         return infos[0]["error"], infos[0]
 
+    def solve(
+        self,
+        x: npt.ArrayLike | Design,
+        solver: str = "static",
+        *,
+        record_path: bool = True,
+        **options: Any,
+    ) -> Solution:
+        """One forward solve of a design: its score and its :class:`SimulationResult` together.
+
+        ``x``: a design vector (d,) (clipped to [-1, 1]) or a :class:`~hmenv.design.Design`
+        that fits the structure and has one field per step. ``record_path`` keeps the morphing
+        sequence in ``result.path``; ``options`` go to :func:`hmenv.simulate` (e.g.
+        ``time_step=`` for the explicit solver). The error and info equal those of
+        :meth:`evaluate_one` for the same design.
+        """
+        if isinstance(x, Design):
+            design = x
+            design.check_fits(self.structure)
+            if design.n_steps != self.n_steps:
+                raise ValueError(
+                    f"x: task {self.name!r} has {self.n_steps} field step(s), "
+                    f"the design has {design.n_steps}"
+                )
+        else:
+            design = self.space.decode(self.space.clip(x, "x"))
+        result = simulate(self.structure, design, solver, record_path, **options)
+        sc = score(result.nodes[None], result.converged[None], self.targets, self.length)
+        info = self._info(design, sc, 0, result.stable, result.nodes)
+        return Solution(info["error"], info, result)
+
     @classmethod
     def custom(
         cls,
-        targets,
-        fields,
-        magnetization=None,
+        targets: Curve | Sequence[Curve] | npt.ArrayLike,
+        fields: Sequence[FieldSpec | npt.ArrayLike],
+        magnetization: Domain | None = None,
         *,
-        length=PAPER_LENGTH,
-        width=0.875e-3,
-        thickness=0.875e-3,
-        n_elements=20,
-        segments=10,
-        shear_modulus=DEFAULT_SHEAR_MODULUS,
-        graded=False,
-        torsion="saint-venant",
-        budget=PAPER_BUDGET,
-        published_error=None,
-        name="custom",
-        description="",
+        length: float = PAPER_LENGTH,
+        width: float = paper.WIDTH,
+        thickness: float = paper.THICKNESS,
+        n_elements: int = paper.N_ELEMENTS,
+        segments: int | Sequence[int] = paper.SEGMENTS,
+        shear_modulus: float = paper.SHEAR_MODULUS,
+        graded: bool = False,
+        torsion: str = "saint-venant",
+        budget: int = PAPER_BUDGET,
+        published_error: float | None = None,
+        name: str = "custom",
+        description: str = "",
     ) -> Task:
         """A cantilever task from target curves and field steps (defaults: the paper's beam).
 
@@ -373,6 +434,17 @@ class Task:
                 ``graded``: Eq. 15 sets it from |M|). torsion: see :class:`Structure`.
             budget, published_error, name, description: as in :class:`Task`.
         """
+        check_count("n_elements", n_elements, MAX_ELEMENTS)  # before the beam is built
+        if isinstance(segments, int | np.integer):
+            check_count("segments", segments, n_elements)
+        elif (
+            not isinstance(segments, Sequence | np.ndarray)
+            or isinstance(segments, str | bytes)
+            or not all(
+                isinstance(k, int | np.integer) and not isinstance(k, bool) for k in segments
+            )
+        ):
+            raise ValueError(f"segments: expected an int or a sequence of ints, got {segments!r}")
         beam = Beam.cantilever(length, width, thickness, n_elements, shear_modulus, torsion=torsion)
         domain = Hybrid() if magnetization is None else magnetization
         space = DesignSpace(n_elements, segments, domain, fields, graded)
@@ -380,11 +452,12 @@ class Task:
         return cls(name, beam, space, nodes, budget, published_error, description)
 
 
-# --- the paper's cases (SPEC section 3) -----------------------------------------------------
+# --- the paper's cases (docs/model.md, "The paper's cases") ----------------------------------
 
 _HYBRID_SWIMMER = [FieldAlong(0.0, 0.03), FieldAlong(-0.03, 0.0)]  # Table 4, along +z
 _HYBRID_GRIPPER = [FieldAlong(0.0, 0.1, (1, 0, 0)), FieldAlong(0.0, 0.1, (1, 0, 0))]  # Table 5
-_NETWORK = {"width": 8.75e-3, "thickness": 0.875e-3}
+_NETWORK = {"width": 10 * paper.WIDTH, "thickness": paper.THICKNESS}  # Table 6
+_GRIPPER = {"width": paper.WIDTH / 2, "thickness": paper.THICKNESS / 2}  # Table 5
 
 
 def _semicircle_up(length):  # Table 5 step 2: z = sqrt(R2² - (x - R2)²), R2 = L / π
@@ -397,7 +470,6 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "fields": [(0.0, 0.0, 10e-3)],
         "magnetization": Continuous(0.0, 114e3),
         "graded": True,
-        "published_error": 0.0017,
         "description": "Table 1: continuous |M| along +x, graded G (Eq. 15), B = 10 mT +z, "
         "z = 0.03 x²",
     },
@@ -405,20 +477,17 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: 3 * (1 - np.cos(0.06 * np.pi * x)))],
         "fields": [(0.0, 0.0, 20e-3)],
         "magnetization": Discrete((-114e3, -76e3, -38e3, 0.0, 38e3, 76e3, 114e3)),
-        "published_error": 0.0034,
         "description": "Table 2: discrete Mx in {-114..114} kA/m, B = 20 mT +z, "
         "z = 3 (1 - cos(0.06 π x))",
     },
     "table3": lambda L: {
         "targets": [Arc(L / MM / np.pi)],
         "fields": [(30e-3, 0.0, 0.0)],
-        "published_error": 0.0040,
         "description": "Table 3: hybrid, B = 30 mT +x, semicircle x = sqrt(R² - (z - R)²), R = L/π",
     },
     "swimmer-parabola": lambda L: {
         "targets": [Graph(lambda x: 0.05 * x**2), Graph(lambda x: -0.2 * x**2)],
         "fields": _HYBRID_SWIMMER,
-        "published_error": 0.0352,
         "description": "Table 4 parabola: hybrid, B1 in [0, 30] mT, B2 in [-30, 0] mT along z, "
         "z1 = 0.05 x², z2 = -0.2 x²",
     },
@@ -428,25 +497,20 @@ _CASES: dict[str, Callable[[float], dict]] = {
             Graph(lambda x: -6 * (1 - np.cos(0.07 * np.pi * x))),
         ],
         "fields": _HYBRID_SWIMMER,
-        "published_error": 0.0285,
         "description": "Table 4 sine: hybrid, B1 in [0, 30] mT, B2 in [-30, 0] mT along z, "
         "z1 = 3 (1 - cos(0.06 π x)), z2 = -6 (1 - cos(0.07 π x))",
     },
     "gripper-sine": lambda L: {
         "targets": [Graph(lambda x: 5.69 * np.sin(0.0306 * np.pi * x)), _semicircle_up(L)],
         "fields": _HYBRID_GRIPPER,
-        "width": 0.4375e-3,
-        "thickness": 0.4375e-3,
-        "published_error": 0.0617,
+        **_GRIPPER,
         "description": "Table 5 case 1: hybrid, B1, B2 in [0, 100] mT along x, "
         "z1 = 5.69 sin(0.0306 π x), z2 = semicircle of radius L/π",
     },
     "gripper-quarter": lambda L: {
         "targets": [Arc(-2 * L / MM / np.pi, start_angle=90.0), _semicircle_up(L)],
         "fields": _HYBRID_GRIPPER,
-        "width": 0.4375e-3,
-        "thickness": 0.4375e-3,
-        "published_error": 0.0174,
+        **_GRIPPER,
         "description": "Table 5 case 2: hybrid, B1, B2 in [0, 100] mT along x, "
         "z1 = quarter circle of radius 2L/π, z2 = semicircle of radius L/π",
     },
@@ -454,14 +518,12 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: -3 * np.sin(0.062 * np.pi * x))],
         "fields": [(0.0, 0.0, 30e-3)],
         **_NETWORK,
-        "published_error": 0.0095,
         "description": "Table 6 beam 1: hybrid, B = 30 mT +z, z = -3 sin(0.062 π x)",
     },
     "network-2": lambda L: {
         "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
         "fields": [(0.0, 0.0, 30e-3)],
         **_NETWORK,
-        "published_error": 0.0100,
         "description": "Table 6 beam 2: hybrid, B = 30 mT +z, z = 3 sin(0.062 π x)",
     },
     # Beams 3 and 4 run along +z in the network, with x = -/+3 sin(0.062 π z) and B along +z.
@@ -472,7 +534,6 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
         "fields": [(30e-3, 0.0, 0.0)],
         **_NETWORK,
-        "published_error": 0.0110,
         "description": "Table 6 beam 3: hybrid, x = -3 sin(0.062 π z) with B = 30 mT +z, in "
         "the beam's own frame: z = 3 sin(0.062 π x), B = 30 mT +x",
     },
@@ -480,11 +541,28 @@ _CASES: dict[str, Callable[[float], dict]] = {
         "targets": [Graph(lambda x: -3 * np.sin(0.062 * np.pi * x))],
         "fields": [(30e-3, 0.0, 0.0)],
         **_NETWORK,
-        "published_error": 0.0112,
         "description": "Table 6 beam 4: hybrid, x = 3 sin(0.062 π z) with B = 30 mT +z, in "
         "the beam's own frame: z = -3 sin(0.062 π x), B = 30 mT +x",
     },
 }
+
+
+def check_count(name: str, value: Any, high: int) -> int:
+    """``value`` as an int, or ValueError naming ``name`` unless it is an int in [1, high]."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 1 <= value <= high:
+        raise ValueError(f"{name}: expected an int in [1, {high}], got {value!r}")
+    return int(value)
+
+
+def element_count(name: str, **overrides: Any) -> int:
+    """The element count of ``make(name, **overrides)``, checked, without building the task."""
+    if name not in _CASES:
+        raise ValueError(f"name: unknown task {name!r}; registered: {', '.join(_CASES)}")
+    case = _CASES[name](PAPER_LENGTH)
+    default = inspect.signature(Task.custom).parameters["n_elements"].default
+    return check_count(
+        "n_elements", overrides.get("n_elements", case.get("n_elements", default)), MAX_ELEMENTS
+    )
 
 
 def names() -> tuple[str, ...]:
@@ -492,7 +570,7 @@ def names() -> tuple[str, ...]:
     return tuple(_CASES)
 
 
-def make(name: str, **overrides) -> Task:
+def make(name: str, **overrides: Any) -> Task:
     """The registered task ``name``; ``overrides`` are keywords of :meth:`Task.custom`.
 
     E.g. ``make("table3", n_elements=40, segments=20)``. Targets that depend on L (the arcs)
@@ -506,5 +584,6 @@ def make(name: str, **overrides) -> Task:
         raise ValueError(
             f"overrides: unknown keyword(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
         )
-    kwargs = {"name": name, **_CASES[name](overrides.get("length", PAPER_LENGTH))}
+    case = _CASES[name](overrides.get("length", PAPER_LENGTH))
+    kwargs = {"name": name, "published_error": paper.BEST_ERRORS[name], **case}
     return Task.custom(**{**kwargs, **overrides})

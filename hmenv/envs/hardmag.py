@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..design import millitesla
 from ..physics.simulate import SOLVERS
-from ..targets import MM
+from ..plotting import render_frame
 from ..tasks import FAMILIES, Task, check_families, make, sample_targets
 
 RENDER_MODES = ("rgb_array",)
@@ -102,6 +103,8 @@ class HardMagBeamEnv(gym.Env):
         self.task = _as_task(task)
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+        if solver == "explicit":
+            _check_explicit_time_step(self.task)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode: expected None or one of {RENDER_MODES}, got {render_mode!r}"
@@ -118,7 +121,9 @@ class HardMagBeamEnv(gym.Env):
         self._targets = self.task.targets
         self._info = None  # the last step's info, for render
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = {} if options is None else dict(options)
         unknown = set(options) - set(_RESET_OPTIONS)
@@ -137,12 +142,12 @@ class HardMagBeamEnv(gym.Env):
         self._info = None
         return self._observation(), info
 
-    def step(self, action):
+    def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         x = self.task.space.clip(action, "action")
         _, infos = self.task.evaluate_detailed(x[None], self.solver, self._targets[None])
         return self._conclude(infos[0])
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render: no render_mode was set (use render_mode='rgb_array')")
             return None
@@ -199,17 +204,24 @@ class HardMagBeamVectorEnv(VectorEnv):
         self.single_observation_space = self.envs[0].observation_space
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._final = [None] * self.num_envs  # (targets, info) of each copy's last episode
+        # (targets, info) of each copy's last episode
+        self._final: list[tuple[np.ndarray, dict[str, Any]] | None] = [None] * self.num_envs
 
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)  # type: ignore[arg-type]
         if seed is None or isinstance(seed, int | np.integer):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
-        obs, infos = [], {}
+        obs: list[np.ndarray] = []
+        infos: dict[str, Any] = {}
         for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
             o, info = env.reset(seed=s, options=options)
             obs.append(o)
@@ -217,15 +229,17 @@ class HardMagBeamVectorEnv(VectorEnv):
         self._final = [None] * self.num_envs
         return np.stack(obs), infos
 
-    def step(self, actions):
+    def step(
+        self, actions: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         x = self.task.space.clip(actions, "actions", batched=True)
         if x.shape[0] != self.num_envs:
             raise ValueError(f"actions: expected {self.num_envs} rows, got {x.shape[0]}")
         targets = np.stack([env._targets for env in self.envs])
         _, step_infos = self.task.evaluate_detailed(x, self.solver, targets)
-        obs = np.empty((self.num_envs, *self.single_observation_space.shape), np.float32)
+        obs = np.empty((self.num_envs, self.task.targets.size), np.float32)
         rewards = np.empty(self.num_envs)
-        infos = {}
+        infos: dict[str, Any] = {}
         for i, (env, info) in enumerate(zip(self.envs, step_infos, strict=True)):
             final_obs, rewards[i], _, _, final_info = env._conclude(info)
             self._final[i] = (env._targets, final_info)
@@ -235,7 +249,7 @@ class HardMagBeamVectorEnv(VectorEnv):
         done = np.ones(self.num_envs, bool)
         return obs, rewards, done, ~done, infos
 
-    def render(self):
+    def render(self) -> tuple[np.ndarray, ...] | None:
         """One frame per copy: its last finished episode (or its current targets)."""
         if self.render_mode is None:
             gym.logger.warn("render: no render_mode was set (use render_mode='rgb_array')")
@@ -246,43 +260,44 @@ class HardMagBeamVectorEnv(VectorEnv):
         )
 
 
+def _check_explicit_time_step(task: Task) -> None:
+    """ValueError unless the explicit solver's default time step is stable for every design of
+    ``task`` (the strongest magnetization and fields of its space bound the limit)."""
+    import inspect
+
+    from ..design import Design
+    from ..materials import graded_shear_modulus
+    from ..physics.explicit import critical_time_step, solve_explicit
+
+    default = inspect.signature(solve_explicit).parameters["time_step"].default
+    if not isinstance(default, float):  # the solver picks a stable step itself
+        return
+    space = task.space
+    m_max = space.magnetization.max_magnitude
+    b_max = [
+        float(np.linalg.norm(spec.field))
+        if hasattr(spec, "field")
+        else max(abs(getattr(spec, "low", 0.0)), abs(spec.high))
+        for spec in space.fields
+    ]
+    n_el = task.structure.n_elements
+    worst = Design(
+        np.tile([m_max, 0.0, 0.0], (n_el, 1)),
+        np.array([[0.0, 0.0, b] for b in b_max]),
+        np.full(n_el, graded_shear_modulus(m_max)) if space.graded else None,
+    )
+    limit = critical_time_step(task.structure, worst)
+    if default > limit:
+        raise ValueError(
+            f"solver: the explicit solver's time step ({default:g} s) is above the stability "
+            f"limit of task {task.name!r} ({limit:.3g} s for its strongest designs); use "
+            "solver='static'"
+        )
+
+
 def _as_task(task) -> Task:
     if isinstance(task, str):
         return make(task)
     if not isinstance(task, Task):
         raise ValueError(f"task: expected a task name or a hmenv.tasks.Task, got {task!r}")
     return task
-
-
-def render_frame(task: Task, targets, info=None) -> np.ndarray:
-    """(H, W, 3) uint8: target (dashed) and achieved (solid) x-z shapes of each step, in mm.
-
-    ``targets``: (n_steps, N + 1, 3) m; ``info``: a step info (nodes, step errors, fields) or
-    None to draw the targets only. Uses matplotlib's Agg canvas (no display, no pyplot).
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    n_steps = targets.shape[0]
-    fig = Figure(figsize=(3.2 * n_steps, 3.4), dpi=80, layout="constrained")
-    canvas = FigureCanvasAgg(fig)
-    half = task.length / MM
-    for k, ax in enumerate(fig.subplots(1, n_steps, squeeze=False)[0]):
-        t = targets[k] / MM
-        ax.plot(t[:, 0], t[:, 2], "o--", color="0.5", ms=3, label="target")
-        title = f"step {k + 1}"
-        if info is not None:
-            x = info["nodes"][k] / MM
-            ax.plot(x[:, 0], x[:, 2], "-", color="tab:red", lw=2, label="achieved")
-            b = millitesla(info["fields"][k])
-            title += f": {100 * info['step_errors'][k]:.2f} %, B = ({b[0]:.1f}, {b[2]:.1f}) mT"
-            if not info["converged"][k]:
-                title += " (not converged)"
-        ax.set(xlim=(-half, half), ylim=(-half, half), xlabel="x (mm)", ylabel="z (mm)")
-        ax.set_aspect("equal")
-        ax.set_title(title, fontsize=8)
-        ax.legend(fontsize=7, loc="lower left")
-    if info is not None:
-        fig.suptitle(f"{task.name}: error {100 * info['error']:.2f} %", fontsize=9)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
