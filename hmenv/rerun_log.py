@@ -19,6 +19,13 @@ Entities and timelines (``P`` is the ``prefix`` argument):
   design of the generation, drawn as points); the best-so-far morph under ``P/best`` on the
   timeline ``best_frame`` (the successive bests play one after another) plus ``generation``.
 - :func:`log_episode`: ``P/episode_error`` Scalars on the timeline ``episode``.
+- :func:`log_env_episode` (used by :class:`hmenv.envs.RecordRerun`), one episode of
+  ``HardMagBeam-v0``: its morph as :func:`log_morph` with one magnetization arrow per segment,
+  the field step on the timeline ``field_step`` and every row also on ``episode``;
+  ``P/reward`` Scalars (one row); per field step ``P/step_error`` and ``P/action/field``
+  (Bx, By, Bz in mT) Scalars and ``P/flags/<flag>`` Scalars (1 = true) for each of the
+  info's boolean flags ``converged``, ``stable``, ``left_plane`` present, on ``episode``,
+  ``field_step`` and ``frame`` (the step's first frame).
 
 Recordings are headless by default (:func:`open_recording` writes an .rrd file); a live viewer
 (``spawn``) or a gRPC server (``serve``) can be added, and failures to start them are logged
@@ -38,8 +45,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
 
-from .design import millitesla
+from .design import Design, millitesla
 from .objective import relative_error
+from .physics.result import Path as SolverPath
 from .physics.simulate import simulate
 
 logger = logging.getLogger(__name__)
@@ -55,20 +63,28 @@ POPULATION_COLOR = (120, 120, 120)
 ARROW_ELEMENTS = 1.5
 #: Length of the field arrow at the design's strongest field, in structure lengths.
 FIELD_ARROW_LENGTH = 0.3
+#: The boolean per-field-step info flags of ``HardMagBeam-v0`` that :func:`log_env_episode` logs.
+ENV_FLAGS = ("converged", "stable", "left_plane")
 
 
 # --- recordings and the blueprint -----------------------------------------------------------
 
 
-def default_blueprint() -> rrb.Blueprint:
-    """The 3-D view (beam, mm) beside the time series (errors, load)."""
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="/", name="beam (mm)"),
-            rrb.TimeSeriesView(origin="/", name="time series"),
+def default_blueprint(origins=None) -> rrb.Blueprint:
+    """The 3-D view (beam, mm) beside the time series (errors, load); with ``origins`` (entity
+    paths, e.g. one per env of a vector env), one such pair per origin, each in a tab."""
+
+    def views(origin, name):
+        return rrb.Horizontal(
+            rrb.Spatial3DView(origin=origin, name=f"{name}beam (mm)"),
+            rrb.TimeSeriesView(origin=origin, name=f"{name}time series"),
             column_shares=[3, 2],
+            name=name.rstrip(": ") or None,
         )
-    )
+
+    if origins is None:
+        return rrb.Blueprint(views("/", ""))
+    return rrb.Blueprint(rrb.Tabs(*(views(origin, f"{origin}: ") for origin in origins)))
 
 
 def _has_display() -> bool:
@@ -77,18 +93,27 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def open_recording(path, *, spawn=False, serve=False, port=9876, recording_id=None):
-    """A ``rerun.RecordingStream`` that saves to the .rrd file ``path`` (parents are created).
+def open_recording(
+    path, *, spawn=False, serve=False, port=9876, recording_id=None, blueprint=None
+) -> rr.RecordingStream:
+    """A ``rerun.RecordingStream`` that saves to the .rrd file ``path`` (parents are created),
+    with ``blueprint`` (default :func:`default_blueprint`) as its default blueprint.
 
     ``spawn``: also stream to a newly started Rerun Viewer on ``port``; skipped with a warning
     where there is no display or no viewer executable. ``serve``: also host a gRPC server on
     ``port`` (its URI is logged at INFO) for a viewer to connect to; not with ``spawn``. Close
     it with :func:`close_recording`. A recording stream is not picklable: make one per process.
+    A path that cannot be written raises OSError naming it, before anything is recorded.
     """
     if spawn and serve:
         raise ValueError("spawn, serve: choose one live viewer option")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb"):  # the file sink only reports failures in its own thread
+            pass
+    except OSError as exc:
+        raise OSError(f"path: cannot write the recording {str(path)!r}: {exc}") from exc
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     sinks = [rr.FileSink(str(path))]
     if spawn and not _has_display():
@@ -106,7 +131,7 @@ def open_recording(path, *, spawn=False, serve=False, port=9876, recording_id=No
             logger.info("serving the recording at %s", server.uri)
         except Exception as exc:
             logger.warning("serve: could not start a server (%s); saving to %s", exc, path)
-    rec.set_sinks(*sinks, default_blueprint=default_blueprint())
+    rec.set_sinks(*sinks, default_blueprint=blueprint or default_blueprint())
     return rec
 
 
@@ -135,6 +160,22 @@ def _strips(chains, nodes) -> list[np.ndarray]:
     return [frame[c] * SCALE for frame in nodes for c in chains]
 
 
+def _arrow_anchors(elements, segments):
+    """Node pairs (a, b) whose mean places each arrow, and the element whose M it shows.
+
+    ``segments`` None: one arrow per element at its midpoint. Else (n_segments,) sizes of runs
+    of consecutive elements: one arrow per segment at its middle, the middle element's
+    midpoint for an odd size and the middle node for an even one.
+    """
+    if segments is None:
+        return elements[:, 0], elements[:, 1], np.arange(elements.shape[0])
+    sizes = np.asarray(segments, np.int64)
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    middle = elements[first + sizes // 2]
+    odd = sizes % 2 == 1
+    return middle[:, 0], np.where(odd, middle[:, 1], middle[:, 0]), first
+
+
 def _colors(values) -> np.ndarray:
     """(n, 3) uint8 viridis colours of ``values`` in [0, 1]."""
     return (colormaps["viridis"](np.clip(values, 0.0, 1.0))[:, :3] * 255).astype(np.uint8)
@@ -149,9 +190,11 @@ def log_morph(
     prefix="morph",
     *,
     frame_timeline="frame",
+    step_timeline="step",
     first_frame=0,
     times=None,
     magnetization_scale=None,
+    segments=None,
 ) -> int:
     """Log ``result.path`` (the morphing sequence of ``design`` on ``structure``) to ``rec``.
 
@@ -160,16 +203,20 @@ def log_morph(
     changed.
 
     Args:
+        result: a simulation result with a path, or the path itself.
         targets: (n_steps, n_nodes, 3) m target nodes per step, or None (no target, no error).
         frame_timeline: name of the frame timeline; frames are numbered from ``first_frame``.
+        step_timeline: name of the field step's timeline.
         times: extra sequence timelines held constant over the sequence, e.g.
             ``{"generation": 7}``.
         magnetization_scale: |M| (A/m) that gets the longest arrow and the top colour; default
             the design's largest.
+        segments: (n_segments,) sizes of the runs of consecutive elements that share one
+            magnetization, to draw one arrow per segment; None draws one per element.
 
     Returns the number of frames logged (F = ``result.path.n_frames``).
     """
-    path = result.path
+    path = result if isinstance(result, SolverPath) else result.path
     if path is None:
         raise ValueError("result: has no path; simulate with record_path=True")
     n = path.n_frames
@@ -178,7 +225,7 @@ def log_morph(
     def index(rows):
         cols = [
             rr.TimeColumn(frame_timeline, sequence=frames[rows]),
-            rr.TimeColumn("step", sequence=path.step[rows]),
+            rr.TimeColumn(step_timeline, sequence=path.step[rows]),
         ]
         if path.time is not None:
             cols.append(rr.TimeColumn("sim_time", duration=path.time[rows]))
@@ -204,17 +251,19 @@ def log_morph(
         ).partition(np.full(n, len(chains))),
     )
 
-    # Magnetization R M at each element's deformed midpoint, R the mean of its nodes' rotations.
-    m = design.magnetization
+    # Magnetization R M at each element's (or segment's) deformed midpoint, R the mean of the
+    # rotations of the two anchor nodes.
+    a, b, shown = _arrow_anchors(el, segments)
+    m = design.magnetization[shown]
     m_norm = np.linalg.norm(m, axis=1)
     m_ref = float(magnetization_scale or m_norm.max() or 1.0)
-    rot = 0.5 * (path.rotations[:, el[:, 0]] + path.rotations[:, el[:, 1]])
+    rot = 0.5 * (path.rotations[:, a] + path.rotations[:, b])
     vec = np.einsum("feij,ej->fei", rot, m)
     vec *= (m_norm / np.maximum(np.linalg.norm(vec, axis=-1), 1e-300))[..., None]
     arrow = ARROW_ELEMENTS * SCALE * float(lengths.mean())
     vec *= arrow / m_ref
-    mid = 0.5 * (path.nodes[:, el[:, 0]] + path.nodes[:, el[:, 1]]) * SCALE
-    n_el = el.shape[0]
+    mid = 0.5 * (path.nodes[:, a] + path.nodes[:, b]) * SCALE
+    n_arrows = len(shown)
     rec.send_columns(
         f"{prefix}/magnetization",
         index(every),
@@ -222,8 +271,8 @@ def log_morph(
             vectors=(vec.reshape(-1, 3)),
             origins=(mid - 0.5 * vec).reshape(-1, 3),
             colors=np.tile(_colors(m_norm / m_ref), (n, 1)),
-            radii=np.full(n * n_el, 0.04 * arrow, np.float32),
-        ).partition(np.full(n, n_el)),
+            radii=np.full(n * n_arrows, 0.04 * arrow, np.float32),
+        ).partition(np.full(n, n_arrows)),
     )
 
     # The applied field, centred beside the clamp, against the structure's extent.
@@ -484,3 +533,76 @@ def log_episode(rec, episode, error, prefix="rl") -> None:
         [rr.TimeColumn("episode", sequence=episodes)],
         rr.Scalars.columns(scalars=errors),
     )
+
+
+def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=0) -> int:
+    """Log one finished episode of ``HardMagBeam-v0`` (entities in the module docstring).
+
+    Args:
+        task: the env's :class:`hmenv.tasks.Task`.
+        info: the episode's step info, taken with the env's ``record_path`` on: it holds
+            ``path`` and ``targets`` besides the decoded design, ``step_errors`` and the flags.
+        reward: the reward the step returned.
+        episode: the episode's index (timeline ``episode``).
+        first_frame: number of the episode's first frame on the timeline ``frame``.
+
+    Returns the number of frames logged.
+    """
+    path = info.get("path")
+    if path is None:
+        raise ValueError("info: has no path; set the env's record_path before its step")
+    design = Design(info["magnetization"], info["fields"], info["shear_modulus"])
+    n = log_morph(
+        rec,
+        task.structure,
+        design,
+        path,
+        info["targets"],
+        prefix,
+        step_timeline="field_step",
+        first_frame=first_frame,
+        times={"episode": episode},
+        magnetization_scale=task.space.magnetization.max_magnitude,
+        segments=task.space.segments,
+    )
+    n_steps = design.n_steps
+    steps = np.arange(n_steps)
+    step_frames = first_frame + np.minimum(np.searchsorted(path.step, steps), max(n - 1, 0))
+    per_step = [
+        rr.TimeColumn("episode", sequence=np.full(n_steps, episode)),
+        rr.TimeColumn("field_step", sequence=steps),
+        rr.TimeColumn("frame", sequence=step_frames),
+    ]
+    rec.log(f"{prefix}/reward", rr.SeriesLines(names="reward"), static=True)
+    rec.send_columns(
+        f"{prefix}/reward",
+        [
+            rr.TimeColumn("episode", sequence=[episode]),
+            rr.TimeColumn("frame", sequence=[first_frame]),
+        ],
+        rr.Scalars.columns(scalars=[float(reward)]),
+    )
+    rec.log(f"{prefix}/step_error", rr.SeriesPoints(names="step error (Eq. 14)"), static=True)
+    rec.send_columns(
+        f"{prefix}/step_error",
+        per_step,
+        rr.Scalars.columns(scalars=np.asarray(info["step_errors"], float)),
+    )
+    rec.log(
+        f"{prefix}/action/field",
+        rr.SeriesPoints(names=["Bx (mT)", "By (mT)", "Bz (mT)"]),
+        static=True,
+    )
+    rec.send_columns(
+        f"{prefix}/action/field",
+        per_step,
+        rr.Scalars.columns(scalars=millitesla(design.fields).ravel()).partition(
+            np.full(n_steps, 3)
+        ),
+    )
+    for flag in ENV_FLAGS:
+        if flag in info:
+            values = np.broadcast_to(np.asarray(info[flag], float), (n_steps,))
+            rec.log(f"{prefix}/flags/{flag}", rr.SeriesPoints(names=flag), static=True)
+            rec.send_columns(f"{prefix}/flags/{flag}", per_step, rr.Scalars.columns(scalars=values))
+    return n

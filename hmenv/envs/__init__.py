@@ -1,14 +1,23 @@
-"""The Gymnasium environment ``HardMagBeam-v0`` and its registration."""
+"""The Gymnasium environment ``HardMagBeam-v0``, its registration and its Rerun recording
+wrappers."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 
 from .hardmag import HardMagBeamEnv, HardMagBeamVectorEnv
+from .record import RecordRerun, RecordRerunVector
 
 ENV_ID = "HardMagBeam-v0"
 
-__all__ = ["ENV_ID", "HardMagBeamEnv", "HardMagBeamVectorEnv", "register_envs"]
+__all__ = [
+    "ENV_ID",
+    "HardMagBeamEnv",
+    "HardMagBeamVectorEnv",
+    "RecordRerun",
+    "RecordRerunVector",
+    "register_envs",
+]
 
 
 def register_envs() -> None:

@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..design import millitesla
-from ..physics.simulate import SOLVERS
+from ..physics.simulate import SOLVERS, simulate
 from ..targets import MM
 from ..tasks import FAMILIES, Task, check_families, make, sample_targets
 
@@ -67,7 +67,8 @@ class HardMagBeamEnv(gym.Env):
     ``converged`` and ``stable`` (n_steps,) bool, the decoded design in SI
     (``magnetization`` (n_elements, 3) A/m, ``fields`` (n_steps, 3) T, ``shear_modulus``
     (n_elements,) Pa), ``nodes`` (n_steps, N + 1, 3) m as solved, and the reward terms
-    ``reward_shape`` and ``reward_nonconverged``.
+    ``reward_shape`` and ``reward_nonconverged``. With ``record_path`` on (what
+    :class:`hmenv.envs.RecordRerun` sets for the episodes it logs), also ``path`` and ``targets``.
 
     ## Arguments
     ```python
@@ -117,6 +118,10 @@ class HardMagBeamEnv(gym.Env):
         self.observation_space = spaces.Box(-1.0, 1.0, (n_obs,), np.float32)
         self._targets = self.task.targets
         self._info = None  # the last step's info, for render
+        #: When True, each step's info also holds ``path`` (the morphing sequence, from one
+        #: more solve with the path recorded) and ``targets`` (n_steps, N + 1, 3) m; set by
+        #: :class:`hmenv.envs.RecordRerun` for the episodes it logs. Results are unchanged.
+        self.record_path = False
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -140,7 +145,7 @@ class HardMagBeamEnv(gym.Env):
     def step(self, action):
         x = self.task.space.clip(action, "action")
         _, infos = self.task.evaluate_detailed(x[None], self.solver, self._targets[None])
-        return self._conclude(infos[0])
+        return self._conclude(infos[0], x)
 
     def render(self):
         if self.render_mode is None:
@@ -152,8 +157,13 @@ class HardMagBeamEnv(gym.Env):
         obs = (self._targets / self.task.length).ravel().astype(np.float32)
         return np.clip(obs, -1.0, 1.0)
 
-    def _conclude(self, info):
-        """Add the reward terms to a step's info and return the step's 5-tuple."""
+    def _conclude(self, info, x):
+        """Add the reward terms (and the path on request) to the info of the step that played
+        the clipped action ``x`` (d,), and return the step's 5-tuple."""
+        if self.record_path:
+            design = self.task.space.decode(x)
+            info["path"] = simulate(self.task.structure, design, self.solver).path
+            info["targets"] = self._targets.copy()
         info["reward_shape"] = -info["shape_error"]
         info["reward_nonconverged"] = -info["penalty"]
         self._info = info
@@ -227,7 +237,7 @@ class HardMagBeamVectorEnv(VectorEnv):
         rewards = np.empty(self.num_envs)
         infos = {}
         for i, (env, info) in enumerate(zip(self.envs, step_infos, strict=True)):
-            final_obs, rewards[i], _, _, final_info = env._conclude(info)
+            final_obs, rewards[i], _, _, final_info = env._conclude(info, x[i])
             self._final[i] = (env._targets, final_info)
             infos = self._add_info(infos, {"final_obs": final_obs, "final_info": final_info}, i)
             obs[i], reset_info = env.reset()
