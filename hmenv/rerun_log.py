@@ -63,6 +63,8 @@ POPULATION_COLOR = (120, 120, 120)
 ARROW_ELEMENTS = 1.5
 #: Length of the field arrow at the design's strongest field, in structure lengths.
 FIELD_ARROW_LENGTH = 0.3
+#: One millitesla in T (fields are logged in mT).
+MILLITESLA = 1e-3
 #: The boolean per-field-step info flags of ``HardMagBeam-v0`` that :func:`log_env_episode` logs.
 ENV_FLAGS = ("converged", "stable", "left_plane")
 
@@ -596,7 +598,7 @@ def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=
     rec.send_columns(
         f"{prefix}/action/field",
         per_step,
-        rr.Scalars.columns(scalars=millitesla(design.fields).ravel()).partition(
+        rr.Scalars.columns(scalars=(design.fields / MILLITESLA).ravel()).partition(
             np.full(n_steps, 3)
         ),
     )
