@@ -197,6 +197,7 @@ def log_morph(
     times=None,
     magnetization_scale=None,
     segments=None,
+    styles=True,
 ) -> int:
     """Log ``result.path`` (the morphing sequence of ``design`` on ``structure``) to ``rec``.
 
@@ -215,6 +216,8 @@ def log_morph(
             the design's largest.
         segments: (n_segments,) sizes of the runs of consecutive elements that share one
             magnetization, to draw one arrow per segment; None draws one per element.
+        styles: also log the static rows (view coordinates, series names); False when an
+            earlier call under the same ``prefix`` logged them.
 
     Returns the number of frames logged (F = ``result.path.n_frames``).
     """
@@ -242,7 +245,8 @@ def log_morph(
     el = structure.elements
     lengths = structure.element_lengths()
     radius = 0.5 * SCALE * float(np.mean(structure.thickness))
-    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    if styles:
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.send_columns(
         f"{prefix}/beam",
         index(every),
@@ -296,13 +300,15 @@ def log_morph(
             ],
         ),
     )
-    rec.log(f"{prefix}/load", rr.SeriesLines(names="load λ"), static=True)
+    if styles:
+        rec.log(f"{prefix}/load", rr.SeriesLines(names="load λ"), static=True)
     rec.send_columns(f"{prefix}/load", index(every), rr.Scalars.columns(scalars=path.load))
 
     if targets is not None:
         targets = np.asarray(targets, float)
         error = relative_error(path.nodes, targets[path.step])
-        rec.log(f"{prefix}/error", rr.SeriesLines(names="node error (Eq. 14)"), static=True)
+        if styles:
+            rec.log(f"{prefix}/error", rr.SeriesLines(names="node error (Eq. 14)"), static=True)
         rec.send_columns(f"{prefix}/error", index(every), rr.Scalars.columns(scalars=error))
         first = np.flatnonzero(np.r_[True, np.diff(path.step) != 0])
         shown = targets[path.step[first]]
@@ -537,7 +543,9 @@ def log_episode(rec, episode, error, prefix="rl") -> None:
     )
 
 
-def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=0) -> int:
+def log_env_episode(
+    rec, task, info, reward, episode, prefix="env", first_frame=0, *, styles=True
+) -> int:
     """Log one finished episode of ``HardMagBeam-v0`` (entities in the module docstring).
 
     Args:
@@ -547,6 +555,7 @@ def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=
         reward: the reward the step returned.
         episode: the episode's index (timeline ``episode``).
         first_frame: number of the episode's first frame on the timeline ``frame``.
+        styles: also log the static rows, as in :func:`log_morph`.
 
     Returns the number of frames logged.
     """
@@ -566,6 +575,7 @@ def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=
         times={"episode": episode},
         magnetization_scale=task.space.magnetization.max_magnitude,
         segments=task.space.segments,
+        styles=styles,
     )
     n_steps = design.n_steps
     steps = np.arange(n_steps)
@@ -575,7 +585,16 @@ def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=
         rr.TimeColumn("field_step", sequence=steps),
         rr.TimeColumn("frame", sequence=step_frames),
     ]
-    rec.log(f"{prefix}/reward", rr.SeriesLines(names="reward"), static=True)
+    if styles:
+        rec.log(f"{prefix}/reward", rr.SeriesLines(names="reward"), static=True)
+        rec.log(f"{prefix}/step_error", rr.SeriesPoints(names="step error (Eq. 14)"), static=True)
+        rec.log(
+            f"{prefix}/action/field",
+            rr.SeriesPoints(names=["Bx (mT)", "By (mT)", "Bz (mT)"]),
+            static=True,
+        )
+        for flag in ENV_FLAGS:
+            rec.log(f"{prefix}/flags/{flag}", rr.SeriesPoints(names=flag), static=True)
     rec.send_columns(
         f"{prefix}/reward",
         [
@@ -584,16 +603,10 @@ def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=
         ],
         rr.Scalars.columns(scalars=[float(reward)]),
     )
-    rec.log(f"{prefix}/step_error", rr.SeriesPoints(names="step error (Eq. 14)"), static=True)
     rec.send_columns(
         f"{prefix}/step_error",
         per_step,
         rr.Scalars.columns(scalars=np.asarray(info["step_errors"], float)),
-    )
-    rec.log(
-        f"{prefix}/action/field",
-        rr.SeriesPoints(names=["Bx (mT)", "By (mT)", "Bz (mT)"]),
-        static=True,
     )
     rec.send_columns(
         f"{prefix}/action/field",
@@ -605,6 +618,5 @@ def log_env_episode(rec, task, info, reward, episode, prefix="env", first_frame=
     for flag in ENV_FLAGS:
         if flag in info:
             values = np.broadcast_to(np.asarray(info[flag], float), (n_steps,))
-            rec.log(f"{prefix}/flags/{flag}", rr.SeriesPoints(names=flag), static=True)
             rec.send_columns(f"{prefix}/flags/{flag}", per_step, rr.Scalars.columns(scalars=values))
     return n

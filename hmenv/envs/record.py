@@ -117,6 +117,7 @@ class RecordRerun(gym.Wrapper):
                     self.episode_id,
                     self.prefix,
                     self._frame,
+                    styles=self.n_recorded == 0,
                 )
                 self.recording.flush()
                 self.n_recorded += 1
@@ -162,6 +163,7 @@ class RecordRerunVector(VectorWrapper):
         self.episode_id = np.zeros(n, np.int64)
         self.n_recorded = 0
         self._frames = np.zeros(n, np.int64)
+        self._styled = np.zeros(n, bool)  # the copy's static rows are logged
         self._flags = None  # record_path as last set on each copy
         self._resetting = np.zeros(n, bool)  # copies whose next step is a next-step autoreset
 
@@ -193,7 +195,9 @@ class RecordRerunVector(VectorWrapper):
                     int(self.episode_id[i]),
                     f"{self.prefix}/{i}",
                     int(self._frames[i]),
+                    styles=not self._styled[i],
                 )
+                self._styled[i] = True
                 self.n_recorded += 1
                 logged = True
             self.episode_id[i] += 1
