@@ -4,6 +4,7 @@ that recording changes nothing the agent sees."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -35,6 +36,19 @@ def read(path) -> dict:
         for name in batch.schema.names:
             entry["columns"].setdefault(name, []).extend(batch.column(name).to_pylist())
     return out
+
+
+def view_origins(path) -> list[tuple[str, str]]:
+    """(kind, origin) of every view of the recording's default blueprint."""
+    reader = RrdReader(path)
+    views = []
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:class_identifier" in batch.schema.names:
+            kind = batch.column("ViewBlueprint:class_identifier").to_pylist()[0][0]
+            origin = batch.column("ViewBlueprint:space_origin").to_pylist()[0][0]
+            views.append((kind, origin))
+    return sorted(views)
 
 
 def episodes(entry) -> list[int]:
@@ -168,6 +182,9 @@ def test_native_vector_env_21_episodes(tmp_path):
     venv.close()
     assert venv.n_recorded == 21
     got = check_vector(tmp_path / "n.rrd", 3, 7)
+    assert view_origins(tmp_path / "n.rrd") == sorted(
+        (kind, f"env/{i}") for i in range(3) for kind in ("3D", "TimeSeries")
+    )
     for i in range(3):
         np.testing.assert_array_equal(
             scalars(got[f"/env/{i}/reward"]).ravel(), np.array(rewards)[:, i]
@@ -251,7 +268,7 @@ def test_bad_arguments(tmp_path):
             RecordRerun(make(), tmp_path / "x.rrd", every=every)
     (tmp_path / "file").write_text("")
     for bad in (tmp_path / "file" / "x.rrd", tmp_path):
-        with pytest.raises(OSError, match=str(bad)):
+        with pytest.raises(OSError, match=re.escape(str(bad))):
             RecordRerun(make(), bad)
     with pytest.raises(ValueError, match="env"):
         RecordRerun(gym.make("CartPole-v1"), tmp_path / "x.rrd")
