@@ -120,6 +120,11 @@ def test_single_env_seven_episodes(tmp_path):
     np.testing.assert_allclose(
         vectors[nonzero] / shown[nonzero, None], m[nonzero] / length[nonzero, None], atol=1e-6
     )
+    # ... centred on its segment of the straight beam (x from the clamp, mm).
+    centres = np.array(mag["Arrows3D:origins"][0]) + 0.5 * vectors
+    edges = np.cumsum((0, *task.space.segments)) * task.length / task.structure.n_elements
+    np.testing.assert_allclose(centres[:, 0] * MM, 0.5 * (edges[1:] + edges[:-1]), atol=1e-9)
+    np.testing.assert_allclose(centres[:, 1:], 0.0, atol=1e-6)
     fields = scalars(got["/env/action/field"]).reshape(7, task.n_steps, 3)
     np.testing.assert_allclose(fields[0] * 1e-3, infos[0]["fields"], rtol=1e-12, atol=1e-15)
 
