@@ -11,18 +11,20 @@ import pytest
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-#: An optional package, and the text by which a README block shows that it needs it.
-EXTRAS = {"stable_baselines3": re.compile(r"""agents\.make\(["'](sac|ppo)["']\)""")}
+RL_MODULES = ("stable_baselines3", "torch")
 
 
-def test_the_readme_has_python_examples():
+def test_readme_has_python_examples():
     assert BLOCKS, "the README has no Python example"
 
 
-@pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_readme_python_block_runs(index):
-    block = BLOCKS[index]
-    for package, pattern in EXTRAS.items():
-        if pattern.search(block) and importlib.util.find_spec(package) is None:
-            pytest.skip(f"README block {index + 1} needs {package} (an optional extra)")
-    exec(compile(block, f"{README}, Python block {index + 1}", "exec"), {})
+@pytest.mark.parametrize("block", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
+def test_readme_python_block_runs(block, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    try:
+        exec(compile(block, str(README), "exec"), {})
+    except ImportError:
+        missing = [m for m in RL_MODULES if importlib.util.find_spec(m) is None]
+        if not missing:
+            raise
+        pytest.skip(f"needs the rl extra ({', '.join(missing)} not installed)")
