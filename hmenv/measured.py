@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,8 @@ from .materials import DEFAULT_POISSON_RATIO
 from .structure import Beam
 from .validation import finite_array
 
+#: The folder of the shipped measurements (package data).
+DATA_DIR = Path(__file__).parent / "data"
 #: Columns a measured series must have: applied field (mT), tip deflection over L.
 COLUMNS = ("B_mT", "deflection_over_L")
 
@@ -72,7 +73,7 @@ class MeasuredSeries:
     """Measured tip deflections of a specimen under a field of one direction, n points.
 
     Attributes:
-        name: the series' name. source: the file it was read from.
+        name: the series' name. source: the path of the file it was read from.
         specimen: the beam's geometry and material.
         field: (n,) T, magnitude of the applied field at each point.
         deflection: (n,) tip deflection across the beam (along z) over L, measured.
@@ -167,11 +168,11 @@ def zhao2019(name: str) -> MeasuredSeries:
     if name not in ZHAO2019_SERIES:
         raise ValueError(f"name: expected one of {sorted(ZHAO2019_SERIES)}, got {name!r}")
     filename, angle = ZHAO2019_SERIES[name]
-    with resources.as_file(resources.files("hmenv") / "data" / filename) as path:
-        field_mt, deflection = read_points(path)
+    path = DATA_DIR / filename
+    field_mt, deflection = read_points(path)
     return MeasuredSeries(
         name=name,
-        source=filename,
+        source=str(path),
         specimen=ZHAO2019_SPECIMEN,
         field=field_mt * 1e-3,
         deflection=deflection,
