@@ -10,9 +10,14 @@ starting from the previous one) and the explicit solver (one field step per meas
   known from the experiment: it is fitted, by the static solver's RMS error over the measured
   points, among the ``--tilt`` values (default 1 to 10 degrees by 0.5).
 
+Then sizes what the ideal model leaves out (``model_limits``): the plate stiffness of the wide
+strip, the beam's weight (estimates, and a planar elastica carrying its weight along the axis),
+and the beam's own field.
+
 Writes docs/validation-bending.png and docs/validation-reversal.png (measured points against
 both solvers, RMS of delta/L in the legend), results/validation/errors.csv (the error at every
-point) and results/validation/summary.json, and prints both. About 1 min after compilation.
+point) and results/validation/summary.json, and prints them. About 1 to 2 min on 2 shared
+cores after compilation, of which the explicit runs take about 30 s.
 
     python -m experiments.validate_experiments
     python -m experiments.validate_experiments --tilt 5 --duration 1 --n-elements 40
@@ -33,9 +38,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.integrate import solve_bvp  # noqa: E402
 
 import hmenv  # noqa: E402
-from hmenv.measured import MeasuredSeries, zhao2019  # noqa: E402
+from hmenv.materials import PARTICLE_MAGNETIZATION  # noqa: E402
+from hmenv.measured import MeasuredSeries, Specimen, zhao2019  # noqa: E402
 from hmenv.physics.explicit import critical_time_step  # noqa: E402
 
 #: Fraction of the explicit solver's stability limit used as its time step.
@@ -153,44 +160,108 @@ def demagnetizing_factor(a: float, b: float, c: float) -> float:
     return terms / math.pi
 
 
-def model_limits(series: MeasuredSeries, densities=(1000.0, 1100.0, 2500.0)) -> dict:
-    """Sizes of what the ideal rod model leaves out, for the specimen (estimates, no solve).
+#: kg/m^3: the silicone matrix, and NdFeB, for the density of the filled composite.
+SILICONE_DENSITY = 1050.0
+NDFEB_DENSITY = 7600.0
+#: m/s^2.
+GRAVITY = 9.81
 
-    * gravity, per density (kg/m^3): the small-deflection tip sag under the beam's own weight
-      across its thickness, delta/L = rho g A L^3 / (8 E I), and the ratio of the weight's clamp
-      moment rho g A L^2 / 2 to the magnetic one A M B L (straight beam, field across) at the
-      series' lowest and highest nonzero fields;
+
+def composite_density(specimen: Specimen) -> float:
+    """kg/m^3 of the silicone filled with NdFeB at the volume fraction |M| / Mp (paper Eq. 15)."""
+    phi = specimen.magnetization / PARTICLE_MAGNETIZATION
+    return (1.0 - phi) * SILICONE_DENSITY + phi * NDFEB_DENSITY
+
+
+def bending_stiffness(specimen: Specimen) -> float:
+    """N m^2, E I of bending across the thickness (E = 2 (1 + nu) G)."""
+    e_mod = 2.0 * (1.0 + specimen.poisson_ratio) * specimen.shear_modulus
+    return e_mod * specimen.width * specimen.thickness**3 / 12.0
+
+
+def weighted_elastica(
+    series: MeasuredSeries, magnitudes, tilt: float = 0.0, weight=(0.0, 0.0, 0.0), nodes: int = 101
+) -> np.ndarray:
+    """Tip deflection over L (k,) along the sweep ``magnitudes`` (k,) T of the planar elastica
+    carrying its own weight, ``weight`` (3,) N/m per unit length in x, y, z (y unused).
+
+    An independent model of the same beam: with theta(s) the tangent's angle from +x towards
+    +z, the weight outboard of s, w (L - s), and the magnetic couple A (R M) x B give
+    E I theta'' = (L - s) (w_x sin theta - w_z cos theta) + A |M| (B_x sin theta - B_z cos theta),
+    theta(0) = 0, theta'(L) = 0, z' = sin theta. Solved by collocation (scipy's solve_bvp) on
+    ``nodes`` points, each field from the previous solution.
+    """
+    s = series.specimen
+    ei = bending_stiffness(s)
+    area = s.width * s.thickness
+    g = np.asarray(weight, float) * s.length**3 / ei
+    sigma = np.linspace(0.0, 1.0, nodes)
+    state = np.zeros((3, nodes))
+    out = []
+    for b in series.field_vectors(magnitudes, tilt):
+        q = area * s.magnetization * s.length**2 / ei * b
+
+        def rhs(x, y, q=q):
+            sn, cs = np.sin(y[0]), np.cos(y[0])
+            return np.vstack([y[1], (1 - x) * (g[0] * sn - g[2] * cs) + q[0] * sn - q[2] * cs, sn])
+
+        sol = solve_bvp(
+            rhs, lambda a, b: np.array([a[0], b[1], a[2]]), sigma, state, tol=1e-8, max_nodes=20000
+        )
+        if not sol.success:
+            raise RuntimeError(f"{series.name}: weighted elastica failed: {sol.message}")
+        state = sol.sol(sigma)
+        out.append(float(state[2, -1]))
+    return np.array(out)
+
+
+def model_limits(best_tilt: float) -> dict:
+    """Sizes of what the ideal rod model leaves out, for the specimen of both series.
+
+    * weight: the small-deflection sag under the beam's weight across its thickness,
+      delta/L = w L^3 / (8 E I), and the weight's clamp moment w L^2 / 2 against the magnetic
+      one A M B L of the straight beam at the lowest and highest nonzero bending field, at the
+      densities of the silicone (1,000 to 1,100 kg/m^3) and of the filled composite; and the
+      RMS of both series with the weight along the beam axis (the beam hanging from its clamp,
+      or standing on it), by :func:`weighted_elastica`, the reversal at ``best_tilt`` degrees;
     * the beam's own field mu0 N M along its axis and across its thickness (N from
       :func:`demagnetizing_factor`), against the applied fields.
     """
-    s = series.specimen
-    e_mod = 2.0 * (1.0 + s.poisson_ratio) * s.shear_modulus
-    g = 9.81
-    b = series.field[series.field > 0]
-    gravity = {
-        f"{rho:g}": {
-            "sag_across_thickness_over_L": rho
-            * g
-            * s.length**3
-            * 12
-            / (8 * e_mod * s.thickness**2),
-            "weight_to_magnetic_moment_lowest_field": rho
-            * g
-            * s.length
-            / (2 * s.magnetization * b.min()),
-            "weight_to_magnetic_moment_highest_field": rho
-            * g
-            * s.length
-            / (2 * s.magnetization * b.max()),
+    bend, rev = zhao2019("bending"), zhao2019("reversal")
+    s = bend.specimen
+    ei, area = bending_stiffness(s), s.width * s.thickness
+    b = bend.field[bend.field > 0]
+    densities = (1000.0, 1100.0, composite_density(s))
+    estimates = {}
+    for rho in densities:
+        w = rho * GRAVITY * area
+        magnetic = area * s.magnetization * s.length
+        estimates[f"{rho:.0f}"] = {
+            "sag_across_thickness_over_L": w * s.length**3 / (8 * ei),
+            "weight_to_magnetic_moment": [
+                0.5 * w * s.length**2 / (magnetic * field) for field in (b.min(), b.max())
+            ],
         }
-        for rho in densities
-    }
+    solved = {}
+    for rho in (SILICONE_DENSITY, composite_density(s)):
+        for orientation, sign in (("hanging", 1.0), ("standing", -1.0)):
+            weight = (sign * rho * GRAVITY * area, 0.0, 0.0)
+            row = {}
+            for series, tilt, spacing in ((bend, 0.0, 0.5), (rev, best_tilt, 0.1)):
+                fields = sweep(series, spacing)
+                curve = at_measured(series, fields, weighted_elastica(series, fields, tilt, weight))
+                row[series.name] = {
+                    "rms": rms(curve, series.deflection),
+                    "deflection": [round(float(d), 4) for d in curve],
+                }
+            solved[f"{rho:.0f} kg/m^3, {orientation}"] = row
     half = (s.length / 2, s.width / 2, s.thickness / 2)
     n_axis = demagnetizing_factor(half[1], half[2], half[0])
     n_thickness = demagnetizing_factor(half[0], half[1], half[2])
     mu0_m = 4e-7 * math.pi * s.magnetization
     return {
-        "gravity": gravity,
+        "weight_estimates": estimates,
+        "weight_along_axis": solved,
         "demagnetizing_factor_axis": n_axis,
         "demagnetizing_factor_thickness": n_thickness,
         "self_field_axis_mT": n_axis * mu0_m * 1e3,
@@ -362,6 +433,27 @@ def reversal(args) -> tuple[dict, list]:
     return summary, rows
 
 
+def print_limits(limits: dict) -> None:
+    print("\nlimits of the model (estimates):")
+    for rho, e in limits["weight_estimates"].items():
+        low, high = e["weight_to_magnetic_moment"]
+        sag = e["sag_across_thickness_over_L"]
+        print(
+            f"  weight at {rho} kg/m^3: sag across the thickness {sag:.3f} L; clamp moment"
+            f" {low:.3f} (lowest field) to {high:.4f} (highest) of the magnetic one"
+        )
+    print("  weight along the axis (weighted elastica), RMS of delta/L:")
+    for case, row in limits["weight_along_axis"].items():
+        cells = ", ".join(f"{name} {r['rms']:.4f}" for name, r in row.items())
+        print(f"    {case}: {cells}")
+    axis, across = limits["self_field_axis_mT"], limits["self_field_thickness_mT"]
+    print(
+        f"  own field mu0 N M: {axis:.1f} mT along the axis (N = "
+        f"{limits['demagnetizing_factor_axis']:.3f}), {across:.0f} mT across the thickness "
+        f"(N = {limits['demagnetizing_factor_thickness']:.3f})"
+    )
+
+
 def parse(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-elements", type=int, default=20, help="elements (default 20)")
@@ -388,7 +480,6 @@ def main(argv=None):
     args = parse(sys.argv[1:] if argv is None else argv)
     summary = {"n_elements": args.n_elements, "explicit_duration_s": args.duration}
     all_rows = []
-    summary["limits"] = model_limits(zhao2019("bending"))
     for name, run in (("bending", bending), ("reversal", reversal)):
         result, rows = run(args)
         summary[name] = result
@@ -398,8 +489,9 @@ def main(argv=None):
         print(f"\n{name}:")
         print_rows(rows)
         print(json.dumps(result, indent=2))
-    print("\nlimits (estimates):")
-    print(json.dumps(summary["limits"], indent=2))
+    summary["limits"] = model_limits(summary["reversal"]["best_tilt_deg"])
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print_limits(summary["limits"])
 
 
 if __name__ == "__main__":

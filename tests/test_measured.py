@@ -18,6 +18,7 @@ from experiments.validate_experiments import (
     first_jump,
     rms,
     static_deflection,
+    weighted_elastica,
 )
 from hmenv.measured import ZHAO2019_SERIES, read_points, zhao2019
 
@@ -75,6 +76,21 @@ def test_mesh_converged_answer_is_within_1e3_of_160_elements(name, n_elements, t
     coarse, _ = static_deflection(series, series.field, n_elements, tilt)
     fine, _ = static_deflection(series, series.field, 160, tilt)
     assert np.abs(coarse - fine).max() < 1e-3
+
+
+def test_weightless_elastica_agrees_with_the_rod_solver(bending):
+    # Two independent models of the beam: collocation of the planar ODE and the rod elements.
+    ode = weighted_elastica(bending, bending.field)
+    rod, _ = static_deflection(bending, bending.field, 160)
+    assert np.abs(ode - rod).max() < 1e-4
+
+
+def test_elastica_sags_under_a_small_weight_as_the_linear_cantilever(bending):
+    s = bending.specimen
+    ei = 3 * s.shear_modulus * s.width * s.thickness**3 / 12
+    w = 1e-3 * ei / s.length**3  # w L^3 / (E I) = 1e-3: linear
+    sag = weighted_elastica(bending, [0.0], weight=(0.0, 0.0, -w))[0]
+    assert sag == pytest.approx(-1e-3 / 8, rel=1e-3)  # w L^4 / (8 E I), over L
 
 
 def test_demagnetizing_factors_of_a_prism_sum_to_one():
