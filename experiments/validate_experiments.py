@@ -44,6 +44,7 @@ import hmenv  # noqa: E402
 from hmenv.materials import PARTICLE_MAGNETIZATION  # noqa: E402
 from hmenv.measured import MeasuredSeries, Specimen, zhao2019  # noqa: E402
 from hmenv.physics.explicit import critical_time_step  # noqa: E402
+from hmenv.validation import finite_array  # noqa: E402
 
 #: Fraction of the explicit solver's stability limit used as its time step.
 TIME_STEP_FRACTION = 0.9
@@ -193,24 +194,39 @@ def weighted_elastica(
     """
     s = series.specimen
     ei = bending_stiffness(s)
-    area = s.width * s.thickness
     g = np.asarray(weight, float) * s.length**3 / ei
+    # q per tesla of field magnitude, along the field's direction
+    q_unit = s.width * s.thickness * s.magnetization * s.length**2 / ei
+    q_unit = q_unit * series.field_vectors([1.0], tilt)[0]
     sigma = np.linspace(0.0, 1.0, nodes)
-    state = np.zeros((3, nodes))
-    out = []
-    for b in series.field_vectors(magnitudes, tilt):
-        q = area * s.magnetization * s.length**2 / ei * b
 
-        def rhs(x, y, q=q):
+    def solve(b, guess):
+        q = b * q_unit
+
+        def rhs(x, y):
             sn, cs = np.sin(y[0]), np.cos(y[0])
             return np.vstack([y[1], (1 - x) * (g[0] * sn - g[2] * cs) + q[0] * sn - q[2] * cs, sn])
 
-        sol = solve_bvp(
-            rhs, lambda a, b: np.array([a[0], b[1], a[2]]), sigma, state, tol=1e-8, max_nodes=20000
-        )
-        if not sol.success:
+        def ends(a, z):
+            return np.array([a[0], z[1], a[2]])
+
+        return solve_bvp(rhs, ends, sigma, guess, tol=1e-8, max_nodes=20000)
+
+    def advance(b_from, b_to, state, depth=0):
+        # Near the reversal's steep rise one field increment may be too far for collocation's
+        # Newton iteration: halve it until it converges.
+        sol = solve(b_to, state)
+        if sol.success:
+            return sol.sol(sigma)
+        if depth == 8:
             raise RuntimeError(f"{series.name}: weighted elastica failed: {sol.message}")
-        state = sol.sol(sigma)
+        mid = 0.5 * (b_from + b_to)
+        return advance(mid, b_to, advance(b_from, mid, state, depth + 1), depth + 1)
+
+    state, previous, out = np.zeros((3, nodes)), 0.0, []
+    for b in finite_array("magnitudes", magnitudes, (None,)):
+        state = advance(previous, float(b), state)
+        previous = float(b)
         out.append(float(state[2, -1]))
     return np.array(out)
 
@@ -405,6 +421,9 @@ def reversal(args) -> tuple[dict, list]:
             if j
         ],
         "static_steepest_rise_mT": steepest_rise(fields, curve) * 1e3,
+        "static_field_reaching_0.1_and_0.5_mT": [
+            field_reaching(fields, curve, d) * 1e3 for d in (0.1, 0.5)
+        ],
         "euler_field_mT": euler_field(series) * 1e3,
         "measured_jump_mT": [jump_low * 1e3, jump_high * 1e3],
         "static_field_reaching_measured_jump_deflection_mT": field_reaching(
