@@ -408,6 +408,10 @@ def reversal(args) -> tuple[dict, list]:
     fine, _ = static_deflection(series, series.field, 160, best)
     summary = {
         "tilts_deg": {f"{t:g}": round(fits[t][0], 5) for t in fits},
+        "deflection_per_tilt": {
+            f"{t:g}": [round(float(d), 4) for d in at_measured(series, fields, fits[t][1])]
+            for t in fits
+        },
         "best_tilt_deg": best,
         "static_rms": best_rms,
         "explicit_rms": rms(explicit, series.deflection),
@@ -473,8 +477,17 @@ def print_limits(limits: dict) -> None:
     )
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose mistakes are one line on stderr, exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def parse(argv):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = OneLineParser(
+        prog="python -m experiments.validate_experiments", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--n-elements", type=int, default=20, help="elements (default 20)")
     parser.add_argument(
         "--tilt", type=float, nargs="+", default=list(DEFAULT_TILTS),

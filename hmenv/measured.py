@@ -158,7 +158,7 @@ def _number(path, line, column, text) -> float:
         value = math.nan
     if not math.isfinite(value):
         raise ValueError(
-            f"{path}, line {line}: column {column!r}: {text.strip()!r} is not a number"
+            f"{path}, line {line}: column {column!r}: {text.strip()!r} is not a finite number"
         )
     return value
 

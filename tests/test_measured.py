@@ -139,7 +139,7 @@ def test_a_non_numeric_entry_names_the_file_and_its_line(tmp_path, entry):
         lines[header + 3] = f"{field},{entry}"
 
     path, header_line = _copy(tmp_path, spoil)
-    with pytest.raises(ValueError, match="not a number") as exc:
+    with pytest.raises(ValueError, match="is not a finite number") as exc:
         read_points(path)
     _assert_names(exc, path, header_line + 3)
 
