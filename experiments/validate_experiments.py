@@ -116,13 +116,20 @@ def euler_field(series: MeasuredSeries) -> float:
     """T, the field at which an exactly antiparallel field buckles the straight beam:
     q = A M B L^2 / (E I) = pi^2 / 4, the clamped-free column with the magnetic couple."""
     s = series.specimen
-    e_mod = 2.0 * (1.0 + s.poisson_ratio) * s.shear_modulus
-    return math.pi**2 / 4 * e_mod * s.thickness**2 / (12.0 * s.magnetization * s.length**2)
+    return (
+        math.pi**2
+        / 4
+        * bending_stiffness(s)
+        / (s.width * s.thickness * s.magnetization * s.length**2)
+    )
 
 
 def first_jump(series: MeasuredSeries, rise: float = 0.25) -> tuple[float, float]:
     """(T, T): the measured interval over which delta/L first rises by more than ``rise``."""
-    k = int(np.argmax(np.diff(series.deflection) > rise))
+    jumps = np.flatnonzero(np.diff(series.deflection) > rise)
+    if jumps.size == 0:
+        raise ValueError(f"{series.name}: delta/L never rises by more than {rise} between points")
+    k = int(jumps[0])
     return float(series.field[k]), float(series.field[k + 1])
 
 
