@@ -38,3 +38,26 @@ def graded_shear_modulus(
             f"(|M| < {particle_magnetization / 3.5:.0f} A/m)"
         )
     return matrix_shear_modulus * np.exp(2.5 * phi / (1.0 - 3.5 * phi))
+
+
+def particle_fraction(magnetization_magnitude, particle_magnetization=PARTICLE_MAGNETIZATION):
+    """Particle volume fraction ``phi = |M| / Mp`` (paper Sec. 4.1.1), same shape as the input.
+
+    ``magnetization_magnitude``: |M| in A/m (its absolute value is used).
+    """
+    return np.abs(np.asarray(magnetization_magnitude, float)) / particle_magnetization
+
+
+def graded_particle_fraction(shear_modulus, matrix_shear_modulus=MATRIX_SHEAR_MODULUS):
+    """Inverse of Eq. 15: the particle fraction phi whose graded shear modulus is ``shear_modulus``.
+
+    With ``y = ln(G / G0)``, ``phi = y / (2.5 + 3.5 y)``; ``shear_modulus`` in Pa, any shape,
+    at least G0 (phi >= 0). ``graded_shear_modulus(particle_magnetization * phi)`` gives G back.
+    """
+    g = np.asarray(shear_modulus, float)
+    if not np.all(np.isfinite(g)) or np.any(g < matrix_shear_modulus):
+        raise ValueError(
+            f"shear_modulus: expected finite values >= G0 = {matrix_shear_modulus:g} Pa for Eq. 15"
+        )
+    y = np.log(g / matrix_shear_modulus)
+    return y / (2.5 + 3.5 * y)

@@ -1,0 +1,1 @@
+"""From design to fabricated beam (placeholder, filled below)."""

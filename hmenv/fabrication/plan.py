@@ -1,0 +1,192 @@
+"""A fabrication plan: everything :func:`hmenv.fabrication.export` writes, computed in memory
+first (so that bad input fails before any file is written)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import __version__, tasks
+from ..design import Design
+from ..materials import MATRIX_SHEAR_MODULUS, graded_particle_fraction
+from ..physics.simulate import simulate
+from ..tasks import Task
+from .segments import Layers, SegmentTable, discrete_layers, segment_table
+from .template import DEFAULT_FIELD, DEFAULT_STRAIN_LIMIT, Template, magnetise, magnetising_template
+from .tolerance import (
+    DEFAULT_ALLOWED_INCREASE,
+    DEFAULT_DRAWS,
+    DEFAULT_SIGMAS,
+    Derivatives,
+    Tolerances,
+    angle_monte_carlo,
+    angle_tolerances,
+    direct_angle_tolerances,
+    error_derivatives,
+)
+
+#: Field schedule of one step as the explicit solver runs it (its default 2 s per step).
+RAMP_SECONDS = 1.0
+HOLD_SECONDS = 1.0
+
+
+def design_sha256(task_name: str, task_overrides: dict | None, design: Design) -> str:
+    """sha256 (hex) of the design's canonical JSON: task, overrides, M, B and G, sorted keys,
+    no spaces, floats in Python's shortest round-trip form."""
+    g = design.shear_modulus
+    doc = {
+        "task": task_name,
+        "task_overrides": dict(task_overrides or {}),
+        "magnetization": design.magnetization.tolist(),
+        "fields": design.fields.tolist(),
+        "shear_modulus": None if g is None else g.tolist(),
+    }
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Everything needed to make one beam design (SI units, angles in rad).
+
+    Attributes:
+        task, design: what is made.
+        table: the per-segment :class:`SegmentTable`.
+        template: the magnetising :class:`Template`.
+        round_trip: max |M_template - M_design| / max |M_design| of the in-silico
+            magnetisation of the template (0 for an unmagnetised design).
+        layers: the 3-layer build of a discrete-domain design, else None.
+        derivatives, tolerances: see :mod:`hmenv.fabrication.tolerance`.
+        sigmas: (n,) rad and mc_errors: (n, draws), the Monte Carlo of angle errors (n = 0:
+            not run).
+        protocol: the ordered field steps (JSON-able dicts).
+        step_info: the forward solve of the design for the protocol figure (keys of
+            :meth:`hmenv.tasks.Task.evaluate_detailed` that ``render_frame`` reads).
+        provenance: task, overrides, agent, seed, hmenv version, design sha256 (JSON-able).
+    """
+
+    task: Task
+    design: Design
+    table: SegmentTable
+    template: Template
+    round_trip: float
+    layers: Layers | None
+    derivatives: Derivatives
+    tolerances: Tolerances
+    sigmas: np.ndarray
+    mc_errors: np.ndarray
+    protocol: list
+    step_info: dict
+    provenance: dict
+
+
+def _protocol(task: Task, design: Design) -> tuple[list, dict]:
+    result = simulate(task.structure, design, record_path=False)
+    sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
+    steps, previous = [], np.zeros(3)
+    for k, b in enumerate(design.fields):
+        steps.append(
+            {
+                "step": k + 1,
+                "field_mT": (1e3 * b + 0.0).tolist(),
+                "magnitude_mT": 1e3 * float(np.linalg.norm(b)),
+                "ramp": {
+                    "from_mT": (1e3 * previous + 0.0).tolist(),
+                    "shape": "linear in each component",
+                    "ramp_s": RAMP_SECONDS,
+                    "hold_s": HOLD_SECONDS,
+                },
+                "predicted_error_percent": 100 * float(sc.step_errors[0, k]),
+                "converged": bool(sc.converged[0, k]),
+                "snap_through": bool(result.jumped[k]),
+                "predicted_shape_xz_mm": (1e3 * result.nodes[k][:, [0, 2]]).tolist(),
+            }
+        )
+        previous = b
+    info = {
+        "nodes": result.nodes,
+        "fields": design.fields,
+        "step_errors": sc.step_errors[0],
+        "converged": sc.converged[0],
+        "error": float(sc.error[0]),
+    }
+    return steps, info
+
+
+def make_plan(
+    task: Task,
+    design: Design,
+    *,
+    task_overrides: dict | None = None,
+    meta: dict | None = None,
+    field_angle: float = 0.0,
+    field: float = DEFAULT_FIELD,
+    fillet_length: float | None = None,
+    strain_limit: float = DEFAULT_STRAIN_LIMIT,
+    allowed_increase: float = DEFAULT_ALLOWED_INCREASE,
+    sigmas=DEFAULT_SIGMAS,
+    draws: int = DEFAULT_DRAWS,
+    seed: int = 0,
+) -> Plan:
+    """The fabrication :class:`Plan` of ``design`` on ``task``.
+
+    ``task_overrides``, ``meta``: as in a design file (for the provenance: ``meta`` may hold
+    ``agent`` and ``seed``). ``field_angle`` (rad), ``field`` (T), ``fillet_length`` (m),
+    ``strain_limit``: the template (:func:`magnetising_template`). ``allowed_increase``: ΔE
+    of the tolerances. ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0``
+    skips it). Raises ValueError naming the argument on bad input.
+    """
+    table = segment_table(task, design)
+    template = magnetising_template(
+        table,
+        field_angle=field_angle,
+        field=field,
+        fillet_length=fillet_length,
+        strain_limit=strain_limit,
+    )
+    layers = discrete_layers(task, table)
+    derivatives = error_derivatives(task, design, table)
+    direct = direct_angle_tolerances(task, design, table, allowed_increase)
+    tolerances = angle_tolerances(derivatives, allowed_increase, direct)
+    sigmas = np.asarray(sigmas, float)
+    if draws:
+        mc = angle_monte_carlo(task, design, table, sigmas, draws, seed)
+    else:
+        sigmas, mc = np.zeros(0), np.zeros((0, 0))
+    programmed = magnetise(template, table, task.structure.n_elements)
+    scale = float(np.abs(design.magnetization).max())
+    round_trip = float(np.abs(programmed - design.magnetization).max() / scale) if scale else 0.0
+    protocol, info = _protocol(task, design)
+    meta = meta or {}
+    g_model = task.structure.shear_modulus
+    provenance = {
+        "task": task.name,
+        "task_overrides": dict(task_overrides or {}),
+        "agent": meta.get("agent"),
+        "seed": meta.get("seed"),
+        "hmenv_version": __version__,
+        "design_sha256": design_sha256(task.name, task_overrides, design),
+        "graded": bool(task.space.graded),
+        # the particle fraction Eq. 15 would need for the structure's own (ungraded) modulus
+        "phi_for_structure_G": None
+        if task.space.graded or np.any(g_model < MATRIX_SHEAR_MODULUS)
+        else float(graded_particle_fraction(g_model.mean())),
+    }
+    return Plan(
+        task=task,
+        design=design,
+        table=table,
+        template=template,
+        round_trip=round_trip,
+        layers=layers,
+        derivatives=derivatives,
+        tolerances=tolerances,
+        sigmas=sigmas,
+        mc_errors=mc,
+        protocol=protocol,
+        step_info=info,
+        provenance=provenance,
+    )

@@ -1,0 +1,260 @@
+"""The magnetising template: the planar curve a beam is bent into so that one uniform field
+magnetises every segment along its θᴹ, its feasibility, and the in-silico magnetisation of it.
+
+Geometry (x-z plane, angles from +x towards +z). A segment whose straight part has tangent α
+sees a field at angle β as the angle β - α in its own frame (d1 along the beam, d2 = +y the
+width, d3 = d1 x d2), so the template gives segment i the tangent ``α_i = β - θᴹ_i``: it turns
+by -θᴹ_i relative to B_mag. Consecutive segments meet at joints, each turned by the smaller
+of the two equivalent turns (|Δα| <= π); the corner is rounded by a circular fillet of
+``fillet_length`` of beam centred on the joint, curvature ``|Δα| / fillet_length``, peak
+surface strain ``(thickness / 2) |Δα| / fillet_length``. A segment with |M| = 0 needs no
+direction: its tangent is interpolated between its magnetised neighbours, which splits the
+turn between them and lowers the strain.
+
+The template is infeasible if a joint's strain exceeds ``strain_limit`` or if the curve
+crosses or touches itself (every two pieces of the polyline that are not neighbours are tested
+for intersection).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..materials import PARTICLE_MAGNETIZATION
+from .segments import SegmentTable
+
+#: Default magnetising field, T (jig protocols use about 1.1-1.8 T).
+DEFAULT_FIELD = 1.5
+#: Default limit on the peak surface strain at a joint.
+DEFAULT_STRAIN_LIMIT = 0.5
+_FILLET_SAMPLES = 16  # polyline pieces per fillet
+
+
+@dataclass(frozen=True, eq=False)
+class Template:
+    """A magnetising template (SI units, angles in rad).
+
+    Attributes:
+        tangent: (n_segments,) tangent angle α_i of each segment's straight part.
+        turn: (n_segments - 1,) Δα at each joint, in [-π, π].
+        strain: (n_segments - 1,) peak surface strain at each joint.
+        points: (K, 2) m, the centreline polyline (x, z) from the beam's clamped end.
+        s: (K,) m, arc length of each point along the beam.
+        segment: (K,) int, the segment each point lies in (a joint point: the later one).
+        straight: (K,) bool, the point lies on a segment's straight part (not a fillet).
+        crossings: (c, 2) int, pairs of polyline pieces (piece p joins points p, p + 1) that
+            cross or touch.
+        field_angle: β, the direction of B_mag from +x towards +z.
+        field: |B_mag|, T.
+        fillet_length: m of beam over which each corner is rounded.
+        strain_limit: the feasibility limit on ``strain``.
+    """
+
+    tangent: np.ndarray
+    turn: np.ndarray
+    strain: np.ndarray
+    points: np.ndarray
+    s: np.ndarray
+    segment: np.ndarray
+    straight: np.ndarray
+    crossings: np.ndarray
+    field_angle: float
+    field: float
+    fillet_length: float
+    strain_limit: float
+
+    @property
+    def peak_strain(self) -> float:
+        return float(self.strain.max()) if self.strain.size else 0.0
+
+    @property
+    def feasible(self) -> bool:
+        return not self.problems
+
+    @property
+    def problems(self) -> list[str]:
+        """Why the template is infeasible, one sentence each (empty if feasible)."""
+        out = []
+        for j in np.flatnonzero(self.strain > self.strain_limit):
+            out.append(
+                f"joint {j + 1}-{j + 2}: peak strain {self.strain[j]:.3g} exceeds the limit "
+                f"{self.strain_limit:g}"
+            )
+        if len(self.crossings):
+            p, q = self.crossings[0]
+            out.append(
+                f"the template crosses itself ({len(self.crossings)} pair(s) of pieces; first "
+                f"at s = {1e3 * self.s[p]:.3g} mm and s = {1e3 * self.s[q]:.3g} mm)"
+            )
+        return out
+
+
+def _positive(name, value) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: expected a finite value > 0, got {value!r}")
+    return value
+
+
+def default_fillet_length(table: SegmentTable) -> float:
+    """Half the shortest segment, m: every segment keeps at least half its length straight."""
+    return 0.5 * float(table.lengths.min())
+
+
+def template_directions(table: SegmentTable) -> np.ndarray:
+    """(n_segments,) θ used for the template, rad: θᴹ, interpolated where |M| = 0.
+
+    A run of unmagnetised segments takes angles spaced evenly between its magnetised
+    neighbours (along the smaller turn), or its one neighbour's angle at an end; 0 if no
+    segment is magnetised.
+    """
+    theta = table.theta.copy()
+    known = np.flatnonzero(np.isfinite(theta))
+    if known.size == 0:
+        return np.zeros_like(theta)
+    # Unwrap the magnetised angles so that each step between them is the smaller turn.
+    steps = np.angle(np.exp(1j * np.diff(theta[known])))
+    unwrapped = theta[known[0]] + np.concatenate([[0.0], np.cumsum(steps)])
+    full = np.interp(np.arange(len(theta)), known, unwrapped)
+    return np.mod(full, 2 * np.pi)
+
+
+def magnetising_template(
+    table: SegmentTable,
+    *,
+    field_angle: float = 0.0,
+    field: float = DEFAULT_FIELD,
+    fillet_length: float | None = None,
+    strain_limit: float = DEFAULT_STRAIN_LIMIT,
+) -> Template:
+    """The template of ``table``'s design for a field of ``field`` T at ``field_angle`` rad.
+
+    ``fillet_length`` (m, default :func:`default_fillet_length`) must fit: shorter than the
+    shortest inner segment and than twice the end segments. Raises ValueError naming the argument.
+    """
+    field_angle = float(field_angle)
+    if not np.isfinite(field_angle):
+        raise ValueError(f"field_angle: expected a finite angle, got {field_angle!r}")
+    field = _positive("field", field)
+    strain_limit = _positive("strain_limit", strain_limit)
+    lengths = table.lengths
+    if fillet_length is None:
+        fillet_length = default_fillet_length(table)
+    fillet_length = _positive("fillet_length", fillet_length)
+    room = lengths.copy()
+    room[[0, -1]] *= 2.0  # an end segment is filleted at one end only
+    if len(lengths) > 1 and fillet_length >= room.min():
+        raise ValueError(
+            f"fillet_length: {fillet_length:g} m does not fit; it must be shorter than "
+            f"{room.min():g} m (the shortest inner segment, twice an end segment), so that "
+            "every segment keeps a straight part"
+        )
+    tangent = np.mod(field_angle - template_directions(table), 2 * np.pi)
+    turn = np.angle(np.exp(1j * np.diff(tangent)))
+    thickness = np.maximum(table.thickness[:-1], table.thickness[1:])
+    strain = 0.5 * thickness * np.abs(turn) / fillet_length
+    points, s, segment, straight = _polyline(
+        tangent, turn, table.s_start, table.s_end, fillet_length
+    )
+    return Template(
+        tangent=tangent,
+        turn=turn,
+        strain=strain,
+        points=points,
+        s=s,
+        segment=segment,
+        straight=straight,
+        crossings=self_crossings(points),
+        field_angle=field_angle,
+        field=field,
+        fillet_length=fillet_length,
+        strain_limit=strain_limit,
+    )
+
+
+def _polyline(tangent, turn, s_start, s_end, fillet):
+    """Points of the filleted centreline: straight parts joined by circular arcs."""
+    half = 0.5 * fillet
+    n = len(tangent)
+    pts, ss, seg, straight = [np.zeros(2)], [0.0], [0], [True]
+
+    def add(p, s, k, is_straight):
+        pts.append(p)
+        ss.append(s)
+        seg.append(k)
+        straight.append(is_straight)
+
+    for i in range(n):
+        a = tangent[i]
+        end = s_end[i] - (half if i < n - 1 else 0.0)
+        add(pts[-1] + (end - ss[-1]) * np.array([np.cos(a), np.sin(a)]), end, i, True)
+        if i == n - 1:
+            break
+        origin, s0, d = pts[-1], ss[-1], turn[i]
+        for t in np.linspace(0.0, fillet, _FILLET_SAMPLES + 1)[1:]:
+            if abs(d) < 1e-12:
+                offset = t * np.array([np.cos(a), np.sin(a)])
+            else:
+                r = fillet / d  # signed radius
+                b = a + d * t / fillet
+                offset = r * np.array([np.sin(b) - np.sin(a), np.cos(a) - np.cos(b)])
+            s = s0 + t
+            add(origin + offset, s, i if s < s_end[i] else i + 1, t == fillet)
+    return np.array(pts), np.array(ss), np.array(seg), np.array(straight)
+
+
+def self_crossings(points) -> np.ndarray:
+    """(c, 2) int: pairs (p, q), q > p + 1, of polyline pieces that intersect or touch.
+
+    ``points``: (K, 2). Piece p joins points p and p + 1; neighbours (q = p + 1) share a point
+    and are not tested.
+    """
+    p = np.asarray(points, float)
+    a, b = p[:-1], p[1:]
+    i, j = np.triu_indices(len(a), k=2)
+    scale = max(float(np.ptp(p, axis=0).max()), 1e-300)
+    tol = 1e-12 * scale * scale
+
+    def cross(o, u, v):
+        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
+            v[..., 0] - o[..., 0]
+        )
+
+    def on_box(o, u, v):  # v within the bounding box of o-u (for collinear cases)
+        lo, hi = np.minimum(o, u), np.maximum(o, u)
+        return np.all((v >= lo - 1e-12 * scale) & (v <= hi + 1e-12 * scale), axis=-1)
+
+    d1, d2 = cross(a[j], b[j], a[i]), cross(a[j], b[j], b[i])
+    d3, d4 = cross(a[i], b[i], a[j]), cross(a[i], b[i], b[j])
+    proper = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & (
+        ((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol))
+    )
+    touch = (
+        ((np.abs(d1) <= tol) & on_box(a[j], b[j], a[i]))
+        | ((np.abs(d2) <= tol) & on_box(a[j], b[j], b[i]))
+        | ((np.abs(d3) <= tol) & on_box(a[i], b[i], a[j]))
+        | ((np.abs(d4) <= tol) & on_box(a[i], b[i], b[j]))
+    )
+    hit = proper | touch
+    return np.stack([i[hit], j[hit]], axis=1)
+
+
+def magnetise(template: Template, table: SegmentTable, n_elements: int) -> np.ndarray:
+    """(n_elements, 3) A/m: the magnetization the template programs, in the reference frame.
+
+    In silico: each segment's frame is read off the template's polyline (d1 along its straight
+    part, d2 = +y, d3 = d1 x d2), B_mag's direction is expressed in it, and |M| = φ Mp.
+    """
+    b = np.array([np.cos(template.field_angle), 0.0, np.sin(template.field_angle)])
+    out = np.zeros((n_elements, 3))
+    for k, (first, stop) in enumerate(table.elements):
+        idx = np.flatnonzero(template.straight & (template.segment == k))
+        chord = template.points[idx[-1]] - template.points[idx[0]]  # its straight part
+        d1 = np.array([chord[0], 0.0, chord[1]]) / np.linalg.norm(chord)
+        d2 = np.array([0.0, 1.0, 0.0])
+        d3 = np.cross(d1, d2)
+        direction = np.array([b @ d1, b @ d2, b @ d3])
+        out[first:stop] = table.phi[k] * PARTICLE_MAGNETIZATION * direction
+    return out
