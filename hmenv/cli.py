@@ -235,6 +235,74 @@ def _simulate(args) -> int:
     return 0
 
 
+def _finite_float(low=None, inclusive=False):
+    """argparse type: a finite float, above ``low`` (or at least it, if ``inclusive``)."""
+    import math
+
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        bad = not math.isfinite(value) or (
+            low is not None and (value < low if inclusive else value <= low)
+        )
+        if bad:
+            bound = "" if low is None else f" {'>=' if inclusive else '>'} {low:g}"
+            raise argparse.ArgumentTypeError(f"expected a finite number{bound}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _export(args) -> int:
+    import math
+
+    from . import fabrication
+
+    task, design, meta = _load(args.design)
+    overrides = json.loads(Path(args.design).read_text()).get("task_overrides")
+    out = Path(args.out) if args.out else Path(args.design).with_name("fabrication")
+    options = {
+        "task_overrides": overrides,
+        "meta": meta,
+        "field_angle": math.radians(args.field_angle),
+        "field": args.field,
+        "fillet_length": None if args.fillet_length is None else 1e-3 * args.fillet_length,
+        "strain_limit": args.strain_limit,
+        "allowed_increase": 1e-2 * args.allowed_increase,
+        "sigmas": [math.radians(s) for s in args.sigmas],
+        "draws": args.draws,
+        "seed": args.seed,
+    }
+    try:
+        plan = fabrication.make_plan(task, design, **options)
+    except ValueError as exc:
+        raise CommandError(f"{args.design}: {exc}") from None
+    files = fabrication.write_plan(plan, out)
+    tp, tol = plan.template, plan.tolerances
+    state = "feasible" if tp.feasible else "INFEASIBLE"
+    print(
+        f"{task.name}: error {100 * plan.derivatives.error:.3f} %; template {state}, peak "
+        f"strain {tp.peak_strain:.3g} (limit {tp.strain_limit:g}, fillet "
+        f"{1e3 * tp.fillet_length:.3g} mm); round trip {plan.round_trip:.1e}"
+    )
+    for problem in tp.problems:
+        print(f"  infeasible: {problem}")
+    worst = tol.worst_segment
+    limits = tol.first_order if tol.direct is None else tol.direct
+    print(
+        f"  worst segment {worst + 1}: ±{math.degrees(limits[worst]):.3g}° for "
+        f"+{100 * tol.allowed_increase:g} percentage point(s)"
+    )
+    for what, path in files.items():
+        print(f"  {what}: {path}")
+    if not tp.feasible:
+        print(f"hmenv: warning: the template is infeasible; see {out / 'summary.json'}",
+              file=sys.stderr)  # fmt: skip
+    return 0
+
+
 # --- benchmark ------------------------------------------------------------------------------
 
 _BENCHMARK_HELP = """usage: hmenv benchmark [ARGS ...]
@@ -337,6 +405,55 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _design_file_arguments(p)
     p.set_defaults(func=_simulate)
+
+    p = sub.add_parser(
+        "export",
+        help="fabrication files of a design: segment table, magnetising template, tolerances",
+        description="Write OUT/segments.csv and .json (per segment: arc length, |M|, theta_M, "
+        "particle fraction, Eq. 15 modulus, derivatives, tolerances), the magnetising template "
+        "(SVG at 1:1 in mm, polyline CSV, PNG; named template-INFEASIBLE.* if infeasible), "
+        "OUT/protocol.png, OUT/tolerance.png and OUT/summary.json (provenance, feasibility, "
+        "field protocol). Nothing is written if the design file is refused.",
+    )
+    p.add_argument("design", help="a design file (hmenv design writes OUT/design.json)")
+    p.add_argument("--out", help="output directory (default: fabrication/ beside the design)")
+    p.add_argument(
+        "--field-angle",
+        type=_finite_float(),
+        default=0.0,
+        metavar="DEG",
+        help="direction of the magnetising field B_mag in the x-z plane, degrees from +x "
+        "towards +z (default 0)",
+    )
+    p.add_argument(
+        "--field", type=_finite_float(0.0), default=1.5, metavar="T",
+        help="|B_mag|, T (default 1.5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--fillet-length",
+        type=_finite_float(0.0),
+        metavar="MM",
+        help="beam length over which each template corner is rounded, mm "
+        "(default half the shortest segment)",
+    )
+    p.add_argument(
+        "--strain-limit", type=_finite_float(0.0), default=0.5,
+        help="largest allowed peak surface strain at a joint (default 0.5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--allowed-increase", type=_finite_float(0.0), default=1.0, metavar="PP",
+        help="error increase the tolerances allow, percentage points (default 1)",
+    )  # fmt: skip
+    p.add_argument(
+        "--sigmas", type=_finite_float(0.0, True), nargs="+", default=[1.0, 2.0, 5.0],
+        metavar="DEG", help="Monte Carlo angle errors, degrees (default 1 2 5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--draws", type=_int_at_least(0), default=200,
+        help="Monte Carlo draws per sigma (0: skip; default 200)",
+    )  # fmt: skip
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="Monte Carlo seed")
+    p.set_defaults(func=_export)
 
     # Listed for the help text only: main() forwards "benchmark ..." before parsing.
     sub.add_parser("benchmark", help="run the benchmark (experiments.benchmark); ARGS forwarded")

@@ -1,1 +1,105 @@
-"""From design to fabricated beam (placeholder, filled below)."""
+"""From design to fabricated beam: a magnetising template, a printing plan and tolerances.
+
+:func:`export` writes, for one beam design (``hmenv export DESIGN.json --out DIR``):
+
+- ``segments.csv`` / ``segments.json``: per segment, its arc-length interval, |M|, θᴹ, the
+  particle fraction φ = |M| / Mp and the shear modulus Eq. 15 gives at φ, the template
+  tangent, dE/dθᴹ, dE/d|M| and the angle tolerances (:mod:`.tolerance`); for the discrete
+  domain the magnetising direction of each of its 3 layers (:mod:`.segments`);
+- ``template.svg`` (1:1, mm), ``template.csv`` (polyline) and ``template.png``: the curve the
+  beam is bent into so that one uniform field magnetises every segment (:mod:`.template`);
+  an infeasible template is written as ``template-INFEASIBLE.*`` and flagged in the summary;
+- ``protocol.png``: the predicted shape at each field step;
+- ``tolerance.png``: the Monte Carlo of error against angle error;
+- ``summary.json``: provenance (task, overrides, agent, seed, hmenv version, the design's
+  sha256), the template's feasibility, the round trip, tolerances and the field protocol.
+
+Everything is computed first (:func:`make_plan`: bad input raises ValueError before any file
+exists), written into a temporary folder next to ``out`` and then moved into place.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from ..design import Design
+from ..tasks import Task
+from . import writers
+from .plan import Plan, design_sha256, make_plan
+from .segments import Layers, SegmentTable, discrete_layers, segment_table
+from .template import Template, magnetise, magnetising_template, self_crossings
+from .tolerance import (
+    Derivatives,
+    Tolerances,
+    angle_monte_carlo,
+    angle_tolerances,
+    direct_angle_tolerances,
+    error_derivatives,
+)
+
+__all__ = [
+    "Derivatives",
+    "Layers",
+    "Plan",
+    "SegmentTable",
+    "Template",
+    "Tolerances",
+    "angle_monte_carlo",
+    "angle_tolerances",
+    "design_sha256",
+    "direct_angle_tolerances",
+    "discrete_layers",
+    "error_derivatives",
+    "export",
+    "magnetise",
+    "magnetising_template",
+    "make_plan",
+    "segment_table",
+    "self_crossings",
+    "write_plan",
+]
+
+_TEMPLATE_SUFFIXES = (".svg", ".csv", ".png")
+
+
+def write_plan(plan: Plan, out) -> dict[str, Path]:
+    """Write every file of ``plan`` into the directory ``out``; returns {what: path}.
+
+    The files are written into a temporary folder beside ``out`` and moved in only when all
+    are complete; a template file of the other feasibility left by an earlier export is
+    removed, so that ``out`` never holds a stale template.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    try:
+        files = {
+            "segment table": writers.write_segments_csv(plan, tmp),
+            "segment table (JSON)": writers.write_segments_json(plan, tmp),
+            "template (SVG, 1:1 mm)": writers.write_template_svg(plan, tmp),
+            "template polyline": writers.write_template_csv(plan, tmp),
+            "template figure": writers.write_template_png(plan, tmp),
+            "protocol": writers.write_protocol_png(plan, tmp),
+        }
+        if plan.mc_errors.size:
+            files["tolerance Monte Carlo"] = writers.write_tolerance_png(plan, tmp)
+        files["summary"] = writers.write_summary(plan, tmp, files)
+        out.mkdir(exist_ok=True)
+        for stem in ("template", "template-INFEASIBLE"):
+            for suffix in _TEMPLATE_SUFFIXES:
+                (out / f"{stem}{suffix}").unlink(missing_ok=True)
+        moved = {}
+        for what, path in files.items():
+            moved[what] = Path(shutil.move(path, out / path.name))
+        return moved
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def export(task: Task, design: Design, out, **options) -> tuple[Plan, dict[str, Path]]:
+    """Compute the :class:`Plan` of ``design`` (``options``: keywords of :func:`make_plan`)
+    and write it into ``out``; returns (plan, {what: path})."""
+    plan = make_plan(task, design, **options)
+    return plan, write_plan(plan, out)
