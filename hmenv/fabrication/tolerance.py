@@ -38,9 +38,10 @@ from .segments import SegmentTable
 
 #: Default allowed error increase: one percentage point of Eq. 17.
 DEFAULT_ALLOWED_INCREASE = 0.01
-#: Central-difference steps: angle (rad) and |M| (A/m).
-ANGLE_STEP = 1e-3
-MAGNITUDE_STEP = 100.0
+#: Central-difference steps: angle (rad) and |M| (A/m); the Table 3 PSO derivatives converge
+#: to 1e-5 from 1e-4 rad down (1e-3 rad is off by up to 4 %).
+ANGLE_STEP = 1e-5
+MAGNITUDE_STEP = 1.0
 #: Monte Carlo default angle errors σ, rad (1°, 2°, 5°), and draws per σ.
 DEFAULT_SIGMAS = tuple(float(v) for v in np.radians([1.0, 2.0, 5.0]))
 DEFAULT_DRAWS = 200

@@ -107,7 +107,8 @@ def write_segments_json(plan: Plan, out: Path) -> Path:
 
 
 def write_template_csv(plan: Plan, out: Path) -> Path:
-    """Polyline points: arc length, x, z (mm), segment (1-based) and straight/fillet."""
+    """Polyline points: arc length, x, z (mm, full precision), segment (1-based) and
+    straight/fillet."""
     tp = plan.template
     path = Path(out) / f"{template_stem(plan)}.csv"
     with path.open("w", newline="") as fh:
@@ -115,7 +116,8 @@ def write_template_csv(plan: Plan, out: Path) -> Path:
         writer.writerow(["s_mm", "x_mm", "z_mm", "segment", "part"])
         for s, (x, z), k, straight in zip(tp.s, tp.points, tp.segment, tp.straight, strict=True):
             part = "straight" if straight else "fillet"
-            writer.writerow([f"{1e3 * s:.9g}", f"{1e3 * x:.9g}", f"{1e3 * z:.9g}", k + 1, part])
+            # shortest round-trip floats: the in-silico magnetisation of the file is exact
+            writer.writerow([repr(float(1e3 * v) + 0.0) for v in (s, x, z)] + [k + 1, part])
     return path
 
 

@@ -1,0 +1,372 @@
+"""From design to fabricated beam: the segment table, the magnetising template, tolerances and
+``hmenv export``, each checked against values the fabrication code did not produce."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from conftest import published_design
+
+import hmenv
+from hmenv import cli, designio, fabrication, materials
+from hmenv.fabrication import tolerance
+
+TABLE3 = hmenv.tasks.make("table3")
+
+
+def table3_pso():
+    return published_design("table3-pso")
+
+
+def in_plane_design(task, magnitude_ka_m, theta_deg, fields):
+    """A hybrid-style Design from per-segment |M| (kA/m) and θᴹ (deg) on ``task``."""
+    m = np.asarray(magnitude_ka_m, float) * 1e3
+    th = np.radians(theta_deg)
+    seg = np.stack([m * np.cos(th), 0 * m, m * np.sin(th)], axis=1)
+    return hmenv.Design(np.repeat(seg, task.space.segments, axis=0), fields)
+
+
+def read_polyline(path):
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    pts = np.array([[float(r["x_mm"]), float(r["z_mm"])] for r in rows]) * 1e-3
+    seg = np.array([int(r["segment"]) - 1 for r in rows])
+    straight = np.array([r["part"] == "straight" for r in rows])
+    s = np.array([float(r["s_mm"]) for r in rows]) * 1e-3
+    return pts, seg, straight, s
+
+
+# --- |M| <-> phi <-> G (paper Eq. 15, Mp = 513 kA/m, G0 = 137 kPa) --------------------------
+
+
+def test_particle_fraction_and_modulus_against_hand_values():
+    # 114 kA/m: phi = 114 / 513 = 2/9, 2.5 phi / (1 - 3.5 phi) = (5/9) / (2/9) = 2.5,
+    # G = 137 kPa * e^2.5 = 137 * 12.182494 = 1669.0017 kPa. 76 kA/m: phi = 4/27,
+    # exponent (10/27) / (13/27) = 10/13, G = 137 * 2.158106 = 295.6605 kPa.
+    table = fabrication.segment_table(TABLE3, table3_pso())
+    by_m = {
+        round(m / 1e3): (p, g)
+        for m, p, g in zip(table.magnitude, table.phi, table.g_eq15, strict=True)
+    }
+    assert by_m[114][0] == pytest.approx(2 / 9, rel=1e-12)
+    assert by_m[114][1] == pytest.approx(1669.0017e3, rel=1e-7)
+    assert by_m[76][0] == pytest.approx(4 / 27, rel=1e-12)
+    assert by_m[76][1] == pytest.approx(295.6605e3, rel=1e-6)
+    assert np.all(table.g_model == 303e3)  # the hybrid task solved with the paper's fixed G
+
+
+def test_inverse_of_eq15():
+    # ln(303 / 137) = 0.793751; phi = 0.793751 / (2.5 + 3.5 * 0.793751) = 0.150385
+    assert materials.graded_particle_fraction(303e3) == pytest.approx(0.150385, rel=1e-5)
+    assert materials.graded_particle_fraction(1669.0017e3) == pytest.approx(2 / 9, rel=1e-7)
+    assert materials.graded_particle_fraction(137e3) == 0.0
+    with pytest.raises(ValueError, match="shear_modulus"):
+        materials.graded_particle_fraction(100e3)
+
+
+def test_graded_design_table_matches_its_own_moduli():
+    task = hmenv.tasks.make("table1")
+    design = task.space.decode(np.linspace(-1, 1, task.dimension))
+    table = fabrication.segment_table(task, design)
+    np.testing.assert_allclose(table.g_eq15, table.g_model, rtol=1e-12)
+    np.testing.assert_allclose(materials.graded_particle_fraction(table.g_model), table.phi)
+
+
+# --- the magnetising template ----------------------------------------------------------------
+
+
+TASK_OF = {"table3": "table3", "parabola": "swimmer-parabola", "sine": "swimmer-sine"}
+
+
+@pytest.mark.parametrize(
+    "case, field_angle",
+    [("table3-pso", 0.0), ("table3-ga", 37.0), ("parabola-pso", -90.0), ("sine-ga", 200.0)],
+)
+def test_round_trip_through_the_written_template(case, field_angle, tmp_path):
+    """Magnetise the written polyline in silico: each segment's straight part gives its frame
+    (d1 along it, d2 = +y, d3 = d1 x d2); |M| times B_mag's direction in that frame is M."""
+    task = hmenv.tasks.make(TASK_OF[case.split("-")[0]])
+    design = published_design(case)
+    plan = fabrication.make_plan(task, design, field_angle=np.radians(field_angle), draws=0)
+    pts, seg, straight, _ = read_polyline(fabrication.writers.write_template_csv(plan, tmp_path))
+    b = np.array([np.cos(np.radians(field_angle)), 0.0, np.sin(np.radians(field_angle))])
+    programmed = []
+    for k, size in enumerate(task.space.segments):
+        on = np.flatnonzero(straight & (seg == k))
+        chord = pts[on[-1]] - pts[on[0]]
+        d1 = np.array([chord[0], 0.0, chord[1]]) / np.hypot(*chord)
+        d3 = np.cross(d1, [0.0, 1.0, 0.0])
+        m = np.linalg.norm(design.magnetization[2 * k])
+        programmed += [m * np.array([b @ d1, b[1], b @ d3])] * size
+    scale = np.abs(design.magnetization).max()
+    assert np.abs(np.array(programmed) - design.magnetization).max() / scale < 1e-9
+    assert plan.round_trip < 1e-9
+
+
+def circumradius(a, b, c) -> float:
+    """Radius of the circle through three points (2-D)."""
+    ab, bc, ca = np.linalg.norm(b - a), np.linalg.norm(c - b), np.linalg.norm(a - c)
+    area = 0.5 * abs((b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0])
+    return ab * bc * ca / (4 * area)
+
+
+def test_template_geometry_keeps_the_beam_length_and_rounds_corners():
+    plan = fabrication.make_plan(TABLE3, table3_pso(), draws=0)
+    tp = plan.template
+    pieces = np.linalg.norm(np.diff(tp.points, axis=0), axis=1)
+    # chords of 16-piece arcs of at most 136.5 deg are shorter than the arcs by < 1e-3
+    assert pieces.sum() == pytest.approx(TABLE3.length, rel=1e-3)
+    np.testing.assert_allclose(np.diff(tp.s), pieces, rtol=2e-3)
+    # each fillet: the circle through its first, middle and last points gives the curvature;
+    # peak strain = (thickness / 2) * curvature
+    joints = 1e-3 * 1.75 * np.arange(1, 10)
+    for j, s_joint in enumerate(joints):
+        on = np.flatnonzero(np.abs(tp.s - s_joint) <= 0.5 * tp.fillet_length * (1 + 1e-9))
+        a, b, c = tp.points[on[0]], tp.points[on[len(on) // 2]], tp.points[on[-1]]
+        assert tp.s[on[-1]] - tp.s[on[0]] == pytest.approx(tp.fillet_length, rel=1e-9)
+        assert 0.4375e-3 / circumradius(a, b, c) == pytest.approx(tp.strain[j], rel=1e-9)
+
+
+def test_excessive_strain_is_infeasible():
+    # two segments turned by 150 deg: peak strain (t/2) * 2.618 / fillet
+    task = hmenv.tasks.make("table3")
+    thetas = [0, 150] * 5
+    design = in_plane_design(task, [114] * 10, thetas, [[0.03, 0, 0]])
+    table = fabrication.segment_table(task, design)
+    tight = fabrication.magnetising_template(table, fillet_length=0.875e-3)
+    assert not tight.feasible
+    assert tight.peak_strain == pytest.approx(0.4375 * np.radians(150) / 0.875, rel=1e-12)
+    assert any("peak strain" in p for p in tight.problems)
+    loose = fabrication.magnetising_template(table, fillet_length=1.7e-3, strain_limit=0.7)
+    assert loose.feasible, loose.problems
+
+
+def test_a_self_crossing_template_is_infeasible():
+    # tangents turning by +72 deg per segment trace a pentagon: segment 6 runs over segment 1
+    task = hmenv.tasks.make("table3")
+    design = in_plane_design(task, [114] * 10, -72.0 * np.arange(10), [[0.03, 0, 0]])
+    tp = fabrication.magnetising_template(fabrication.segment_table(task, design), strain_limit=10)
+    assert len(tp.crossings) > 0
+    assert not tp.feasible
+    assert tp.problems == [p for p in tp.problems if "crosses itself" in p]
+
+
+def test_self_crossings_of_simple_polylines():
+    figure_eight = [[0, 0], [2, 2], [2, 0], [0, 2]]
+    assert fabrication.self_crossings(figure_eight).tolist() == [[0, 2]]
+    zigzag = [[0, 0], [1, 1], [2, 0], [3, 1], [4, 0]]
+    assert len(fabrication.self_crossings(zigzag)) == 0
+    touching = [[0, 0], [2, 0], [2, 1], [1, 1], [1, 0]]  # ends on the first piece
+    assert fabrication.self_crossings(touching).tolist() == [[0, 3]]
+
+
+def test_unmagnetised_segments_split_the_turn():
+    # parabola-pso: segments 5-9 have |M| = 0 between 39.7 and 359.5 deg: 6 equal turns
+    plan = fabrication.make_plan(hmenv.tasks.make("swimmer-parabola"),
+                                 published_design("parabola-pso"), draws=0)  # fmt: skip
+    turns = np.degrees(plan.template.turn[3:9])
+    np.testing.assert_allclose(turns, (39.7 - (359.5 - 360)) / 6, rtol=1e-9)
+
+
+def test_fillet_that_does_not_fit_is_refused():
+    table = fabrication.segment_table(TABLE3, table3_pso())
+    with pytest.raises(ValueError, match="fillet_length"):
+        fabrication.magnetising_template(table, fillet_length=1.75e-3)
+    with pytest.raises(ValueError, match="strain_limit"):
+        fabrication.magnetising_template(table, strain_limit=0)
+
+
+def test_discrete_domain_as_three_layers():
+    task = hmenv.tasks.make("table2")
+    values = np.array([114, -76, 0, 38, -38, 76, -114, 0, 38, 114]) * 1e3
+    design = hmenv.Design(np.repeat(np.outer(values, [1, 0, 0]), 2, axis=0), [[0, 0, 0.02]])
+    table = fabrication.segment_table(task, design)
+    layers = fabrication.discrete_layers(task, table)
+    np.testing.assert_allclose(layers.magnetization(), table.magnetization)
+    assert layers.layer_magnetization == 38e3
+    assert [layers.describe(s) for s in layers.signs[1]] == ["-x", "none", "-x"]
+    assert [layers.describe(s) for s in layers.signs[0]] == ["+x", "+x", "+x"]
+    assert (
+        fabrication.discrete_layers(TABLE3, fabrication.segment_table(TABLE3, table3_pso())) is None
+    )
+    bad = hmenv.Design(np.repeat(np.outer(values + 5e3, [1, 0, 0]), 2, axis=0), [[0, 0, 0.02]])
+    with pytest.raises(ValueError, match="not a sum of 3 layers"):
+        fabrication.discrete_layers(task, fabrication.segment_table(task, bad))
+
+
+def test_non_uniform_segment_is_refused():
+    design = table3_pso()
+    mag = design.magnetization.copy()
+    mag[1] *= 0.5
+    with pytest.raises(ValueError, match="segment 1"):
+        fabrication.segment_table(TABLE3, hmenv.Design(mag, design.fields))
+
+
+# --- derivatives and tolerances --------------------------------------------------------------
+
+
+def test_twin_task_scores_the_design_as_the_task_does():
+    design = table3_pso()
+    twin = tolerance.continuous_twin(TABLE3, design)
+    e_twin = twin.evaluate(twin.space.encode(design)[None])[0]
+    e_task = TABLE3.evaluate(TABLE3.space.encode(design)[None])[0]
+    assert e_twin == pytest.approx(e_task, rel=1e-12)
+
+
+def test_derivatives_against_the_tasks_own_coordinates():
+    """dE/dθ through the hybrid task's angle coordinate (θ = π (u + 1)), dE/d|M| by solving
+    scaled designs directly: neither goes through the twin."""
+    design = table3_pso()
+    table = fabrication.segment_table(TABLE3, design)
+    der = fabrication.error_derivatives(TABLE3, design, table)
+    u = TABLE3.space.encode(design)
+    h = 2e-5 / np.pi  # θ step 2e-5 rad (the library's is 1e-5 rad)
+    X = np.repeat(u[None], 20, axis=0)
+    for k in range(10):
+        X[2 * k, 2 * k + 1] += h
+        X[2 * k + 1, 2 * k + 1] -= h
+    e = TABLE3.evaluate(X).reshape(10, 2)
+    np.testing.assert_allclose(der.d_theta, (e[:, 0] - e[:, 1]) / (2 * np.pi * h), rtol=1e-3,
+                               atol=1e-7)  # fmt: skip
+    k, dm = 4, 5.0
+    errors = []
+    for sign in (1, -1):
+        mag = design.magnetization.copy()
+        mag[2 * k : 2 * k + 2] *= 1 + sign * dm / 114e3
+        res = hmenv.simulate(TABLE3.structure, hmenv.Design(mag, design.fields))
+        errors.append(hmenv.tasks.score(res.nodes[None], res.converged[None], TABLE3.targets,
+                                        TABLE3.length).error[0])  # fmt: skip
+    assert der.d_magnitude[k] == pytest.approx((errors[0] - errors[1]) / (2 * dm), rel=1e-3)
+
+
+def test_direct_tolerance_against_re_evaluation():
+    """Turning the worst segment by its tolerance (through the task's own angle coordinate)
+    adds the allowed 1 percentage point, and nothing less than it does."""
+    design = table3_pso()
+    plan = fabrication.make_plan(TABLE3, design, draws=0)
+    tol = plan.tolerances
+    k = tol.worst_segment
+    delta = tol.direct[k]
+    u = TABLE3.space.encode(design)
+    e0 = TABLE3.evaluate(u[None])[0]
+    fractions = np.linspace(0.05, 1.0, 20)
+    X = np.repeat(u[None], 40, axis=0)
+    X[:20, 2 * k + 1] += fractions * delta / np.pi
+    X[20:, 2 * k + 1] -= fractions * delta / np.pi
+    rise = (TABLE3.evaluate(X) - e0).reshape(2, 20)
+    assert rise[:, -1].max() == pytest.approx(tol.allowed_increase, rel=1e-3)
+    assert rise[:, :-1].max() < tol.allowed_increase
+    # at this optimum dE/dθ is small: the first-order tolerance is far looser
+    assert tol.first_order[k] > 3 * delta
+
+
+def test_first_order_tolerance_where_the_gradient_dominates():
+    """Off the optimum, a small allowed increase: the first-order tolerance of the worst
+    segment, applied along its gradient's sign, adds about the allowed amount."""
+    design = in_plane_design(TABLE3, [114, 76, 114, 76, 114, 114, 76, 114, 114, 114],
+                             [160, 225.5, 0.5, 224.0, 331.9, 215.4, 282.0, 225.3, 135.0, 100.0],
+                             [[0.03, 0, 0]])  # fmt: skip
+    table = fabrication.segment_table(TABLE3, design)
+    der = fabrication.error_derivatives(TABLE3, design, table)
+    tol = fabrication.angle_tolerances(der, allowed_increase=3e-4)
+    k = tol.worst_segment
+    u = TABLE3.space.encode(design)
+    x = u.copy()
+    x[2 * k + 1] += np.sign(der.d_theta[k]) * tol.first_order[k] / np.pi
+    rise = TABLE3.evaluate(np.stack([x, u]))
+    assert rise[0] - rise[1] == pytest.approx(3e-4, rel=0.02)  # 0.2°; at 0.66° (1e-3): 0.77
+    assert tol.combined == pytest.approx(3e-4 / np.linalg.norm(der.d_theta))
+
+
+def test_monte_carlo_at_zero_angle_error_is_the_design():
+    design = table3_pso()
+    table = fabrication.segment_table(TABLE3, design)
+    e = fabrication.angle_monte_carlo(TABLE3, design, table, sigmas=[0.0, 0.02], draws=5)
+    assert e.shape == (2, 5)
+    np.testing.assert_allclose(e[0], TABLE3.evaluate(TABLE3.space.encode(design)[None])[0])
+    assert np.all(e[1] != e[0])
+
+
+# --- hmenv export ----------------------------------------------------------------------------
+
+
+@pytest.fixture
+def table3_file(tmp_path):
+    return designio.save_design(tmp_path / "t3.json", "table3", table3_pso(), agent="pso",
+                                seed=7)  # fmt: skip
+
+
+def test_export_writes_everything(table3_file, tmp_path, capsys):
+    out = tmp_path / "fab"
+    assert cli.main(["export", str(table3_file), "--out", str(out), "--draws", "4"]) == 0
+    printed = capsys.readouterr()
+    assert "template INFEASIBLE" in printed.out and "infeasible" in printed.err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        ["segments.csv", "segments.json", "summary.json", "protocol.png", "tolerance.png"]
+        + [f"template-INFEASIBLE.{s}" for s in ("svg", "csv", "png")]
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["template"]["feasible"] is False
+    prov = summary["provenance"]
+    assert (prov["task"], prov["agent"], prov["seed"]) == ("table3", "pso", 7)
+    assert prov["hmenv_version"] == hmenv.__version__
+    assert prov["design_sha256"] == fabrication.design_sha256("table3", {}, table3_pso())
+    assert summary["error_percent"] == pytest.approx(0.405, abs=0.01)  # README: 0.41 %
+    assert summary["protocol"][0]["field_mT"] == [30.0, 0.0, 0.0]
+    with open(out / "segments.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 10 and rows[0]["elements"] == "1-2"
+    assert float(rows[0]["theta_M_deg"]) == pytest.approx(148.5)
+    # a feasible export into the same folder replaces the infeasible template files
+    assert cli.main(["export", str(table3_file), "--out", str(out), "--draws", "0",
+                     "--strain-limit", "2"]) == 0  # fmt: skip
+    names = {p.name for p in out.iterdir()}
+    assert {"template.svg", "template.csv", "template.png"} <= names
+    assert not any("INFEASIBLE" in n for n in names)
+
+
+def test_design_sha256_changes_with_the_design():
+    design = table3_pso()
+    other = hmenv.Design(design.magnetization * (1 + 1e-15), design.fields)
+    assert fabrication.design_sha256("table3", {}, design) != fabrication.design_sha256(
+        "table3", {}, other
+    )
+    assert fabrication.design_sha256("table3", {}, design) != fabrication.design_sha256(
+        "table3", {"n_elements": 20}, design
+    )
+
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        (lambda d: d["magnetization"][3].__setitem__(0, float("nan")), "NaN"),
+        (lambda d: d["magnetization"].pop(), "magnetization"),
+        (lambda d: d.__setitem__("task", "table99"), "unknown task"),
+    ],
+)
+def test_bad_design_file_is_refused_writing_nothing(table3_file, tmp_path, change, needle, capsys):
+    doc = json.loads(table3_file.read_text())
+    change(doc)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))  # json writes NaN as the bare NaN literal
+    out = tmp_path / "never"
+    assert cli.main(["export", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_bad_options_are_refused_writing_nothing(table3_file, tmp_path, capsys):
+    out = tmp_path / "never"
+    assert cli.main(["export", str(table3_file), "--out", str(out),
+                     "--fillet-length", "1.75"]) == 2  # fmt: skip
+    assert "fillet_length" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["export", str(table3_file), "--out", str(out), "--strain-limit", "-1"])
+    assert exc.value.code == 2
+    assert not out.exists()
