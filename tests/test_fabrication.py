@@ -130,6 +130,42 @@ def test_template_geometry_keeps_the_beam_length_and_rounds_corners():
         assert 0.4375e-3 / circumradius(a, b, c) == pytest.approx(tp.strain[j], rel=1e-9)
 
 
+def test_as_made_magnetization_blends_the_joint_analytically():
+    """One joint turning M from 0° to 90°, fillet 0.875 mm = one element: the element before
+    the joint is straight over its first half and, over its second, sees B_mag at an angle
+    rising linearly from 0 to 45°; its mean direction is (1/2) [(1, 0) + (sin(π/4), 1 -
+    cos(π/4)) / (π/4)]."""
+    design = in_plane_design(TABLE3, [114] * 10, [0] * 5 + [90] * 5, [[0.03, 0, 0]])
+    table = fabrication.segment_table(TABLE3, design)
+    tp = fabrication.magnetising_template(table, fillet_length=0.875e-3)
+    made = fabrication.template.as_made_magnetization(tp, table, TABLE3.structure.element_lengths())
+    q = np.pi / 4
+    expected = 0.5 * (np.array([1, 0, 0]) + np.array([np.sin(q), 0, 1 - np.cos(q)]) / q)
+    np.testing.assert_allclose(made[9], 114e3 * expected, rtol=1e-4)
+    np.testing.assert_allclose(made[10], 114e3 * expected[[2, 1, 0]], rtol=1e-4)  # mirror
+    np.testing.assert_allclose(np.delete(made, [9, 10], 0), np.delete(design.magnetization,
+                               [9, 10], 0), atol=1e-9 * 114e3)  # fmt: skip
+    # the tangent the polyline takes at the fillet's centre is half the turn
+    centre = np.flatnonzero(np.isclose(tp.s, 8.75e-3, rtol=0, atol=1e-12))[0]
+    chord = tp.points[centre + 1] - tp.points[centre - 1]
+    assert np.arctan2(chord[1], chord[0]) == pytest.approx(tp.tangent_angle(8.75e-3))
+    assert tp.tangent_angle(8.75e-3) == pytest.approx(-np.pi / 4)
+
+
+def test_as_made_error_tends_to_the_design_error_for_short_fillets():
+    design = table3_pso()
+    table = fabrication.segment_table(TABLE3, design)
+    e0 = TABLE3.evaluate(TABLE3.space.encode(design)[None])[0]
+    errors = [
+        fabrication.plan.as_made_error(
+            TABLE3, design, table, fabrication.magnetising_template(table, fillet_length=f)
+        )
+        for f in (1e-7, 0.875e-3)
+    ]
+    assert errors[0] == pytest.approx(e0, rel=1e-3)
+    assert errors[1] > e0 + 0.02  # rounding the corners over one element costs 3 points
+
+
 def test_excessive_strain_is_infeasible():
     # two segments turned by 150 deg: peak strain (t/2) * 2.618 / fillet
     task = hmenv.tasks.make("table3")

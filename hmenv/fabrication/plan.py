@@ -15,7 +15,15 @@ from ..materials import MATRIX_SHEAR_MODULUS, graded_particle_fraction
 from ..physics.simulate import simulate
 from ..tasks import Task
 from .segments import Layers, SegmentTable, discrete_layers, segment_table
-from .template import DEFAULT_FIELD, DEFAULT_STRAIN_LIMIT, Template, magnetise, magnetising_template
+from .template import (
+    DEFAULT_FIELD,
+    DEFAULT_STRAIN_LIMIT,
+    Template,
+    as_made_magnetization,
+    longest_fillet,
+    magnetise,
+    magnetising_template,
+)
 from .tolerance import (
     DEFAULT_ALLOWED_INCREASE,
     DEFAULT_DRAWS,
@@ -28,6 +36,8 @@ from .tolerance import (
     error_derivatives,
 )
 
+#: Fillet lengths of the trade-off table, as fractions of the longest that fits.
+FILLET_FRACTIONS = (0.1, 0.25, 0.5, 0.75, 0.95)
 #: Field schedule of one step as the explicit solver runs it (its default 2 s per step).
 RAMP_SECONDS = 1.0
 HOLD_SECONDS = 1.0
@@ -57,7 +67,11 @@ class Plan:
         table: the per-segment :class:`SegmentTable`.
         template: the magnetising :class:`Template`.
         round_trip: max |M_template - M_design| / max |M_design| of the in-silico
-            magnetisation of the template (0 for an unmagnetised design).
+            magnetisation of the template's straight parts (0 for an unmagnetised design).
+        as_made_error: the error (Eq. 17) of the beam the template makes, fillets included
+            (:func:`~hmenv.fabrication.template.as_made_magnetization`), the fields as designed.
+        fillet_tradeoff: for a few fillet lengths (:data:`FILLET_FRACTIONS`), the peak strain,
+            feasibility and as-made error (JSON-able dicts).
         layers: the 3-layer build of a discrete-domain design, else None.
         derivatives, tolerances: see :mod:`hmenv.fabrication.tolerance`.
         sigmas: (n,) rad and mc_errors: (n, draws), the Monte Carlo of angle errors (n = 0:
@@ -73,6 +87,8 @@ class Plan:
     table: SegmentTable
     template: Template
     round_trip: float
+    as_made_error: float
+    fillet_tradeoff: list
     layers: Layers | None
     derivatives: Derivatives
     tolerances: Tolerances
@@ -114,6 +130,38 @@ def _protocol(task: Task, design: Design) -> tuple[list, dict]:
         "error": float(sc.error[0]),
     }
     return steps, info
+
+
+def as_made_error(task: Task, design: Design, table: SegmentTable, template: Template) -> float:
+    """Error (Eq. 17) of the beam ``template`` makes (fillets included), ``design``'s fields."""
+    m = as_made_magnetization(template, table, task.structure.element_lengths())
+    made = Design(m, design.fields, design.shear_modulus)
+    result = simulate(task.structure, made, record_path=False)
+    sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
+    return float(sc.error[0])
+
+
+def fillet_tradeoff(task: Task, design: Design, table: SegmentTable, template: Template) -> list:
+    """Peak strain, feasibility and as-made error at :data:`FILLET_FRACTIONS` of the longest
+    fillet that fits (the other template options as in ``template``)."""
+    rows = []
+    for fraction in FILLET_FRACTIONS:
+        other = magnetising_template(
+            table,
+            field_angle=template.field_angle,
+            field=template.field,
+            fillet_length=fraction * min(longest_fillet(table), table.lengths.max()),
+            strain_limit=template.strain_limit,
+        )
+        rows.append(
+            {
+                "fillet_length_mm": 1e3 * other.fillet_length,
+                "peak_strain": other.peak_strain,
+                "feasible": other.feasible,
+                "as_made_error_percent": 100 * as_made_error(task, design, table, other),
+            }
+        )
+    return rows
 
 
 def make_plan(
@@ -181,6 +229,8 @@ def make_plan(
         table=table,
         template=template,
         round_trip=round_trip,
+        as_made_error=as_made_error(task, design, table, template),
+        fillet_tradeoff=fillet_tradeoff(task, design, table, template),
         layers=layers,
         derivatives=derivatives,
         tolerances=tolerances,

@@ -46,6 +46,8 @@ class Template:
         straight: (K,) bool, the point lies on a segment's straight part (not a fillet).
         crossings: (c, 2) int, pairs of polyline pieces (piece p joins points p, p + 1) that
             cross or touch.
+        joint_s: (n_segments - 1,) m, arc length of each joint (the centre of its fillet).
+        thickness: (n_segments - 1,) m, the beam's thickness at each joint.
         field_angle: β, the direction of B_mag from +x towards +z.
         field: |B_mag|, T.
         fillet_length: m of beam over which each corner is rounded.
@@ -60,6 +62,8 @@ class Template:
     segment: np.ndarray
     straight: np.ndarray
     crossings: np.ndarray
+    joint_s: np.ndarray
+    thickness: np.ndarray
     field_angle: float
     field: float
     fillet_length: float
@@ -68,6 +72,21 @@ class Template:
     @property
     def peak_strain(self) -> float:
         return float(self.strain.max()) if self.strain.size else 0.0
+
+    @property
+    def shortest_feasible_fillet(self) -> float:
+        """m: the fillet length that brings the peak strain down to the limit (the turns and
+        crossings aside; it may not fit the segments)."""
+        return float(np.max(0.5 * self.thickness * np.abs(self.turn), initial=0.0)) / (
+            self.strain_limit
+        )
+
+    def tangent_angle(self, s) -> np.ndarray:
+        """Tangent angle (rad) of the template at arc length ``s`` (m, any shape)."""
+        s = np.asarray(s, float)
+        f = self.fillet_length
+        ramp = np.clip((s[..., None] - (self.joint_s - 0.5 * f)) / f, 0.0, 1.0)
+        return self.tangent[0] + ramp @ self.turn
 
     @property
     def feasible(self) -> bool:
@@ -101,6 +120,14 @@ def _positive(name, value) -> float:
 def default_fillet_length(table: SegmentTable) -> float:
     """Half the shortest segment, m: every segment keeps at least half its length straight."""
     return 0.5 * float(table.lengths.min())
+
+
+def longest_fillet(table: SegmentTable) -> float:
+    """m: the bound a fillet must stay below, the shortest inner segment or twice an end one
+    (inf for a single segment)."""
+    room = table.lengths.copy()
+    room[[0, -1]] *= 2.0  # an end segment is filleted at one end only
+    return float(room.min()) if len(room) > 1 else np.inf
 
 
 def template_directions(table: SegmentTable) -> np.ndarray:
@@ -139,17 +166,14 @@ def magnetising_template(
         raise ValueError(f"field_angle: expected a finite angle, got {field_angle!r}")
     field = _positive("field", field)
     strain_limit = _positive("strain_limit", strain_limit)
-    lengths = table.lengths
     if fillet_length is None:
         fillet_length = default_fillet_length(table)
     fillet_length = _positive("fillet_length", fillet_length)
-    room = lengths.copy()
-    room[[0, -1]] *= 2.0  # an end segment is filleted at one end only
-    if len(lengths) > 1 and fillet_length >= room.min():
+    if fillet_length >= longest_fillet(table):
         raise ValueError(
             f"fillet_length: {fillet_length:g} m does not fit; it must be shorter than "
-            f"{room.min():g} m (the shortest inner segment, twice an end segment), so that "
-            "every segment keeps a straight part"
+            f"{longest_fillet(table):g} m (the shortest inner segment, twice an end segment), "
+            "so that every segment keeps a straight part"
         )
     tangent = np.mod(field_angle - template_directions(table), 2 * np.pi)
     turn = np.angle(np.exp(1j * np.diff(tangent)))
@@ -167,6 +191,8 @@ def magnetising_template(
         segment=segment,
         straight=straight,
         crossings=self_crossings(points),
+        joint_s=table.s_end[:-1].copy(),
+        thickness=thickness,
         field_angle=field_angle,
         field=field,
         fillet_length=fillet_length,
@@ -258,3 +284,22 @@ def magnetise(template: Template, table: SegmentTable, n_elements: int) -> np.nd
         direction = np.array([b @ d1, b @ d2, b @ d3])
         out[first:stop] = table.phi[k] * PARTICLE_MAGNETIZATION * direction
     return out
+
+
+def as_made_magnetization(
+    template: Template, table: SegmentTable, element_lengths, samples: int = 64
+) -> np.ndarray:
+    """(n_elements, 3) A/m: the magnetization the template programs, fillets included.
+
+    Each element's M is φ Mp times the mean, over its length (``samples`` midpoints), of
+    B_mag's direction in the local frame of the bent beam; inside a fillet that frame turns
+    with the tangent, so elements at a joint get a blend of their neighbours' directions.
+    ``element_lengths``: (n_elements,) m along the beam.
+    """
+    edges = np.concatenate([[0.0], np.cumsum(element_lengths)])
+    t = (np.arange(samples) + 0.5) / samples
+    s = edges[:-1, None] + np.diff(edges)[:, None] * t
+    local = template.field_angle - template.tangent_angle(s)  # B_mag's angle in the frame
+    mean = np.stack([np.cos(local).mean(axis=1), 0 * s[:, 0], np.sin(local).mean(axis=1)], 1)
+    phi = np.repeat(table.phi, np.diff(table.elements, axis=1)[:, 0])
+    return (phi * PARTICLE_MAGNETIZATION)[:, None] * mean

@@ -309,10 +309,13 @@ def summary(plan: Plan) -> dict:
             "joint_strain": tp.strain.tolist(),
             "joint_turn_deg": np.degrees(tp.turn).tolist(),
             "fillet_length_mm": 1e3 * tp.fillet_length,
+            "shortest_feasible_fillet_mm": 1e3 * tp.shortest_feasible_fillet,
             "self_crossings": len(tp.crossings),
             "field_T": tp.field,
             "field_angle_deg": float(np.degrees(tp.field_angle)),
             "round_trip_relative_error": plan.round_trip,
+            "as_made_error_percent": 100 * plan.as_made_error,
+            "fillet_tradeoff": plan.fillet_tradeoff,
         },
         "tolerances": {
             "allowed_increase_pp": 100 * tol.allowed_increase,
