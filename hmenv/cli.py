@@ -287,9 +287,12 @@ def _export(args) -> int:
         f"strain {tp.peak_strain:.3g} (limit {tp.strain_limit:g}, fillet "
         f"{1e3 * tp.fillet_length:.3g} mm); round trip {plan.round_trip:.1e}"
     )
+    needed = tp.shortest_feasible_fillet
+    fits = fabrication.template.longest_fillet(plan.table)
     print(
         f"  as made (fillets included): error {100 * plan.as_made_error:.3f} %; the strain "
-        f"limit needs a fillet of {1e3 * tp.shortest_feasible_fillet:.3g} mm"
+        f"limit needs a fillet of {1e3 * needed:.3g} mm"
+        + ("" if needed < fits else f", more than fits ({1e3 * fits:.3g} mm)")
     )
     for problem in tp.problems:
         print(f"  infeasible: {problem}")

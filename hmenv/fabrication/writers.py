@@ -223,6 +223,8 @@ def template_figure(plan: Plan):
             f"{tp.strain[j]:.2f}", pts[p], xytext=(4, 4), textcoords="offset points",
             fontsize=7, color=colour,
         )  # fmt: skip
+    template_ax.plot(*pts[0], "ks", ms=5)
+    template_ax.annotate("s = 0", pts[0], xytext=(5, -10), textcoords="offset points", fontsize=7)
     template_ax.set(xlabel="x (mm)", ylabel="z (mm)")
     template_ax.set_aspect("equal", adjustable="datalim")
     template_ax.set_title(
