@@ -279,7 +279,10 @@ def _export(args) -> int:
         plan = fabrication.make_plan(task, design, **options)
     except ValueError as exc:
         raise CommandError(f"{args.design}: {exc}") from None
-    files = fabrication.write_plan(plan, out)
+    try:
+        files = fabrication.write_plan(plan, out)
+    except OSError as exc:
+        raise CommandError(f"{out}: cannot write ({exc})") from None
     tp, tol = plan.template, plan.tolerances
     state = "feasible" if tp.feasible else "INFEASIBLE"
     print(

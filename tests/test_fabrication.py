@@ -406,3 +406,7 @@ def test_bad_options_are_refused_writing_nothing(table3_file, tmp_path, capsys):
         cli.main(["export", str(table3_file), "--out", str(out), "--strain-limit", "-1"])
     assert exc.value.code == 2
     assert not out.exists()
+    occupied = tmp_path / "a-file"
+    occupied.write_text("")
+    assert cli.main(["export", str(table3_file), "--out", str(occupied), "--draws", "0"]) == 2
+    assert "cannot write" in capsys.readouterr().err
