@@ -159,11 +159,11 @@ def direct_angle_tolerances(
     """
     allowed = _allowed(allowed_increase)
     twin = continuous_twin(task, design)
-    e0 = float(
-        twin.evaluate(
-            _vectors(twin, design, [in_plane(table.magnitude, np.nan_to_num(table.theta))])
-        )[0]
-    )
+    if not (0 < grid <= max_angle < np.inf):
+        raise ValueError(
+            f"grid, max_angle: expected 0 < grid <= max_angle, got {grid}, {max_angle}"
+        )
+    e0 = float(_angle_errors(twin, design, table, 0, [0.0])[0])  # the design itself
     steps = np.arange(1, int(np.ceil(max_angle / grid)) + 1) * grid
     out = np.full(table.n_segments, np.inf)
     for k in np.flatnonzero(table.magnitude > 0):
