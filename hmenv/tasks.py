@@ -33,6 +33,7 @@ from .design import Design
 from .objective import relative_error
 from .physics.result import BatchResult, SimulationResult
 from .physics.simulate import simulate, simulate_batch
+from .physics.static import SYMMETRIES
 from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, Hybrid
 from .structure import Beam, Structure
 from .targets import MM
@@ -258,6 +259,10 @@ class Task:
         budget: forward solves per optimisation run (paper: 5000).
         published_error: the paper's best error (fraction: 0.0352 = 3.52 %), or None.
         description: one line on where the case comes from.
+        symmetry: how the static solver treats a problem symmetric about the x-z plane:
+            "auto" (the default) scores what a real beam does, in the plane while that is stable
+            in 3-D and out of it where not; "planar" is the paper's planar idealisation;
+            "none" is 3-D throughout (see :func:`hmenv.physics.static.solve_static`).
     """
 
     name: str
@@ -267,6 +272,7 @@ class Task:
     budget: int = PAPER_BUDGET
     published_error: float | None = None
     description: str = ""
+    symmetry: str = "auto"
 
     def __post_init__(self):
         st, sp = self.structure, self.space
@@ -291,6 +297,8 @@ class Task:
         object.__setattr__(self, "targets", tg)
         if isinstance(self.budget, bool) or not isinstance(self.budget, int) or self.budget < 1:
             raise ValueError(f"budget: expected an int >= 1, got {self.budget!r}")
+        if self.symmetry not in SYMMETRIES:
+            raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {self.symmetry!r}")
 
     @property
     def n_steps(self) -> int:
@@ -317,7 +325,7 @@ class Task:
         else:
             targets = finite_array("targets", targets, (X.shape[0], *self.targets.shape))
         designs = self.space.decode_batch(X)
-        res = simulate_batch(self.structure, designs, solver=solver)
+        res = simulate_batch(self.structure, designs, solver=solver, symmetry=self.symmetry)
         return designs, res, score(res.nodes, res.converged, targets, self.length)
 
     def evaluate(self, X: npt.ArrayLike, solver: str = "static") -> np.ndarray:
@@ -334,17 +342,18 @@ class Task:
         optionally replaces the task's targets per design.
 
         Info keys: ``error``, ``shape_error``, ``penalty`` (floats, error = shape_error +
-        penalty), ``step_errors`` (n_steps,), ``converged`` and ``stable`` (n_steps,) bool,
+        penalty), ``step_errors`` (n_steps,), ``converged``, ``stable`` (in 3-D) and
+        ``left_plane`` (n_steps,) bool,
         the decoded design in SI (``magnetization`` (n_elements, 3) A/m, ``fields``
         (n_steps, 3) T, ``shear_modulus`` (n_elements,) Pa; ``Design(info["magnetization"],
         info["fields"], info["shear_modulus"])`` rebuilds it) and ``nodes``
         (n_steps, n_nodes, 3) m as the solver returned them.
         """
         designs, res, sc = self._solve(X, solver, targets)
-        infos = [self._info(d, sc, i, res.stable[i], res.nodes[i]) for i, d in enumerate(designs)]
+        infos = [self._info(d, sc, i, res, i) for i, d in enumerate(designs)]
         return sc.error, infos
 
-    def _info(self, design: Design, sc: Score, i: int, stable, nodes) -> dict[str, Any]:
+    def _info(self, design: Design, sc: Score, i: int, res, j) -> dict[str, Any]:
         """The info dict of design ``i`` of a score (keys as in :meth:`evaluate_detailed`)."""
         g = self.structure.shear_modulus if design.shear_modulus is None else design.shear_modulus
         return {
@@ -353,11 +362,12 @@ class Task:
             "penalty": float(sc.penalty[i]),
             "step_errors": sc.step_errors[i],
             "converged": sc.converged[i],
-            "stable": np.asarray(stable, bool),
+            "stable": np.asarray(res.stable[j], bool),
+            "left_plane": np.asarray(res.left_plane[j], bool),
             "magnetization": design.magnetization,
             "fields": design.fields,
             "shear_modulus": g.copy(),
-            "nodes": nodes,
+            "nodes": res.nodes[j],
         }
 
     def evaluate_one(
@@ -393,9 +403,10 @@ class Task:
                 )
         else:
             design = self.space.decode(self.space.clip(x, "x"))
+        options.setdefault("symmetry", self.symmetry)
         result = simulate(self.structure, design, solver, record_path, **options)
         sc = score(result.nodes[None], result.converged[None], self.targets, self.length)
-        info = self._info(design, sc, 0, result.stable, result.nodes)
+        info = self._info(design, sc, 0, result, slice(None))
         return Solution(info["error"], info, result)
 
     @classmethod
@@ -417,6 +428,7 @@ class Task:
         published_error: float | None = None,
         name: str = "custom",
         description: str = "",
+        symmetry: str = "auto",
     ) -> Task:
         """A cantilever task from target curves and field steps (defaults: the paper's beam).
 
@@ -432,7 +444,7 @@ class Task:
             length, width, thickness: m. n_elements: elements. segments: number of segments
                 of consecutive elements, or their sizes. shear_modulus: Pa (ignored where
                 ``graded``: Eq. 15 sets it from |M|). torsion: see :class:`Structure`.
-            budget, published_error, name, description: as in :class:`Task`.
+            budget, published_error, name, description, symmetry: as in :class:`Task`.
         """
         check_count("n_elements", n_elements, MAX_ELEMENTS)  # before the beam is built
         if isinstance(segments, int | np.integer):
@@ -449,7 +461,7 @@ class Task:
         domain = Hybrid() if magnetization is None else magnetization
         space = DesignSpace(n_elements, segments, domain, fields, graded)
         nodes = resolve_targets(targets, space.n_steps, beam.length, n_elements)
-        return cls(name, beam, space, nodes, budget, published_error, description)
+        return cls(name, beam, space, nodes, budget, published_error, description, symmetry)
 
 
 # --- the paper's cases (docs/model.md, "The paper's cases") ----------------------------------

@@ -123,9 +123,9 @@ def test_vector_env_matches_single_env_with_one_batch_solve(monkeypatch):
     calls = []
     real = tasks.simulate_batch
 
-    def counting(structure, designs, solver="static"):
+    def counting(structure, designs, solver="static", **options):
         calls.append(len(designs))
-        return real(structure, designs, solver=solver)
+        return real(structure, designs, solver=solver, **options)
 
     monkeypatch.setattr(tasks, "simulate_batch", counting)
     n = 3
@@ -202,8 +202,8 @@ def test_fuzz_actions_never_crash_or_give_nan():
 def test_nonconverged_solve_is_flagged_and_penalised(monkeypatch):
     real = tasks.simulate_batch
 
-    def failing(structure, designs, solver="static"):
-        res = real(structure, designs, solver=solver)
+    def failing(structure, designs, solver="static", **options):
+        res = real(structure, designs, solver=solver, **options)
         res.converged[:, 1] = False
         res.nodes[:, 1] = np.nan
         return res
@@ -254,12 +254,13 @@ def test_complex_or_text_actions_are_refused():
         env.step(["0.5"] * env.action_space.shape[0])
 
 
-@pytest.mark.parametrize("name", ["network-1", "table1"])
-def test_explicit_env_refuses_at_make_a_task_its_time_step_cannot_solve(name):
-    # network-1: 8.75 mm wide walls; table1: the stiffest graded G (Eq. 15 at 114 kA/m).
-    with pytest.raises(ValueError, match=r"solver: .*above the stability limit of task"):
-        gym.make(ENV_ID, task=name, solver="explicit")
-    gym.make(ENV_ID, task="swimmer-parabola", solver="explicit")  # the paper's beam is fine
+def test_explicit_env_steps_a_task_whose_walls_need_a_shorter_time_step():
+    # network-1's 8.75 mm wide walls bend fast in their plane: above the paper's 1e-5 s the
+    # explicit scheme is unstable, and the solver picks 0.9 of the limit itself.
+    env = gym.make(ENV_ID, task="network-1", solver="explicit")
+    env.reset(seed=0)
+    _, reward, terminated, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert terminated and np.isfinite(reward) and info["converged"].all()
 
 
 def test_registered_on_import_hmenv_in_a_fresh_process():

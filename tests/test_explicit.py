@@ -364,8 +364,11 @@ def test_a_blow_up_returns_the_last_finite_state(beam):
 
 @pytest.fixture(scope="module")
 def static():
-    """hmenv.simulate(..., solver="static")."""
-    return lambda structure, design: hmenv.simulate(structure, design, solver="static")
+    """hmenv.simulate(..., solver="static") in the plane: the explicit dynamics of a perfect
+    planar problem never leaves it (test_stability.py compares the two out of the plane)."""
+    return lambda structure, design: hmenv.simulate(
+        structure, design, solver="static", symmetry="planar"
+    )
 
 
 def agreement_designs():

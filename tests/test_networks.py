@@ -277,8 +277,8 @@ def test_the_chiral_network_layout():
 def test_the_network_walls_need_a_shorter_explicit_time_step():
     net = robots.chiral_network(network_designs(), fields=[[0, 0, 0.05]])
     assert critical_time_step(net.structure, net.design) < 1e-5
-    with pytest.raises(ValueError, match="time_step"):
-        hmenv.simulate(net.structure, net.design, solver="explicit")
+    with pytest.raises(ValueError, match="time_step: .* above the stability limit"):
+        hmenv.simulate(net.structure, net.design, solver="explicit", time_step=1e-5)
 
 
 def _explicit_against_static(net, time_step):

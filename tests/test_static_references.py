@@ -203,7 +203,8 @@ def test_mesh_converges_to_the_exact_rod_ode_on_the_table3_pso_design():
     errors = []
     for k in (1, 2, 4):
         m = hybrid_magnetization(mag, angle, 20 * k)
-        res = hmenv.simulate(paper_beam(20 * k), hmenv.Design(m, [[0.03, 0, 0]]))
+        # The planar ODE is the reference; in 3-D this design leaves the plane.
+        res = hmenv.simulate(paper_beam(20 * k), hmenv.Design(m, [[0.03, 0, 0]]), symmetry="planar")
         errors.append(np.abs(res.nodes[0, ::k][:, [0, 2]] - ref).max() / LENGTH)
     assert errors[0] < 2e-3
     assert errors[1] < errors[0] / 3.5 and errors[2] < errors[1] / 3.5

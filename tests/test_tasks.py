@@ -179,8 +179,8 @@ def test_nonconverged_steps_get_the_documented_penalty(monkeypatch):
     x = np.random.default_rng(4).uniform(-1, 1, (3, task.dimension))
     real = tasks.simulate_batch
 
-    def failing(structure, designs, solver="static"):
-        res = real(structure, designs, solver=solver)
+    def failing(structure, designs, solver="static", **options):
+        res = real(structure, designs, solver=solver, **options)
         res.converged[1, 0] = False  # design 1: step 1 did not converge
         res.nodes[2, 1] = np.nan  # design 2: step 2 blew up
         return res

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..physics.simulate import SOLVERS, simulate
+from ..physics.simulate import SOLVERS
 from ..plotting import render_frame
 from ..tasks import FAMILIES, Task, check_families, make, sample_targets
 
@@ -65,7 +65,7 @@ class HardMagBeamEnv(gym.Env):
 
     ## Info
     After ``step``: ``error``, ``shape_error``, ``penalty``, ``step_errors`` (n_steps,),
-    ``converged`` and ``stable`` (n_steps,) bool, the decoded design in SI
+    ``converged``, ``stable`` (in 3-D) and ``left_plane`` (n_steps,) bool, the decoded design in SI
     (``magnetization`` (n_elements, 3) A/m, ``fields`` (n_steps, 3) T, ``shear_modulus``
     (n_elements,) Pa), ``nodes`` (n_steps, N + 1, 3) m as solved, and the reward terms
     ``reward_shape`` and ``reward_nonconverged``. With ``record_path`` on (what
@@ -104,8 +104,6 @@ class HardMagBeamEnv(gym.Env):
         self.task = _as_task(task)
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-        if solver == "explicit":
-            _check_explicit_time_step(self.task)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode: expected None or one of {RENDER_MODES}, got {render_mode!r}"
@@ -167,7 +165,7 @@ class HardMagBeamEnv(gym.Env):
         the clipped action ``x`` (d,), and return the step's 5-tuple."""
         if self.record_path:
             design = self.task.space.decode(x)
-            info["path"] = simulate(self.task.structure, design, self.solver).path
+            info["path"] = self.task.solve(design, self.solver).result.path
             info["targets"] = self._targets.copy()
         info["reward_shape"] = -info["shape_error"]
         info["reward_nonconverged"] = -info["penalty"]
@@ -267,41 +265,6 @@ class HardMagBeamVectorEnv(VectorEnv):
         return tuple(
             render_frame(self.task, *(final or (env._targets, None)))
             for env, final in zip(self.envs, self._final, strict=True)
-        )
-
-
-def _check_explicit_time_step(task: Task) -> None:
-    """ValueError unless the explicit solver's default time step is stable for every design of
-    ``task`` (the strongest magnetization and fields of its space bound the limit)."""
-    import inspect
-
-    from ..design import Design
-    from ..materials import graded_shear_modulus
-    from ..physics.explicit import critical_time_step, solve_explicit
-
-    default = inspect.signature(solve_explicit).parameters["time_step"].default
-    if not isinstance(default, float):  # the solver picks a stable step itself
-        return
-    space = task.space
-    m_max = space.magnetization.max_magnitude
-    b_max = [
-        float(np.linalg.norm(spec.field))
-        if hasattr(spec, "field")
-        else max(abs(getattr(spec, "low", 0.0)), abs(spec.high))
-        for spec in space.fields
-    ]
-    n_el = task.structure.n_elements
-    worst = Design(
-        np.tile([m_max, 0.0, 0.0], (n_el, 1)),
-        np.array([[0.0, 0.0, b] for b in b_max]),
-        np.full(n_el, graded_shear_modulus(m_max)) if space.graded else None,
-    )
-    limit = critical_time_step(task.structure, worst)
-    if default > limit:
-        raise ValueError(
-            f"solver: the explicit solver's time step ({default:g} s) is above the stability "
-            f"limit of task {task.name!r} ({limit:.3g} s for its strongest designs); use "
-            "solver='static'"
         )
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from ..design import Design
-from ..structure import Structure
 from .result import BatchResult, SimulationResult
 
 SOLVERS = ("static", "explicit")
@@ -24,6 +23,8 @@ def _check_solver(solver):
 def _check_types(structure, *designs) -> None:
     """ValueError naming the argument unless ``structure`` is a Structure and each of
     ``designs`` a Design."""
+    from ..structure import Structure  # here: hmenv.structure imports the physics layout
+
     if not isinstance(structure, Structure):
         raise ValueError(f"structure: expected a hmenv.Structure, got {type(structure).__name__}")
     for design in designs:
