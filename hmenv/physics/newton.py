@@ -604,7 +604,10 @@ def solve(model, loads, opts, certify, out, path):
                 )
                 if not plane_stable and np.isnan(out.exit_load[k]):
                     if trial > opts.exit_load_tolerance:
-                        outcome = _DIVERGED  # cut back to find where the plane is lost
+                        # Cut back to find where the plane is lost, under load control (the
+                        # normal-plane corrector would let the load run past it again).
+                        outcome = _DIVERGED
+                        plane_ok = False
                     else:
                         out.exit_load[k] = load + trial
                         stop = certify == CERTIFY_AND_STOP
