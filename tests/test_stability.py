@@ -29,9 +29,10 @@ def _designs(name, n, seed=0):
 def _mirror_distance(a, b):
     """Largest node distance (fraction of L) between a and b or b's mirror image in y."""
     mirrored = b * np.array([1.0, -1.0, 1.0])
-    return min(
-        np.linalg.norm(a - b, axis=-1).max(), np.linalg.norm(a - mirrored, axis=-1).max()
-    ) / LENGTH
+    return (
+        min(np.linalg.norm(a - b, axis=-1).max(), np.linalg.norm(a - mirrored, axis=-1).max())
+        / LENGTH
+    )
 
 
 @pytest.mark.parametrize("name", TASKS)

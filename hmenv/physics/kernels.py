@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from .layout import (
+    OUT_OF_PLANE_COMPONENTS,
     P_AREA,
     P_EA,
     P_EI2,
@@ -262,6 +263,55 @@ def _cross_diff(a, b, c, out):
     out[2] = d0 * c[1] - d1 * c[0]
 
 
+@njit(cache=True, inline="always")
+def _bending_hessian(psi, mu, prop, jinv, hs, s3, v3):
+    """hs (3, 3) = the element's bending and twist Hessian in the right-perturbation coordinates
+    of Lambda = D_A^T D_B, from psi = log(Lambda), mu = C psi / l0 and jinv = Jr^-1(psi);
+    s3[4], s3[6] and v3[10:13] are scratch."""
+    l0 = prop[P_LENGTH]
+    # Bending Hessian in the right-perturbation coordinates sigma of Lambda:
+    # H = Jinv^T C/l0 Jinv + sym(Jinv^T Y),
+    # Y = -[mu]/2 - c [mu][psi] - c [mu x psi] + (c'/phi) psi ([psi]^2 mu)^T.
+    phi = math.sqrt(psi[0] ** 2 + psi[1] ** 2 + psi[2] ** 2)
+    cc, dcp = jr_inv_coefficients(phi)
+    y = s3[4]
+    nu = v3[10]
+    _cross(mu, psi, nu)
+    pm = psi[0] * mu[0] + psi[1] * mu[1] + psi[2] * mu[2]
+    pp = phi * phi
+    q = v3[11]  # [psi]^2 mu = psi (psi . mu) - |psi|^2 mu
+    for i in range(3):
+        q[i] = psi[i] * pm - pp * mu[i]
+    # [mu][psi] = psi mu^T - (mu . psi) I
+    for i in range(3):
+        for j in range(3):
+            y[i, j] = -cc * psi[i] * mu[j] + dcp * psi[i] * q[j]
+        y[i, i] += cc * pm
+    y[0, 1] += 0.5 * mu[2] + cc * nu[2]
+    y[0, 2] -= 0.5 * mu[1] + cc * nu[1]
+    y[1, 0] -= 0.5 * mu[2] + cc * nu[2]
+    y[1, 2] += 0.5 * mu[0] + cc * nu[0]
+    y[2, 0] += 0.5 * mu[1] + cc * nu[1]
+    y[2, 1] -= 0.5 * mu[0] + cc * nu[0]
+    cdiag = v3[12]
+    cdiag[0] = prop[P_GJ] / l0
+    cdiag[1] = prop[P_EI2] / l0
+    cdiag[2] = prop[P_EI3] / l0
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += jinv[k, i] * cdiag[k] * jinv[k, j]
+            hs[i, j] = s
+    x = s3[6]
+    for i in range(3):
+        for j in range(3):
+            x[i, j] = jinv[0, i] * y[0, j] + jinv[1, i] * y[1, j] + jinv[2, i] * y[2, j]
+    for i in range(3):
+        for j in range(3):
+            hs[i, j] += 0.5 * (x[i, j] + x[j, i])
+
+
 @njit(cache=True)
 def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3, grad, sm, vm):
     """Energy (J) of one element; fills ``ge`` (12,) and ``he`` (12, 12) by ``mode``.
@@ -385,48 +435,8 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
             he[6 + i, 6 + j] += kc
             he[i, 6 + j] -= kc
             he[6 + i, j] -= kc
-    # Bending Hessian in the right-perturbation coordinates sigma of Lambda:
-    # H = Jinv^T C/l0 Jinv + sym(Jinv^T Y),
-    # Y = -[mu]/2 - c [mu][psi] - c [mu x psi] + (c'/phi) psi ([psi]^2 mu)^T.
-    phi = math.sqrt(psi[0] ** 2 + psi[1] ** 2 + psi[2] ** 2)
-    cc, dcp = jr_inv_coefficients(phi)
-    y = s3[4]
-    nu = v3[10]
-    _cross(mu, psi, nu)
-    pm = psi[0] * mu[0] + psi[1] * mu[1] + psi[2] * mu[2]
-    pp = phi * phi
-    q = v3[11]  # [psi]^2 mu = psi (psi . mu) - |psi|^2 mu
-    for i in range(3):
-        q[i] = psi[i] * pm - pp * mu[i]
-    # [mu][psi] = psi mu^T - (mu . psi) I
-    for i in range(3):
-        for j in range(3):
-            y[i, j] = -cc * psi[i] * mu[j] + dcp * psi[i] * q[j]
-        y[i, i] += cc * pm
-    y[0, 1] += 0.5 * mu[2] + cc * nu[2]
-    y[0, 2] -= 0.5 * mu[1] + cc * nu[1]
-    y[1, 0] -= 0.5 * mu[2] + cc * nu[2]
-    y[1, 2] += 0.5 * mu[0] + cc * nu[0]
-    y[2, 0] += 0.5 * mu[1] + cc * nu[1]
-    y[2, 1] -= 0.5 * mu[0] + cc * nu[0]
     hs = s3[5]
-    cdiag = v3[12]
-    cdiag[0] = prop[P_GJ] / l0
-    cdiag[1] = prop[P_EI2] / l0
-    cdiag[2] = prop[P_EI3] / l0
-    for i in range(3):
-        for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += jinv[k, i] * cdiag[k] * jinv[k, j]
-            hs[i, j] = s
-    x = s3[6]
-    for i in range(3):
-        for j in range(3):
-            x[i, j] = jinv[0, i] * y[0, j] + jinv[1, i] * y[1, j] + jinv[2, i] * y[2, j]
-    for i in range(3):
-        for j in range(3):
-            hs[i, j] += 0.5 * (x[i, j] + x[j, i])
+    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
     # K_s = D_B H D_B^T, then the spins: aa, bb: +K_s; ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2.
     tmp = s3[7]
     for i in range(3):
@@ -721,3 +731,119 @@ def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
                     + rot_tmp[i, 2] * r[node, 2, j]
                 )
         r[node, :, :] = rot_out
+
+
+@njit(cache=True)
+def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws):
+    """ho (6, 6) = the out-of-plane block of :func:`element_terms`' Hessian at a planar state.
+
+    For an element of a state symmetric about the x-z plane (nodes at y = 0, rotations about y,
+    d2 = +-y, M and B in the plane) the 12 x 12 Hessian splits into in-plane and out-of-plane
+    blocks; this is the latter, in the local order [y_A, theta_x_A, theta_z_A, y_B, theta_x_B,
+    theta_z_B] (local entries 1, 3, 5, 7, 9, 11 of element_terms), computed without the in-plane
+    work. ``ws`` is the element workspace (its ge, he, s3, v3, sm and vm serve as scratch).
+    """
+    ge, he, s3, v3, _, sm, vm = ws
+    l0 = prop[P_LENGTH]
+    ks = prop[P_SHEAR]
+    w = 0.5 * prop[P_AREA] * l0
+    da = s3[0]
+    db = s3[1]
+    for i in range(3):
+        for j in range(3):
+            da[i, j] = ra[i, 0] * frame[0, j] + ra[i, 1] * frame[1, j] + ra[i, 2] * frame[2, j]
+            db[i, j] = rb[i, 0] * frame[0, j] + rb[i, 1] * frame[1, j] + rb[i, 2] * frame[2, j]
+    cx = xb[0] - xa[0]
+    cz = xb[2] - xa[2]
+    clen = math.sqrt(cx * cx + cz * cz)
+    ho[:, :] = 0.0
+    # Stretch: the axial force's geometric stiffness across the plane, N / |c|.
+    kn = prop[P_EA] * (clen / l0 - 1.0) / clen
+    ho[0, 0] += kn
+    ho[3, 3] += kn
+    ho[0, 3] -= kn
+    ho[3, 0] -= kn
+    # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
+    s2 = da[1, 1]  # d2 = s2 y at both nodes
+    grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
+    for i in range(6):
+        gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
+        for j in range(6):
+            gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
+            ho[i, j] += ks * l0 * gi * gj
+    # Thickness-wise shear: its second variation, k_s l0 gamma_3 d2(gamma_3).
+    hx = 0.5 * (da[0, 2] + db[0, 2]) / l0
+    hz = 0.5 * (da[2, 2] + db[2, 2]) / l0
+    t = 0.5 * ks * l0 * (hx * cx + hz * cz) / l0
+    for o, d in ((1, da), (4, db)):
+        dx = d[0, 2]
+        dz = d[2, 2]
+        dc = dx * cx + dz * cz
+        ho[o, o] += t * (dx * cx - dc)
+        ho[o + 1, o + 1] += t * (dz * cz - dc)
+        ho[o, o + 1] += t * 0.5 * (dx * cz + dz * cx)
+        ho[o + 1, o] += t * 0.5 * (dx * cz + dz * cx)
+        for row, sign in ((0, 1.0), (3, -1.0)):
+            ho[row, o] += sign * t * dz
+            ho[o, row] += sign * t * dz
+            ho[row, o + 1] -= sign * t * dx
+            ho[o + 1, row] -= sign * t * dx
+    # Bending and twist: K_s = D_B H D_B^T on the rotations about x and z, and the spins.
+    lam = s3[2]
+    for i in range(3):
+        for j in range(3):
+            lam[i, j] = da[0, i] * db[0, j] + da[1, i] * db[1, j] + da[2, i] * db[2, j]
+    psi = v3[1]
+    log_into(lam, psi)
+    mu = v3[2]
+    mu[0] = prop[P_GJ] * psi[0] / l0
+    mu[1] = prop[P_EI2] * psi[1] / l0
+    mu[2] = prop[P_EI3] * psi[2] / l0
+    jinv = s3[3]
+    jr_inv_into(psi, jinv)
+    hs = s3[5]
+    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
+    m_y = 0.0  # the y component of the moment D_B Jr^-T mu
+    for k in range(3):
+        m_y += db[1, k] * (jinv[0, k] * mu[0] + jinv[1, k] * mu[1] + jinv[2, k] * mu[2])
+    for p, gp in ((0, 1), (2, 2)):
+        for q, gq in ((0, 1), (2, 2)):
+            kpq = 0.0
+            for k in range(3):
+                for m in range(3):
+                    kpq += db[p, k] * hs[k, m] * db[q, m]
+            ho[gp, gq] += kpq
+            ho[gp + 3, gq + 3] += kpq
+            ho[gp, gq + 3] -= kpq
+            ho[gp + 3, gq] -= kpq
+    ho[1, 5] += 0.5 * m_y
+    ho[5, 1] += 0.5 * m_y
+    ho[2, 4] -= 0.5 * m_y
+    ho[4, 2] -= 0.5 * m_y
+    # Magnetic potential with its end correction (general kernel, rotation entries 3, 5, 9, 11).
+    ge[:] = 0.0
+    he[:, :] = 0.0
+    magnetic_terms(ra, rb, mag, field, w, 2, ge, he, sm, vm)
+    for i, gi in ((1, 3), (2, 5), (4, 9), (5, 11)):
+        for j, gj in ((1, 3), (2, 5), (4, 9), (5, 11)):
+            ho[i, j] += he[gi, gj]
+
+
+@njit(cache=True)
+def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, ws):
+    """The tangent's out-of-plane block at a planar state into ``band`` (n_out, bw + 1).
+
+    ``rod_out`` is the design's :data:`Rod` whose ``dof`` numbers only the out-of-plane
+    components (layout.OUT_OF_PLANE_COMPONENTS); ``ho`` (6, 6) and ``zero6`` (6,) zeros are
+    scratch; ``ws`` the element workspace.
+    """
+    band[:, :] = 0.0
+    conn = rod_out.conn
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        element_out_of_plane_hessian(
+            x[a], x[b], r[a], r[b], rod_out.frames[e], rod_out.props[e], rod_out.mag[e], field,
+            ho, ws,
+        )  # fmt: skip
+        _scatter(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS, 6, 2, zero6, ho, zero6, band)

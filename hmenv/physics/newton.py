@@ -21,7 +21,14 @@ import numpy as np
 from numba import njit, prange
 
 from .banded import cholesky_inplace, cholesky_solve_inplace
-from .kernels import Rod, apply_increment, assemble, element_workspace, magnetic_gradient
+from .kernels import (
+    Rod,
+    apply_increment,
+    assemble,
+    assemble_out_of_plane,
+    element_workspace,
+    magnetic_gradient,
+)
 from .rotations import exp_components_into
 
 #: The structure's kernel inputs, the same for every design: ``nodes0`` (n_nodes, 3) m the
@@ -409,19 +416,20 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
 
 
 @njit(cache=True)
-def out_of_plane_stable(x, r, rod_out, field, grad_out, band_out, bw_out, ws):
+def out_of_plane_stable(x, r, rod_out, field, band_out, bw_out, ho, zero6, ws):
     """True if the tangent's out-of-plane block at a planar state (x, r) is positive definite.
 
     At a state symmetric about the x-z plane the 3-D tangent splits into the in-plane block
     (x, z, rotation about y) and the out-of-plane block (y, rotations about x and z), so the
     state is stable in 3-D exactly when both are positive definite. ``rod_out`` is the design's
-    :data:`kernels.Rod` with the out-of-plane DOF map and ``planar`` False; ``grad_out`` (n_out,)
-    and ``band_out`` (n_out, bw_out + 1) are scratch.
+    :data:`kernels.Rod` with the out-of-plane DOF map; ``band_out`` (n_out, bw_out + 1), ``ho``
+    (6, 6) and ``zero6`` (6,) zeros are scratch.
     """
-    if grad_out.shape[0] == 0:
+    n_out = band_out.shape[0]
+    if n_out == 0:
         return True
-    assemble(x, r, rod_out, field, 2, grad_out, band_out, ws)
-    return cholesky_inplace(band_out, grad_out.shape[0], bw_out) < 0
+    assemble_out_of_plane(x, r, rod_out, field, band_out, ho, zero6, ws)
+    return cholesky_inplace(band_out, n_out, bw_out) < 0
 
 
 @njit(cache=True)
@@ -449,8 +457,9 @@ def solve(model, loads, opts, certify, out, path):
     rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar)
     checking = certify != NO_CERTIFICATE and model.n_out > 0
     rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False)
-    grad_out = np.empty(model.n_out if checking else 0)
     band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
+    ho = np.empty((6, 6))
+    zero6 = np.zeros(6)
     n_nodes = nodes0.shape[0]
     n_steps = fields.shape[0]
     ws = element_workspace()
@@ -600,7 +609,7 @@ def solve(model, loads, opts, certify, out, path):
             if outcome == _CONVERGED and checking:
                 field_at(b_prev, d_field, load + trial, field)
                 plane_stable = out_of_plane_stable(
-                    x, r, rod_out, field, grad_out, band_out, model.bw_out, ws
+                    x, r, rod_out, field, band_out, model.bw_out, ho, zero6, ws
                 )
                 if not plane_stable and np.isnan(out.exit_load[k]):
                     if trial > opts.exit_load_tolerance:
