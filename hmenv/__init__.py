@@ -9,15 +9,18 @@ from .design import Design
 from .envs import register_envs
 from .objective import relative_error, total_error
 from .physics import BatchResult, Path, SimulationResult, simulate, simulate_batch
+from .physics.adjoint import DesignGradient, adjoint
 from .structure import Beam, Structure
 
 __all__ = [
     "Beam",
     "BatchResult",
+    "DesignGradient",
     "Design",
     "Path",
     "SimulationResult",
     "Structure",
+    "adjoint",
     "relative_error",
     "register_envs",
     "robots",

@@ -847,3 +847,58 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, ws):
             ho, ws,
         )  # fmt: skip
         _scatter(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS, 6, 2, zero6, ho, zero6, band)
+
+
+@njit(cache=True, inline="always")
+def _local_dot(lam, a, b, dof, planar, ge):
+    """Sum over an element's local entries p (6 planar, 12 in 3-D) of lam[global p] * ge[p]."""
+    s = 0.0
+    if planar:
+        for p in range(6):
+            gp = dof[a if p < 3 else b, PLANAR_COMPONENTS[p % 3]]
+            if gp >= 0:
+                s += lam[gp] * ge[p]
+    else:
+        for p in range(12):
+            gp = dof[a if p < 6 else b, p % 6]
+            if gp >= 0:
+                s += lam[gp] * ge[p]
+    return s
+
+
+@njit(cache=True)
+def design_sensitivities(x, r, rod, field, lam, out_mag, out_field, out_stiffness, ws):
+    """Add lam . dg/dp at one state for every design input p (the adjoint's contractions).
+
+    ``x`` (n_nodes, 3) m, ``r`` (n_nodes, 3, 3), ``rod`` a :data:`Rod`, ``field`` (3,) T,
+    ``lam`` (n,) the adjoint vector in the rod's DOF numbering. Adds to ``out_mag`` (e, 3)
+    lam . dg/dM_e (the gradient g is bilinear in M and B, so unit M and B give these exactly),
+    to ``out_field`` (3,) lam . dg/dB, and to ``out_stiffness`` (e,) lam . g_e^elastic, element
+    e's elastic gradient, which is proportional to its stiffnesses and hence to its shear
+    modulus G_e (the caller divides by G_e for d/dG_e).
+    """
+    conn, dof = rod.conn, rod.dof
+    ge, he, s3, v3, g12, sm, vm = ws
+    unit = np.zeros(3)
+    no_mag = np.zeros(3)
+    planar = rod.planar
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        for j in range(3):
+            unit[:] = 0.0
+            unit[j] = 1.0
+            element_magnetic_gradient(r, rod, e, unit, field, ge, ws)
+            out_mag[e, j] += _local_dot(lam, a, b, dof, planar, ge)
+            element_magnetic_gradient(r, rod, e, rod.mag[e], unit, ge, ws)
+            out_field[j] += _local_dot(lam, a, b, dof, planar, ge)
+        if planar:
+            element_terms_planar(
+                x[a], x[b], r[a], r[b], rod.frames[e], rod.props[e], no_mag, field, 1, ge, he
+            )
+        else:
+            element_terms(
+                x[a], x[b], r[a], r[b], rod.frames[e], rod.props[e], no_mag, field, 1, ge, he,
+                s3, v3, g12, sm, vm,
+            )  # fmt: skip
+        out_stiffness[e] += _local_dot(lam, a, b, dof, planar, ge)
