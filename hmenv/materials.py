@@ -45,6 +45,16 @@ def graded_shear_modulus(
     return matrix_shear_modulus * np.exp(2.5 * phi / (1.0 - 3.5 * phi))
 
 
+def graded_shear_modulus_slope(
+    magnetization_magnitude: npt.ArrayLike,
+    particle_magnetization: float = PARTICLE_MAGNETIZATION,
+) -> np.ndarray:
+    """dG/d|M| of Eq. 15, in Pa / (A/m): ``G 2.5 / (1 - 3.5 phi)^2 / Mp``, any shape."""
+    phi = np.abs(np.asarray(magnetization_magnitude, float)) / particle_magnetization
+    g = graded_shear_modulus(magnetization_magnitude, particle_magnetization=particle_magnetization)
+    return g * 2.5 / (1.0 - 3.5 * phi) ** 2 / particle_magnetization
+
+
 def particle_fraction(magnetization_magnitude, particle_magnetization=PARTICLE_MAGNETIZATION):
     """Particle volume fraction ``phi = |M| / Mp`` (paper Sec. 4.1.1), same shape as the input.
 

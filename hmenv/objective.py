@@ -27,3 +27,17 @@ def total_error(nodes: npt.ArrayLike, targets: npt.ArrayLike) -> np.ndarray:
     ``nodes``: (..., n_steps, n_nodes, 3) m; ``targets``: (n_steps, n_nodes, 3) m.
     """
     return relative_error(nodes, targets).sum(axis=-1)
+
+
+def relative_error_gradient(nodes: npt.ArrayLike, target_nodes: npt.ArrayLike) -> np.ndarray:
+    """d(Eq. 14)/d(nodes), per m, shape of ``nodes`` (..., n_nodes, 3).
+
+    ``(x_i - x_target_i) / |x_i - x_target_i| / sum_j |x_target_j|``; 0 at a node that sits on
+    its target (a subgradient: the norm has no derivative there).
+    """
+    nodes = np.asarray(nodes, float)
+    target = np.asarray(target_nodes, float)
+    diff = nodes - target
+    dist = np.linalg.norm(diff, axis=-1, keepdims=True)
+    den = np.linalg.norm(target, axis=-1).sum(axis=-1)[..., None, None]
+    return np.divide(diff, dist * den, out=np.zeros_like(diff), where=dist > 0)

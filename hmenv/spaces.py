@@ -39,7 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .design import Design
-from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus
+from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus, graded_shear_modulus_slope
 from .validation import finite_array, real_array
 
 #: |M| values of the paper's hybrid domain (Tables 3-6), A/m.
@@ -165,6 +165,12 @@ class Continuous:
         """(..., 3) A/m -> (..., 1): the component along ``direction``, clipped."""
         return interval_encode(m @ np.array(self.direction), self.low, self.high)[..., None]
 
+    def vjp(self, u: np.ndarray, d_m: np.ndarray, d_mag: np.ndarray) -> np.ndarray:
+        """dL/du (..., 1) from dL/dM (..., 3) and dL/d|M| (...,) at u (..., 1)."""
+        v = interval_decode(u[..., 0], self.low, self.high)
+        d_v = d_m @ np.array(self.direction) + d_mag * np.where(v < 0, -1.0, 1.0)
+        return (0.5 * (self.high - self.low) * d_v)[..., None]
+
 
 @dataclass(frozen=True)
 class Discrete:
@@ -198,6 +204,14 @@ class Discrete:
     def encode(self, m: np.ndarray) -> np.ndarray:
         i = _nearest(self.values, m @ np.array(self.direction))
         return bin_centre(i, len(self.values))[..., None]
+
+    def vjp(self, u: np.ndarray, d_m: np.ndarray, d_mag: np.ndarray) -> np.ndarray:
+        """Zero: a set coordinate is piecewise constant (see :meth:`relaxed`)."""
+        return np.zeros((*d_mag.shape, 1))
+
+    def relaxed(self) -> Continuous:
+        """The continuous relaxation: M along ``direction`` anywhere between the extreme values."""
+        return Continuous(self.values[0], self.values[-1], self.direction)
 
 
 @dataclass(frozen=True)
@@ -234,6 +248,67 @@ class Hybrid:
         u_theta = angle_encode(np.arctan2(m[..., 2], m[..., 0]))
         return np.stack([bin_centre(i, len(self.magnitudes)), u_theta], axis=-1)
 
+    def vjp(self, u: np.ndarray, d_m: np.ndarray, d_mag: np.ndarray) -> np.ndarray:
+        """dL/du (..., 2): zero for the set |M|, the angle's through M = |M| (cos, 0, sin)."""
+        mag = np.asarray(self.magnitudes)[bin_index(u[..., 0], len(self.magnitudes))]
+        return np.stack([np.zeros_like(mag), _angle_vjp(u[..., 1], mag, d_m)], axis=-1)
+
+    def relaxed(self) -> Polar:
+        """The continuous relaxation: |M| anywhere in [0, max magnitude], the same angle."""
+        return Polar(self.magnitudes[-1])
+
+
+@dataclass(frozen=True)
+class Polar:
+    """|M| in [0, ``high``] A/m and an angle θᴹ in [0°, 360°): the hybrid domain relaxed.
+
+    Two coordinates (interval |M|, angle θᴹ); ``M = |M| (cos θᴹ, 0, sin θᴹ)``.
+    """
+
+    high: float = PAPER_MAX_MAGNETIZATION
+
+    labels = ("|M|", "theta")
+    levels = (0, 0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "high", _check_interval("Polar high", 0.0, self.high)[1])
+
+    @property
+    def max_magnitude(self) -> float:
+        return self.high
+
+    def decode(self, u: np.ndarray) -> np.ndarray:
+        mag = interval_decode(u[..., 0], 0.0, self.high)
+        theta = angle_decode(u[..., 1])
+        return mag[..., None] * np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], -1)
+
+    def encode(self, m: np.ndarray) -> np.ndarray:
+        u_mag = interval_encode(np.linalg.norm(m, axis=-1), 0.0, self.high)
+        return np.stack([u_mag, angle_encode(np.arctan2(m[..., 2], m[..., 0]))], axis=-1)
+
+    def vjp(self, u: np.ndarray, d_m: np.ndarray, d_mag: np.ndarray) -> np.ndarray:
+        mag = interval_decode(u[..., 0], 0.0, self.high)
+        theta = angle_decode(u[..., 1])
+        unit = np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], -1)
+        d_u0 = 0.5 * self.high * (np.sum(d_m * unit, axis=-1) + d_mag)
+        return np.stack([d_u0, _angle_vjp(u[..., 1], mag, d_m)], axis=-1)
+
+
+def _angle_vjp(u_theta, mag, d_m):
+    """dL/du_theta of M = |M| (cos θ, 0, sin θ), θ = π (u + 1)."""
+    theta = angle_decode(u_theta)
+    return np.pi * mag * (-d_m[..., 0] * np.sin(theta) + d_m[..., 2] * np.cos(theta))
+
+
+def _sphere_vjp(u_azimuth, u_y, scale, d_v):
+    """dL/d(u_azimuth, u_y) (..., 2) of v = scale * sphere_decode(u_azimuth, u_y)."""
+    phi = angle_decode(u_azimuth)
+    c = np.clip(np.asarray(u_y, float), -1.0 + 1e-12, 1.0 - 1e-12)
+    s = np.sqrt(1.0 - c * c)
+    d_phi = np.pi * scale * s * (-d_v[..., 0] * np.sin(phi) + d_v[..., 2] * np.cos(phi))
+    d_c = scale * (-c / s * (d_v[..., 0] * np.cos(phi) + d_v[..., 2] * np.sin(phi)) + d_v[..., 1])
+    return np.stack([d_phi, d_c], axis=-1)
+
 
 @dataclass(frozen=True)
 class Free3D:
@@ -262,6 +337,12 @@ class Free3D:
         u_mag = interval_encode(np.linalg.norm(m, axis=-1), 0.0, self.high)
         return np.concatenate([u_mag[..., None], sphere_encode(m)], axis=-1)
 
+    def vjp(self, u: np.ndarray, d_m: np.ndarray, d_mag: np.ndarray) -> np.ndarray:
+        mag = interval_decode(u[..., 0], 0.0, self.high)
+        unit = sphere_decode(u[..., 1], u[..., 2])
+        d_u0 = 0.5 * self.high * (np.sum(d_m * unit, axis=-1) + d_mag)
+        return np.concatenate([d_u0[..., None], _sphere_vjp(u[..., 1], u[..., 2], mag, d_m)], -1)
+
 
 # --- field steps ----------------------------------------------------------------------------
 
@@ -284,6 +365,9 @@ class FixedField:
 
     def encode(self, b: np.ndarray) -> np.ndarray:
         return np.zeros((*np.shape(b)[:-1], 0))
+
+    def vjp(self, u: np.ndarray, d_b: np.ndarray) -> np.ndarray:
+        return np.zeros((*np.shape(d_b)[:-1], 0))
 
 
 @dataclass(frozen=True)
@@ -315,6 +399,10 @@ class FieldAlong:
             ..., None
         ]
 
+    def vjp(self, u: np.ndarray, d_b: np.ndarray) -> np.ndarray:
+        """dL/du (..., 1) from dL/dB (..., 3)."""
+        return (0.5 * (self.high - self.low) * (d_b @ np.array(self.direction)))[..., None]
+
 
 @dataclass(frozen=True)
 class FreeField:
@@ -337,6 +425,11 @@ class FreeField:
         b = np.asarray(b, float)
         u_mag = interval_encode(np.linalg.norm(b, axis=-1), 0.0, self.high)
         return np.concatenate([u_mag[..., None], sphere_encode(b)], axis=-1)
+
+    def vjp(self, u: np.ndarray, d_b: np.ndarray) -> np.ndarray:
+        mag = interval_decode(u[..., 0], 0.0, self.high)
+        d_u0 = 0.5 * self.high * np.sum(d_b * sphere_decode(u[..., 1], u[..., 2]), axis=-1)
+        return np.concatenate([d_u0[..., None], _sphere_vjp(u[..., 1], u[..., 2], mag, d_b)], -1)
 
 
 def _field_step(spec):
@@ -367,7 +460,7 @@ class DesignSpace:
 
     n_elements: int
     segments: int | Sequence[int]
-    magnetization: Continuous | Discrete | Hybrid | Free3D
+    magnetization: Continuous | Discrete | Hybrid | Polar | Free3D
     fields: Sequence
     graded: bool = False
 
@@ -386,9 +479,9 @@ class DesignSpace:
                 raise ValueError(
                     f"segments: sizes must be >= 1 and add up to {n_el}, got {self.segments!r}"
                 )
-        if not isinstance(self.magnetization, Continuous | Discrete | Hybrid | Free3D):
+        if not isinstance(self.magnetization, Continuous | Discrete | Hybrid | Polar | Free3D):
             raise ValueError(
-                "magnetization: expected Continuous, Discrete, Hybrid or Free3D, "
+                "magnetization: expected Continuous, Discrete, Hybrid, Polar or Free3D, "
                 f"got {self.magnetization!r}"
             )
         fields = tuple(_field_step(f) for f in self.fields)
@@ -469,6 +562,50 @@ class DesignSpace:
             start += len(spec.levels)
         g = graded_shear_modulus(np.linalg.norm(mag, axis=-1)) if self.graded else None
         return mag, fields, g
+
+    def decode_vjp(
+        self,
+        u: npt.ArrayLike,
+        d_magnetization: np.ndarray,
+        d_fields: np.ndarray,
+        d_shear_modulus: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """dL/du (d,) at u (d,) from dL/d(Design): the chain rule through :meth:`decode`.
+
+        ``d_magnetization`` (n_elements, 3) per A/m, ``d_fields`` (n_steps, 3) per T,
+        ``d_shear_modulus`` (n_elements,) per Pa (used where the space is ``graded``), e.g.
+        the fields of :class:`hmenv.DesignGradient`. Set coordinates (|M| levels, discrete M)
+        are piecewise constant and get 0: :meth:`relaxed` gives the space in which they move.
+        """
+        u = self.clip(u, "u")
+        mag, _, _ = self.decode_arrays(u[None])
+        k = len(self.magnetization.levels)
+        n_mag = k * self.n_segments
+        seg = self.element_segment()
+        d_mag_abs = np.zeros(self.n_elements)
+        if self.graded:
+            d_mag_abs = d_shear_modulus * graded_shear_modulus_slope(
+                np.linalg.norm(mag[0], axis=-1)
+            )
+        seg_dm = np.zeros((self.n_segments, 3))
+        seg_dabs = np.zeros(self.n_segments)
+        np.add.at(seg_dm, seg, d_magnetization)
+        np.add.at(seg_dabs, seg, d_mag_abs)
+        parts = [self.magnetization.vjp(u[:n_mag].reshape(self.n_segments, k), seg_dm, seg_dabs)]
+        start = n_mag
+        for j, spec in enumerate(self.fields):
+            parts.append(spec.vjp(u[start : start + len(spec.levels)], d_fields[j]))
+            start += len(spec.levels)
+        return np.concatenate([p.ravel() for p in parts])
+
+    def relaxed(self) -> DesignSpace:
+        """The space with every set coordinate made continuous (Discrete -> Continuous between
+        its extreme values, Hybrid -> :class:`Polar`), for gradient methods; a relaxed design
+        goes back by ``encode(relaxed.decode(u))``, which snaps to the nearest levels."""
+        domain = self.magnetization
+        if isinstance(domain, Discrete | Hybrid):
+            domain = domain.relaxed()
+        return DesignSpace(self.n_elements, self.segments, domain, self.fields, self.graded)
 
     def decode_batch(self, u: npt.ArrayLike) -> list[Design]:
         """(n, d) -> n Designs."""

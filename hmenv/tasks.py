@@ -30,7 +30,8 @@ from . import paper
 from . import targets as _targets
 from .describe import Domain, FieldSpec
 from .design import Design
-from .objective import relative_error
+from .objective import relative_error, relative_error_gradient
+from .physics.adjoint import adjoint
 from .physics.result import BatchResult, SimulationResult
 from .physics.simulate import simulate, simulate_batch
 from .physics.static import SYMMETRIES
@@ -369,6 +370,35 @@ class Task:
             "shear_modulus": g.copy(),
             "nodes": res.nodes[j],
         }
+
+    def value_and_grad(self, X: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Errors (n,) of :meth:`evaluate` and their exact gradients (n, d) in u.
+
+        Each design is solved (static solver) and its Eq. 17 error differentiated by the
+        adjoint (:func:`hmenv.adjoint`), chained through :meth:`DesignSpace.decode_vjp`; a
+        value-and-gradient costs one solve and one back-substitution per field step. Set
+        coordinates (|M| levels, discrete M) get 0: use :meth:`relaxed` to move them. A row
+        is NaN where the gradient is undefined: a step did not converge (the error then holds
+        the constant penalty), jumped, or is unstable.
+        """
+        X = self.space.clip(X, "X", batched=True)
+        errors = np.empty(X.shape[0])
+        grads = np.full(X.shape, np.nan)
+        for i, x in enumerate(X):
+            design = self.space.decode(x)
+            result = simulate(self.structure, design, record_path=False, symmetry=self.symmetry)
+            sc = score(result.nodes[None], result.converged[None], self.targets, self.length)
+            errors[i] = sc.error[0]
+            if not result.all_converged:
+                continue
+            dloss = relative_error_gradient(result.nodes, self.targets)
+            g = adjoint(self.structure, design, result, dloss)
+            grads[i] = self.space.decode_vjp(x, g.magnetization, g.fields, g.shear_modulus)
+        return errors, grads
+
+    def relaxed(self) -> Task:
+        """This task on :meth:`DesignSpace.relaxed` (every coordinate continuous)."""
+        return dataclasses.replace(self, space=self.space.relaxed())
 
     def evaluate_one(
         self, x: npt.ArrayLike, solver: str = "static"

@@ -151,3 +151,59 @@ def test_bad_input_is_refused_with_the_argument_named():
     assert not failed.converged[0]
     with pytest.raises(ValueError, match="result: field step 0 did not converge"):
         hmenv.adjoint(beam, design, failed, np.ones((1, 21, 3)))
+
+
+def _free_3d_task():
+    from hmenv.spaces import Free3D, FreeField
+
+    return hmenv.tasks.Task.custom(
+        [lambda x: 0.02 * x**2], [FreeField(0.03)], Free3D(), segments=5, name="free-3d"
+    )
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: hmenv.tasks.make("table1"),  # continuous |M|, graded G
+        lambda: hmenv.tasks.make("table2").relaxed(),  # discrete M_x, relaxed
+        lambda: hmenv.tasks.make("table3"),  # hybrid: the angles move, the levels do not
+        lambda: hmenv.tasks.make("table3").relaxed(),  # |M| continuous too
+        lambda: hmenv.tasks.make("swimmer-sine"),  # two designed field steps
+        _free_3d_task,  # free 3-D direction of M and of B
+    ],
+    ids=[
+        "continuous-graded",
+        "discrete-relaxed",
+        "hybrid",
+        "hybrid-relaxed",
+        "two-step",
+        "free-3d",
+    ],
+)
+def test_value_and_grad_matches_finite_differences_of_evaluate(make):
+    task = make()
+    rng = np.random.default_rng(2)
+    for _ in range(20):  # a design with no jump, so that the gradient is defined
+        x = rng.uniform(-0.9, 0.9, task.dimension)
+        errors, grads = task.value_and_grad(x[None])
+        if np.isfinite(grads).all():
+            break
+    assert errors[0] == pytest.approx(task.evaluate(x[None])[0], rel=1e-12)
+    h = 1e-6
+    fd = np.empty(task.dimension)
+    for j in range(task.dimension):
+        step = np.zeros(task.dimension)
+        step[j] = h
+        fd[j] = (task.evaluate((x + step)[None])[0] - task.evaluate((x - step)[None])[0]) / (2 * h)
+    np.testing.assert_allclose(grads[0], fd, rtol=0, atol=1e-5 * np.abs(fd).max())
+
+
+def test_set_coordinates_have_no_derivative_until_relaxed():
+    task = hmenv.tasks.make("table3")
+    levels = task.space.levels > 0
+    _, grads = task.value_and_grad(np.zeros((1, task.dimension)))
+    assert (grads[0, levels] == 0).all() and (grads[0, ~levels] != 0).any()
+    relaxed = task.relaxed()
+    assert (relaxed.space.levels == 0).all()
+    _, grads = relaxed.value_and_grad(relaxed.space.encode(task.space.decode(np.zeros(20)))[None])
+    assert (grads[0, levels] != 0).any()
