@@ -26,7 +26,7 @@ from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
 from .kernels import Rod, assemble, design_sensitivities, element_workspace
 from .result import SimulationResult
-from .static import DofMap, is_planar
+from .static import _prepared, _properties, is_planar
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,7 +78,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
     if failed.size:
         k = int(failed[0])
         raise ValueError(f"result: field step {k} did not converge ({result.reason[k]})")
-    props = structure.element_properties(design.shear_modulus)
+    props = _properties(structure, design, _prepared(structure, False)[1])
     symmetric = is_planar(structure, [design])
     grad_m = np.zeros((structure.n_elements, 3))
     grad_b = np.zeros((n_steps, 3))
@@ -92,13 +92,13 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
         # In the plane, the in-plane tangent alone is exact where the loss does not pull out of
         # it: the out-of-plane response then contributes nothing (d/dM_y = d/dB_y = 0).
         planar = symmetric and not result.left_plane[k] and not dloss[k, :, 1].any()
-        dofs = DofMap.of(structure, planar=planar)
-        rod = Rod(structure.elements, structure.frames, props, design.magnetization, dofs.index,
+        model = _prepared(structure, planar)[0]  # the solver's cached DOF numbering
+        rod = Rod(structure.elements, structure.frames, props, design.magnetization, model.dof,
                   planar)  # fmt: skip
         x = np.ascontiguousarray(result.nodes[k])
         r = np.ascontiguousarray(result.rotations[k])
         field = np.ascontiguousarray(design.fields[k], float)
-        n, bw = dofs.n_dofs, dofs.bandwidth
+        n, bw = model.n, model.bw
         band = np.empty((n, bw + 1))
         assemble(x, r, rod, field, 2, np.empty(n), band, ws)
         if not reason and cholesky_inplace(band, n, bw) >= 0:
@@ -111,7 +111,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
             continue
         lam = np.zeros(n)
         for c in range(3):
-            held = dofs.index[:, c]
+            held = model.dof[:, c]
             free = held >= 0
             lam[held[free]] = dloss[k, free, c]
         cholesky_solve_inplace(band, n, bw, lam)
