@@ -6,6 +6,8 @@ overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult
 - ``ga``, ``pso``, ``sa``: the paper's three (:class:`GA`, :class:`PSO`, :class:`SA`).
 - ``cmaes``: CMA-ES from ``cma`` (:class:`CMAES`); ``de``: scipy's differential evolution
   (:class:`DE`); ``random``: uniform random search (:class:`RandomSearch`).
+- ``lbfgs``, ``memetic``: multi-start L-BFGS-B on the exact adjoint gradient, and CMA-ES
+  polished by it (:mod:`agents.gradient`; a value-and-gradient costs 2 of the budget).
 - ``sac``, ``ppo``: stable-baselines3 policies trained on ``HardMagBeam-v0`` (:mod:`agents.rl`,
   the optional ``rl`` extra; without it, making one raises ImportError with install steps).
 """
@@ -18,12 +20,15 @@ from .base import Agent, History, RunResult, Search
 from .cmaes import CMAES
 from .de import DE
 from .ga import GA
+from .gradient import LBFGS, Memetic
 from .pso import PSO
 from .random_search import RandomSearch
 from .rl import PPO, SAC
 from .sa import SA
 
-_AGENTS = {cls.name: cls for cls in (GA, PSO, SA, CMAES, DE, RandomSearch, SAC, PPO)}
+_AGENTS = {
+    cls.name: cls for cls in (GA, PSO, SA, CMAES, DE, RandomSearch, LBFGS, Memetic, SAC, PPO)
+}
 
 
 def names() -> tuple[str, ...]:
@@ -42,12 +47,14 @@ __all__ = [
     "CMAES",
     "DE",
     "GA",
+    "LBFGS",
     "PPO",
     "PSO",
     "SA",
     "SAC",
     "Agent",
     "History",
+    "Memetic",
     "RandomSearch",
     "RunResult",
     "Search",
