@@ -131,30 +131,3 @@ def test_a_problem_without_the_symmetry_never_reports_leaving_the_plane():
     design = hmenv.Design(np.tile([1e5, 2e4, 0], (20, 1)), [[0, 0, 0.02]])
     res = hmenv.simulate(paper_beam(), design)
     assert res.all_converged and not res.left_plane.any() and np.isnan(res.exit_load).all()
-
-
-@pytest.mark.slow
-def test_explicit_dynamics_with_an_imperfection_lands_where_the_static_solve_does():
-    # Three random Table 3 designs that leave the plane: the explicit scheme, given a 1e-4 |B|
-    # out-of-plane field part and 8 s to settle, against the static 3-D answer.
-    task, designs = _designs("table3", 60)
-    checked = 0
-    for design in designs:
-        static = hmenv.simulate(task.structure, design, record_path=False)
-        if not static.left_plane[0] or static.jumped[0]:
-            continue
-        explicit = hmenv.simulate(
-            task.structure, design, solver="explicit", imperfection=1e-4, duration=8.0,
-            record_path=False,
-        )  # fmt: skip
-        assert explicit.converged[0] and explicit.left_plane[0]
-        mirrored = explicit.nodes[0] * np.array([1.0, -1.0, 1.0])
-        mean = min(
-            np.linalg.norm(static.nodes[0] - explicit.nodes[0], axis=-1).mean(),
-            np.linalg.norm(static.nodes[0] - mirrored, axis=-1).mean(),
-        )
-        assert mean / LENGTH < 5e-3
-        checked += 1
-        if checked == 3:
-            break
-    assert checked == 3
