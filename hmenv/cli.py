@@ -30,6 +30,7 @@ from . import tasks
 from .describe import describe_domain, describe_field, vector
 from .designio import load_task_design, save_design, write_magnetization_table
 from .physics.simulate import SOLVERS
+from .physics.static import SYMMETRIES
 from .plotting import write_shapes_png
 
 EXIT_BAD_INPUT = 2
@@ -155,7 +156,8 @@ def _design(args) -> int:
     from . import rerun_log
 
     agents = _import("agents", "the agents package")
-    task = tasks.make(args.task)
+    overrides = {"symmetry": args.symmetry}
+    task = tasks.make(args.task, **overrides)
     params = dict(args.param)
     try:
         agent = agents.make(args.agent, **params)
@@ -204,7 +206,9 @@ def _design(args) -> int:
         "x": best_x,
     }
     files = {
-        "design": save_design(out / "design.json", task.name, design, **meta),
+        "design": save_design(
+            out / "design.json", task.name, design, task_overrides=overrides, **meta
+        ),
         "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
         "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
         "recording": rrd,
@@ -442,6 +446,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--budget", type=_int_at_least(1), default=tasks.PAPER_BUDGET, help="forward solves"
     )
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="random seed")
+    p.add_argument(
+        "--symmetry",
+        choices=SYMMETRIES,
+        default="auto",
+        help="auto: what a real beam does (planar where stable in 3-D, else 3-D; the default); "
+        "planar: the paper's planar idealisation; none: 3-D throughout. Saved in the design file",
+    )
     p.add_argument(
         "-p",
         "--param",

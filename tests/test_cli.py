@@ -303,12 +303,17 @@ def test_time_step_only_with_the_explicit_solver(design_file, capsys):
     assert_one_line_exit_2(code, err, "--time-step: applies to --solver explicit only")
 
 
-def test_explicit_on_a_network_beam_needs_and_takes_a_time_step(tmp_path, capsys):
-    # Table 6's 8.75 mm wide beams bend fast in their plane: 1e-5 s is above their limit.
+def test_explicit_on_a_network_beam_picks_or_takes_a_time_step(tmp_path, capsys):
+    # Table 6's 8.75 mm wide beams bend fast in their plane: 1e-5 s is above their limit, so
+    # the solver takes 0.9 of the limit by itself and says so; a step above it is refused.
     task = hmenv.tasks.make("network-1")
     design = task.space.decode(np.zeros(task.dimension))
     path = designio.save_design(tmp_path / "n1.json", task.name, design)
-    code, _, err = run_cli(["simulate", str(path), "--solver", "explicit"], capsys)
+    code, out, err = run_cli(["simulate", str(path), "--solver", "explicit"], capsys)
+    assert code == 0 and "stability limit" in err and "network-1 (explicit solver)" in out
+    code, _, err = run_cli(
+        ["simulate", str(path), "--solver", "explicit", "--time-step", "1e-5"], capsys
+    )
     assert_one_line_exit_2(code, err, "stability limit", "(set --time-step)")
     code, out, err = run_cli(
         ["simulate", str(path), "--solver", "explicit", "--time-step", "4e-6"], capsys
@@ -436,3 +441,14 @@ def test_a_closed_pipe_is_no_traceback():
     err = proc.stderr.read().decode()
     assert proc.wait() == cli.EXIT_BROKEN_PIPE
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
+
+
+def test_design_records_its_symmetry_and_replay_honours_it(tmp_path):
+    from hmenv.designio import load_task_design
+
+    out = tmp_path / "planar"
+    code = cli.main(["design", "table3", "--agent", "random", "--budget", "3", "--symmetry",
+                     "planar", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    task, _, _ = load_task_design(out / "design.json")
+    assert task.symmetry == "planar"
