@@ -56,7 +56,8 @@ class Quadratic:
 
 
 def test_registry():
-    assert agents.names() == (*ALL, "sac", "ppo")  # the RL agents: tests/test_rl.py
+    # The gradient agents: tests/test_gradient_agents.py; the RL agents: tests/test_rl.py.
+    assert agents.names() == (*ALL, "lbfgs", "memetic", "sac", "ppo")
     for name in ALL:
         agent = agents.make(name)
         assert agent.name == name and isinstance(agent.settings, dict)

@@ -8,13 +8,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import published_design
 
 import hmenv
 from hmenv import cli, designio, fabrication, materials
 from hmenv.fabrication import tolerance
+from hmenv.paper import published_design
 
-TABLE3 = hmenv.tasks.make("table3")
+# The paper's Table 3 PSO design reproduces its error only in the plane (in 3-D it leaves it:
+# tests/test_stability.py), so its fabrication checks use the planar idealisation.
+TABLE3 = hmenv.tasks.make("table3", symmetry="planar")
 
 
 def table3_pso():
@@ -272,7 +274,7 @@ def test_derivatives_against_the_tasks_own_coordinates():
     for sign in (1, -1):
         mag = design.magnetization.copy()
         mag[2 * k : 2 * k + 2] *= 1 + sign * dm / 114e3
-        res = hmenv.simulate(TABLE3.structure, hmenv.Design(mag, design.fields))
+        res = hmenv.simulate(TABLE3.structure, hmenv.Design(mag, design.fields), symmetry="planar")
         errors.append(hmenv.tasks.score(res.nodes[None], res.converged[None], TABLE3.targets,
                                         TABLE3.length).error[0])  # fmt: skip
     assert der.d_magnitude[k] == pytest.approx((errors[0] - errors[1]) / (2 * dm), rel=1e-3)
@@ -332,7 +334,7 @@ def test_monte_carlo_at_zero_angle_error_is_the_design():
 @pytest.fixture
 def table3_file(tmp_path):
     return designio.save_design(tmp_path / "t3.json", "table3", table3_pso(), agent="pso",
-                                seed=7)  # fmt: skip
+                                seed=7, task_overrides={"symmetry": "planar"})  # fmt: skip
 
 
 def test_export_writes_everything(table3_file, tmp_path, capsys):
@@ -350,7 +352,9 @@ def test_export_writes_everything(table3_file, tmp_path, capsys):
     prov = summary["provenance"]
     assert (prov["task"], prov["agent"], prov["seed"]) == ("table3", "pso", 7)
     assert prov["hmenv_version"] == hmenv.__version__
-    assert prov["design_sha256"] == fabrication.design_sha256("table3", {}, table3_pso())
+    assert prov["design_sha256"] == fabrication.design_sha256(
+        "table3", {"symmetry": "planar"}, table3_pso()
+    )
     assert summary["error_percent"] == pytest.approx(0.405, abs=0.01)  # README: 0.41 %
     assert summary["protocol"][0]["field_mT"] == [30.0, 0.0, 0.0]
     with open(out / "segments.csv") as fh:

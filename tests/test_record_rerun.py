@@ -157,11 +157,11 @@ def test_same_results_with_and_without_the_wrapper(tmp_path):
 
 
 def test_only_logged_episodes_ask_for_the_path(tmp_path, monkeypatch):
-    from hmenv.envs import hardmag
+    from hmenv.tasks import Task
 
     calls = []
-    solve = hardmag.simulate
-    monkeypatch.setattr(hardmag, "simulate", lambda *a, **k: calls.append(1) or solve(*a, **k))
+    solve = Task.solve
+    monkeypatch.setattr(Task, "solve", lambda *a, **k: calls.append(1) or solve(*a, **k))
     env = RecordRerun(make(), tmp_path / "e.rrd", every=3)
     play(env, 7)
     env.close()

@@ -100,7 +100,7 @@ class Plan:
 
 
 def _protocol(task: Task, design: Design) -> tuple[list, dict]:
-    result = simulate(task.structure, design, record_path=False)
+    result = simulate(task.structure, design, record_path=False, symmetry=task.symmetry)
     sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
     steps, previous = [], np.zeros(3)
     for k, b in enumerate(design.fields):
@@ -136,7 +136,7 @@ def as_made_error(task: Task, design: Design, table: SegmentTable, template: Tem
     """Error (Eq. 17) of the beam ``template`` makes (fillets included), ``design``'s fields."""
     m = as_made_magnetization(template, table, task.structure.element_lengths())
     made = Design(m, design.fields, design.shear_modulus)
-    result = simulate(task.structure, made, record_path=False)
+    result = simulate(task.structure, made, record_path=False, symmetry=task.symmetry)
     sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
     return float(sc.error[0])
 

@@ -26,6 +26,7 @@ the direct ones and the Monte Carlo.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,7 +68,7 @@ def continuous_twin(task: Task, design: Design) -> Task:
         [spaces.FixedField(b) for b in design.fields],
         graded=task.space.graded,
     )
-    return Task(f"{task.name}-twin", task.structure, space, task.targets, task.budget)
+    return dataclasses.replace(task, name=f"{task.name}-twin", space=space)
 
 
 def _vectors(twin: Task, design: Design, seg_m) -> np.ndarray:
