@@ -508,3 +508,6 @@ def make(name: str, **overrides) -> Task:
         )
     kwargs = {"name": name, **_CASES[name](overrides.get("length", PAPER_LENGTH))}
     return Task.custom(**{**kwargs, **overrides})
+
+
+from .planted import PlantedTask, planted  # noqa: E402, F401  (re-export; planted builds on Task)
