@@ -1,0 +1,126 @@
+"""Named benchmark suites: fixed lists of planted tasks (:mod:`hmenv.planted`), stored, not redrawn.
+
+``make("planted-v1")`` reads the suite's data file in the package (``hmenv/data/<name>.json``),
+which holds every instance's draw, planted design vector and target nodes, so a suite's tasks
+are bit-identical on every run and machine (``json`` writes floats that read back exactly).
+A suite's name carries its version; a changed instance list is a new name.
+
+**planted-v1**: 6 difficulty classes x 5 instances (seeds 0-4 of each class), on the paper's
+20-element beams:
+
+========  ==============================================================  ===
+class     draw                                                            d
+========  ==============================================================  ===
+seg5      hybrid |M|, θᴹ, 5 segments, 1 fixed field step, cantilever       10
+seg10     hybrid, 10 segments, 1 fixed step, cantilever                    20
+seg20     hybrid, 20 segments, 1 fixed step, cantilever                    40
+steps2    hybrid, 10 segments, 2 designed field steps, cantilever          22
+free3d    free 3-D M, 10 segments, 1 fixed step, cantilever                30
+wall      hybrid, 10 segments, 1 fixed step, Table 6's 8.75 x 0.875 mm wall 20
+========  ==============================================================  ===
+
+5 instances per class keep the README's sweep (6 agents x 5 seeds x 5000 solves, 900 runs,
+4.5 M solves) to about half an hour on 2 cores: the solves cost 0.15-0.9 ms each (3-D and two
+steps are the dear ones), about 1,600 s in all.
+
+The data file is written once, by ``hmenv.suites.write("planted-v1")``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from .planted import PlantedTask, from_dict, planted, to_dict
+
+DATA = Path(__file__).parent / "data"
+
+#: Per suite: (class, keywords of :func:`hmenv.planted.planted`) and the instances per class.
+_SUITES: dict[str, tuple[tuple[tuple[str, dict], ...], int]] = {
+    "planted-v1": (
+        (
+            ("seg5", {"segments": 5}),
+            ("seg10", {"segments": 10}),
+            ("seg20", {"segments": 20}),
+            ("steps2", {"segments": 10, "n_steps": 2, "fields": "designed"}),
+            ("free3d", {"segments": 10, "domain": "free3d"}),
+            ("wall", {"segments": 10, "structure": "network-wall"}),
+        ),
+        5,
+    ),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Suite:
+    """A named, stored list of planted tasks.
+
+    Attributes:
+        name: the suite's name and version, e.g. ``"planted-v1"``.
+        digest: the first 16 hex digits of the data file's SHA-256 (in every sweep record).
+        tasks: instance name -> task, in the suite's order.
+        classes: instance name -> its difficulty class.
+    """
+
+    name: str
+    digest: str
+    tasks: dict[str, PlantedTask]
+    classes: dict[str, str]
+
+    def class_names(self) -> tuple[str, ...]:
+        """The difficulty classes, in order."""
+        return tuple(dict.fromkeys(self.classes.values()))
+
+
+def names() -> tuple[str, ...]:
+    """Names of the registered suites."""
+    return tuple(_SUITES)
+
+
+def _check(name: str) -> None:
+    if name not in _SUITES:
+        raise ValueError(f"suite: unknown suite {name!r}; registered: {', '.join(_SUITES)}")
+
+
+def path(name: str) -> Path:
+    """The data file of suite ``name``."""
+    _check(name)
+    return DATA / f"{name}.json"
+
+
+def draw(name: str) -> list[dict]:
+    """Draw suite ``name``'s instances anew (solving each draw): one dict per instance, the
+    class under ``"class"`` and :func:`hmenv.planted.to_dict`'s keys."""
+    _check(name)
+    classes, count = _SUITES[name]
+    rows = []
+    for cls, keywords in classes:
+        for seed in range(count):
+            task = planted(seed, name=f"{cls}-{seed}", **keywords)
+            rows.append({"class": cls, **to_dict(task)})
+    return rows
+
+
+def write(name: str) -> Path:
+    """Draw suite ``name`` and write its data file; returns the file's path."""
+    out = path(name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"suite": name, "instances": draw(name)}) + "\n")
+    return out
+
+
+def make(name: str) -> Suite:
+    """Suite ``name`` from its stored data file (nothing is solved)."""
+    data = path(name).read_bytes()
+    stored = json.loads(data)
+    if stored.get("suite") != name:
+        raise ValueError(f"suite: {path(name)} holds suite {stored.get('suite')!r}, not {name!r}")
+    rows = stored["instances"]
+    return Suite(
+        name,
+        hashlib.sha256(data).hexdigest()[:16],
+        {r["name"]: from_dict(r) for r in rows},
+        {r["name"]: r["class"] for r in rows},
+    )
