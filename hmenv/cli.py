@@ -4,7 +4,8 @@
     hmenv design TASK --agent NAME --budget N --seed S [--rrd PATH] [--out DIR]
     hmenv replay DESIGN.json [--solver explicit] [--rrd PATH]
     hmenv simulate DESIGN.json [--solver explicit]
-    hmenv benchmark ...   (forwarded to experiments.benchmark)
+    hmenv benchmark [--suite planted-v1] --agents ... --seeds ... [--out DIR]
+    hmenv report RESULTS --out DIR [--race TASK]
 
 Design files are described in :mod:`hmenv.designio`. A bad design file exits with code 2 and
 its message on stderr.
@@ -117,6 +118,16 @@ def _import(module, what):
         raise CommandError(f"{what} is not available ({exc})", EXIT_UNAVAILABLE) from None
 
 
+def make_agent(name, params):
+    """``agents.make(name, **params)``; a bad name or hyperparameter, or a missing extra, is a
+    :class:`CommandError`."""
+    agents = _import("agents", "the agents package")
+    try:
+        return agents.make(name, **params)
+    except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
+        raise CommandError(f"agent: {exc}") from None
+
+
 def write_shapes_png(path, task, info) -> Path:
     """PNG of the target (dashed) against the achieved shape (solid) of each step, in mm.
 
@@ -135,13 +146,9 @@ def _design(args) -> int:
 
     from . import rerun_log
 
-    agents = _import("agents", "the agents package")
     task = tasks.make(args.task)
     params = dict(args.param)
-    try:
-        agent = agents.make(args.agent, **params)
-    except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
-        raise CommandError(f"agent: {exc}") from None
+    agent = make_agent(args.agent, params)
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
@@ -235,30 +242,130 @@ def _simulate(args) -> int:
     return 0
 
 
-# --- benchmark ------------------------------------------------------------------------------
+# --- benchmark and report --------------------------------------------------------------------
 
-_BENCHMARK_HELP = """usage: hmenv benchmark [ARGS ...]
 
-Forwards ARGS to the benchmark runner, ``python -m experiments.benchmark``, e.g.
-  hmenv benchmark --agents ga pso --tasks table3 --seeds 0 1 --budget 5000 --out DIR
-Its own --help lists every option once experiments.benchmark is installed."""
+class _OneLineParser(argparse.ArgumentParser):
+    """A parser whose mistakes raise :class:`CommandError` (one line, exit code 2)."""
+
+    def error(self, message):
+        raise CommandError(message)
+
+
+def _json_object(text):
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"expected JSON, got {text!r} ({exc})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
+    return value
+
+
+def benchmark_parser() -> argparse.ArgumentParser:
+    p = _OneLineParser(
+        prog="hmenv benchmark",
+        description="Run agents x tasks x seeds at a budget into OUT/runs.jsonl (resumable: a "
+        "sweep started again skips the runs already there), then write OUT/summary.md and "
+        "convergence figures. Tasks: paper tasks (--tasks), or a suite's instances (--suite).",
+    )
+    p.add_argument("--agents", nargs="+", default=["ga", "pso", "sa"], help="agent names")
+    p.add_argument("--suite", help="a suite of planted instances, e.g. planted-v1")
+    p.add_argument(
+        "--tasks", nargs="+", default=None, help="paper tasks (default table3), or instances"
+    )
+    p.add_argument("--seeds", nargs="+", type=_int_at_least(0), default=[0, 1, 2])
+    p.add_argument(
+        "--budget", type=_int_at_least(1), default=None, help="solves per run (task's own)"
+    )
+    p.add_argument("--out", default="results/bench", help="output directory")
+    p.add_argument("--workers", type=_int_at_least(1), default=1, help="local processes or CPUs")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address")
+    p.add_argument(
+        "--hyperparameters",
+        type=_json_object,
+        default={},
+        help='JSON per agent, e.g. \'{"pso": {"v_max": 0.2}}\'',
+    )
+    return p
+
+
+def benchmark_settings(argv):
+    """:class:`hmenv.benchmark.Settings` from ``hmenv benchmark`` arguments; mistakes raise
+    :class:`CommandError`."""
+    from .benchmark import Settings, runner
+
+    args = vars(benchmark_parser().parse_args(argv))
+    if args["tasks"] is None:
+        args["tasks"] = [] if args["suite"] else ["table3"]
+    try:
+        settings = Settings(**args)
+        if settings.backend == "ray":
+            runner.make_backend(settings)  # imports Ray
+    except (ImportError, ValueError) as exc:  # ImportError: an extra (rl, dist)
+        raise CommandError(str(exc)) from None
+    return settings
+
+
+def _parsed(parse, argv):
+    """``parse(argv)``, or the exit code of ``--help`` (argparse exits after printing it)."""
+    try:
+        return parse(argv), None
+    except SystemExit as exc:
+        return None, exc.code or 0
 
 
 def _benchmark(argv) -> int:
-    """Forward ``argv`` to ``experiments.benchmark.main`` (argparse there parses it)."""
+    from .benchmark import SweepLockedError, run_sweep
+
+    settings, code = _parsed(benchmark_settings, argv)
+    if settings is None:
+        return code
     try:
-        runner = importlib.import_module("experiments.benchmark")
-    except ImportError as exc:
-        if {"-h", "--help"} & set(argv):
-            print(_BENCHMARK_HELP)
-            return 0
-        raise CommandError(
-            f"the benchmark runner experiments.benchmark is not available ({exc})",
-            EXIT_UNAVAILABLE,
-        ) from None
-    if not hasattr(runner, "main"):
-        raise CommandError("experiments.benchmark has no main(argv)", EXIT_UNAVAILABLE)
-    return runner.main(list(argv)) or 0
+        run_sweep(settings)
+    except (SweepLockedError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    print((Path(settings.out) / "summary.md").read_text(), end="")
+    print(f"runs: {Path(settings.out) / 'runs.jsonl'}", file=sys.stderr)
+    return 0
+
+
+def report_parser() -> argparse.ArgumentParser:
+    p = _OneLineParser(
+        prog="hmenv report",
+        description="Offline report of a sweep: ERT per agent and class, runtime ECDF PNGs, "
+        "the fight matrix (OUT/report.md) and one CSV row per run (OUT/runs.csv).",
+    )
+    p.add_argument("results", help="a sweep folder (hmenv benchmark --out) or its runs.jsonl")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--race",
+        metavar="TASK",
+        help="also run the recorded runs of TASK again into OUT/race-TASK.rrd (Rerun)",
+    )
+    return p
+
+
+def _report(argv) -> int:
+    from .benchmark import load_records, race, write_report
+
+    args, code = _parsed(report_parser().parse_args, argv)
+    if args is None:
+        return code
+    try:
+        records = load_records(args.results)
+        files = write_report(records, args.out)
+        if args.race:
+            files["race"] = race.record_race(
+                records, args.race, Path(args.out) / f"race-{args.race}.rrd"
+            )
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    print(files["report"].read_text(), end="")
+    for what, path in files.items():
+        print(f"  {what}: {path}")
+    return 0
 
 
 # --- the parser -----------------------------------------------------------------------------
@@ -338,16 +445,18 @@ def build_parser() -> argparse.ArgumentParser:
     _design_file_arguments(p)
     p.set_defaults(func=_simulate)
 
-    # Listed for the help text only: main() forwards "benchmark ..." before parsing.
-    sub.add_parser("benchmark", help="run the benchmark (experiments.benchmark); ARGS forwarded")
+    # Listed for the help text only: main() hands "benchmark ..." and "report ..." to their
+    # own parsers.
+    sub.add_parser("benchmark", help="run a resumable sweep of agents x tasks x seeds")
+    sub.add_parser("report", help="ERT, runtime ECDFs and a fight matrix of a sweep (offline)")
     return parser
 
 
 def main(argv=None) -> int:
     """Run the ``hmenv`` command with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["benchmark"]:
-        command, args = _benchmark, argv[1:]
+    if argv[:1] in (["benchmark"], ["report"]):
+        command, args = {"benchmark": _benchmark, "report": _report}[argv[0]], argv[1:]
     else:
         args = build_parser().parse_args(argv)
         command = args.func
