@@ -24,7 +24,7 @@ For each task of :attr:`Settings.tasks` (its beam and design space; one- and two
    its b.
 
 Each target's row is appended to ``<out>/rows.jsonl`` as it finishes
-(:class:`experiments.benchmark.RunStore`), so a killed run resumes where it stopped.
+(:class:`hmenv.benchmark.store.RunStore`), so a killed run resumes where it stopped.
 ``<out>/settings.json`` holds the :class:`Settings` (a rerun into the same ``out`` with other
 settings is refused), ``<out>/summary.md`` the table, ``<out>/results.json`` its numbers, and
 the figure (``--figure``, default ``<out>/amortized.png``) the training curves and the median
@@ -45,7 +45,7 @@ import numpy as np
 import agents
 import hmenv
 from agents.rl import RLAgent, propose
-from experiments.benchmark import RunStore, record_key
+from hmenv.benchmark.store import KEY_FIELDS, RunStore, record_key
 from hmenv.tasks import FAMILIES, sample_targets
 
 #: Solves at which the curves of a row are kept (besides the budgets).
@@ -297,7 +297,7 @@ def run(settings: Settings, on_row=None) -> dict:
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
     check_settings_file(settings, out)
-    store = RunStore(out / "rows.jsonl")
+    store = RunStore(out / "rows.jsonl", required=KEY_FIELDS)
     rows = {}
     for name in settings.tasks:
         task = hmenv.tasks.make(name)

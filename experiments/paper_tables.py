@@ -2,14 +2,17 @@
 
     python -m experiments.paper_tables --seeds 0 1 2 3 4 [--out results/paper]
 
-Runs through :func:`experiments.benchmark.run_sweep` (same runner, same resumable
+Runs through :func:`hmenv.benchmark.run_sweep` (same runner, same resumable
 ``<out>/runs.jsonl``, summary and figures), then prints a Markdown table: per case and
 algorithm, our median best error over the seeds beside the paper's.
 """
 
 from __future__ import annotations
 
-from experiments import benchmark
+import sys
+
+from hmenv.benchmark import report, run_sweep
+from hmenv.cli import benchmark_settings
 
 #: Published errors (fractions) per task and algorithm: paper Tables 1-4.
 PUBLISHED = {
@@ -24,16 +27,14 @@ ALGORITHMS = ("ga", "pso", "sa")
 
 def comparison_markdown(records: list[dict]) -> str:
     """Per case: our median best error (%) and the paper's, per algorithm, and the best of each."""
-    groups = benchmark.group(records)
+    groups = report.group(records, ("agent", "task"))
     head = " | ".join(f"{a.upper()} ours | {a.upper()} paper" for a in ALGORITHMS)
     lines = [
         f"| case | runs | {head} | best ours | best paper |",
         "|---" * (4 + 2 * len(ALGORITHMS)) + "|",
     ]
     for task, published in PUBLISHED.items():
-        ours = {
-            a: benchmark.median_error(groups[a, task]) for a in ALGORITHMS if (a, task) in groups
-        }
+        ours = {a: report.median_error(groups[a, task]) for a in ALGORITHMS if (a, task) in groups}
         if not ours:
             continue
         seeds = min(len(groups[a, task]) for a in ours)
@@ -53,11 +54,11 @@ def comparison_markdown(records: list[dict]) -> str:
 
 
 def main(argv=None) -> None:
-    settings = benchmark.settings_from_args(
-        argv, agents=list(ALGORITHMS), tasks=list(PUBLISHED), seeds=list(range(5)),
-        out="results/paper",
-    )  # fmt: skip
-    records = benchmark.run_sweep(settings)
+    defaults = ["--agents", *ALGORITHMS, "--tasks", *PUBLISHED, "--seeds", *"01234"]
+    settings = benchmark_settings(
+        [*defaults, "--out", "results/paper", *(sys.argv[1:] if argv is None else argv)]
+    )
+    records = run_sweep(settings)
     print(comparison_markdown(records), end="")
     print(f"\nErrors in %, median over seeds {settings.seeds}; spread: {settings.out}/summary.md")
 

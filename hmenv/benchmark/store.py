@@ -38,23 +38,24 @@ def record_key(record: dict) -> str:
     return job_key(*(record[k] for k in KEY_FIELDS))
 
 
-def _problem(line: bytes) -> tuple[dict | None, str | None]:
-    """(record, None) for a whole record, else (None, why not)."""
+def _problem(line: bytes, required) -> tuple[dict | None, str | None]:
+    """(record, None) for a whole record (holding the keys ``required``), else (None, why)."""
     try:
         record = json.loads(line)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         return None, f"undecodable: {exc}"
     if not isinstance(record, dict):
         return None, "not a JSON object"
-    missing = [k for k in REQUIRED_KEYS if k not in record]
+    missing = [k for k in required if k not in record]
     if missing:
         return None, f"missing key(s) {missing}"
     return record, None
 
 
-def read_records(path) -> tuple[dict[str, dict], list[dict]]:
-    """The whole records of a runs.jsonl file by :func:`record_key`, and the rejected lines
-    (dicts: ``line`` number from 1, ``text``, ``reason``). Reads only; a missing file is empty."""
+def read_records(path, required=REQUIRED_KEYS) -> tuple[dict[str, dict], list[dict]]:
+    """The whole records (holding the keys ``required``) of a runs.jsonl file by
+    :func:`record_key`, and the rejected lines (dicts: ``line`` number from 1, ``text``,
+    ``reason``). Reads only; a missing file is empty."""
     path = Path(path)
     records: dict[str, dict] = {}
     rejected: list[dict] = []
@@ -63,7 +64,7 @@ def read_records(path) -> tuple[dict[str, dict], list[dict]]:
     for number, line in enumerate(path.read_bytes().split(b"\n"), start=1):
         if not line.strip():
             continue
-        record, reason = _problem(line)
+        record, reason = _problem(line, required)
         if record is not None and record_key(record) in records:
             record, reason = None, "a second record of the same run"
         if record is None:
@@ -88,12 +89,14 @@ class RunStore:
     """``runs.jsonl`` of a sweep: the records so far (by :func:`record_key`) and appends.
 
     Opening it quarantines the lines that are not whole records (module docstring), so the
-    file is always a sequence of whole, distinct records ending in a newline.
+    file is always a sequence of whole, distinct records ending in a newline. ``required``:
+    the keys a whole record holds (other stores of the same layout, e.g. an experiment's
+    rows, need only :data:`KEY_FIELDS`).
     """
 
-    def __init__(self, path):
+    def __init__(self, path, required=REQUIRED_KEYS):
         self.path = Path(path)
-        self.records, rejected = read_records(self.path)
+        self.records, rejected = read_records(self.path, required)
         if rejected:
             quarantine = self.path.with_name(REJECTED_NAME)
             with open(quarantine, "a", encoding="utf-8") as f:
