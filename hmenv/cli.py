@@ -308,20 +308,10 @@ def benchmark_settings(argv):
     return settings
 
 
-def _parsed(parse, argv):
-    """``parse(argv)``, or the exit code of ``--help`` (argparse exits after printing it)."""
-    try:
-        return parse(argv), None
-    except SystemExit as exc:
-        return None, exc.code or 0
-
-
 def _benchmark(argv) -> int:
     from .benchmark import SweepLockedError, run_sweep
 
-    settings, code = _parsed(benchmark_settings, argv)
-    if settings is None:
-        return code
+    settings = benchmark_settings(argv)
     try:
         run_sweep(settings)
     except (SweepLockedError, ValueError) as exc:
@@ -350,9 +340,7 @@ def report_parser() -> argparse.ArgumentParser:
 def _report(argv) -> int:
     from .benchmark import load_records, race, write_report
 
-    args, code = _parsed(report_parser().parse_args, argv)
-    if args is None:
-        return code
+    args = report_parser().parse_args(argv)
     try:
         records = load_records(args.results)
         files = write_report(records, args.out)

@@ -235,20 +235,6 @@ def test_unreadable_design_files_exit_2(tmp_path, capsys):
         assert f"{tmp_path / name}: {field}" in capsys.readouterr().err
 
 
-def test_benchmark_forwards_its_arguments(monkeypatch, capsys):
-    seen = []
-    runner = types.ModuleType("experiments.benchmark")
-    runner.main = seen.append
-    monkeypatch.setitem(sys.modules, "experiments.benchmark", runner)
-    assert cli.main(["benchmark", "--agents", "pso", "--seeds", "0", "1"]) == 0
-    assert seen == [["--agents", "pso", "--seeds", "0", "1"]]
-    monkeypatch.setitem(sys.modules, "experiments.benchmark", None)
-    assert cli.main(["benchmark", "--agents", "pso"]) == 1
-    assert "experiments.benchmark is not available" in capsys.readouterr().err
-    assert cli.main(["benchmark", "--help"]) == 0
-    assert "usage: hmenv benchmark" in capsys.readouterr().out
-
-
 def test_an_rl_agent_without_its_extra_exits_with_the_install_command(
     tmp_path, monkeypatch, capsys
 ):

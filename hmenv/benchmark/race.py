@@ -50,16 +50,17 @@ class _RaceLogger(Trace):
         self.rec, self.task, self.prefix = rec, task, prefix
 
     def __call__(self, generation, X, errors, state=None) -> None:
-        before = len(self.solves)
+        before, start = len(self.solves), self._count
         super().__call__(generation, X, errors, state)
-        if len(self.solves) == before:
+        new = self.solves[before:]
+        if not new:
             return
-        best = X[int(np.argmin(errors))]
-        _, info = self.task.evaluate_one(best)
-        self.rec.set_time("solves", sequence=self.solves[-1])
-        strips = [step * rerun_log.SCALE for step in info["nodes"]]
-        self.rec.log(f"{self.prefix}/best_shape", rr.LineStrips3D(strips))
-        self.rec.log(f"{self.prefix}/best_error", rr.Scalars(self.best_error[-1]))
+        _, infos = self.task.evaluate_detailed(X[np.array(new) - start - 1])
+        for solves, error, info in zip(new, self.best_error[before:], infos, strict=True):
+            self.rec.set_time("solves", sequence=solves)
+            strips = [step * rerun_log.SCALE for step in info["nodes"]]
+            self.rec.log(f"{self.prefix}/best_shape", rr.LineStrips3D(strips))
+            self.rec.log(f"{self.prefix}/best_error", rr.Scalars(error))
 
 
 def record_race(records: list[dict], task_name: str, path) -> Path:
