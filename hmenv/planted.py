@@ -23,6 +23,7 @@ so that a suite's tasks are bit-identical everywhere.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,8 +157,12 @@ def planted(
     if not (np.isfinite(min_deflection) and 0 < min_deflection < 1):
         raise ValueError(f"min_deflection: expected a number in (0, 1), got {min_deflection!r}")
     reserved = {"targets", "fields", "magnetization", "width", "thickness", "segments"}
-    if reserved & set(overrides):
-        raise ValueError(f"overrides: {sorted(reserved & set(overrides))} are set by planted")
+    allowed = set(inspect.signature(Task.custom).parameters) - reserved - {"name", "description"}
+    if set(overrides) - allowed:
+        raise ValueError(
+            f"overrides: {sorted(set(overrides) - allowed)} are set by planted or unknown; "
+            f"allowed: {sorted(allowed)}"
+        )
     beam = STRUCTURES[structure]
     keywords = {
         "domain": domain,

@@ -82,6 +82,7 @@ def test_rejection_reasons():
         ({"min_deflection": 1.5}, "min_deflection"),
         ({"fields": [0, 0, 1]}, "fields"),
         ({"targets": None}, "overrides"),
+        ({"n_segments": 3}, "overrides"),
     ],
 )
 def test_planted_bad_arguments_name_themselves(kwargs, name):
