@@ -327,6 +327,14 @@ def test_outputs_and_settings_file(tmp_path):
     assert r["n_evaluations"] == 12 and r["budget"] == 12 and r["settings"] == {"batch": 100}
     assert r["evaluations_to_1pct"] is None and r["best_error"] > 0.01
     assert (r["suite"], r["suite_digest"], r["class"]) == (None, None, "table3")
+    # Paper tasks are reported the same way, from the best error found on each task.
+    files = report.write_report(records, tmp_path / "r")
+    text = files["report"].read_text()
+    assert text.startswith("# paper tasks: 4 runs") and "| table3 | pso | 2 |" in text
+    winner = min(records, key=lambda x: x["best_error"])
+    best, hit = winner["best_error"], winner["trace"]["solves"][-1]
+    # The best run reaches every precision when it finds its best; it is the reference.
+    assert f",{best!r},{best!r}," + ",".join([str(hit)] * 5) in files["runs"].read_text()
 
 
 def test_budget_defaults_to_each_tasks_and_keys_include_hyperparameters(tmp_path):
