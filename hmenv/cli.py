@@ -118,16 +118,6 @@ def _import(module, what):
         raise CommandError(f"{what} is not available ({exc})", EXIT_UNAVAILABLE) from None
 
 
-def make_agent(name, params):
-    """``agents.make(name, **params)``; a bad name or hyperparameter, or a missing extra, is a
-    :class:`CommandError`."""
-    agents = _import("agents", "the agents package")
-    try:
-        return agents.make(name, **params)
-    except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
-        raise CommandError(f"agent: {exc}") from None
-
-
 def write_shapes_png(path, task, info) -> Path:
     """PNG of the target (dashed) against the achieved shape (solid) of each step, in mm.
 
@@ -146,9 +136,13 @@ def _design(args) -> int:
 
     from . import rerun_log
 
+    agents = _import("agents", "the agents package")
     task = tasks.make(args.task)
     params = dict(args.param)
-    agent = make_agent(args.agent, params)
+    try:
+        agent = agents.make(args.agent, **params)
+    except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
+        raise CommandError(f"agent: {exc}") from None
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
