@@ -5,8 +5,8 @@ which holds every instance's draw, planted design vector and target nodes, so a 
 are bit-identical on every run and machine (``json`` writes floats that read back exactly).
 A suite's name carries its version; a changed instance list is a new name.
 
-**planted-v1**: 6 difficulty classes x 5 instances (seeds 0-4 of each class), on the paper's
-20-element beams:
+**planted-v1**: 6 difficulty classes x 5 instances (seeds 0-4 of each class, 100-104 for the
+wall, so that it shares no draw with free3d), on the paper's 20-element beams:
 
 ========  ==============================================================  ===
 class     draw                                                            d
@@ -16,8 +16,13 @@ seg10     hybrid, 10 segments, 1 fixed step, cantilever                    20
 seg20     hybrid, 20 segments, 1 fixed step, cantilever                    40
 steps2    hybrid, 10 segments, 2 designed field steps, cantilever          22
 free3d    free 3-D M, 10 segments, 1 fixed step, cantilever                30
-wall      hybrid, 10 segments, 1 fixed step, Table 6's 8.75 x 0.875 mm wall 20
+wall      free 3-D M, 10 segments, 1 fixed step, Table 6's 8.75 x 0.875 mm 30
+          wall
 ========  ==============================================================  ===
+
+The wall's magnetization is free in 3-D because in the x-z plane its width cancels: bending
+stiffness and magnetic couple both grow with the width, so a planar wall takes the cantilever's
+shape (``tests/test_suites.py``); out of the plane it bends about its wide side and twists.
 
 5 instances per class keep the README's sweep (6 agents x 5 seeds x 5000 solves, 900 runs,
 4.5 M solves) to about half an hour on 2 cores: the solves cost 0.15-0.9 ms each (3-D and two
@@ -37,16 +42,17 @@ from .planted import PlantedTask, from_dict, planted, to_dict
 
 DATA = Path(__file__).parent / "data"
 
-#: Per suite: (class, keywords of :func:`hmenv.planted.planted`) and the instances per class.
-_SUITES: dict[str, tuple[tuple[tuple[str, dict], ...], int]] = {
+#: Per suite: (class, keywords of :func:`hmenv.planted.planted`, first seed) and the instances
+#: per class.
+_SUITES: dict[str, tuple[tuple[tuple[str, dict, int], ...], int]] = {
     "planted-v1": (
         (
-            ("seg5", {"segments": 5}),
-            ("seg10", {"segments": 10}),
-            ("seg20", {"segments": 20}),
-            ("steps2", {"segments": 10, "n_steps": 2, "fields": "designed"}),
-            ("free3d", {"segments": 10, "domain": "free3d"}),
-            ("wall", {"segments": 10, "structure": "network-wall"}),
+            ("seg5", {"segments": 5}, 0),
+            ("seg10", {"segments": 10}, 0),
+            ("seg20", {"segments": 20}, 0),
+            ("steps2", {"segments": 10, "n_steps": 2, "fields": "designed"}, 0),
+            ("free3d", {"segments": 10, "domain": "free3d"}, 0),
+            ("wall", {"segments": 10, "domain": "free3d", "structure": "network-wall"}, 100),
         ),
         5,
     ),
@@ -96,8 +102,8 @@ def draw(name: str) -> list[dict]:
     _check(name)
     classes, count = _SUITES[name]
     rows = []
-    for cls, keywords in classes:
-        for seed in range(count):
+    for cls, keywords, first in classes:
+        for seed in range(first, first + count):
             task = planted(seed, name=f"{cls}-{seed}", **keywords)
             rows.append({"class": cls, **to_dict(task)})
     return rows
