@@ -59,17 +59,15 @@ def test_planted_draws_obey_the_rejection_rule_and_the_keywords():
 
 
 def test_a_planar_wall_takes_the_cantilevers_shape_but_not_out_of_the_plane():
-    """In the x-z plane the width cancels (bending stiffness, shear and extension stiffness and
-    the magnetic couple all scale with it), which is why the suite's wall class is free 3-D."""
-    cantilever, wall = planted(4), planted(4, structure="network-wall")
-    assert np.array_equal(cantilever.planted_x, wall.planted_x)
-    np.testing.assert_allclose(wall.targets, cantilever.targets, atol=1e-9 * wall.length)
-    cantilever, wall = (
-        planted(4, domain="free3d"),
-        planted(4, domain="free3d", structure="network-wall"),
-    )
-    assert np.array_equal(cantilever.planted_x, wall.planted_x)
-    assert relative_error(wall.targets, cantilever.targets).max() > 0.05
+    """In the x-z plane the width cancels (bending, shear and extension stiffness and the
+    magnetic couple all scale with it), which is why the suite's wall class is free 3-D."""
+    for domain, low, high in (("hybrid", 0.0, 1e-9), ("free3d", 0.05, np.inf)):
+        cantilever = planted(4, domain=domain)
+        d = planted_module.to_dict(cantilever)
+        d["spec"] = {**d["spec"], "structure": "network-wall"}
+        wall = planted_module.from_dict(d)  # the cantilever's targets on the wall
+        assert wall.structure is not cantilever.structure
+        assert low <= wall.evaluate(cantilever.planted_x[None])[0] <= high, domain
 
 
 def test_rejection_reasons():
@@ -132,7 +130,7 @@ def test_the_stored_draws_are_redrawn_from_their_seeds(suite):
     """The design vectors come from the generator alone: redrawn bit for bit. The solved
     targets are floating-point results: here, to 1e-12 L (bit for bit on the machine that
     wrote the file)."""
-    classes = dict(suites._SUITES["planted-v1"][0])
+    classes = {cls: kw for cls, kw, _ in suites._SUITES["planted-v1"][0]}
     for name in ("seg5-3", "steps2-1", "free3d-0", "wall-104"):
         stored = suite.tasks[name]
         cls, seed = name.rsplit("-", 1)
