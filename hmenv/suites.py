@@ -24,9 +24,9 @@ The wall's magnetization is free in 3-D because in the x-z plane its width cance
 stiffness and magnetic couple both grow with the width, so a planar wall takes the cantilever's
 shape (``tests/test_suites.py``); out of the plane it bends about its wide side and twists.
 
-5 instances per class keep the README's sweep (6 agents x 5 seeds x 5000 solves, 900 runs,
-4.5 M solves) to about half an hour on 2 cores: the solves cost 0.15-0.9 ms each (3-D and two
-steps are the dear ones), about 1,600 s in all.
+5 instances per class keep the README's sweep (6 agents x 5 seeds x 5000 solves: 900 runs,
+4.5 M solves) within an hour on 2 cores: it took 3,386 s of run time on 2 cores shared with
+other jobs, two thirds of it in the two free 3-D classes (a 3-D solve costs about 5 planar ones).
 
 The data file is written once, by ``hmenv.suites.write("planted-v1")``.
 """
