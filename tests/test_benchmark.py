@@ -298,16 +298,19 @@ def test_race_recording(tmp_path):
         if not chunk.is_static:
             assert "solves" in chunk.timeline_names
         entities[chunk.entity_path] = entities.get(chunk.entity_path, 0) + chunk.num_rows
-    for chunk in reader.stream(store=reader.blueprints()[-1]):  # the race's, sent last
-        batch = chunk.to_record_batch()
-        if "ViewBlueprint:class_identifier" in batch.schema.names:
-            blueprints += batch.column("ViewBlueprint:class_identifier").to_pylist()[0]
+    for store in reader.blueprints():  # the default one and the race's
+        views = []
+        for chunk in reader.stream(store=store):
+            batch = chunk.to_record_batch()
+            if "ViewBlueprint:class_identifier" in batch.schema.names:
+                views += batch.column("ViewBlueprint:class_identifier").to_pylist()[0]
+        blueprints.append(sorted(views))
     for r in records:
         prefix = f"/race/{r['agent']}/{r['seed']}"
         n = len(r["trace"]["solves"])  # one row per improvement: the run retraced its record
         assert entities[f"{prefix}/best_shape"] == entities[f"{prefix}/best_error"] == n
     assert entities["/race/random/target"] == entities["/race/cmaes/target"] == 1
-    assert sorted(blueprints) == ["3D", "3D", "TimeSeries"]
+    assert ["3D", "3D", "TimeSeries"] in blueprints  # one 3-D view per agent, one time series
     with pytest.raises(ValueError, match="race: no run of task 'seg10-0'"):
         race.record_race(records, "seg10-0", tmp_path / "none.rrd")
 
