@@ -6,7 +6,7 @@
 1. Optimises the single-beam tasks with one agent (CMA-ES by default) and the best of the seeds:
    the tentacle (``swimmer-parabola``, ``swimmer-sine``), the finger (``gripper-sine``,
    ``gripper-quarter``) and the 4 network beams (``network-1`` ... ``network-4``, per beam as the
-   paper did), through :func:`experiments.benchmark.run_sweep` (resumable: finished runs in
+   paper did), through :func:`hmenv.benchmark.run_sweep` (resumable: finished runs in
    ``<out>/search/runs.jsonl`` are skipped).
 2. Builds each robot from its beams (:mod:`hmenv.robots`) and simulates it whole through its
    field steps (static solver); the network at 50, 100, 150 and 200 mT along +z (Fig. 8d), and
@@ -32,8 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import hmenv
-from experiments import benchmark
-from hmenv import rerun_log, robots
+from hmenv import benchmark, rerun_log, robots
 from hmenv.design import millitesla
 
 logger = logging.getLogger(__name__)
