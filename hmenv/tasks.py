@@ -629,3 +629,6 @@ def make(name: str, **overrides: Any) -> Task:
     case = _CASES[name](overrides.get("length", PAPER_LENGTH))
     kwargs = {"name": name, "published_error": paper.BEST_ERRORS[name], **case}
     return Task.custom(**{**kwargs, **overrides})
+
+
+from .planted import PlantedTask, planted  # noqa: E402, F401  (re-export; planted builds on Task)
