@@ -8,7 +8,9 @@ or designed fields, a planar (``hybrid``) or free 3-D (``free3d``) magnetization
 
 **Rejection rule.** A draw is rejected, and the next one taken from the same generator, when
 
-- a field step did not converge or its equilibrium is not stable (``result.stable``);
+- a field step did not converge, or (with the default realizable physics) its equilibrium is
+  not stable in 3-D or has left the x-z plane, so that every target is a planar state a real
+  beam holds (in the planar idealisation, ``symmetry="planar"``, convergence is enough);
 - a step is barely deformed: the straight, undeformed beam scores an Eq. 14 error below
   ``min_deflection`` (default 0.2 = 20 %) against that step's target, so every target of the
   report's ladder (10 % down to 0.1 %) needs a real search;
@@ -99,14 +101,19 @@ def _spec_from_json(d: dict):
     return FieldAlong(low, high, tuple(direction))
 
 
-def rejection(info: dict, straight: np.ndarray, min_deflection: float) -> str | None:
+def rejection(
+    info: dict, straight: np.ndarray, min_deflection: float, planar: bool = False
+) -> str | None:
     """Why a solved draw is rejected (see the module docstring), or None to accept it.
 
     ``info``: a step info of :meth:`~hmenv.tasks.Task.evaluate_detailed`; ``straight``:
-    (n_nodes, 3) m, the undeformed beam's nodes.
+    (n_nodes, 3) m, the undeformed beam's nodes; ``planar``: the draw was solved in the planar
+    idealisation.
     """
-    if not (np.all(info["converged"]) and np.all(info["stable"])):
-        return "not converged or not stable"
+    if not np.all(info["converged"]):
+        return "not converged"
+    if not planar and not (np.all(info["stable"]) and not np.any(info["left_plane"])):
+        return "not stable in 3-D, or out of the plane"
     nodes = info["nodes"]
     if np.any(relative_error(straight, nodes) < min_deflection):
         return "barely deformed"
@@ -180,7 +187,8 @@ def planted(
         task = _build(spec, None, None, name or f"planted-{seed}")
         x = rng.uniform(-1.0, 1.0, task.dimension)
         _, (info,) = task.evaluate_detailed(x[None])
-        if rejection(info, task.structure.nodes, min_deflection) is None:
+        planar = task.symmetry == "planar"
+        if rejection(info, task.structure.nodes, min_deflection, planar) is None:
             spec["rejected_draws"] = draw
             return _build(spec, x, info["nodes"], task.name)
     raise RuntimeError(f"planted: no acceptable draw in {MAX_DRAWS} for seed {seed}")

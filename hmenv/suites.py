@@ -28,7 +28,11 @@ shape (``tests/test_suites.py``); out of the plane it bends about its wide side 
 4.5 M solves) within an hour on 2 cores: it took 3,386 s of run time on 2 cores shared with
 other jobs, two thirds of it in the two free 3-D classes (a 3-D solve costs about 5 planar ones).
 
-The data file is written once, by ``hmenv.suites.write("planted-v1")``.
+planted-v1 was drawn, and is scored, in the planar idealisation (``symmetry="planar"`` in every
+instance's spec): it predates the 3-D stability certificate, and its planar instances include
+designs a real square beam would not hold in the plane. A later suite drawn with the default
+realizable physics is a new name. The data file is written once, by
+``hmenv.suites.write("planted-v1")``.
 """
 
 from __future__ import annotations
@@ -42,17 +46,24 @@ from .planted import PlantedTask, from_dict, planted, to_dict
 
 DATA = Path(__file__).parent / "data"
 
+#: planted-v1 was drawn in the planar idealisation, before the 3-D stability certificate: its
+#: instances are solved and scored in it.
+_PLANAR = {"symmetry": "planar"}
 #: Per suite: (class, keywords of :func:`hmenv.planted.planted`, first seed) and the instances
 #: per class.
 _SUITES: dict[str, tuple[tuple[tuple[str, dict, int], ...], int]] = {
     "planted-v1": (
         (
-            ("seg5", {"segments": 5}, 0),
-            ("seg10", {"segments": 10}, 0),
-            ("seg20", {"segments": 20}, 0),
-            ("steps2", {"segments": 10, "n_steps": 2, "fields": "designed"}, 0),
-            ("free3d", {"segments": 10, "domain": "free3d"}, 0),
-            ("wall", {"segments": 10, "domain": "free3d", "structure": "network-wall"}, 100),
+            ("seg5", {"segments": 5, **_PLANAR}, 0),
+            ("seg10", {"segments": 10, **_PLANAR}, 0),
+            ("seg20", {"segments": 20, **_PLANAR}, 0),
+            ("steps2", {"segments": 10, "n_steps": 2, "fields": "designed", **_PLANAR}, 0),
+            ("free3d", {"segments": 10, "domain": "free3d", **_PLANAR}, 0),
+            (
+                "wall",
+                {"segments": 10, "domain": "free3d", "structure": "network-wall", **_PLANAR},
+                100,
+            ),  # fmt: skip
         ),
         5,
     ),

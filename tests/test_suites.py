@@ -37,8 +37,8 @@ def test_a_planted_task_is_solved_exactly_by_its_planted_design(kind):
     assert result.converged.all() and result.stable.all()
     np.testing.assert_allclose(result.nodes, task.targets, rtol=0, atol=1e-12 * task.length)
     # ... and no other design is: a nudge of one coordinate costs error.
-    x = task.planted_x.copy()
-    x[-1] = -x[-1] if abs(x[-1]) > 0.2 else x[-1] + 0.5
+    nudge = 0.2 * np.random.default_rng(0).choice([-1.0, 1.0], task.dimension)
+    x = np.clip(task.planted_x + nudge, -1.0, 1.0)
     assert task.evaluate(x[None])[0] > 1e-6
 
 
@@ -78,9 +78,18 @@ def test_rejection_reasons():
     flat = {**bent, "nodes": straight[None]}
     assert planted_module.rejection(flat, straight, 0.2) == "barely deformed"
     unstable = {**bent, "stable": np.array([False])}
-    assert planted_module.rejection(unstable, straight, 0.2) == "not converged or not stable"
+    reason = "not stable in 3-D, or out of the plane"
+    assert planted_module.rejection(unstable, straight, 0.2) == reason
+    assert planted_module.rejection({**bent, "left_plane": np.array([True])}, straight, 0.2) == (
+        reason
+    )
+    # In the planar idealisation only convergence counts.
+    assert planted_module.rejection(unstable, straight, 0.2, planar=True) is None
+    assert planted_module.rejection({**bent, "converged": np.array([False])}, straight, 0.2) == (
+        "not converged"
+    )
     twice = {"nodes": np.stack([bent["nodes"][0]] * 2), "stable": [True] * 2,
-             "converged": [True] * 2}  # fmt: skip
+             "converged": [True] * 2, "left_plane": [False] * 2}  # fmt: skip
     assert planted_module.rejection(twice, straight, 0.2) == "two consecutive steps alike"
 
 
