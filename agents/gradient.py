@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from scipy.optimize import minimize
@@ -63,8 +63,9 @@ class _Oracle:
         if not math.isfinite(best):
             return  # the history starts at the first design of the task's own space
         self.rows.append((self.used, best, error, time.perf_counter() - self.start))
+        state = cast(Any, self)  # the run's state, where the search agents pass their Search
         if self.callback is not None and self.callback(
-            len(self.rows) - 1, x[None], np.array([error]), self
+            len(self.rows) - 1, x[None], np.array([error]), state
         ):
             self.stopped = True
 

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 
 from . import spaces
 
-Domain = spaces.Continuous | spaces.Discrete | spaces.Hybrid | spaces.Free3D
+Domain = spaces.Continuous | spaces.Discrete | spaces.Hybrid | spaces.Polar | spaces.Free3D
 FieldSpec = spaces.FixedField | spaces.FieldAlong | spaces.FreeField
 
 
@@ -29,6 +29,8 @@ def describe_domain(domain: Domain) -> str:
         return f"discrete M in {{{_ka(domain.values)}}} kA/m along {vector(domain.direction)}"
     if isinstance(domain, spaces.Hybrid):
         return f"hybrid |M| in {{{_ka(domain.magnitudes)}}} kA/m, θᴹ in [0°, 360°) in x-z"
+    if isinstance(domain, spaces.Polar):
+        return f"|M| in [0, {domain.high / 1e3:g}] kA/m, θᴹ in [0°, 360°) in x-z"
     return f"free 3-D |M| in [0, {domain.high / 1e3:g}] kA/m, any direction"
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -76,7 +77,7 @@ class PlantedTask(Task):
 def _field_specs(rng, fields, n_steps, max_field) -> list:
     """One spec per step: a fixed field drawn in the x-z plane, or a designed signed field
     along a drawn x-z direction with |B| <= ``max_field``."""
-    specs = []
+    specs: list[FixedField | FieldAlong] = []
     for _ in range(n_steps):
         angle = rng.uniform(0.0, 2.0 * np.pi)
         direction = (float(np.cos(angle)), 0.0, float(np.sin(angle)))
@@ -190,7 +191,7 @@ def planted(
         planar = task.symmetry == "planar"
         if rejection(info, task.structure.nodes, min_deflection, planar) is None:
             spec["rejected_draws"] = draw
-            return _build(spec, x, info["nodes"], task.name)
+            return cast(PlantedTask, _build(spec, x, info["nodes"], task.name))
     raise RuntimeError(f"planted: no acceptable draw in {MAX_DRAWS} for seed {seed}")
 
 
@@ -238,4 +239,4 @@ def to_dict(task: PlantedTask) -> dict:
 def from_dict(d: dict) -> PlantedTask:
     """The task of :func:`to_dict`'s output, with its stored targets (nothing is solved)."""
     x = np.asarray(d["planted_x"], float)
-    return _build(d["spec"], x, np.asarray(d["targets"], float), d["name"])
+    return cast(PlantedTask, _build(d["spec"], x, np.asarray(d["targets"], float), d["name"]))

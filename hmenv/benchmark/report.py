@@ -85,7 +85,7 @@ def canonical_order(records: Iterable[dict]) -> list[dict]:
 
         order = suites.make(suite).class_names()
     else:
-        order = sorted({r["class"] for r in records})
+        order = tuple(sorted({r["class"] for r in records}))
 
     def key(r):
         hp = json.dumps(r["hyperparameters"], sort_keys=True)

@@ -130,8 +130,10 @@ class Settings:
     def jobs(self) -> list[Job]:
         """The sweep's runs, in agent, task, seed order."""
         names = self.task_names()
-        own = self.budget is None
-        budgets = {t: resolve_task(t, self.suite).budget if own else self.budget for t in names}
+        budget = self.budget
+        budgets = {
+            t: resolve_task(t, self.suite).budget if budget is None else budget for t in names
+        }
         return [
             Job(a, t, s, budgets[t], self.hyperparameters.get(a, {}), self.suite)
             for a in self.agents

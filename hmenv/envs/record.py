@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from os import PathLike
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -218,7 +219,7 @@ class RecordRerunVector(VectorWrapper):
 def _copies(env) -> tuple[list[Task], Callable[[list[bool]], None]]:
     """The task of each copy of a HardMagBeam-v0 vector env, and a setter of their
     ``record_path`` flags (one bool per copy)."""
-    base = env.unwrapped if isinstance(env, VectorEnv) else None
+    base: Any = env.unwrapped if isinstance(env, VectorEnv) else None
     if isinstance(base, HardMagBeamVectorEnv):
 
         def set_native(flags):

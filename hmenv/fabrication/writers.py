@@ -211,7 +211,7 @@ def template_figure(plan: Plan):
         sel = tp.segment == k
         template_ax.plot(pts[sel, 0], pts[sel, 1], lw=3, color=f"C{k % 10}")
     b = np.array([np.cos(tp.field_angle), np.sin(tp.field_angle)])
-    for k in np.flatnonzero(t.magnitude > 0):
+    for k in map(int, np.flatnonzero(t.magnitude > 0)):
         centre = [np.interp(mid[k], 1e3 * tp.s, pts[:, i]) for i in range(2)]
         _arrow(template_ax, centre, scale * t.magnitude[k] * b)
     joints = np.flatnonzero(np.diff(tp.segment)) + 1
