@@ -414,3 +414,18 @@ def test_bad_options_are_refused_writing_nothing(table3_file, tmp_path, capsys):
     occupied.write_text("")
     assert cli.main(["export", str(table3_file), "--out", str(occupied), "--draws", "0"]) == 2
     assert "cannot write" in capsys.readouterr().err
+
+
+def test_adjoint_derivatives_match_the_finite_differences():
+    from hmenv.fabrication import tolerance
+
+    design = table3_pso()
+    table = fabrication.segment_table(TABLE3, design)
+    exact = tolerance.error_derivatives(TABLE3, design, table)
+    assert exact.method.startswith("exact adjoint")
+    fd = tolerance._difference_derivatives(TABLE3, design, table)
+    scale = np.abs(fd.d_theta).max()
+    np.testing.assert_allclose(exact.d_theta, fd.d_theta, rtol=0, atol=1e-4 * scale)
+    scale = np.abs(fd.d_magnitude).max()
+    np.testing.assert_allclose(exact.d_magnitude, fd.d_magnitude, rtol=0, atol=1e-4 * scale)
+    assert exact.error == pytest.approx(fd.error, rel=1e-12)

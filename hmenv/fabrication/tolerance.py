@@ -1,11 +1,11 @@
 """Fabrication tolerances: how the error (Eq. 17) responds to each segment's θᴹ and |M|.
 
-The derivatives come from :func:`error_derivatives`, the one place to switch to adjoint
-gradients: today it takes central finite differences through :meth:`hmenv.tasks.Task.evaluate`
-on a *twin* of the task whose segments are continuous in |M| and θᴹ (a
-:class:`~hmenv.spaces.Free3D` domain kept in the x-z plane, the design's fields fixed), so that
-|M| can be perturbed off the hybrid domain's set of values. Angles are perturbed through their
-wrapped coordinate, and |M| - h below 0 is the same magnetization turned by 180°.
+The derivatives come from :func:`error_derivatives`: the exact adjoint gradient
+(:func:`hmenv.adjoint`) where it is defined; otherwise central finite differences through
+:meth:`hmenv.tasks.Task.evaluate` on a *twin* of the task whose segments are continuous in |M|
+and θᴹ (a :class:`~hmenv.spaces.Free3D` domain kept in the x-z plane, the design's fields
+fixed), so that |M| can be perturbed off the hybrid domain's set of values. Angles are perturbed
+through their wrapped coordinate, and |M| - h below 0 is the same magnetization turned by 180°.
 
 Tolerances, for an allowed error increase ΔE (default 0.01, one percentage point), assuming
 independent errors:
@@ -31,9 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import spaces
+from .. import spaces, tasks
 from ..design import Design
-from ..materials import PARTICLE_MAGNETIZATION
+from ..materials import PARTICLE_MAGNETIZATION, graded_shear_modulus_slope
+from ..objective import relative_error_gradient
+from ..physics.adjoint import adjoint
 from ..tasks import Task
 from .segments import SegmentTable
 
@@ -106,9 +108,46 @@ class Derivatives:
 def error_derivatives(task: Task, design: Design, table: SegmentTable) -> Derivatives:
     """dE/dθᴹ and dE/d|M| of every segment.
 
-    One batch of ``1 + 4 n_segments`` solves through ``Task.evaluate`` on
-    :func:`continuous_twin`. θᴹ of a segment with |M| = 0 has no effect (derivative 0).
+    Exactly, by the adjoint (:func:`hmenv.adjoint` of the Eq. 17 error: one solve and one
+    back-substitution per field step), chained through each segment's
+    ``M = |M| (cos θᴹ, 0, sin θᴹ)`` (and Eq. 15's modulus where the task is graded). Where the
+    adjoint is undefined (a step did not converge or jumped), by central differences through
+    ``Task.evaluate`` on :func:`continuous_twin` instead. θᴹ of a segment with |M| = 0 has no
+    effect (derivative 0).
     """
+    result = task.solve(design, record_path=False).result
+    if result.all_converged and not result.jumped.any():
+        grad = adjoint(
+            task.structure, design, result, relative_error_gradient(result.nodes, task.targets)
+        )
+        if grad.defined:
+            return _adjoint_derivatives(task, design, table, result, grad)
+    return _difference_derivatives(task, design, table)
+
+
+def _adjoint_derivatives(task, design, table, result, grad) -> Derivatives:
+    segment = task.space.element_segment()
+    d_m = np.zeros((table.n_segments, 3))
+    np.add.at(d_m, segment, grad.magnetization)
+    d_abs = np.zeros(table.n_segments)
+    if task.space.graded:
+        slope = graded_shear_modulus_slope(np.linalg.norm(design.magnetization, axis=1))
+        np.add.at(d_abs, segment, grad.shear_modulus * slope)
+    theta = np.nan_to_num(table.theta)
+    unit = in_plane(np.ones(table.n_segments), theta)
+    turn = in_plane(table.magnitude, theta + 0.5 * np.pi)  # d M / d theta
+    error = float(
+        tasks.score(result.nodes[None], result.converged[None], task.targets, task.length).error[0]
+    )
+    return Derivatives(
+        error=error,
+        d_theta=np.sum(d_m * turn, axis=1),
+        d_magnitude=np.sum(d_m * unit, axis=1) + d_abs,
+        method="exact adjoint (hmenv.adjoint)",
+    )
+
+
+def _difference_derivatives(task: Task, design: Design, table: SegmentTable) -> Derivatives:
     twin = continuous_twin(task, design)
     theta = np.nan_to_num(table.theta)
     steps = ((0.0, ANGLE_STEP), (0.0, -ANGLE_STEP), (MAGNITUDE_STEP, 0.0), (-MAGNITUDE_STEP, 0.0))
