@@ -81,9 +81,9 @@ def test_the_published_table3_pso_design_leaves_the_plane_in_3d():
     real = hmenv.simulate(beam, design)
     # The planar idealisation reproduces the paper, but is unstable in 3-D at the end.
     assert planar.all_converged and not planar.stable[0] and not planar.left_plane[0]
-    assert 0.0 < planar.exit_load[0] < 1.0
+    assert np.isnan(planar.exit_load[0])  # the planar idealisation checks the end state only
     assert real.all_converged and real.stable[0] and real.left_plane[0]
-    assert real.exit_load[0] == pytest.approx(planar.exit_load[0], abs=2e-3)
+    assert 0.3 < real.exit_load[0] < 0.4
     # An independent planar-plus-3-D check put it 0.10 L out of the plane.
     assert np.abs(real.nodes[0, :, 1]).max() / LENGTH == pytest.approx(0.10, abs=0.01)
     # The recorded morph runs through the departure, with loads that keep rising.
@@ -93,7 +93,7 @@ def test_the_published_table3_pso_design_leaves_the_plane_in_3d():
 def test_the_exit_load_is_located_to_its_tolerance():
     published = PUBLISHED_DESIGNS["table3-pso"]
     beam, design = paper_beam(), published.design()
-    exit_load = hmenv.simulate(beam, design, symmetry="planar").exit_load[0]
+    exit_load = hmenv.simulate(beam, design).exit_load[0]
     field = design.fields[0]
     for load, stable in ((exit_load - 2e-3, True), (exit_load, False)):
         at = hmenv.Design(design.magnetization, field[None] * load)

@@ -77,9 +77,9 @@ PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
 # Status codes per step (see static.py: REASONS). LEFT_PLANE: a planar path lost out-of-plane
 # stability and the solve stopped there, for the caller to continue in 3-D.
 OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE = 0, 1, 2, 3, 4, 5
-#: ``certify`` values of :func:`solve`: no out-of-plane check (3-D models); check every
-#: converged increment and go on in the plane (the planar idealisation); check and stop at the
-#: first loss of stability.
+#: ``certify`` values of :func:`solve`: no out-of-plane check (3-D models); check the end of
+#: each field step only and stay in the plane (the planar idealisation, whose ``stable`` still
+#: tells 3-D stability); check every converged increment and stop at the first loss.
 NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = 0, 1, 2
 #: Newton steps in a row that may fail to shrink the smallest step so far before giving up.
 STALL_LIMIT = 3
@@ -447,9 +447,10 @@ def solve(model, loads, opts, certify, out, path):
     Writes the end state of step k into ``out`` (:data:`Outputs`) at k, and the converged
     increments into ``path`` (:data:`PathBuffer`, capacity 0 for none). Returns nothing; errors
     are reported through ``out.status``, never raised. ``certify`` (NO_CERTIFICATE, CERTIFY,
-    CERTIFY_AND_STOP) checks a planar model's out-of-plane stability at every converged
-    increment; where it is lost, the increment is cut back until the load where it happens is
-    known to ``opts.exit_load_tolerance``, and ``out.exit_load`` records it.
+    CERTIFY_AND_STOP) checks a planar model's out-of-plane stability: CERTIFY at the end of
+    each step; CERTIFY_AND_STOP at every converged increment, where a loss of stability cuts
+    the increment back until its load is known to ``opts.exit_load_tolerance``, records it in
+    ``out.exit_load`` and stops with status LEFT_PLANE.
     """
     nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
     node_index, node_bw = model.node_index, model.node_bw
@@ -606,12 +607,14 @@ def solve(model, loads, opts, certify, out, path):
                     out.jumped[k] = True
                     it = 0  # the next increment may grow again
             stop = False
-            if outcome == _CONVERGED and checking:
+            last = load + trial >= 1.0  # the step's final increment
+            if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
                 field_at(b_prev, d_field, load + trial, field)
                 plane_stable = out_of_plane_stable(
                     x, r, rod_out, field, band_out, model.bw_out, ho, zero6, ws
                 )
-                if not plane_stable and np.isnan(out.exit_load[k]):
+                stopping = certify == CERTIFY_AND_STOP
+                if not plane_stable and stopping and np.isnan(out.exit_load[k]):
                     if trial > opts.exit_load_tolerance:
                         # Cut back to find where the plane is lost, under load control (the
                         # normal-plane corrector would let the load run past it again).
@@ -619,7 +622,7 @@ def solve(model, loads, opts, certify, out, path):
                         plane_ok = False
                     else:
                         out.exit_load[k] = load + trial
-                        stop = certify == CERTIFY_AND_STOP
+                        stop = True
             if outcome == _CONVERGED:
                 load += trial
                 plane_ok = True

@@ -257,8 +257,8 @@ def solve_static(
             and leaves the plane along the unstable mode, as a slightly imperfect beam would.
             Of the two mirror-image branches it takes the one a fixed rule picks: both have the
             same shape error against a planar target. "planar" stays in the plane (the paper's
-            idealisation) and reports the loss of stability in ``stable`` and ``exit_load``;
-            "none" solves in 3-D from the start.
+            idealisation); its ``stable`` tells whether each step's end state is stable in 3-D
+            (checked there only, so ``exit_load`` stays NaN); "none" solves in 3-D from the start.
     """
     design.check_fits(structure)
     opts = _options(options)
