@@ -1,9 +1,21 @@
-"""The shape error of paper Eq. 14 and its multi-step sum, Eq. 17."""
+"""The shape error of paper Eq. 14, its multi-step sum (Eq. 17) and the penalised score.
+
+:func:`score` charges a field step whose solve did not converge :func:`nonconverged_error`
+instead of its Eq. 14 error. A *comparison* says which nodes are compared with which:
+:data:`WHOLE` (the default, every node as solved: the paper's cantilevers), :class:`Aligned`
+(every node after the best rigid alignment of the whole structure, Kabsch) or :class:`Arms`
+(each arm in its own frame; the error of a step is the mean over arms of Eq. 14).
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import NamedTuple
+
 import numpy as np
 import numpy.typing as npt
+
+from .validation import finite_array, positive
 
 
 def relative_error(nodes: npt.ArrayLike, target_nodes: npt.ArrayLike) -> np.ndarray:
@@ -27,3 +39,134 @@ def total_error(nodes: npt.ArrayLike, targets: npt.ArrayLike) -> np.ndarray:
     ``nodes``: (..., n_steps, n_nodes, 3) m; ``targets``: (n_steps, n_nodes, 3) m.
     """
     return relative_error(nodes, targets).sum(axis=-1)
+
+
+def nonconverged_error(targets: npt.ArrayLike, length: float) -> np.ndarray:
+    """Error charged to a non-converged step: ``1 + (N + 1) L / sum_i |x_target_i|``.
+
+    ``targets``: (..., n_steps, n_nodes, 3) m; returns (..., n_steps). For a cantilever of
+    length L every node lies within L of the clamp, so this is at least the error of any shape
+    it can take.
+    """
+    t = np.asarray(targets, float)
+    return 1.0 + t.shape[-2] * float(length) / np.linalg.norm(t, axis=-1).sum(axis=-1)
+
+
+def kabsch(nodes: npt.ArrayLike, targets: npt.ArrayLike) -> np.ndarray:
+    """``nodes`` moved rigidly onto ``targets`` by the least-squares rotation and shift (Kabsch).
+
+    ``nodes``: (..., n, 3) m; ``targets``: (n, 3) or (..., n, 3) m; returns (..., n, 3) m,
+    ``R (x - mean x) + mean t`` with R the proper rotation minimising ``sum |R x_i + c - t_i|²``.
+    """
+    x = np.asarray(nodes, float)
+    t = np.broadcast_to(np.asarray(targets, float), x.shape)
+    cx, ct = x.mean(axis=-2, keepdims=True), t.mean(axis=-2, keepdims=True)
+    h = np.einsum("...ni,...nj->...ij", x - cx, t - ct)  # (..., 3, 3) covariance
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("...ij,...jk->...ik", u, vt)))
+    flip = np.ones((*d.shape, 3))
+    flip[..., 2] = np.where(d == 0, 1.0, d)
+    r = np.einsum("...ji,...j,...kj->...ik", vt, flip, u)  # V diag(1, 1, d) U^T
+    return np.einsum("...ij,...nj->...ni", r, x - cx) + ct
+
+
+@dataclass(frozen=True)
+class Whole:
+    """Compare every node as solved with its target (the paper's cantilevers)."""
+
+    def parts(self, nodes: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(..., 1, n_nodes, 3) nodes and targets, one part."""
+        return nodes[..., None, :, :], np.asarray(targets, float)[..., None, :, :]
+
+    def reach(self, length: float) -> float:
+        """m, the distance bound of :func:`nonconverged_error` for a structure of ``length``."""
+        return length
+
+
+@dataclass(frozen=True)
+class Aligned:
+    """Compare every node after the best rigid alignment of the whole structure onto its
+    target (:func:`kabsch`): a free structure's shape, wherever and however turned it is."""
+
+    def parts(self, nodes: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.broadcast_to(np.asarray(targets, float), nodes.shape)
+        return kabsch(nodes, t)[..., None, :, :], t[..., None, :, :]
+
+    def reach(self, length: float) -> float:
+        # A node lies within ``length`` (the total rod length) of any other, and the aligned
+        # centroid sits on the target's, itself within ``length`` of the clamp.
+        return 2.0 * length
+
+
+@dataclass(frozen=True, eq=False)
+class Arms:
+    """Compare each arm in its own frame, ``Q^T (x - x_root)`` (as
+    :meth:`hmenv.robots.Robot.arm_shapes`): the step error is the mean over arms of Eq. 14.
+
+    Attributes:
+        nodes: (k, n + 1) int, each arm's nodes from its root. rotations: (k, 3, 3), each
+        arm's frame. length: m, an arm's length.
+    """
+
+    nodes: np.ndarray
+    rotations: np.ndarray
+    length: float
+
+    def __post_init__(self):
+        nodes = finite_array("nodes", self.nodes, (None, None), dtype=np.int64)
+        rot = finite_array("rotations", self.rotations, (nodes.shape[0], 3, 3))
+        object.__setattr__(self, "nodes", nodes)
+        object.__setattr__(self, "rotations", rot)
+        object.__setattr__(self, "length", float(positive("length", self.length)))
+
+    def _frame(self, x: np.ndarray) -> np.ndarray:
+        arm = x[..., self.nodes, :]
+        arm = arm - arm[..., :1, :]
+        return np.einsum("kji,...knj->...kni", self.rotations, arm)
+
+    def parts(self, nodes: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._frame(nodes), self._frame(np.asarray(targets, float))
+
+    def reach(self, length: float) -> float:
+        return self.length
+
+
+#: The default comparison: every node as solved.
+WHOLE = Whole()
+Comparison = Whole | Aligned | Arms
+
+
+class Score(NamedTuple):
+    """Penalised errors of D designs over S steps (dimensionless)."""
+
+    error: np.ndarray  # (D,) shape_error + penalty
+    shape_error: np.ndarray  # (D,) Eq. 14 summed over the steps that converged
+    penalty: np.ndarray  # (D,) nonconverged_error summed over the steps that did not
+    step_errors: np.ndarray  # (D, S) Eq. 14, or the penalty where a step did not converge
+    converged: np.ndarray  # (D, S) bool: converged with finite nodes and error
+
+
+def score(
+    nodes: npt.ArrayLike,
+    converged: npt.ArrayLike,
+    targets: npt.ArrayLike,
+    length: float,
+    comparison: Comparison = WHOLE,
+) -> Score:
+    """Eq. 17 with non-converged steps charged :func:`nonconverged_error`; never NaN.
+
+    ``nodes``: (D, S, n_nodes, 3) m; ``converged``: (D, S) bool; ``targets``: (S, n_nodes, 3)
+    or (D, S, n_nodes, 3) m; ``length``: m, the structure's total length. A step's error is
+    the mean over the comparison's parts of Eq. 14 (one part but for :class:`Arms`).
+    """
+    nodes = np.asarray(nodes, float)
+    ok = np.asarray(converged, bool) & np.isfinite(nodes).all(axis=(-2, -1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        x, t = comparison.parts(np.where(ok[..., None, None], nodes, 0.0), targets)
+        raw = relative_error(x, t).mean(axis=-1)
+    ok &= np.isfinite(raw)
+    bound = nonconverged_error(t, comparison.reach(length)).mean(axis=-1)
+    bound = np.broadcast_to(bound, ok.shape)
+    shape_error = np.where(ok, raw, 0.0).sum(axis=-1)
+    penalty = np.where(ok, 0.0, bound).sum(axis=-1)
+    return Score(shape_error + penalty, shape_error, penalty, np.where(ok, raw, bound), ok)

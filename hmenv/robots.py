@@ -87,6 +87,50 @@ class Robot:
             out[:, nodes] = per_kind[kind] @ q.T + root
         return out
 
+    def assembled_targets(self, beam_targets: Sequence[npt.ArrayLike]) -> np.ndarray:
+        """(n_steps, n_nodes, 3) m targets of a structure made of arms only (a network): every
+        arm takes its kind's beam target, turned by its Q, with the joints where the arms'
+        ends put them.
+
+        The joints are placed by least squares over the arms' chords (tip minus root of
+        each turned beam target), the first clamped node held at its reference; what does not
+        close (the Table 6 shapes close the chiral cells to 0.4 % of L) is spread linearly
+        along each arm, so that its root and tip lie on the joints exactly. ``beam_targets``
+        as in :meth:`targets`.
+        """
+        per_kind = [finite_array("beam_targets", t, (None, None, 3)) for t in beam_targets]
+        if len(per_kind) != int(self.arm_kinds.max()) + 1:
+            raise ValueError(f"beam_targets: expected {self.arm_kinds.max() + 1} arrays")
+        st = self.structure
+        in_arms = np.zeros(st.n_nodes, bool)
+        in_arms[self.arm_nodes] = True
+        if not in_arms.all() or not st.clamped.size:
+            raise ValueError("structure: needs a clamped node and every node on an arm")
+        ends = np.unique(self.arm_nodes[:, [0, -1]])
+        col = {int(n): i for i, n in enumerate(ends)}
+        held = int(st.clamped[0])
+        if held not in col:
+            raise ValueError("structure: the clamped node must be a joint (an arm's end)")
+        n_arms, n_steps = len(self.arm_kinds), per_kind[0].shape[0]
+        a = np.zeros((n_arms + 1, ends.size))
+        for k, arm in enumerate(self.arm_nodes):
+            a[k, col[int(arm[-1])]] += 1.0
+            a[k, col[int(arm[0])]] -= 1.0
+        a[n_arms, col[held]] = 1.0
+        out = np.empty((n_steps, st.n_nodes, 3))
+        shapes = [
+            per_kind[k] @ q.T for q, k in zip(self.arm_rotations, self.arm_kinds, strict=True)
+        ]
+        for step in range(n_steps):
+            rhs = np.array([s[step, -1] - s[step, 0] for s in shapes] + [st.nodes[held]])
+            joints = np.linalg.lstsq(a, rhs, rcond=None)[0]
+            for arm, s in zip(self.arm_nodes, shapes, strict=True):
+                root, tip = joints[col[int(arm[0])]], joints[col[int(arm[-1])]]
+                shape = s[step] - s[step, 0]
+                frac = np.linspace(0.0, 1.0, len(arm))[:, None]
+                out[step, arm] = root + shape + frac * (tip - root - shape[-1])
+        return out
+
 
 def _arm(beam, rotation, root) -> Rod:
     """The rod of one arm: ``beam`` (a uniform cantilever along +x) turned by Q, from root."""

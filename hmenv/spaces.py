@@ -363,20 +363,39 @@ class DesignSpace:
             :class:`FreeField`, or a bare (3,) vector in T (fixed).
         graded: shear modulus of each element from its |M| (paper Eq. 15), set as
             ``Design.shear_modulus``; otherwise the structure's moduli are used.
+        element_map: the explicit element-to-segment map: per segment, the elements (any,
+            not necessarily consecutive) it magnetizes. With it, ``segments`` is None or the
+            segments' sizes, and every element is in exactly one segment or in ``inert``.
+        inert: elements without design variables (rigid bodies): zero magnetization.
+        rotations: (n_elements, 3, 3), turns each element's decoded magnetization, ``Q m``
+            (the domain's m is in the frame of the beam an arm is a turned copy of); default
+            none.
+
+    Build a space over a structure's rods with :meth:`mapped`.
     """
 
     n_elements: int
-    segments: int | Sequence[int]
+    segments: int | Sequence[int] | None
     magnetization: Continuous | Discrete | Hybrid | Free3D
     fields: Sequence
     graded: bool = False
+    element_map: Sequence[Sequence[int]] | None = None
+    inert: Sequence[int] = ()
+    rotations: npt.ArrayLike | None = None
 
     def __post_init__(self):
         n_el = self.n_elements
         if isinstance(n_el, bool) or not isinstance(n_el, int | np.integer) or n_el < 1:
             raise ValueError(f"n_elements: expected an int >= 1, got {n_el!r}")
         segs = self.segments
-        if isinstance(segs, int | np.integer) and not isinstance(segs, bool):
+        groups = self._check_map(int(n_el))
+        if groups is not None:
+            sizes = tuple(len(g) for g in groups)
+            if segs is not None and tuple(np.atleast_1d(segs)) != sizes:
+                raise ValueError(
+                    f"segments: expected None or the map's sizes {sizes}, got {segs!r}"
+                )
+        elif isinstance(segs, int | np.integer) and not isinstance(segs, bool):
             if not 1 <= segs <= n_el:
                 raise ValueError(f"segments: expected 1..{n_el}, got {segs}")
             sizes = tuple(len(a) for a in np.array_split(np.arange(n_el), int(segs)))
@@ -399,9 +418,61 @@ class DesignSpace:
                 "graded: |M| must stay below Mp / 3.5 = "
                 f"{PARTICLE_MAGNETIZATION / 3.5:.0f} A/m for Eq. 15"
             )
+        rotations = None
+        if self.rotations is not None:
+            rotations = finite_array("rotations", self.rotations, (n_el, 3, 3)).copy()
+            if not np.allclose(
+                np.einsum("eji,ejk->eik", rotations, rotations), np.eye(3), atol=1e-9
+            ) or not np.allclose(np.linalg.det(rotations), 1.0, atol=1e-9):
+                raise ValueError("rotations: expected proper rotation matrices")
+            rotations.setflags(write=False)
         object.__setattr__(self, "n_elements", int(n_el))
         object.__setattr__(self, "segments", sizes)
         object.__setattr__(self, "fields", fields)
+        object.__setattr__(self, "element_map", groups)
+        object.__setattr__(self, "rotations", rotations)
+
+    def _check_map(self, n_el: int) -> tuple[tuple[int, ...], ...] | None:
+        """The element map as tuples, or ValueError naming the missing or repeated elements."""
+        inert = [int(e) for e in np.asarray(self.inert, dtype=np.int64).ravel()]
+        if self.element_map is None:
+            if inert:
+                raise ValueError("inert: needs an element_map")
+            object.__setattr__(self, "inert", ())
+            return None
+        groups = tuple(
+            tuple(int(e) for e in np.asarray(g, np.int64).ravel()) for g in self.element_map
+        )
+        if not groups or not all(groups):
+            raise ValueError("element_map: expected a non-empty list of non-empty segments")
+        listed = np.concatenate([np.array(inert, np.int64), *map(np.array, groups)])
+        outside = sorted(set(listed[(listed < 0) | (listed >= n_el)].tolist()))
+        counts = np.bincount(listed[(listed >= 0) & (listed < n_el)], minlength=n_el)
+        missing, repeated = np.flatnonzero(counts == 0), np.flatnonzero(counts > 1)
+        if outside or missing.size or repeated.size:
+            raise ValueError(
+                "element_map: every element must be in exactly one segment or in inert; "
+                f"missing {missing.tolist()}, repeated {repeated.tolist()}, "
+                f"out of range {outside}"
+            )
+        object.__setattr__(self, "inert", tuple(sorted(inert)))
+        return groups
+
+    @classmethod
+    def mapped(
+        cls,
+        element_map: Sequence[Sequence[int]],
+        n_elements: int,
+        magnetization: Continuous | Discrete | Hybrid | Free3D,
+        fields: Sequence,
+        *,
+        inert: Sequence[int] = (),
+        rotations: npt.ArrayLike | None = None,
+        graded: bool = False,
+    ) -> DesignSpace:
+        """A space whose segment k magnetizes the elements ``element_map[k]`` (e.g. the same
+        stretch of every arm of a robot); ``inert`` elements carry none (rigid bodies)."""
+        return cls(n_elements, None, magnetization, fields, graded, element_map, inert, rotations)
 
     @property
     def segment_sizes(self) -> tuple[int, ...]:
@@ -434,8 +505,13 @@ class DesignSpace:
         return tuple(seg + [f"B{k}.{lab}" for k, f in enumerate(self.fields) for lab in f.labels])
 
     def element_segment(self) -> np.ndarray:
-        """(n_elements,) int, the segment of each element."""
-        return np.repeat(np.arange(self.n_segments), self.segments)
+        """(n_elements,) int, the segment of each element (-1 for an inert one)."""
+        if self.element_map is None:
+            return np.repeat(np.arange(self.n_segments), self.segments)
+        out = np.full(self.n_elements, -1, np.int64)
+        for k, group in enumerate(self.element_map):
+            out[list(group)] = k
+        return out
 
     def clip(self, u: npt.ArrayLike, name: str = "u", batched: bool = False) -> np.ndarray:
         """``u`` as a float64 copy clipped to [-1, 1]: shape (d,), or (n, d) if ``batched``.
@@ -462,7 +538,10 @@ class DesignSpace:
         n, k = u.shape[0], len(self.magnetization.levels)
         n_mag = k * self.n_segments
         seg_m = self.magnetization.decode(u[:, :n_mag].reshape(n, self.n_segments, k))
+        seg_m = np.concatenate([seg_m, np.zeros((n, 1, 3))], axis=1)  # index -1: inert
         mag = seg_m[:, self.element_segment()]
+        if self.rotations is not None:
+            mag = np.einsum("eij,nej->nei", self.rotations, mag)
         fields, start = np.empty((n, self.n_steps, 3)), n_mag
         for j, spec in enumerate(self.fields):
             fields[:, j] = spec.decode(u[:, start : start + len(spec.levels)])
@@ -488,9 +567,13 @@ class DesignSpace:
             )
         if design.n_steps != self.n_steps:
             raise ValueError(f"design: has {design.n_steps} field steps, the space {self.n_steps}")
-        starts = np.concatenate([[0], np.cumsum(self.segments)[:-1]])
-        seg_m = np.add.reduceat(design.magnetization, starts, axis=0)
-        seg_m /= np.asarray(self.segments, float)[:, None]
+        m = np.asarray(design.magnetization, float)
+        if self.rotations is not None:
+            m = np.einsum("eji,ej->ei", self.rotations, m)  # back into the domain's frame
+        seg = self.element_segment()
+        seg_m = np.zeros((self.n_segments + 1, 3))
+        np.add.at(seg_m, seg, m)  # index -1 collects the inert elements, dropped below
+        seg_m = seg_m[:-1] / np.asarray(self.segments, float)[:, None]
         parts = [self.magnetization.encode(seg_m).ravel()]
         parts += [spec.encode(b) for spec, b in zip(self.fields, design.fields, strict=True)]
         return np.concatenate(parts)

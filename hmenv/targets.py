@@ -4,11 +4,16 @@ The paper gives its targets as formulas in millimetres (``z = 0.03 x^2``). Every
 takes such a formula, with ``unit`` the size of one formula unit in metres (1e-3 by default), and
 returns the N+1 target nodes in metres: node i lies at arc length ``i L / N`` from the clamp,
 measured along the curve. Planar targets lie in the x-z plane (y = 0).
+
+The curve specs that tasks take: :class:`Graph` (``z = f(x)``, sampled by :func:`graph`),
+:class:`Parametric`, :class:`Arc` (circle arcs, through the parametric form) and
+:class:`Points` (a polyline); :func:`sample_targets` draws random ones.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -16,6 +21,8 @@ import numpy.typing as npt
 from .validation import finite_array, positive
 
 MM = 1e-3
+#: Random target families of :func:`sample_targets`.
+FAMILIES = ("parabola", "cosine", "sine", "arc")
 _DENSE = 4001  # points of the dense polyline used to measure arc length
 
 
@@ -70,7 +77,7 @@ def parametric(
     return _embed(a, b, plane)
 
 
-def explicit(
+def graph(
     func: Callable,
     length: float,
     n_elements: int,
@@ -114,3 +121,151 @@ def _embed(a, b, plane):
     else:
         raise ValueError(f"plane: expected 'xz' or 'xy', got {plane!r}")
     return pts
+
+
+# --- target curves --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Graph:
+    """A graph ``b = func(a)`` in formula units (mm), from a = 0: ``Graph(lambda x: 0.03 * x**2)``.
+
+    ``axis="z"`` reads it as ``x = func(z)``.
+    """
+
+    func: Callable
+    axis: str = "x"
+    unit: float = MM
+
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
+        return graph(self.func, length, n_elements, unit=self.unit, axis=self.axis)
+
+
+@dataclass(frozen=True, eq=False)
+class Parametric:
+    """A curve ``curve(t) -> (x, z)`` in formula units (mm) for t in [0, t_end]; starts at 0."""
+
+    curve: Callable
+    t_end: float
+    unit: float = MM
+
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
+        return parametric(self.curve, self.t_end, length, n_elements, unit=self.unit)
+
+
+@dataclass(frozen=True)
+class Arc:
+    """A circle arc from the clamp in the x-z plane, sampled through its parametric form.
+
+    ``radius`` in formula units (mm): > 0 turns counterclockwise (from +x towards +z), < 0
+    clockwise. ``start_angle``: the tangent at the clamp, degrees from +x towards +z.
+    Table 3's semicircle ``x = sqrt(R² - (z - R)²)`` is ``Arc(R)``; Table 5's
+    ``z = sqrt(R² - (x - R)²)`` is ``Arc(-R, start_angle=90)``.
+    """
+
+    radius: float
+    start_angle: float = 0.0
+    unit: float = MM
+
+    def point(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x, z) in formula units at arc length s (formula units) from the clamp."""
+        r, a = float(self.radius), np.radians(self.start_angle)
+        return r * (np.sin(a + s / r) - np.sin(a)), r * (np.cos(a) - np.cos(a + s / r))
+
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
+        if not np.isfinite(self.radius) or self.radius == 0:
+            raise ValueError(f"radius: expected a finite nonzero radius, got {self.radius}")
+        t_end = 1.05 * length / self.unit  # a little past the beam's length
+        return parametric(self.point, t_end, length, n_elements, unit=self.unit)
+
+
+@dataclass(frozen=True, eq=False)
+class Points:
+    """A polyline from the clamp: (K, 2) x-z pairs or (K, 3) points, in ``unit`` (mm)."""
+
+    points: np.ndarray
+    unit: float = MM
+
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
+        pts = finite_array("points", self.points) * self.unit
+        if pts.ndim == 2 and pts.shape[1] == 2:
+            pts = np.stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]], axis=1)
+        return resample_polyline(pts, length, n_elements)
+
+
+CURVES = (Graph, Parametric, Arc, Points)
+#: A target curve: one of :data:`CURVES`, or a function z(x) in mm (read as a :class:`Graph`).
+Curve = Graph | Parametric | Arc | Points | Callable[[np.ndarray], np.ndarray]
+
+
+def curve_nodes(curve: Curve, length: float, n_elements: int) -> np.ndarray:
+    """(n_elements + 1, 3) m: nodes of one curve spec; a bare callable is a :class:`Graph`."""
+    if isinstance(curve, CURVES):
+        return curve.nodes(length, n_elements)
+    if callable(curve):
+        return Graph(curve).nodes(length, n_elements)
+    raise ValueError(
+        f"targets: expected Graph, Parametric, Arc, Points or a function z(x), got {curve!r}"
+    )
+
+
+def _is_curve(value) -> bool:
+    return isinstance(value, CURVES) or callable(value)
+
+
+def resolve_targets(
+    targets: Curve | Sequence[Curve] | npt.ArrayLike, n_steps: int, length: float, n_elements: int
+) -> np.ndarray:
+    """(n_steps, n_elements + 1, 3) m target nodes from one curve per step (a single curve for
+    one step) or from an array of nodes in m, returned as given."""
+    curves = [targets] if _is_curve(targets) else targets
+    if isinstance(curves, Sequence) and all(_is_curve(c) for c in curves):
+        if len(curves) != n_steps:
+            raise ValueError(f"targets: expected {n_steps} curves, one per step, got {len(curves)}")
+        return np.stack([curve_nodes(c, length, n_elements) for c in curves])  # type: ignore[arg-type]
+    return finite_array("targets", targets, (n_steps, n_elements + 1, 3))
+
+
+def check_families(families: Iterable[str]) -> tuple[str, ...]:
+    """``families`` as a tuple, or ValueError unless it is a non-empty subset of FAMILIES."""
+    families = tuple(families)
+    if not families or not set(families) <= set(FAMILIES):
+        raise ValueError(f"families: expected a non-empty subset of {FAMILIES}, got {families!r}")
+    return families
+
+
+def sample_targets(
+    rng: np.random.Generator,
+    n_steps: int,
+    length: float,
+    n_elements: int,
+    families: Iterable[str] = FAMILIES,
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Random target nodes (n_steps, n_elements + 1, 3) m, and each step's family name.
+
+    Each step draws a family from ``families`` and its coefficients (x, z and L in mm):
+    ``parabola`` z = a x², |a| in [0.01, 0.2]; ``cosine`` z = a (1 - cos(b π x)), |a| in [1, 6],
+    b in [0.03, 0.07]; ``sine`` z = a sin(b π x), |a| in [1, 6], b in [0.02, 0.065]; ``arc`` a
+    circle of radius ±R from the clamp along +x, turning by L / R in [π/4, π]. Signs are +/- with
+    equal odds. Draws only from ``rng``.
+    """
+    families = check_families(families)
+    nodes, picked = [], []
+    for _ in range(n_steps):
+        family = families[int(rng.integers(len(families)))]
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        curve: Curve
+        if family == "parabola":
+            a = sign * rng.uniform(0.01, 0.2)
+            curve = Graph(lambda x, a=a: a * x**2)
+        elif family == "cosine":
+            a, b = sign * rng.uniform(1.0, 6.0), rng.uniform(0.03, 0.07)
+            curve = Graph(lambda x, a=a, b=b: a * (1.0 - np.cos(b * np.pi * x)))
+        elif family == "sine":
+            a, b = sign * rng.uniform(1.0, 6.0), rng.uniform(0.02, 0.065)
+            curve = Graph(lambda x, a=a, b=b: a * np.sin(b * np.pi * x))
+        else:
+            curve = Arc(sign * (length / MM) / rng.uniform(np.pi / 4, np.pi))
+        nodes.append(curve_nodes(curve, length, n_elements))
+        picked.append(family)
+    return np.stack(nodes), tuple(picked)

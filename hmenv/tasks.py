@@ -1,43 +1,87 @@
 """Tasks: a structure, a design space and one target shape per field step; the paper's cases.
 
 ``make("table3")`` builds a registered case (:func:`names` lists them; the paper's data are
-in :mod:`hmenv.paper`, the cases in docs/model.md, "The paper's cases"); :meth:`Task.custom`
-builds one from any target curves, field steps and segments. :meth:`Task.evaluate` scores a
-population of design vectors with paper Eq. 17.
+in :mod:`hmenv.paper`, the cases in docs/model.md, "The paper's cases" and "Whole-structure
+tasks"); :meth:`Task.custom` builds a cantilever task from any target curves, field steps and
+segments. :meth:`Task.evaluate` scores a population of design vectors with paper Eq. 17.
 
-Targets are given as curves in the paper's millimetre formulas and sampled at equal arc length
-from the clamp (:mod:`hmenv.targets`): :class:`Graph` (``z = f(x)``), :class:`Parametric`,
-:class:`Arc` (circle arcs, through the parametric form) and :class:`Points` (a polyline).
+Each registered case is a typed object (:class:`CantileverCase`, :class:`NetworkCase`,
+:class:`RobotCase`) whose ``build(**overrides)`` returns the :class:`Task`; :func:`case`
+gives it by name. The whole-structure cases (``chiral-network``, ``swimmer-robot-*``,
+``gripper-robot-*``) solve the assembled structure of :mod:`hmenv.robots` and compare it
+with its target through a comparison of :mod:`hmenv.objective` (Kabsch-aligned whole
+network; each arm in its own frame).
 
-Non-converged solves: a field step whose solve did not converge (or gave non-finite nodes)
-scores ``1 + (N + 1) L / sum_i |x_target_i|`` instead of its Eq. 14 error (see
-:func:`nonconverged_error`). Every node of the beam lies within L of the clamp, so this is at
-least the error of any shape the beam can take: a converged step always scores better.
+Targets are given as curves (:mod:`hmenv.targets`: :class:`Graph`, :class:`Parametric`,
+:class:`Arc`, :class:`Points`, re-exported here) or as node arrays. Non-converged steps are
+charged :func:`~hmenv.objective.nonconverged_error` (see :func:`~hmenv.objective.score`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from . import paper
-from . import targets as _targets
+from . import paper, robots
 from .describe import Domain, FieldSpec
 from .design import Design
-from .objective import relative_error
+from .objective import WHOLE, Aligned, Arms, Comparison, Score, nonconverged_error, score
 from .physics.result import BatchResult, SimulationResult
 from .physics.simulate import simulate, simulate_batch
 from .physics.static import SYMMETRIES
-from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, Hybrid
+from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, FixedField, Hybrid
 from .structure import Beam, Structure
-from .targets import MM
+from .targets import (
+    CURVES,
+    FAMILIES,
+    MM,
+    Arc,
+    Curve,
+    Graph,
+    Parametric,
+    Points,
+    check_families,
+    curve_nodes,
+    resolve_targets,
+    sample_targets,
+)
 from .validation import finite_array
+
+__all__ = [
+    "CURVES",
+    "FAMILIES",
+    "MAX_ELEMENTS",
+    "PAPER_BUDGET",
+    "PAPER_LENGTH",
+    "Arc",
+    "CantileverCase",
+    "Curve",
+    "Graph",
+    "NetworkCase",
+    "Parametric",
+    "Points",
+    "RobotCase",
+    "Score",
+    "Solution",
+    "Task",
+    "case",
+    "check_count",
+    "check_families",
+    "curve_nodes",
+    "element_count",
+    "make",
+    "names",
+    "nonconverged_error",
+    "resolve_targets",
+    "sample_targets",
+    "score",
+]
 
 #: The paper's beam length, m (all cases): :data:`hmenv.paper.LENGTH`.
 PAPER_LENGTH = paper.LENGTH
@@ -45,165 +89,6 @@ PAPER_LENGTH = paper.LENGTH
 PAPER_BUDGET = paper.BUDGET
 #: Largest element count of a task, checked before anything is allocated.
 MAX_ELEMENTS = 100_000
-#: Random target families of :func:`sample_targets`.
-FAMILIES = ("parabola", "cosine", "sine", "arc")
-
-
-# --- target curves --------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class Graph:
-    """A graph ``b = func(a)`` in formula units (mm), from a = 0: ``Graph(lambda x: 0.03 * x**2)``.
-
-    ``axis="z"`` reads it as ``x = func(z)``.
-    """
-
-    func: Callable
-    axis: str = "x"
-    unit: float = MM
-
-    def nodes(self, length: float, n_elements: int) -> np.ndarray:
-        return _targets.explicit(self.func, length, n_elements, unit=self.unit, axis=self.axis)
-
-
-@dataclass(frozen=True, eq=False)
-class Parametric:
-    """A curve ``curve(t) -> (x, z)`` in formula units (mm) for t in [0, t_end]; starts at 0."""
-
-    curve: Callable
-    t_end: float
-    unit: float = MM
-
-    def nodes(self, length: float, n_elements: int) -> np.ndarray:
-        return _targets.parametric(self.curve, self.t_end, length, n_elements, unit=self.unit)
-
-
-@dataclass(frozen=True)
-class Arc:
-    """A circle arc from the clamp in the x-z plane, sampled through its parametric form.
-
-    ``radius`` in formula units (mm): > 0 turns counterclockwise (from +x towards +z), < 0
-    clockwise. ``start_angle``: the tangent at the clamp, degrees from +x towards +z.
-    Table 3's semicircle ``x = sqrt(R² - (z - R)²)`` is ``Arc(R)``; Table 5's
-    ``z = sqrt(R² - (x - R)²)`` is ``Arc(-R, start_angle=90)``.
-    """
-
-    radius: float
-    start_angle: float = 0.0
-    unit: float = MM
-
-    def point(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x, z) in formula units at arc length s (formula units) from the clamp."""
-        r, a = float(self.radius), np.radians(self.start_angle)
-        return r * (np.sin(a + s / r) - np.sin(a)), r * (np.cos(a) - np.cos(a + s / r))
-
-    def nodes(self, length: float, n_elements: int) -> np.ndarray:
-        if not np.isfinite(self.radius) or self.radius == 0:
-            raise ValueError(f"radius: expected a finite nonzero radius, got {self.radius}")
-        t_end = 1.05 * length / self.unit  # a little past the beam's length
-        return _targets.parametric(self.point, t_end, length, n_elements, unit=self.unit)
-
-
-@dataclass(frozen=True, eq=False)
-class Points:
-    """A polyline from the clamp: (K, 2) x-z pairs or (K, 3) points, in ``unit`` (mm)."""
-
-    points: np.ndarray
-    unit: float = MM
-
-    def nodes(self, length: float, n_elements: int) -> np.ndarray:
-        pts = finite_array("points", self.points) * self.unit
-        if pts.ndim == 2 and pts.shape[1] == 2:
-            pts = np.stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]], axis=1)
-        return _targets.resample_polyline(pts, length, n_elements)
-
-
-CURVES = (Graph, Parametric, Arc, Points)
-#: A target curve: one of :data:`CURVES`, or a function z(x) in mm (read as a :class:`Graph`).
-Curve = Graph | Parametric | Arc | Points | Callable[[np.ndarray], np.ndarray]
-
-
-def curve_nodes(curve: Curve, length: float, n_elements: int) -> np.ndarray:
-    """(n_elements + 1, 3) m: nodes of one curve spec; a bare callable is a :class:`Graph`."""
-    if isinstance(curve, CURVES):
-        return curve.nodes(length, n_elements)
-    if callable(curve):
-        return Graph(curve).nodes(length, n_elements)
-    raise ValueError(
-        f"targets: expected Graph, Parametric, Arc, Points or a function z(x), got {curve!r}"
-    )
-
-
-def _is_curve(value) -> bool:
-    return isinstance(value, CURVES) or callable(value)
-
-
-def resolve_targets(
-    targets: Curve | Sequence[Curve] | npt.ArrayLike, n_steps: int, length: float, n_elements: int
-) -> np.ndarray:
-    """(n_steps, n_elements + 1, 3) m target nodes from one curve per step (a single curve for
-    one step) or from an array of nodes in m, returned as given."""
-    curves = [targets] if _is_curve(targets) else targets
-    if isinstance(curves, Sequence) and all(_is_curve(c) for c in curves):
-        if len(curves) != n_steps:
-            raise ValueError(f"targets: expected {n_steps} curves, one per step, got {len(curves)}")
-        return np.stack([curve_nodes(c, length, n_elements) for c in curves])  # type: ignore[arg-type]
-    return finite_array("targets", targets, (n_steps, n_elements + 1, 3))
-
-
-def check_families(families: Iterable[str]) -> tuple[str, ...]:
-    """``families`` as a tuple, or ValueError unless it is a non-empty subset of FAMILIES."""
-    families = tuple(families)
-    if not families or not set(families) <= set(FAMILIES):
-        raise ValueError(f"families: expected a non-empty subset of {FAMILIES}, got {families!r}")
-    return families
-
-
-def sample_targets(
-    rng: np.random.Generator,
-    n_steps: int,
-    length: float,
-    n_elements: int,
-    families: Iterable[str] = FAMILIES,
-) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Random target nodes (n_steps, n_elements + 1, 3) m, and each step's family name.
-
-    Each step draws a family from ``families`` and its coefficients (x, z and L in mm):
-    ``parabola`` z = a x², |a| in [0.01, 0.2]; ``cosine`` z = a (1 - cos(b π x)), |a| in [1, 6],
-    b in [0.03, 0.07]; ``sine`` z = a sin(b π x), |a| in [1, 6], b in [0.02, 0.065]; ``arc`` a
-    circle of radius ±R from the clamp along +x, turning by L / R in [π/4, π]. Signs are +/- with
-    equal odds. Draws only from ``rng``.
-    """
-    families = check_families(families)
-    nodes, picked = [], []
-    for _ in range(n_steps):
-        family = families[int(rng.integers(len(families)))]
-        sign = 1.0 if rng.random() < 0.5 else -1.0
-        curve: Curve
-        if family == "parabola":
-            a = sign * rng.uniform(0.01, 0.2)
-            curve = Graph(lambda x, a=a: a * x**2)
-        elif family == "cosine":
-            a, b = sign * rng.uniform(1.0, 6.0), rng.uniform(0.03, 0.07)
-            curve = Graph(lambda x, a=a, b=b: a * (1.0 - np.cos(b * np.pi * x)))
-        elif family == "sine":
-            a, b = sign * rng.uniform(1.0, 6.0), rng.uniform(0.02, 0.065)
-            curve = Graph(lambda x, a=a, b=b: a * np.sin(b * np.pi * x))
-        else:
-            curve = Arc(sign * (length / MM) / rng.uniform(np.pi / 4, np.pi))
-        nodes.append(curve_nodes(curve, length, n_elements))
-        picked.append(family)
-    return np.stack(nodes), tuple(picked)
-
-
-def nonconverged_error(targets: npt.ArrayLike, length: float) -> np.ndarray:
-    """Error charged to a non-converged step: ``1 + (N + 1) L / sum_i |x_target_i|``.
-
-    ``targets``: (..., n_steps, n_nodes, 3) m; returns (..., n_steps).
-    """
-    t = np.asarray(targets, float)
-    return 1.0 + t.shape[-2] * float(length) / np.linalg.norm(t, axis=-1).sum(axis=-1)
 
 
 class Solution(NamedTuple):
@@ -213,35 +98,6 @@ class Solution(NamedTuple):
     error: float
     info: dict[str, Any]
     result: SimulationResult
-
-
-class Score(NamedTuple):
-    """Penalised errors of D designs over S steps (dimensionless)."""
-
-    error: np.ndarray  # (D,) shape_error + penalty
-    shape_error: np.ndarray  # (D,) Eq. 14 summed over the steps that converged
-    penalty: np.ndarray  # (D,) nonconverged_error summed over the steps that did not
-    step_errors: np.ndarray  # (D, S) Eq. 14, or the penalty where a step did not converge
-    converged: np.ndarray  # (D, S) bool: converged with finite nodes and error
-
-
-def score(
-    nodes: npt.ArrayLike, converged: npt.ArrayLike, targets: npt.ArrayLike, length: float
-) -> Score:
-    """Eq. 17 with non-converged steps charged :func:`nonconverged_error`; never NaN.
-
-    ``nodes``: (D, S, n_nodes, 3) m; ``converged``: (D, S) bool; ``targets``: (S, n_nodes, 3)
-    or (D, S, n_nodes, 3) m.
-    """
-    nodes = np.asarray(nodes, float)
-    ok = np.asarray(converged, bool) & np.isfinite(nodes).all(axis=(-2, -1))
-    with np.errstate(over="ignore", invalid="ignore"):
-        raw = relative_error(np.where(ok[..., None, None], nodes, 0.0), targets)
-    ok &= np.isfinite(raw)
-    bound = np.broadcast_to(nonconverged_error(targets, length), ok.shape)
-    shape_error = np.where(ok, raw, 0.0).sum(axis=-1)
-    penalty = np.where(ok, 0.0, bound).sum(axis=-1)
-    return Score(shape_error + penalty, shape_error, penalty, np.where(ok, raw, bound), ok)
 
 
 # --- tasks ----------------------------------------------------------------------------------
@@ -263,6 +119,10 @@ class Task:
             "auto" (the default) scores what a real beam does, in the plane while that is stable
             in 3-D and out of it where not; "planar" is the paper's planar idealisation;
             "none" is 3-D throughout (see :func:`hmenv.physics.static.solve_static`).
+        comparison: which nodes are compared with which (:mod:`hmenv.objective`):
+            :data:`~hmenv.objective.WHOLE` (every node as solved, the default; the targets
+            must then start at the clamp), :class:`~hmenv.objective.Aligned` or
+            :class:`~hmenv.objective.Arms`.
     """
 
     name: str
@@ -273,6 +133,7 @@ class Task:
     published_error: float | None = None
     description: str = ""
     symmetry: str = "auto"
+    comparison: Comparison = WHOLE
 
     def __post_init__(self):
         st, sp = self.structure, self.space
@@ -281,7 +142,7 @@ class Task:
                 f"space: made for {sp.n_elements} elements, the structure has {st.n_elements}"
             )
         tg = finite_array("targets", self.targets, (sp.n_steps, st.n_nodes, 3)).copy()
-        if st.clamped.size:
+        if self.comparison == WHOLE and st.clamped.size:
             clamp = st.nodes[st.clamped[0]]
             reach = np.linalg.norm(tg - clamp, axis=-1)
             if np.any(reach[:, 0] > 1e-9) or np.any(reach > self.length * (1 + 1e-9)):
@@ -299,6 +160,10 @@ class Task:
             raise ValueError(f"budget: expected an int >= 1, got {self.budget!r}")
         if self.symmetry not in SYMMETRIES:
             raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {self.symmetry!r}")
+        if not isinstance(self.comparison, Comparison):
+            raise ValueError(
+                f"comparison: expected Whole, Aligned or Arms, got {self.comparison!r}"
+            )
 
     @property
     def n_steps(self) -> int:
@@ -326,7 +191,7 @@ class Task:
             targets = finite_array("targets", targets, (X.shape[0], *self.targets.shape))
         designs = self.space.decode_batch(X)
         res = simulate_batch(self.structure, designs, solver=solver, symmetry=self.symmetry)
-        return designs, res, score(res.nodes, res.converged, targets, self.length)
+        return designs, res, score(res.nodes, res.converged, targets, self.length, self.comparison)
 
     def evaluate(self, X: npt.ArrayLike, solver: str = "static") -> np.ndarray:
         """(n,) penalised Eq. 17 errors of the design vectors ``X`` (n, d), one batch solve.
@@ -405,7 +270,9 @@ class Task:
             design = self.space.decode(self.space.clip(x, "x"))
         options.setdefault("symmetry", self.symmetry)
         result = simulate(self.structure, design, solver, record_path, **options)
-        sc = score(result.nodes[None], result.converged[None], self.targets, self.length)
+        sc = score(
+            result.nodes[None], result.converged[None], self.targets, self.length, self.comparison
+        )
         info = self._info(design, sc, 0, result, slice(None))
         return Solution(info["error"], info, result)
 
@@ -476,7 +343,7 @@ def _semicircle_up(length):  # Table 5 step 2: z = sqrt(R2² - (x - R2)²), R2 =
     return Arc(-length / MM / np.pi, start_angle=90.0)
 
 
-_CASES: dict[str, Callable[[float], dict]] = {
+_CANTILEVERS: dict[str, Callable[[float], dict]] = {
     "table1": lambda L: {
         "targets": [Graph(lambda x: 0.03 * x**2)],
         "fields": [(0.0, 0.0, 10e-3)],
@@ -559,6 +426,228 @@ _CASES: dict[str, Callable[[float], dict]] = {
 }
 
 
+@dataclass(frozen=True)
+class CantileverCase:
+    """A registered cantilever task: :meth:`Task.custom` with the case's keywords.
+
+    ``options(L)`` gives the keywords for a beam of length L (m): targets that depend on L
+    (the arcs) follow an overridden ``length``.
+    """
+
+    name: str
+    options: Callable[[float], dict]
+
+    def allowed(self) -> tuple[str, ...]:
+        """The override keywords (those of :meth:`Task.custom`)."""
+        return tuple(p for p in inspect.signature(Task.custom).parameters if p != "cls")
+
+    def element_count(self, **overrides: Any) -> int:
+        """The built task's element count, checked, without building it."""
+        _check_overrides(self, overrides)
+        default = inspect.signature(Task.custom).parameters["n_elements"].default
+        n = overrides.get("n_elements", self.options(PAPER_LENGTH).get("n_elements", default))
+        return check_count("n_elements", n, MAX_ELEMENTS)
+
+    def build(self, **overrides: Any) -> Task:
+        """The task; ``overrides`` are keywords of :meth:`Task.custom`."""
+        _check_overrides(self, overrides)
+        kwargs = {
+            "name": self.name,
+            "published_error": paper.BEST_ERRORS.get(self.name),
+            **self.options(overrides.get("length", PAPER_LENGTH)),
+        }
+        return Task.custom(**{**kwargs, **overrides})
+
+
+#: Lattice cells per side of :class:`NetworkCase`, at most.
+MAX_CELLS = 20
+_TASK_KEYWORDS = ("budget", "symmetry", "name", "description")
+
+
+@dataclass(frozen=True)
+class NetworkCase:
+    """The chiral network of paper Fig. 8 designed whole (docs/model.md, "Whole-structure
+    tasks").
+
+    The lattice of :func:`hmenv.robots.chiral_network`, held by one clamped node (its corner
+    (0, 0)), under fixed fields (Table 6: 30 mT along +z). Design: the 4 wall types' Table 6
+    beam designs (``network-1`` ... ``network-4``: 10 segments each, hybrid domain, 80
+    coordinates), every wall of a type carrying its type's, turned with the wall; with
+    ``per_wall`` every wall its own (240 coordinates for 2 x 2 cells). Target: the lattice
+    whose walls take the Table 6 shapes with the joints where those walls' ends put them
+    (:meth:`hmenv.robots.Robot.assembled_targets`), the same at every field step. Error: Eq. 14
+    over all nodes after the best rigid alignment of the whole network
+    (:class:`~hmenv.objective.Aligned`), summed over steps.
+
+    Overrides: ``per_wall`` (bool), ``fields`` ((n_steps, 3) T, each fixed; e.g. the Fig. 8d
+    sweep 50, 100, 150, 200 mT along +z), ``cells`` ((n_x, n_z), each 1..:data:`MAX_CELLS`),
+    and the :class:`Task` keywords ``budget``, ``symmetry``, ``name``, ``description``.
+    """
+
+    name: str
+    per_wall: bool = False
+
+    def allowed(self) -> tuple[str, ...]:
+        return ("per_wall", "fields", "cells", *_TASK_KEYWORDS)
+
+    def robot(self, fields: npt.ArrayLike, cells: Sequence[int]) -> robots.Robot:
+        """The lattice (with zero magnetization) under ``fields`` (n_steps, 3) T."""
+        cells = tuple(cells)
+        if len(cells) != 2 or not all(
+            isinstance(c, int) and not isinstance(c, bool) and 1 <= c <= MAX_CELLS for c in cells
+        ):
+            raise ValueError(f"cells: expected two ints in [1, {MAX_CELLS}], got {cells!r}")
+        b = finite_array("fields", fields, (None, 3))
+        beam = make("network-1").structure
+        zero = Design(np.zeros((beam.n_elements, 3)), b)
+        return robots.chiral_network([zero] * 4, fields=b, cells=cells, clamp="corner")
+
+    def element_count(self, **overrides: Any) -> int:
+        return self.build(**overrides).structure.n_elements
+
+    def build(self, **overrides: Any) -> Task:
+        _check_overrides(self, overrides)
+        fields = overrides.get("fields", [(0.0, 0.0, 30e-3)])
+        per_wall = overrides.get("per_wall", self.per_wall)
+        if not isinstance(per_wall, bool):
+            raise ValueError(f"per_wall: expected a bool, got {per_wall!r}")
+        robot = self.robot(fields, overrides.get("cells", (2, 2)))
+        beams = [make(f"network-{k}") for k in range(1, 5)]
+        n_steps = robot.design.n_steps
+        beam_targets = [np.repeat(t.targets[:1], n_steps, axis=0) for t in beams]
+        space = arm_space(
+            robot, beams[0].space, [FixedField(b) for b in robot.design.fields], per_wall
+        )
+        kind = "each wall its own design" if per_wall else "one design per wall type"
+        return Task(
+            name=overrides.get("name", self.name),
+            structure=robot.structure,
+            space=space,
+            targets=robot.assembled_targets(beam_targets),
+            budget=overrides.get("budget", PAPER_BUDGET),
+            description=overrides.get(
+                "description",
+                f"Fig. 8 / Table 6 chiral network designed whole ({kind}), corner clamped, "
+                "Kabsch-aligned Eq. 14 over all nodes",
+            ),
+            symmetry=overrides.get("symmetry", "auto"),
+            comparison=Aligned(),
+        )
+
+
+@dataclass(frozen=True)
+class RobotCase:
+    """A robot of :mod:`hmenv.robots` designed whole (docs/model.md, "Whole-structure tasks").
+
+    The single-beam case ``beam_task``'s design vector (the tentacle's or finger's), every arm
+    carrying it turned with the arm, the rigid body none, solved on the whole robot under the
+    beam task's field steps. Targets: each arm's beam target placed where the arm is. Error:
+    the mean over arms of Eq. 14, each arm in its own frame (:class:`~hmenv.objective.Arms`),
+    summed over steps (Eq. 17). Overrides: the :class:`Task` keywords ``budget``,
+    ``symmetry``, ``name``, ``description``.
+    """
+
+    name: str
+    robot_builder: Callable[[Design], robots.Robot]
+    beam_task: str
+
+    def allowed(self) -> tuple[str, ...]:
+        return _TASK_KEYWORDS
+
+    def element_count(self, **overrides: Any) -> int:
+        return self.build(**overrides).structure.n_elements
+
+    def build(self, **overrides: Any) -> Task:
+        _check_overrides(self, overrides)
+        beam = make(self.beam_task)
+        zero = Design(np.zeros((beam.structure.n_elements, 3)), np.zeros((beam.n_steps, 3)))
+        robot = self.robot_builder(zero)
+        space = arm_space(robot, beam.space, beam.space.fields)
+        return Task(
+            name=overrides.get("name", self.name),
+            structure=robot.structure,
+            space=space,
+            targets=robot.targets([beam.targets]),
+            budget=overrides.get("budget", beam.budget),
+            description=overrides.get(
+                "description",
+                f"{self.beam_task} designed on the whole {robot.name} (3-D), mean arm Eq. 17; "
+                f"the paper's lone-beam error {100 * paper.BEST_ERRORS[self.beam_task]:.2f} %",
+            ),
+            symmetry=overrides.get("symmetry", "auto"),
+            comparison=Arms(robot.arm_nodes, robot.arm_rotations, beam.length),
+        )
+
+
+Case = CantileverCase | NetworkCase | RobotCase
+
+
+def arm_space(
+    robot: robots.Robot, beam_space: DesignSpace, fields: Sequence, per_arm: bool = False
+) -> DesignSpace:
+    """The design space of a robot whose arms carry ``beam_space``'s segments.
+
+    Segment s of arm kind k (in kind order) magnetizes segment s's stretch of every arm of
+    kind k, turned with the arm; with ``per_arm`` each arm has its own segments. Elements
+    of no arm (rigid bodies) are inert. ``fields``: the robot's field-step specs.
+    """
+    beam_segment = beam_space.element_segment()
+    if robot.arm_elements.shape[1] != beam_segment.size:
+        raise ValueError(
+            f"beam_space: made for {beam_segment.size} elements, the arms have "
+            f"{robot.arm_elements.shape[1]}"
+        )
+    groups = (
+        [[a] for a in range(len(robot.arm_kinds))]
+        if per_arm
+        else [
+            np.flatnonzero(robot.arm_kinds == k).tolist()
+            for k in range(int(robot.arm_kinds.max()) + 1)
+        ]
+    )
+    element_map = [
+        np.concatenate([robot.arm_elements[a][beam_segment == s] for a in arms])
+        for arms in groups
+        for s in range(beam_space.n_segments)
+    ]
+    n_el = robot.structure.n_elements
+    rotations = np.repeat(np.eye(3)[None], n_el, axis=0)
+    for elements, q in zip(robot.arm_elements, robot.arm_rotations, strict=True):
+        rotations[elements] = q
+    inert = np.setdiff1d(np.arange(n_el), robot.arm_elements.ravel())
+    return DesignSpace.mapped(
+        element_map,
+        n_el,
+        beam_space.magnetization,
+        fields,
+        inert=inert,
+        rotations=rotations,
+        graded=beam_space.graded,
+    )
+
+
+def _check_overrides(case: Case, overrides: dict) -> None:
+    unknown = set(overrides) - set(case.allowed())
+    if unknown:
+        raise ValueError(
+            f"overrides: unknown keyword(s) {sorted(unknown)} for task {case.name!r}; "
+            f"allowed: {sorted(case.allowed())}"
+        )
+
+
+_CASES: dict[str, Case] = {
+    **{name: CantileverCase(name, options) for name, options in _CANTILEVERS.items()},
+    "chiral-network": NetworkCase("chiral-network"),
+    "chiral-network-per-wall": NetworkCase("chiral-network-per-wall", per_wall=True),
+    "swimmer-robot-parabola": RobotCase(
+        "swimmer-robot-parabola", robots.swimmer, "swimmer-parabola"
+    ),
+    "swimmer-robot-sine": RobotCase("swimmer-robot-sine", robots.swimmer, "swimmer-sine"),
+    "gripper-robot-sine": RobotCase("gripper-robot-sine", robots.gripper, "gripper-sine"),
+    "gripper-robot-quarter": RobotCase("gripper-robot-quarter", robots.gripper, "gripper-quarter"),
+}
+
+
 def check_count(name: str, value: Any, high: int) -> int:
     """``value`` as an int, or ValueError naming ``name`` unless it is an int in [1, high]."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 1 <= value <= high:
@@ -566,15 +655,17 @@ def check_count(name: str, value: Any, high: int) -> int:
     return int(value)
 
 
-def element_count(name: str, **overrides: Any) -> int:
-    """The element count of ``make(name, **overrides)``, checked, without building the task."""
-    if name not in _CASES:
+def case(name: str) -> Case:
+    """The registered case ``name``; ValueError naming it if unknown."""
+    if not isinstance(name, str) or name not in _CASES:
         raise ValueError(f"name: unknown task {name!r}; registered: {', '.join(_CASES)}")
-    case = _CASES[name](PAPER_LENGTH)
-    default = inspect.signature(Task.custom).parameters["n_elements"].default
-    return check_count(
-        "n_elements", overrides.get("n_elements", case.get("n_elements", default)), MAX_ELEMENTS
-    )
+    return _CASES[name]
+
+
+def element_count(name: str, **overrides: Any) -> int:
+    """The element count of ``make(name, **overrides)``, checked (a cantilever's without
+    building the task)."""
+    return case(name).element_count(**overrides)
 
 
 def names() -> tuple[str, ...]:
@@ -583,19 +674,11 @@ def names() -> tuple[str, ...]:
 
 
 def make(name: str, **overrides: Any) -> Task:
-    """The registered task ``name``; ``overrides`` are keywords of :meth:`Task.custom`.
+    """The registered task ``name`` built with ``overrides`` (the keywords its case takes).
 
-    E.g. ``make("table3", n_elements=40, segments=20)``. Targets that depend on L (the arcs)
-    follow an overridden ``length``.
+    E.g. ``make("table3", n_elements=40, segments=20)`` (a cantilever case takes the keywords
+    of :meth:`Task.custom`; targets that depend on L follow an overridden ``length``), or
+    ``make("chiral-network", fields=[(0, 0, 0.05)])``. Unknown names and keywords raise
+    ValueError naming them.
     """
-    if name not in _CASES:
-        raise ValueError(f"name: unknown task {name!r}; registered: {', '.join(_CASES)}")
-    allowed = set(inspect.signature(Task.custom).parameters) - {"cls"}
-    unknown = set(overrides) - allowed
-    if unknown:
-        raise ValueError(
-            f"overrides: unknown keyword(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
-        )
-    case = _CASES[name](overrides.get("length", PAPER_LENGTH))
-    kwargs = {"name": name, "published_error": paper.BEST_ERRORS[name], **case}
-    return Task.custom(**{**kwargs, **overrides})
+    return case(name).build(**overrides)

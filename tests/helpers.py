@@ -40,7 +40,7 @@ def semicircle(n_elements: int = 20) -> np.ndarray:
 
 def graph(func, n_elements: int = 20) -> np.ndarray:
     """(n_elements + 1, 3) m: the graph z = func(x) (mm) at equal arc length."""
-    return hmenv.targets.explicit(func, LENGTH, n_elements)
+    return hmenv.targets.graph(func, LENGTH, n_elements)
 
 
 def paper_targets(task: str, n_elements: int = 20) -> np.ndarray:
