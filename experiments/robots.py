@@ -1,23 +1,25 @@
-"""The paper's robots simulated whole: swimmer (Fig. 6), gripper (Fig. 7), chiral network (Fig. 8).
+"""The paper's robots designed whole: swimmer (Fig. 6), gripper (Fig. 7), chiral network (Fig. 8).
 
-    python -m experiments.robots                 # 5000 solves per task, seeds 0 1 2
-    python -m experiments.robots --quick         # 300 solves, one seed: a smoke run
+    nice -n 10 python -m experiments.robots           # the full run (resumable)
+    python -m experiments.robots --quick              # 200 solves, one seed: a smoke run
 
-1. Optimises the single-beam tasks with one agent (CMA-ES by default) and the best of the seeds:
-   the tentacle (``swimmer-parabola``, ``swimmer-sine``), the finger (``gripper-sine``,
-   ``gripper-quarter``) and the 4 network beams (``network-1`` ... ``network-4``, per beam as the
-   paper did), through :func:`experiments.benchmark.run_sweep` (resumable: finished runs in
-   ``<out>/search/runs.jsonl`` are skipped).
-2. Builds each robot from its beams (:mod:`hmenv.robots`) and simulates it whole through its
-   field steps (static solver); the network at 50, 100, 150 and 200 mT along +z (Fig. 8d), and
-   once more by the explicit solver to compare the two.
-3. Writes per robot ``<out>/<robot>.rrd`` (Rerun: the morph, magnetization, field, targets) and
-   ``<out>/<robot>.png``, and ``<out>/summary.json`` with each arm's error; robots already in
-   it (with their files) are skipped. The settings go to ``<out>/settings.json``.
+1. *Lone-beam design*, as the paper: CMA-ES on the single-beam tasks (the tentacle
+   ``swimmer-*``, the finger ``gripper-*``, the 4 network walls ``network-*``), best of
+   ``lone_seeds`` at the task's budget.
+2. *Whole-structure design*: CMA-ES on the whole-structure tasks (``chiral-network``,
+   ``swimmer-robot-*``, ``gripper-robot-*``, see :mod:`hmenv.tasks`): cold starts over
+   ``whole_seeds`` and one run warm-started from the lone-beam design (its design vector is the
+   whole task's: the 4 wall designs side by side for the network).
+3. Each whole task scores both designs on the assembled structure; the network also through the
+   Fig. 8d sweep 30, 50, 100, 150, 200 mT (error per field, and the mean wall error: each wall
+   in its own frame after the whole network's alignment). Timing of one solve of the network
+   against a 20-element beam and lattices of 1 x 1 and 3 x 3 cells.
+4. Writes ``<figures>/robot-<task>.png``, ``<out>/<task>.rrd`` (Rerun: the whole-structure
+   design's morph; for the network the field sweep), ``<figures>/robot-gripper-quarter-budget.png``
+   (best error against solves) and ``<out>/summary.json``.
 
-Arm errors are Eq. 14 of each arm, seen in its single beam's frame, against that beam's task
-targets, summed over field steps as in Eq. 17; for the network, against the 30 mT targets at
-every field (as in Fig. 8d).
+Runs go through :func:`experiments.benchmark.run_sweep` (``<out>/lone`` and ``<out>/whole``,
+finished runs skipped); a task already in ``summary.json`` with its files is skipped.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,15 +36,22 @@ import numpy as np
 
 import hmenv
 from experiments import benchmark
-from hmenv import rerun_log, robots
+from hmenv import objective, rerun_log, tasks
 from hmenv.plotting import millitesla
 
 logger = logging.getLogger(__name__)
 
-SWIMMER_TASKS = ("swimmer-parabola", "swimmer-sine")
-GRIPPER_TASKS = ("gripper-sine", "gripper-quarter")
 NETWORK_TASKS = ("network-1", "network-2", "network-3", "network-4")
-STEP_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red")
+#: whole-structure task: its lone-beam tasks (whose best vectors, side by side, are its x0)
+WHOLE_TASKS = {
+    "chiral-network": NETWORK_TASKS,
+    "gripper-robot-quarter": ("gripper-quarter",),
+    "gripper-robot-sine": ("gripper-sine",),
+    "swimmer-robot-parabola": ("swimmer-parabola",),
+    "swimmer-robot-sine": ("swimmer-sine",),
+}
+SWEEP_MT = (30.0, 50.0, 100.0, 150.0, 200.0)
+STEP_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple")
 
 
 @dataclass
@@ -49,227 +59,352 @@ class Settings:
     """One run of the robot experiment."""
 
     agent: str = "cmaes"
-    """Search agent for every single-beam task (``agents.names()``)."""
-    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
-    """Seeds per task; the best design over them is used."""
-    budget: int | None = None
-    """Forward solves per run; None: the tasks' own (the paper's 5000)."""
-    network_fields_mt: list[float] = field(default_factory=lambda: [50.0, 100.0, 150.0, 200.0])
-    """|B| (mT) along +z of the network's field steps (Fig. 8d)."""
-    cells: tuple[int, int] = (2, 2)
-    """Cells (n_x, n_z) of the chiral network."""
-    network_time_step: float = 4e-6
-    """s, explicit time step for the network (its 8.75 mm walls need < 4.04e-6 s)."""
-    explicit_network: bool = True
-    """Also run the network by the explicit solver and compare."""
+    """Search agent (``agents.names()``)."""
+    lone_seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    """Seeds per lone-beam task (the best design over them is used)."""
+    lone_budget: int | None = None
+    """Solves per lone-beam run; None: the task's own (the paper's 5000)."""
+    whole_seeds: dict[str, list[int]] = field(
+        default_factory=lambda: {
+            "chiral-network": [0, 1, 2],
+            "gripper-robot-quarter": [0, 1, 2, 3, 4],
+            "gripper-robot-sine": [],
+            "swimmer-robot-parabola": [],
+            "swimmer-robot-sine": [],
+        }
+    )
+    """Cold-start seeds per whole-structure task (a warm start from the lone design is added)."""
+    whole_budget: dict[str, int] = field(
+        default_factory=lambda: {
+            "chiral-network": 5000,
+            "gripper-robot-quarter": 1500,  # 5 seeds: 7500 solves (time)
+            "gripper-robot-sine": 600,
+            "swimmer-robot-parabola": 600,
+            "swimmer-robot-sine": 600,
+        }
+    )
+    """Solves per whole-structure run."""
+    warm_sigma: float = 0.2
+    """CMA-ES initial step of the warm start, in [-1, 1] units."""
+    tasks: list[str] = field(default_factory=lambda: list(WHOLE_TASKS))
+    """Whole-structure tasks to run, in order."""
     out: str = "results/robots"
-    """Output directory."""
+    """Output directory (runs, recordings, summary)."""
+    figures: str = "docs"
+    """Directory of the PNGs."""
 
 
-def optimise(settings: Settings) -> dict[str, hmenv.Design]:
-    """The best design per single-beam task over the seeds (runs stored and resumed)."""
+def _sweep(settings: Settings, sub: str, names, seeds, budget, hyper=None) -> list[dict]:
+    """``run_sweep`` of the agent on ``names`` (resumable in ``<out>/<sub>``)."""
+    if not seeds:
+        return []
     sweep = benchmark.Settings(
         agents=[settings.agent],
-        tasks=[*SWIMMER_TASKS, *GRIPPER_TASKS, *NETWORK_TASKS],
-        seeds=list(settings.seeds),
-        budget=settings.budget,
-        out=str(Path(settings.out) / "search"),
+        tasks=list(names),
+        seeds=list(seeds),
+        budget=budget,
+        out=str(Path(settings.out) / sub),
+        hyperparameters={settings.agent: hyper} if hyper else {},
     )
-    best = {}
-    for record in benchmark.run_sweep(sweep):
-        name = record["task"]
-        if name not in best or record["best_error"] < best[name]["best_error"]:
-            best[name] = record
-    return {
-        name: hmenv.tasks.make(name).space.decode(np.array(r["best_x"])) for name, r in best.items()
+    return benchmark.run_sweep(sweep)
+
+
+def best_records(records: list[dict]) -> dict[str, dict]:
+    """The lowest-error record per task."""
+    best: dict[str, dict] = {}
+    for r in records:
+        if r["task"] not in best or r["best_error"] < best[r["task"]]["best_error"]:
+            best[r["task"]] = r
+    return best
+
+
+def lone_designs(settings: Settings) -> dict[str, dict]:
+    """The best lone-beam record of every beam task the chosen whole tasks need."""
+    names = sorted({b for t in settings.tasks for b in WHOLE_TASKS[t]})
+    return best_records(_sweep(settings, "lone", names, settings.lone_seeds, settings.lone_budget))
+
+
+def wall_errors(task: tasks.Task, nodes: np.ndarray, cells=(2, 2)) -> np.ndarray:
+    """(n_steps, n_walls) Eq. 14 of each wall in its own frame, after the alignment of the whole
+    network onto its target (``nodes``: (n_steps, n_nodes, 3) m)."""
+    robot = tasks.case("chiral-network").robot(np.zeros((1, 3)), cells)
+    walls = objective.Arms(robot.arm_nodes, robot.arm_rotations, 1.0)
+    x, t = walls.parts(objective.kabsch(nodes, task.targets), task.targets)
+    return objective.relative_error(x, t)
+
+
+def network_sweep(x: np.ndarray, per_wall: bool = False) -> tuple[tasks.Task, hmenv.Solution]:
+    """The network task over the Fig. 8d sweep (30 ... 200 mT along +z) and the solve of ``x``."""
+    fields = [(0.0, 0.0, b * 1e-3) for b in SWEEP_MT]
+    task = tasks.make("chiral-network", fields=fields, per_wall=per_wall)
+    return task, task.solve(x)
+
+
+def timing(repeats: int = 3, population: int = 8) -> dict:
+    """s per solve of the 240-element network, of 1 x 1 and 3 x 3 lattices and of a
+    20-element wall (``network-1``), measured side by side (best of ``repeats`` batches)."""
+    cases = {"network-1": tasks.make("network-1")}
+    for c in (1, 2, 3):
+        cases[f"chiral-network {c}x{c}"] = tasks.make("chiral-network", cells=(c, c))
+    rng = np.random.default_rng(0)
+    out = {}
+    for name, task in cases.items():
+        X = rng.uniform(-1, 1, (population, task.dimension))
+        task.evaluate(X[:1])  # compile
+        best = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            task.evaluate(X)
+            best = min(best, (time.perf_counter() - t0) / population)
+        out[name] = {"n_elements": task.structure.n_elements, "s_per_solve": best}
+    return out
+
+
+def warm_start(name: str, lone: dict[str, dict]) -> np.ndarray:
+    """The whole task's design vector of the lone-beam designs: their vectors side by side."""
+    return np.concatenate([np.asarray(lone[b]["best_x"]) for b in WHOLE_TASKS[name]])
+
+
+def whole_records(settings: Settings, name: str, x0: np.ndarray) -> list[dict]:
+    """Cold starts over the task's seeds and one warm start from ``x0``."""
+    budget = settings.whole_budget[name]
+    hyper = {"x0": [float(v) for v in np.clip(x0, -1, 1)], "sigma0": settings.warm_sigma}
+    warm = _sweep(settings, "whole-warm", [name], [0], budget, hyper)
+    for r in warm:
+        r["warm"] = True
+    cold = _sweep(settings, "whole", [name], settings.whole_seeds.get(name, []), budget)
+    return warm + cold
+
+
+def evaluate_whole(settings: Settings, name: str, lone: dict[str, dict]) -> dict:
+    """Design task ``name`` whole; score the lone and the whole designs on it; write files."""
+    out, figures = Path(settings.out), Path(settings.figures)
+    task = tasks.make(name)
+    x_lone = warm_start(name, lone)
+    records = whole_records(settings, name, x_lone)
+    best = min(records, key=lambda r: r["best_error"])
+    x_whole = np.asarray(best["best_x"])
+    solved = {"lone": task.solve(x_lone), "whole": task.solve(x_whole)}
+    summary = {
+        "task": name,
+        "n_elements": task.structure.n_elements,
+        "dimension": task.dimension,
+        "lone_beam_tasks": list(WHOLE_TASKS[name]),
+        "lone_beam_errors": [lone[b]["best_error"] for b in WHOLE_TASKS[name]],
+        "paper_lone_beam_errors": [hmenv.paper.BEST_ERRORS[b] for b in WHOLE_TASKS[name]],
+        "lone_design_error": solved["lone"].error,
+        "whole_design_error": solved["whole"].error,
+        "whole_step_errors": solved["whole"].info["step_errors"].tolist(),
+        "whole_converged": solved["whole"].info["converged"].tolist(),
+        "whole_left_plane": solved["whole"].info["left_plane"].tolist(),
+        "runs": [
+            {k: r[k] for k in ("seed", "budget", "best_error", "n_evaluations", "wall_time")}
+            | {"warm": bool(r.get("warm")), "history": r["history"]}
+            for r in records
+        ],
+        "best_run": {"seed": best["seed"], "warm": bool(best.get("warm"))},
     }
+    if name == "chiral-network":
+        summary |= network_summary(out, figures, task, x_lone, x_whole)
+    else:
+        rec = rerun_log.open_recording(out / f"{name}.rrd")
+        design = task.space.decode(x_whole)
+        res = task.solve(x_whole).result
+        rerun_log.log_morph(rec, task.structure, design, res, task.targets, prefix=name)
+        rerun_log.close_recording(rec)
+        plot_robot(task, solved, figures / f"robot-{name}.png", name)
+    if name == "gripper-robot-quarter":
+        plot_budget(records, figures / "robot-gripper-quarter-budget.png", name)
+    return summary
 
 
-def arm_errors(robot, nodes, beam_targets) -> np.ndarray:
-    """(k, n_steps) Eq. 14 of each arm in its beam's frame against its kind's targets."""
-    shapes = robot.arm_shapes(nodes)  # (S, k, n + 1, 3)
-    targets = np.stack([beam_targets[kind] for kind in robot.arm_kinds], axis=1)
-    return hmenv.relative_error(shapes, targets).T
+def network_summary(out, figures, task, x_lone, x_whole) -> dict:
+    """The Fig. 8d sweep of both designs, the mean wall errors, the recording and the figure."""
+    sweeps = {k: network_sweep(x) for k, x in (("lone", x_lone), ("whole", x_whole))}
+    summary = {}
+    for kind, (sweep_task, sol) in sweeps.items():
+        walls = wall_errors(sweep_task, sol.result.nodes)
+        summary[f"{kind}_sweep"] = {
+            "field_mT": list(SWEEP_MT),
+            "aligned_error": sol.info["step_errors"].tolist(),
+            "mean_wall_error": walls.mean(axis=1).tolist(),
+            "max_wall_error": walls.max(axis=1).tolist(),
+            "converged": sol.info["converged"].tolist(),
+            "left_plane": sol.info["left_plane"].tolist(),
+        }
+    sweep_task, sol = sweeps["whole"]
+    rec = rerun_log.open_recording(out / "chiral-network.rrd")
+    design = sweep_task.space.decode(x_whole)
+    rerun_log.log_morph(rec, sweep_task.structure, design, sol.result, sweep_task.targets,
+                        prefix="chiral-network")  # fmt: skip
+    rerun_log.close_recording(rec)
+    summary["timing"] = timing()
+    plot_network(sweeps, summary, figures / "robot-chiral-network.png")
+    return summary
 
 
-def plot_robot(robot, result, targets, path, title, labels) -> None:
-    """PNG of the deformed structure at the end of each field step, targets dashed."""
+def _segments(ax, structure, nodes, style, color, lw=1.3, planar=True):
+    mm = 1e3
+    for s in nodes[structure.elements] * mm:
+        if planar:
+            ax.plot(s[:, 0], s[:, 2], style, color=color, lw=lw)
+        else:
+            ax.plot(*s.T, style, color=color, lw=lw)
+
+
+def plot_network(sweeps, summary, path) -> None:
+    """Lattice at 30 mT (lone and whole designs, aligned on the target) and error vs field."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    mm = 1e3
-    el = robot.structure.elements
-    planar = not np.any(robot.structure.nodes[:, 1])
-    if planar:
-        n = result.n_steps
-        fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.8), squeeze=False)
-        for k, ax in enumerate(axes[0]):
-            for shape, style, color in ((targets[k], "--", "0.6"), (result.nodes[k], "-", None)):
-                seg = shape[el] * mm
-                for s in seg:
-                    ax.plot(s[:, 0], s[:, 2], style, color=color or STEP_COLORS[k % 4], lw=1.4)
-            ref = robot.structure.nodes[el] * mm
-            for s in ref:
-                ax.plot(s[:, 0], s[:, 2], ":", color="0.85", lw=0.8)
-            ax.set_aspect("equal")
-            ax.set_title(labels[k], fontsize=9)
-            ax.set_xlabel("x (mm)")
-        axes[0, 0].set_ylabel("z (mm)")
-    else:
-        fig = plt.figure(figsize=(5.0 * result.n_steps, 4.6))
-        for k in range(result.n_steps):
-            ax = fig.add_subplot(1, result.n_steps, k + 1, projection="3d")
-            for shape, style, color in ((targets[k], "--", "0.55"), (result.nodes[k], "-", None)):
-                for s in shape[el] * mm:
-                    ax.plot(*s.T, style, color=color or STEP_COLORS[k % 4], lw=1.3)
-            lo, hi = (result.nodes[k] * mm).min(axis=0), (result.nodes[k] * mm).max(axis=0)
-            ax.set_box_aspect(np.maximum(hi - lo, 1.0))
-            ax.set_title(labels[k], fontsize=9)
-            ax.set_xlabel("x (mm)")
-            ax.set_ylabel("y (mm)")
-            ax.set_zlabel("z (mm)")
-    fig.suptitle(title, fontsize=10)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.3))
+    for ax, kind in zip(axes[:2], ("lone", "whole"), strict=True):
+        task, sol = sweeps[kind]
+        st = task.structure
+        _segments(ax, st, st.nodes, ":", "0.8", 0.8)
+        _segments(ax, st, task.targets[0], "--", "0.45")
+        aligned = objective.kabsch(sol.result.nodes[0], task.targets[0])
+        _segments(ax, st, aligned, "-", "tab:blue" if kind == "whole" else "tab:red")
+        s = summary[f"{kind}_sweep"]
+        ax.set_title(
+            f"{kind}-{'structure' if kind == 'whole' else 'beam'} design at 30 mT: Eq. 14 "
+            f"{100 * s['aligned_error'][0]:.2f} %, walls {100 * s['mean_wall_error'][0]:.2f} %",
+            fontsize=9,
+        )
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("z (mm)")
+    ax = axes[2]
+    for kind, color in (("lone", "tab:red"), ("whole", "tab:blue")):
+        s = summary[f"{kind}_sweep"]
+        ax.plot(s["field_mT"], 100 * np.array(s["aligned_error"]), "o-", color=color,
+                label=f"{kind}: Eq. 14, aligned")  # fmt: skip
+        ax.plot(s["field_mT"], 100 * np.array(s["mean_wall_error"]), "s--", color=color,
+                label=f"{kind}: mean wall")  # fmt: skip
+    ax.set(xlabel="|B| along +z (mT)", ylabel="error (%)", yscale="log",
+           title="error against field (target: the 30 mT lattice)")  # fmt: skip
+    ax.legend(fontsize=8)
+    fig.suptitle("chiral network (2 x 2 cells, corner clamped); dashed grey: target", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def _record(out, name, robot, result, targets) -> None:
-    rec = rerun_log.open_recording(out / f"{name}.rrd")
-    rerun_log.log_morph(rec, robot.structure, robot.design, result, targets, prefix=name)
-    rerun_log.close_recording(rec)
+def plot_robot(task, solved, path, name) -> None:
+    """3-D shapes of the robot at each field step (lone design red, whole blue, target dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    st = task.structure
+    fig = plt.figure(figsize=(5.0 * task.n_steps, 4.6))
+    for k in range(task.n_steps):
+        ax = fig.add_subplot(1, task.n_steps, k + 1, projection="3d")
+        _segments(ax, st, task.targets[k], "--", "0.5", planar=False)
+        for kind, color in (("lone", "tab:red"), ("whole", "tab:blue")):
+            _segments(ax, st, solved[kind].result.nodes[k], "-", color, planar=False)
+        pts = np.concatenate([task.targets[k], solved["whole"].result.nodes[k]]) * 1e3
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        ax.set_box_aspect(np.maximum(hi - lo, 1.0))
+        b = ", ".join(f"{v:.1f}" for v in millitesla(solved["whole"].info["fields"][k]))
+        ax.set_title(
+            f"step {k + 1}, B = ({b}) mT: lone {100 * solved['lone'].info['step_errors'][k]:.2f} %,"
+            f" whole {100 * solved['whole'].info['step_errors'][k]:.2f} %",
+            fontsize=8,
+        )
+        ax.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
+    fig.suptitle(f"{name}: lone-beam design (red) and whole-structure design (blue), "
+                 "mean arm error per step; dashed: targets", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
-def _field_label(b) -> str:
-    return "B = (" + ", ".join(f"{v:.1f}" for v in millitesla(b)) + ") mT"
+def plot_budget(records, path, name) -> None:
+    """Best error so far against forward solves, one line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for r in records:
+        h = r["history"]
+        label = "warm start" if r.get("warm") else f"seed {r['seed']}"
+        ax.plot(h["n_evaluations"], 100 * np.array(h["best_error"]), label=label)
+    ax.axhline(100 * hmenv.paper.BEST_ERRORS["gripper-quarter"], color="k", ls=":",
+               label="paper (lone finger) 1.74 %")  # fmt: skip
+    ax.set(xlabel="forward solves", ylabel="best error (%)", yscale="log", title=name)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
-def simulate_robot(name, robot, beam_tasks, out, settings) -> dict:
-    """Simulate ``robot`` whole, write its recording and PNG; returns its summary."""
-    beam_targets = [t.targets for t in beam_tasks]
-    n_steps = robot.design.n_steps
-    if beam_targets[0].shape[0] != n_steps:  # the network: its one 30 mT target at every field
-        beam_targets = [np.repeat(t, n_steps, axis=0) for t in beam_targets]
-    result = hmenv.simulate(robot.structure, robot.design)
-    errors = arm_errors(robot, result.nodes, beam_targets)
-    targets = robot.targets(beam_targets)
-    _record(out, name, robot, result, targets)
-    labels = [_field_label(b) for b in robot.design.fields]
-    summary = {
-        "robot": robot.name,
-        "beam_tasks": [t.name for t in beam_tasks],
-        "n_nodes": robot.structure.n_nodes,
-        "n_elements": robot.structure.n_elements,
-        "fields_T": robot.design.fields.tolist(),
-        "converged": result.converged.tolist(),
-        "jumped": result.jumped.tolist(),
-        "arm_kinds": robot.arm_kinds.tolist(),
-        "arm_errors": errors.tolist(),
-        "kind_mean_error": [errors[robot.arm_kinds == k].mean(axis=0).tolist()
-                            for k in range(len(beam_tasks))],
-    }  # fmt: skip
-    # Each kind's beam alone, as a cantilever under the robot's fields (seen in its frame).
-    singles = [hmenv.simulate(t.structure, _beam_design(robot, k)).nodes
-               for k, t in enumerate(beam_tasks)]  # fmt: skip
-    summary["single_beam_errors"] = [
-        hmenv.relative_error(n, t).tolist() for n, t in zip(singles, beam_targets, strict=True)
-    ]
-    shapes = robot.arm_shapes(result.nodes)
-    dev = [np.abs(shapes[:, i] - singles[k]).max() for i, k in enumerate(robot.arm_kinds)]
-    summary["max_arm_deviation_from_single_beam_over_L"] = float(max(dev) / beam_tasks[0].length)
-    if robot.name == "chiral-network" and settings.explicit_network:
-        explicit = hmenv.simulate(
-            robot.structure, robot.design, solver="explicit", record_path=False,
-            time_step=settings.network_time_step,
-        )  # fmt: skip
-        dist = np.linalg.norm(explicit.nodes - result.nodes, axis=-1) / beam_tasks[0].length
-        summary["explicit_converged"] = explicit.converged.tolist()
-        summary["explicit_static_mean_distance_over_L"] = dist.mean(axis=-1).tolist()
-        summary["explicit_static_max_distance_over_L"] = dist.max(axis=-1).tolist()
-    per_step = (" / ".join(f"{100 * v:.2f}" for v in e) for e in summary["kind_mean_error"])
-    title = f"{name}, arm error per field step: " + ", ".join(
-        f"{t.name} {e} %" for t, e in zip(beam_tasks, per_step, strict=True)
-    )
-    plot_robot(robot, result, targets, out / f"{name}.png", title, labels)
-    return summary
-
-
-def _beam_design(robot, kind) -> hmenv.Design:
-    """The single-beam design of arm kind ``kind``, back in its beam's frame, with the robot's
-    fields seen in that frame."""
-    arm = int(np.flatnonzero(robot.arm_kinds == kind)[0])
-    q = robot.arm_rotations[arm]
-    return hmenv.Design(robot.design.magnetization[robot.arm_elements[arm]] @ q,
-                        robot.design.fields @ q)  # fmt: skip
+def _files(settings: Settings, name: str) -> list[Path]:
+    files = [Path(settings.figures) / f"robot-{name}.png", Path(settings.out) / f"{name}.rrd"]
+    if name == "gripper-robot-quarter":
+        files.append(Path(settings.figures) / "robot-gripper-quarter-budget.png")
+    return files
 
 
 def run(settings: Settings) -> dict:
-    """The whole experiment; returns the summary per robot (also in ``<out>/summary.json``)."""
+    """The whole experiment; returns the summary per task (also in ``<out>/summary.json``)."""
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
+    Path(settings.figures).mkdir(parents=True, exist_ok=True)
     (out / "settings.json").write_text(json.dumps(dataclasses.asdict(settings), indent=2))
-    designs = optimise(settings)
     path = out / "summary.json"
     summary = json.loads(path.read_text()) if path.exists() else {}
-    fields = [[0.0, 0.0, b * 1e-3] for b in settings.network_fields_mt]
-    builders = {
-        **{f"swimmer-{t.split('-')[1]}": (lambda t=t: robots.swimmer(designs[t]), [t])
-           for t in SWIMMER_TASKS},
-        **{f"gripper-{t.split('-')[1]}": (lambda t=t: robots.gripper(designs[t]), [t])
-           for t in GRIPPER_TASKS},
-        "chiral-network": (
-            lambda: robots.chiral_network([designs[t] for t in NETWORK_TASKS], fields=fields,
-                                          cells=tuple(settings.cells)),
-            list(NETWORK_TASKS),
-        ),
-    }  # fmt: skip
-    for name, (build, task_names) in builders.items():
-        done = name in summary and all((out / f"{name}{x}").exists() for x in (".png", ".rrd"))
-        if done:
+    lone = lone_designs(settings)
+    for name in settings.tasks:
+        if name in summary and all(f.exists() for f in _files(settings, name)):
             logger.info("%s: done, skipped", name)
             continue
-        beam_tasks = [hmenv.tasks.make(t) for t in task_names]
-        summary[name] = simulate_robot(name, build(), beam_tasks, out, settings)
-        summary[name]["beam_design_errors"] = [
-            float(t.evaluate(t.space.encode(designs[t.name])[None])[0]) for t in beam_tasks
-        ]
+        summary[name] = evaluate_whole(settings, name, lone)
+        # another process may have written other tasks meanwhile: merge, then write
+        done = json.loads(path.read_text()) if path.exists() else {}
+        summary = done | {name: summary[name]}
         path.write_text(json.dumps(summary, indent=2))
-        logger.info("%s: %s", name, summary[name]["kind_mean_error"])
+        s = summary[name]
+        logger.info("%s: lone design %.2f %%, whole design %.2f %%", name,
+                    100 * s["lone_design_error"], 100 * s["whole_design_error"])  # fmt: skip
     return summary
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--agent", default="cmaes")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    p.add_argument("--budget", type=int, default=None, help="solves per run (task's own)")
+    p.add_argument("--tasks", nargs="+", choices=list(WHOLE_TASKS), default=list(WHOLE_TASKS))
     p.add_argument("--out", default="results/robots")
-    p.add_argument("--no-explicit", action="store_true", help="skip the explicit network run")
-    p.add_argument(
-        "--quick", action="store_true", help="300 solves, seed 0, no explicit run (smoke test)"
-    )
+    p.add_argument("--figures", default="docs", help="directory of the PNGs")
+    p.add_argument("--lone-seeds", nargs="+", type=int, default=[0, 1, 2],
+                   help="seeds per lone-beam task")  # fmt: skip
+    p.add_argument("--quick", action="store_true", help="200 solves, one seed (smoke test)")
     return p
 
 
 def settings_from_args(argv=None) -> Settings:
     args = parser().parse_args(argv)
-    settings = Settings(
-        agent=args.agent, seeds=args.seeds, budget=args.budget, out=args.out,
-        explicit_network=not args.no_explicit,
-    )  # fmt: skip
+    settings = Settings(agent=args.agent, tasks=args.tasks, out=args.out, figures=args.figures,
+                        lone_seeds=args.lone_seeds)  # fmt: skip
     if args.quick:
-        settings = dataclasses.replace(settings, seeds=[0], budget=300, explicit_network=False)
+        settings = dataclasses.replace(
+            settings,
+            lone_seeds=[0],
+            lone_budget=200,
+            whole_seeds={t: [0] for t in WHOLE_TASKS},
+            whole_budget=dict.fromkeys(WHOLE_TASKS, 200),
+        )
     return settings
 
 
 def main(argv=None) -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    summary = run(settings_from_args(argv))
-    for name, s in summary.items():
-        errors = ", ".join(f"{100 * np.sum(e):.2f} %" for e in s["kind_mean_error"])
-        logger.info("%-16s arm errors (Eq. 17 per kind): %s", name, errors)
+    run(settings_from_args(argv))
 
 
 if __name__ == "__main__":

@@ -34,8 +34,18 @@ def _assert_chords_of_equal_arcs(nodes):
     assert np.all(chords <= L / N * (1 + 1e-9)) and np.all(chords > 0.99 * L / N)
 
 
+WHOLE_STRUCTURE = (
+    "chiral-network",
+    "chiral-network-per-wall",
+    "swimmer-robot-parabola",
+    "swimmer-robot-sine",
+    "gripper-robot-sine",
+    "gripper-robot-quarter",
+)
+
+
 def test_registry_lists_the_paper_cases():
-    assert tasks.names() == tuple(CASES)
+    assert tasks.names() == (*CASES, *WHOLE_STRUCTURE)
 
 
 @pytest.mark.parametrize("name", CASES)
