@@ -88,8 +88,10 @@ def test_every_registered_task_makes_an_env_and_steps(name):
     env.reset(seed=0)
     _, _, info = _step(env, env.action_space.sample())
     task = env.unwrapped.task
-    assert info["nodes"].shape == (task.n_steps, 21, 3)
-    assert info["magnetization"].shape == (20, 3) and info["fields"].shape == (task.n_steps, 3)
+    n_nodes, n_elements = task.structure.n_nodes, task.structure.n_elements
+    assert info["nodes"].shape == (task.n_steps, n_nodes, 3)
+    assert info["magnetization"].shape == (n_elements, 3)
+    assert info["fields"].shape == (task.n_steps, 3)
     assert info["converged"].shape == info["step_errors"].shape == (task.n_steps,)
 
 

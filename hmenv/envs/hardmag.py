@@ -12,6 +12,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..objective import WHOLE
 from ..physics.simulate import SOLVERS
 from ..plotting import render_frame
 from ..tasks import FAMILIES, Task, check_families, make, sample_targets
@@ -110,6 +111,11 @@ class HardMagBeamEnv(gym.Env):
             )
         if not isinstance(random_targets, bool | np.bool_):
             raise ValueError(f"random_targets: expected a bool, got {random_targets!r}")
+        if random_targets and self.task.comparison != WHOLE:
+            raise ValueError(
+                f"random_targets: random curves are cantilever targets; task {self.task.name!r} "
+                "is a whole structure"
+            )
         self.solver = solver
         self.render_mode = render_mode
         self.random_targets = bool(random_targets)
