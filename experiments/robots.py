@@ -383,6 +383,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", default="docs", help="directory of the PNGs")
     p.add_argument("--lone-seeds", nargs="+", type=int, default=[0, 1, 2],
                    help="seeds per lone-beam task")  # fmt: skip
+    p.add_argument("--cold-seeds", nargs="*", type=int, default=None,
+                   help="cold-start seeds of the tasks that have them")  # fmt: skip
     p.add_argument("--quick", action="store_true", help="200 solves, one seed (smoke test)")
     return p
 
@@ -391,6 +393,9 @@ def settings_from_args(argv=None) -> Settings:
     args = parser().parse_args(argv)
     settings = Settings(agent=args.agent, tasks=args.tasks, out=args.out, figures=args.figures,
                         lone_seeds=args.lone_seeds)  # fmt: skip
+    if args.cold_seeds is not None:
+        cold = {t: list(args.cold_seeds) if s else [] for t, s in settings.whole_seeds.items()}
+        settings = dataclasses.replace(settings, whole_seeds=cold)
     if args.quick:
         settings = dataclasses.replace(
             settings,

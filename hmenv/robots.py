@@ -335,7 +335,8 @@ def chiral_network(
 
     Each beam was designed as a cantilever, its root clamped. In the network the joints turn
     freely (only the clamped ones are held), so the whole network does not simply repeat the
-    single beams' shapes: see the README (Robots and beam networks) for how far it departs.
+    single beams' shapes; the task ``chiral-network`` designs the lattice whole (see the
+    README, Robots and beam networks).
     """
     beam = _default_beam("network-1") if beam is None else beam
     designs = list(beam_designs)

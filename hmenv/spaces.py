@@ -1,7 +1,8 @@
 """Design spaces: a flat vector u in [-1, 1]^d  <->  a :class:`~hmenv.design.Design` (SI).
 
 A :class:`DesignSpace` has a magnetization *domain* applied per segment (a run of consecutive
-elements sharing one magnetization) and one *field step* spec per applied field. The vector is
+elements sharing one magnetization, or any elements given by an explicit element-to-segment
+map, :meth:`DesignSpace.mapped`) and one *field step* spec per applied field. The vector is
 laid out as ``[segment 0 | segment 1 | ... | field step 0 | field step 1 | ...]``; fixed field
 steps take no coordinates. :attr:`DesignSpace.labels` names every coordinate.
 
