@@ -259,28 +259,39 @@ def _overrides(value) -> dict:
 def write_magnetization_table(path: str | Path, task: tasks.Task, design: Design) -> Path:
     """Write the per-segment magnetization of ``design`` as CSV (:data:`TABLE_COLUMNS`).
 
-    One row per segment of ``task.space``: its element range (1-based, inclusive), |M| (kA/m),
-    θᴹ (degrees from +x towards +z, in [0, 360)), the components (A/m) and the shear modulus
-    (kPa, the design's graded value or the structure's), each the mean over the segment.
+    One row per segment of ``task.space``: its elements (1-based ranges, inclusive, joined by
+    ";" where a mapped segment spans several arms), |M| (kA/m), θᴹ (degrees from +x towards
+    +z, in [0, 360)), the components (A/m; in the frame of the beam an arm is a turned copy
+    of, for a space with rotations) and the shear modulus (kPa, the design's graded value or
+    the structure's), each the mean over the segment.
     """
     g = task.structure.shear_modulus if design.shear_modulus is None else design.shear_modulus
+    mag = np.asarray(design.magnetization, float)
+    if task.space.rotations is not None:
+        mag = np.einsum("eji,ej->ei", task.space.rotations, mag)
+    segment = task.space.element_segment()
     path = Path(path)
     with path.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(TABLE_COLUMNS)
-        start = 0
-        for s, size in enumerate(task.space.segment_sizes):
-            m = design.magnetization[start : start + size].mean(axis=0)
+        for s in range(task.space.n_segments):
+            elements = np.flatnonzero(segment == s)
+            m = mag[elements].mean(axis=0)
             theta = np.degrees(np.arctan2(m[2], m[0])) % 360.0
             writer.writerow(
                 [
                     s + 1,
-                    f"{start + 1}-{start + size}",
+                    _ranges(elements + 1),
                     f"{np.linalg.norm(m) / 1e3:.6g}",
                     f"{theta:.6g}",
                     *(f"{c + 0.0:.6g}" for c in m),  # + 0.0: no "-0"
-                    f"{g[start : start + size].mean() / 1e3:.6g}",
+                    f"{g[elements].mean() / 1e3:.6g}",
                 ]
             )
-            start += size
     return path
+
+
+def _ranges(indices: np.ndarray) -> str:
+    """Sorted ints as inclusive runs: [1, 2, 21, 22] -> "1-2;21-22"."""
+    breaks = np.flatnonzero(np.diff(indices) != 1) + 1
+    return ";".join(f"{r[0]}-{r[-1]}" for r in np.split(indices, breaks))
