@@ -178,3 +178,18 @@ def test_robot_tasks_solve_the_whole_robot_in_3d():
     assert task.dimension == tasks.make("gripper-quarter").dimension
     err = task.evaluate(np.zeros((1, task.dimension)))
     assert np.isfinite(err).all() and err[0] > 0
+
+
+def test_the_magnetization_table_of_a_mapped_space_lists_each_segment_s_elements(tmp_path):
+    from hmenv import designio
+
+    task = tasks.make("chiral-network")
+    robot = tasks.case("chiral-network").robot([(0, 0, 0.03)], (2, 2))
+    x = np.random.default_rng(8).uniform(-1, 1, task.dimension)
+    path = designio.write_magnetization_table(tmp_path / "m.csv", task, task.space.decode(x))
+    rows = [line.split(",") for line in path.read_text().splitlines()[1:]]
+    assert len(rows) == 40
+    walls = np.flatnonzero(robot.arm_kinds == 3)  # type 4, its segment 0 is row 31
+    assert rows[30][1] == ";".join(f"{e[0] + 1}-{e[1] + 1}" for e in robot.arm_elements[walls])
+    beam = tasks.make("network-4").space.decode(x[60:80]).magnetization[0]  # in its own frame
+    np.testing.assert_allclose([float(v) for v in rows[30][4:7]], beam, rtol=1e-5, atol=1e-3)
