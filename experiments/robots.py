@@ -9,7 +9,8 @@
 2. *Whole-structure design*: CMA-ES on the whole-structure tasks (``chiral-network``,
    ``swimmer-robot-*``, ``gripper-robot-*``, see :mod:`hmenv.tasks`): cold starts over
    ``whole_seeds`` and one run warm-started from the lone-beam design (its design vector is the
-   whole task's: the 4 wall designs side by side for the network).
+   whole task's: the 4 wall designs side by side for the network). The whole-structure design
+   is the best of these runs, or the warm start itself where no run found better.
 3. Each whole task scores both designs on the assembled structure; the network also through the
    Fig. 8d sweep 30, 50, 100, 150, 200 mT (error per field, and the mean wall error: each wall
    in its own frame after the whole network's alignment). Timing of one solve of the network
@@ -183,8 +184,12 @@ def evaluate_whole(settings: Settings, name: str, lone: dict[str, dict]) -> dict
     x_lone = warm_start(name, lone)
     records = whole_records(settings, name, x_lone)
     best = min(records, key=lambda r: r["best_error"])
-    x_whole = np.asarray(best["best_x"])
-    solved = {"lone": task.solve(x_lone), "whole": task.solve(x_whole)}
+    solved = {"lone": task.solve(x_lone), "whole": task.solve(np.asarray(best["best_x"]))}
+    # The warm start is a candidate too (CMA-ES samples around it without evaluating it).
+    kept_lone = solved["lone"].error < solved["whole"].error
+    if kept_lone:
+        solved["whole"] = solved["lone"]
+    x_whole = x_lone if kept_lone else np.asarray(best["best_x"])
     summary = {
         "task": name,
         "n_elements": task.structure.n_elements,
@@ -202,7 +207,10 @@ def evaluate_whole(settings: Settings, name: str, lone: dict[str, dict]) -> dict
             | {"warm": bool(r.get("warm")), "history": r["history"]}
             for r in records
         ],
-        "best_run": {"seed": best["seed"], "warm": bool(best.get("warm"))},
+        "search_best_error": best["best_error"],
+        "best_run": "the warm start itself (no search found better)"
+        if kept_lone
+        else {"seed": best["seed"], "warm": bool(best.get("warm"))},
     }
     if name == "chiral-network":
         summary |= network_summary(out, figures, task, x_lone, x_whole)
