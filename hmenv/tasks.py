@@ -492,7 +492,7 @@ class NetworkCase:
 
     def robot(self, fields: npt.ArrayLike, cells: Sequence[int]) -> robots.Robot:
         """The lattice (with zero magnetization) under ``fields`` (n_steps, 3) T."""
-        cells = tuple(cells)
+        cells = tuple(cells) if isinstance(cells, Sequence | np.ndarray) else (cells,)
         if len(cells) != 2 or not all(
             isinstance(c, int) and not isinstance(c, bool) and 1 <= c <= MAX_CELLS for c in cells
         ):
