@@ -1,0 +1,157 @@
+"""Convergence of full 3-D static solves on random designs (issue 20), and the planar check.
+
+Design vectors are drawn uniformly from each task's space [-1, 1]^d. The swimmer and gripper
+robots are built whole from a decoded tentacle / finger design (half the draws from each of the
+two tasks of that robot); the lone beams of every task are solved with ``symmetry="none"``.
+
+    python -m experiments.stalls [--n 500] [--seed 0] [--save-stalled FILE]
+    python -m experiments.stalls --planar FILE [--n 1000]   # save, or compare with, FILE
+
+``--save-stalled`` writes every design that did not converge (JSON: task, robot, vector).
+``--planar FILE`` solves ``n`` random planar designs (``symmetry="planar"``, spread over the
+beam tasks) and saves their equilibria to FILE (.npz), or, if FILE exists, prints the largest
+difference from it in units of L.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+import hmenv
+
+#: The robots and the tasks whose beam each is built from.
+ROBOTS = {
+    "swimmer": ("swimmer-parabola", "swimmer-sine"),
+    "gripper": ("gripper-sine", "gripper-quarter"),
+}
+
+
+def robot_of(kind: str, task: hmenv.tasks.Task, u: np.ndarray) -> hmenv.robots.Robot:
+    """The ``kind`` robot ("swimmer" or "gripper") of the design vector ``u`` of ``task``."""
+    builder = hmenv.robots.swimmer if kind == "swimmer" else hmenv.robots.gripper
+    return builder(task.space.decode(u))
+
+
+def draw(task: hmenv.tasks.Task, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, d) design vectors uniform in the task's space."""
+    return rng.uniform(-1.0, 1.0, (n, task.dimension))
+
+
+def run_robot(kind: str, n: int, seed: int) -> list[dict]:
+    """One record per design: task, vector, converged, jumped, reason, iterations."""
+    rng = np.random.default_rng(seed)
+    records = []
+    names = ROBOTS[kind]
+    for i in range(n):
+        task = hmenv.tasks.make(names[i % len(names)])
+        u = draw(task, 1, rng)[0]
+        robot = robot_of(kind, task, u)
+        res = hmenv.simulate(robot.structure, robot.design, record_path=False)
+        records.append(_record(task.name, kind, u, res.converged, res.jumped, res.reason))
+    return records
+
+
+def run_beam(name: str, n: int, seed: int) -> list[dict]:
+    """As :func:`run_robot`, for the lone beam of task ``name`` in 3-D (symmetry "none")."""
+    task = hmenv.tasks.make(name)
+    X = draw(task, n, np.random.default_rng(seed))
+    records = []
+    for u in X:
+        res = hmenv.simulate(
+            task.structure, task.space.decode(u), record_path=False, symmetry="none"
+        )
+        records.append(_record(name, None, u, res.converged, res.jumped, res.reason))
+    return records
+
+
+def _record(task, robot, u, converged, jumped, reason) -> dict:
+    return {
+        "task": task,
+        "robot": robot,
+        "vector": [float(v) for v in u],
+        "converged": bool(np.all(converged)),
+        "jumped": bool(np.any(jumped)),
+        "reason": next((r for r in reason if r), ""),
+    }
+
+
+def table(n: int, seed: int) -> tuple[list[str], list[dict]]:
+    """The table's lines and every record."""
+    lines = ["| structure | converged | jumped | not converged: reason | s per solve |"]
+    lines.append("|---|---|---|---|---|")
+    everything = []
+    rows = [(kind, lambda k=kind: run_robot(k, n, seed)) for kind in ROBOTS]
+    rows += [(f"{name} (none)", lambda m=name: run_beam(m, n, seed)) for name in _beam_tasks()]
+    for label, run in rows:
+        t0 = time.perf_counter()
+        records = run()
+        dt = (time.perf_counter() - t0) / n
+        ok = sum(r["converged"] for r in records)
+        jumped = sum(r["jumped"] for r in records)
+        reasons = Counter(r["reason"] for r in records if not r["converged"])
+        why = "; ".join(f"{c}x {r}" for r, c in reasons.items()) or "-"
+        lines.append(f"| {label} | {ok}/{n} ({100 * ok / n:.1f} %) | {jumped} | {why} | {dt:.4f} |")
+        print(lines[-1], flush=True)
+        everything += records
+    return lines, everything
+
+
+def _beam_tasks() -> tuple[str, ...]:
+    return hmenv.tasks.names()
+
+
+def planar(path: Path, n: int, seed: int) -> None:
+    """Save (or compare with) the planar equilibria of ``n`` random designs."""
+    rng = np.random.default_rng(seed)
+    names = [m for m in _beam_tasks()]
+    per = -(-n // len(names))
+    nodes, rotations = [], []
+    length = 1.0
+    t0 = time.perf_counter()
+    for name in names:
+        task = hmenv.tasks.make(name)
+        length = task.length
+        for u in draw(task, per, rng):
+            res = hmenv.simulate(
+                task.structure, task.space.decode(u), record_path=False, symmetry="planar"
+            )
+            nodes.append(res.nodes / length)
+            rotations.append(res.rotations)
+    nodes, rotations = np.stack(nodes), np.stack(rotations)
+    print(f"{nodes.shape[0]} planar designs solved in {time.perf_counter() - t0:.1f} s")
+    if not path.exists():
+        np.savez_compressed(path, nodes=nodes, rotations=rotations)
+        print(f"saved {path}")
+        return
+    ref = np.load(path)
+    dx = np.nanmax(np.abs(nodes - ref["nodes"]))
+    dr = np.nanmax(np.abs(rotations - ref["rotations"]))
+    same_nan = np.array_equal(np.isnan(nodes), np.isnan(ref["nodes"]))
+    print(f"largest node difference {dx:.3e} L, rotation difference {dr:.3e}; NaN same: {same_nan}")
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=500, help="designs per row")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--save-stalled", type=Path, help="JSON file of the failed designs")
+    parser.add_argument("--planar", type=Path, help=".npz of planar equilibria to save/compare")
+    args = parser.parse_args(argv)
+    if args.planar is not None:
+        planar(args.planar, args.n, args.seed)
+        return
+    _, records = table(args.n, args.seed)
+    if args.save_stalled is not None:
+        failed = [r for r in records if not r["converged"]]
+        args.save_stalled.write_text(json.dumps(failed, indent=1))
+        print(f"{len(failed)} failed designs written to {args.save_stalled}")
+
+
+if __name__ == "__main__":
+    main()
