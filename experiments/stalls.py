@@ -112,7 +112,6 @@ def planar(path: Path, n: int, seed: int) -> None:
     names = [m for m in _beam_tasks()]
     per = -(-n // len(names))
     nodes, rotations = [], []
-    length = 1.0
     t0 = time.perf_counter()
     for name in names:
         task = hmenv.tasks.make(name)
@@ -121,10 +120,10 @@ def planar(path: Path, n: int, seed: int) -> None:
             res = hmenv.simulate(
                 task.structure, task.space.decode(u), record_path=False, symmetry="planar"
             )
-            nodes.append(res.nodes / length)
-            rotations.append(res.rotations)
-    nodes, rotations = np.stack(nodes), np.stack(rotations)
-    print(f"{nodes.shape[0]} planar designs solved in {time.perf_counter() - t0:.1f} s")
+            nodes.append((res.nodes / length).ravel())
+            rotations.append(res.rotations.ravel())
+    nodes, rotations = np.concatenate(nodes), np.concatenate(rotations)  # tasks differ in shape
+    print(f"{per * len(names)} planar designs solved in {time.perf_counter() - t0:.1f} s")
     if not path.exists():
         np.savez_compressed(path, nodes=nodes, rotations=rotations)
         print(f"saved {path}")
