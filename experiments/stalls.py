@@ -6,11 +6,15 @@ two tasks of that robot); the lone beams of every task are solved with ``symmetr
 
     python -m experiments.stalls [--n 500] [--seed 0] [--save-stalled FILE]
     python -m experiments.stalls --planar FILE [--n 1000]   # save, or compare with, FILE
+    python -m experiments.stalls --explicit STALLED.json --out FILE.jsonl [--duration 4]
 
 ``--save-stalled`` writes every design that did not converge (JSON: task, robot, vector).
 ``--planar FILE`` solves ``n`` random planar designs (``symmetry="planar"``, spread over the
 beam tasks) and saves their equilibria to FILE (.npz), or, if FILE exists, prints the largest
-difference from it in units of L.
+difference from it in units of L. ``--explicit`` solves each design of a ``--save-stalled``
+file with the static solver and with the explicit one (damped dynamics, ``duration`` s per
+field step), both with the field's out-of-plane imperfection :data:`IMPERFECTION`, and appends
+the largest node distance between them (fraction of L) to FILE.jsonl; a rerun resumes.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import argparse
 import json
 import time
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +35,9 @@ ROBOTS = {
     "swimmer": ("swimmer-parabola", "swimmer-sine"),
     "gripper": ("gripper-sine", "gripper-quarter"),
 }
+
+#: Out-of-plane field part (fraction of |B|, along +y) of the explicit comparison.
+IMPERFECTION = 1e-4
 
 
 def robot_of(kind: str, task: hmenv.tasks.Task, u: np.ndarray) -> hmenv.robots.Robot:
@@ -135,13 +143,91 @@ def planar(path: Path, n: int, seed: int) -> None:
     print(f"largest node difference {dx:.3e} L, rotation difference {dr:.3e}; NaN same: {same_nan}")
 
 
+def case_of(record: dict) -> tuple[hmenv.Structure, hmenv.Design, str]:
+    """(structure, design, symmetry) of a record of :func:`run_robot` or :func:`run_beam`."""
+    task = hmenv.tasks.make(record["task"])
+    u = np.asarray(record["vector"], float)
+    if record["robot"]:
+        robot = robot_of(record["robot"], task, u)
+        return robot.structure, robot.design, "auto"
+    return task.structure, task.space.decode(u), "none"
+
+
+def imperfect(design: hmenv.Design, fraction: float) -> hmenv.Design:
+    """``design`` with the field part ``fraction`` |B| along +y added to each step (as the
+    explicit solver's ``imperfection``)."""
+    tilt = fraction * np.linalg.norm(design.fields, axis=1)
+    fields = design.fields + tilt[:, None] * np.array([0.0, 1.0, 0.0])
+    return hmenv.Design(design.magnetization, fields, design.shear_modulus)
+
+
+def against_explicit(record: dict, duration: float) -> dict:
+    """Static and explicit equilibria of one record, with the imperfection, compared."""
+    structure, design, symmetry = case_of(record)
+    length = float(structure.element_lengths().sum())
+    static = hmenv.simulate(
+        structure, imperfect(design, IMPERFECTION), record_path=False, symmetry=symmetry
+    )
+    perfect = hmenv.simulate(structure, design, record_path=False, symmetry=symmetry)
+    t0 = time.perf_counter()
+    dynamic = hmenv.simulate(
+        structure, design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
+        record_path=False,
+    )  # fmt: skip
+    return {
+        **record,
+        "static_converged": bool(static.converged.all()),
+        "perfect_converged": bool(perfect.converged.all()),
+        "explicit_converged": bool(dynamic.converged.all()),
+        "distance": float(np.abs(static.nodes - dynamic.nodes).max() / length),
+        "perfect_distance": float(np.abs(perfect.nodes - dynamic.nodes).max() / length),
+        "explicit_seconds": time.perf_counter() - t0,
+    }
+
+
+def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
+    """:func:`against_explicit` for every distinct design of ``stalled``, appended to ``out``."""
+    records, seen = [], set()
+    for r in json.loads(stalled.read_text()):
+        key = (r["robot"], tuple(r["vector"]))
+        if key not in seen:
+            seen.add(key)
+            records.append(r)
+    done = set()
+    if out.exists():
+        done = {(r["robot"], tuple(r["vector"])) for r in map(json.loads, out.open())}
+    todo = [r for r in records if (r["robot"], tuple(r["vector"])) not in done]
+    print(f"{len(records)} distinct designs, {len(todo)} to run")
+    with ThreadPoolExecutor(2) as pool, out.open("a") as f:
+        for row in pool.map(lambda r: against_explicit(r, duration), todo):
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+    rows = [json.loads(line) for line in out.open()]
+    worst = max(rows, key=lambda r: r["distance"])
+    print(
+        f"{len(rows)} compared: static converged {sum(r['static_converged'] for r in rows)}, "
+        f"explicit converged {sum(r['explicit_converged'] for r in rows)}, within 1 % of L "
+        f"{sum(r['distance'] <= 0.01 for r in rows)}; largest distance {worst['distance']:.2e} L "
+        f"({worst['task']}, {worst['robot']}); without the imperfection in the static solve, "
+        f"within 1 % {sum(r['perfect_distance'] <= 0.01 for r in rows)}"
+    )
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=500, help="designs per row")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--save-stalled", type=Path, help="JSON file of the failed designs")
     parser.add_argument("--planar", type=Path, help=".npz of planar equilibria to save/compare")
+    parser.add_argument("--explicit", type=Path, help="a --save-stalled file to compare")
+    parser.add_argument("--out", type=Path, help="JSONL results of --explicit")
+    parser.add_argument("--duration", type=float, default=4.0, help="s per step (explicit)")
     args = parser.parse_args(argv)
+    if args.explicit is not None:
+        if args.out is None:
+            parser.error("--explicit needs --out")
+        compare_explicit(args.explicit, args.out, args.duration)
+        return
     if args.planar is not None:
         planar(args.planar, args.n, args.seed)
         return

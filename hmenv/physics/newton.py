@@ -203,21 +203,23 @@ def _factor(band, work, diag, shift, n, bw):
 
 
 @njit(cache=True)
-def _negative_curvature_step(x, r, field, energy, system, scratch):
+def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
     """Move (x, r) along the tangent's most negative curvature direction to lower energy.
 
-    ``work`` holds the Cholesky factor of the tangent shifted just enough to be positive
-    definite, so a few inverse iterations isolate the unstable mode. The direction's sign is
-    fixed by a deterministic rule, so the same problem always takes the same branch.
-    Returns False if no step along it lowers the energy. ``system`` and ``scratch`` as in
-    :func:`_minimise`; uses ``delta`` and ``grad`` of the scratch as work space.
+    ``work`` holds the Cholesky factor of the tangent shifted to be positive definite, so
+    ``iterations`` inverse iterations isolate the unstable mode. The direction's sign is fixed
+    by a deterministic rule (the tie-break between the mirror-image branches of a symmetric
+    pair): the mode's largest component is positive after the iterations from a fixed start,
+    and that side is tried first. Returns False if no step along it lowers the energy.
+    ``system`` and ``scratch`` as in :func:`_minimise`; uses ``delta`` and ``grad`` of the
+    scratch as work space.
     """
     rod, inv_len, diag, n, bw = system
     dof = rod.dof
     tmp, band, work, v, x_try, r_try, ws, rtmp, rout = scratch
     for i in range(n):
         v[i] = math.sin(12.9898 * (i + 1) + 78.233)  # deterministic, generic start
-    for _ in range(6):
+    for _ in range(iterations):
         for i in range(n):
             tmp[i] = diag[i] * v[i]
         cholesky_solve_inplace(work, n, bw, tmp)
@@ -240,6 +242,37 @@ def _negative_curvature_step(x, r, field, energy, system, scratch):
                 return True
         scale *= 0.5
     return False
+
+
+@njit(cache=True)
+def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
+    """Leave the unstable stationary point (x, r) along negative curvature, lowering the energy.
+
+    ``work`` holds the factor of the tangent (``band``) plus ``shift`` times the metric. A
+    shift far above the most negative eigenvalue leaves inverse iteration unable to separate
+    the unstable mode from the softest stable ones (the common case on a robot, whose identical
+    arms go unstable together with tiny, nearly equal eigenvalues): when six iterations give
+    no descent, the shift is lowered to within 10 % of the least that keeps the factor
+    positive definite, and more iterations isolate the unstable modes. Returns False if that
+    fails too.
+    """
+    if _descend_along_mode(x, r, field, energy, 6, system, scratch):
+        return True
+    _, _, diag, n, bw = system
+    band, work = scratch[1], scratch[2]
+    lo = 0.0
+    hi = shift
+    for _ in range(80):
+        mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
+        if _factor(band, work, diag, mid, n, bw):
+            hi = mid
+        else:
+            lo = mid
+        if lo > 0.0 and hi - lo < 0.1 * lo:
+            break
+    if not _factor(band, work, diag, hi, n, bw):
+        return False
+    return _descend_along_mode(x, r, field, energy, 40, system, scratch)
 
 
 @njit(cache=True)
@@ -300,7 +333,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
                 # Close to a stationary point that is not a minimum (a bifurcation, or a limit
                 # point): leave it along the direction of negative curvature, as any
                 # imperfection would make damped dynamics do.
-                if not _negative_curvature_step(x, r, field, energy, system, scratch):
+                if not _negative_curvature_step(x, r, field, energy, shift, system, scratch):
                     return _DIVERGED, it + 1, size
                 continue
         else:
