@@ -76,6 +76,8 @@ OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE = 0, 1, 2, 3, 4, 5
 NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = 0, 1, 2
 #: Newton steps in a row that may fail to shrink the smallest step so far before giving up.
 STALL_LIMIT = 3
+#: Further descents after a failed jump, each from 10 times further along the ramp.
+JUMP_RETRIES = 3
 # Corrector outcomes.
 _CONVERGED, _DIVERGED, _NAN = 0, 1, 2
 
@@ -203,6 +205,28 @@ def _factor(band, work, diag, shift, n, bw):
 
 
 @njit(cache=True)
+def _least_shift(band, work, diag, start, n, bw):
+    """The least s with band + s diag positive definite, found from above to within 10 %
+    (bisection from ``start``, raised fourfold until it works); -1 if none up to 1e12.
+    Overwrites ``work``."""
+    hi = start
+    while not _factor(band, work, diag, hi, n, bw):
+        hi *= 4.0
+        if hi > 1e12:
+            return -1.0
+    lo = 0.0
+    for _ in range(80):
+        mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
+        if _factor(band, work, diag, mid, n, bw):
+            hi = mid
+        else:
+            lo = mid
+        if lo > 0.0 and hi - lo < 0.1 * lo:
+            break
+    return hi
+
+
+@njit(cache=True)
 def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
     """Move (x, r) along the tangent's most negative curvature direction to lower energy.
 
@@ -253,24 +277,15 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
     the unstable mode from the softest stable ones (the common case on a robot, whose identical
     arms go unstable together with tiny, nearly equal eigenvalues): when six iterations give
     no descent, the shift is lowered to within 10 % of the least that keeps the factor
-    positive definite, and more iterations isolate the unstable modes. Returns False if that
-    fails too.
+    positive definite (:func:`_least_shift`), and more iterations isolate the unstable modes.
+    Returns False if that fails too.
     """
     if _descend_along_mode(x, r, field, energy, 6, system, scratch):
         return True
     _, _, diag, n, bw = system
     band, work = scratch[1], scratch[2]
-    lo = 0.0
-    hi = shift
-    for _ in range(80):
-        mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
-        if _factor(band, work, diag, mid, n, bw):
-            hi = mid
-        else:
-            lo = mid
-        if lo > 0.0 and hi - lo < 0.1 * lo:
-            break
-    if not _factor(band, work, diag, hi, n, bw):
+    least = _least_shift(band, work, diag, shift, n, bw)
+    if least < 0.0 or not _factor(band, work, diag, least, n, bw):
         return False
     return _descend_along_mode(x, r, field, energy, 40, system, scratch)
 
@@ -321,11 +336,21 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
         if not math.isfinite(energy):
             return _NAN, it, size
         if not _factor(band, work, diag, 0.0, n, bw):
-            shift = max(shift, 1e-6)
-            while not _factor(band, work, diag, shift, n, bw):
-                shift *= 4.0
-                if shift > 1e12:
+            if rod.planar:
+                shift = max(shift, 1e-6)
+                while not _factor(band, work, diag, shift, n, bw):
+                    shift *= 4.0
+                    if shift > 1e12:
+                        return _DIVERGED, it, size
+            else:
+                # In 3-D, several modes may be unstable together with tiny eigenvalues (a
+                # robot's identical arms at a bifurcation): a fixed floor would dwarf them
+                # and crawl, so shift to twice the least that makes the tangent definite.
+                least = _least_shift(band, work, diag, 1e-6, n, bw)
+                if least < 0.0:
                     return _DIVERGED, it, size
+                shift = max(shift, 2.0 * least)
+                _factor(band, work, diag, shift, n, bw)
             for i in range(n):
                 delta[i] = -grad[i]
             cholesky_solve_inplace(work, n, bw, delta)
@@ -463,6 +488,16 @@ def field_at(b_prev, d_field, load, out):
     for i in range(3):
         out[i] = b_prev[i] + load * d_field[i]
     return out
+
+
+@njit(cache=True)
+def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
+    """The shifted descent at ``field`` from (x_back, r_back) into (x, r) after a limit point
+    or bifurcation; returns :func:`_minimise`'s (outcome, iterations, last step)."""
+    x[:, :] = x_back
+    r[:, :, :] = r_back
+    limit = int(opts.max_shifted_iterations)
+    return _minimise(x, r, field, tol, limit, limit, system, scratch)
 
 
 @njit(cache=True)
@@ -613,19 +648,21 @@ def solve(model, loads, opts, certify, out, path):
                     outcome = _DIVERGED  # left the path: treat as a failure and cut back
             if outcome != _CONVERGED and trial <= opts.min_load_increment:
                 # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
-                x[:, :] = x_back
-                r[:, :, :] = r_back
-                outcome, it, size = _minimise(
-                    x,
-                    r,
-                    field,
-                    tol,
-                    int(opts.max_shifted_iterations),
-                    int(opts.max_shifted_iterations),
-                    system,
-                    scratch,
-                )
+                outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
                 iters += it
+                # At the critical load itself the unstable mode's curvature can be below what
+                # the energy resolves (the predictor, bounded in rotation, creeps up to it in
+                # tiny increments): descend from a little further along the ramp instead.
+                for _ in range(JUMP_RETRIES):
+                    if outcome == _CONVERGED or load + trial >= 1.0:
+                        break
+                    trial = min(max(10.0 * trial, opts.min_load_increment), 1.0 - load)
+                    tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
+                    field_at(b_prev, d_field, load + trial, field)
+                    outcome, it, size = _jump(
+                        x, r, x_back, r_back, field, tol, opts, system, scratch
+                    )
+                    iters += it
                 if outcome == _CONVERGED:
                     out.jumped[k] = True
                     it = 0  # the next increment may grow again
