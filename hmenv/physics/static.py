@@ -23,9 +23,11 @@ from .result import BatchResult, Path, SimulationResult
 
 REASONS = {
     newton.OK: "",
-    newton.MAX_TOTAL: "iteration limit reached before the end of the field ramp",
-    newton.NOT_FINITE: "the state became non-finite",
-    newton.STALLED: "no equilibrium found: the load increment fell below its minimum",
+    newton.MAX_TOTAL: "iteration limit reached before the end of the field ramp "
+    "(raise max_total_iterations)",
+    newton.NOT_FINITE: "the state became non-finite (lower max_rotation_increment)",
+    newton.STALLED: "no equilibrium found: the load increment fell below its minimum "
+    "(lower min_load_increment, or cross-check with solver='explicit')",
     newton.SKIPPED: "not attempted: an earlier field step failed",
     newton.LEFT_PLANE: "the planar path lost out-of-plane stability",
 }
