@@ -9,7 +9,11 @@ increment of a step, and any increment where that fails, corrects at fixed load.
 corrector fails, or meets an indefinite tangent, is cut back. When the increment falls below the
 minimum, the path has reached a limit point or left an unstable equilibrium: the solver then
 minimises with a Levenberg-Marquardt shift (pseudo-transient continuation, the path that heavily
-damped dynamics would take) to the next stable equilibrium, and flags the jump.
+damped dynamics would take) to the next stable equilibrium, and flags the jump. Where that
+descent fails at the critical load itself (a 3-D pitchfork, reached in tiny increments), it is
+tried again from further along the ramp; where the shifted tangent hides the unstable modes (a
+robot's identical arms, unstable together), the shift is tightened to the least that keeps it
+positive definite (see docs/model.md, "Limit points and bifurcations in 3-D").
 """
 
 from __future__ import annotations
