@@ -209,10 +209,10 @@ def _factor(band, work, diag, shift, n, bw):
 
 
 @njit(cache=True)
-def _least_shift(band, work, diag, start, n, bw):
-    """The least s with band + s diag positive definite, found from above to within 10 %
-    (bisection from ``start``, raised fourfold until it works); -1 if none up to 1e12.
-    Overwrites ``work``."""
+def _least_shift(band, work, diag, start, precision, n, bw):
+    """The least s with band + s diag positive definite, found from above to within the
+    fraction ``precision`` (bisection from ``start``, raised fourfold until it works); -1 if
+    none up to 1e12. Overwrites ``work``."""
     hi = start
     while not _factor(band, work, diag, hi, n, bw):
         hi *= 4.0
@@ -225,7 +225,7 @@ def _least_shift(band, work, diag, start, n, bw):
             hi = mid
         else:
             lo = mid
-        if lo > 0.0 and hi - lo < 0.1 * lo:
+        if lo > 0.0 and hi - lo < precision * lo:
             break
     return hi
 
@@ -288,14 +288,14 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
         return True
     _, _, diag, n, bw = system
     band, work = scratch[1], scratch[2]
-    least = _least_shift(band, work, diag, shift, n, bw)
+    least = _least_shift(band, work, diag, shift, 0.1, n, bw)
     if least < 0.0 or not _factor(band, work, diag, least, n, bw):
         return False
     return _descend_along_mode(x, r, field, energy, 40, system, scratch)
 
 
 @njit(cache=True)
-def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
+def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scratch):
     """Newton iterations at a fixed field from (x, r). Returns (outcome, iterations, last step).
 
     Where the tangent is indefinite, a Levenberg-Marquardt shift (a multiple of ``diag``) makes
@@ -305,6 +305,8 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
     _CONVERGED, ``work`` holds the Cholesky factor of the final tangent. ``tol`` bounds the
     last Newton step (rad, fraction of element length). It gives up after ``max_iter``
     iterations, or after ``stall_limit`` steps in a row that do not shrink the smallest step.
+    A fresh shift is at least 1e-6, or with ``tight_shift`` (the 3-D descents after a limit
+    point) within twice the least that makes the tangent positive definite.
 
     ``system`` and ``scratch`` are the tuples described at the top of this module.
     """
@@ -340,21 +342,25 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
         if not math.isfinite(energy):
             return _NAN, it, size
         if not _factor(band, work, diag, 0.0, n, bw):
-            if rod.planar:
+            if not tight_shift:
                 shift = max(shift, 1e-6)
                 while not _factor(band, work, diag, shift, n, bw):
                     shift *= 4.0
                     if shift > 1e12:
                         return _DIVERGED, it, size
             else:
-                # In 3-D, several modes may be unstable together with tiny eigenvalues (a
-                # robot's identical arms at a bifurcation): a fixed floor would dwarf them
-                # and crawl, so shift to twice the least that makes the tangent definite.
-                least = _least_shift(band, work, diag, 1e-6, n, bw)
-                if least < 0.0:
-                    return _DIVERGED, it, size
-                shift = max(shift, 2.0 * least)
-                _factor(band, work, diag, shift, n, bw)
+                # Several modes may be unstable together with tiny eigenvalues (a robot's
+                # identical arms at a 3-D bifurcation): a fixed floor would dwarf them and
+                # crawl, so a fresh shift is within twice the least that makes the tangent
+                # definite; a running one is raised fourfold until it works.
+                if shift == 0.0:
+                    shift = _least_shift(band, work, diag, 1e-6, 1.0, n, bw)
+                    if shift < 0.0:
+                        return _DIVERGED, it, size
+                while not _factor(band, work, diag, shift, n, bw):
+                    shift *= 4.0
+                    if shift > 1e12:
+                        return _DIVERGED, it, size
             for i in range(n):
                 delta[i] = -grad[i]
             cholesky_solve_inplace(work, n, bw, delta)
@@ -501,7 +507,7 @@ def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
     x[:, :] = x_back
     r[:, :, :] = r_back
     limit = int(opts.max_shifted_iterations)
-    return _minimise(x, r, field, tol, limit, limit, system, scratch)
+    return _minimise(x, r, field, tol, limit, limit, not system[0].planar, system, scratch)
 
 
 @njit(cache=True)
@@ -644,13 +650,22 @@ def solve(model, loads, opts, certify, out, path):
                 # is solved to full tolerance.
                 tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
                 outcome, it, size = _minimise(
-                    x, r, field, tol, int(opts.max_iterations), STALL_LIMIT, system, scratch
+                    x,
+                    r,
+                    field,
+                    tol,
+                    int(opts.max_iterations),
+                    STALL_LIMIT,
+                    False,
+                    system,
+                    scratch,
                 )
                 iters += it
                 far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
                 if outcome == _CONVERGED and far:
                     outcome = _DIVERGED  # left the path: treat as a failure and cut back
-            if outcome != _CONVERGED and trial <= opts.min_load_increment:
+            at_limit = outcome != _CONVERGED and trial <= opts.min_load_increment
+            if at_limit:
                 # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
                 outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
                 iters += it
@@ -704,7 +719,7 @@ def solve(model, loads, opts, certify, out, path):
             else:
                 x[:, :] = x_back
                 r[:, :, :] = r_back
-                if trial <= opts.min_load_increment:
+                if at_limit:  # every descent failed: nothing smaller to try
                     out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
                     break
                 d_load = max(0.5 * trial, opts.min_load_increment)
