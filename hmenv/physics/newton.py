@@ -9,7 +9,11 @@ increment of a step, and any increment where that fails, corrects at fixed load.
 corrector fails, or meets an indefinite tangent, is cut back. When the increment falls below the
 minimum, the path has reached a limit point or left an unstable equilibrium: the solver then
 minimises with a Levenberg-Marquardt shift (pseudo-transient continuation, the path that heavily
-damped dynamics would take) to the next stable equilibrium, and flags the jump.
+damped dynamics would take) to the next stable equilibrium, and flags the jump. Where that
+descent fails at the critical load itself (a 3-D pitchfork, reached in tiny increments), it is
+tried again from further along the ramp; where the shifted tangent hides the unstable modes (a
+robot's identical arms, unstable together), the shift is tightened to the least that keeps it
+positive definite (see docs/model.md, "Limit points and bifurcations in 3-D").
 """
 
 from __future__ import annotations
@@ -83,6 +87,8 @@ OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE = 0, 1, 2, 3, 4, 5
 NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = 0, 1, 2
 #: Newton steps in a row that may fail to shrink the smallest step so far before giving up.
 STALL_LIMIT = 3
+#: Further descents after a failed jump, each from 10 times further along the ramp.
+JUMP_RETRIES = 3
 # Corrector outcomes.
 _CONVERGED, _DIVERGED, _NAN = 0, 1, 2
 
@@ -210,21 +216,45 @@ def _factor(band, work, diag, shift, n, bw):
 
 
 @njit(cache=True)
-def _negative_curvature_step(x, r, field, energy, system, scratch):
+def _least_shift(band, work, diag, start, precision, n, bw):
+    """The least s with band + s diag positive definite, found from above to within the
+    fraction ``precision`` (bisection from ``start``, raised fourfold until it works); -1 if
+    none up to 1e12. Overwrites ``work``."""
+    hi = start
+    while not _factor(band, work, diag, hi, n, bw):
+        hi *= 4.0
+        if hi > 1e12:
+            return -1.0
+    lo = 0.0
+    for _ in range(80):
+        mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
+        if _factor(band, work, diag, mid, n, bw):
+            hi = mid
+        else:
+            lo = mid
+        if lo > 0.0 and hi - lo < precision * lo:
+            break
+    return hi
+
+
+@njit(cache=True)
+def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
     """Move (x, r) along the tangent's most negative curvature direction to lower energy.
 
-    ``work`` holds the Cholesky factor of the tangent shifted just enough to be positive
-    definite, so a few inverse iterations isolate the unstable mode. The direction's sign is
-    fixed by a deterministic rule, so the same problem always takes the same branch.
-    Returns False if no step along it lowers the energy. ``system`` and ``scratch`` as in
-    :func:`_minimise`; uses ``delta`` and ``grad`` of the scratch as work space.
+    ``work`` holds the Cholesky factor of the tangent shifted to be positive definite, so
+    ``iterations`` inverse iterations isolate the unstable mode. The direction's sign is fixed
+    by a deterministic rule (the tie-break between the mirror-image branches of a symmetric
+    pair): the mode's largest component is positive after the iterations from a fixed start,
+    and that side is tried first. Returns False if no step along it lowers the energy.
+    ``system`` and ``scratch`` as in :func:`_minimise`; uses ``delta`` and ``grad`` of the
+    scratch as work space.
     """
     rod, inv_len, diag, n, bw = system
     dof = rod.dof
     tmp, band, work, v, x_try, r_try, ws, rtmp, rout = scratch
     for i in range(n):
         v[i] = math.sin(12.9898 * (i + 1) + 78.233)  # deterministic, generic start
-    for _ in range(6):
+    for _ in range(iterations):
         for i in range(n):
             tmp[i] = diag[i] * v[i]
         cholesky_solve_inplace(work, n, bw, tmp)
@@ -250,7 +280,29 @@ def _negative_curvature_step(x, r, field, energy, system, scratch):
 
 
 @njit(cache=True)
-def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
+def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
+    """Leave the unstable stationary point (x, r) along negative curvature, lowering the energy.
+
+    ``work`` holds the factor of the tangent (``band``) plus ``shift`` times the metric. A
+    shift far above the most negative eigenvalue leaves inverse iteration unable to separate
+    the unstable mode from the softest stable ones (the common case on a robot, whose identical
+    arms go unstable together with tiny, nearly equal eigenvalues): when six iterations give
+    no descent, the shift is lowered to within 10 % of the least that keeps the factor
+    positive definite (:func:`_least_shift`), and more iterations isolate the unstable modes.
+    Returns False if that fails too.
+    """
+    if _descend_along_mode(x, r, field, energy, 6, system, scratch):
+        return True
+    _, _, diag, n, bw = system
+    band, work = scratch[1], scratch[2]
+    least = _least_shift(band, work, diag, shift, 0.1, n, bw)
+    if least < 0.0 or not _factor(band, work, diag, least, n, bw):
+        return False
+    return _descend_along_mode(x, r, field, energy, 40, system, scratch)
+
+
+@njit(cache=True)
+def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scratch):
     """Newton iterations at a fixed field from (x, r). Returns (outcome, iterations, last step).
 
     Where the tangent is indefinite, a Levenberg-Marquardt shift (a multiple of ``diag``) makes
@@ -260,6 +312,8 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
     _CONVERGED, ``work`` holds the Cholesky factor of the final tangent. ``tol`` bounds the
     last Newton step (rad, fraction of element length). It gives up after ``max_iter``
     iterations, or after ``stall_limit`` steps in a row that do not shrink the smallest step.
+    A fresh shift is at least 1e-6, or with ``tight_shift`` (the 3-D descents after a limit
+    point) within twice the least that makes the tangent positive definite.
 
     ``system`` and ``scratch`` are the tuples described at the top of this module.
     """
@@ -295,11 +349,25 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
         if not math.isfinite(energy):
             return _NAN, it, size
         if not _factor(band, work, diag, 0.0, n, bw):
-            shift = max(shift, 1e-6)
-            while not _factor(band, work, diag, shift, n, bw):
-                shift *= 4.0
-                if shift > 1e12:
-                    return _DIVERGED, it, size
+            if not tight_shift:
+                shift = max(shift, 1e-6)
+                while not _factor(band, work, diag, shift, n, bw):
+                    shift *= 4.0
+                    if shift > 1e12:
+                        return _DIVERGED, it, size
+            else:
+                # Several modes may be unstable together with tiny eigenvalues (a robot's
+                # identical arms at a 3-D bifurcation): a fixed floor would dwarf them and
+                # crawl, so a fresh shift is within twice the least that makes the tangent
+                # definite; a running one is raised fourfold until it works.
+                if shift == 0.0:
+                    shift = _least_shift(band, work, diag, 1e-6, 1.0, n, bw)
+                    if shift < 0.0:
+                        return _DIVERGED, it, size
+                while not _factor(band, work, diag, shift, n, bw):
+                    shift *= 4.0
+                    if shift > 1e12:
+                        return _DIVERGED, it, size
             for i in range(n):
                 delta[i] = -grad[i]
             cholesky_solve_inplace(work, n, bw, delta)
@@ -307,7 +375,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, system, scratch):
                 # Close to a stationary point that is not a minimum (a bifurcation, or a limit
                 # point): leave it along the direction of negative curvature, as any
                 # imperfection would make damped dynamics do.
-                if not _negative_curvature_step(x, r, field, energy, system, scratch):
+                if not _negative_curvature_step(x, r, field, energy, shift, system, scratch):
                     return _DIVERGED, it + 1, size
                 continue
         else:
@@ -438,6 +506,16 @@ def field_at(b_prev, d_field, load, out):
     for i in range(3):
         out[i] = b_prev[i] + load * d_field[i]
     return out
+
+
+@njit(cache=True)
+def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
+    """The shifted descent at ``field`` from (x_back, r_back) into (x, r) after a limit point
+    or bifurcation; returns :func:`_minimise`'s (outcome, iterations, last step)."""
+    x[:, :] = x_back
+    r[:, :, :] = r_back
+    limit = int(opts.max_shifted_iterations)
+    return _minimise(x, r, field, tol, limit, limit, not system[0].planar, system, scratch)
 
 
 @njit(cache=True)
@@ -582,27 +660,38 @@ def solve(model, loads, opts, certify, out, path):
                 # is solved to full tolerance.
                 tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
                 outcome, it, size = _minimise(
-                    x, r, field, tol, int(opts.max_iterations), STALL_LIMIT, system, scratch
+                    x,
+                    r,
+                    field,
+                    tol,
+                    int(opts.max_iterations),
+                    STALL_LIMIT,
+                    False,
+                    system,
+                    scratch,
                 )
                 iters += it
                 far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
                 if outcome == _CONVERGED and far:
                     outcome = _DIVERGED  # left the path: treat as a failure and cut back
-            if outcome != _CONVERGED and trial <= opts.min_load_increment:
+            at_limit = outcome != _CONVERGED and trial <= opts.min_load_increment
+            if at_limit:
                 # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
-                x[:, :] = x_back
-                r[:, :, :] = r_back
-                outcome, it, size = _minimise(
-                    x,
-                    r,
-                    field,
-                    tol,
-                    int(opts.max_shifted_iterations),
-                    int(opts.max_shifted_iterations),
-                    system,
-                    scratch,
-                )
+                outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
                 iters += it
+                # At the critical load itself the unstable mode's curvature can be below what
+                # the energy resolves (the predictor, bounded in rotation, creeps up to it in
+                # tiny increments): descend from a little further along the ramp instead.
+                for _ in range(JUMP_RETRIES):
+                    if outcome == _CONVERGED or load + trial >= 1.0:
+                        break
+                    trial = min(max(10.0 * trial, opts.min_load_increment), 1.0 - load)
+                    tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
+                    field_at(b_prev, d_field, load + trial, field)
+                    outcome, it, size = _jump(
+                        x, r, x_back, r_back, field, tol, opts, system, scratch
+                    )
+                    iters += it
                 if outcome == _CONVERGED:
                     out.jumped[k] = True
                     it = 0  # the next increment may grow again
@@ -645,7 +734,7 @@ def solve(model, loads, opts, certify, out, path):
             else:
                 x[:, :] = x_back
                 r[:, :, :] = r_back
-                if trial <= opts.min_load_increment:
+                if at_limit:  # every descent failed: nothing smaller to try
                     out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
                     break
                 d_load = max(0.5 * trial, opts.min_load_increment)
