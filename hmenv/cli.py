@@ -413,6 +413,13 @@ def benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address")
     p.add_argument(
+        "--symmetry",
+        choices=SYMMETRIES,
+        default=None,
+        help="the tasks' physics: auto (realizable, the paper tasks' default), planar (the "
+        "paper's idealisation), none (3-D); default: each task's own",
+    )
+    p.add_argument(
         "--hyperparameters",
         type=_json_object,
         default={},

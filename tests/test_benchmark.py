@@ -431,3 +431,15 @@ def test_paper_table_sits_beside_the_published_errors():
     assert set(paper_tables.PUBLISHED) == {
         "table1", "table2", "table3", "swimmer-parabola", "swimmer-sine",
     }  # fmt: skip
+
+
+def test_a_sweep_takes_the_tasks_physics_and_keeps_it_apart(tmp_path):
+    from hmenv.benchmark import Settings, run_sweep
+
+    common = dict(agents=["random"], tasks=["table3"], seeds=[0], budget=3, out=str(tmp_path))
+    run_sweep(Settings(**common, symmetry="planar"))
+    run_sweep(Settings(**common))  # the task's own physics: another run, not a resumed one
+    records = [json.loads(line) for line in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert sorted(str(r["symmetry"]) for r in records) == ["None", "planar"]
+    with pytest.raises(ValueError, match="symmetry"):
+        Settings(**common, symmetry="flat")

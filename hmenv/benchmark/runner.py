@@ -33,6 +33,7 @@ import numpy as np
 
 from .. import suites
 from .. import tasks as _tasks
+from ..physics.static import SYMMETRIES
 from .store import RunStore, SweepLock, job_key
 
 #: Threshold of the summary's "solves to reach" column (a fraction: 1 %).
@@ -83,6 +84,9 @@ class Settings:
     """Per agent name, keyword overrides of its defaults."""
     suite: str | None = None
     """A suite of :mod:`hmenv.suites` (its instances are the tasks), or None (paper tasks)."""
+    symmetry: str | None = None
+    """The tasks' physics (``hmenv.tasks.Task.symmetry``: auto, planar, none), or None for
+    each task's own (auto for the paper's tasks)."""
 
     def __post_init__(self):
         agents = _agents()
@@ -100,6 +104,8 @@ class Settings:
         _check_int("workers", self.workers, 1)
         if self.backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {self.backend!r}")
+        if self.symmetry is not None and self.symmetry not in SYMMETRIES:
+            raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {self.symmetry!r}")
         known = _tasks.names() if self.suite is None else tuple(_suite(self.suite).tasks)
         if self.suite is None and not self.tasks:
             raise ValueError("tasks: expected at least one task (or a suite)")
@@ -135,7 +141,7 @@ class Settings:
             t: resolve_task(t, self.suite).budget if budget is None else budget for t in names
         }
         return [
-            Job(a, t, s, budgets[t], self.hyperparameters.get(a, {}), self.suite)
+            Job(a, t, s, budgets[t], self.hyperparameters.get(a, {}), self.suite, self.symmetry)
             for a in self.agents
             for t in names
             for s in self.seeds
@@ -152,15 +158,20 @@ class Job:
     budget: int
     hyperparameters: dict = field(default_factory=dict, hash=False)
     suite: str | None = None
+    symmetry: str | None = None
 
     @property
     def key(self) -> str:
-        return job_key(self.agent, self.task, self.seed, self.budget, self.hyperparameters)
+        return job_key(
+            self.agent, self.task, self.seed, self.budget, self.hyperparameters, self.symmetry
+        )
 
 
-def resolve_task(name: str, suite: str | None = None) -> _tasks.Task:
-    """The paper task ``name``, or the instance ``name`` of ``suite``."""
-    return _tasks.make(name) if suite is None else _suite(suite).tasks[name]
+def resolve_task(name: str, suite: str | None = None, symmetry: str | None = None) -> _tasks.Task:
+    """The paper task ``name``, or the instance ``name`` of ``suite``, with ``symmetry`` (None:
+    the task's own)."""
+    task = _tasks.make(name) if suite is None else _suite(suite).tasks[name]
+    return task if symmetry is None else dataclasses.replace(task, symmetry=symmetry)
 
 
 def task_class(name: str, suite: str | None = None) -> str:
@@ -196,7 +207,7 @@ class Trace:
 
 def run_job(job: Job) -> dict:
     """Run one job; returns its JSON record (module docstring)."""
-    task = resolve_task(job.task, job.suite)
+    task = resolve_task(job.task, job.suite, job.symmetry)
     trace = Trace()
     agent = _agents().make(job.agent, **job.hyperparameters)
     result = agent.run(task, job.budget, job.seed, callback=trace)

@@ -28,14 +28,16 @@ REJECTED_NAME = "runs.rejected.jsonl"
 LOCK_NAME = "sweep.lock"
 
 
-def job_key(agent, task, seed, budget, hyperparameters) -> str:
-    """The identity of a run in runs.jsonl."""
-    return json.dumps([agent, task, seed, budget, hyperparameters], sort_keys=True)
+def job_key(agent, task, seed, budget, hyperparameters, symmetry=None) -> str:
+    """The identity of a run in runs.jsonl (``symmetry`` only where a sweep set one, so the
+    keys of earlier records stay as they were)."""
+    parts = [agent, task, seed, budget, hyperparameters]
+    return json.dumps(parts if symmetry is None else [*parts, symmetry], sort_keys=True)
 
 
 def record_key(record: dict) -> str:
     """:func:`job_key` of a stored record."""
-    return job_key(*(record[k] for k in KEY_FIELDS))
+    return job_key(*(record[k] for k in KEY_FIELDS), record.get("symmetry"))
 
 
 def _problem(line: bytes, required) -> tuple[dict | None, str | None]:
