@@ -268,7 +268,7 @@ def write_magnetization_table(path: str | Path, task: tasks.Task, design: Design
     g = task.structure.shear_modulus if design.shear_modulus is None else design.shear_modulus
     mag = np.asarray(design.magnetization, float)
     if task.space.rotations is not None:
-        mag = np.einsum("eji,ej->ei", task.space.rotations, mag)
+        mag = np.einsum("eji,ej->ei", np.asarray(task.space.rotations), mag)
     segment = task.space.element_segment()
     path = Path(path)
     with path.open("w", newline="") as fh:

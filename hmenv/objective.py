@@ -176,7 +176,7 @@ def score(
     nodes = np.asarray(nodes, float)
     ok = np.asarray(converged, bool) & np.isfinite(nodes).all(axis=(-2, -1))
     with np.errstate(over="ignore", invalid="ignore"):
-        x, t = comparison.parts(np.where(ok[..., None, None], nodes, 0.0), targets)
+        x, t = comparison.parts(np.where(ok[..., None, None], nodes, 0.0), np.asarray(targets))
         raw = relative_error(x, t).mean(axis=-1)
     ok &= np.isfinite(raw)
     bound = nonconverged_error(t, comparison.reach(length)).mean(axis=-1)

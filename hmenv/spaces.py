@@ -474,8 +474,8 @@ class DesignSpace:
     magnetization: Continuous | Discrete | Hybrid | Polar | Free3D
     fields: Sequence
     graded: bool = False
-    element_map: Sequence[Sequence[int]] | None = None
-    inert: Sequence[int] = ()
+    element_map: Sequence[npt.ArrayLike] | None = None
+    inert: npt.ArrayLike = ()
     rotations: npt.ArrayLike | None = None
 
     def __post_init__(self):
@@ -556,12 +556,12 @@ class DesignSpace:
     @classmethod
     def mapped(
         cls,
-        element_map: Sequence[Sequence[int]],
+        element_map: Sequence[npt.ArrayLike],
         n_elements: int,
-        magnetization: Continuous | Discrete | Hybrid | Free3D,
+        magnetization: Continuous | Discrete | Hybrid | Polar | Free3D,
         fields: Sequence,
         *,
-        inert: Sequence[int] = (),
+        inert: npt.ArrayLike = (),
         rotations: npt.ArrayLike | None = None,
         graded: bool = False,
     ) -> DesignSpace:
@@ -602,10 +602,10 @@ class DesignSpace:
     def element_segment(self) -> np.ndarray:
         """(n_elements,) int, the segment of each element (-1 for an inert one)."""
         if self.element_map is None:
-            return np.repeat(np.arange(self.n_segments), self.segments)
+            return np.repeat(np.arange(self.n_segments), self.segment_sizes)
         out = np.full(self.n_elements, -1, np.int64)
         for k, group in enumerate(self.element_map):
-            out[list(group)] = k
+            out[np.asarray(group, np.int64)] = k
         return out
 
     def clip(self, u: npt.ArrayLike, name: str = "u", batched: bool = False) -> np.ndarray:
@@ -636,7 +636,7 @@ class DesignSpace:
         seg_m = np.concatenate([seg_m, np.zeros((n, 1, 3))], axis=1)  # index -1: inert
         mag = seg_m[:, self.element_segment()]
         if self.rotations is not None:
-            mag = np.einsum("eij,nej->nei", self.rotations, mag)
+            mag = np.einsum("eij,nej->nei", np.asarray(self.rotations), mag)
         fields, start = np.empty((n, self.n_steps, 3)), n_mag
         for j, spec in enumerate(self.fields):
             fields[:, j] = spec.decode(u[:, start : start + len(spec.levels)])
@@ -670,7 +670,7 @@ class DesignSpace:
             )
         d_m = np.asarray(d_magnetization, float)
         if self.rotations is not None:  # M_e = Q_e M_segment
-            d_m = np.einsum("eji,ej->ei", self.rotations, d_m)
+            d_m = np.einsum("eji,ej->ei", np.asarray(self.rotations), d_m)
         active = seg >= 0  # inert elements carry no design variable
         seg_dm = np.zeros((self.n_segments, 3))
         seg_dabs = np.zeros(self.n_segments)
@@ -712,7 +712,9 @@ class DesignSpace:
             raise ValueError(f"design: has {design.n_steps} field steps, the space {self.n_steps}")
         m = np.asarray(design.magnetization, float)
         if self.rotations is not None:
-            m = np.einsum("eji,ej->ei", self.rotations, m)  # back into the domain's frame
+            m = np.einsum(
+                "eji,ej->ei", np.asarray(self.rotations), m
+            )  # back into the domain's frame
         seg = self.element_segment()
         seg_m = np.zeros((self.n_segments + 1, 3))
         np.add.at(seg_m, seg, m)  # index -1 collects the inert elements, dropped below

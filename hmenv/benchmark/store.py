@@ -37,7 +37,8 @@ def job_key(agent, task, seed, budget, hyperparameters, symmetry=None) -> str:
 
 def record_key(record: dict) -> str:
     """:func:`job_key` of a stored record."""
-    return job_key(*(record[k] for k in KEY_FIELDS), record.get("symmetry"))
+    agent, task, seed, budget, hyperparameters = (record[k] for k in KEY_FIELDS)
+    return job_key(agent, task, seed, budget, hyperparameters, record.get("symmetry"))
 
 
 def _problem(line: bytes, required) -> tuple[dict | None, str | None]:
