@@ -52,3 +52,69 @@ class Design:
                 f"magnetization: expected shape ({structure.n_elements}, 3) for this structure, "
                 f"got {self.magnetization.shape}"
             )
+
+
+@dataclass(frozen=True, eq=False)
+class DesignBatch:
+    """D designs as stacked arrays: what a population decodes to, with no Design objects.
+
+    Attributes:
+        magnetization: (D, n_elements, 3) A/m.
+        fields: (D, n_steps, 3) T.
+        shear_modulus: (D, n_elements) Pa, or None for the structure's moduli.
+
+    ``batch[i]`` is design i as a :class:`Design`; :meth:`of` stacks a list of Designs.
+    """
+
+    magnetization: np.ndarray
+    fields: np.ndarray
+    shear_modulus: np.ndarray | None = None
+
+    def __post_init__(self):
+        mag = np.array(finite_array("magnetization", self.magnetization, (None, None, 3)))
+        fields = np.array(finite_array("fields", self.fields, (mag.shape[0], None, 3)))
+        if mag.shape[0] == 0:
+            raise ValueError("designs: at least one design is needed")
+        if fields.shape[1] == 0:
+            raise ValueError("fields: at least one field step is needed")
+        object.__setattr__(self, "magnetization", mag)
+        object.__setattr__(self, "fields", fields)
+        if self.shear_modulus is not None:
+            g = np.array(positive("shear_modulus", self.shear_modulus, mag.shape[:2]))
+            object.__setattr__(self, "shear_modulus", g)
+
+    @classmethod
+    def of(cls, designs) -> DesignBatch:
+        """The batch of a sequence of :class:`Design` (the same number of field steps)."""
+        designs = list(designs)
+        if not designs:
+            raise ValueError("designs: at least one design is needed")
+        for i, d in enumerate(designs):
+            if not isinstance(d, Design):
+                raise ValueError(f"designs: item {i} is a {type(d).__name__}, not a Design")
+            if d.n_steps != designs[0].n_steps:
+                raise ValueError(
+                    f"designs: design {i} has {d.n_steps} field steps, not {designs[0].n_steps}"
+                )
+        graded = [d.shear_modulus is not None for d in designs]
+        if any(graded) and not all(graded):
+            raise ValueError("designs: either every design sets shear_modulus or none does")
+        return cls(
+            np.stack([d.magnetization for d in designs]),
+            np.stack([d.fields for d in designs]),
+            np.stack([d.shear_modulus for d in designs]) if all(graded) else None,
+        )
+
+    def __len__(self) -> int:
+        return self.magnetization.shape[0]
+
+    def __getitem__(self, i: int) -> Design:
+        g = None if self.shear_modulus is None else self.shear_modulus[i]
+        return Design(self.magnetization[i], self.fields[i], g)
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
+    @property
+    def n_steps(self) -> int:
+        return self.fields.shape[1]

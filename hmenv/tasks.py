@@ -30,7 +30,7 @@ import numpy.typing as npt
 
 from . import paper, robots
 from .describe import Domain, FieldSpec
-from .design import Design
+from .design import Design, DesignBatch
 from .objective import (
     WHOLE,
     Aligned,
@@ -193,13 +193,13 @@ class Task:
         nodes = resolve_targets(targets, self.n_steps, self.length, self.structure.n_elements)
         return dataclasses.replace(self, targets=nodes)
 
-    def _solve(self, X, solver, targets) -> tuple[list[Design], BatchResult, Score]:
+    def _solve(self, X, solver, targets) -> tuple[DesignBatch, BatchResult, Score]:
         X = self.space.clip(X, "X", batched=True)
         if targets is None:
             targets = self.targets
         else:
             targets = finite_array("targets", targets, (X.shape[0], *self.targets.shape))
-        designs = self.space.decode_batch(X)
+        designs = DesignBatch(*self.space.decode_arrays(X))  # no Design objects per candidate
         res = simulate_batch(self.structure, designs, solver=solver, symmetry=self.symmetry)
         return designs, res, score(res.nodes, res.converged, targets, self.length, self.comparison)
 

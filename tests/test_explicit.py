@@ -427,3 +427,21 @@ def test_simulate_dispatches_to_the_explicit_solver(beam, static):
     res = hmenv.simulate(beam, design, solver="explicit", duration=0.2, record_path=False)
     assert res.solver == "explicit" and res.path is None
     np.testing.assert_array_equal(res.iterations, [20_000])
+
+
+def test_explicit_options_are_one_dataclass_taken_whole_or_by_keyword(beam):
+    from hmenv.physics.explicit import ExplicitOptions
+
+    design = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[0, 0, 0.01]])
+    opts = ExplicitOptions(duration=0.2, damping=40.0)
+    by_object = solve_explicit(beam, design, opts, record_path=False)
+    by_keyword = solve_explicit(beam, design, duration=0.2, damping=40.0, record_path=False)
+    np.testing.assert_array_equal(by_object.nodes, by_keyword.nodes)
+    with pytest.raises(
+        ValueError, match=r"options: unknown explicit solver option\(s\) \['dampng'\]"
+    ):
+        solve_explicit(beam, design, dampng=40.0)
+    with pytest.raises(ValueError, match="damping: must be positive"):
+        ExplicitOptions(damping=-1.0)
+    with pytest.raises(ValueError, match="damping_model"):
+        ExplicitOptions(damping_model="viscous")

@@ -147,3 +147,21 @@ def test_graded_shear_modulus_stiffens_the_beam(beam):
     assert 0 < stiff.nodes[0, -1, 2] < soft.nodes[0, -1, 2]
     with pytest.raises(ValueError, match="magnetization_magnitude"):
         hmenv.materials.graded_shear_modulus(200e3)
+
+
+def test_simulate_batch_takes_stacked_arrays_as_it_takes_designs():
+    from hmenv.design import DesignBatch
+
+    task = hmenv.tasks.make("table1")  # graded: a shear modulus per design
+    x = np.random.default_rng(5).uniform(-1, 1, (4, task.dimension))
+    batch = DesignBatch(*task.space.decode_arrays(x))
+    designs = task.space.decode_batch(x)
+    from_arrays = hmenv.simulate_batch(task.structure, batch)
+    from_designs = hmenv.simulate_batch(task.structure, designs)
+    np.testing.assert_array_equal(from_arrays.nodes, from_designs.nodes)
+    assert len(batch) == 4 and batch[2].shear_modulus is not None
+    np.testing.assert_array_equal(DesignBatch.of(designs).magnetization, batch.magnetization)
+    with pytest.raises(ValueError, match="fields"):
+        DesignBatch(batch.magnetization, batch.fields[:2])
+    with pytest.raises(ValueError, match="designs: either every design sets shear_modulus"):
+        DesignBatch.of([designs[0], hmenv.Design(designs[1].magnetization, designs[1].fields)])

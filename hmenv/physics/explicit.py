@@ -60,10 +60,12 @@ static solver for 3-D work.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -168,39 +170,21 @@ def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_
     return float(2.0 / math.sqrt(lam))
 
 
-def solve_explicit(
-    structure: Structure,
-    design: Design,
-    *,
-    duration=2.0,
-    time_step=None,
-    damping=20.0,
-    density=DEFAULT_DENSITY,
-    record_every=1e-3,
-    record_path=True,
-    damping_model="mass",
-    axial_magnetic_force=False,
-    tolerance=DEFAULT_TOLERANCE,
-    jump_energy=DEFAULT_JUMP_ENERGY,
-    imperfection=0.0,
-) -> SimulationResult:
-    """Equilibria of ``design`` on ``structure`` by the paper's explicit dynamics (Appendix A).
+@dataclass(frozen=True)
+class ExplicitOptions:
+    """Options of the explicit solver (the paper's Appendix A settings by default).
 
-    Args:
-        structure: the rod network; clamped nodes keep their reference position and R = I,
-            pinned nodes their position.
-        design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
+    Attributes:
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
             the field ramps over the first half and is held over the second.
-        time_step: s. None (the default) takes the paper's 1e-5 s where it is stable, and
-            otherwise 0.9 of :func:`critical_time_step`, with a logged warning; a given time
-            step above the limit raises ValueError.
+        time_step: s. None takes the paper's 1e-5 s where it is stable, and otherwise 0.9 of
+            :func:`critical_time_step`, with a logged warning; a time step given above the
+            limit raises ValueError.
         damping: zeta (paper: 20); 1/s for ``damping_model="mass"`` (f = zeta m v), N s/m
             and N m s for ``"absolute"`` (f = zeta v, m = zeta omega). See the module docstring.
         density: kg/m^3 of the lumped mass and rotary inertia.
         record_every: s of simulated time between recorded frames of ``result.path``
             (rounded to whole time steps; each step's last state is always recorded).
-        record_path: record ``result.path``; False leaves it None (faster, less memory).
         damping_model: "mass" (default) or "absolute".
         axial_magnetic_force: add Eq. 13's axial force -A B1 M1 along each element.
         tolerance: a step is ``converged`` when its end residual is below this.
@@ -208,7 +192,69 @@ def solve_explicit(
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
             (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
-            never does). 0 (the default) keeps the paper's fields.
+            never does). 0 keeps the paper's fields.
+    """
+
+    duration: float = 2.0
+    time_step: float | None = None
+    damping: float = 20.0
+    density: float = DEFAULT_DENSITY
+    record_every: float = 1e-3
+    damping_model: str = "mass"
+    axial_magnetic_force: bool = False
+    tolerance: float = DEFAULT_TOLERANCE
+    jump_energy: float = DEFAULT_JUMP_ENERGY
+    imperfection: float = 0.0
+
+    def __post_init__(self):
+        for name in ("duration", "damping", "density", "tolerance", "jump_energy",
+                     "record_every"):  # fmt: skip
+            object.__setattr__(self, name, _scalar(name, getattr(self, name)))
+        if self.time_step is not None:
+            object.__setattr__(self, "time_step", _scalar("time_step", self.time_step))
+        imperfection = float(self.imperfection)
+        if not math.isfinite(imperfection) or imperfection < 0:
+            raise ValueError(f"imperfection: expected a finite number >= 0, got {imperfection!r}")
+        object.__setattr__(self, "imperfection", imperfection)
+        if self.damping_model not in DAMPING_MODELS:
+            raise ValueError(
+                f"damping_model: expected one of {DAMPING_MODELS}, got {self.damping_model!r}"
+            )
+        object.__setattr__(self, "axial_magnetic_force", bool(self.axial_magnetic_force))
+
+
+def explicit_options(options=None, **keywords) -> ExplicitOptions:
+    """An :class:`ExplicitOptions` from ``options`` (one, or None) with ``keywords`` (its
+    fields) on top; an unknown keyword raises ValueError naming it."""
+    base = ExplicitOptions() if options is None else options
+    if not isinstance(base, ExplicitOptions):
+        raise ValueError(f"options: expected ExplicitOptions, got {type(base).__name__}")
+    unknown = set(keywords) - set(ExplicitOptions.__dataclass_fields__)
+    if unknown:
+        raise ValueError(
+            f"options: unknown explicit solver option(s) {sorted(unknown)}; known: "
+            f"{sorted(ExplicitOptions.__dataclass_fields__)}"
+        )
+    return dataclasses.replace(base, **keywords) if keywords else base
+
+
+def solve_explicit(
+    structure: Structure,
+    design: Design,
+    options: ExplicitOptions | None = None,
+    *,
+    record_path: bool = True,
+    **keywords,
+) -> SimulationResult:
+    """Equilibria of ``design`` on ``structure`` by the paper's explicit dynamics (Appendix A).
+
+    Args:
+        structure: the rod network; clamped nodes keep their reference position and R = I,
+            pinned nodes their position.
+        design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
+        options: an :class:`ExplicitOptions` (default: the paper's settings).
+        record_path: record ``result.path``; False leaves it None (faster, less memory).
+        **keywords: fields of :class:`ExplicitOptions`, on top of ``options``.
 
     Returns:
         A :class:`SimulationResult` with solver "explicit": ``iterations`` counts time steps,
@@ -220,23 +266,16 @@ def solve_explicit(
     if not isinstance(design, Design):
         raise ValueError(f"design: expected a Design, got {type(design).__name__}")
     design.check_fits(structure)
-    duration = _scalar("duration", duration)
-    damping = _scalar("damping", damping)
-    density = _scalar("density", density)
-    tolerance = _scalar("tolerance", tolerance)
-    jump_energy = _scalar("jump_energy", jump_energy)
-    record_every = _scalar("record_every", record_every)
-    imperfection = float(imperfection)
-    if not math.isfinite(imperfection) or imperfection < 0:
-        raise ValueError(f"imperfection: expected a finite number >= 0, got {imperfection!r}")
+    opts = explicit_options(options, **keywords)
+    duration, density = opts.duration, opts.density
+    tolerance, jump_energy = opts.tolerance, opts.jump_energy
     perfect = design
-    if imperfection:
-        tilt = imperfection * np.linalg.norm(design.fields, axis=1)
+    if opts.imperfection:
+        tilt = opts.imperfection * np.linalg.norm(design.fields, axis=1)
         design = Design(design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0],
                         design.shear_modulus)  # fmt: skip
-    if damping_model not in DAMPING_MODELS:
-        raise ValueError(f"damping_model: expected one of {DAMPING_MODELS}, got {damping_model!r}")
     dt_crit = critical_time_step(structure, design, density=density)
+    time_step = opts.time_step
     if time_step is None:
         time_step = PAPER_TIME_STEP if PAPER_TIME_STEP <= dt_crit else 0.9 * dt_crit
         if time_step != PAPER_TIME_STEP:
@@ -244,7 +283,6 @@ def solve_explicit(
                 "explicit solver: the paper's time step %.3g s is above this structure's "
                 "stability limit %.3g s; using %.3g s", PAPER_TIME_STEP, dt_crit, time_step,
             )  # fmt: skip
-    time_step = _scalar("time_step", time_step)
     n_time = int(round(duration / time_step))
     if n_time < 2:
         raise ValueError(f"duration: {duration} s is shorter than two time steps ({time_step} s)")
@@ -253,6 +291,8 @@ def solve_explicit(
             f"time_step: {time_step:.3g} s is above the stability limit; the largest stable "
             f"time step for this structure at density {density:g} kg/m^3 is {dt_crit:.3g} s"
         )
+    damping, damping_model = opts.damping, opts.damping_model
+    record_every, axial_magnetic_force = opts.record_every, opts.axial_magnetic_force
 
     props = np.ascontiguousarray(structure.element_properties(design.shear_modulus))
     mass, inertia = _lumped(structure, props, density)

@@ -68,7 +68,9 @@ def simulate(structure, design, solver="static", record_path=True, **options) ->
 def simulate_batch(structure, designs, solver="static", **options) -> BatchResult:
     """Equilibria of many designs on one structure, solved in parallel on all cores.
 
-    ``designs`` is a sequence of :class:`hmenv.Design` with the same number of field steps.
+    ``designs`` is a :class:`hmenv.design.DesignBatch` (stacked arrays, as
+    ``DesignSpace.decode_arrays`` gives them) or a sequence of :class:`hmenv.Design` with the
+    same number of field steps.
     Returns a :class:`BatchResult` whose arrays gain a leading design axis.
     """
     _check_types(structure)

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from numba import parallel_chunksize
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from ..design import Design
+from ..design import Design, DesignBatch
 from . import newton
 from .kernels import Rod, assemble, element_workspace
 from .layout import OUT_OF_PLANE_COMPONENTS, PLANAR_COMPONENTS, SPATIAL_COMPONENTS
@@ -149,7 +149,7 @@ def is_planar(structure, designs) -> bool:
     width axis d2 along y, and all magnetizations and fields in the x-z plane. Such a problem's
     equilibrium path stays in the plane (the paper's explicit dynamics keeps it there exactly)."""
     return _structure_is_planar(structure) and all(
-        not d.magnetization[:, 1].any() and not d.fields[:, 1].any() for d in designs
+        not d.magnetization[..., 1].any() and not d.fields[..., 1].any() for d in designs
     )
 
 
@@ -364,17 +364,20 @@ def _outputs(lead, n_steps, n_nodes) -> newton.Outputs:
 
 
 def solve_static_batch(structure, designs, options=None, symmetry="auto") -> BatchResult:
-    """:func:`solve_static` for a list of designs, in parallel over all cores (no paths)."""
-    designs = list(designs)
-    if not designs:
-        raise ValueError("designs: at least one design is needed")
-    n_steps = designs[0].n_steps
-    for i, d in enumerate(designs):
-        d.check_fits(structure)
-        if d.n_steps != n_steps:
-            raise ValueError(f"designs: design {i} has {d.n_steps} field steps, not {n_steps}")
-    if len(designs) == 1:  # no thread pool to wake: several times faster for one design
-        one = solve_static(structure, designs[0], False, options=options, symmetry=symmetry)
+    """:func:`solve_static` for many designs, in parallel over all cores (no paths).
+
+    ``designs``: a :class:`~hmenv.design.DesignBatch` (stacked arrays, as a population decodes
+    to) or a sequence of :class:`~hmenv.design.Design` with the same number of field steps.
+    """
+    batch = designs if isinstance(designs, DesignBatch) else DesignBatch.of(designs)
+    if batch.magnetization.shape[1] != structure.n_elements:
+        raise ValueError(
+            f"designs: magnetization has {batch.magnetization.shape[1]} elements, the structure "
+            f"{structure.n_elements}"
+        )
+    n_steps = batch.n_steps
+    if len(batch) == 1:  # no thread pool to wake: several times faster for one design
+        one = solve_static(structure, batch[0], False, options=options, symmetry=symmetry)
         return BatchResult(
             nodes=one.nodes[None],
             converged=one.converged[None],
@@ -384,13 +387,16 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
             left_plane=one.left_plane[None],
         )
     opts = _options(options)
-    planar, certify = _plan(structure, designs, symmetry)
+    planar, certify = _plan(structure, [batch], symmetry)
     model, default = _prepared(structure, planar)
-    props = np.stack([_properties(structure, d, default) for d in designs])
-    mags = np.stack([d.magnetization for d in designs])
-    fields = np.stack([d.fields for d in designs])
-    out = _outputs((len(designs),), n_steps, structure.n_nodes)
-    _solve_many(model, props, mags, fields, _reference_state(structure, (len(designs),)), opts,
+    n_designs = len(batch)
+    if batch.shear_modulus is None:
+        props = np.repeat(default[None], n_designs, axis=0)
+    else:
+        props = np.stack([structure.element_properties(g) for g in batch.shear_modulus])
+    mags, fields = batch.magnetization, batch.fields
+    out = _outputs((n_designs,), n_steps, structure.n_nodes)
+    _solve_many(model, props, mags, fields, _reference_state(structure, (n_designs,)), opts,
                 certify, out)  # fmt: skip
     left = out.status == newton.LEFT_PLANE
     model3 = _prepared(structure, False)[0] if left.any() else None
@@ -412,7 +418,7 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
         stable=out.stable & converged,
         jumped=out.jumped,
         iterations=out.iterations,
-        left_plane=left_plane(structure, out.x, out.r, designs),
+        left_plane=left_plane(structure, out.x, out.r, [batch]),
     )
 
 
