@@ -264,6 +264,24 @@ def _cross_diff(a, b, c, out):
 
 
 @njit(cache=True, inline="always")
+def _relative_rotation(da, db, prop, s3, v3):
+    """(psi, mu): psi = log(D_A^T D_B) (rad) and the moment mu = C psi / l0 (N m), in v3[1]
+    and v3[2]; s3[2] is scratch."""
+    l0 = prop[P_LENGTH]
+    lam = s3[2]
+    for i in range(3):
+        for j in range(3):
+            lam[i, j] = da[0, i] * db[0, j] + da[1, i] * db[1, j] + da[2, i] * db[2, j]
+    psi = v3[1]
+    log_into(lam, psi)
+    mu = v3[2]
+    mu[0] = prop[P_GJ] * psi[0] / l0
+    mu[1] = prop[P_EI2] * psi[1] / l0
+    mu[2] = prop[P_EI3] * psi[2] / l0
+    return psi, mu
+
+
+@njit(cache=True, inline="always")
 def _bending_hessian(psi, mu, prop, jinv, hs, s3, v3):
     """hs (3, 3) = the element's bending and twist Hessian in the right-perturbation coordinates
     of Lambda = D_A^T D_B, from psi = log(Lambda), mu = C psi / l0 and jinv = Jr^-1(psi);
@@ -338,16 +356,7 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
     energy = 0.5 * ea * l0 * eps * eps
 
     # Bending and twist through the relative rotation.
-    lam = s3[2]
-    for i in range(3):
-        for j in range(3):
-            lam[i, j] = da[0, i] * db[0, j] + da[1, i] * db[1, j] + da[2, i] * db[2, j]
-    psi = v3[1]
-    log_into(lam, psi)
-    mu = v3[2]
-    mu[0] = prop[P_GJ] * psi[0] / l0
-    mu[1] = prop[P_EI2] * psi[1] / l0
-    mu[2] = prop[P_EI3] * psi[2] / l0
+    psi, mu = _relative_rotation(da, db, prop, s3, v3)
     energy += 0.5 * (psi[0] * mu[0] + psi[1] * mu[1] + psi[2] * mu[2])
 
     gam = v3[5]
@@ -789,16 +798,7 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws
             ho[row, o + 1] -= sign * t * dx
             ho[o + 1, row] -= sign * t * dx
     # Bending and twist: K_s = D_B H D_B^T on the rotations about x and z, and the spins.
-    lam = s3[2]
-    for i in range(3):
-        for j in range(3):
-            lam[i, j] = da[0, i] * db[0, j] + da[1, i] * db[1, j] + da[2, i] * db[2, j]
-    psi = v3[1]
-    log_into(lam, psi)
-    mu = v3[2]
-    mu[0] = prop[P_GJ] * psi[0] / l0
-    mu[1] = prop[P_EI2] * psi[1] / l0
-    mu[2] = prop[P_EI3] * psi[2] / l0
+    psi, mu = _relative_rotation(da, db, prop, s3, v3)
     jinv = s3[3]
     jr_inv_into(psi, jinv)
     hs = s3[5]
