@@ -264,6 +264,18 @@ def _cross_diff(a, b, c, out):
 
 
 @njit(cache=True, inline="always")
+def _nodal_triads(ra, rb, frame, s3):
+    """(D_A, D_B) = (R_A E0, R_B E0), the element's current triads at its nodes, in s3[0], s3[1]."""
+    da = s3[0]
+    db = s3[1]
+    for i in range(3):
+        for j in range(3):
+            da[i, j] = ra[i, 0] * frame[0, j] + ra[i, 1] * frame[1, j] + ra[i, 2] * frame[2, j]
+            db[i, j] = rb[i, 0] * frame[0, j] + rb[i, 1] * frame[1, j] + rb[i, 2] * frame[2, j]
+    return da, db
+
+
+@njit(cache=True, inline="always")
 def _relative_rotation(da, db, prop, s3, v3):
     """(psi, mu): psi = log(D_A^T D_B) (rad) and the moment mu = C psi / l0 (N m), in v3[1]
     and v3[2]; s3[2] is scratch."""
@@ -342,12 +354,7 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
     ea = prop[P_EA]
     ks = prop[P_SHEAR]
     w = 0.5 * prop[P_AREA] * l0
-    da = s3[0]
-    db = s3[1]
-    for i in range(3):
-        for j in range(3):
-            da[i, j] = ra[i, 0] * frame[0, j] + ra[i, 1] * frame[1, j] + ra[i, 2] * frame[2, j]
-            db[i, j] = rb[i, 0] * frame[0, j] + rb[i, 1] * frame[1, j] + rb[i, 2] * frame[2, j]
+    da, db = _nodal_triads(ra, rb, frame, s3)
     c = v3[0]
     for i in range(3):
         c[i] = xb[i] - xa[i]
@@ -756,12 +763,7 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws
     l0 = prop[P_LENGTH]
     ks = prop[P_SHEAR]
     w = 0.5 * prop[P_AREA] * l0
-    da = s3[0]
-    db = s3[1]
-    for i in range(3):
-        for j in range(3):
-            da[i, j] = ra[i, 0] * frame[0, j] + ra[i, 1] * frame[1, j] + ra[i, 2] * frame[2, j]
-            db[i, j] = rb[i, 0] * frame[0, j] + rb[i, 1] * frame[1, j] + rb[i, 2] * frame[2, j]
+    da, db = _nodal_triads(ra, rb, frame, s3)
     cx = xb[0] - xa[0]
     cz = xb[2] - xa[2]
     clen = math.sqrt(cx * cx + cz * cz)
