@@ -66,6 +66,19 @@ def nonconverged_error(targets: npt.ArrayLike, length: float) -> np.ndarray:
     return 1.0 + t.shape[-2] * float(length) / np.linalg.norm(t, axis=-1).sum(axis=-1)
 
 
+def _kabsch_rotation(x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, S) of :func:`kabsch`: the rotation (..., 3, 3) and the symmetric ``R^T H^T`` (..., 3, 3),
+    with H the covariance of the centred ``x`` and ``t`` (..., n, 3)."""
+    h = np.einsum("...ni,...nj->...ij", x, t)  # (..., 3, 3) covariance
+    u, sigma, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("...ij,...jk->...ik", u, vt)))
+    flip = np.ones((*d.shape, 3))
+    flip[..., 2] = np.where(d == 0, 1.0, d)
+    r = np.einsum("...ji,...j,...kj->...ik", vt, flip, u)  # V diag(1, 1, d) U^T
+    s = np.einsum("...ij,...j,...kj->...ik", u, flip * sigma, u)  # U diag(1, 1, d) Σ U^T
+    return r, s
+
+
 def kabsch(nodes: npt.ArrayLike, targets: npt.ArrayLike) -> np.ndarray:
     """``nodes`` moved rigidly onto ``targets`` by the least-squares rotation and shift (Kabsch).
 
@@ -75,13 +88,39 @@ def kabsch(nodes: npt.ArrayLike, targets: npt.ArrayLike) -> np.ndarray:
     x = np.asarray(nodes, float)
     t = np.broadcast_to(np.asarray(targets, float), x.shape)
     cx, ct = x.mean(axis=-2, keepdims=True), t.mean(axis=-2, keepdims=True)
-    h = np.einsum("...ni,...nj->...ij", x - cx, t - ct)  # (..., 3, 3) covariance
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.einsum("...ij,...jk->...ik", u, vt)))
-    flip = np.ones((*d.shape, 3))
-    flip[..., 2] = np.where(d == 0, 1.0, d)
-    r = np.einsum("...ji,...j,...kj->...ik", vt, flip, u)  # V diag(1, 1, d) U^T
+    r, _ = _kabsch_rotation(x - cx, t - ct)
     return np.einsum("...ij,...nj->...ni", r, x - cx) + ct
+
+
+def kabsch_vjp(nodes: npt.ArrayLike, targets: npt.ArrayLike, grad: npt.ArrayLike) -> np.ndarray:
+    """The gradient with respect to ``nodes`` of a loss of ``kabsch(nodes, targets)``.
+
+    ``grad``: (..., n, 3), the loss's gradient with respect to the aligned nodes; returns
+    (..., n, 3). The rotation's derivative is that of the polar factor: with ``H^T = R S``,
+    ``R^T dR = [w]_x`` and ``((tr S) I - S) w = axial(R^T dH^T - dH R)``. Undefined (inf or
+    NaN) where the alignment is not unique (``tr S I - S`` singular: a degenerate shape).
+    """
+    x = np.asarray(nodes, float)
+    t = np.broadcast_to(np.asarray(targets, float), x.shape)
+    g = np.asarray(grad, float)
+    xc = x - x.mean(axis=-2, keepdims=True)
+    tc = t - t.mean(axis=-2, keepdims=True)
+    r, s = _kabsch_rotation(xc, tc)
+    direct = np.einsum("...ji,...nj->...ni", r, g)  # R^T g_i
+    direct -= direct.mean(axis=-2, keepdims=True)
+    # dL = <C, R^T dR> with C = R^T P^T, P = sum_i x_i g_i^T; only C's skew part counts.
+    c = np.einsum("...ji,...nk,...nj->...ik", r, xc, g)  # R^T (sum_i g_i x_i^T)
+    c_axial = np.stack(
+        [c[..., 2, 1] - c[..., 1, 2], c[..., 0, 2] - c[..., 2, 0], c[..., 1, 0] - c[..., 0, 1]],
+        axis=-1,
+    )
+    k = np.trace(s, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - s
+    z = np.linalg.solve(k, c_axial[..., None])[..., 0]
+    zx = np.zeros((*z.shape[:-1], 3, 3))
+    zx[..., 0, 1], zx[..., 0, 2], zx[..., 1, 2] = -z[..., 2], z[..., 1], -z[..., 0]
+    zx[..., 1, 0], zx[..., 2, 0], zx[..., 2, 1] = z[..., 2], -z[..., 1], z[..., 0]
+    dl_dh = -np.einsum("...ij,...kj->...ik", zx, r)  # -[z]_x R^T
+    return direct + np.einsum("...ij,...nj->...ni", dl_dh, tc)
 
 
 @dataclass(frozen=True)
@@ -91,6 +130,10 @@ class Whole:
     def parts(self, nodes: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(..., 1, n_nodes, 3) nodes and targets, one part."""
         return nodes[..., None, :, :], np.asarray(targets, float)[..., None, :, :]
+
+    def gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """d(step error)/d(nodes), (..., n_nodes, 3) per m."""
+        return relative_error_gradient(nodes, targets)
 
     def reach(self, length: float) -> float:
         """m, the distance bound of :func:`nonconverged_error` for a structure of ``length``."""
@@ -105,6 +148,11 @@ class Aligned:
     def parts(self, nodes: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.broadcast_to(np.asarray(targets, float), nodes.shape)
         return kabsch(nodes, t)[..., None, :, :], t[..., None, :, :]
+
+    def gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """d(step error)/d(nodes), (..., n_nodes, 3) per m, through the alignment."""
+        t = np.broadcast_to(np.asarray(targets, float), nodes.shape)
+        return kabsch_vjp(nodes, t, relative_error_gradient(kabsch(nodes, t), t))
 
     def reach(self, length: float) -> float:
         # A node lies within ``length`` (the total rod length) of any other, and the aligned
@@ -140,6 +188,18 @@ class Arms:
 
     def parts(self, nodes: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._frame(nodes), self._frame(np.asarray(targets, float))
+
+    def gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """d(step error)/d(nodes), (..., n_nodes, 3) per m: the mean over arms, each through
+        its frame (nodes of no arm get 0)."""
+        x, t = self.parts(nodes, targets)
+        g_frame = relative_error_gradient(x, t) / self.nodes.shape[0]  # (..., k, n + 1, 3)
+        g_arm = np.einsum("kij,...knj->...kni", self.rotations, g_frame)  # Q g, world axes
+        g_arm[..., :, 0, :] -= g_arm.sum(axis=-2)  # the root moves the whole arm
+        lead = nodes.shape[:-2]
+        out = np.zeros((int(np.prod(lead)), nodes.shape[-2], 3))
+        np.add.at(out, (slice(None), self.nodes.ravel()), g_arm.reshape(out.shape[0], -1, 3))
+        return out.reshape(nodes.shape)
 
     def reach(self, length: float) -> float:
         return self.length

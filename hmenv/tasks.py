@@ -38,7 +38,6 @@ from .objective import (
     Comparison,
     Score,
     nonconverged_error,
-    relative_error_gradient,
     score,
 )
 from .physics.adjoint import adjoint
@@ -253,26 +252,27 @@ class Task:
         value-and-gradient costs one solve and one back-substitution per field step. Set
         coordinates (|M| levels, discrete M) get 0: use :meth:`relaxed` to move them. A row
         is NaN where the gradient is undefined: a step did not converge (the error then holds
-        the constant penalty), jumped, or is unstable. Tasks that compare every node as solved
-        (the cantilevers) have it; the aligned and per-arm comparisons of the whole-structure
-        tasks do not yet (ValueError).
+        the constant penalty), jumped, or is unstable. Every comparison is differentiated: the
+        whole-node one, the Kabsch alignment (through the rotation's derivative) and the
+        per-arm frames.
         """
-        if self.comparison != WHOLE:
-            raise ValueError(
-                f"comparison: value_and_grad differentiates the whole-node comparison only; "
-                f"task {self.name!r} uses {type(self.comparison).__name__}"
-            )
         X = self.space.clip(X, "X", batched=True)
         errors = np.empty(X.shape[0])
         grads = np.full(X.shape, np.nan)
         for i, x in enumerate(X):
             design = self.space.decode(x)
             result = simulate(self.structure, design, record_path=False, symmetry=self.symmetry)
-            sc = score(result.nodes[None], result.converged[None], self.targets, self.length)
+            sc = score(
+                result.nodes[None],
+                result.converged[None],
+                self.targets,
+                self.length,
+                self.comparison,
+            )
             errors[i] = sc.error[0]
             if not result.all_converged:
                 continue
-            dloss = relative_error_gradient(result.nodes, self.targets)
+            dloss = self.comparison.gradient(result.nodes, self.targets)
             g = adjoint(self.structure, design, result, dloss)
             grads[i] = self.space.decode_vjp(x, g.magnetization, g.fields, g.shear_modulus)
         return errors, grads

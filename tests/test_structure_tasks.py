@@ -193,3 +193,64 @@ def test_the_magnetization_table_of_a_mapped_space_lists_each_segment_s_elements
     assert rows[30][1] == ";".join(f"{e[0] + 1}-{e[1] + 1}" for e in robot.arm_elements[walls])
     beam = tasks.make("network-4").space.decode(x[60:80]).magnetization[0]  # in its own frame
     np.testing.assert_allclose([float(v) for v in rows[30][4:7]], beam, rtol=1e-5, atol=1e-3)
+
+
+def _central_difference_gradient(comparison, nodes, targets, h=1e-7):
+    """d(step error)/d(nodes) of ``score``'s step error, by central differences (n, 3)."""
+
+    def error(x):
+        return score(x[None, None], [[True]], targets[None], 1.0, comparison).step_errors[0, 0]
+
+    grad = np.zeros_like(nodes)
+    for idx in np.ndindex(nodes.shape):
+        step = np.zeros_like(nodes)
+        step[idx] = h
+        grad[idx] = (error(nodes + step) - error(nodes - step)) / (2 * h)
+    return grad
+
+
+@pytest.mark.parametrize("turned", [False, True])
+def test_the_aligned_error_gradient_matches_central_differences(turned):
+    # A random shape against a target, and a target that is a turned, shifted and perturbed
+    # copy of the shape (the case met near an optimum, where the alignment matters most).
+    rng = np.random.default_rng(11)
+    nodes = rng.normal(size=(14, 3))
+    if turned:
+        q = rotation_about((0.2, -1.0, 0.7), 2.4)
+        targets = nodes @ q.T + [0.5, -1.0, 2.0] + 0.05 * rng.normal(size=nodes.shape)
+    else:
+        targets = rng.normal(size=(14, 3))
+    grad = Aligned().gradient(nodes, targets)
+    fd = _central_difference_gradient(Aligned(), nodes, targets)
+    np.testing.assert_allclose(grad, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+
+
+def test_the_per_arm_error_gradient_matches_central_differences():
+    rng = np.random.default_rng(12)
+    rotations = np.stack([rotation_about(rng.normal(size=3), a) for a in (0.4, 2.0, 3.0)])
+    arms = Arms(np.array([[0, 1, 2, 3], [0, 4, 5, 6], [7, 8, 9, 10]]), rotations, 1.0)
+    nodes, targets = rng.normal(size=(12, 3)), rng.normal(size=(12, 3))
+    grad = arms.gradient(nodes, targets)
+    fd = _central_difference_gradient(arms, nodes, targets)
+    np.testing.assert_allclose(grad, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+    assert (grad[11] == 0).all()  # node 11 is on no arm
+
+
+@pytest.mark.parametrize("name", ["chiral-network", "gripper-robot-sine", "swimmer-robot-parabola"])
+def test_value_and_grad_of_whole_structures_matches_directional_differences(name):
+    # The Kabsch-aligned network and the per-arm robots, chained through the adjoint and the
+    # mapped design space, against central differences of evaluate along random directions.
+    task = tasks.make(name)
+    rng = np.random.default_rng(3)
+    for _ in range(10):  # a design with no jump, so that the gradient is defined
+        x = rng.uniform(-0.9, 0.9, task.dimension)
+        errors, grads = task.value_and_grad(x[None])
+        if np.isfinite(grads).all():
+            break
+    assert errors[0] == pytest.approx(task.evaluate(x[None])[0], rel=1e-12)
+    h = 1e-6
+    for _ in range(2):
+        v = rng.normal(size=task.dimension)
+        v /= np.linalg.norm(v)
+        fd = (task.evaluate((x + h * v)[None])[0] - task.evaluate((x - h * v)[None])[0]) / (2 * h)
+        assert grads[0] @ v == pytest.approx(fd, rel=1e-5, abs=1e-5 * np.abs(grads[0]).max())
