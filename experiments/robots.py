@@ -37,6 +37,7 @@ import numpy as np
 
 import hmenv
 from hmenv import benchmark, objective, rerun_log, tasks
+from hmenv.physics.static import DofMap
 from hmenv.plotting import millitesla
 
 logger = logging.getLogger(__name__)
@@ -142,7 +143,9 @@ def network_sweep(x: np.ndarray, per_wall: bool = False) -> tuple[tasks.Task, hm
 
 def timing(repeats: int = 3, population: int = 8) -> dict:
     """s per solve of the 240-element network, of 1 x 1 and 3 x 3 lattices and of a
-    20-element wall (``network-1``), measured side by side (best of ``repeats`` batches)."""
+    20-element wall (``network-1``), measured side by side (best of ``repeats`` batches), with
+    the Newton iterations per solve, the s per iteration and the half-bandwidth of the banded
+    3-D tangent (its Cholesky factor costs about n_dofs * bandwidth**2)."""
     cases = {"network-1": tasks.make("network-1")}
     for c in (1, 2, 3):
         cases[f"chiral-network {c}x{c}"] = tasks.make("chiral-network", cells=(c, c))
@@ -156,7 +159,16 @@ def timing(repeats: int = 3, population: int = 8) -> dict:
             t0 = time.perf_counter()
             task.evaluate(X)
             best = min(best, (time.perf_counter() - t0) / population)
-        out[name] = {"n_elements": task.structure.n_elements, "s_per_solve": best}
+        iterations = np.mean([task.solve(x, record_path=False).result.iterations.sum() for x in X])
+        dofs = DofMap.of(task.structure)  # the 3-D tangent (the networks are solved in 3-D)
+        out[name] = {
+            "n_elements": task.structure.n_elements,
+            "s_per_solve": best,
+            "iterations_per_solve": float(iterations),
+            "s_per_iteration": best / float(iterations),
+            "n_dofs": dofs.n_dofs,
+            "bandwidth": dofs.bandwidth,
+        }
     return out
 
 
@@ -392,6 +404,8 @@ def parser() -> argparse.ArgumentParser:
                    help="seeds per lone-beam task")  # fmt: skip
     p.add_argument("--cold-seeds", nargs="*", type=int, default=None,
                    help="cold-start seeds of the tasks that have them")  # fmt: skip
+    p.add_argument("--whole-budget", type=int, default=None,
+                   help="solves per whole-structure run of the chosen tasks")  # fmt: skip
     p.add_argument("--quick", action="store_true", help="200 solves, one seed (smoke test)")
     return p
 
@@ -403,6 +417,9 @@ def settings_from_args(argv=None) -> Settings:
     if args.cold_seeds is not None:
         cold = {t: list(args.cold_seeds) if s else [] for t, s in settings.whole_seeds.items()}
         settings = dataclasses.replace(settings, whole_seeds=cold)
+    if args.whole_budget is not None:
+        budget = settings.whole_budget | dict.fromkeys(args.tasks, args.whole_budget)
+        settings = dataclasses.replace(settings, whole_budget=budget)
     if args.quick:
         settings = dataclasses.replace(
             settings,
