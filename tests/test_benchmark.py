@@ -264,6 +264,14 @@ def test_ert_against_a_hand_computed_example():
     assert report.runtime(paper[1], 0.03, 0.009) is None
 
 
+def test_best_so_far_is_the_trace_as_a_step_function():
+    run = _record("a", "t1", 0, [(3, 0.5), (10, 0.08), (40, 0.02)])
+    x = np.array([1, 3, 9, 10, 39, 40, 100])
+    np.testing.assert_array_equal(
+        report.best_so_far(run, x), [np.nan, 0.5, 0.5, 0.08, 0.08, 0.02, 0.02]
+    )
+
+
 def test_fight_matrix_counts_tasks_by_median_error():
     recs = []
     for task, (a, b) in {"t1": (0.1, 0.2), "t2": (0.3, 0.2), "t3": (0.1, 0.1)}.items():
@@ -283,7 +291,7 @@ def test_report_outputs(tmp_path, capsys):
     assert "| class | agent | runs | ERT to 10 % |" in out and "| seg5 | random | 2 |" in out
     rows = (tmp_path / "r" / "runs.csv").read_text().splitlines()
     assert len(rows) == 1 + 8 and rows[1].startswith("planted-v1,seg5,seg5-0,cmaes,{},0,40,40,")
-    for png in ("ecdf.png", "ecdf_by_class.png"):
+    for png in ("ecdf.png", "ecdf_by_class.png", "best_so_far.png"):
         assert (tmp_path / "r" / png).stat().st_size > 5000
     summary = (tmp_path / "summary.md").read_text().splitlines()
     assert summary[0].startswith("| agent | class | runs |") and len(summary) == 6

@@ -12,6 +12,7 @@ are :data:`TARGETS` (10 % down to 0.1 %, errors being fractions).
   runtime is at most x solves.
 - The fight matrix: for agents A (row) and B (column), the share of tasks on which A's median
   final error over its seeds is below B's (a tie counts one half).
+- Best error against solves per task (class): each agent's median over its runs.
 
 :func:`write_report` writes every output; only the records are read, nothing is solved.
 """
@@ -22,6 +23,7 @@ import csv
 import io
 import json
 import logging
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -286,6 +288,43 @@ def plot_ecdf(records: list[dict], refs: dict[str, float], path, by_class=False)
     return Path(path)
 
 
+def best_so_far(record: dict, x: np.ndarray) -> np.ndarray:
+    """A run's best error after ``x`` (n,) solves, from its trace (NaN before its first)."""
+    trace = record["trace"]
+    solves, best = np.asarray(trace["solves"]), np.asarray(trace["best_error"], float)
+    k = np.searchsorted(solves, x, side="right") - 1
+    return np.where(k >= 0, best[np.maximum(k, 0)], np.nan)
+
+
+def plot_best_so_far(records: list[dict], path) -> Path:
+    """Best error against forward solves, one panel per class (task), one line per agent:
+    the median over its runs, with the range of its runs shaded; log-log, in %. Returns
+    ``path``."""
+    plt = _pyplot()
+    classes = group(records, ("class",))
+    n = len(classes)
+    fig, axes = plt.subplots(1, n, figsize=(5 * n + 1.5, 3.8), squeeze=False)
+    for ax, ((cls,), rs) in zip(axes[0], classes.items(), strict=True):
+        budget = max(r["budget"] for r in rs)
+        x = np.unique(np.geomspace(1, budget, 300).round())
+        for (agent,), runs in group(rs, ("agent",)).items():
+            curves = 100 * np.array([best_so_far(r, x) for r in runs])
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN before the first
+                median = np.nanmedian(curves, axis=0)
+                low, high = np.nanmin(curves, axis=0), np.nanmax(curves, axis=0)
+            (line,) = ax.plot(x, median, lw=1.4, label=f"{agent} ({len(runs)} runs)")
+            ax.fill_between(x, low, high, color=line.get_color(), alpha=0.12, lw=0)
+        ax.set(xscale="log", yscale="log", xlim=(1, budget), xlabel="forward solves", title=cls)
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].set_ylabel("best error (%), median and range")
+    axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1), fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, metadata={"Software": None})
+    plt.close(fig)
+    return Path(path)
+
+
 def plot_convergence(records: list[dict], path) -> None:
     """One panel per agent (paper Fig. 3 a-c): best-so-far error (lines) and each
     generation's mean error (dots) against forward solves, every run, log scale in %."""
@@ -314,9 +353,9 @@ def plot_convergence(records: list[dict], path) -> None:
 
 
 def write_report(records: list[dict], out) -> dict[str, Path]:
-    """Write ``report.md`` (ERT table and fight matrix), ``runs.csv``, ``ecdf.png`` and
-    ``ecdf_by_class.png`` into ``out``; returns them by name. The outputs depend only on the
-    records (not on their order, nor on wall times)."""
+    """Write ``report.md`` (ERT table and fight matrix), ``runs.csv``, ``ecdf.png``,
+    ``ecdf_by_class.png`` and ``best_so_far.png`` into ``out``; returns them by name. The
+    outputs depend only on the records (not on their order, nor on wall times)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     records = canonical_order(records)
@@ -335,9 +374,11 @@ def write_report(records: list[dict], out) -> dict[str, Path]:
         "runs": out / "runs.csv",
         "ecdf": out / "ecdf.png",
         "ecdf_by_class": out / "ecdf_by_class.png",
+        "best_so_far": out / "best_so_far.png",
     }
     files["report"].write_text(md)
     files["runs"].write_text(runs_csv(records, refs))
     plot_ecdf(records, refs, files["ecdf"])
     plot_ecdf(records, refs, files["ecdf_by_class"], by_class=True)
+    plot_best_so_far(records, files["best_so_far"])
     return files
