@@ -25,6 +25,9 @@ import dataclasses
 import functools
 import json
 import multiprocessing
+import os
+import threading
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -239,8 +242,21 @@ def on_one_thread(fn: Callable[[Job], dict], job: Job) -> dict:
     return fn(job)
 
 
+def _exit_with_parent(parent_pid: int, period: float = 1.0) -> None:
+    """Pool initializer: a watchdog thread that ends this worker once its parent is gone (a
+    sweep killed with SIGKILL or SIGTERM leaves no orphan to finish its job unseen)."""
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(period)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 class LocalBackend(Backend):
-    """This process for one worker, else a pool of ``workers`` spawned processes."""
+    """This process for one worker, else a pool of ``workers`` spawned processes (each ends
+    when this process does)."""
 
     def __init__(self, workers: int = 1):
         _check_int("workers", workers, 1)
@@ -251,7 +267,12 @@ class LocalBackend(Backend):
             yield from map(fn, jobs)
             return
         context = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(self.workers, mp_context=context) as pool:
+        with cf.ProcessPoolExecutor(
+            self.workers,
+            mp_context=context,
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
             futures = [pool.submit(on_one_thread, fn, job) for job in jobs]
             try:
                 for future in cf.as_completed(futures):
