@@ -148,7 +148,10 @@ def test_pool_workers_end_when_the_sweep_is_killed(tmp_path):
     deadline = time.monotonic() + 20
     while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not any(_alive(w) for w in workers), "orphaned pool workers still run"
+    orphans = [w for w in workers if _alive(w)]
+    for w in orphans:  # leave no orphan behind when the check fails
+        os.kill(w, signal.SIGKILL)
+    assert not orphans, "orphaned pool workers still run"
 
 
 # --- P2: quarantine of broken lines ---------------------------------------------------------
