@@ -10,6 +10,7 @@ from hmenv.physics.banded import cholesky_inplace, cholesky_solve_inplace
 from hmenv.physics.kernels import (
     Rod,
     assemble,
+    element_out_of_plane_hessian,
     element_terms,
     element_terms_planar,
     element_workspace,
@@ -117,6 +118,33 @@ def test_planar_kernel_is_the_3d_kernel_restricted_to_the_plane(frame_angle):
     np.testing.assert_allclose(gp[:6], g3[idx], rtol=0, atol=1e-13 * np.abs(g3).max())
     np.testing.assert_allclose(hp[:6, :6], h3[np.ix_(idx, idx)], rtol=0,
                                atol=1e-13 * np.abs(h3).max())  # fmt: skip
+
+
+@pytest.mark.parametrize("frame_angle, flip", [(0.0, 1.0), (0.7, -1.0), (-2.0, 1.0)])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_out_of_plane_block_is_the_3d_hessian_at_a_planar_state(frame_angle, flip, seed):
+    """The closed-form out-of-plane block against the general 3-D element Hessian, at planar
+    states with large relative rotations, d2 = +y or -y, stretch and shear."""
+    rng = np.random.default_rng(10 + seed)
+    frame = exp_map([0.0, frame_angle, 0.0]) @ np.diag([1.0, flip, flip])  # d2 = flip y
+    ra, rb = exp_map([0, rng.normal(), 0]), exp_map([0, 2.5 * rng.normal(), 0])
+    xa = np.array([1e-4, 0.0, -2e-4])
+    xb = xa + ra @ frame[:, 0] * L0 * 1.01 + ra @ frame[:, 2] * 2e-5
+    mag = np.array([rng.normal(), 0.0, rng.normal()]) * 1e5
+    field = np.array([rng.normal(), 0.0, rng.normal()]) * 0.02
+    idx = [1, 3, 5, 7, 9, 11]
+    magnetic_only = PROPS * np.array([1, 1e-30, 0, 0, 0, 0, 1])  # the rotation block: magnetic
+    for props in (PROPS, magnetic_only):
+        ge, he, s3, v3, g12, sm, vm = element_workspace()
+        element_terms(xa, xb, ra, rb, frame, props, mag, field, 2, ge, he, s3, v3, g12, sm, vm)
+        ho = np.empty((6, 6))
+        element_out_of_plane_hessian(xa, xb, ra, rb, frame, props, mag, field, ho)
+        want = he[np.ix_(idx, idx)]
+        for block in ([0, 3], [1, 2, 4, 5]):  # translations y; rotations about x and z
+            sub = np.ix_(block, block)
+            scale = np.abs(want[sub]).max()
+            np.testing.assert_allclose(ho[sub], want[sub], rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(ho, want, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
 def test_exp_and_log_are_inverse_including_near_zero_and_pi():

@@ -750,20 +750,26 @@ def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
 
 
 @njit(cache=True)
-def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws):
+def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho):
     """ho (6, 6) = the out-of-plane block of :func:`element_terms`' Hessian at a planar state.
 
     For an element of a state symmetric about the x-z plane (nodes at y = 0, rotations about y,
     d2 = +-y, M and B in the plane) the 12 x 12 Hessian splits into in-plane and out-of-plane
     blocks; this is the latter, in the local order [y_A, theta_x_A, theta_z_A, y_B, theta_x_B,
-    theta_z_B] (local entries 1, 3, 5, 7, 9, 11 of element_terms), computed without the in-plane
-    work. ``ws`` is the element workspace (its ge, he, s3, v3, sm and vm serve as scratch).
+    theta_z_B] (local entries 1, 3, 5, 7, 9, 11 of element_terms), in closed form: at such a
+    state the relative rotation is psi = (0, phi, 0) in the element frame, phi = s2 dbeta.
     """
-    ge, he, s3, v3, _, sm, vm = ws
     l0 = prop[P_LENGTH]
     ks = prop[P_SHEAR]
     w = 0.5 * prop[P_AREA] * l0
-    da, db = _nodal_triads(ra, rb, frame, s3)
+    s2 = frame[1, 1]  # d2 = s2 y at both nodes
+    # x and z components of the directors d3 at both nodes and d1 at B (R about y keeps y).
+    a3x = ra[0, 0] * frame[0, 2] + ra[0, 2] * frame[2, 2]
+    a3z = ra[2, 0] * frame[0, 2] + ra[2, 2] * frame[2, 2]
+    b1x = rb[0, 0] * frame[0, 0] + rb[0, 2] * frame[2, 0]
+    b1z = rb[2, 0] * frame[0, 0] + rb[2, 2] * frame[2, 0]
+    b3x = rb[0, 0] * frame[0, 2] + rb[0, 2] * frame[2, 2]
+    b3z = rb[2, 0] * frame[0, 2] + rb[2, 2] * frame[2, 2]
     cx = xb[0] - xa[0]
     cz = xb[2] - xa[2]
     clen = math.sqrt(cx * cx + cz * cz)
@@ -775,7 +781,6 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws
     ho[0, 3] -= kn
     ho[3, 0] -= kn
     # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
-    s2 = da[1, 1]  # d2 = s2 y at both nodes
     grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
     for i in range(6):
         gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
@@ -783,12 +788,8 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws
             gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
             ho[i, j] += ks * l0 * gi * gj
     # Thickness-wise shear: its second variation, k_s l0 gamma_3 d2(gamma_3).
-    hx = 0.5 * (da[0, 2] + db[0, 2]) / l0
-    hz = 0.5 * (da[2, 2] + db[2, 2]) / l0
-    t = 0.5 * ks * l0 * (hx * cx + hz * cz) / l0
-    for o, d in ((1, da), (4, db)):
-        dx = d[0, 2]
-        dz = d[2, 2]
+    t = 0.5 * ks * (0.5 * (a3x + b3x) * cx + 0.5 * (a3z + b3z) * cz) / l0
+    for o, dx, dz in ((1, a3x, a3z), (4, b3x, b3z)):
         dc = dx * cx + dz * cz
         ho[o, o] += t * (dx * cx - dc)
         ho[o + 1, o + 1] += t * (dz * cz - dc)
@@ -799,45 +800,102 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho, ws
             ho[o, row] += sign * t * dz
             ho[row, o + 1] -= sign * t * dx
             ho[o + 1, row] -= sign * t * dx
-    # Bending and twist: K_s = D_B H D_B^T on the rotations about x and z, and the spins.
-    psi, mu = _relative_rotation(da, db, prop, s3, v3)
-    jinv = s3[3]
-    jr_inv_into(psi, jinv)
-    hs = s3[5]
-    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
-    m_y = 0.0  # the y component of the moment D_B Jr^-T mu
-    for k in range(3):
-        m_y += db[1, k] * (jinv[0, k] * mu[0] + jinv[1, k] * mu[1] + jinv[2, k] * mu[2])
-    for p, gp in ((0, 1), (2, 2)):
-        for q, gq in ((0, 1), (2, 2)):
-            kpq = 0.0
-            for k in range(3):
-                for m in range(3):
-                    kpq += db[p, k] * hs[k, m] * db[q, m]
-            ho[gp, gq] += kpq
-            ho[gp + 3, gq + 3] += kpq
-            ho[gp, gq + 3] -= kpq
-            ho[gp + 3, gq] -= kpq
+    # Bending and twist. With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
+    # q = 1 - c phi^2, and mu = (0, m, 0), the Hessian of _bending_hessian on the local axes
+    # d1 and d3 is [[h11, h13], [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
+    dbeta = planar_relative_rotation(ra, rb)
+    phi = s2 * dbeta
+    cc, _ = jr_inv_coefficients(abs(phi))
+    q = 1.0 - cc * phi * phi
+    c_twist = prop[P_GJ] / l0
+    c_thick = prop[P_EI3] / l0
+    m = prop[P_EI2] * phi / l0
+    spin = (q * cc - 0.25) * phi * m
+    h11 = q * q * c_twist + 0.25 * phi * phi * c_thick + spin
+    h33 = 0.25 * phi * phi * c_twist + q * q * c_thick + spin
+    h13 = 0.5 * q * phi * (c_twist - c_thick)
+    d1 = (b1x, b1z)
+    d3 = (b3x, b3z)
+    for p in range(2):
+        for r_ in range(2):
+            kpq = d1[p] * (h11 * d1[r_] + h13 * d3[r_]) + d3[p] * (h13 * d1[r_] + h33 * d3[r_])
+            ho[1 + p, 1 + r_] += kpq
+            ho[4 + p, 4 + r_] += kpq
+            ho[1 + p, 4 + r_] -= kpq
+            ho[4 + p, 1 + r_] -= kpq
+    m_y = s2 * m  # the y component of the moment D_B Jr^-T mu
     ho[1, 5] += 0.5 * m_y
     ho[5, 1] += 0.5 * m_y
     ho[2, 4] -= 0.5 * m_y
     ho[4, 2] -= 0.5 * m_y
-    # Magnetic potential with its end correction (general kernel, rotation entries 3, 5, 9, 11).
-    ge[:] = 0.0
-    he[:, :] = 0.0
-    magnetic_terms(ra, rb, mag, field, w, 2, ge, he, sm, vm)
-    for i, gi in ((1, 3), (2, 5), (4, 9), (5, 11)):
-        for j, gj in ((1, 3), (2, 5), (4, 9), (5, 11)):
-            ho[i, j] += he[gi, gj]
+    _planar_magnetic_out_of_plane(ra, rb, mag, field, w, math.sin(dbeta), math.cos(dbeta), ho)
+
+
+@njit(cache=True, inline="always")
+def _planar_magnetic_out_of_plane(ra, rb, mag, field, w, sb, cb, ho):
+    """Add the out-of-plane rotation block of the magnetic potential's Hessian (trapezoid and
+    end correction, :func:`magnetic_terms`) at a planar state to ``ho`` (6, 6), entries
+    1, 2 (theta_x, theta_z at A) and 4, 5 (at B). ``sb``, ``cb``: sin, cos of dbeta."""
+    bx = field[0]
+    bz = field[2]
+    max_ = ra[0, 0] * mag[0] + ra[0, 2] * mag[2]
+    maz = ra[2, 0] * mag[0] + ra[2, 2] * mag[2]
+    mbx = rb[0, 0] * mag[0] + rb[0, 2] * mag[2]
+    mbz = rb[2, 0] * mag[0] + rb[2, 2] * mag[2]
+    c = w / 6.0
+    # (u x B)_y = cr . u with cr = (-B_z, B_x); tau_y = ((m_B - m_A) x B)_y.
+    tau_y = (mbz - maz) * bx - (mbx - max_) * bz
+    cr_a = maz * bx - max_ * bz
+    cr_b = mbz * bx - mbx * bz
+    idx = (1, 2, 4, 5)
+    mx = (max_, mbx)
+    mz = (maz, mbz)
+    crs = (cr_a, cr_b)
+    for side in range(2):
+        o = 1 + 3 * side
+        sign = -1.0 if side == 0 else 1.0
+        m_x = mx[side]
+        m_z = mz[side]
+        mb_ = m_x * bx + m_z * bz
+        # Trapezoid: w [(m . B) I - sym(m B^T)]; correction, k0 . tau2 and k(P2)_y tau_y:
+        # sign c sin(dbeta) [sym(m cr^T) - (cr . m) I] - c tau_y sin(dbeta) / 2 I.
+        diag_ = w * mb_ - sign * c * sb * crs[side] - 0.5 * c * tau_y * sb
+        ho[o, o] += diag_ - w * m_x * bx + sign * c * sb * (-m_x * bz)
+        ho[o + 1, o + 1] += diag_ - w * m_z * bz + sign * c * sb * (m_z * bx)
+        off = -0.5 * w * (m_x * bz + m_z * bx) + sign * c * sb * 0.5 * (m_x * bx - m_z * bz)
+        ho[o, o + 1] += off
+        ho[o + 1, o] += off
+    # k(P2)_y cross terms: H_ab = c tau_y / 2 [[0, -1], [1, 0]] on (x, z).
+    ho[1, 5] -= 0.5 * c * tau_y
+    ho[2, 4] += 0.5 * c * tau_y
+    ho[5, 1] -= 0.5 * c * tau_y
+    ho[4, 2] += 0.5 * c * tau_y
+    # k1 . tau1 = (u . v)(p . v) on v = (a_x, a_z, b_x, b_z): tau1 = (p . v) e_B with
+    # e_B = (B_z, -B_x), and k1 . e_B = u . v, u_B = (tr P - P^T) e_B / 2,
+    # u_A = -(tr P - P) e_B / 2.
+    tr = 1.0 + 2.0 * cb
+    ebx = bz
+    ebz = -bx
+    # P on (x, z) is [[cb, sb], [-sb, cb]].
+    u = (
+        -0.5 * ((tr - cb) * ebx - sb * ebz),
+        -0.5 * (sb * ebx + (tr - cb) * ebz),
+        0.5 * ((tr - cb) * ebx + sb * ebz),
+        0.5 * (-sb * ebx + (tr - cb) * ebz),
+    )
+    p = (maz, -max_, -mbz, mbx)
+    for i in range(4):
+        for j in range(4):
+            ho[idx[i], idx[j]] += c * (u[i] * p[j] + p[i] * u[j])
 
 
 @njit(cache=True)
-def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, ws):
+def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6):
     """The tangent's out-of-plane block at a planar state into ``band`` (n_out, bw + 1).
 
     ``rod_out`` is the design's :data:`Rod` whose ``dof`` numbers only the out-of-plane
     components (layout.OUT_OF_PLANE_COMPONENTS); ``ho`` (6, 6) and ``zero6`` (6,) zeros are
-    scratch; ``ws`` the element workspace.
+    scratch.
     """
     band[:, :] = 0.0
     conn = rod_out.conn
@@ -845,9 +903,8 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, ws):
         a = conn[e, 0]
         b = conn[e, 1]
         element_out_of_plane_hessian(
-            x[a], x[b], r[a], r[b], rod_out.frames[e], rod_out.props[e], rod_out.mag[e], field,
-            ho, ws,
-        )  # fmt: skip
+            x[a], x[b], r[a], r[b], rod_out.frames[e], rod_out.props[e], rod_out.mag[e], field, ho
+        )
         _scatter(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS, 6, 2, zero6, ho, zero6, band)
 
 

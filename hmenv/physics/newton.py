@@ -484,7 +484,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
 
 
 @njit(cache=True)
-def out_of_plane_stable(x, r, rod_out, field, band_out, bw_out, ho, zero6, ws):
+def out_of_plane_stable(x, r, rod_out, field, band_out, bw_out, ho, zero6):
     """True if the tangent's out-of-plane block at a planar state (x, r) is positive definite.
 
     At a state symmetric about the x-z plane the 3-D tangent splits into the in-plane block
@@ -496,7 +496,7 @@ def out_of_plane_stable(x, r, rod_out, field, band_out, bw_out, ho, zero6, ws):
     n_out = band_out.shape[0]
     if n_out == 0:
         return True
-    assemble_out_of_plane(x, r, rod_out, field, band_out, ho, zero6, ws)
+    assemble_out_of_plane(x, r, rod_out, field, band_out, ho, zero6)
     return cholesky_inplace(band_out, n_out, bw_out) < 0
 
 
@@ -700,7 +700,7 @@ def solve(model, loads, opts, certify, out, path):
             if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
                 field_at(b_prev, d_field, load + trial, field)
                 plane_stable = out_of_plane_stable(
-                    x, r, rod_out, field, band_out, model.bw_out, ho, zero6, ws
+                    x, r, rod_out, field, band_out, model.bw_out, ho, zero6
                 )
                 stopping = certify == CERTIFY_AND_STOP
                 if not plane_stable and stopping and np.isnan(out.exit_load[k]):
