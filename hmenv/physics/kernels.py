@@ -38,7 +38,13 @@ from .layout import (
     PLANAR_COMPONENTS,
     SPATIAL_COMPONENTS,
 )
-from .rotations import exp_components_into, jr_inv_coefficients, jr_inv_into, log_into
+from .rotations import (
+    exp_coefficients,
+    exp_components_into,
+    jr_inv_coefficients,
+    jr_inv_into,
+    log_into,
+)
 
 N_SCRATCH = 13
 
@@ -724,6 +730,20 @@ def magnetic_gradient(r, rod, field, grad, ws):
         _scatter(conn[e, 0], conn[e, 1], dof, SPATIAL_COMPONENTS, 12, 1, ge, ws[1], grad, ws[1])
 
 
+@njit(cache=True, inline="always")
+def rotate_about_y(rot, angle):
+    """rot (3, 3) <- exp(angle [y]x) rot: :func:`rotations.exp_components_into` (0, angle, 0)
+    times rot, with its zero products left out (the same floating-point result)."""
+    a, b = exp_coefficients(angle * angle)
+    c = 1.0 - b * (angle * angle)
+    s = a * angle
+    for j in range(3):
+        r0 = rot[0, j]
+        r2 = rot[2, j]
+        rot[0, j] = c * r0 + s * r2
+        rot[2, j] = -s * r0 + c * r2
+
+
 @njit(cache=True)
 def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
     """x += scale * dx and R <- exp(scale * dtheta) R for every node (held components: 0)."""
@@ -733,6 +753,10 @@ def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
             if g >= 0:
                 x[node, i] += scale * delta[g]
         ga, gb, gc = dof[node, 3], dof[node, 4], dof[node, 5]
+        if ga < 0 and gc < 0:  # a rotation about y alone (a planar model), or none
+            if gb >= 0:
+                rotate_about_y(r[node], scale * delta[gb])
+            continue
         exp_components_into(
             scale * delta[ga] if ga >= 0 else 0.0,
             scale * delta[gb] if gb >= 0 else 0.0,

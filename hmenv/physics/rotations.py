@@ -20,17 +20,20 @@ def exp_into(v, out):
     exp_components_into(v[0], v[1], v[2], out)
 
 
+@njit(cache=True, inline="always")
+def exp_coefficients(th2):
+    """(a, b) of Rodrigues' formula exp([v]x) = I + a [v]x + b [v]x^2 for |v|^2 = ``th2``:
+    a = sin(th) / th, b = (1 - cos(th)) / th^2 (series near zero)."""
+    th = math.sqrt(th2)
+    if th < _SMALL:
+        return 1.0 - th2 / 6.0 + th2 * th2 / 120.0, 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+    return math.sin(th) / th, (1.0 - math.cos(th)) / th2
+
+
 @njit(cache=True)
 def exp_components_into(x, y, z, out):
     """out = exp([v]x) for v = (x, y, z), taken as scalars so that callers allocate nothing."""
-    th2 = x * x + y * y + z * z
-    th = math.sqrt(th2)
-    if th < _SMALL:
-        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
-        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
-    else:
-        a = math.sin(th) / th
-        b = (1.0 - math.cos(th)) / th2
+    a, b = exp_coefficients(x * x + y * y + z * z)
     out[0, 0] = 1.0 - b * (y * y + z * z)
     out[1, 1] = 1.0 - b * (x * x + z * z)
     out[2, 2] = 1.0 - b * (x * x + y * y)

@@ -211,10 +211,20 @@ def left_plane(structure, nodes, rotations, designs) -> np.ndarray:
 
 def _reference_state(structure, lead=()):
     """(x0, r0, b0) of the reference configuration under no field, with leading axes."""
+    if not lead:
+        return _start(structure)
     n = structure.n_nodes
     x0 = np.broadcast_to(structure.nodes, (*lead, n, 3))
     r0 = np.broadcast_to(np.eye(3), (*lead, n, 3, 3))
     return x0, r0, np.zeros((*lead, 3))
+
+
+@lru_cache(maxsize=64)
+def _start(structure):
+    """:func:`_reference_state` of one design, made once per structure (the kernel reads it
+    only)."""
+    n = structure.n_nodes
+    return np.ascontiguousarray(structure.nodes, float), np.tile(np.eye(3), (n, 1, 1)), np.zeros(3)
 
 
 def _exit_field(fields, k, exit_load):
@@ -275,6 +285,8 @@ def solve_static(
     )
     parts = [(0, 0.0, buf)]
     left = np.flatnonzero(out.status == newton.LEFT_PLANE)
+    # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
+    in_plane = planar and not left.size
     if left.size:  # go on in 3-D from where the plane was lost
         k = int(left[0])
         load = float(out.exit_load[k])
@@ -296,10 +308,14 @@ def solve_static(
         jumped=out.jumped,
         iterations=out.iterations,
         residual=out.residual,
-        reason=tuple(REASONS[int(s)] for s in out.status),
+        reason=tuple(REASONS[s] for s in out.status.tolist()),
         path=path,
         solver="static",
-        left_plane=left_plane(structure, out.x, out.r, [design]),
+        left_plane=(
+            np.zeros(design.n_steps, bool)
+            if in_plane
+            else left_plane(structure, out.x, out.r, [design])
+        ),
         exit_load=out.exit_load,
     )
 
