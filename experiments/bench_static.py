@@ -1,22 +1,35 @@
-"""Speed of the static solver, measured in one run.
+"""Speed of the static solver, every figure measured in one run, side by side.
 
-* solves per second on one core, Table 3 PSO design (20 elements, 30 mT along +x), in the
-  paper's planar idealisation (in 3-D the design leaves the plane);
-* the cost of the 3-D stability certificate: the default (symmetry="auto", every converged
-  increment certified) against symmetry="planar" (end states only), side by side on the same
-  random designs that are stable in 3-D, as a ratio;
+* Table 3 PSO design (20 elements, 30 mT along +x), one core, in the paper's planar idealisation
+  (in 3-D the design leaves the plane): time per solve, Newton iterations, time per iteration,
+  and the ratio to the paper's explicit scheme (``solver="explicit"``) on the same design;
+* random hybrid designs at 30 mT: the same, against the explicit solver's time per solve (which
+  does not depend on the design: a fixed number of time steps);
 * cost against the element count, 20 to 640 elements (the same design, refined);
-* simulate_batch on all cores against the same batch solved on one thread.
+* the cost of the 3-D stability certificate: the default (symmetry="auto", every converged
+  increment certified) against symmetry="planar" (end states only), on the same random designs
+  that are stable in 3-D, as a ratio;
+* simulate_batch on all cores against the same batch on one thread;
+* with ``--reference FILE``: equilibria of random designs of every task against a file that
+  ``--save-reference FILE`` wrote with another version of the code (largest node distance, L);
+* with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): a 5000-solve
+  CMA-ES search on table3, and the solves of given designs (``--designs FILE``, an .npz with X,
+  e.g. the best designs of a long search), timed in both checkouts, alternating.
 
     python -m experiments.bench_static [--repeats 200] [--batch 200]
+        [--save-reference FILE | --reference FILE] [--base DIR [--designs FILE]]
 
-Compilation is excluded (one warm-up call each). Figures depend on the machine and on what else
-runs on it.
+Compilation is excluded (one warm-up call each). Absolute times depend on the machine and on
+what else runs on it; ratios measured side by side in one run are robust to that.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import time
 
 import numba
@@ -24,6 +37,9 @@ import numpy as np
 
 import hmenv
 from experiments.cases import hybrid_design, table3_pso
+
+#: Random designs per task in a reference file (17 tasks: 1003 solves).
+REFERENCE_PER_TASK = 59
 
 
 def per_call(fn, repeats):
@@ -51,39 +67,166 @@ def random_hybrid_designs(n, seed=0, field=(0.03, 0.0, 0.0)):
     ]
 
 
+def reference_solves(per_task=REFERENCE_PER_TASK, seed=16):
+    """{key: array} of random designs of every task and their equilibria (default physics).
+
+    Keys ``"<task>|X"`` (per_task, d), ``"<task>|nodes"`` (per_task, n_steps, n_nodes, 3) m,
+    ``"<task>|iterations"`` (per_task, n_steps) and ``"<task>|length"`` (m).
+    """
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name in hmenv.tasks.names():
+        task = hmenv.tasks.make(name)
+        x = rng.uniform(-1, 1, (per_task, task.dimension))
+        results = [
+            hmenv.simulate(task.structure, task.space.decode(u), record_path=False) for u in x
+        ]
+        out[f"{name}|X"] = x
+        out[f"{name}|nodes"] = np.stack([r.nodes for r in results])
+        out[f"{name}|iterations"] = np.stack([r.iterations for r in results])
+        out[f"{name}|length"] = np.array(task.length)
+    return out
+
+
+def compare_to_reference(path):
+    """Re-solve the designs of a :func:`reference_solves` file; print per task the largest node
+    distance (fraction of L) and the Newton iterations, then the worst over all."""
+    ref = np.load(path)
+    worst, count = 0.0, 0
+    for name in sorted({k.split("|")[0] for k in ref.files}):
+        task = hmenv.tasks.make(name)
+        nodes = np.stack(
+            [
+                hmenv.simulate(task.structure, task.space.decode(u), record_path=False).nodes
+                for u in ref[f"{name}|X"]
+            ]
+        )
+        gap = np.linalg.norm(nodes - ref[f"{name}|nodes"], axis=-1).max() / ref[f"{name}|length"]
+        worst, count = max(worst, gap), count + nodes.shape[0]
+        print(f"  {name:26s} largest node distance {gap:.1e} L")
+    print(f"equilibria against {path}: {count} solves, largest node distance {worst:.1e} L")
+
+
+_BASE_JOB = """
+import json, sys, time
+import numpy as np
+import agents, hmenv
+kind, arg = sys.argv[1], sys.argv[2]
+task = hmenv.tasks.make("table3")
+if kind == "cmaes":
+    t0 = time.perf_counter()
+    best = agents.make("cmaes").run(task, budget=5000, seed=0).best_error
+    print(json.dumps({"wall": time.perf_counter() - t0, "best": best}))
+else:
+    designs = [task.space.decode(u) for u in np.load(arg)["X"]]
+    solve = lambda d: hmenv.simulate(task.structure, d, record_path=False)
+    iters = [int(solve(d).iterations.sum()) for d in designs]
+    t = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for d in designs:
+            solve(d)
+        t = min(t, (time.perf_counter() - t0) / len(designs))
+    print(json.dumps({"per_solve": t, "iterations": float(np.mean(iters))}))
+"""
+
+
+def _job(checkout, kind, arg=""):
+    """Run one :data:`_BASE_JOB` with the code of ``checkout``; its JSON answer."""
+    env = dict(os.environ, PYTHONPATH=checkout, NUMBA_NUM_THREADS="1")
+    done = subprocess.run(
+        [sys.executable, "-c", _BASE_JOB, kind, arg],
+        cwd=checkout,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def compare_checkouts(base, designs, rounds=2):
+    """CMA-ES 5000 solves on table3 and the solves of ``designs`` (an .npz with X, or None),
+    in ``base`` and in this checkout, alternating for ``rounds``; prints the best of each."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    jobs = [("cmaes", "")] + ([("designs", os.path.abspath(designs))] if designs else [])
+    for kind, arg in jobs:
+        best = {}
+        for _ in range(rounds):
+            for label, checkout in (("before", base), ("after", here)):
+                r = _job(checkout, kind, arg)
+                key = "wall" if kind == "cmaes" else "per_solve"
+                if label not in best or r[key] < best[label][key]:
+                    best[label] = r
+        b, a = best["before"], best["after"]
+        if kind == "cmaes":
+            print(
+                f"CMA-ES, 5000 solves on table3, one core: before {b['wall']:.2f} s, after "
+                f"{a['wall']:.2f} s ({b['wall'] / a['wall']:.2f}x); best error "
+                f"{b['best']:.5f} / {a['best']:.5f}"
+            )
+        else:
+            print(
+                f"designs of {designs}: before {1e3 * b['per_solve']:.3f} ms per solve, "
+                f"after {1e3 * a['per_solve']:.3f} ms ({b['per_solve'] / a['per_solve']:.2f}x); "
+                f"Newton iterations {b['iterations']:.1f} / {a['iterations']:.1f}"
+            )
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--batch", type=int, default=200)
+    parser.add_argument("--explicit-designs", type=int, default=3)
+    parser.add_argument("--save-reference", metavar="FILE")
+    parser.add_argument("--reference", metavar="FILE")
+    parser.add_argument("--base", metavar="DIR")
+    parser.add_argument("--designs", metavar="FILE")
     args = parser.parse_args(argv)
+    if args.save_reference:
+        np.savez(args.save_reference, **reference_solves())
+        print(f"saved {args.save_reference}")
+        return
 
     beam, design = table3_pso()
     numba.set_num_threads(1)
     planar = {"symmetry": "planar"}
     t = per_call(lambda: hmenv.simulate(beam, design, record_path=False, **planar), args.repeats)
     iters = int(hmenv.simulate(beam, design, **planar).iterations.sum())
+    t_exp = per_call(lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False), 1)
     print(
         f"Table 3 PSO, 20 elements, one core: {1e3 * t:.3f} ms per solve, "
-        f"{1 / t:,.0f} solves/s ({iters} Newton iterations)"
+        f"{1 / t:,.0f} solves/s ({iters} Newton iterations, {1e6 * t / iters:.1f} us each); "
+        f"explicit {t_exp:.3f} s: ratio {t_exp / t:,.0f}x"
     )
 
     designs = random_hybrid_designs(args.batch)
     t_rand = per_call(
         lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in designs], 1
     )
+    t_rand /= args.batch
+    some = designs[: args.explicit_designs]
+    t_rand_exp = per_call(
+        lambda: [hmenv.simulate(beam, d, solver="explicit", record_path=False) for d in some], 1
+    ) / len(some)  # fmt: skip
+    rand_iters = np.mean(
+        [hmenv.simulate(beam, d, record_path=False, **planar).iterations.sum() for d in designs]
+    )
     print(
-        f"{args.batch} random hybrid designs at 30 mT, one core: "
-        f"{1e3 * t_rand / args.batch:.3f} ms per solve, {args.batch / t_rand:,.0f} solves/s"
+        f"{args.batch} random hybrid designs at 30 mT, one core: {1e3 * t_rand:.3f} ms per "
+        f"solve, {1 / t_rand:,.0f} solves/s ({rand_iters:.1f} Newton iterations); explicit "
+        f"{t_rand_exp:.3f} s per solve ({len(some)} of them): ratio {t_rand_exp / t_rand:,.0f}x"
     )
 
-    print("\nelements  ms/solve  us/element")
+    print("\nelements  ms/solve  us/element  iterations")
     for n in (20, 40, 80, 160, 320, 640):
         b, d = table3_pso(n)
         tn = per_call(
             lambda b=b, d=d: hmenv.simulate(b, d, record_path=False, **planar),
             max(1, args.repeats * 20 // n // 4),
         )
-        print(f"{n:8d}  {1e3 * tn:8.3f}  {1e6 * tn / n:10.2f}")
+        it = int(hmenv.simulate(b, d, record_path=False, **planar).iterations.sum())
+        print(f"{n:8d}  {1e3 * tn:8.3f}  {1e6 * tn / n:10.2f}  {it:10d}")
 
     stable = [d for d in designs if _stays_planar(hmenv.simulate(beam, d, record_path=False))]
     t_cert = per_call(lambda: [hmenv.simulate(beam, d, record_path=False) for d in stable], 1)
@@ -105,6 +248,12 @@ def main(argv=None):
         f"{1e3 * parallel:.1f} ms on {numba.config.NUMBA_NUM_THREADS} threads: "
         f"{serial / parallel:.2f}x"
     )
+    if args.reference:
+        print()
+        compare_to_reference(args.reference)
+    if args.base:
+        print()
+        compare_checkouts(args.base, args.designs)
 
 
 if __name__ == "__main__":
