@@ -510,6 +510,17 @@ def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     the plane). Local order [x_A, z_A, beta_A, x_B, z_B, beta_B]; beta is the rotation about +y
     (rad). ``ge`` (12,) and ``he`` (12, 12) receive the result in their leading 6 entries.
     """
+    dbeta = planar_relative_rotation(ra, rb)
+    return _element_terms_turned(
+        xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, dbeta, math.sin(dbeta),
+        math.cos(dbeta),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _element_terms_turned(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, dbeta, sb, cb):
+    """:func:`element_terms_planar` given the relative rotation ``dbeta`` (rad) from A to B
+    and its sine and cosine ``sb``, ``cb``."""
     l0 = prop[P_LENGTH]
     ea = prop[P_EA]
     ks = prop[P_SHEAR]
@@ -519,7 +530,6 @@ def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     cz = xb[2] - xa[2]
     clen = math.sqrt(cx * cx + cz * cz)
     eps = clen / l0 - 1.0
-    dbeta = planar_relative_rotation(ra, rb)
     # Current thickness directors d3 = R d3_0 (x-z components) and y x d3 = (d3_z, -d3_x).
     ax = ra[0, 0] * frame[0, 2] + ra[0, 2] * frame[2, 2]
     az = ra[2, 0] * frame[0, 2] + ra[2, 2] * frame[2, 2]
@@ -528,8 +538,6 @@ def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     hx = 0.5 * (ax + bx) / l0
     hz = 0.5 * (az + bz) / l0
     gam = hx * cx + hz * cz
-    sb = math.sin(dbeta)
-    cb = math.cos(dbeta)
     e_mag, g_mag_a, g_mag_b, mab, mbb, pa, pb = _planar_magnetic(ra, rb, mag, field, w, sb, cb)
     fc = pb - pa
     wc = w / 6.0
@@ -669,6 +677,40 @@ def _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, ba
         )  # fmt: skip
         if mode > 0:
             _scatter(a, b, dof, SPATIAL_COMPONENTS, 12, mode, ge, he, grad, band)
+    return total
+
+
+@njit(cache=True)
+def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
+    """:func:`assemble` (mode 2) and :func:`magnetic_gradient` under ``d_field`` into
+    ``rate`` (n,), in one pass over the elements of a planar rod (which then share each
+    element's relative rotation and its sine and cosine; the same floating-point results)."""
+    if not rod.planar:
+        energy = assemble(x, r, rod, field, 2, grad, band, ws)
+        magnetic_gradient(r, rod, d_field, rate, ws)
+        return energy
+    grad[:] = 0.0
+    band[:, :] = 0.0
+    rate[:] = 0.0
+    conn, frames, props, mag, dof = rod.conn, rod.frames, rod.props, rod.mag, rod.dof
+    ge, he = ws[0], ws[1]
+    total = 0.0
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        dbeta = planar_relative_rotation(r[a], r[b])
+        sb = math.sin(dbeta)
+        cb = math.cos(dbeta)
+        total += _element_terms_turned(
+            x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, 2, ge, he, dbeta, sb, cb
+        )
+        _scatter(a, b, dof, PLANAR_COMPONENTS, 6, 2, ge, he, grad, band)
+        w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
+        _, g_a, g_b, _, _, _, _ = _planar_magnetic(r[a], r[b], mag[e], d_field, w, sb, cb)
+        if dof[a, 4] >= 0:
+            rate[dof[a, 4]] += g_a
+        if dof[b, 4] >= 0:
+            rate[dof[b, 4]] += g_b
     return total
 
 

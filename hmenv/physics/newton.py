@@ -30,6 +30,7 @@ from .kernels import (
     apply_increment,
     assemble,
     assemble_out_of_plane,
+    assemble_with_rate,
     element_workspace,
     magnetic_gradient,
 )
@@ -446,7 +447,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
     stalled = 0
     for it in range(max_iter):
         field_at(b_prev, d_field, load, field)
-        energy = assemble(x, r, rod, field, 2, grad, band, ws)
+        energy = assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws)
         if not math.isfinite(energy):
             return _NAN, it, size, load
         if not _factor(band, work, diag, 0.0, n, bw):
@@ -454,7 +455,6 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
         for i in range(n):
             delta[i] = -grad[i]
         cholesky_solve_inplace(work, n, bw, delta)
-        magnetic_gradient(r, rod, d_field, rate, ws)
         for i in range(n):
             rate[i] = -rate[i]
         cholesky_solve_inplace(work, n, bw, rate)
