@@ -17,7 +17,7 @@
   e.g. the best designs of a long search), timed in both checkouts, alternating.
 
     python -m experiments.bench_static [--repeats 200] [--batch 200]
-        [--save-reference FILE | --reference FILE] [--base DIR [--designs FILE]]
+        [--save-reference FILE | --reference FILE] [--base DIR [--designs FILE] [--only-base]]
 
 Compilation is excluded (one warm-up call each). Absolute times depend on the machine and on
 what else runs on it; ratios measured side by side in one run are robust to that.
@@ -145,11 +145,13 @@ def _job(checkout, kind, arg=""):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def compare_checkouts(base, designs, rounds=2):
-    """CMA-ES 5000 solves on table3 and the solves of ``designs`` (an .npz with X, or None),
-    in ``base`` and in this checkout, alternating for ``rounds``; prints the best of each."""
+def compare_checkouts(base, designs, rounds=2, cmaes=True):
+    """CMA-ES 5000 solves on table3 (if ``cmaes``) and the solves of ``designs`` (an .npz with
+    X, or None), in ``base`` and in this checkout, alternating for ``rounds``; prints the best
+    of each."""
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    jobs = [("cmaes", "")] + ([("designs", os.path.abspath(designs))] if designs else [])
+    jobs = [("cmaes", "")] if cmaes else []
+    jobs += [("designs", os.path.abspath(designs))] if designs else []
     for kind, arg in jobs:
         best = {}
         for _ in range(rounds):
@@ -182,10 +184,14 @@ def main(argv=None):
     parser.add_argument("--reference", metavar="FILE")
     parser.add_argument("--base", metavar="DIR")
     parser.add_argument("--designs", metavar="FILE")
+    parser.add_argument("--only-base", action="store_true", help="only the --base comparison")
     args = parser.parse_args(argv)
     if args.save_reference:
         np.savez(args.save_reference, **reference_solves())
         print(f"saved {args.save_reference}")
+        return
+    if args.only_base:
+        compare_checkouts(args.base, args.designs, cmaes=not args.designs)
         return
 
     beam, design = table3_pso()
