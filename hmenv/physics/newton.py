@@ -755,36 +755,68 @@ def solve(model, loads, opts, certify, out, path):
             b_prev[i] = fields[k, i]
 
 
+@njit(cache=True)
+def continue_in_3d(model3, loads, opts, out, path):
+    """Where a certified planar solve (:func:`solve` with ``loads`` into ``out``) stopped with
+    LEFT_PLANE at step k, go on in full 3-D (``model3``) from that state and the field where the
+    plane was lost, and write steps k on into ``out`` (k's iterations and jump flag add to the
+    planar part's); the 3-D part's converged increments go to ``path``. Nothing if none did."""
+    n_steps = out.status.shape[0]
+    k = -1
+    for j in range(n_steps):
+        if out.status[j] == LEFT_PLANE:
+            k = j
+            break
+    if k < 0:
+        return
+    fields = loads.fields
+    start = np.zeros(3) if k == 0 else fields[k - 1].copy()
+    b_exit = start + out.exit_load[k] * (fields[k] - start)
+    m = n_steps - k
+    n_nodes = out.x.shape[1]
+    rest = Outputs(
+        np.empty((m, n_nodes, 3)), np.empty((m, n_nodes, 3, 3)), np.empty(m, np.int64),
+        np.empty(m, np.int64), np.empty(m, np.bool_), np.empty(m, np.bool_), np.empty(m),
+        np.empty(m),
+    )  # fmt: skip
+    sub = Loads(loads.props, loads.mag, fields[k:], out.x[k].copy(), out.r[k].copy(), b_exit)
+    solve(model3, sub, opts, NO_CERTIFICATE, rest, path)
+    iterations = out.iterations[k]
+    jumped = out.jumped[k]
+    out.x[k:] = rest.x
+    out.r[k:] = rest.r
+    out.status[k:] = rest.status
+    out.iterations[k:] = rest.iterations
+    out.stable[k:] = rest.stable
+    out.jumped[k:] = rest.jumped
+    out.residual[k:] = rest.residual
+    out.iterations[k] += iterations
+    out.jumped[k] |= jumped
+
+
 @njit(cache=True, parallel=True)
-def solve_many(model, loads, opts, certify, out):
+def solve_many(model, model3, loads, opts, certify, out):
     """:func:`solve` over a population in parallel: ``loads`` and ``out`` gain a leading design
     axis D (``loads.props`` (D, e, 7), ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps,
-    3)). No path is recorded."""
+    3)). No path is recorded. With CERTIFY_AND_STOP, a design whose planar path loses
+    out-of-plane stability goes on in 3-D with ``model3`` on the same thread (so that one
+    parallel loop balances all the work); ``model3`` is otherwise unused."""
     n_nodes = model.nodes0.shape[0]
     for d in prange(loads.mag.shape[0]):
         path = PathBuffer(
             np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
             np.empty(0), np.zeros(1, np.int64),
         )  # fmt: skip
-        solve(
-            model,
-            Loads(
-                loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d], loads.b0[d]
-            ),  # fmt: skip
-            opts,
-            certify,
-            Outputs(
-                out.x[d],
-                out.r[d],
-                out.status[d],
-                out.iterations[d],
-                out.stable[d],
-                out.jumped[d],
-                out.residual[d],
-                out.exit_load[d],
-            ),  # fmt: skip
-            path,
+        one = Loads(
+            loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d], loads.b0[d]
         )
+        res = Outputs(
+            out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d], out.jumped[d],
+            out.residual[d], out.exit_load[d],
+        )  # fmt: skip
+        solve(model, one, opts, certify, res, path)
+        if certify == CERTIFY_AND_STOP:
+            continue_in_3d(model3, one, opts, res, path)
 
 
 def inverse_node_lengths(nodes0, conn):

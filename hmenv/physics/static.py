@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from numba import parallel_chunksize
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from ..design import Design, DesignBatch
+from ..design import DesignBatch
 from . import newton
 from .kernels import Rod, assemble, element_workspace
 from .layout import OUT_OF_PLANE_COMPONENTS, PLANAR_COMPONENTS, SPATIAL_COMPONENTS
@@ -227,12 +227,6 @@ def _start(structure):
     return np.ascontiguousarray(structure.nodes, float), np.tile(np.eye(3), (n, 1, 1)), np.zeros(3)
 
 
-def _exit_field(fields, k, exit_load):
-    """(3,) T: the field at ``exit_load`` of the ramp into step k of ``fields`` (n_steps, 3)."""
-    start = fields[k - 1] if k > 0 else np.zeros(3)
-    return start + exit_load * (fields[k] - start)
-
-
 def _properties(structure, design, default):
     if design.shear_modulus is None:
         return default
@@ -280,9 +274,8 @@ def solve_static(
     cap = int(max_path_frames) if record_path else 0
     out = _outputs((), design.n_steps, structure.n_nodes)
     buf = _path_buffer(cap, structure.n_nodes)
-    newton.solve(
-        model, _loads(props, design, *_reference_state(structure)), opts, certify, out, buf
-    )
+    loads = _loads(props, design, *_reference_state(structure))
+    newton.solve(model, loads, opts, certify, out, buf)
     parts = [(0, 0.0, buf)]
     left = np.flatnonzero(out.status == newton.LEFT_PLANE)
     # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
@@ -290,13 +283,8 @@ def solve_static(
     if left.size:  # go on in 3-D from where the plane was lost
         k = int(left[0])
         load = float(out.exit_load[k])
-        start = (out.x[k].copy(), out.r[k].copy(), _exit_field(design.fields, k, load))
-        rest = _outputs((), design.n_steps - k, structure.n_nodes)
         buf3 = _path_buffer(max(cap - int(buf.count[0]), 0), structure.n_nodes)
-        model3, _ = _prepared(structure, False)
-        sub = Design(design.magnetization, design.fields[k:], design.shear_modulus)
-        newton.solve(model3, _loads(props, sub, *start), opts, newton.NO_CERTIFICATE, rest, buf3)
-        _merge(out, rest, k)
+        newton.continue_in_3d(_prepared(structure, False)[0], loads, opts, out, buf3)
         parts.append((k, load, buf3))
     path = _path(parts, design.fields) if record_path else None
     converged = out.status == newton.OK
@@ -322,15 +310,6 @@ def solve_static(
 
 def _loads(props, design, x0, r0, b0) -> newton.Loads:
     return newton.Loads(props, design.magnetization, design.fields, x0, r0, b0)
-
-
-def _merge(out, rest, k):
-    """Write the 3-D continuation ``rest`` (from step k on) into ``out`` (both Outputs)."""
-    iterations, jumped = out.iterations[k], out.jumped[k]
-    for name in ("x", "r", "status", "iterations", "stable", "jumped", "residual"):
-        getattr(out, name)[k:] = getattr(rest, name)
-    out.iterations[k] += iterations
-    out.jumped[k] |= jumped
 
 
 def _path_buffer(capacity, n_nodes) -> newton.PathBuffer:
@@ -405,28 +384,18 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
     opts = _options(options)
     planar, certify = _plan(structure, [batch], symmetry)
     model, default = _prepared(structure, planar)
+    # Designs that lose the plane go on in 3-D inside the same parallel loop.
+    model3 = _prepared(structure, False)[0] if certify == newton.CERTIFY_AND_STOP else model
     n_designs = len(batch)
     if batch.shear_modulus is None:
         props = np.repeat(default[None], n_designs, axis=0)
     else:
         props = np.stack([structure.element_properties(g) for g in batch.shear_modulus])
-    mags, fields = batch.magnetization, batch.fields
     out = _outputs((n_designs,), n_steps, structure.n_nodes)
-    _solve_many(model, props, mags, fields, _reference_state(structure, (n_designs,)), opts,
-                certify, out)  # fmt: skip
-    left = out.status == newton.LEFT_PLANE
-    model3 = _prepared(structure, False)[0] if left.any() else None
-    for k in range(n_steps):  # designs that lost the plane in step k go on in 3-D together
-        group = np.flatnonzero(left[:, k])
-        if group.size == 0:
-            continue
-        rest = _outputs((group.size,), n_steps - k, structure.n_nodes)
-        b_exit = np.stack([_exit_field(fields[g], k, out.exit_load[g, k]) for g in group])
-        start = (out.x[group, k].copy(), out.r[group, k].copy(), b_exit)
-        _solve_many(model3, props[group], mags[group], fields[group, k:], start, opts,
-                    newton.NO_CERTIFICATE, rest)  # fmt: skip
-        for i, g in enumerate(group):
-            _merge(newton.Outputs(*(a[g] for a in out)), newton.Outputs(*(a[i] for a in rest)), k)
+    x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
+    loads = newton.Loads(props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
+    with parallel_chunksize(1):  # designs differ in cost: hand them to threads one at a time
+        newton.solve_many(model, model3, loads, opts, certify, out)
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,
@@ -436,13 +405,6 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
         iterations=out.iterations,
         left_plane=left_plane(structure, out.x, out.r, [batch]),
     )
-
-
-def _solve_many(model, props, mags, fields, start, opts, certify, out):
-    x0, r0, b0 = (np.ascontiguousarray(a) for a in start)
-    loads = newton.Loads(props, mags, np.ascontiguousarray(fields), x0, r0, b0)
-    with parallel_chunksize(1):  # designs differ in cost: hand them to threads one at a time
-        newton.solve_many(model, loads, opts, certify, out)
 
 
 def tangent_stiffness(structure, design, nodes, rotations, field, planar=False):
