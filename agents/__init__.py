@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .base import Agent, History, RunResult, Search
+from .base import Agent, History, RunResult, Search, solves_after
 from .cmaes import CMAES
 from .de import DE
 from .ga import GA
@@ -58,6 +58,7 @@ __all__ = [
     "RandomSearch",
     "RunResult",
     "Search",
+    "solves_after",
     "make",
     "names",
 ]

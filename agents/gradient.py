@@ -56,29 +56,36 @@ class _Oracle:
             raise _Exhausted
         self.used += cost
 
-    def _record(self, x: np.ndarray, error: float, scored: bool) -> None:
-        if scored and error < self.best_error:
-            self.best_error, self.best_x = error, x.copy()
+    @property
+    def solves(self) -> int:
+        """Forward solves charged so far (the callbacks' count, see ``agents.solves_after``)."""
+        return self.used
+
+    def record(self, X: np.ndarray, errors: np.ndarray, scored: bool) -> None:
+        """Keep the best of a batch of designs X (n, d) with ``errors`` (n,), already charged;
+        ``scored``: they are of the task's own space (not of its relaxation)."""
+        i = int(np.argmin(errors))
+        if scored and errors[i] < self.best_error:
+            self.best_error, self.best_x = float(errors[i]), X[i].copy()
         best = self.best_error
         if not math.isfinite(best):
             return  # the history starts at the first design of the task's own space
-        self.rows.append((self.used, best, error, time.perf_counter() - self.start))
+        wall = time.perf_counter() - self.start
+        self.rows.append((self.used, best, float(np.mean(errors)), wall))
         state = cast(Any, self)  # the run's state, where the search agents pass their Search
-        if self.callback is not None and self.callback(
-            len(self.rows) - 1, x[None], np.array([error]), state
-        ):
+        if self.callback is not None and self.callback(len(self.rows) - 1, X, errors, state):
             self.stopped = True
 
     def value(self, task: Any, x: np.ndarray) -> float:
         self._charge(1)
         error = float(task.evaluate(x[None])[0])
-        self._record(x, error, scored=task is self.task)
+        self.record(x[None], np.array([error]), scored=task is self.task)
         return error
 
     def value_and_grad(self, task: Any, x: np.ndarray) -> tuple[float, np.ndarray]:
         self._charge(GRADIENT_COST)
         errors, grads = task.value_and_grad(x[None])
-        self._record(x, float(errors[0]), scored=task is self.task)
+        self.record(x[None], errors[:1], scored=task is self.task)
         if not np.isfinite(grads).all():
             raise _Undefined
         return float(errors[0]), grads[0]
@@ -222,7 +229,7 @@ class Memetic(Agent):
         def keep(_, X, errors, state):
             seen.extend((float(e), x.copy()) for x, e in zip(X, errors, strict=True))
             oracle.used += X.shape[0]
-            oracle._record(X[int(np.argmin(errors))], float(errors.min()), scored=True)
+            oracle.record(X, np.asarray(errors, float), scored=True)
             return oracle.stopped
 
         CMAES().run(task, budget=max(1, int(self.global_share * budget)), seed=seed, callback=keep)

@@ -450,7 +450,9 @@ class SearchRecorder:
                 self._log_morph(
                     x, "evaluations", "evaluation_frame", evaluation=self.n_evaluations + k
                 )
-        self.n_evaluations += errors.size
+        from agents import solves_after  # the sibling package's callback contract
+
+        self.n_evaluations = solves_after(state, self.n_evaluations, errors.size)
         i = int(np.argmin(errors))
         if errors[i] < self.best_error:
             self.best_error, self.best_x = float(errors[i]), X[i].copy()

@@ -34,6 +34,21 @@ def test_gradient_agents_keep_the_budget_and_are_deterministic(name):
     assert np.all(np.diff(first.history.n_evaluations) > 0)
 
 
+@pytest.mark.parametrize("name", ["lbfgs", "memetic"])
+def test_a_callback_counts_the_solves_the_agent_charges(name):
+    # A value-and-gradient costs 2 solves and the memetic agent's CMA-ES generations count
+    # every candidate: the benchmark trace (x axis of ERT and ECDFs) must count the same.
+    from hmenv.benchmark.runner import Trace
+
+    task, _ = _planted_continuous_task()
+    trace = Trace()
+    result = agents.make(name).run(task, budget=80, seed=1, callback=trace)
+    assert trace._count == result.n_evaluations == result.history.n_evaluations[-1]
+    assert np.all(np.diff(trace.solves) > 0) and trace.solves[-1] <= 80
+    if name == "lbfgs":  # a continuous task: value-and-gradients only, 2 solves each
+        assert all(s % 2 == 0 for s in trace.solves)
+
+
 def test_lbfgs_reaches_a_planted_optimum():
     task, planted = _planted_continuous_task()
     assert task.evaluate(planted[None])[0] < 1e-9

@@ -50,12 +50,12 @@ class _RaceLogger(Trace):
         self.rec, self.task, self.prefix = rec, task, prefix
 
     def __call__(self, generation, X, errors, state=None) -> None:
-        before, start = len(self.solves), self._count
+        before = len(self.solves)
         super().__call__(generation, X, errors, state)
         new = self.solves[before:]
         if not new:
             return
-        _, infos = self.task.evaluate_detailed(X[np.array(new) - start - 1])
+        _, infos = self.task.evaluate_detailed(np.asarray(X)[self.improved_rows])
         for solves, error, info in zip(new, self.best_error[before:], infos, strict=True):
             self.rec.set_time("solves", sequence=solves)
             strips = [step * rerun_log.SCALE for step in info["nodes"]]

@@ -188,21 +188,29 @@ def suite_digest(suite: str | None) -> str | None:
 
 class Trace:
     """An agent callback that keeps the best-so-far trace: the solve count (from 1) of every
-    candidate that improved on the best error, and that error."""
+    candidate that improved on the best error, and that error. Solves are counted as the
+    agent charges them (:func:`agents.solves_after`: a value-and-gradient costs 2), spread
+    evenly over a batch's rows. ``improved_rows``: the rows of the last batch that improved."""
 
     def __init__(self):
         self.solves: list[int] = []
         self.best_error: list[float] = []
+        self.improved_rows: list[int] = []
         self._count = 0
 
     def __call__(self, generation, X, errors, state=None) -> None:
+        errors = np.asarray(errors, float)
+        total = _agents().solves_after(state, self._count, errors.size)
+        spent = total - self._count
         best = self.best_error[-1] if self.best_error else np.inf
-        for i, e in enumerate(np.asarray(errors, float)):
+        self.improved_rows = []
+        for i, e in enumerate(errors):
             if e < best:
                 best = float(e)
-                self.solves.append(self._count + i + 1)
+                self.solves.append(self._count + -(-(i + 1) * spent // errors.size))
                 self.best_error.append(best)
-        self._count += len(errors)
+                self.improved_rows.append(i)
+        self._count = total
 
     def to_dict(self) -> dict:
         return {"solves": self.solves, "best_error": self.best_error}
