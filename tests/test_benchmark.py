@@ -315,7 +315,7 @@ def test_best_so_far_is_the_trace_as_a_step_function():
     run = _record("a", "t1", 0, [(3, 0.5), (10, 0.08), (40, 0.02)])
     x = np.array([1, 3, 9, 10, 39, 40, 100])
     np.testing.assert_array_equal(
-        report.best_so_far(run, x), [np.nan, 0.5, 0.5, 0.08, 0.08, 0.02, 0.02]
+        report.best_so_far(run, x), [np.inf, 0.5, 0.5, 0.08, 0.08, 0.02, 0.02]
     )
 
 

@@ -23,7 +23,6 @@ import csv
 import io
 import json
 import logging
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -289,11 +288,12 @@ def plot_ecdf(records: list[dict], refs: dict[str, float], path, by_class=False)
 
 
 def best_so_far(record: dict, x: np.ndarray) -> np.ndarray:
-    """A run's best error after ``x`` (n,) solves, from its trace (NaN before its first)."""
+    """A run's best error after ``x`` (n,) solves, from its trace (inf before its first
+    design: a gradient agent's relaxed designs are not of the task's space)."""
     trace = record["trace"]
     solves, best = np.asarray(trace["solves"]), np.asarray(trace["best_error"], float)
     k = np.searchsorted(solves, x, side="right") - 1
-    return np.where(k >= 0, best[np.maximum(k, 0)], np.nan)
+    return np.where(k >= 0, best[np.maximum(k, 0)], np.inf)
 
 
 def plot_best_so_far(records: list[dict], path) -> Path:
@@ -309,10 +309,11 @@ def plot_best_so_far(records: list[dict], path) -> Path:
         x = np.unique(np.geomspace(1, budget, 300).round())
         for (agent,), runs in group(rs, ("agent",)).items():
             curves = 100 * np.array([best_so_far(r, x) for r in runs])
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN before the first
-                median = np.nanmedian(curves, axis=0)
-                low, high = np.nanmin(curves, axis=0), np.nanmax(curves, axis=0)
+            # A run with no design yet counts as the worst: the median shows once half have one.
+            median, low, high = (
+                np.where(np.isfinite(c), c, np.nan)
+                for c in (np.median(curves, axis=0), curves.min(axis=0), curves.max(axis=0))
+            )
             (line,) = ax.plot(x, median, lw=1.4, label=f"{agent} ({len(runs)} runs)")
             ax.fill_between(x, low, high, color=line.get_color(), alpha=0.12, lw=0)
         ax.set(xscale="log", yscale="log", xlim=(1, budget), xlabel="forward solves", title=cls)
