@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .base import Agent, History, RunResult, Search, solves_after
+from .base import Agent, History, RunResult, Search
 from .cmaes import CMAES
 from .de import DE
 from .ga import GA
@@ -58,7 +58,6 @@ __all__ = [
     "RandomSearch",
     "RunResult",
     "Search",
-    "solves_after",
     "make",
     "names",
 ]

@@ -33,16 +33,8 @@ log = logging.getLogger(__name__)
 
 #: callback(generation_index, X (n, d), errors (n,), state: the Search) -> True to stop early.
 #: Each row of X is one forward solve, unless ``state`` has an int attribute ``solves``: the
-#: solves used so far (a gradient agent charges 2 for a value-and-gradient); read it with
-#: :func:`solves_after`.
+#: solves used so far (:func:`hmenv.callbacks.solves_after` reads it).
 Callback = Callable[[int, np.ndarray, np.ndarray, "Search"], Any]
-
-
-def solves_after(state: Any, before: int, rows: int) -> int:
-    """Forward solves used once a callback's batch of ``rows`` designs was evaluated:
-    ``state.solves`` where the agent's state counts them, else ``before + rows``."""
-    solves = getattr(state, "solves", None)
-    return before + rows if solves is None else int(solves)
 
 
 class Search:

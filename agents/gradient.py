@@ -58,7 +58,7 @@ class _Oracle:
 
     @property
     def solves(self) -> int:
-        """Forward solves charged so far (the callbacks' count, see ``agents.solves_after``)."""
+        """Forward solves charged so far (the callbacks' count: ``hmenv.callbacks``)."""
         return self.used
 
     def record(self, X: np.ndarray, errors: np.ndarray, scored: bool) -> None:

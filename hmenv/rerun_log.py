@@ -45,6 +45,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
 
+from .callbacks import solves_after
 from .design import Design
 from .objective import relative_error
 from .physics.result import Path as SolverPath
@@ -450,8 +451,6 @@ class SearchRecorder:
                 self._log_morph(
                     x, "evaluations", "evaluation_frame", evaluation=self.n_evaluations + k
                 )
-        from agents import solves_after  # the sibling package's callback contract
-
         self.n_evaluations = solves_after(state, self.n_evaluations, errors.size)
         i = int(np.argmin(errors))
         if errors[i] < self.best_error:

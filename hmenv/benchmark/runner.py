@@ -36,6 +36,7 @@ import numpy as np
 
 from .. import suites
 from .. import tasks as _tasks
+from ..callbacks import solves_after
 from ..physics.static import SYMMETRIES
 from .store import RunStore, SweepLock, job_key
 
@@ -189,7 +190,7 @@ def suite_digest(suite: str | None) -> str | None:
 class Trace:
     """An agent callback that keeps the best-so-far trace: the solve count (from 1) of every
     candidate that improved on the best error, and that error. Solves are counted as the
-    agent charges them (:func:`agents.solves_after`: a value-and-gradient costs 2), spread
+    agent charges them (:func:`hmenv.callbacks.solves_after`: a value-and-gradient costs 2), spread
     evenly over a batch's rows. ``improved_rows``: the rows of the last batch that improved."""
 
     def __init__(self):
@@ -200,7 +201,7 @@ class Trace:
 
     def __call__(self, generation, X, errors, state=None) -> None:
         errors = np.asarray(errors, float)
-        total = _agents().solves_after(state, self._count, errors.size)
+        total = solves_after(state, self._count, errors.size)
         spent = total - self._count
         best = self.best_error[-1] if self.best_error else np.inf
         self.improved_rows = []
