@@ -87,6 +87,8 @@ DEFAULT_TOLERANCE = 1e-6
 #: Default threshold on (largest kinetic energy / magnetic energy scale) for ``jumped``.
 DEFAULT_JUMP_ENERGY = 0.02
 DAMPING_MODELS = ("mass", "absolute")
+#: Internal force models: the rod model's energy (default) or the paper's incremental element.
+ELEMENTS = ("rod", "paper")
 
 
 def _scalar(name, value):
@@ -130,20 +132,25 @@ def _lumped(structure, props, density):
     return mass, inertia
 
 
-def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_DENSITY) -> float:
+def critical_time_step(
+    structure: Structure, design: Design, *, density=DEFAULT_DENSITY, element: str = "rod"
+) -> float:
     """s, the largest stable central-difference time step (a lower bound on 2 / omega_max).
 
     By the element eigenvalue bound, omega_max^2 of the lumped system is at most the largest
     over elements of the free element's 12 x 12 stiffness (axial EA/l0, torsion GJ/l0, cubic
-    bending about d2 and d3) against its share of the lumped mass and rotary inertia, with the
-    magnetic couple's load stiffness (A l0 / 2) |M| max|B| added on every rotation. For the
-    paper's beam it lies about 10 % below the exact limit; the limit is set by rotary inertia.
-    Left out: the geometric stiffness of axial forces, small under magnetic couples.
+    bending about d2 and d3: the cubic element for ``element="paper"``, the rod model's
+    EI psi^2 / (2 l0) with its Kirchhoff shear penalty k_s for ``"rod"``) against its share of
+    the lumped mass and rotary inertia, with the magnetic couple's load stiffness
+    (A l0 / 2) |M| max|B| added on every rotation. For the paper's beam it lies about 10 % below
+    the exact limit; the limit is set by rotary inertia. Left out: the geometric stiffness of
+    axial forces, small under magnetic couples.
     """
     design.check_fits(structure)
     density = _scalar("density", density)
+    _check_element(element)
     props = structure.element_properties(design.shear_modulus)
-    l0, ea, gj, ei2, ei3, _, area = props.T
+    l0, ea, gj, ei2, ei3, shear, area = props.T
     n_el = structure.n_elements
     k = np.zeros((n_el, 12, 12))
     for p, q, c in ((0, 6, ea / l0), (3, 9, gj / l0)):
@@ -151,12 +158,20 @@ def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_
         k[:, q, q] += c
         k[:, p, q] -= c
         k[:, q, p] -= c
-    # Cubic bending on (w_A, rot_A, w_B, rot_B); the sign convention of rot does not change
-    # the eigenvalues.
-    beam = np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], float)
-    for dofs, ei in (((2, 4, 8, 10), ei2), ((1, 5, 7, 11), ei3)):
-        scale = np.stack([np.ones(n_el), l0, np.ones(n_el), l0], axis=1)
-        block = beam[None] * scale[:, :, None] * scale[:, None, :] * (ei / l0**3)[:, None, None]
+    # Bending on (w_A, rot_A, w_B, rot_B), rot = dw/ds; a sign flip of rot in both blocks
+    # does not change the eigenvalues.
+    scale = np.stack([np.ones(n_el), l0, np.ones(n_el), l0], axis=1)
+    if element == "paper":  # the cubic element
+        beam = np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], float)
+        blocks = [beam[None] * scale[:, :, None] * scale[:, None, :] * (ei / l0**3)[:, None, None]
+                  for ei in (ei2, ei3)]  # fmt: skip
+    else:  # EI (rot_B - rot_A)^2 / (2 l0) + k_s l0 gamma^2 / 2, gamma = dw/ds - mean rot
+        turn = np.array([0.0, -1.0, 0.0, 1.0])
+        half = np.full(n_el, -0.5)
+        g = np.stack([-1.0 / l0, half, 1.0 / l0, half], axis=1)
+        penalty = (shear * l0)[:, None, None] * g[:, :, None] * g[:, None, :]
+        blocks = [(ei / l0)[:, None, None] * np.outer(turn, turn) + penalty for ei in (ei2, ei3)]
+    for dofs, block in zip(((2, 4, 8, 10), (1, 5, 7, 11)), blocks, strict=True):
         k[:, np.array(dofs)[:, None], np.array(dofs)[None, :]] += block
     b_max = np.linalg.norm(design.fields, axis=1).max()
     k_mag = 0.5 * area * l0 * np.linalg.norm(design.magnetization, axis=1) * b_max
@@ -189,6 +204,9 @@ class ExplicitOptions:
         axial_magnetic_force: add Eq. 13's axial force -A B1 M1 along each element.
         tolerance: a step is ``converged`` when its end residual is below this.
         jump_energy: threshold of the jump rule (module docstring).
+        element: the internal forces: "rod" (default), the rod model's energy (the discrete
+            rod the static solver uses, ``kernels.element_terms``), or "paper", the paper's
+            incremental co-rotational element (module docstring).
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
             (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
@@ -204,6 +222,7 @@ class ExplicitOptions:
     axial_magnetic_force: bool = False
     tolerance: float = DEFAULT_TOLERANCE
     jump_energy: float = DEFAULT_JUMP_ENERGY
+    element: str = "rod"
     imperfection: float = 0.0
 
     def __post_init__(self):
@@ -221,6 +240,17 @@ class ExplicitOptions:
                 f"damping_model: expected one of {DAMPING_MODELS}, got {self.damping_model!r}"
             )
         object.__setattr__(self, "axial_magnetic_force", bool(self.axial_magnetic_force))
+        _check_element(self.element)
+        if self.axial_magnetic_force and self.element != "paper":
+            raise ValueError(
+                "axial_magnetic_force: Eq. 13's axial force belongs to element='paper'; the rod "
+                "model's magnetic energy has none"
+            )
+
+
+def _check_element(element):
+    if element not in ELEMENTS:
+        raise ValueError(f"element: expected one of {ELEMENTS}, got {element!r}")
 
 
 def explicit_options(options=None, **keywords) -> ExplicitOptions:
@@ -274,7 +304,7 @@ def solve_explicit(
         tilt = opts.imperfection * np.linalg.norm(design.fields, axis=1)
         design = Design(design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0],
                         design.shear_modulus)  # fmt: skip
-    dt_crit = critical_time_step(structure, design, density=density)
+    dt_crit = critical_time_step(structure, design, density=density, element=opts.element)
     time_step = opts.time_step
     if time_step is None:
         time_step = PAPER_TIME_STEP if PAPER_TIME_STEP <= dt_crit else 0.9 * dt_crit
@@ -318,7 +348,7 @@ def solve_explicit(
         pos, np.zeros((n, 3)), rot, np.zeros((n, 3)), structure.frames.copy(),
         np.zeros((structure.n_elements, 6)), structure.elements, props, structure.frames,
         design.magnetization, trans_coef, rot_coef, np.where(free, mass, 0.0), inertia,
-        design.fields, time_step, n_time,
+        design.fields, time_step, n_time, opts.element == "rod",
         bool(axial_magnetic_force), stride, _residual_scales(structure, props), out_pos, out_rot,
         stats, rec_pos, rec_rot,
     )  # fmt: skip

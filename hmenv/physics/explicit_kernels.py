@@ -1,8 +1,10 @@
 """numba kernels of the explicit solver: the paper's Appendix A on flat float64 arrays.
 
-Incremental co-rotational two-node rod elements (Eq. 18-26) with linear Euler-Bernoulli stiffness
-in the co-rotated frame, lumped nodal mass and rotary inertia, velocity damping (Eq. 28) and
-central differences (Eq. 30). Nothing here allocates inside the time loop.
+Internal forces either from the rod model's energy (:func:`rod_forces`, the discrete rod of
+``kernels``) or from the paper's incremental co-rotational two-node elements (Eq. 18-26, linear
+Euler-Bernoulli stiffness in the co-rotated frame, :func:`element_forces`); lumped nodal mass
+and rotary inertia, velocity damping (Eq. 28) and central differences (Eq. 30). Nothing here
+allocates inside the time loop.
 
 Shapes (n nodes, e elements, k field steps, F recorded frames):
     pos (n, 3) m, vel (n, 3) m/s: node positions and velocities (velocities at half steps).
@@ -23,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import magnetic_couple
+from .kernels import element_terms, element_workspace, magnetic_couple
 from .layout import P_AREA, P_EA, P_EI2, P_EI3, P_GJ, P_LENGTH
 from .rotations import exp_into
 
@@ -200,6 +202,31 @@ def element_forces(
                 torque[node, i] += half * couple[i]
 
 
+@njit(cache=True, error_model="numpy")
+def rod_forces(pos, rot, conn, props, frames, mag, field, force, torque, ws):
+    """Out-of-balance nodal forces (n, 3) N and moments (n, 3) N m into ``force``, ``torque``:
+    minus the gradient of the rod model's energy (elastic and magnetic, ``kernels.element_terms``)
+    in the spatial variations x += dx, R <- exp([dtheta]x) R. A function of the state alone,
+    so the dynamics settles on the static solver's equilibria. ``ws`` is
+    ``kernels.element_workspace()``; the other arguments are those of :func:`element_forces`.
+    """
+    force[:] = 0.0
+    torque[:] = 0.0
+    ge, he, s3, v3, grad, sm, vm = ws
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        element_terms(
+            pos[a], pos[b], rot[a], rot[b], frames[e], props[e], mag[e], field, 1, ge, he, s3,
+            v3, grad, sm, vm,
+        )  # fmt: skip
+        for i in range(3):
+            force[a, i] -= ge[i]
+            torque[a, i] -= ge[3 + i]
+            force[b, i] -= ge[6 + i]
+            torque[b, i] -= ge[9 + i]
+
+
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
 def node_update(
     pos,
@@ -305,6 +332,7 @@ def solve(
     fields,
     time_step,
     n_time,
+    rod_model,
     axial_magnetic,
     record_stride,
     node_scale,
@@ -315,6 +343,9 @@ def solve(
     rec_rot,
 ):
     """Run every field step of one design; the state arrays are advanced in place.
+
+    ``rod_model`` takes the internal forces from :func:`rod_forces`, otherwise from the paper's
+    incremental :func:`element_forces` (which reads and advances ``elem_frame``, ``elem_force``).
 
     Field step k ramps the field linearly from ``fields[k - 1]`` (zero for k = 0) to
     ``fields[k]`` over its first ``n_time // 2`` time steps and holds it over the rest, starting
@@ -334,16 +365,20 @@ def solve(
     start = np.zeros(3)
     work_v = np.empty(3)
     work_m = np.empty((3, 3))
+    ws = element_workspace()
     # The last finite snapshot of the returned state.
     s_pos = pos.copy()
     s_rot = rot.copy()
     s_i = 0
     s_rec = 0
     ramp_time = 0.5 * n_time * time_step
-    element_forces(
-        pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field, axial_magnetic,
-        force, torque,
-    )  # fmt: skip
+    if rod_model:
+        rod_forces(pos, rot, conn, props, frames, mag, field, force, torque, ws)
+    else:
+        element_forces(
+            pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
+            axial_magnetic, force, torque,
+        )  # fmt: skip
     frame = 0
     failed = False
     for k in range(fields.shape[0]):
@@ -375,10 +410,13 @@ def solve(
             load = min((i + 1) * time_step / ramp_time, 1.0)
             for j in range(3):
                 field[j] = start[j] + load * (fields[k, j] - start[j])
-            element_forces(
-                pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
-                axial_magnetic, force, torque,
-            )  # fmt: skip
+            if rod_model:
+                rod_forces(pos, rot, conn, props, frames, mag, field, force, torque, ws)
+            else:
+                element_forces(
+                    pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
+                    axial_magnetic, force, torque,
+                )  # fmt: skip
             if record_stride > 0 and ((i + 1) % record_stride == 0 or i == n_time - 1):
                 rec_pos[frame] = pos
                 rec_rot[frame] = rot
