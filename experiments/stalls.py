@@ -38,6 +38,8 @@ ROBOTS = {
 
 #: Out-of-plane field part (fraction of |B|, along +y) of the explicit comparison.
 IMPERFECTION = 1e-4
+#: y -> -y: the mirror image in the x-z plane of node positions (n, 3).
+MIRROR = np.array([1.0, -1.0, 1.0])
 
 
 def robot_of(kind: str, task: hmenv.tasks.Task, u: np.ndarray) -> hmenv.robots.Robot:
@@ -180,7 +182,9 @@ def against_explicit(record: dict, duration: float) -> dict:
         "perfect_converged": bool(perfect.converged.all()),
         "explicit_converged": bool(dynamic.converged.all()),
         "distance": float(np.abs(static.nodes - dynamic.nodes).max() / length),
-        "perfect_distance": float(np.abs(perfect.nodes - dynamic.nodes).max() / length),
+        "perfect_distance": float(
+            min(np.abs(perfect.nodes * m - dynamic.nodes).max() for m in (1.0, MIRROR)) / length
+        ),
         "explicit_seconds": time.perf_counter() - t0,
     }
 
@@ -188,7 +192,8 @@ def against_explicit(record: dict, duration: float) -> dict:
 def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
     """:func:`against_explicit` for every distinct design of ``stalled``, appended to ``out``."""
     records, seen = [], set()
-    for r in json.loads(stalled.read_text()):
+    saved = json.loads(stalled.read_text())
+    for r in saved["designs"] if isinstance(saved, dict) else saved:
         key = (r["robot"], tuple(r["vector"]))
         if key not in seen:
             seen.add(key)
