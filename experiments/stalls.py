@@ -14,7 +14,8 @@ beam tasks) and saves their equilibria to FILE (.npz), or, if FILE exists, print
 difference from it in units of L. ``--explicit`` solves each design of a ``--save-stalled``
 file with the static solver and with the explicit one (damped dynamics, ``duration`` s per
 field step), both with the field's out-of-plane imperfection :data:`IMPERFECTION`, and appends
-the largest node distance between them (fraction of L) to FILE.jsonl; a rerun resumes.
+the largest node distance between them (fraction of L; also against the static state's mirror
+image y -> -y, the other branch of a symmetric pair) to FILE.jsonl; a rerun resumes.
 """
 
 from __future__ import annotations
@@ -182,6 +183,7 @@ def against_explicit(record: dict, duration: float) -> dict:
         "perfect_converged": bool(perfect.converged.all()),
         "explicit_converged": bool(dynamic.converged.all()),
         "distance": float(np.abs(static.nodes - dynamic.nodes).max() / length),
+        "mirror_distance": float(np.abs(static.nodes * MIRROR - dynamic.nodes).max() / length),
         "perfect_distance": float(
             min(np.abs(perfect.nodes * m - dynamic.nodes).max() for m in (1.0, MIRROR)) / length
         ),
@@ -210,12 +212,14 @@ def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
             f.flush()
     rows = [json.loads(line) for line in out.open()]
     worst = max(rows, key=lambda r: r["distance"])
+    mirrored = sum(min(r["distance"], r["mirror_distance"]) <= 0.01 for r in rows)
     print(
         f"{len(rows)} compared: static converged {sum(r['static_converged'] for r in rows)}, "
         f"explicit converged {sum(r['explicit_converged'] for r in rows)}, within 1 % of L "
-        f"{sum(r['distance'] <= 0.01 for r in rows)}; largest distance {worst['distance']:.2e} L "
-        f"({worst['task']}, {worst['robot']}); without the imperfection in the static solve, "
-        f"within 1 % {sum(r['perfect_distance'] <= 0.01 for r in rows)}"
+        f"{sum(r['distance'] <= 0.01 for r in rows)} ({mirrored} with mirror images identified); "
+        f"largest distance {worst['distance']:.2e} L ({worst['task']}, {worst['robot']}); "
+        f"without the imperfection in the static solve, within 1 % "
+        f"{sum(r['perfect_distance'] <= 0.01 for r in rows)}"
     )
 
 
