@@ -1,6 +1,8 @@
 """The paper's explicit solver (Appendix A) against references it did not produce.
 
-References: the small-deflection formulas and the closed-form elastica (docs/model.md,
+Its default internal forces are the rod model's (``element="rod"``); the paper's incremental
+element (``element="paper"``) is checked where a test names it. References: the small-deflection
+formulas and the closed-form elastica (docs/model.md,
 "Reference solutions"), an exact planar ODE solved by shooting (docs/model.md, "The rod
 model"), rigid-rotation invariance, and the static solver (issue 3's agreement tests). Unless
 a test says otherwise it runs at the paper's settings: 2 s per field step, time step 1e-5 s,
@@ -253,14 +255,20 @@ def test_a_field_then_zero_returns_to_straight(beam, table3):
     )
 
 
-def test_a_3d_load_cycle_keeps_only_a_small_incremental_drift():
-    # The incremental update (Eq. 22-25) adds up rotation increments, which do not commute in
-    # 3-D: a loaded-unloaded 3-D path keeps a small set (planar paths keep none, test above).
+@pytest.mark.parametrize("element", ["rod", "paper"])
+def test_a_3d_load_cycle_returns_to_straight_up_to_the_paper_elements_drift(element):
+    # The paper's incremental update (Eq. 22-25) adds up rotation increments, which do not
+    # commute in 3-D: a loaded-unloaded 3-D path keeps a small set (planar paths keep none,
+    # test above). The rod model's forces are a function of the state: no set.
     beam = cantilever(thickness=0.5e-3)
     mag = np.random.default_rng(1).normal(size=(N_EL, 3)) * 80e3
-    res = solve_explicit(beam, Design(mag, [[0.01, 0.02, -0.015], [0, 0, 0]]), record_path=False)
+    design = Design(mag, [[0.01, 0.02, -0.015], [0, 0, 0]])
+    res = solve_explicit(beam, design, element=element, record_path=False)
     assert res.converged.all()
-    assert np.abs(res.nodes[1] - beam.nodes).max() < 2e-3 * L
+    drift = np.abs(res.nodes[1] - beam.nodes).max() / L
+    assert drift < (2e-6 if element == "rod" else 2e-3)
+    if element == "paper":
+        assert drift > 1e-5
 
 
 def test_the_path_follows_the_ramp(beam):
@@ -351,7 +359,9 @@ def test_bad_choices_raise(beam, table3):
 def test_a_blow_up_returns_the_last_finite_state(beam):
     # -10 T along M with Eq. 13's axial force: a compressive stress above E collapses elements.
     design = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[-10.0, 0, 0], [0.01, 0, 0]])
-    res = solve_explicit(beam, design, axial_magnetic_force=True, density=5000.0, duration=0.2)
+    res = solve_explicit(
+        beam, design, axial_magnetic_force=True, element="paper", density=5000.0, duration=0.2
+    )
     assert not res.converged.any() and not res.stable.any()
     assert "non-finite" in res.reason[0] and "not run" in res.reason[1]
     assert np.isfinite(res.nodes).all() and np.isfinite(res.rotations).all()
@@ -378,10 +388,11 @@ def agreement_designs():
     return cases
 
 
+@pytest.mark.parametrize("element", ["rod", "paper"])
 @pytest.mark.parametrize("name", list(agreement_designs()))
-def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name):
+def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name, element):
     design = agreement_designs()[name]
-    expl = solve_explicit(beam, design, record_path=False)
+    expl = solve_explicit(beam, design, element=element, record_path=False)
     stat = static(beam, design)
     assert expl.converged.all() and stat.converged.all()
     assert (mean_distance(expl.nodes, stat.nodes) / L < 2e-3).all()

@@ -1,4 +1,4 @@
-"""The paper's explicit solver (Appendix A): co-rotational rod elements, central differences.
+"""The paper's explicit solver (Appendix A): damped rod dynamics by central differences.
 
 Each field step is a damped dynamic run of ``duration`` seconds: the field ramps linearly from
 the previous step's field (zero before step 0) over the first half and is held over the second,
@@ -23,12 +23,11 @@ Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
   rho A l0 / 2 and rotary inertia (rho l0 / 2) diag(I2 + I3, I2, I3) (element axes) from each
   element. An element of a rigid body (``Structure.rigidity`` f > 1: stiffness times f) gets
   density f rho, so its frequencies, and the critical time step, are unchanged.
-* **Magnetic loads.** Each element gives each of its two nodes the couple
-  (A l0 / 2) (R_i M) x B (R_i that node's rotation): the trapezoidal rule. (The static solver
-  adds the rule's O(h^2) end correction; on the paper's cases the two differ by < 1e-3 L at
-  20 elements, and the difference falls as h^2.) The small
-  axial force of Eq. 13 (first line), -A B1 M1 along d1, is off unless
-  ``axial_magnetic_force=True``.
+* **Magnetic loads** (``element="paper"``). Each element gives each of its two nodes the
+  couple (A l0 / 2) (R_i M) x B (R_i that node's rotation): the trapezoidal rule. (The rod
+  model adds the rule's O(h^2) end correction; on the paper's cases the two differ by < 1e-3 L
+  at 20 elements, and the difference falls as h^2.) The small axial force of Eq. 13 (first
+  line), -A B1 M1 along d1, is off unless ``axial_magnetic_force=True``.
 * **Residual.** At the end of each step: the largest out-of-balance force on a free node over
   EI / l0^2 and the largest moment over EI / l0 (whichever is larger), with l0 the mean
   element length and EI the node's own bending scale: the largest, over the node's elements,
@@ -50,12 +49,19 @@ Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
   Much shorter steps can flag fast continuous passages. At a snap the solver follows the
   damped dynamic path and lands on whichever stable branch the motion settles on.
 
-Limit (the paper's scheme, kept as it is): the incremental update (Eq. 22-25) adds up rotation
-increments, which commute only about a fixed axis. Planar paths, such as all of the paper's
-beam cases, are exact. A non-planar path leaves a path-dependent error of first order in the
-element length: a 3-D load-unload cycle keeps a set of about 1e-3 L, and random 3-D designs at
-20 mT end 0.1 to 6 % of L from the static solver's equilibria with 20 elements. Prefer the
-static solver for 3-D work.
+Internal forces (``element``). The paper's co-rotational element (Eq. 18-26, ``"paper"``)
+updates its triad and its local forces incrementally: it adds up rotation increments, which
+commute only about a fixed axis. Planar paths, such as all of the paper's beam cases, are
+exact. A 3-D path leaves a path-dependent error: the element triads drift in twist against
+their nodes (0.2 to 0.3 rad on a bent and twisted table3 beam at 30 mT, local moments off by
+their own size), so 3-D equilibria land 2 to 45 % of L from the static solver's, whatever the
+ramp time and the imperfection. The default, ``"rod"``, takes the forces from the rod model's
+energy (``kernels.element_terms``: bending and twist through log(D_A^T D_B), stretch, the
+Kirchhoff shear penalty, the magnetic potential with its end correction), a function of the
+state alone. The dynamics is then that of the discrete rod the static solver solves, and the
+state it settles in is one of the static solver's equilibria, picked by damped dynamics: on
+3-D designs the two agree to 1e-12 L, in the plane the two elements to < 2e-3 L (20
+elements). ``"paper"`` is about 8 times cheaper per time step.
 """
 
 from __future__ import annotations
@@ -187,7 +193,8 @@ def critical_time_step(
 
 @dataclass(frozen=True)
 class ExplicitOptions:
-    """Options of the explicit solver (the paper's Appendix A settings by default).
+    """Options of the explicit solver (the paper's Appendix A settings by default, with the rod
+    model's internal forces: ``element``).
 
     Attributes:
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
