@@ -55,13 +55,15 @@ commute only about a fixed axis. Planar paths, such as all of the paper's beam c
 exact. A 3-D path leaves a path-dependent error: the element triads drift in twist against
 their nodes (0.2 to 0.3 rad on a bent and twisted table3 beam at 30 mT, local moments off by
 their own size), so 3-D equilibria land 2 to 45 % of L from the static solver's, whatever the
-ramp time and the imperfection. The default, ``"rod"``, takes the forces from the rod model's
+ramp time and the imperfection. ``"rod"`` takes the forces from the rod model's
 energy (``kernels.element_terms``: bending and twist through log(D_A^T D_B), stretch, the
 Kirchhoff shear penalty, the magnetic potential with its end correction), a function of the
 state alone. The dynamics is then that of the discrete rod the static solver solves, and the
 state it settles in is one of the static solver's equilibria, picked by damped dynamics: on
 3-D designs the two agree to 1e-12 L, in the plane the two elements to < 2e-3 L (20
-elements). ``"paper"`` is about 8 times cheaper per time step.
+elements). The default, ``"auto"``, takes ``"paper"`` where the problem is symmetric about the
+x-z plane (``static.is_planar``, no ``imperfection``: the motion stays in the plane, where the
+paper's element is exact and about 8 times cheaper per time step) and ``"rod"`` otherwise.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ from ..structure import Structure
 from . import explicit_kernels as ek
 from .layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from .result import BatchResult, Path, SimulationResult
-from .static import left_plane
+from .static import is_planar, left_plane
 
 _log = logging.getLogger(__name__)
 #: s, the paper's time step (Appendix A).
@@ -93,8 +95,9 @@ DEFAULT_TOLERANCE = 1e-6
 #: Default threshold on (largest kinetic energy / magnetic energy scale) for ``jumped``.
 DEFAULT_JUMP_ENERGY = 0.02
 DAMPING_MODELS = ("mass", "absolute")
-#: Internal force models: the rod model's energy (default) or the paper's incremental element.
-ELEMENTS = ("rod", "paper")
+#: Internal force models: "auto" (the paper's element where the problem is symmetric about the
+#: x-z plane, the rod model's otherwise), the rod model's energy, the paper's incremental element.
+ELEMENTS = ("auto", "rod", "paper")
 
 
 def _scalar(name, value):
@@ -139,7 +142,7 @@ def _lumped(structure, props, density):
 
 
 def critical_time_step(
-    structure: Structure, design: Design, *, density=DEFAULT_DENSITY, element: str = "rod"
+    structure: Structure, design: Design, *, density=DEFAULT_DENSITY, element: str = "auto"
 ) -> float:
     """s, the largest stable central-difference time step (a lower bound on 2 / omega_max).
 
@@ -154,7 +157,7 @@ def critical_time_step(
     """
     design.check_fits(structure)
     density = _scalar("density", density)
-    _check_element(element)
+    element = resolve_element(structure, design, element)
     props = structure.element_properties(design.shear_modulus)
     l0, ea, gj, ei2, ei3, shear, area = props.T
     n_el = structure.n_elements
@@ -211,9 +214,10 @@ class ExplicitOptions:
         axial_magnetic_force: add Eq. 13's axial force -A B1 M1 along each element.
         tolerance: a step is ``converged`` when its end residual is below this.
         jump_energy: threshold of the jump rule (module docstring).
-        element: the internal forces: "rod" (default), the rod model's energy (the discrete
-            rod the static solver uses, ``kernels.element_terms``), or "paper", the paper's
-            incremental co-rotational element (module docstring).
+        element: the internal forces: "rod", the rod model's energy (the discrete rod the
+            static solver uses, ``kernels.element_terms``), "paper", the paper's incremental
+            co-rotational element, or "auto" (default): "paper" for a problem symmetric about
+            the x-z plane, "rod" otherwise (module docstring, Internal forces).
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
             (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
@@ -229,7 +233,7 @@ class ExplicitOptions:
     axial_magnetic_force: bool = False
     tolerance: float = DEFAULT_TOLERANCE
     jump_energy: float = DEFAULT_JUMP_ENERGY
-    element: str = "rod"
+    element: str = "auto"
     imperfection: float = 0.0
 
     def __post_init__(self):
@@ -247,17 +251,18 @@ class ExplicitOptions:
                 f"damping_model: expected one of {DAMPING_MODELS}, got {self.damping_model!r}"
             )
         object.__setattr__(self, "axial_magnetic_force", bool(self.axial_magnetic_force))
-        _check_element(self.element)
-        if self.axial_magnetic_force and self.element != "paper":
-            raise ValueError(
-                "axial_magnetic_force: Eq. 13's axial force belongs to element='paper'; the rod "
-                "model's magnetic energy has none"
-            )
+        if self.element not in ELEMENTS:
+            raise ValueError(f"element: expected one of {ELEMENTS}, got {self.element!r}")
 
 
-def _check_element(element):
+def resolve_element(structure: Structure, design: Design, element: str = "auto") -> str:
+    """ "rod" or "paper": ``element`` (one of :data:`ELEMENTS`) with "auto" resolved for
+    ``design`` (fields as applied, imperfection included) on ``structure``."""
     if element not in ELEMENTS:
         raise ValueError(f"element: expected one of {ELEMENTS}, got {element!r}")
+    if element == "auto":
+        return "paper" if is_planar(structure, [design]) else "rod"
+    return element
 
 
 def explicit_options(options=None, **keywords) -> ExplicitOptions:
@@ -311,7 +316,13 @@ def solve_explicit(
         tilt = opts.imperfection * np.linalg.norm(design.fields, axis=1)
         design = Design(design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0],
                         design.shear_modulus)  # fmt: skip
-    dt_crit = critical_time_step(structure, design, density=density, element=opts.element)
+    element = resolve_element(structure, design, opts.element)
+    if opts.axial_magnetic_force and element != "paper":
+        raise ValueError(
+            "axial_magnetic_force: Eq. 13's axial force belongs to element='paper' (the rod "
+            f"model's magnetic energy has none); element {opts.element!r} is 'rod' here"
+        )
+    dt_crit = critical_time_step(structure, design, density=density, element=element)
     time_step = opts.time_step
     if time_step is None:
         time_step = PAPER_TIME_STEP if PAPER_TIME_STEP <= dt_crit else 0.9 * dt_crit
@@ -355,7 +366,7 @@ def solve_explicit(
         pos, np.zeros((n, 3)), rot, np.zeros((n, 3)), structure.frames.copy(),
         np.zeros((structure.n_elements, 6)), structure.elements, props, structure.frames,
         design.magnetization, trans_coef, rot_coef, np.where(free, mass, 0.0), inertia,
-        design.fields, time_step, n_time, opts.element == "rod",
+        design.fields, time_step, n_time, element == "rod",
         bool(axial_magnetic_force), stride, _residual_scales(structure, props), out_pos, out_rot,
         stats, rec_pos, rec_rot,
     )  # fmt: skip
