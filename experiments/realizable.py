@@ -1,11 +1,13 @@
 """Realizable physics, measured: planar against 3-D answers, and the explicit scheme beside them.
 
-    python -m experiments.realizable [--designs 40] [--duration 8] [--element rod]
+    python -m experiments.realizable [--designs 40] [--duration 8] [--element auto] [--cmaes]
 
-1. The published Table 3 PSO design, and any design vectors given with ``--x FILE.npy``, under
+1. The published Table 3 PSO design, the best design of a planar CMA-ES search on table3
+   (``--cmaes``: 5000 solves, seed 0, ``symmetry="planar"``), and any design vectors given with
+   ``--x FILE.npy``, under
    symmetry "planar", "auto" and "none", and the explicit scheme with a 1e-4 |B| out-of-plane
    field part (``--duration`` s per field step, ramp over the first half; ``--element`` its
-   internal forces, "rod" or the paper's "paper"): its error and its mean node distance from
+   internal forces, see ``ExplicitOptions``): its error and its mean node distance from
    the static "auto" state (mirror images identified) and from the static "none" solve of the
    same imperfect field.
 2. Random design vectors of table3 and swimmer-parabola: how many leave the plane, whether
@@ -19,8 +21,10 @@ import argparse
 
 import numpy as np
 
+import agents
 import hmenv
 from hmenv.paper import PUBLISHED_DESIGNS
+from hmenv.physics.explicit import ELEMENTS
 
 #: y -> -y: the mirror image in the x-z plane of node positions (..., 3).
 MIRROR = np.array([1.0, -1.0, 1.0])
@@ -77,12 +81,19 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--designs", type=int, default=40)
     parser.add_argument("--duration", type=float, default=8.0)
-    parser.add_argument("--element", default="rod", choices=("rod", "paper"))
+    parser.add_argument("--element", default="auto", choices=ELEMENTS)
+    parser.add_argument("--cmaes", action="store_true", help="also a planar CMA-ES design")
     parser.add_argument("--x", nargs="*", default=[], help="table3 design vectors (.npy)")
     args = parser.parse_args(argv)
     table3 = hmenv.tasks.make("table3")
     print("Table 3 PSO, published:")
     describe(table3, PUBLISHED_DESIGNS["table3-pso"].design(), args.duration, args.element)
+    if args.cmaes:
+        run = agents.make("cmaes").run(
+            hmenv.tasks.make("table3", symmetry="planar"), budget=5000, seed=0
+        )
+        print(f"CMA-ES on table3 in the plane (5000 solves, seed 0), {100 * run.best_error:.2f} %:")
+        describe(table3, table3.space.decode(run.best_x), args.duration, args.element)
     for path in args.x:
         print(f"{path}:")
         describe(table3, table3.space.decode(np.load(path)), args.duration, args.element)
