@@ -204,7 +204,12 @@ def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
     if out.exists():
         done = {(r["robot"], tuple(r["vector"])) for r in map(json.loads, out.open())}
     todo = [r for r in records if (r["robot"], tuple(r["vector"])) not in done]
-    todo.sort(key=lambda r: r["robot"] or "")  # the cheap lone beams first
+    rank = Counter()
+    order = {}
+    for r in todo:  # the cheap lone beams first, then the robot kinds in turn
+        order[id(r)] = (r["robot"] is not None, rank[r["robot"]])
+        rank[r["robot"]] += 1
+    todo.sort(key=lambda r: order[id(r)])
     print(f"{len(records)} distinct designs, {len(todo)} to run")
     with ThreadPoolExecutor(2) as pool, out.open("a") as f:
         for row in pool.map(lambda r: against_explicit(r, duration), todo):
