@@ -7,6 +7,7 @@ two tasks of that robot); the lone beams of every task are solved with ``symmetr
     python -m experiments.stalls [--n 500] [--seed 0] [--save-stalled FILE]
     python -m experiments.stalls --planar FILE [--n 1000]   # save, or compare with, FILE
     python -m experiments.stalls --explicit STALLED.json --out FILE.jsonl [--duration 4]
+    python -m experiments.stalls --recheck FILE.jsonl [--duration 4]
 
 ``--save-stalled`` writes every design that did not converge (JSON: task, robot, vector).
 ``--planar FILE`` solves ``n`` random planar designs (``symmetry="planar"``, spread over the
@@ -16,6 +17,10 @@ file with the static solver and with the explicit one (damped dynamics, ``durati
 field step), both with the field's out-of-plane imperfection :data:`IMPERFECTION`, and appends
 the largest node distance between them (fraction of L; also against the static state's mirror
 image y -> -y, the other branch of a symmetric pair) to FILE.jsonl; a rerun resumes.
+``--recheck`` runs the explicit solver again, overdamped (:data:`OVERDAMPED` 1/s, 10 times
+``duration`` per step), on each row of an ``--explicit`` output farther than 1 % of L from the
+static state, and prints its distances from the static state and its mirror image: which of
+two branches heavily damped dynamics of the imperfect beam reaches.
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ ROBOTS = {
 
 #: Out-of-plane field part (fraction of |B|, along +y) of the explicit comparison.
 IMPERFECTION = 1e-4
+#: 1/s, the mass-proportional damping of the overdamped re-check (the paper's: 20).
+OVERDAMPED = 1000.0
 #: y -> -y: the mirror image in the x-z plane of node positions (n, 3).
 MIRROR = np.array([1.0, -1.0, 1.0])
 
@@ -164,7 +171,7 @@ def imperfect(design: hmenv.Design, fraction: float) -> hmenv.Design:
     return hmenv.Design(design.magnetization, fields, design.shear_modulus)
 
 
-def against_explicit(record: dict, duration: float) -> dict:
+def against_explicit(record: dict, duration: float, damping: float = 20.0) -> dict:
     """Static and explicit equilibria of one record, with the imperfection, compared."""
     structure, design, symmetry = case_of(record)
     length = float(structure.element_lengths().sum())
@@ -175,7 +182,7 @@ def against_explicit(record: dict, duration: float) -> dict:
     t0 = time.perf_counter()
     dynamic = hmenv.simulate(
         structure, design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
-        record_path=False,
+        damping=damping, record_path=False,
     )  # fmt: skip
     return {
         **record,
@@ -228,6 +235,21 @@ def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
     )
 
 
+def recheck(out: Path, duration: float) -> None:
+    """Overdamped explicit re-runs of the rows of ``out`` farther than 1 % of L (module doc)."""
+    rows = [json.loads(line) for line in out.open()]
+    far = [r for r in rows if r["distance"] > 0.01]
+    print(f"{len(far)} of {len(rows)} rows farther than 1 % of L from the static state")
+    for r in far:
+        row = against_explicit(r, 10.0 * duration, OVERDAMPED)
+        print(
+            f"{r['task']} ({r['robot'] or 'lone beam'}): damping 20 /s {r['distance']:.2e} L "
+            f"(mirror image {r['mirror_distance']:.2e} L); damping {OVERDAMPED:g} /s "
+            f"{row['distance']:.2e} L (mirror image {row['mirror_distance']:.2e} L)",
+            flush=True,
+        )
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=500, help="designs per row")
@@ -236,8 +258,12 @@ def main(argv=None) -> None:
     parser.add_argument("--planar", type=Path, help=".npz of planar equilibria to save/compare")
     parser.add_argument("--explicit", type=Path, help="a --save-stalled file to compare")
     parser.add_argument("--out", type=Path, help="JSONL results of --explicit")
+    parser.add_argument("--recheck", type=Path, help="an --explicit output to re-check")
     parser.add_argument("--duration", type=float, default=4.0, help="s per step (explicit)")
     args = parser.parse_args(argv)
+    if args.recheck is not None:
+        recheck(args.recheck, args.duration)
+        return
     if args.explicit is not None:
         if args.out is None:
             parser.error("--explicit needs --out")
