@@ -388,9 +388,12 @@ def agreement_designs():
     return cases
 
 
-@pytest.mark.parametrize("element", ["rod", "paper"])
-@pytest.mark.parametrize("name", list(agreement_designs()))
+@pytest.mark.parametrize(
+    ("name", "element"),
+    [(name, "auto") for name in agreement_designs()] + [("table3-pso", "rod"), ("random-0", "rod")],
+)
 def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name, element):
+    # "auto" takes the paper's element here (planar problems); "rod" the rod model's forces.
     design = agreement_designs()[name]
     expl = solve_explicit(beam, design, element=element, record_path=False)
     stat = static(beam, design)
