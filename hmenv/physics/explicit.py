@@ -196,8 +196,8 @@ def critical_time_step(
 
 @dataclass(frozen=True)
 class ExplicitOptions:
-    """Options of the explicit solver (the paper's Appendix A settings by default, with the rod
-    model's internal forces: ``element``).
+    """Options of the explicit solver (the paper's Appendix A settings by default; ``element``
+    picks the internal forces).
 
     Attributes:
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
