@@ -44,8 +44,9 @@ ROBOTS = {
 
 #: Out-of-plane field part (fraction of |B|, along +y) of the explicit comparison.
 IMPERFECTION = 1e-4
-#: 1/s, the mass-proportional damping of the overdamped re-check (the paper's: 20).
-OVERDAMPED = 1000.0
+#: 1/s, the mass-proportional damping of the overdamped re-check (the paper's: 20, damping
+#: ratio 0.16 on the first bending mode of its beam; 200 gives 1.6).
+OVERDAMPED = 200.0
 #: y -> -y: the mirror image in the x-z plane of node positions (n, 3).
 MIRROR = np.array([1.0, -1.0, 1.0])
 
