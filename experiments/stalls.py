@@ -7,6 +7,7 @@ two tasks of that robot); the lone beams of every task are solved with ``symmetr
     python -m experiments.stalls [--n 500] [--seed 0] [--save-stalled FILE]
     python -m experiments.stalls --planar FILE [--n 1000]   # save, or compare with, FILE
     python -m experiments.stalls --explicit STALLED.json --out FILE.jsonl [--duration 4]
+    python -m experiments.stalls --recheck FILE.jsonl [--duration 4]
 
 ``--save-stalled`` writes every design that did not converge (JSON: task, robot, vector).
 ``--planar FILE`` solves ``n`` random planar designs (``symmetry="planar"``, spread over the
@@ -14,7 +15,12 @@ beam tasks) and saves their equilibria to FILE (.npz), or, if FILE exists, print
 difference from it in units of L. ``--explicit`` solves each design of a ``--save-stalled``
 file with the static solver and with the explicit one (damped dynamics, ``duration`` s per
 field step), both with the field's out-of-plane imperfection :data:`IMPERFECTION`, and appends
-the largest node distance between them (fraction of L) to FILE.jsonl; a rerun resumes.
+the largest node distance between them (fraction of L; also against the static state's mirror
+image y -> -y, the other branch of a symmetric pair) to FILE.jsonl; a rerun resumes.
+``--recheck`` runs the explicit solver again, overdamped (:data:`OVERDAMPED` 1/s, 10 times
+``duration`` per step), on each row of an ``--explicit`` output farther than 1 % of L from the
+static state, and prints its distances from the static state and its mirror image: which of
+two branches heavily damped dynamics of the imperfect beam reaches.
 """
 
 from __future__ import annotations
@@ -38,6 +44,11 @@ ROBOTS = {
 
 #: Out-of-plane field part (fraction of |B|, along +y) of the explicit comparison.
 IMPERFECTION = 1e-4
+#: 1/s, the mass-proportional damping of the overdamped re-check (the paper's: 20, damping
+#: ratio 0.16 on the first bending mode of its beam; 200 gives 1.6).
+OVERDAMPED = 200.0
+#: y -> -y: the mirror image in the x-z plane of node positions (n, 3).
+MIRROR = np.array([1.0, -1.0, 1.0])
 
 
 def robot_of(kind: str, task: hmenv.tasks.Task, u: np.ndarray) -> hmenv.robots.Robot:
@@ -161,7 +172,7 @@ def imperfect(design: hmenv.Design, fraction: float) -> hmenv.Design:
     return hmenv.Design(design.magnetization, fields, design.shear_modulus)
 
 
-def against_explicit(record: dict, duration: float) -> dict:
+def against_explicit(record: dict, duration: float, damping: float = 20.0) -> dict:
     """Static and explicit equilibria of one record, with the imperfection, compared."""
     structure, design, symmetry = case_of(record)
     length = float(structure.element_lengths().sum())
@@ -172,7 +183,7 @@ def against_explicit(record: dict, duration: float) -> dict:
     t0 = time.perf_counter()
     dynamic = hmenv.simulate(
         structure, design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
-        record_path=False,
+        damping=damping, record_path=False,
     )  # fmt: skip
     return {
         **record,
@@ -180,7 +191,10 @@ def against_explicit(record: dict, duration: float) -> dict:
         "perfect_converged": bool(perfect.converged.all()),
         "explicit_converged": bool(dynamic.converged.all()),
         "distance": float(np.abs(static.nodes - dynamic.nodes).max() / length),
-        "perfect_distance": float(np.abs(perfect.nodes - dynamic.nodes).max() / length),
+        "mirror_distance": float(np.abs(static.nodes * MIRROR - dynamic.nodes).max() / length),
+        "perfect_distance": float(
+            min(np.abs(perfect.nodes * m - dynamic.nodes).max() for m in (1.0, MIRROR)) / length
+        ),
         "explicit_seconds": time.perf_counter() - t0,
     }
 
@@ -188,7 +202,8 @@ def against_explicit(record: dict, duration: float) -> dict:
 def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
     """:func:`against_explicit` for every distinct design of ``stalled``, appended to ``out``."""
     records, seen = [], set()
-    for r in json.loads(stalled.read_text()):
+    saved = json.loads(stalled.read_text())
+    for r in saved["designs"] if isinstance(saved, dict) else saved:
         key = (r["robot"], tuple(r["vector"]))
         if key not in seen:
             seen.add(key)
@@ -197,7 +212,12 @@ def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
     if out.exists():
         done = {(r["robot"], tuple(r["vector"])) for r in map(json.loads, out.open())}
     todo = [r for r in records if (r["robot"], tuple(r["vector"])) not in done]
-    todo.sort(key=lambda r: r["robot"] or "")  # the cheap lone beams first
+    rank = Counter()
+    order = {}
+    for r in todo:  # the cheap lone beams first, then the robot kinds in turn
+        order[id(r)] = (r["robot"] is not None, rank[r["robot"]])
+        rank[r["robot"]] += 1
+    todo.sort(key=lambda r: order[id(r)])
     print(f"{len(records)} distinct designs, {len(todo)} to run")
     with ThreadPoolExecutor(2) as pool, out.open("a") as f:
         for row in pool.map(lambda r: against_explicit(r, duration), todo):
@@ -205,13 +225,30 @@ def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
             f.flush()
     rows = [json.loads(line) for line in out.open()]
     worst = max(rows, key=lambda r: r["distance"])
+    mirrored = sum(min(r["distance"], r["mirror_distance"]) <= 0.01 for r in rows)
     print(
         f"{len(rows)} compared: static converged {sum(r['static_converged'] for r in rows)}, "
         f"explicit converged {sum(r['explicit_converged'] for r in rows)}, within 1 % of L "
-        f"{sum(r['distance'] <= 0.01 for r in rows)}; largest distance {worst['distance']:.2e} L "
-        f"({worst['task']}, {worst['robot']}); without the imperfection in the static solve, "
-        f"within 1 % {sum(r['perfect_distance'] <= 0.01 for r in rows)}"
+        f"{sum(r['distance'] <= 0.01 for r in rows)} ({mirrored} with mirror images identified); "
+        f"largest distance {worst['distance']:.2e} L ({worst['task']}, {worst['robot']}); "
+        f"without the imperfection in the static solve, within 1 % "
+        f"{sum(r['perfect_distance'] <= 0.01 for r in rows)}"
     )
+
+
+def recheck(out: Path, duration: float) -> None:
+    """Overdamped explicit re-runs of the rows of ``out`` farther than 1 % of L (module doc)."""
+    rows = [json.loads(line) for line in out.open()]
+    far = [r for r in rows if r["distance"] > 0.01]
+    print(f"{len(far)} of {len(rows)} rows farther than 1 % of L from the static state")
+    for r in far:
+        row = against_explicit(r, 10.0 * duration, OVERDAMPED)
+        print(
+            f"{r['task']} ({r['robot'] or 'lone beam'}): damping 20 /s {r['distance']:.2e} L "
+            f"(mirror image {r['mirror_distance']:.2e} L); damping {OVERDAMPED:g} /s "
+            f"{row['distance']:.2e} L (mirror image {row['mirror_distance']:.2e} L)",
+            flush=True,
+        )
 
 
 def main(argv=None) -> None:
@@ -222,8 +259,12 @@ def main(argv=None) -> None:
     parser.add_argument("--planar", type=Path, help=".npz of planar equilibria to save/compare")
     parser.add_argument("--explicit", type=Path, help="a --save-stalled file to compare")
     parser.add_argument("--out", type=Path, help="JSONL results of --explicit")
+    parser.add_argument("--recheck", type=Path, help="an --explicit output to re-check")
     parser.add_argument("--duration", type=float, default=4.0, help="s per step (explicit)")
     args = parser.parse_args(argv)
+    if args.recheck is not None:
+        recheck(args.recheck, args.duration)
+        return
     if args.explicit is not None:
         if args.out is None:
             parser.error("--explicit needs --out")

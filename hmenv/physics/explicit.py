@@ -1,4 +1,4 @@
-"""The paper's explicit solver (Appendix A): co-rotational rod elements, central differences.
+"""The paper's explicit solver (Appendix A): damped rod dynamics by central differences.
 
 Each field step is a damped dynamic run of ``duration`` seconds: the field ramps linearly from
 the previous step's field (zero before step 0) over the first half and is held over the second,
@@ -23,12 +23,11 @@ Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
   rho A l0 / 2 and rotary inertia (rho l0 / 2) diag(I2 + I3, I2, I3) (element axes) from each
   element. An element of a rigid body (``Structure.rigidity`` f > 1: stiffness times f) gets
   density f rho, so its frequencies, and the critical time step, are unchanged.
-* **Magnetic loads.** Each element gives each of its two nodes the couple
-  (A l0 / 2) (R_i M) x B (R_i that node's rotation): the trapezoidal rule. (The static solver
-  adds the rule's O(h^2) end correction; on the paper's cases the two differ by < 1e-3 L at
-  20 elements, and the difference falls as h^2.) The small
-  axial force of Eq. 13 (first line), -A B1 M1 along d1, is off unless
-  ``axial_magnetic_force=True``.
+* **Magnetic loads** (``element="paper"``). Each element gives each of its two nodes the
+  couple (A l0 / 2) (R_i M) x B (R_i that node's rotation): the trapezoidal rule. (The rod
+  model adds the rule's O(h^2) end correction; on the paper's cases the two differ by < 1e-3 L
+  at 20 elements, and the difference falls as h^2.) The small axial force of Eq. 13 (first
+  line), -A B1 M1 along d1, is off unless ``axial_magnetic_force=True``.
 * **Residual.** At the end of each step: the largest out-of-balance force on a free node over
   EI / l0^2 and the largest moment over EI / l0 (whichever is larger), with l0 the mean
   element length and EI the node's own bending scale: the largest, over the node's elements,
@@ -50,12 +49,21 @@ Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
   Much shorter steps can flag fast continuous passages. At a snap the solver follows the
   damped dynamic path and lands on whichever stable branch the motion settles on.
 
-Limit (the paper's scheme, kept as it is): the incremental update (Eq. 22-25) adds up rotation
-increments, which commute only about a fixed axis. Planar paths, such as all of the paper's
-beam cases, are exact. A non-planar path leaves a path-dependent error of first order in the
-element length: a 3-D load-unload cycle keeps a set of about 1e-3 L, and random 3-D designs at
-20 mT end 0.1 to 6 % of L from the static solver's equilibria with 20 elements. Prefer the
-static solver for 3-D work.
+Internal forces (``element``). The paper's co-rotational element (Eq. 18-26, ``"paper"``)
+updates its triad and its local forces incrementally: it adds up rotation increments, which
+commute only about a fixed axis. Planar paths, such as all of the paper's beam cases, are
+exact. A 3-D path leaves a path-dependent error: the element triads drift in twist against
+their nodes (0.2 to 0.3 rad on a bent and twisted table3 beam at 30 mT, local moments off by
+their own size), so 3-D equilibria land 2 to 45 % of L from the static solver's, whatever the
+ramp time and the imperfection. ``"rod"`` takes the forces from the rod model's
+energy (``kernels.element_terms``: bending and twist through log(D_A^T D_B), stretch, the
+Kirchhoff shear penalty, the magnetic potential with its end correction), a function of the
+state alone. The dynamics is then that of the discrete rod the static solver solves, and the
+state it settles in is one of the static solver's equilibria, picked by damped dynamics: on
+3-D designs the two agree to 1e-12 L, in the plane the two elements to < 2e-3 L (20
+elements). The default, ``"auto"``, takes ``"paper"`` where the problem is symmetric about the
+x-z plane (``static.is_planar``, no ``imperfection``: the motion stays in the plane, where the
+paper's element is exact and about 8 times cheaper per time step) and ``"rod"`` otherwise.
 """
 
 from __future__ import annotations
@@ -74,7 +82,7 @@ from ..structure import Structure
 from . import explicit_kernels as ek
 from .layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from .result import BatchResult, Path, SimulationResult
-from .static import left_plane
+from .static import is_planar, left_plane
 
 _log = logging.getLogger(__name__)
 #: s, the paper's time step (Appendix A).
@@ -87,6 +95,9 @@ DEFAULT_TOLERANCE = 1e-6
 #: Default threshold on (largest kinetic energy / magnetic energy scale) for ``jumped``.
 DEFAULT_JUMP_ENERGY = 0.02
 DAMPING_MODELS = ("mass", "absolute")
+#: Internal force models: "auto" (the paper's element where the problem is symmetric about the
+#: x-z plane, the rod model's otherwise), the rod model's energy, the paper's incremental element.
+ELEMENTS = ("auto", "rod", "paper")
 
 
 def _scalar(name, value):
@@ -130,20 +141,25 @@ def _lumped(structure, props, density):
     return mass, inertia
 
 
-def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_DENSITY) -> float:
+def critical_time_step(
+    structure: Structure, design: Design, *, density=DEFAULT_DENSITY, element: str = "auto"
+) -> float:
     """s, the largest stable central-difference time step (a lower bound on 2 / omega_max).
 
     By the element eigenvalue bound, omega_max^2 of the lumped system is at most the largest
     over elements of the free element's 12 x 12 stiffness (axial EA/l0, torsion GJ/l0, cubic
-    bending about d2 and d3) against its share of the lumped mass and rotary inertia, with the
-    magnetic couple's load stiffness (A l0 / 2) |M| max|B| added on every rotation. For the
-    paper's beam it lies about 10 % below the exact limit; the limit is set by rotary inertia.
-    Left out: the geometric stiffness of axial forces, small under magnetic couples.
+    bending about d2 and d3: the cubic element for ``element="paper"``, the rod model's
+    EI psi^2 / (2 l0) with its Kirchhoff shear penalty k_s for ``"rod"``) against its share of
+    the lumped mass and rotary inertia, with the magnetic couple's load stiffness
+    (A l0 / 2) |M| max|B| added on every rotation. For the paper's beam it lies about 10 % below
+    the exact limit; the limit is set by rotary inertia. Left out: the geometric stiffness of
+    axial forces, small under magnetic couples.
     """
     design.check_fits(structure)
     density = _scalar("density", density)
+    element = resolve_element(structure, design, element)
     props = structure.element_properties(design.shear_modulus)
-    l0, ea, gj, ei2, ei3, _, area = props.T
+    l0, ea, gj, ei2, ei3, shear, area = props.T
     n_el = structure.n_elements
     k = np.zeros((n_el, 12, 12))
     for p, q, c in ((0, 6, ea / l0), (3, 9, gj / l0)):
@@ -151,12 +167,20 @@ def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_
         k[:, q, q] += c
         k[:, p, q] -= c
         k[:, q, p] -= c
-    # Cubic bending on (w_A, rot_A, w_B, rot_B); the sign convention of rot does not change
-    # the eigenvalues.
-    beam = np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], float)
-    for dofs, ei in (((2, 4, 8, 10), ei2), ((1, 5, 7, 11), ei3)):
-        scale = np.stack([np.ones(n_el), l0, np.ones(n_el), l0], axis=1)
-        block = beam[None] * scale[:, :, None] * scale[:, None, :] * (ei / l0**3)[:, None, None]
+    # Bending on (w_A, rot_A, w_B, rot_B), rot = dw/ds; a sign flip of rot in both blocks
+    # does not change the eigenvalues.
+    scale = np.stack([np.ones(n_el), l0, np.ones(n_el), l0], axis=1)
+    if element == "paper":  # the cubic element
+        beam = np.array([[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]], float)
+        blocks = [beam[None] * scale[:, :, None] * scale[:, None, :] * (ei / l0**3)[:, None, None]
+                  for ei in (ei2, ei3)]  # fmt: skip
+    else:  # EI (rot_B - rot_A)^2 / (2 l0) + k_s l0 gamma^2 / 2, gamma = dw/ds - mean rot
+        turn = np.array([0.0, -1.0, 0.0, 1.0])
+        half = np.full(n_el, -0.5)
+        g = np.stack([-1.0 / l0, half, 1.0 / l0, half], axis=1)
+        penalty = (shear * l0)[:, None, None] * g[:, :, None] * g[:, None, :]
+        blocks = [(ei / l0)[:, None, None] * np.outer(turn, turn) + penalty for ei in (ei2, ei3)]
+    for dofs, block in zip(((2, 4, 8, 10), (1, 5, 7, 11)), blocks, strict=True):
         k[:, np.array(dofs)[:, None], np.array(dofs)[None, :]] += block
     b_max = np.linalg.norm(design.fields, axis=1).max()
     k_mag = 0.5 * area * l0 * np.linalg.norm(design.magnetization, axis=1) * b_max
@@ -172,7 +196,8 @@ def critical_time_step(structure: Structure, design: Design, *, density=DEFAULT_
 
 @dataclass(frozen=True)
 class ExplicitOptions:
-    """Options of the explicit solver (the paper's Appendix A settings by default).
+    """Options of the explicit solver (the paper's Appendix A settings by default; ``element``
+    picks the internal forces).
 
     Attributes:
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
@@ -189,6 +214,10 @@ class ExplicitOptions:
         axial_magnetic_force: add Eq. 13's axial force -A B1 M1 along each element.
         tolerance: a step is ``converged`` when its end residual is below this.
         jump_energy: threshold of the jump rule (module docstring).
+        element: the internal forces: "rod", the rod model's energy (the discrete rod the
+            static solver uses, ``kernels.element_terms``), "paper", the paper's incremental
+            co-rotational element, or "auto" (default): "paper" for a problem symmetric about
+            the x-z plane, "rod" otherwise (module docstring, Internal forces).
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
             (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
@@ -204,6 +233,7 @@ class ExplicitOptions:
     axial_magnetic_force: bool = False
     tolerance: float = DEFAULT_TOLERANCE
     jump_energy: float = DEFAULT_JUMP_ENERGY
+    element: str = "auto"
     imperfection: float = 0.0
 
     def __post_init__(self):
@@ -221,6 +251,18 @@ class ExplicitOptions:
                 f"damping_model: expected one of {DAMPING_MODELS}, got {self.damping_model!r}"
             )
         object.__setattr__(self, "axial_magnetic_force", bool(self.axial_magnetic_force))
+        if self.element not in ELEMENTS:
+            raise ValueError(f"element: expected one of {ELEMENTS}, got {self.element!r}")
+
+
+def resolve_element(structure: Structure, design: Design, element: str = "auto") -> str:
+    """ "rod" or "paper": ``element`` (one of :data:`ELEMENTS`) with "auto" resolved for
+    ``design`` (fields as applied, imperfection included) on ``structure``."""
+    if element not in ELEMENTS:
+        raise ValueError(f"element: expected one of {ELEMENTS}, got {element!r}")
+    if element == "auto":
+        return "paper" if is_planar(structure, [design]) else "rod"
+    return element
 
 
 def explicit_options(options=None, **keywords) -> ExplicitOptions:
@@ -274,7 +316,13 @@ def solve_explicit(
         tilt = opts.imperfection * np.linalg.norm(design.fields, axis=1)
         design = Design(design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0],
                         design.shear_modulus)  # fmt: skip
-    dt_crit = critical_time_step(structure, design, density=density)
+    element = resolve_element(structure, design, opts.element)
+    if opts.axial_magnetic_force and element != "paper":
+        raise ValueError(
+            "axial_magnetic_force: Eq. 13's axial force belongs to element='paper' (the rod "
+            f"model's magnetic energy has none); element {opts.element!r} is 'rod' here"
+        )
+    dt_crit = critical_time_step(structure, design, density=density, element=element)
     time_step = opts.time_step
     if time_step is None:
         time_step = PAPER_TIME_STEP if PAPER_TIME_STEP <= dt_crit else 0.9 * dt_crit
@@ -318,7 +366,7 @@ def solve_explicit(
         pos, np.zeros((n, 3)), rot, np.zeros((n, 3)), structure.frames.copy(),
         np.zeros((structure.n_elements, 6)), structure.elements, props, structure.frames,
         design.magnetization, trans_coef, rot_coef, np.where(free, mass, 0.0), inertia,
-        design.fields, time_step, n_time,
+        design.fields, time_step, n_time, element == "rod",
         bool(axial_magnetic_force), stride, _residual_scales(structure, props), out_pos, out_rot,
         stats, rec_pos, rec_rot,
     )  # fmt: skip
