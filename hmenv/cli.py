@@ -42,7 +42,7 @@ EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away (``hmenv tasks | h
 #: The compiled modules of hmenv.physics each solver needs (for the cold-cache message).
 _SOLVER_MODULES = {
     "static": ("banded", "kernels", "newton", "rotations"),
-    "explicit": ("explicit_kernels", "rotations"),
+    "explicit": ("explicit_kernels", "kernels", "rotations"),  # kernels: the rod element
 }
 
 
