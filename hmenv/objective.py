@@ -198,7 +198,8 @@ class Arms:
         g_arm[..., :, 0, :] -= g_arm.sum(axis=-2)  # the root moves the whole arm
         lead = nodes.shape[:-2]
         out = np.zeros((int(np.prod(lead)), nodes.shape[-2], 3))
-        np.add.at(out, (slice(None), self.nodes.ravel()), g_arm.reshape(out.shape[0], -1, 3))
+        per_node = np.moveaxis(g_arm.reshape(out.shape[0], -1, 3), 1, 0)  # (k (n + 1), L, 3)
+        np.add.at(np.moveaxis(out, 1, 0), self.nodes.ravel(), per_node)  # a view of out
         return out.reshape(nodes.shape)
 
     def reach(self, length: float) -> float:
