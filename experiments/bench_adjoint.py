@@ -10,26 +10,13 @@ ratio of at most 1.5; the figures are the best of five batches of ``repeats`` ca
 from __future__ import annotations
 
 import argparse
-import time
 
 import numba
-import numpy as np
 
 import hmenv
+from experiments.bench_static import per_call
 from hmenv.objective import relative_error_gradient
 from hmenv.paper import PUBLISHED_DESIGNS
-
-
-def per_call(fn, repeats):
-    """s per call of ``fn``: the best of five timed batches of ``repeats`` calls."""
-    fn()
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / repeats)
-    return best
 
 
 def main(argv=None):

@@ -57,3 +57,14 @@ def paper_targets(task: str, n_elements: int = 20) -> np.ndarray:
     else:
         raise ValueError(f"task: no published design for {task!r}")
     return np.stack([graph(c, n_elements) for c in curves])
+
+
+def design_with_a_gradient(task, rng, tries: int = 20):
+    """(x, errors, grads) of the first random design of ``task`` (in [-0.9, 0.9]^d) whose
+    gradient is defined (no step jumped), by :meth:`hmenv.tasks.Task.value_and_grad`."""
+    for _ in range(tries):
+        x = rng.uniform(-0.9, 0.9, task.dimension)
+        errors, grads = task.value_and_grad(x[None])
+        if np.isfinite(grads).all():
+            break
+    return x, errors, grads

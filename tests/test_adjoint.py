@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import paper_beam
+from helpers import design_with_a_gradient, paper_beam
 
 import hmenv
 from hmenv import robots
@@ -183,11 +183,7 @@ def _free_3d_task():
 def test_value_and_grad_matches_finite_differences_of_evaluate(make):
     task = make()
     rng = np.random.default_rng(2)
-    for _ in range(20):  # a design with no jump, so that the gradient is defined
-        x = rng.uniform(-0.9, 0.9, task.dimension)
-        errors, grads = task.value_and_grad(x[None])
-        if np.isfinite(grads).all():
-            break
+    x, errors, grads = design_with_a_gradient(task, rng)  # no jump: a gradient
     assert errors[0] == pytest.approx(task.evaluate(x[None])[0], rel=1e-12)
     h = 1e-6
     fd = np.empty(task.dimension)

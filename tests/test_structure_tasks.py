@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import design_with_a_gradient
 
 from hmenv import objective, robots, tasks
 from hmenv.objective import Aligned, Arms, kabsch, score
@@ -242,11 +243,7 @@ def test_value_and_grad_of_whole_structures_matches_directional_differences(name
     # mapped design space, against central differences of evaluate along random directions.
     task = tasks.make(name)
     rng = np.random.default_rng(3)
-    for _ in range(10):  # a design with no jump, so that the gradient is defined
-        x = rng.uniform(-0.9, 0.9, task.dimension)
-        errors, grads = task.value_and_grad(x[None])
-        if np.isfinite(grads).all():
-            break
+    x, errors, grads = design_with_a_gradient(task, rng, 10)  # no jump: a gradient
     assert errors[0] == pytest.approx(task.evaluate(x[None])[0], rel=1e-12)
     h = 1e-6
     for _ in range(2):
