@@ -8,19 +8,23 @@ two tasks of that robot); the lone beams of every task are solved with ``symmetr
     python -m experiments.stalls --planar FILE [--n 1000]   # save, or compare with, FILE
     python -m experiments.stalls --explicit STALLED.json --out FILE.jsonl [--duration 4]
     python -m experiments.stalls --recheck FILE.jsonl [--duration 4]
+    python -m experiments.stalls --restatic FILE.jsonl [--duration 4]
 
 ``--save-stalled`` writes every design that did not converge (JSON: task, robot, vector).
 ``--planar FILE`` solves ``n`` random planar designs (``symmetry="planar"``, spread over the
-beam tasks) and saves their equilibria to FILE (.npz), or, if FILE exists, prints the largest
-difference from it in units of L. ``--explicit`` solves each design of a ``--save-stalled``
-file with the static solver and with the explicit one (damped dynamics, ``duration`` s per
-field step), both with the field's out-of-plane imperfection :data:`IMPERFECTION`, and appends
-the largest node distance between them (fraction of L; also against the static state's mirror
-image y -> -y, the other branch of a symmetric pair) to FILE.jsonl; a rerun resumes.
-``--recheck`` runs the explicit solver again, overdamped (:data:`OVERDAMPED` 1/s, 10 times
-``duration`` per step), on each row of an ``--explicit`` output farther than 1 % of L from the
-static state, and prints its distances from the static state and its mirror image: which of
-two branches heavily damped dynamics of the imperfect beam reaches.
+tasks whose problems are planar) and saves their equilibria to FILE (.npz), or, if FILE exists,
+prints the largest difference from it in units of L. ``--explicit`` solves each design of a
+``--save-stalled`` file with the static solver and with the explicit one (damped dynamics,
+``duration`` s per field step), both with the field's out-of-plane imperfection
+:data:`IMPERFECTION`, and appends the largest node distance between them (fraction of L; also
+against the static state's mirror image y -> -y, the other branch of a symmetric pair) to
+FILE.jsonl; a rerun resumes. ``--recheck`` runs the explicit solver again, overdamped
+(:data:`OVERDAMPED` 1/s, 10 times ``duration`` per step), on each row of an ``--explicit``
+output farther than 1 % of L from the static state, and prints its distances from the static
+state and its mirror image: which of two branches heavily damped dynamics of the imperfect beam
+reaches. ``--restatic`` re-solves the static side of an ``--explicit`` output with the current
+code, against the explicit end states stored in its rows (after a change of the static solver),
+in place.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import hmenv
+from hmenv.physics.static import is_planar
 
 #: The robots and the tasks whose beam each is built from.
 ROBOTS = {
@@ -125,10 +130,16 @@ def _beam_tasks() -> tuple[str, ...]:
     return hmenv.tasks.names()
 
 
+def _is_planar_task(task: hmenv.tasks.Task) -> bool:
+    """True if the task's problems are symmetric about the x-z plane (its centre design is)."""
+    return is_planar(task.structure, [task.space.decode(np.zeros(task.dimension))])
+
+
 def planar(path: Path, n: int, seed: int) -> None:
-    """Save (or compare with) the planar equilibria of ``n`` random designs."""
+    """Save (or compare with) the planar equilibria of ``n`` random designs, spread over the
+    tasks whose problems are symmetric about the x-z plane (the robots are 3-D)."""
     rng = np.random.default_rng(seed)
-    names = [m for m in _beam_tasks()]
+    names = [m for m in _beam_tasks() if _is_planar_task(hmenv.tasks.make(m))]
     per = -(-n // len(names))
     nodes, rotations = [], []
     t0 = time.perf_counter()
@@ -173,30 +184,64 @@ def imperfect(design: hmenv.Design, fraction: float) -> hmenv.Design:
 
 
 def against_explicit(record: dict, duration: float, damping: float = 20.0) -> dict:
-    """Static and explicit equilibria of one record, with the imperfection, compared."""
+    """Static and explicit equilibria of one record, with the imperfection, compared. The
+    explicit end states are kept in the row (``explicit_nodes``, m) for :func:`restatic`;
+    a row that has them is not run again."""
+    structure, design, _ = case_of(record)
+    if "explicit_nodes" in record:
+        nodes, converged, seconds = (
+            np.asarray(record["explicit_nodes"]), record["explicit_converged"],
+            record["explicit_seconds"],
+        )  # fmt: skip
+    else:
+        t0 = time.perf_counter()
+        dynamic = hmenv.simulate(
+            structure, design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
+            damping=damping, record_path=False,
+        )  # fmt: skip
+        nodes, converged = dynamic.nodes, bool(dynamic.converged.all())
+        seconds = time.perf_counter() - t0
+    return {
+        **record,
+        **_static_distances(record, nodes),
+        "explicit_converged": converged,
+        "explicit_seconds": seconds,
+        "explicit_nodes": np.asarray(nodes).tolist(),
+    }
+
+
+def _static_distances(record: dict, explicit_nodes: np.ndarray) -> dict:
+    """The static solves of one record (with and without the imperfection) against the
+    explicit end states ``explicit_nodes`` (n_steps, n_nodes, 3) m, as fractions of L."""
     structure, design, symmetry = case_of(record)
     length = float(structure.element_lengths().sum())
     static = hmenv.simulate(
         structure, imperfect(design, IMPERFECTION), record_path=False, symmetry=symmetry
     )
     perfect = hmenv.simulate(structure, design, record_path=False, symmetry=symmetry)
-    t0 = time.perf_counter()
-    dynamic = hmenv.simulate(
-        structure, design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
-        damping=damping, record_path=False,
-    )  # fmt: skip
     return {
-        **record,
         "static_converged": bool(static.converged.all()),
         "perfect_converged": bool(perfect.converged.all()),
-        "explicit_converged": bool(dynamic.converged.all()),
-        "distance": float(np.abs(static.nodes - dynamic.nodes).max() / length),
-        "mirror_distance": float(np.abs(static.nodes * MIRROR - dynamic.nodes).max() / length),
+        "distance": float(np.abs(static.nodes - explicit_nodes).max() / length),
+        "mirror_distance": float(np.abs(static.nodes * MIRROR - explicit_nodes).max() / length),
         "perfect_distance": float(
-            min(np.abs(perfect.nodes * m - dynamic.nodes).max() for m in (1.0, MIRROR)) / length
+            min(np.abs(perfect.nodes * m - explicit_nodes).max() for m in (1.0, MIRROR)) / length
         ),
-        "explicit_seconds": time.perf_counter() - t0,
     }
+
+
+def restatic(out: Path, duration: float) -> None:
+    """Re-solve the static side of every row of ``out`` with this code against the stored
+    explicit end states (running the explicit solver only for rows without them), rewrite
+    ``out`` in place and print the summary of :func:`compare_explicit`."""
+    rows = [json.loads(line) for line in out.open()]
+    fresh = out.with_suffix(".restatic.jsonl")
+    with ThreadPoolExecutor(2) as pool, fresh.open("w") as f:
+        for row in pool.map(lambda r: against_explicit(r, duration), rows):
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+    fresh.replace(out)
+    _summary(out)
 
 
 def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
@@ -223,6 +268,11 @@ def compare_explicit(stalled: Path, out: Path, duration: float) -> None:
         for row in pool.map(lambda r: against_explicit(r, duration), todo):
             f.write(json.dumps(row) + "\n")
             f.flush()
+    _summary(out)
+
+
+def _summary(out: Path) -> None:
+    """Print how many rows of an ``--explicit`` output agree to 1 % of L."""
     rows = [json.loads(line) for line in out.open()]
     worst = max(rows, key=lambda r: r["distance"])
     mirrored = sum(min(r["distance"], r["mirror_distance"]) <= 0.01 for r in rows)
@@ -242,7 +292,8 @@ def recheck(out: Path, duration: float) -> None:
     far = [r for r in rows if r["distance"] > 0.01]
     print(f"{len(far)} of {len(rows)} rows farther than 1 % of L from the static state")
     for r in far:
-        row = against_explicit(r, 10.0 * duration, OVERDAMPED)
+        fresh = {k: v for k, v in r.items() if k != "explicit_nodes"}  # run it again
+        row = against_explicit(fresh, 10.0 * duration, OVERDAMPED)
         print(
             f"{r['task']} ({r['robot'] or 'lone beam'}): damping 20 /s {r['distance']:.2e} L "
             f"(mirror image {r['mirror_distance']:.2e} L); damping {OVERDAMPED:g} /s "
@@ -260,10 +311,16 @@ def main(argv=None) -> None:
     parser.add_argument("--explicit", type=Path, help="a --save-stalled file to compare")
     parser.add_argument("--out", type=Path, help="JSONL results of --explicit")
     parser.add_argument("--recheck", type=Path, help="an --explicit output to re-check")
+    parser.add_argument(
+        "--restatic", type=Path, help="an --explicit output: re-solve its static side"
+    )
     parser.add_argument("--duration", type=float, default=4.0, help="s per step (explicit)")
     args = parser.parse_args(argv)
     if args.recheck is not None:
         recheck(args.recheck, args.duration)
+        return
+    if args.restatic is not None:
+        restatic(args.restatic, args.duration)
         return
     if args.explicit is not None:
         if args.out is None:

@@ -165,3 +165,18 @@ def test_simulate_batch_takes_stacked_arrays_as_it_takes_designs():
         DesignBatch(batch.magnetization, batch.fields[:2])
     with pytest.raises(ValueError, match="designs: either every design sets shear_modulus"):
         DesignBatch.of([designs[0], hmenv.Design(designs[1].magnetization, designs[1].fields)])
+
+
+@pytest.mark.parametrize(
+    "options, name",
+    [
+        ({"tolerance": -1.0}, "tolerance"),
+        ({"path_tolerance": float("nan")}, "path_tolerance"),
+        ({"max_tangent_turn": 4.0}, "max_tangent_turn"),
+        ({"max_tangent_turn": 0.0}, "max_tangent_turn"),
+    ],
+)
+def test_bad_static_options_raise_value_errors_naming_them(beam, options, name):
+    design = hmenv.Design(np.zeros((beam.n_elements, 3)), [[0.0, 0.0, 0.01]])
+    with pytest.raises(ValueError, match=name):
+        hmenv.simulate(beam, design, options=options)

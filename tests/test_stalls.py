@@ -89,3 +89,26 @@ def test_stalled_robots_reach_a_stable_equilibrium(index):
 @pytest.mark.parametrize("index", range(len(ROBOTS)))
 def test_every_stalled_robot_reaches_a_stable_equilibrium(index):
     _solve_and_check(ROBOTS[index])
+
+
+def test_a_3d_path_keeps_its_branch_where_two_pass_close():
+    """tests/data/branch_switch.json: a swimmer robot whose second ramp passes close to another
+    stable branch. Damped dynamics (the explicit solver's end states, stored) stays on its own;
+    so does the static solver, by cutting back the increments where the path's tangent turns
+    (StaticOptions.max_tangent_turn). Without that check it crosses to the other branch."""
+    case = json.loads((Path(__file__).parent / "data" / "branch_switch.json").read_text())
+    structure, design, symmetry = _case(case)
+    tilt = 1e-4 * np.linalg.norm(design.fields, axis=1)  # the explicit run's imperfection
+    imperfect = hmenv.Design(design.magnetization, design.fields + tilt[:, None] * [0, 1, 0])
+    length = structure.element_lengths().sum()
+    explicit = np.asarray(case["explicit_nodes"])
+
+    def distance(**options):
+        res = hmenv.simulate(
+            structure, imperfect, record_path=False, symmetry=symmetry, options=options
+        )
+        assert res.converged.all(), res.reason
+        return np.abs(res.nodes - explicit).max() / length
+
+    assert distance() < 1e-6
+    assert distance(max_tangent_turn=np.pi) > 0.03

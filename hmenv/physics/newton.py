@@ -57,7 +57,7 @@ Options = namedtuple(
     "Options",
     ["tolerance", "path_tolerance", "max_rotation_increment", "min_load_increment",
      "max_iterations", "max_total_iterations", "max_shifted_iterations",
-     "exit_load_tolerance"],
+     "exit_load_tolerance", "max_tangent_turn"],
 )  # fmt: skip
 #: Results per field step (leading axis n_steps): ``x`` (., n_nodes, 3) m, ``r`` (., n_nodes,
 #: 3, 3), ``status`` int (OK, ...), ``iterations`` int Newton iterations, ``stable`` and
@@ -90,6 +90,10 @@ NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = 0, 1, 2
 STALL_LIMIT = 3
 #: Further descents after a failed jump, each from 10 times further along the ramp.
 JUMP_RETRIES = 3
+#: Increments per field step that may be cut back for turning the path's tangent too far
+#: (Options.max_tangent_turn); past them a turn is accepted (where near-degenerate modes, a
+#: robot's identical arms, swing the tangent at every increment, however small).
+TURN_CUTS = 8
 # Corrector outcomes.
 _CONVERGED, _DIVERGED, _NAN = 0, 1, 2
 
@@ -428,6 +432,26 @@ def _rotation_dot(u, v, dof):
 
 
 @njit(cache=True)
+def _load_tangent(r, rod, d_field, work, n, bw, out, ws):
+    """out = d(state)/d(load) = -K^-1 d(gradient)/d(load) (n,), with ``work`` holding the
+    Cholesky factor of K."""
+    magnetic_gradient(r, rod, d_field, out, ws)
+    for i in range(n):
+        out[i] = -out[i]
+    cholesky_solve_inplace(work, n, bw, out)
+
+
+@njit(cache=True)
+def _rotation_cosine(u, v, dof):
+    """Cosine of the angle between the rotation parts of u and v (1 if either is zero)."""
+    uu = _rotation_dot(u, u, dof)
+    vv = _rotation_dot(v, v, dof)
+    if uu == 0.0 or vv == 0.0:
+        return 1.0
+    return _rotation_dot(u, v, dof) / math.sqrt(uu * vv)
+
+
+@njit(cache=True)
 def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, system, scratch, extra):
     """Newton corrector with the load free, on the plane normal to the predictor ``tangent``.
 
@@ -573,6 +597,7 @@ def solve(model, loads, opts, certify, out, path):
     delta = np.empty(n)
     field = np.zeros(3)
     tangent = np.empty(n)
+    next_tangent = np.empty(n)
     plane_scratch = (np.empty(n), np.empty(3))
     system = (rod, model.inv_len, diag, n, bw)
     scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
@@ -609,25 +634,28 @@ def solve(model, loads, opts, certify, out, path):
         assemble(x, r, rod, b_prev, 2, grad, band, ws)
         have_factor = _factor(band, work, diag, 0.0, n, bw)
         plane_ok = True
+        tangent_ready = False
+        turn_cuts = 0
         while load < 1.0:
             trial = min(d_load, 1.0 - load)
             x_back[:, :] = x
             r_back[:, :, :] = r
             # Predictor: d(state)/d(load) = -K^-1 d(gradient)/d(load), from the last factor.
             on_plane = False
+            predicted = have_factor
             if have_factor:
-                magnetic_gradient(r, rod, d_field, delta, ws)
-                for i in range(n):
-                    delta[i] = -delta[i]
-                cholesky_solve_inplace(work, n, bw, delta)
+                if tangent_ready:  # computed by the turn check at this very state
+                    delta[:] = next_tangent
+                else:
+                    _load_tangent(r, rod, d_field, work, n, bw, delta, ws)
+                tangent[:] = delta
+                tangent_ready = False
                 rate = _max_rotation(delta, dof)
                 if rate * trial > opts.max_rotation_increment:
                     trial = opts.max_rotation_increment / rate
                 # Intermediate increments leave the load free (normal-plane corrector); the
                 # last one must end on the step's field.
                 on_plane = plane_ok and load + trial < 1.0
-                if on_plane:
-                    tangent[:] = delta
                 apply_increment(x, r, dof, delta, trial, rtmp, rout)
                 _follow_rotations(
                     x, x_back, dof, delta, trial, conn, node_index, node_bw, lap, lap_rhs, rtmp
@@ -695,6 +723,20 @@ def solve(model, loads, opts, certify, out, path):
                 if outcome == _CONVERGED:
                     out.jumped[k] = True
                     it = 0  # the next increment may grow again
+            checked = not rod.planar and predicted and not at_limit and turn_cuts < TURN_CUTS
+            if outcome == _CONVERGED and checked and trial > opts.min_load_increment:
+                # In 3-D, where two branches pass close (near a bifurcation that an
+                # imperfection or an asymmetry has split), the corrector of a long increment
+                # can land on the other one, both stable, and nothing else would tell. The
+                # path's tangent turns sharply there: cut the increment back until it turns
+                # less than opts.max_tangent_turn (at most TURN_CUTS times per field step).
+                # The planar paths never needed it (checked against the explicit solver).
+                _load_tangent(r, rod, d_field, work, n, bw, next_tangent, ws)
+                if _rotation_cosine(tangent, next_tangent, dof) < math.cos(opts.max_tangent_turn):
+                    outcome = _DIVERGED
+                    turn_cuts += 1
+                else:
+                    tangent_ready = True  # the next predictor's, at this state
             stop = False
             last = load + trial >= 1.0  # the step's final increment
             if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):

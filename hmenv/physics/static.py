@@ -59,6 +59,10 @@ class StaticOptions:
         max_shifted_iterations: iterations of the damped (shifted) descent after a limit point.
         exit_load_tolerance: where a planar path loses out-of-plane stability, the load (as
             a fraction of the field step) at which it does so is located to within this.
+        max_tangent_turn: largest angle (rad) between the path's tangents (the rotation part
+            of d(state)/d(load)) at the two ends of a load increment of a 3-D solve; an
+            increment that turns more is cut back, as it may have crossed to a neighbouring
+            branch (at most newton.TURN_CUTS times per field step). pi: no check.
     """
 
     tolerance: float = 1e-6
@@ -66,15 +70,20 @@ class StaticOptions:
     max_rotation_increment: float = 0.25
     min_load_increment: float = 1e-4
     max_iterations: int = 12
-    max_total_iterations: int = 3000
+    max_total_iterations: int = 5000
     max_shifted_iterations: int = 2000
     exit_load_tolerance: float = 1e-3
+    max_tangent_turn: float = 0.45
 
     def __post_init__(self):
         for name in self.__dataclass_fields__:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+        if self.max_tangent_turn > np.pi:
+            raise ValueError(
+                f"max_tangent_turn: must be at most pi (no check), got {self.max_tangent_turn!r}"
+            )
 
     def as_kernel(self) -> newton.Options:
         """The options as the kernel reads them, by name (all float64)."""
