@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import cast
 
 import numpy as np
@@ -582,16 +583,18 @@ class DesignSpace:
     def n_steps(self) -> int:
         return len(self.fields)
 
-    @property
+    @cached_property
     def dimension(self) -> int:
         """d, the length of the design vector."""
         return len(self.levels)
 
-    @property
+    @cached_property
     def levels(self) -> np.ndarray:
         """(d,) int: k for a coordinate that decodes to one of k values, 0 if continuous."""
         per_seg = list(self.magnetization.levels) * self.n_segments
-        return np.array(per_seg + [lv for f in self.fields for lv in f.levels], dtype=np.int64)
+        levels = np.array(per_seg + [lv for f in self.fields for lv in f.levels], dtype=np.int64)
+        levels.setflags(write=False)
+        return levels
 
     @property
     def labels(self) -> tuple:
@@ -601,6 +604,10 @@ class DesignSpace:
 
     def element_segment(self) -> np.ndarray:
         """(n_elements,) int, the segment of each element (-1 for an inert one)."""
+        return self._element_segment.copy()
+
+    @cached_property
+    def _element_segment(self) -> np.ndarray:
         if self.element_map is None:
             return np.repeat(np.arange(self.n_segments), self.segment_sizes)
         out = np.full(self.n_elements, -1, np.int64)
@@ -634,7 +641,7 @@ class DesignSpace:
         n_mag = k * self.n_segments
         seg_m = self.magnetization.decode(u[:, :n_mag].reshape(n, self.n_segments, k))
         seg_m = np.concatenate([seg_m, np.zeros((n, 1, 3))], axis=1)  # index -1: inert
-        mag = seg_m[:, self.element_segment()]
+        mag = seg_m[:, self._element_segment]
         if self.rotations is not None:
             mag = np.einsum("eij,nej->nei", np.asarray(self.rotations), mag)
         fields, start = np.empty((n, self.n_steps, 3)), n_mag

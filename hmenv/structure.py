@@ -19,6 +19,7 @@ roots. Much larger factors gain nothing and lose precision to round-off.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -151,8 +152,18 @@ class Structure:
 
     def element_lengths(self) -> np.ndarray:
         """(e,) m, reference element lengths."""
+        return self._section[0].copy()
+
+    @cached_property
+    def _section(self) -> tuple[np.ndarray, ...]:
+        """(lengths, area, I2, I3, J) per element (m, m^2, m^4): the geometry that
+        :meth:`element_properties` scales by the moduli, made once (structures are immutable)."""
         chord = self.nodes[self.elements[:, 1]] - self.nodes[self.elements[:, 0]]
-        return np.linalg.norm(chord, axis=1)
+        w, h = self.width, self.thickness
+        i2 = w * h**3 / 12.0  # bending about d2 (the width axis)
+        i3 = h * w**3 / 12.0
+        j = i2 + i3 if self.torsion == "polar" else saint_venant_torsion_constant(w, h)
+        return np.linalg.norm(chord, axis=1), w * h, i2, i3, j
 
     def element_properties(self, shear_modulus=None) -> np.ndarray:
         """(e, 7) float64 per-element constants for the kernels, columns :data:`PROPERTY_COLUMNS`.
@@ -161,16 +172,9 @@ class Structure:
         """
         g = self.shear_modulus if shear_modulus is None else shear_modulus
         e_mod = young_modulus(g, self.poisson_ratio)
-        w, h = self.width, self.thickness
-        area = w * h
-        i2 = w * h**3 / 12.0  # bending about d2 (the width axis)
-        i3 = h * w**3 / 12.0
-        if self.torsion == "polar":
-            j = i2 + i3
-        else:
-            j = saint_venant_torsion_constant(w, h)
+        lengths, area, i2, i3, j = self._section
         props = np.empty((self.n_elements, len(PROPERTY_COLUMNS)))
-        props[:, P_LENGTH] = self.element_lengths()
+        props[:, P_LENGTH] = lengths
         props[:, P_EA] = e_mod * area
         props[:, P_GJ] = g * j
         props[:, P_EI2] = e_mod * i2

@@ -23,6 +23,7 @@ import dataclasses
 import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -182,7 +183,7 @@ class Task:
     def dimension(self) -> int:
         return self.space.dimension
 
-    @property
+    @cached_property
     def length(self) -> float:
         """L, m: total reference length of the structure."""
         return float(self.structure.element_lengths().sum())
