@@ -47,7 +47,9 @@ def run(task_name: str, seed: int, budget: int) -> dict:
         "budget": budget,
         "best_error": float(result.best_error),
         "best_x": [float(v) for v in result.best_x],
-        "best_at": {str(m): e for m, e in best_at(result.history, MARKS).items()},
+        "best_at": {
+            str(m): e for m, e in best_at(result.history, sorted({*MARKS, budget})).items()
+        },
         "seconds": time.perf_counter() - t0,
     }
 
