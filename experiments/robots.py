@@ -1,6 +1,7 @@
 """The paper's robots designed whole: swimmer (Fig. 6), gripper (Fig. 7), chiral network (Fig. 8).
 
     nice -n 10 python -m experiments.robots           # the full run (resumable)
+    python -m experiments.robots --workers 2          # two runs at a time
     python -m experiments.robots --quick              # 200 solves, one seed: a smoke run
 
 1. *Lone-beam design*, as the paper: CMA-ES on the single-beam tasks (the tentacle
@@ -93,6 +94,8 @@ class Settings:
     """Output directory (runs, recordings, summary)."""
     figures: str = "docs"
     """Directory of the PNGs."""
+    workers: int = 1
+    """Runs at a time (local processes; records identical to one at a time)."""
 
 
 def _sweep(settings: Settings, sub: str, names, seeds, budget, hyper=None) -> list[dict]:
@@ -105,6 +108,7 @@ def _sweep(settings: Settings, sub: str, names, seeds, budget, hyper=None) -> li
         seeds=list(seeds),
         budget=budget,
         out=str(Path(settings.out) / sub),
+        workers=settings.workers,
         hyperparameters={settings.agent: hyper} if hyper else {},
     )
     return benchmark.run_sweep(sweep)
@@ -406,6 +410,7 @@ def parser() -> argparse.ArgumentParser:
                    help="cold-start seeds of the tasks that have them")  # fmt: skip
     p.add_argument("--whole-budget", type=int, default=None,
                    help="solves per whole-structure run of the chosen tasks")  # fmt: skip
+    p.add_argument("--workers", type=int, default=1, help="runs at a time (local processes)")
     p.add_argument("--quick", action="store_true", help="200 solves, one seed (smoke test)")
     return p
 
@@ -413,7 +418,7 @@ def parser() -> argparse.ArgumentParser:
 def settings_from_args(argv=None) -> Settings:
     args = parser().parse_args(argv)
     settings = Settings(agent=args.agent, tasks=args.tasks, out=args.out, figures=args.figures,
-                        lone_seeds=args.lone_seeds)  # fmt: skip
+                        lone_seeds=args.lone_seeds, workers=args.workers)  # fmt: skip
     if args.cold_seeds is not None:
         cold = {t: list(args.cold_seeds) if s else [] for t, s in settings.whole_seeds.items()}
         settings = dataclasses.replace(settings, whole_seeds=cold)
