@@ -731,7 +731,7 @@ def solve(model, loads, opts, certify, out, path):
                 # path's tangent turns sharply there: cut the increment back until it turns
                 # less than opts.max_tangent_turn (at most TURN_CUTS times per field step).
                 # Planar paths skip it and stay as they were (the planar designs it changed
-                # had agreed with the explicit solver before; docs/model.md).
+                # that were compared had agreed with the explicit solver before; docs/model.md).
                 _load_tangent(r, rod, d_field, work, n, bw, next_tangent, ws)
                 if _rotation_cosine(tangent, next_tangent, dof) < math.cos(opts.max_tangent_turn):
                     outcome = _DIVERGED
