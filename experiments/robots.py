@@ -79,7 +79,7 @@ class Settings:
     whole_budget: dict[str, int] = field(
         default_factory=lambda: {
             "chiral-network": 5000,
-            "gripper-robot-quarter": 1500,  # 5 seeds: 7500 solves (time)
+            "gripper-robot-quarter": 4000,  # 5 seeds: 20,000 whole-robot solves
             "gripper-robot-sine": 600,
             "swimmer-robot-parabola": 600,
             "swimmer-robot-sine": 600,
