@@ -349,19 +349,24 @@ def test_bad_arguments_raise_naming_them():
 def test_the_robot_experiment_runs_and_resumes(tmp_path):
     from experiments import robots as experiment
 
-    settings = experiment.settings_from_args(["--quick", "--out", str(tmp_path)])
-    settings.budget, settings.cells = 100, (1, 1)
+    out, figures = tmp_path / "out", tmp_path / "figures"
+    settings = experiment.settings_from_args(
+        ["--quick", "--tasks", "swimmer-robot-sine", "--out", str(out), "--figures", str(figures)]
+    )
     summary = experiment.run(settings)
-    names = ["swimmer-parabola", "swimmer-sine", "gripper-sine", "gripper-quarter"]
-    assert sorted(summary) == sorted([*names, "chiral-network"])
-    for name in summary:
-        assert (tmp_path / f"{name}.png").stat().st_size > 0
-        assert (tmp_path / f"{name}.rrd").stat().st_size > 0
-    assert summary["swimmer-sine"]["max_arm_deviation_from_single_beam_over_L"] < 1e-6
-    assert json.loads((tmp_path / "settings.json").read_text())["budget"] == 100
-    stamp = (tmp_path / "swimmer-sine.png").stat().st_mtime_ns
-    assert experiment.run(settings) == summary  # finished robots and runs are skipped
-    assert (tmp_path / "swimmer-sine.png").stat().st_mtime_ns == stamp
+    assert sorted(summary) == ["swimmer-robot-sine"]
+    result = summary["swimmer-robot-sine"]
+    # The tentacles hang from a rigid body: the whole robot reproduces its lone beam's error,
+    # and the whole-structure design is at least as good as the lone one (kept if none beats it).
+    assert abs(result["lone_design_error"] - result["lone_beam_errors"][0]) < 1e-6
+    assert result["whole_design_error"] <= result["lone_design_error"] + 1e-12
+    png = figures / "robot-swimmer-robot-sine.png"
+    assert png.stat().st_size > 0
+    assert (out / "swimmer-robot-sine.rrd").stat().st_size > 0
+    assert json.loads((out / "settings.json").read_text())["tasks"] == ["swimmer-robot-sine"]
+    stamp = png.stat().st_mtime_ns
+    assert experiment.run(settings) == summary  # finished tasks and runs are skipped
+    assert png.stat().st_mtime_ns == stamp
 
 
 # --- pin joints --------------------------------------------------------------------------------
