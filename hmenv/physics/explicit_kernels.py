@@ -313,6 +313,23 @@ def node_update(
     return kinetic
 
 
+@njit(cache=True, inline="always")
+def _internal_forces(
+    rod_model, pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
+    axial_magnetic, force, torque, ws,
+):  # fmt: skip
+    """Nodal forces and torques into ``force``, ``torque``: from the rod model's energy
+    (:func:`rod_forces`) if ``rod_model``, else from the paper's incremental elements
+    (:func:`element_forces`)."""
+    if rod_model:
+        rod_forces(pos, rot, conn, props, frames, mag, field, force, torque, ws)
+    else:
+        element_forces(
+            pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
+            axial_magnetic, force, torque,
+        )  # fmt: skip
+
+
 @njit(cache=True, fastmath=_FAST, error_model="numpy", nogil=True)
 def solve(
     pos,
@@ -372,13 +389,10 @@ def solve(
     s_i = 0
     s_rec = 0
     ramp_time = 0.5 * n_time * time_step
-    if rod_model:
-        rod_forces(pos, rot, conn, props, frames, mag, field, force, torque, ws)
-    else:
-        element_forces(
-            pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
-            axial_magnetic, force, torque,
-        )  # fmt: skip
+    _internal_forces(
+        rod_model, pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
+        axial_magnetic, force, torque, ws,
+    )  # fmt: skip
     frame = 0
     failed = False
     for k in range(fields.shape[0]):
@@ -410,13 +424,10 @@ def solve(
             load = min((i + 1) * time_step / ramp_time, 1.0)
             for j in range(3):
                 field[j] = start[j] + load * (fields[k, j] - start[j])
-            if rod_model:
-                rod_forces(pos, rot, conn, props, frames, mag, field, force, torque, ws)
-            else:
-                element_forces(
-                    pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag, field,
-                    axial_magnetic, force, torque,
-                )  # fmt: skip
+            _internal_forces(
+                rod_model, pos, rot, dth, elem_frame, elem_force, conn, props, frames, mag,
+                field, axial_magnetic, force, torque, ws,
+            )  # fmt: skip
             if record_stride > 0 and ((i + 1) % record_stride == 0 or i == n_time - 1):
                 rec_pos[frame] = pos
                 rec_rot[frame] = rot
