@@ -50,3 +50,27 @@ def cholesky_solve_inplace(band, n, bw, rhs):
         for r in range(i + 1, min(n, i + bw + 1)):
             s -= band[r, r - i] * rhs[r]
         rhs[i] = s / band[i, 0]
+
+
+@njit(cache=True)
+def cholesky_solve2_inplace(band, n, bw, rhs_a, rhs_b):
+    """:func:`cholesky_solve_inplace` for two right-hand sides in one pass over the factor
+    (the same floating-point results; their two chains of dependent operations overlap)."""
+    for i in range(n):
+        sa = rhs_a[i]
+        sb = rhs_b[i]
+        for q in range(max(0, i - bw), i):
+            lv = band[i, i - q]
+            sa -= lv * rhs_a[q]
+            sb -= lv * rhs_b[q]
+        rhs_a[i] = sa / band[i, 0]
+        rhs_b[i] = sb / band[i, 0]
+    for i in range(n - 1, -1, -1):
+        sa = rhs_a[i]
+        sb = rhs_b[i]
+        for r in range(i + 1, min(n, i + bw + 1)):
+            lv = band[r, r - i]
+            sa -= lv * rhs_a[r]
+            sb -= lv * rhs_b[r]
+        rhs_a[i] = sa / band[i, 0]
+        rhs_b[i] = sb / band[i, 0]

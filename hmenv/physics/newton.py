@@ -24,7 +24,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from .banded import cholesky_inplace, cholesky_solve_inplace
+from .banded import cholesky_inplace, cholesky_solve2_inplace, cholesky_solve_inplace
 from .kernels import (
     Rod,
     apply_increment,
@@ -152,19 +152,36 @@ def _mean_rotation(delta, dof, a, b, i, scale):
 
 
 @njit(cache=True)
+def _chord_factor(conn, node_index, node_bw, lap):
+    """Cholesky factor of the chord-fit Laplacian of :func:`_follow_rotations` into ``lap``
+    (m, node_bw + 1), m the number of movable nodes; False for a floating part with no clamp
+    (singular). It depends on the connectivity only, so one solve factors it once."""
+    m = lap.shape[0]
+    lap[:, :] = 0.0
+    for e in range(conn.shape[0]):
+        ia = node_index[conn[e, 0]]
+        ib = node_index[conn[e, 1]]
+        if ia >= 0:
+            lap[ia, 0] += 1.0
+        if ib >= 0:
+            lap[ib, 0] += 1.0
+        if ia >= 0 and ib >= 0:
+            hi = max(ia, ib)
+            lap[hi, hi - min(ia, ib)] -= 1.0
+    return m > 0 and cholesky_inplace(lap, m, node_bw) < 0
+
+
+@njit(cache=True)
 def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_bw, lap, rhs, rtmp):
     """Re-place the nodes so every element's chord turns with its nodes' rotation increment.
 
     A linear predictor moves nodes along tangent lines and stretches the chords to second
     order; this projection (a least-squares fit of the chords, one banded Laplacian solve)
     keeps the predicted state on the inextensible, unshearable manifold. Held translation
-    components are kept. ``lap`` (m, node_bw + 1) and ``rhs`` (3, m) are scratch, m the
-    number of movable nodes.
+    components are kept. ``lap`` holds :func:`_chord_factor`'s factor; ``rhs`` (3, m) is
+    scratch.
     """
     m = lap.shape[0]
-    if m == 0:
-        return
-    lap[:, :] = 0.0
     rhs[:, :] = 0.0
     for e in range(conn.shape[0]):
         a = conn[e, 0]
@@ -190,15 +207,6 @@ def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_bw, la
                 rhs[i, ia] -= ch
                 if ib < 0:
                     rhs[i, ia] += x[b, i]
-        if ia >= 0:
-            lap[ia, 0] += 1.0
-        if ib >= 0:
-            lap[ib, 0] += 1.0
-        if ia >= 0 and ib >= 0:
-            hi = max(ia, ib)
-            lap[hi, hi - min(ia, ib)] -= 1.0
-    if cholesky_inplace(lap, m, node_bw) >= 0:
-        return  # a floating part with no clamp: leave the linear predictor as it is
     for i in range(3):
         cholesky_solve_inplace(lap, m, node_bw, rhs[i])
     for node in range(x.shape[0]):
@@ -478,10 +486,8 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
             return _DIVERGED, it + 1, size, load
         for i in range(n):
             delta[i] = -grad[i]
-        cholesky_solve_inplace(work, n, bw, delta)
-        for i in range(n):
             rate[i] = -rate[i]
-        cholesky_solve_inplace(work, n, bw, rate)
+        cholesky_solve2_inplace(work, n, bw, delta, rate)
         along = _rotation_dot(tangent, rate, dof)
         if not along > 0.0:
             return _DIVERGED, it + 1, size, load  # the path turns back: a limit point
@@ -572,6 +578,8 @@ def solve(model, loads, opts, certify, out, path):
             n_free_nodes += 1
     lap = np.empty((n_free_nodes, node_bw + 1))
     lap_rhs = np.empty((3, n_free_nodes))
+    # Without a clamp (a floating part) the linear predictor is left as it is.
+    fit_chords = _chord_factor(conn, node_index, node_bw, lap)
     x = nodes0.copy()
     r = np.zeros((n_nodes, 3, 3))
     for i in range(n_nodes):
@@ -657,9 +665,11 @@ def solve(model, loads, opts, certify, out, path):
                 # last one must end on the step's field.
                 on_plane = plane_ok and load + trial < 1.0
                 apply_increment(x, r, dof, delta, trial, rtmp, rout)
-                _follow_rotations(
-                    x, x_back, dof, delta, trial, conn, node_index, node_bw, lap, lap_rhs, rtmp
-                )
+                if fit_chords:
+                    _follow_rotations(
+                        x, x_back, dof, delta, trial, conn, node_index, node_bw, lap, lap_rhs,
+                        rtmp,
+                    )  # fmt: skip
             if on_plane:
                 outcome, it, size, end = _correct_on_plane(
                     x, r, b_prev, d_field, load + trial, tangent, opts.path_tolerance,
