@@ -646,6 +646,25 @@ def _scatter(a, b, dof, comps, n_local, mode, ge, he, grad, band):
                 band[gp, gp - gq] += he[p, q]
 
 
+@njit(cache=True, inline="always")
+def _scatter_planar(a, b, dof, mode, ge, he, grad, band):
+    """:func:`_scatter` of a planar element (local order as :func:`element_terms_planar`),
+    with its six equation numbers looked up once (the same floating-point results)."""
+    ca, cz, cb = PLANAR_COMPONENTS
+    eq = (dof[a, ca], dof[a, cz], dof[a, cb], dof[b, ca], dof[b, cz], dof[b, cb])
+    for p in range(6):
+        gp = eq[p]
+        if gp < 0:
+            continue
+        grad[gp] += ge[p]
+        if mode < 2:
+            continue
+        for q in range(6):
+            gq = eq[q]
+            if 0 <= gq <= gp:
+                band[gp, gp - gq] += he[p, q]
+
+
 @njit(cache=True)
 def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws):
     """:func:`assemble` with :func:`element_terms_planar` (kept apart from the 3-D loop, which
@@ -659,7 +678,7 @@ def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, ban
             x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he
         )
         if mode > 0:
-            _scatter(a, b, dof, PLANAR_COMPONENTS, 6, mode, ge, he, grad, band)
+            _scatter_planar(a, b, dof, mode, ge, he, grad, band)
     return total
 
 
@@ -704,7 +723,7 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
         total += _element_terms_turned(
             x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, 2, ge, he, dbeta, sb, cb
         )
-        _scatter(a, b, dof, PLANAR_COMPONENTS, 6, 2, ge, he, grad, band)
+        _scatter_planar(a, b, dof, 2, ge, he, grad, band)
         w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
         _, g_a, g_b, _, _, _, _ = _planar_magnetic(r[a], r[b], mag[e], d_field, w, sb, cb)
         if dof[a, 4] >= 0:
