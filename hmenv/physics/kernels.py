@@ -36,7 +36,6 @@ from .layout import (
     P_LENGTH,
     P_SHEAR,
     PLANAR_COMPONENTS,
-    SPATIAL_COMPONENTS,
 )
 from .rotations import (
     exp_coefficients,
@@ -629,37 +628,35 @@ def assemble(x, r, rod, field, mode, grad, band, ws):
 
 
 @njit(cache=True, inline="always")
-def _scatter(a, b, dof, comps, n_local, mode, ge, he, grad, band):
-    """Add an element's vector ``ge`` and (mode 2) matrix ``he`` into ``grad`` and ``band``;
-    local entry p is component ``comps[p % len(comps)]`` of node a (first half) or b."""
-    per_node = n_local // 2
-    for p in range(n_local):
-        gp = dof[a if p < per_node else b, comps[p % per_node]]
-        if gp < 0:
-            continue
-        grad[gp] += ge[p]
-        if mode < 2:
-            continue
-        for q in range(n_local):
-            gq = dof[a if q < per_node else b, comps[q % per_node]]
-            if 0 <= gq <= gp:
-                band[gp, gp - gq] += he[p, q]
+def _equations3(a, b, dof, comps):
+    """The six equation numbers of an element with the three components ``comps`` per node
+    (local order: those of node a, then of node b); -1 where held."""
+    c0, c1, c2 = comps
+    return (dof[a, c0], dof[a, c1], dof[a, c2], dof[b, c0], dof[b, c1], dof[b, c2])
 
 
 @njit(cache=True, inline="always")
-def _scatter_planar(a, b, dof, mode, ge, he, grad, band):
-    """:func:`_scatter` of a planar element (local order as :func:`element_terms_planar`),
-    with its six equation numbers looked up once (the same floating-point results)."""
-    ca, cz, cb = PLANAR_COMPONENTS
-    eq = (dof[a, ca], dof[a, cz], dof[a, cb], dof[b, ca], dof[b, cz], dof[b, cb])
-    for p in range(6):
+def _equations6(a, b, dof):
+    """The twelve equation numbers of a 3-D element: all six components of each node
+    (layout.SPATIAL_COMPONENTS), in the order [x_A, theta_A, x_B, theta_B]."""
+    return (
+        dof[a, 0], dof[a, 1], dof[a, 2], dof[a, 3], dof[a, 4], dof[a, 5],
+        dof[b, 0], dof[b, 1], dof[b, 2], dof[b, 3], dof[b, 4], dof[b, 5],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _scatter(eq, mode, ge, he, grad, band):
+    """Add an element's vector ``ge`` and (mode 2) matrix ``he`` into ``grad`` and ``band``;
+    local entry p is equation ``eq[p]`` (:func:`_equations3`, :func:`_equations6`)."""
+    for p in range(len(eq)):
         gp = eq[p]
         if gp < 0:
             continue
         grad[gp] += ge[p]
         if mode < 2:
             continue
-        for q in range(6):
+        for q in range(len(eq)):
             gq = eq[q]
             if 0 <= gq <= gp:
                 band[gp, gp - gq] += he[p, q]
@@ -678,7 +675,7 @@ def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, ban
             x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he
         )
         if mode > 0:
-            _scatter_planar(a, b, dof, mode, ge, he, grad, band)
+            _scatter(_equations3(a, b, dof, PLANAR_COMPONENTS), mode, ge, he, grad, band)
     return total
 
 
@@ -695,7 +692,7 @@ def _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, ba
             g12, sm, vm,
         )  # fmt: skip
         if mode > 0:
-            _scatter(a, b, dof, SPATIAL_COMPONENTS, 12, mode, ge, he, grad, band)
+            _scatter(_equations6(a, b, dof), mode, ge, he, grad, band)
     return total
 
 
@@ -723,7 +720,7 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
         total += _element_terms_turned(
             x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, 2, ge, he, dbeta, sb, cb
         )
-        _scatter_planar(a, b, dof, 2, ge, he, grad, band)
+        _scatter(_equations3(a, b, dof, PLANAR_COMPONENTS), 2, ge, he, grad, band)
         w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
         _, g_a, g_b, _, _, _, _ = _planar_magnetic(r[a], r[b], mag[e], d_field, w, sb, cb)
         if dof[a, 4] >= 0:
@@ -788,7 +785,7 @@ def magnetic_gradient(r, rod, field, grad, ws):
         return
     for e in range(conn.shape[0]):
         element_magnetic_gradient(r, rod, e, rod.mag[e], field, ge, ws)
-        _scatter(conn[e, 0], conn[e, 1], dof, SPATIAL_COMPONENTS, 12, 1, ge, ws[1], grad, ws[1])
+        _scatter(_equations6(conn[e, 0], conn[e, 1], dof), 1, ge, ws[1], grad, ws[1])
 
 
 @njit(cache=True, inline="always")
@@ -990,23 +987,25 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6):
         element_out_of_plane_hessian(
             x[a], x[b], r[a], r[b], rod_out.frames[e], rod_out.props[e], rod_out.mag[e], field, ho
         )
-        _scatter(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS, 6, 2, zero6, ho, zero6, band)
+        eq = _equations3(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS)
+        _scatter(eq, 2, zero6, ho, zero6, band)
 
 
 @njit(cache=True, inline="always")
 def _local_dot(lam, a, b, dof, planar, ge):
     """Sum over an element's local entries p (6 planar, 12 in 3-D) of lam[global p] * ge[p]."""
-    s = 0.0
     if planar:
-        for p in range(6):
-            gp = dof[a if p < 3 else b, PLANAR_COMPONENTS[p % 3]]
-            if gp >= 0:
-                s += lam[gp] * ge[p]
-    else:
-        for p in range(12):
-            gp = dof[a if p < 6 else b, p % 6]
-            if gp >= 0:
-                s += lam[gp] * ge[p]
+        return _dot_at(lam, _equations3(a, b, dof, PLANAR_COMPONENTS), ge)
+    return _dot_at(lam, _equations6(a, b, dof), ge)
+
+
+@njit(cache=True, inline="always")
+def _dot_at(lam, eq, ge):
+    """Sum over p of lam[eq[p]] * ge[p], skipping held entries (eq[p] < 0)."""
+    s = 0.0
+    for p in range(len(eq)):
+        if eq[p] >= 0:
+            s += lam[eq[p]] * ge[p]
     return s
 
 
