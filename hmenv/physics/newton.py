@@ -571,7 +571,6 @@ def solve(model, loads, opts, certify, out, path):
     zero6 = np.zeros(6)
     n_nodes = nodes0.shape[0]
     n_steps = fields.shape[0]
-    ws = element_workspace()
     n_free_nodes = 0
     for i in range(n_nodes):
         if node_index[i] >= 0:

@@ -286,10 +286,12 @@ def solve_static(
     loads = _loads(props, design, *_reference_state(structure))
     newton.solve(model, loads, opts, certify, out, buf)
     parts = [(0, 0.0, buf)]
-    left = np.flatnonzero(out.status == newton.LEFT_PLANE)
+    # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
+    stopping = certify == newton.CERTIFY_AND_STOP
+    left = np.flatnonzero(out.status == newton.LEFT_PLANE) if stopping else ()
     # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
-    in_plane = planar and not left.size
-    if left.size:  # go on in 3-D from where the plane was lost
+    in_plane = planar and not len(left)
+    if len(left):  # go on in 3-D from where the plane was lost
         k = int(left[0])
         load = float(out.exit_load[k])
         buf3 = _path_buffer(max(cap - int(buf.count[0]), 0), structure.n_nodes)
