@@ -18,6 +18,7 @@
 
     python -m experiments.bench_static [--repeats 200] [--batch 200]
         [--save-reference FILE | --reference FILE] [--base DIR [--designs FILE] [--only-base]]
+    python -m experiments.bench_static --save-sa-designs FILE [--sa-budget 50000]
 
 Compilation is excluded (one warm-up call each). Absolute times depend on the machine and on
 what else runs on it; ratios measured side by side in one run are robust to that.
@@ -175,6 +176,25 @@ def compare_checkouts(base, designs, rounds=2, cmaes=True):
             )
 
 
+def save_search_designs(path, agent="sa", budget=50_000, keep=50, seed=0):
+    """Run ``agent`` on table3 for ``budget`` solves and save the ``keep`` best distinct
+    designs it evaluated to ``path`` (an .npz with X (keep, d) and their errors), the designs
+    a long search spends its late phase on (for ``--designs``)."""
+    import agents
+
+    seen = {}
+
+    def collect(_generation, x, errors, _search):
+        for u, err in zip(np.atleast_2d(x), np.atleast_1d(errors), strict=True):
+            if np.isfinite(err):
+                seen.setdefault(u.tobytes(), (float(err), u.copy()))
+
+    agents.make(agent).run(hmenv.tasks.make("table3"), budget=budget, seed=seed, callback=collect)
+    best = sorted(seen.values(), key=lambda item: item[0])[:keep]
+    np.savez(path, X=np.stack([u for _, u in best]), errors=np.array([e for e, _ in best]))
+    print(f"saved {path}: the {len(best)} best of {len(seen)} designs, {agent} {budget} solves")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200)
@@ -185,7 +205,14 @@ def main(argv=None):
     parser.add_argument("--base", metavar="DIR")
     parser.add_argument("--designs", metavar="FILE")
     parser.add_argument("--only-base", action="store_true", help="only the --base comparison")
+    parser.add_argument(
+        "--save-sa-designs", metavar="FILE", help="save the 50 best designs of SA on table3"
+    )
+    parser.add_argument("--sa-budget", type=int, default=50_000)
     args = parser.parse_args(argv)
+    if args.save_sa_designs:
+        save_search_designs(args.save_sa_designs, budget=args.sa_budget)
+        return
     if args.save_reference:
         np.savez(args.save_reference, **reference_solves())
         print(f"saved {args.save_reference}")
