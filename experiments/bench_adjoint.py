@@ -4,7 +4,8 @@
 
 For the Table 3 GA design (stable in 3-D; 20 elements, and refined to 640) on one core: a static
 solve, and a solve plus the adjoint gradient of its Eq. 14 error (hmenv.adjoint). The goal is a
-ratio of at most 1.5; the figures are the best of five batches of ``repeats`` calls.
+ratio of at most 1.5; the figures are the best of 15 batches of ``repeats`` calls
+(bench_static.per_call).
 """
 
 from __future__ import annotations

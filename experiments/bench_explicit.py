@@ -3,7 +3,7 @@
 Prints the explicit solver's element-steps per second on the Table 3 PSO design at the paper's
 settings (2 s, time step 1e-5 s: 200,000 time steps x 20 elements), the static solve time and
 the static-to-explicit speed ratio, measured in the same run, both on one core. Each time is the
-best of five timed batches (one explicit solve, or 200 static solves, per batch); compilation is
+best of 15 timed batches (one explicit solve, or 200 static solves, per batch); compilation is
 excluded (one warm-up solve each).
 
     python -m experiments.bench_explicit

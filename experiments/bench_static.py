@@ -43,11 +43,15 @@ from experiments.cases import hybrid_design, table3_pso
 REFERENCE_PER_TASK = 59
 
 
+#: Timed batches per figure; the best is kept (a shared host's load swings between batches).
+BATCHES = 15
+
+
 def per_call(fn, repeats):
-    """s per call of ``fn``: the best of five timed batches of ``repeats`` calls."""
+    """s per call of ``fn``: the best of :data:`BATCHES` timed batches of ``repeats`` calls."""
     fn()
     best = np.inf
-    for _ in range(5):
+    for _ in range(BATCHES):
         t0 = time.perf_counter()
         for _ in range(repeats):
             fn()
