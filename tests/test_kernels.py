@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import hmenv
-from hmenv.physics.banded import cholesky_inplace, cholesky_solve_inplace
+from hmenv.physics.banded import cholesky_inplace, cholesky_solve2_inplace, cholesky_solve_inplace
 from hmenv.physics.kernels import (
     Rod,
     assemble,
@@ -190,6 +190,15 @@ def test_banded_cholesky_solves_and_detects_indefinite_matrices():
     band2[:, 0] = 1.0
     band2[7, 0] = -1.0
     assert cholesky_inplace(band2, n, bw) == 7
+    # Two right-hand sides in one pass: numpy's answers, and bit for bit the one-at-a-time ones
+    # (the static solver's equilibria must not move with it).
+    other = rng.normal(size=n)
+    a, b = rhs.copy(), other.copy()
+    cholesky_solve2_inplace(band, n, bw, a, b)
+    np.testing.assert_allclose(b, np.linalg.solve(dense, other), rtol=1e-12)
+    single = other.copy()
+    cholesky_solve_inplace(band, n, bw, single)
+    assert np.array_equal(a, x) and np.array_equal(b, single)
 
 
 @pytest.mark.parametrize("planar", [True, False])
