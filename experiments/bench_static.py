@@ -12,9 +12,10 @@
 * simulate_batch on all cores against the same batch on one thread;
 * with ``--reference FILE``: equilibria of random designs of every task against a file that
   ``--save-reference FILE`` wrote with another version of the code (largest node distance, L);
-* with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): a 5000-solve
-  CMA-ES search on table3, and the solves of given designs (``--designs FILE``, an .npz with X,
-  e.g. the best designs of a long search), timed in both checkouts, alternating.
+* with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): the Table 3
+  PSO and random hybrid planar solves above, a 5000-solve CMA-ES search on table3, and the solves
+  of given designs (``--designs FILE``, an .npz with X, e.g. the best designs of a long search,
+  which ``--save-sa-designs FILE`` writes), timed in both checkouts, alternating.
 
     python -m experiments.bench_static [--repeats 200] [--batch 200]
         [--save-reference FILE | --reference FILE] [--base DIR [--designs FILE] [--only-base]]
@@ -123,17 +124,32 @@ if kind == "cmaes":
     best = agents.make("cmaes").run(task, budget=5000, seed=0).best_error
     print(json.dumps({"wall": time.perf_counter() - t0, "best": best}))
 else:
-    designs = [task.space.decode(u) for u in np.load(arg)["X"]]
-    solve = lambda d: hmenv.simulate(task.structure, d, record_path=False)
+    if kind == "designs":
+        structure, keywords = task.structure, {}
+        designs = [task.space.decode(u) for u in np.load(arg)["X"]]
+    else:  # "pso", "hybrid": this script's planar figures
+        from experiments.bench_static import random_hybrid_designs
+        from experiments.cases import table3_pso
+        structure, design = table3_pso()
+        designs = [design] if kind == "pso" else random_hybrid_designs(200)
+        keywords = {"symmetry": "planar"}
+    solve = lambda d: hmenv.simulate(structure, d, record_path=False, **keywords)
     iters = [int(solve(d).iterations.sum()) for d in designs]
+    batch = designs * max(1, 200 // len(designs))
     t = np.inf
-    for _ in range(5):
+    for _ in range(15):
         t0 = time.perf_counter()
-        for d in designs:
+        for d in batch:
             solve(d)
-        t = min(t, (time.perf_counter() - t0) / len(designs))
+        t = min(t, (time.perf_counter() - t0) / len(batch))
     print(json.dumps({"per_solve": t, "iterations": float(np.mean(iters))}))
 """
+
+#: What each --base job times, as compare_checkouts prints it.
+_JOB_LABELS = {
+    "pso": "Table 3 PSO, planar",
+    "hybrid": "200 random hybrid designs, planar",
+}
 
 
 def _job(checkout, kind, arg=""):
@@ -150,16 +166,18 @@ def _job(checkout, kind, arg=""):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def compare_checkouts(base, designs, rounds=2, cmaes=True):
-    """CMA-ES 5000 solves on table3 (if ``cmaes``) and the solves of ``designs`` (an .npz with
-    X, or None), in ``base`` and in this checkout, alternating for ``rounds``; prints the best
-    of each."""
+def compare_checkouts(base, designs, rounds=2, cmaes=True, planar=True):
+    """The planar figures above (if ``planar``), CMA-ES 5000 solves on table3 (if ``cmaes``)
+    and the solves of ``designs`` (an .npz with X, or None), in ``base`` and in this checkout,
+    alternating for ``rounds`` (twice that for the short planar jobs); prints the best of
+    each."""
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    jobs = [("cmaes", "")] if cmaes else []
+    jobs = [("pso", ""), ("hybrid", "")] if planar else []
+    jobs += [("cmaes", "")] if cmaes else []
     jobs += [("designs", os.path.abspath(designs))] if designs else []
     for kind, arg in jobs:
         best = {}
-        for _ in range(rounds):
+        for _ in range(2 * rounds if kind in _JOB_LABELS else rounds):
             for label, checkout in (("before", base), ("after", here)):
                 r = _job(checkout, kind, arg)
                 key = "wall" if kind == "cmaes" else "per_solve"
@@ -173,8 +191,9 @@ def compare_checkouts(base, designs, rounds=2, cmaes=True):
                 f"{b['best']:.5f} / {a['best']:.5f}"
             )
         else:
+            what = _JOB_LABELS.get(kind, f"designs of {designs}")
             print(
-                f"designs of {designs}: before {1e3 * b['per_solve']:.3f} ms per solve, "
+                f"{what}: before {1e3 * b['per_solve']:.3f} ms per solve, "
                 f"after {1e3 * a['per_solve']:.3f} ms ({b['per_solve'] / a['per_solve']:.2f}x); "
                 f"Newton iterations {b['iterations']:.1f} / {a['iterations']:.1f}"
             )
@@ -222,7 +241,7 @@ def main(argv=None):
         print(f"saved {args.save_reference}")
         return
     if args.only_base:
-        compare_checkouts(args.base, args.designs, cmaes=not args.designs)
+        compare_checkouts(args.base, args.designs, cmaes=not args.designs, planar=not args.designs)
         return
 
     beam, design = table3_pso()
