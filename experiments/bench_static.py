@@ -136,8 +136,8 @@ else:
     solve = lambda d: hmenv.simulate(structure, d, record_path=False, **keywords)
     iters = [int(solve(d).iterations.sum()) for d in designs]
     batch = designs * max(1, 200 // len(designs))
-    t = np.inf
-    for _ in range(15):
+    t, stop = np.inf, time.perf_counter() + 10.0  # batches for 10 s at least (a shared host)
+    while time.perf_counter() < stop or t == np.inf:
         t0 = time.perf_counter()
         for d in batch:
             solve(d)
