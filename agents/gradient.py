@@ -10,6 +10,18 @@ task's continuous relaxation (|M| continuous in [0, max], discrete M between its
 values), then snaps them to the nearest levels and polishes the continuous coordinates (angles,
 fields) again with the levels held. Only designs of the task's own space are scored.
 
+Snapping lands where the relaxed optimum was, not at the best design of the levels (on Table 2
+a relaxed optimum of 0.1 % snaps to 1-11 %), so a local run ends with a *level search*. Its
+neighbours move one set coordinate to any other of its levels, or two at once: a single level
+changes the magnetic couple of every segment between it and the clamp, so the good moves
+are often pairs that shift magnetization along the beam. The relaxed gradient ranks them by
+the error a first-order model predicts, |error + gradient·Δ| (a lower bound where the error is
+one norm of a residual linear in the design); the ``level_moves`` best ranked are tried a few
+at a time (one parallel batch of ``level_batch``), the best of the first batch that lowers the
+error is kept, the continuous coordinates are polished again, and so on until none of them
+lowers the error. Ranking by the predicted change itself does worse: the moves it puts first
+overshoot, and the improving ones sit where the model predicts little change.
+
 Why L-BFGS-B and not Adam: the error is smooth and deterministic between the rare jumps, so a
 quasi-Newton model of its curvature converges in tens of gradients where a first-order method
 with a step size needs hundreds; L-BFGS-B also keeps the box [-1, 1]^d exactly (a projected
@@ -25,6 +37,8 @@ from typing import Any, ClassVar, cast
 
 import numpy as np
 from scipy.optimize import minimize
+
+from hmenv.spaces import bin_centre, bin_index
 
 from .base import Agent, Callback, History, RunResult, check_float, check_int
 
@@ -50,6 +64,7 @@ class _Oracle:
         self.rows: list[tuple[int, float, float, float]] = []
         self.start = time.perf_counter()
         self.stopped = False
+        self.levels = _Levels(task) if _has_levels(task) else None
 
     def _charge(self, cost: int) -> None:
         if self.stopped or self.used + cost > self.budget:
@@ -77,10 +92,16 @@ class _Oracle:
             self.stopped = True
 
     def value(self, task: Any, x: np.ndarray) -> float:
-        self._charge(1)
-        error = float(task.evaluate(x[None])[0])
-        self.record(x[None], np.array([error]), scored=task is self.task)
-        return error
+        return float(self.values(task, x[None])[0])
+
+    def values(self, task: Any, X: np.ndarray) -> np.ndarray:
+        """Errors of the designs X (n, d), one batch; only the first rows the budget pays for
+        are evaluated (at least one, or _Exhausted)."""
+        n = min(X.shape[0], self.budget - self.used)
+        self._charge(max(n, 1))
+        errors = np.asarray(task.evaluate(X[:n]), float)
+        self.record(X[:n], errors, scored=task is self.task)
+        return errors
 
     def value_and_grad(self, task: Any, x: np.ndarray) -> tuple[float, np.ndarray]:
         self._charge(GRADIENT_COST)
@@ -91,12 +112,21 @@ class _Oracle:
         return float(errors[0]), grads[0]
 
 
-def _local(oracle: _Oracle, task: Any, x0: np.ndarray, fixed: np.ndarray, iterations: int):
-    """L-BFGS-B from ``x0`` on ``task`` with the coordinates ``fixed`` (bool (d,)) held.
+def _local(
+    oracle: _Oracle,
+    task: Any,
+    x0: np.ndarray,
+    fixed: np.ndarray,
+    iterations: int,
+    error0: float = math.inf,
+) -> tuple[np.ndarray, float]:
+    """L-BFGS-B from ``x0`` (of error ``error0``, if known) on ``task`` with the coordinates
+    ``fixed`` (bool (d,)) held.
 
-    Returns the best point it evaluated, or x0 when it could not take a step.
+    Returns the best point it evaluated and its error, or (x0, error0) when it took no better
+    step.
     """
-    best = {"x": x0.copy(), "error": math.inf}
+    best = {"x": x0.copy(), "error": error0}
 
     def fun(x):
         error, grad = oracle.value_and_grad(task, x)
@@ -110,25 +140,124 @@ def _local(oracle: _Oracle, task: Any, x0: np.ndarray, fixed: np.ndarray, iterat
                  options={"maxiter": iterations})  # fmt: skip
     except _Undefined:
         pass
-    return best["x"]
+    return best["x"], best["error"]
 
 
-def _descend(
-    oracle: _Oracle, x0: np.ndarray, iterations: int, polish: int, relax: bool = True
-) -> None:
-    """One local run from ``x0``: where the task has set coordinates and ``relax``, descend in
-    the relaxed space, snap to the levels, score and polish the continuous coordinates;
-    otherwise descend in the task's own space with the set coordinates held at x0's levels."""
+class _Levels:
+    """The set coordinates of a task and their levels in its relaxation.
+
+    ``relaxed_value[i, j]`` is the relaxed coordinate i at level j of set coordinate i (NaN
+    past its levels). It assumes what every domain of :mod:`hmenv.spaces` does: the
+    relaxation keeps the layout, and relaxes a set coordinate into the coordinate at the same
+    index, whose value depends on that level alone.
+    """
+
+    def __init__(self, task: Any):
+        self.task, self.relaxed = task, task.relaxed()
+        self.counts = np.asarray(task.space.levels)
+        self.index = np.flatnonzero(self.counts > 0)
+        counts = self.counts[self.index]
+        self.relaxed_value = np.full((task.dimension, int(counts.max(initial=0))), np.nan)
+        for j in range(self.relaxed_value.shape[1]):
+            u = np.zeros(task.dimension)
+            u[self.index] = bin_centre(np.minimum(j, counts - 1), counts)
+            v = self.relaxed.space.encode(task.space.decode(u))[self.index]
+            self.relaxed_value[self.index, j] = np.where(j < counts, v, np.nan)
+
+    def level(self, x: np.ndarray) -> np.ndarray:
+        """Level of each set coordinate of x (d,)."""
+        return bin_index(x[self.index], self.counts[self.index])
+
+    def to_relaxed(self, x: np.ndarray) -> np.ndarray:
+        """x (d,) of the task's space as a point of its relaxation (the same design)."""
+        u = x.copy()
+        u[self.index] = self.relaxed_value[self.index, self.level(x)]
+        return u
+
+    def moves(self, x: np.ndarray, error: float, gradient: np.ndarray, limit: int) -> np.ndarray:
+        """The ``limit`` most promising designs next to x (d,) of ``error``, (m, d), best first.
+
+        The neighbours: one set coordinate at any other of its levels, or two at any others.
+        ``gradient`` (d,) is the relaxed one at x; a move Δ (in the relaxation) is ranked by
+        |error + gradient·Δ|, a lower bound of the error after it where the error is one norm
+        of a residual linear in the design (the triangle inequality): a move the first-order
+        model sends far below zero overshoots as surely as one it sends up.
+        """
+        current = self.level(x)
+        values = self.relaxed_value[self.index]  # (s, k) NaN past a coordinate's levels
+        at = np.arange(current.size)
+        change = gradient[self.index, None] * (values - values[at, current][:, None])
+        change[at, current] = np.nan  # a move changes every coordinate it names
+        a, b = np.triu_indices(current.size, 1)
+        pair = change[a, :, None] + change[b, None, :]  # (pairs, k, k)
+        key = np.abs(error + np.concatenate([change.ravel(), pair.ravel()]))
+        best = np.argsort(np.where(np.isnan(key), np.inf, key), kind="stable")
+        best = best[np.isfinite(key[best])][:limit]
+        k = values.shape[1]
+        rows = np.repeat(x[None], best.size, axis=0)
+        for row, m in zip(rows, best, strict=True):
+            if m < change.size:  # one coordinate
+                moved = [divmod(int(m), k)]
+            else:
+                p, ja, jb = np.unravel_index(m - change.size, pair.shape)
+                moved = [(a[p], ja), (b[p], jb)]
+            for c, j in moved:
+                i = self.index[c]
+                row[i] = bin_centre(j, int(self.counts[i]))
+        return rows
+
+
+def _level_search(oracle: _Oracle, x: np.ndarray, error: float, agent: Any) -> None:
+    """From the design x (d,) of ``error``: the level search of the module docstring, with the
+    ``agent``'s ``level_moves`` moves per round, ``level_batch`` per evaluation, and
+    ``polish_iterations`` L-BFGS-B iterations after each kept move."""
+    levels = oracle.levels
     task = oracle.task
-    levels = np.asarray(task.space.levels) > 0
-    if not levels.any() or not relax:
-        _local(oracle, task, x0, levels, iterations)
+    continuous = np.asarray(task.space.levels) == 0
+    while True:
+        try:
+            _, gradient = oracle.value_and_grad(levels.relaxed, levels.to_relaxed(x))
+        except _Undefined:
+            gradient = np.zeros(task.dimension)  # no ranking: the moves in plain order
+        moves = levels.moves(x, error, gradient, agent.level_moves)
+        for start in range(0, moves.shape[0], agent.level_batch):
+            chunk = moves[start : start + agent.level_batch]
+            errors = oracle.values(task, chunk)
+            k = int(np.argmin(errors))
+            if errors[k] < error:
+                x, error = chunk[k], float(errors[k])
+                break
+        else:
+            return  # none of the most promising moves lowers the error
+        if continuous.any():
+            x, error = _local(oracle, task, x, ~continuous, agent.polish_iterations, error)
+
+
+def _descend(oracle: _Oracle, x0: np.ndarray, agent: Any, relax: bool = True) -> None:
+    """One local run from ``x0``, with the ``agent``'s iterations (:class:`LBFGS` fields).
+
+    Where the task has set coordinates and ``relax``: descend in the relaxed space, snap to the
+    levels, score, polish the continuous coordinates and search the levels; otherwise descend
+    in the task's own space with the set coordinates held at x0's levels.
+    """
+    task = oracle.task
+    held = np.asarray(task.space.levels) > 0
+    if not held.any() or not relax:
+        _local(oracle, task, x0, held, agent.iterations)
         return
-    relaxed = task.relaxed()
-    x = _local(oracle, relaxed, x0, np.zeros_like(levels), iterations)
-    snapped = task.space.encode(relaxed.space.decode(x))
-    oracle.value(task, snapped)
-    _local(oracle, task, snapped, levels, polish)
+    levels = oracle.levels
+    x, _ = _local(oracle, levels.relaxed, x0, np.zeros_like(held), agent.iterations)
+    snapped = task.space.encode(levels.relaxed.space.decode(x))
+    _polish(oracle, snapped, oracle.value(task, snapped), agent)
+
+
+def _polish(oracle: _Oracle, x: np.ndarray, error: float, agent: Any) -> None:
+    """Polish the continuous coordinates of the task's design x (d,) of ``error`` with the
+    levels held, then search its levels."""
+    held = np.asarray(oracle.task.space.levels) > 0
+    if not held.all():
+        x, error = _local(oracle, oracle.task, x, held, agent.polish_iterations, error)
+    _level_search(oracle, x, error, agent)
 
 
 def _result(agent: Agent, seed: int, oracle: _Oracle) -> RunResult:
@@ -150,13 +279,18 @@ class LBFGS(Agent):
 
     Args:
         iterations: L-BFGS-B iterations per local run.
-        polish_iterations: iterations of the polish after snapping to the levels.
+        polish_iterations: iterations of the polish after snapping to the levels, and after
+            each move the level search keeps.
+        level_moves: moves the level search tries per round at most, best ranked first.
+        level_batch: moves evaluated together (one parallel batch) in the level search.
         relax: move set coordinates in the relaxation and snap them (True), or hold each
             start's random levels and descend in the continuous coordinates alone (False).
     """
 
     iterations: int = 30
     polish_iterations: int = 30
+    level_moves: int = 16
+    level_batch: int = 4
     relax: bool = True
 
     name: ClassVar[str] = "lbfgs"
@@ -164,6 +298,8 @@ class LBFGS(Agent):
     def __post_init__(self):
         check_int("iterations", self.iterations, 1)
         check_int("polish_iterations", self.polish_iterations, 1)
+        check_int("level_moves", self.level_moves, 1)
+        check_int("level_batch", self.level_batch, 1)
         if not isinstance(self.relax, bool):
             raise ValueError(f"relax: expected a bool, got {self.relax!r}")
 
@@ -178,8 +314,7 @@ class LBFGS(Agent):
         oracle = _Oracle(task, budget, callback)
         try:
             while True:
-                _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self.iterations,
-                         self.polish_iterations, self.relax)  # fmt: skip
+                _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self, self.relax)
         except _Exhausted:
             pass
         return _result(self, seed, oracle)
@@ -198,13 +333,15 @@ class Memetic(Agent):
     Args:
         global_share: fraction of the budget for the global search, in (0, 0.99].
         polished: how many of its best designs to polish.
-        iterations, polish_iterations: as in :class:`LBFGS`.
+        iterations, polish_iterations, level_moves, level_batch: as in :class:`LBFGS`.
     """
 
     global_share: float = 0.4
     polished: int = 4
     iterations: int = 30
     polish_iterations: int = 30
+    level_moves: int = 16
+    level_batch: int = 4
 
     name: ClassVar[str] = "memetic"
 
@@ -213,6 +350,8 @@ class Memetic(Agent):
         check_int("polished", self.polished, 1)
         check_int("iterations", self.iterations, 1)
         check_int("polish_iterations", self.polish_iterations, 1)
+        check_int("level_moves", self.level_moves, 1)
+        check_int("level_batch", self.level_batch, 1)
 
     def run(
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
@@ -237,11 +376,9 @@ class Memetic(Agent):
         starts = _distinct_best(seen, self.polished)
         try:
             for x in starts:
-                x0 = task.relaxed().space.encode(task.space.decode(x)) if _has_levels(task) else x
-                _descend(oracle, x0, self.iterations, self.polish_iterations)
+                _descend(oracle, x if oracle.levels is None else oracle.levels.to_relaxed(x), self)
             while True:
-                _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self.iterations,
-                         self.polish_iterations)  # fmt: skip
+                _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
         except _Exhausted:
             pass
         return _result(self, seed, oracle)

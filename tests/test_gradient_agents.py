@@ -7,7 +7,7 @@ import pytest
 
 import agents
 import hmenv
-from hmenv.spaces import Continuous
+from hmenv.spaces import Continuous, Discrete, Hybrid
 
 
 def _planted_continuous_task():
@@ -69,3 +69,78 @@ def test_lbfgs_refuses_bad_hyperparameters(bad):
 def test_memetic_refuses_bad_hyperparameters(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         agents.make("memetic", **bad)
+
+
+def _planted_task(domain, segments, seed):
+    """A cantilever task in ``domain`` whose target is the shape of one of its designs."""
+    base = hmenv.tasks.Task.custom(
+        [lambda x: 0.01 * x**2], [(0.0, 0.0, 20e-3)], domain, segments=segments
+    )
+    planted = base.space.encode(
+        base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
+    )
+    return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted
+
+
+def test_the_level_moves_are_the_one_and_two_coordinate_neighbours_best_ranked_first():
+    from agents.gradient import _Levels
+
+    task, x = _planted_task(Hybrid(), 4, 0)  # 4 segments: (set |M|, angle) each
+    levels = _Levels(task)
+    gradient = np.random.default_rng(1).normal(size=task.dimension)
+    moves = levels.moves(x, 0.01, gradient, limit=10_000)
+    # 4 x 3 single moves and 6 pairs x 3 x 3: every one once, none the design itself
+    assert moves.shape == (12 + 54, task.dimension)
+    assert len({m.tobytes() for m in moves}) == moves.shape[0]
+    changed = moves != x
+    assert not changed[:, 1::2].any()  # the angles stay
+    assert set(changed.sum(axis=1)) == {1, 2}
+    np.testing.assert_array_equal(task.space.encode(task.space.decode(moves[0])), moves[0])
+    # the ranking: |error + gradient . (relaxed step)|, the relaxed |M| being linear in |M|
+    mags = np.linalg.norm(
+        np.array([task.space.decode(m).magnetization[::5] for m in moves]), axis=-1
+    )
+    base = np.linalg.norm(task.space.decode(x).magnetization[::5], axis=-1)
+    step = (mags - base) / 114e3 * 2.0  # relaxed u of |M| in [0, 114 kA/m] is linear
+    key = np.abs(0.01 + step @ gradient[0::2])
+    assert np.all(np.diff(key) >= -1e-12)
+    assert levels.moves(x, 0.01, gradient, limit=7).shape[0] == 7
+
+
+SEVEN_LEVELS = Discrete((-114e3, -76e3, -38e3, 0, 38e3, 76e3, 114e3))  # Table 2's M_x
+
+
+def test_lbfgs_finds_a_planted_discrete_optimum():
+    # Five segments of Table 2's seven levels: 16,807 designs, one of error 0. The level search
+    # after the snap reaches it from every start tried (measured: seeds 0-2); random search
+    # and CMA-ES at the same budget stay at 1.6-2.9 %.
+    task, planted = _planted_task(SEVEN_LEVELS, 5, 100)
+    assert task.evaluate(planted[None])[0] < 1e-12
+    for seed in (0, 1):
+        run = agents.make("lbfgs").run(task, budget=400, seed=seed)
+        np.testing.assert_array_equal(run.best_x, planted)
+    assert agents.make("random").run(task, budget=400, seed=0).best_error > 1e-2
+    assert agents.make("cmaes").run(task, budget=400, seed=0).best_error > 1e-2
+
+
+def test_the_level_search_ends_where_no_one_or_two_level_move_helps():
+    # Where it misses the planted design, the best design must still be a local optimum of
+    # every move of one or two segments, enumerated here independently of the agent.
+    import itertools
+
+    task, planted = _planted_task(SEVEN_LEVELS, 5, 101)
+    run = agents.make("lbfgs", level_moves=10_000).run(task, budget=600, seed=0)
+    assert run.best_error > 1e-3  # not the planted design: a real local optimum
+    centres = -1.0 + (2.0 * np.arange(7) + 1.0) / 7
+    level = np.rint((run.best_x + 1.0) * 3.5 - 0.5).astype(int)
+    neighbours = set()
+    for r in (1, 2):
+        for where in itertools.combinations(range(5), r):
+            for to in itertools.product(range(7), repeat=r):
+                if all(level[w] != t for w, t in zip(where, to, strict=True)):
+                    moved = level.copy()
+                    moved[list(where)] = to
+                    neighbours.add(tuple(moved))
+    assert len(neighbours) == 5 * 6 + 10 * 36
+    errors = task.evaluate(centres[np.array(sorted(neighbours))])
+    assert errors.min() >= run.best_error
