@@ -1,13 +1,13 @@
-"""How low a task's error can go: long CMA-ES runs, their best error at budget marks.
+"""How low a task's error can go: long runs of one agent, their best error at budget marks.
 
 The paper's optima are unknown. Long runs from independent seeds that level off at the same
 error (or find the same design) bound what an agent can reach at the paper's budget:
 
     python -m experiments.best_known --tasks table2 table3 --seeds 0 1 2 --budget 50000 \\
-        --out results/best_known.jsonl
+        --agent cmaes --out results/best_known.jsonl
 
-Each finished run is appended to ``--out`` (JSONL: task, seed, budget, best error, best design
-vector, and the best error after each budget mark), so an interrupted run resumes.
+Each finished run is appended to ``--out`` (JSONL: agent, task, seed, budget, best error, best
+design vector, and the best error after each budget mark), so an interrupted run resumes.
 """
 
 from __future__ import annotations
@@ -37,11 +37,12 @@ def best_at(history, marks) -> dict[int, float]:
     return out
 
 
-def run(task_name: str, seed: int, budget: int) -> dict:
+def run(task_name: str, seed: int, budget: int, agent: str = "cmaes") -> dict:
     task = hmenv.tasks.make(task_name)
     t0 = time.perf_counter()
-    result = agents.make("cmaes").run(task, budget=budget, seed=seed)
+    result = agents.make(agent).run(task, budget=budget, seed=seed)
     return {
+        "agent": agent,
         "task": task_name,
         "seed": seed,
         "budget": budget,
@@ -59,21 +60,25 @@ def main(argv=None) -> None:
     parser.add_argument("--tasks", nargs="+", default=["table2", "table3"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--budget", type=int, default=50000)
+    parser.add_argument("--agent", default="cmaes", choices=agents.names())
     parser.add_argument("--out", type=Path, default=Path("results/best_known.jsonl"))
     args = parser.parse_args(argv)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     done = set()
     if args.out.exists():
-        done = {(r["task"], r["seed"], r["budget"]) for r in map(json.loads, args.out.open())}
+        done = {_key(r) for r in map(json.loads, args.out.open())}
     for name in args.tasks:
         for seed in args.seeds:
-            if (name, seed, args.budget) in done:
+            if (args.agent, name, seed, args.budget) in done:
                 continue
-            row = run(name, seed, args.budget)
+            row = run(name, seed, args.budget, args.agent)
             with args.out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
             marks = ", ".join(f"{m}: {100 * e:.3f} %" for m, e in row["best_at"].items())
-            print(f"{name} seed {seed}: {100 * row['best_error']:.3f} % ({marks})", flush=True)
+            print(
+                f"{args.agent} {name} seed {seed}: {100 * row['best_error']:.3f} % ({marks})",
+                flush=True,
+            )
     rows = [r for r in map(json.loads, args.out.open()) if r["task"] in args.tasks]
     for name in args.tasks:
         mine = [r for r in rows if r["task"] == name]
@@ -82,9 +87,15 @@ def main(argv=None) -> None:
         best = min(mine, key=lambda r: r["best_error"])
         same = sum(np.allclose(r["best_x"], best["best_x"], atol=1e-3) for r in mine)
         print(
-            f"{name}: best {100 * best['best_error']:.3f} % over {len(mine)} runs "
-            f"({same} of them found that design)"
+            f"{name}: best {100 * best['best_error']:.3f} % over {len(mine)} runs of "
+            f"{', '.join(sorted({_key(r)[0] for r in mine}))} ({same} of them found that design, "
+            f"by {_key(best)[0]})"
         )
+
+
+def _key(row: dict) -> tuple:
+    """(agent, task, seed, budget) of a row; rows written before ``agent`` was kept are CMA-ES."""
+    return row.get("agent", "cmaes"), row["task"], row["seed"], row["budget"]
 
 
 if __name__ == "__main__":
