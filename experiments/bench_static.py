@@ -11,7 +11,9 @@
   that are stable in 3-D, as a ratio;
 * simulate_batch on all cores against the same batch on one thread;
 * with ``--reference FILE``: equilibria of random designs of every task against a file that
-  ``--save-reference FILE`` wrote with another version of the code (largest node distance, L);
+  ``--save-reference FILE`` wrote with another version of the code (largest node distance, L,
+  over the designs whose equilibrium is continuous at the scale of rounding; the others are
+  counted apart, :func:`rounding_sensitivity`);
 * with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): the Table 3
   PSO and random hybrid planar solves above, a 5000-solve CMA-ES search on table3, and the solves
   of given designs (``--designs FILE``, an .npz with X, e.g. the best designs of a long search,
@@ -28,6 +30,7 @@ what else runs on it; ratios measured side by side in one run are robust to that
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -94,23 +97,68 @@ def reference_solves(per_task=REFERENCE_PER_TASK, seed=16):
     return out
 
 
+#: Node distance (fraction of L) under which two equilibria count as the same.
+SAME_EQUILIBRIUM = 1e-10
+#: Relative changes of a design's magnetization, of the order of rounding, that probe whether
+#: its equilibrium depends continuously on the input at all (a snap can flip in a window of
+#: them only, so there are several).
+ROUNDING_PROBE = (2e-14, -2e-14, 5e-14, -5e-14, 1e-13, -1e-13, 1e-12, -1e-12)
+
+
+def _equilibrium(task, u, scale=1.0):
+    """Nodes (n_steps, n_nodes, 3) m of design vector u (d,) on ``task``, its magnetization
+    times ``scale``."""
+    design = task.space.decode(u)
+    design = dataclasses.replace(design, magnetization=design.magnetization * scale)
+    return hmenv.simulate(task.structure, design, record_path=False).nodes
+
+
+def rounding_sensitivity(task, u, nodes):
+    """Largest node distance (fraction of L) between ``nodes``, the equilibrium of u, and those
+    of u with its magnetization changed by each of :data:`ROUNDING_PROBE`.
+
+    Above :data:`SAME_EQUILIBRIUM`, the equilibrium does not depend continuously on the design
+    at the scale of rounding (a robot's arms snapping together, where rounding picks which way
+    each goes): no change of the arithmetic can keep it, so a speed change is judged on the
+    other designs.
+    """
+    return max(
+        np.linalg.norm(_equilibrium(task, u, 1.0 + e) - nodes, axis=-1).max() / task.length
+        for e in ROUNDING_PROBE
+    )
+
+
 def compare_to_reference(path):
     """Re-solve the designs of a :func:`reference_solves` file; print per task the largest node
-    distance (fraction of L) and the Newton iterations, then the worst over all."""
+    distance (fraction of L) over the designs whose equilibrium is continuous at the scale of
+    rounding, and how many moved but are not (:func:`rounding_sensitivity`); then the worst."""
     ref = np.load(path)
-    worst, count = 0.0, 0
+    worst, count, n_sensitive = 0.0, 0, 0
     for name in sorted({k.split("|")[0] for k in ref.files}):
         task = hmenv.tasks.make(name)
-        nodes = np.stack(
-            [
-                hmenv.simulate(task.structure, task.space.decode(u), record_path=False).nodes
-                for u in ref[f"{name}|X"]
-            ]
+        designs = ref[f"{name}|X"]
+        nodes = np.stack([_equilibrium(task, u) for u in designs])
+        gaps = np.linalg.norm(nodes - ref[f"{name}|nodes"], axis=-1).max(axis=(1, 2))
+        gaps /= ref[f"{name}|length"]
+        sensitive = [
+            i
+            for i in np.flatnonzero(gaps > SAME_EQUILIBRIUM)
+            if rounding_sensitivity(task, designs[i], nodes[i]) > SAME_EQUILIBRIUM
+        ]
+        kept = np.delete(gaps, sensitive)
+        gap = float(kept.max(initial=0.0))
+        worst, count, n_sensitive = max(worst, gap), count + len(kept), n_sensitive + len(sensitive)
+        note = (
+            f"; {len(sensitive)} moved (up to {gaps[sensitive].max():.2f} L) but move as much "
+            f"when M changes by 1e-12 or less"
+            if sensitive
+            else ""
         )
-        gap = np.linalg.norm(nodes - ref[f"{name}|nodes"], axis=-1).max() / ref[f"{name}|length"]
-        worst, count = max(worst, gap), count + nodes.shape[0]
-        print(f"  {name:26s} largest node distance {gap:.1e} L")
-    print(f"equilibria against {path}: {count} solves, largest node distance {worst:.1e} L")
+        print(f"  {name:26s} largest node distance {gap:.1e} L{note}")
+    print(
+        f"equilibria against {path}: largest node distance {worst:.1e} L over {count} solves "
+        f"continuous at the scale of rounding; {n_sensitive} more are not"
+    )
 
 
 _BASE_JOB = """
