@@ -207,11 +207,12 @@ class _Levels:
         return rows
 
 
-def _level_search(oracle: _Oracle, x: np.ndarray, error: float, agent: Any) -> None:
+def _level_search(
+    oracle: _Oracle, levels: _Levels, x: np.ndarray, error: float, agent: Any
+) -> None:
     """From the design x (d,) of ``error``: the level search of the module docstring, with the
     ``agent``'s ``level_moves`` moves per round, ``level_batch`` per evaluation, and
     ``polish_iterations`` L-BFGS-B iterations after each kept move."""
-    levels = oracle.levels
     task = oracle.task
     continuous = np.asarray(task.space.levels) == 0
     while True:
@@ -240,24 +241,17 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: Any, relax: bool = True) ->
     levels, score, polish the continuous coordinates and search the levels; otherwise descend
     in the task's own space with the set coordinates held at x0's levels.
     """
-    task = oracle.task
+    task, levels = oracle.task, oracle.levels
     held = np.asarray(task.space.levels) > 0
-    if not held.any() or not relax:
+    if levels is None or not relax:
         _local(oracle, task, x0, held, agent.iterations)
         return
-    levels = oracle.levels
     x, _ = _local(oracle, levels.relaxed, x0, np.zeros_like(held), agent.iterations)
     snapped = task.space.encode(levels.relaxed.space.decode(x))
-    _polish(oracle, snapped, oracle.value(task, snapped), agent)
-
-
-def _polish(oracle: _Oracle, x: np.ndarray, error: float, agent: Any) -> None:
-    """Polish the continuous coordinates of the task's design x (d,) of ``error`` with the
-    levels held, then search its levels."""
-    held = np.asarray(oracle.task.space.levels) > 0
-    if not held.all():
-        x, error = _local(oracle, oracle.task, x, held, agent.polish_iterations, error)
-    _level_search(oracle, x, error, agent)
+    error = oracle.value(task, snapped)
+    if not held.all():  # polish the continuous coordinates with the levels held
+        snapped, error = _local(oracle, task, snapped, held, agent.polish_iterations, error)
+    _level_search(oracle, levels, snapped, error, agent)
 
 
 def _result(agent: Agent, seed: int, oracle: _Oracle) -> RunResult:

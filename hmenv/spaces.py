@@ -64,14 +64,16 @@ def interval_encode(v: npt.ArrayLike, low: float, high: float) -> np.ndarray:
     return 2.0 * (np.clip(v, low, high) - low) / (high - low) - 1.0
 
 
-def bin_index(u: npt.ArrayLike, k: int) -> np.ndarray:
-    """Index in 0..k-1 of the equal bin of [-1, 1] that holds u (int array, shape of u)."""
+def bin_index(u: npt.ArrayLike, k: npt.ArrayLike) -> np.ndarray:
+    """Index in 0..k-1 of the equal bin of [-1, 1] that holds u (int array, shape of u; k
+    broadcasts against u)."""
+    k = np.asarray(k)
     i = np.floor((np.asarray(u, float) + 1.0) * (0.5 * k)).astype(np.int64)
     return np.clip(i, 0, k - 1)
 
 
-def bin_centre(i: npt.ArrayLike, k: int) -> np.ndarray:
-    """Centre of bin i of k equal bins of [-1, 1]."""
+def bin_centre(i: npt.ArrayLike, k: npt.ArrayLike) -> np.ndarray:
+    """Centre of bin i of k equal bins of [-1, 1] (i and k broadcast)."""
     return -1.0 + (2.0 * np.asarray(i, float) + 1.0) / k
 
 
