@@ -153,7 +153,7 @@ class _Levels:
     """
 
     def __init__(self, task: Any):
-        self.task, self.relaxed = task, task.relaxed()
+        self.relaxed = task.relaxed()
         self.counts = np.asarray(task.space.levels)
         self.index = np.flatnonzero(self.counts > 0)
         counts = self.counts[self.index]

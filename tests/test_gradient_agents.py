@@ -59,13 +59,19 @@ def test_lbfgs_reaches_a_planted_optimum():
     assert agents.make("random").run(task, budget=400, seed=0).best_error > 5e-3
 
 
-@pytest.mark.parametrize("bad", [{"iterations": 0}, {"polish_iterations": -1}, {"relax": "yes"}])
+@pytest.mark.parametrize(
+    "bad",
+    [{"iterations": 0}, {"polish_iterations": -1}, {"relax": "yes"}, {"level_moves": 0},
+     {"level_batch": 0}],
+)  # fmt: skip
 def test_lbfgs_refuses_bad_hyperparameters(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         agents.make("lbfgs", **bad)
 
 
-@pytest.mark.parametrize("bad", [{"global_share": 0.0}, {"global_share": 1.0}, {"polished": 0}])
+@pytest.mark.parametrize(
+    "bad", [{"global_share": 0.0}, {"global_share": 1.0}, {"polished": 0}, {"level_batch": 0}]
+)
 def test_memetic_refuses_bad_hyperparameters(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         agents.make("memetic", **bad)
