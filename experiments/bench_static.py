@@ -87,9 +87,7 @@ def reference_solves(per_task=REFERENCE_PER_TASK, seed=16):
     for name in hmenv.tasks.names():
         task = hmenv.tasks.make(name)
         x = rng.uniform(-1, 1, (per_task, task.dimension))
-        results = [
-            hmenv.simulate(task.structure, task.space.decode(u), record_path=False) for u in x
-        ]
+        results = [_solve(task, u) for u in x]
         out[f"{name}|X"] = x
         out[f"{name}|nodes"] = np.stack([r.nodes for r in results])
         out[f"{name}|iterations"] = np.stack([r.iterations for r in results])
@@ -105,12 +103,13 @@ SAME_EQUILIBRIUM = 1e-10
 ROUNDING_PROBE = (2e-14, -2e-14, 5e-14, -5e-14, 1e-13, -1e-13, 1e-12, -1e-12)
 
 
-def _equilibrium(task, u, scale=1.0):
-    """Nodes (n_steps, n_nodes, 3) m of design vector u (d,) on ``task``, its magnetization
-    times ``scale``."""
+def _solve(task, u, scale=1.0):
+    """The static solve (default physics, no path) of design vector u (d,) on ``task``, its
+    magnetization times ``scale``."""
     design = task.space.decode(u)
-    design = dataclasses.replace(design, magnetization=design.magnetization * scale)
-    return hmenv.simulate(task.structure, design, record_path=False).nodes
+    if scale != 1.0:
+        design = dataclasses.replace(design, magnetization=design.magnetization * scale)
+    return hmenv.simulate(task.structure, design, record_path=False)
 
 
 def rounding_sensitivity(task, u, nodes):
@@ -123,7 +122,7 @@ def rounding_sensitivity(task, u, nodes):
     other designs.
     """
     return max(
-        np.linalg.norm(_equilibrium(task, u, 1.0 + e) - nodes, axis=-1).max() / task.length
+        np.linalg.norm(_solve(task, u, 1.0 + e).nodes - nodes, axis=-1).max() / task.length
         for e in ROUNDING_PROBE
     )
 
@@ -137,7 +136,7 @@ def compare_to_reference(path):
     for name in sorted({k.split("|")[0] for k in ref.files}):
         task = hmenv.tasks.make(name)
         designs = ref[f"{name}|X"]
-        nodes = np.stack([_equilibrium(task, u) for u in designs])
+        nodes = np.stack([_solve(task, u).nodes for u in designs])
         gaps = np.linalg.norm(nodes - ref[f"{name}|nodes"], axis=-1).max(axis=(1, 2))
         gaps /= ref[f"{name}|length"]
         sensitive = [
