@@ -76,25 +76,6 @@ def random_hybrid_designs(n, seed=0, field=(0.03, 0.0, 0.0)):
     ]
 
 
-def reference_solves(per_task=REFERENCE_PER_TASK, seed=16):
-    """{key: array} of random designs of every task and their equilibria (default physics).
-
-    Keys ``"<task>|X"`` (per_task, d), ``"<task>|nodes"`` (per_task, n_steps, n_nodes, 3) m,
-    ``"<task>|iterations"`` (per_task, n_steps) and ``"<task>|length"`` (m).
-    """
-    rng = np.random.default_rng(seed)
-    out = {}
-    for name in hmenv.tasks.names():
-        task = hmenv.tasks.make(name)
-        x = rng.uniform(-1, 1, (per_task, task.dimension))
-        results = [_solve(task, u) for u in x]
-        out[f"{name}|X"] = x
-        out[f"{name}|nodes"] = np.stack([r.nodes for r in results])
-        out[f"{name}|iterations"] = np.stack([r.iterations for r in results])
-        out[f"{name}|length"] = np.array(task.length)
-    return out
-
-
 #: Node distance (fraction of L) under which two equilibria count as the same.
 SAME_EQUILIBRIUM = 1e-10
 #: Relative changes of a design's magnetization, of the order of rounding, that probe whether
@@ -127,10 +108,35 @@ def rounding_sensitivity(task, u, nodes):
     )
 
 
+def reference_solves(per_task=REFERENCE_PER_TASK, seed=16):
+    """{key: array} of random designs of every task and their equilibria (default physics).
+
+    Keys ``"<task>|X"`` (per_task, d), ``"<task>|nodes"`` (per_task, n_steps, n_nodes, 3) m,
+    ``"<task>|iterations"`` (per_task, n_steps), ``"<task>|rounding"`` (per_task,) each
+    design's :func:`rounding_sensitivity` under this code (fraction of L) and
+    ``"<task>|length"`` (m).
+    """
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name in hmenv.tasks.names():
+        task = hmenv.tasks.make(name)
+        x = rng.uniform(-1, 1, (per_task, task.dimension))
+        results = [_solve(task, u) for u in x]
+        out[f"{name}|X"] = x
+        out[f"{name}|nodes"] = np.stack([r.nodes for r in results])
+        out[f"{name}|iterations"] = np.stack([r.iterations for r in results])
+        out[f"{name}|rounding"] = np.array(
+            [rounding_sensitivity(task, u, r.nodes) for u, r in zip(x, results, strict=True)]
+        )
+        out[f"{name}|length"] = np.array(task.length)
+    return out
+
+
 def compare_to_reference(path):
     """Re-solve the designs of a :func:`reference_solves` file; print per task the largest node
     distance (fraction of L) over the designs whose equilibrium is continuous at the scale of
-    rounding, and how many moved but are not (:func:`rounding_sensitivity`); then the worst."""
+    rounding under both codes, and how many moved but are not (:func:`rounding_sensitivity`,
+    under this code and as the file records it under the reference's); then the worst."""
     ref = np.load(path)
     worst, count, n_sensitive = 0.0, 0, 0
     for name in sorted({k.split("|")[0] for k in ref.files}):
@@ -139,17 +145,20 @@ def compare_to_reference(path):
         nodes = np.stack([_solve(task, u).nodes for u in designs])
         gaps = np.linalg.norm(nodes - ref[f"{name}|nodes"], axis=-1).max(axis=(1, 2))
         gaps /= ref[f"{name}|length"]
+        # Rounding decides an equilibrium under the reference's code or under this one (a
+        # change can move a design from one side of such a window to the other).
+        before = ref[f"{name}|rounding"] if f"{name}|rounding" in ref.files else 0.0 * gaps
         sensitive = [
             i
             for i in np.flatnonzero(gaps > SAME_EQUILIBRIUM)
-            if rounding_sensitivity(task, designs[i], nodes[i]) > SAME_EQUILIBRIUM
+            if max(before[i], rounding_sensitivity(task, designs[i], nodes[i])) > SAME_EQUILIBRIUM
         ]
         kept = np.delete(gaps, sensitive)
         gap = float(kept.max(initial=0.0))
         worst, count, n_sensitive = max(worst, gap), count + len(kept), n_sensitive + len(sensitive)
         note = (
-            f"; {len(sensitive)} moved (up to {gaps[sensitive].max():.2f} L) but move as much "
-            f"when M changes by 1e-12 or less"
+            f"; {len(sensitive)} moved (up to {gaps[sensitive].max():.2f} L), but under one "
+            f"code or the other they move as much when M changes by 1e-12 or less"
             if sensitive
             else ""
         )

@@ -1,6 +1,9 @@
 """numba kernels for symmetric banded matrices: Cholesky factorisation and solves.
 
 Storage is lower-banded: ``band[i, k] = A[i, i - k]`` for ``k = 0 .. bw`` (shape (n, bw + 1)).
+The factor L is stored the same way, except that its diagonal is kept as reciprocals
+(``band[i, 0] = 1 / L[i, i]``), so that the factorisation and the substitutions multiply where
+they would divide: a division's latency is what bounds these short, dependent loops.
 Cost is O(n bw^2): linear in the number of degrees of freedom for a fixed bandwidth.
 """
 
@@ -13,15 +16,13 @@ from numba import njit
 
 @njit(cache=True)
 def cholesky_inplace(band, n, bw):
-    """Overwrite ``band`` with its Cholesky factor L (A = L L^T).
+    """Overwrite ``band`` with its Cholesky factor L (A = L L^T), diagonal as reciprocals.
 
     Returns -1 on success, or the index of the first non-positive pivot: the matrix is then
     not positive definite (the state is not a stable equilibrium, or the step overshoots), and
     the rows from that index on are left partly factored.
 
-    Row by row (each row a forward substitution against the rows above it, then its pivot):
-    every entry takes the same operations in the same order as the column-by-column form, so
-    the factor is the same to the last bit, and the short loops run about 1.3 times faster.
+    Row by row: each row is a forward substitution against the rows above it, then its pivot.
     """
     for i in range(n):
         j0 = max(0, i - bw)
@@ -29,14 +30,14 @@ def cholesky_inplace(band, n, bw):
             s = band[i, i - j]
             for q in range(j0, j):
                 s -= band[i, i - q] * band[j, j - q]
-            band[i, i - j] = s / band[j, 0]
+            band[i, i - j] = s * band[j, 0]
         s = band[i, 0]
         for q in range(j0, i):
             v = band[i, i - q]
             s -= v * v
         if not (s > 0.0):
             return i
-        band[i, 0] = math.sqrt(s)
+        band[i, 0] = 1.0 / math.sqrt(s)
     return -1
 
 
@@ -47,12 +48,12 @@ def cholesky_solve_inplace(band, n, bw, rhs):
         s = rhs[i]
         for q in range(max(0, i - bw), i):
             s -= band[i, i - q] * rhs[q]
-        rhs[i] = s / band[i, 0]
+        rhs[i] = s * band[i, 0]
     for i in range(n - 1, -1, -1):
         s = rhs[i]
         for r in range(i + 1, min(n, i + bw + 1)):
             s -= band[r, r - i] * rhs[r]
-        rhs[i] = s / band[i, 0]
+        rhs[i] = s * band[i, 0]
 
 
 @njit(cache=True)
@@ -66,8 +67,8 @@ def cholesky_solve2_inplace(band, n, bw, rhs_a, rhs_b):
             lv = band[i, i - q]
             sa -= lv * rhs_a[q]
             sb -= lv * rhs_b[q]
-        rhs_a[i] = sa / band[i, 0]
-        rhs_b[i] = sb / band[i, 0]
+        rhs_a[i] = sa * band[i, 0]
+        rhs_b[i] = sb * band[i, 0]
     for i in range(n - 1, -1, -1):
         sa = rhs_a[i]
         sb = rhs_b[i]
@@ -75,5 +76,5 @@ def cholesky_solve2_inplace(band, n, bw, rhs_a, rhs_b):
             lv = band[r, r - i]
             sa -= lv * rhs_a[r]
             sb -= lv * rhs_b[r]
-        rhs_a[i] = sa / band[i, 0]
-        rhs_b[i] = sb / band[i, 0]
+        rhs_a[i] = sa * band[i, 0]
+        rhs_b[i] = sb * band[i, 0]

@@ -2,10 +2,11 @@
 
 Because the applied field is uniform, every load is conservative and a stable equilibrium is a
 local minimum of the total potential energy. Each field step ramps the field from the previous
-step's value by adaptive load increments (tangent predictor, Newton corrector). Intermediate
-increments correct on the plane normal to the predictor with the load free (Riks), which stays
-quadratic where the path is steep and the load-controlled tangent nearly singular; the last
-increment of a step, and any increment where that fails, corrects at fixed load. An increment whose
+step's value by adaptive load increments (tangent predictor, second order on planar paths from
+the last two tangents; Newton corrector). Intermediate increments correct on the plane normal
+to the predictor with the load free (Riks), which stays quadratic where the path is steep and
+the load-controlled tangent nearly singular; the last increment of a step, and any increment
+where that fails, corrects at fixed load. An increment whose
 corrector fails, or meets an indefinite tangent, is cut back. When the increment falls below the
 minimum, the path has reached a limit point or left an unstable equilibrium: the solver then
 minimises with a Levenberg-Marquardt shift (pseudo-transient continuation, the path that heavily
@@ -605,6 +606,7 @@ def solve(model, loads, opts, certify, out, path):
     field = np.zeros(3)
     tangent = np.empty(n)
     next_tangent = np.empty(n)
+    last_tangent = np.empty(n)
     plane_scratch = (np.empty(n), np.empty(3))
     system = (rod, model.inv_len, diag, n, bw)
     scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
@@ -643,6 +645,8 @@ def solve(model, loads, opts, certify, out, path):
         plane_ok = True
         tangent_ready = False
         turn_cuts = 0
+        have_last = False  # last_tangent: the tangent at the previous converged increment
+        last_load = 0.0
         while load < 1.0:
             trial = min(d_load, 1.0 - load)
             x_back[:, :] = x
@@ -660,6 +664,15 @@ def solve(model, loads, opts, certify, out, path):
                 rate = _max_rotation(delta, dof)
                 if rate * trial > opts.max_rotation_increment:
                     trial = opts.max_rotation_increment / rate
+                if have_last:
+                    # Second order: the tangent's rate of change, from the secant of the last
+                    # two tangents, bends the predictor along the path's curvature.
+                    c = 0.5 * trial / (load - last_load)
+                    for i in range(n):
+                        delta[i] += c * (tangent[i] - last_tangent[i])
+                    rate = _max_rotation(delta, dof)
+                    if rate * trial > opts.max_rotation_increment:
+                        trial = opts.max_rotation_increment / rate
                 # Intermediate increments leave the load free (normal-plane corrector); the
                 # last one must end on the step's field.
                 on_plane = plane_ok and load + trial < 1.0
@@ -765,6 +778,11 @@ def solve(model, loads, opts, certify, out, path):
                         out.exit_load[k] = load + trial
                         stop = True
             if outcome == _CONVERGED:
+                # Planar paths only: on 3-D paths it was not shown to keep the branch.
+                have_last = rod.planar and predicted and not out.jumped[k]
+                if have_last:
+                    last_tangent[:] = tangent
+                    last_load = load
                 load += trial
                 plane_ok = True
                 out.residual[k] = size
