@@ -469,7 +469,8 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
     K b = -dg/dload with one factor, and moves by a + dload b with dload chosen so that the
     correction is normal (in the rotations) to ``tangent`` (Riks' normal-plane method). Every
     iteration needs a positive definite tangent, so it converges only at a stable equilibrium.
-    ``extra`` = (rate, field) scratch. Returns (outcome, iterations, last step, load).
+    ``extra`` = (rate, field) scratch; ``rate`` is left holding the last iteration's load
+    tangent -K^-1 dg/dload. Returns (outcome, iterations, last step, load).
     """
     rod, inv_len, diag, n, bw = system
     dof = rod.dof
@@ -655,7 +656,7 @@ def solve(model, loads, opts, certify, out, path):
             on_plane = False
             predicted = have_factor
             if have_factor:
-                if tangent_ready:  # computed by the turn check at this very state
+                if tangent_ready:  # computed at (or just before) this very state
                     delta[:] = next_tangent
                 else:
                     _load_tangent(r, rod, d_field, work, n, bw, delta, ws)
@@ -778,6 +779,11 @@ def solve(model, loads, opts, certify, out, path):
                         out.exit_load[k] = load + trial
                         stop = True
             if outcome == _CONVERGED:
+                if on_plane and not tangent_ready:
+                    # The normal-plane corrector's last iteration solved for the load tangent
+                    # (at the state before its last, small step): the next predictor's.
+                    next_tangent[:] = plane_scratch[0]
+                    tangent_ready = True
                 # Planar paths only: on 3-D paths it was not shown to keep the branch.
                 have_last = rod.planar and predicted and not out.jumped[k]
                 if have_last:
@@ -804,6 +810,7 @@ def solve(model, loads, opts, certify, out, path):
             else:
                 x[:, :] = x_back
                 r[:, :, :] = r_back
+                tangent_ready = False
                 if at_limit:  # every descent failed: nothing smaller to try
                     out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
                     break
