@@ -4,8 +4,8 @@
 
 For the Table 3 GA design (stable in 3-D; 20 elements, and refined to 640) on one core: a static
 solve, and a solve plus the adjoint gradient of its Eq. 14 error (hmenv.adjoint). The goal is a
-ratio of at most 1.5; the figures are the best of 15 batches of ``repeats`` calls
-(bench_static.per_call).
+ratio of at most 1.5; the figures are the best of 15 batches of ``repeats`` calls, the two
+alternating (bench_static.per_call).
 """
 
 from __future__ import annotations
@@ -42,8 +42,7 @@ def main(argv=None):
                 return hmenv.adjoint(beam, design, res, dloss)
 
             repeats = max(1, args.repeats * 20 // n)
-            t_solve = per_call(solve, repeats)
-            t_grad = per_call(value_and_grad, repeats)
+            t_solve, t_grad = per_call((solve, repeats), (value_and_grad, repeats))
             print(
                 f"{n:8d}  {symmetry:8s}  {1e3 * t_solve:8.3f}  {1e3 * t_grad:13.3f}  "
                 f"{t_grad / t_solve:5.2f}"

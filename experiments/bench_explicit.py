@@ -27,15 +27,20 @@ def main():
     numba.set_num_threads(1)
     beam, design = table3_pso()
     res = solve_explicit(beam, design, record_path=False)
-    t_explicit = per_call(lambda: solve_explicit(beam, design, record_path=False), 1)
+    t_explicit, t_static = per_call(
+        (lambda: solve_explicit(beam, design, record_path=False), 1),
+        (lambda: hmenv.simulate(beam, design, record_path=False), 200),
+    )
     element_steps = beam.n_elements * int(res.iterations.sum())
     print(f"explicit: {t_explicit:.3f} s per solve at the paper's settings (2 s, dt 1e-5 s)")
     print(f"explicit: {element_steps / t_explicit / 1e6:.2f} M element-steps/s")
     print(f"explicit: converged {res.converged.tolist()}, residual {res.residual[0]:.2e}")
 
     static = hmenv.simulate(beam, design, solver="static")
-    t_static = per_call(lambda: hmenv.simulate(beam, design, record_path=False), 200)
-    print(f"static: {t_static * 1e3:.3f} ms per solve (best of 5 batches of 200), one core")
+    print(
+        f"static: {t_static * 1e3:.3f} ms per solve (best of 15 batches of 200, alternating "
+        "with the explicit ones), one core"
+    )
     print(f"static-to-explicit speed ratio: {t_explicit / t_static:.0f}x")
     gap = np.linalg.norm(static.nodes - res.nodes, axis=-1).mean() / beam.length
     print(f"mean node distance static vs explicit: {gap:.2e} L")

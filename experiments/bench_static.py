@@ -51,16 +51,20 @@ REFERENCE_PER_TASK = 59
 BATCHES = 15
 
 
-def per_call(fn, repeats):
-    """s per call of ``fn``: the best of :data:`BATCHES` timed batches of ``repeats`` calls."""
-    fn()
-    best = np.inf
+def per_call(*jobs):
+    """s per call of each ``(fn, repeats)`` in ``jobs``: the best of :data:`BATCHES` timed
+    batches of ``repeats`` calls. The jobs' batches alternate, so that a swing of the host's
+    load hits every job of a ratio alike."""
+    for fn, _ in jobs:
+        fn()
+    best = [np.inf] * len(jobs)
     for _ in range(BATCHES):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / repeats)
-    return best
+        for k, (fn, repeats) in enumerate(jobs):
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                fn()
+            best[k] = min(best[k], (time.perf_counter() - t0) / repeats)
+    return best if len(jobs) > 1 else best[0]
 
 
 def _stays_planar(result):
@@ -303,9 +307,11 @@ def main(argv=None):
     beam, design = table3_pso()
     numba.set_num_threads(1)
     planar = {"symmetry": "planar"}
-    t = per_call(lambda: hmenv.simulate(beam, design, record_path=False, **planar), args.repeats)
+    t, t_exp = per_call(
+        (lambda: hmenv.simulate(beam, design, record_path=False, **planar), args.repeats),
+        (lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False), 1),
+    )
     iters = int(hmenv.simulate(beam, design, **planar).iterations.sum())
-    t_exp = per_call(lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False), 1)
     print(
         f"Table 3 PSO, 20 elements, one core: {1e3 * t:.3f} ms per solve, "
         f"{1 / t:,.0f} solves/s ({iters} Newton iterations, {1e6 * t / iters:.1f} us each); "
@@ -313,14 +319,13 @@ def main(argv=None):
     )
 
     designs = random_hybrid_designs(args.batch)
-    t_rand = per_call(
-        lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in designs], 1
+    some = designs[: args.explicit_designs]
+    t_rand, t_rand_exp = per_call(
+        (lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in designs], 1),
+        (lambda: [hmenv.simulate(beam, d, solver="explicit", record_path=False) for d in some], 1),
     )
     t_rand /= args.batch
-    some = designs[: args.explicit_designs]
-    t_rand_exp = per_call(
-        lambda: [hmenv.simulate(beam, d, solver="explicit", record_path=False) for d in some], 1
-    ) / len(some)  # fmt: skip
+    t_rand_exp /= len(some)
     rand_iters = np.mean(
         [hmenv.simulate(beam, d, record_path=False, **planar).iterations.sum() for d in designs]
     )
@@ -334,16 +339,18 @@ def main(argv=None):
     for n in (20, 40, 80, 160, 320, 640):
         b, d = table3_pso(n)
         tn = per_call(
-            lambda b=b, d=d: hmenv.simulate(b, d, record_path=False, **planar),
-            max(1, args.repeats * 20 // n // 4),
+            (
+                lambda b=b, d=d: hmenv.simulate(b, d, record_path=False, **planar),
+                max(1, args.repeats * 20 // n // 4),
+            )
         )
         it = int(hmenv.simulate(b, d, record_path=False, **planar).iterations.sum())
         print(f"{n:8d}  {1e3 * tn:8.3f}  {1e6 * tn / n:10.2f}  {it:10d}")
 
     stable = [d for d in designs if _stays_planar(hmenv.simulate(beam, d, record_path=False))]
-    t_cert = per_call(lambda: [hmenv.simulate(beam, d, record_path=False) for d in stable], 1)
-    t_plan = per_call(
-        lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in stable], 1
+    t_cert, t_plan = per_call(
+        (lambda: [hmenv.simulate(beam, d, record_path=False) for d in stable], 1),
+        (lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in stable], 1),
     )
     print(
         f"\n3-D stability certificate, {len(stable)} random designs stable in 3-D all along: "
@@ -352,12 +359,16 @@ def main(argv=None):
         f"ms per solve: ratio {t_cert / t_plan:.2f}"
     )
 
-    serial = per_call(lambda: hmenv.simulate_batch(beam, designs), 1)
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    parallel = per_call(lambda: hmenv.simulate_batch(beam, designs), 1)
+    threads = numba.config.NUMBA_NUM_THREADS
+
+    def batch_on(n_threads):
+        numba.set_num_threads(n_threads)
+        hmenv.simulate_batch(beam, designs)
+
+    serial, parallel = per_call((lambda: batch_on(1), 1), (lambda: batch_on(threads), 1))
     print(
         f"\nsimulate_batch of {args.batch} designs: {1e3 * serial:.1f} ms on 1 thread, "
-        f"{1e3 * parallel:.1f} ms on {numba.config.NUMBA_NUM_THREADS} threads: "
+        f"{1e3 * parallel:.1f} ms on {threads} threads: "
         f"{serial / parallel:.2f}x"
     )
     if args.reference:
