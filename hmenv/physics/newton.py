@@ -784,7 +784,8 @@ def solve(model, loads, opts, certify, out, path):
                     # (at the state before its last, small step): the next predictor's.
                     next_tangent[:] = plane_scratch[0]
                     tangent_ready = True
-                # Planar paths only: on 3-D paths it was not shown to keep the branch.
+                # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that
+                # rounding does not decide to other branches (up to 0.16 L).
                 have_last = rod.planar and predicted and not out.jumped[k]
                 if have_last:
                     last_tangent[:] = tangent
