@@ -52,7 +52,7 @@ BATCHES = 15
 
 
 def per_call(*jobs):
-    """s per call of each ``(fn, repeats)`` in ``jobs``: the best of :data:`BATCHES` timed
+    """[s per call] of each ``(fn, repeats)`` in ``jobs``: the best of :data:`BATCHES` timed
     batches of ``repeats`` calls. The jobs' batches alternate, so that a swing of the host's
     load hits every job of a ratio alike."""
     for fn, _ in jobs:
@@ -64,7 +64,7 @@ def per_call(*jobs):
             for _ in range(repeats):
                 fn()
             best[k] = min(best[k], (time.perf_counter() - t0) / repeats)
-    return best if len(jobs) > 1 else best[0]
+    return best
 
 
 def _stays_planar(result):
@@ -338,7 +338,7 @@ def main(argv=None):
     print("\nelements  ms/solve  us/element  iterations")
     for n in (20, 40, 80, 160, 320, 640):
         b, d = table3_pso(n)
-        tn = per_call(
+        (tn,) = per_call(
             (
                 lambda b=b, d=d: hmenv.simulate(b, d, record_path=False, **planar),
                 max(1, args.repeats * 20 // n // 4),

@@ -6,8 +6,8 @@ step's value by adaptive load increments (tangent predictor, second order on pla
 the last two tangents; Newton corrector). Intermediate increments correct on the plane normal
 to the predictor with the load free (Riks), which stays quadratic where the path is steep and
 the load-controlled tangent nearly singular; the last increment of a step, and any increment
-where that fails, corrects at fixed load. An increment whose
-corrector fails, or meets an indefinite tangent, is cut back. When the increment falls below the
+where that fails, corrects at fixed load. An increment whose corrector fails, or meets an
+indefinite tangent, is cut back. When the increment falls below the
 minimum, the path has reached a limit point or left an unstable equilibrium: the solver then
 minimises with a Levenberg-Marquardt shift (pseudo-transient continuation, the path that heavily
 damped dynamics would take) to the next stable equilibrium, and flags the jump. Where that
