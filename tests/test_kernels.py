@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 import hmenv
-from hmenv.physics.banded import cholesky_inplace, cholesky_solve2_inplace, cholesky_solve_inplace
+from hmenv.physics.banded import (
+    cholesky_inplace,
+    cholesky_solve2_inplace,
+    cholesky_solve_inplace,
+    full_profile,
+)
 from hmenv.physics.kernels import (
     Rod,
     assemble,
@@ -18,7 +23,7 @@ from hmenv.physics.kernels import (
     magnetic_gradient,
 )
 from hmenv.physics.rotations import exp_map, jr_inv_into, log_map
-from hmenv.physics.static import DofMap
+from hmenv.physics.static import DofMap, _prepared
 
 L0 = 1e-3
 # l0, EA, GJ, EI2, EI3, shear penalty, area: magnetic and elastic terms of similar size.
@@ -183,22 +188,65 @@ def test_banded_cholesky_solves_and_detects_indefinite_matrices():
             band[i, k] = dense[i, i - k]
     rhs = rng.normal(size=n)
     x = rhs.copy()
-    assert cholesky_inplace(band, n, bw) == -1
-    cholesky_solve_inplace(band, n, bw, x)
+    profile = full_profile(n, bw)
+    assert cholesky_inplace(band, profile) == -1
+    cholesky_solve_inplace(band, profile, x)
     np.testing.assert_allclose(x, np.linalg.solve(dense, rhs), rtol=1e-12)
     band2 = np.zeros((n, bw + 1))
     band2[:, 0] = 1.0
     band2[7, 0] = -1.0
-    assert cholesky_inplace(band2, n, bw) == 7
+    assert cholesky_inplace(band2, profile) == 7
     # Two right-hand sides in one pass: numpy's answers, and bit for bit the one-at-a-time ones
     # (the static solver's equilibria must not move with it).
     other = rng.normal(size=n)
     a, b = rhs.copy(), other.copy()
-    cholesky_solve2_inplace(band, n, bw, a, b)
+    cholesky_solve2_inplace(band, profile, a, b)
     np.testing.assert_allclose(b, np.linalg.solve(dense, other), rtol=1e-12)
     single = other.copy()
-    cholesky_solve_inplace(band, n, bw, single)
+    cholesky_solve_inplace(band, profile, single)
     assert np.array_equal(a, x) and np.array_equal(b, single)
+
+
+def _tangent_band(structure, design, planar):
+    """The assembled tangent band of ``design`` at a bent state, and the solver's profile."""
+    model = _prepared(structure, planar)[0]
+    rng = np.random.default_rng(3)
+    along = [0, 1, 0] if planar else [1, 1, 1]  # rotation vectors about y only in the plane
+    r = np.stack([exp_map(rng.normal(size=3) * along) for _ in range(structure.n_nodes)])
+    x = structure.nodes + 1e-4 * rng.normal(size=structure.nodes.shape) * [1, along[0], 1]
+    rod = Rod(structure.elements, structure.frames, structure.element_properties(),
+              design.magnetization, model.dof, planar)  # fmt: skip
+    band = np.empty((model.n, model.bw + 1))
+    field = np.array([0.02, 0.0, -0.01])
+    assemble(x, r, rod, field, 2, np.empty(model.n), band, element_workspace())
+    return band, model
+
+
+@pytest.mark.parametrize("case", ["planar beam", "3-D beam", "network"])
+def test_profile_factor_is_the_full_band_factor_to_the_last_bit(case):
+    """The envelope the solver factors within covers every nonzero of the assembled tangent,
+    and skipping the zeros ahead of it changes no bit of the factor or of the solves."""
+    if case == "network":
+        structure = hmenv.tasks.make("chiral-network-per-wall").structure
+    else:
+        structure = hmenv.Beam.cantilever(10e-3, 1e-3, 1e-3, 12, 300e3)
+    rng = np.random.default_rng(8)
+    magnetization = rng.normal(size=(structure.n_elements, 3)) * [8e4, 0, 8e4]
+    design = hmenv.Design(magnetization, np.array([[0.02, 0.0, -0.01]]))
+    band, model = _tangent_band(structure, design, case != "3-D beam")
+    rows = np.arange(model.n)[:, None] - np.arange(model.bw + 1)[None, :]
+    outside = (rows < model.profile[0][:, None]) & (rows >= 0)
+    assert outside.any() and not band[outside].any()  # zeros ahead of every row's first column
+    band[:, 0] += np.abs(band).sum(axis=1).max() + 1.0  # make it definite
+    full, skyline = band.copy(), band.copy()
+    assert cholesky_inplace(full, full_profile(model.n, model.bw)) == -1
+    assert cholesky_inplace(skyline, model.profile) == -1
+    assert np.array_equal(full, skyline)
+    a, b = rng.normal(size=(2, model.n))
+    a2, b2 = a.copy(), b.copy()
+    cholesky_solve2_inplace(full, full_profile(model.n, model.bw), a, b)
+    cholesky_solve2_inplace(skyline, model.profile, a2, b2)
+    assert np.array_equal(a, a2) and np.array_equal(b, b2)
 
 
 @pytest.mark.parametrize("planar", [True, False])

@@ -101,7 +101,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
         n, bw = model.n, model.bw
         band = np.empty((n, bw + 1))
         assemble(x, r, rod, field, 2, np.empty(n), band, ws)
-        if not reason and cholesky_inplace(band, n, bw) >= 0:
+        if not reason and cholesky_inplace(band, model.profile) >= 0:
             reason = "the tangent is not positive definite: not a stable equilibrium"
         reasons.append(reason)
         if reason:
@@ -114,7 +114,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
             held = model.dof[:, c]
             free = held >= 0
             lam[held[free]] = dloss[k, free, c]
-        cholesky_solve_inplace(band, n, bw, lam)
+        cholesky_solve_inplace(band, model.profile, lam)
         d_mag, d_field, d_stiff = np.zeros_like(grad_m), np.zeros(3), np.zeros_like(grad_s)
         design_sensitivities(x, r, rod, field, lam, d_mag, d_field, d_stiff, ws)
         grad_m -= d_mag

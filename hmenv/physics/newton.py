@@ -39,14 +39,15 @@ from .rotations import exp_components_into
 
 #: The structure's kernel inputs, the same for every design: ``nodes0`` (n_nodes, 3) m the
 #: reference positions; ``conn``, ``frames``, ``dof`` and ``planar`` as in :data:`kernels.Rod`;
-#: ``n`` free DOFs and ``bw`` their half-bandwidth; ``node_index`` (n_nodes,) int the number of
-#: each movable node (-1: fixed in place) and ``node_bw`` its half-bandwidth; ``inv_len``
-#: (n_nodes,) 1/m from :func:`inverse_node_lengths`; ``dof_out`` (n_nodes, 6) int, ``n_out``,
-#: ``bw_out``: the numbering of the out-of-plane components (1, 3, 5) of a planar model, whose
-#: tangent block certifies 3-D stability (n_out = 0 for a 3-D model).
+#: ``n`` free DOFs, ``bw`` their half-bandwidth and ``profile`` (2, n) int the tangent's envelope
+#: (see banded.py); ``node_index`` (n_nodes,) int the number of each movable node (-1: fixed in
+#: place), ``node_bw`` and ``node_profile`` the node graph's half-bandwidth and envelope;
+#: ``inv_len`` (n_nodes,) 1/m from :func:`inverse_node_lengths`; ``dof_out`` (n_nodes, 6) int,
+#: ``n_out``, ``bw_out``, ``profile_out``: the numbering of the out-of-plane components (1, 3,
+#: 5) of a planar model, whose tangent block certifies 3-D stability (n_out = 0 for a 3-D model).
 Model = namedtuple(
-    "Model", ["nodes0", "conn", "frames", "dof", "n", "bw", "planar", "node_index", "node_bw",
-              "inv_len", "dof_out", "n_out", "bw_out"],
+    "Model", ["nodes0", "conn", "frames", "dof", "n", "bw", "profile", "planar", "node_index",
+              "node_bw", "node_profile", "inv_len", "dof_out", "n_out", "bw_out", "profile_out"],
 )  # fmt: skip
 #: One design's kernel inputs: ``props`` (e, 7) element constants (layout.PROPERTY_COLUMNS),
 #: ``mag`` (e, 3) A/m reference magnetization, ``fields`` (n_steps, 3) T; the solve starts from
@@ -74,8 +75,8 @@ Outputs = namedtuple(
 PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
 # Inside one solve, two plain tuples travel between the kernels below (numba passes named
 # tuples between compiled functions about 1.5 times slower, measured on the whole solve):
-# ``system`` = (rod, inv_len, diag, n, bw): the design's kernels.Rod, inv_len as in Model,
-#     diag (n,) the Levenberg-Marquardt metric, n and bw;
+# ``system`` = (rod, inv_len, diag, n, profile): the design's kernels.Rod, inv_len as in Model,
+#     diag (n,) the Levenberg-Marquardt metric, n and the tangent's profile;
 # ``scratch`` = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout): grad and delta (n,),
 #     band and work (n, bw + 1), x_try (n_nodes, 3), r_try (n_nodes, 3, 3), ws the element
 #     workspace, rtmp and rout (3, 3).
@@ -153,7 +154,7 @@ def _mean_rotation(delta, dof, a, b, i, scale):
 
 
 @njit(cache=True)
-def _chord_factor(conn, node_index, node_bw, lap):
+def _chord_factor(conn, node_index, node_profile, lap):
     """Cholesky factor of the chord-fit Laplacian of :func:`_follow_rotations` into ``lap``
     (m, node_bw + 1), m the number of movable nodes; False for a floating part with no clamp
     (singular). It depends on the connectivity only, so one solve factors it once."""
@@ -169,11 +170,11 @@ def _chord_factor(conn, node_index, node_bw, lap):
         if ia >= 0 and ib >= 0:
             hi = max(ia, ib)
             lap[hi, hi - min(ia, ib)] -= 1.0
-    return m > 0 and cholesky_inplace(lap, m, node_bw) < 0
+    return m > 0 and cholesky_inplace(lap, node_profile) < 0
 
 
 @njit(cache=True)
-def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_bw, lap, rhs, rtmp):
+def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_profile, lap, rhs, rtmp):
     """Re-place the nodes so every element's chord turns with its nodes' rotation increment.
 
     A linear predictor moves nodes along tangent lines and stretches the chords to second
@@ -182,7 +183,6 @@ def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_bw, la
     components are kept. ``lap`` holds :func:`_chord_factor`'s factor; ``rhs`` (3, m) is
     scratch.
     """
-    m = lap.shape[0]
     rhs[:, :] = 0.0
     for e in range(conn.shape[0]):
         a = conn[e, 0]
@@ -209,7 +209,7 @@ def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_bw, la
                 if ib < 0:
                     rhs[i, ia] += x[b, i]
     for i in range(3):
-        cholesky_solve_inplace(lap, m, node_bw, rhs[i])
+        cholesky_solve_inplace(lap, node_profile, rhs[i])
     for node in range(x.shape[0]):
         j = node_index[node]
         if j < 0:
@@ -220,29 +220,29 @@ def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_bw, la
 
 
 @njit(cache=True)
-def _factor(band, work, diag, shift, n, bw):
+def _factor(band, work, diag, shift, n, profile):
     """work = chol(band + shift diag); True on success."""
     work[:, :] = band
     if shift > 0.0:
         for i in range(n):
             work[i, 0] += shift * diag[i]
-    return cholesky_inplace(work, n, bw) < 0
+    return cholesky_inplace(work, profile) < 0
 
 
 @njit(cache=True)
-def _least_shift(band, work, diag, start, precision, n, bw):
+def _least_shift(band, work, diag, start, precision, n, profile):
     """The least s with band + s diag positive definite, found from above to within the
     fraction ``precision`` (bisection from ``start``, raised fourfold until it works); -1 if
     none up to 1e12. Overwrites ``work``."""
     hi = start
-    while not _factor(band, work, diag, hi, n, bw):
+    while not _factor(band, work, diag, hi, n, profile):
         hi *= 4.0
         if hi > 1e12:
             return -1.0
     lo = 0.0
     for _ in range(80):
         mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
-        if _factor(band, work, diag, mid, n, bw):
+        if _factor(band, work, diag, mid, n, profile):
             hi = mid
         else:
             lo = mid
@@ -263,7 +263,7 @@ def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
     ``system`` and ``scratch`` as in :func:`_minimise`; uses ``delta`` and ``grad`` of the
     scratch as work space.
     """
-    rod, inv_len, diag, n, bw = system
+    rod, inv_len, diag, n, profile = system
     dof = rod.dof
     tmp, band, work, v, x_try, r_try, ws, rtmp, rout = scratch
     for i in range(n):
@@ -271,7 +271,7 @@ def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
     for _ in range(iterations):
         for i in range(n):
             tmp[i] = diag[i] * v[i]
-        cholesky_solve_inplace(work, n, bw, tmp)
+        cholesky_solve_inplace(work, profile, tmp)
         big = 0.0
         for i in range(n):
             if abs(tmp[i]) > abs(big):
@@ -307,10 +307,10 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
     """
     if _descend_along_mode(x, r, field, energy, 6, system, scratch):
         return True
-    _, _, diag, n, bw = system
+    _, _, diag, n, profile = system
     band, work = scratch[1], scratch[2]
-    least = _least_shift(band, work, diag, shift, 0.1, n, bw)
-    if least < 0.0 or not _factor(band, work, diag, least, n, bw):
+    least = _least_shift(band, work, diag, shift, 0.1, n, profile)
+    if least < 0.0 or not _factor(band, work, diag, least, n, profile):
         return False
     return _descend_along_mode(x, r, field, energy, 40, system, scratch)
 
@@ -331,7 +331,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
 
     ``system`` and ``scratch`` are the tuples described at the top of this module.
     """
-    rod, inv_len, diag, n, bw = system
+    rod, inv_len, diag, n, profile = system
     dof = rod.dof
     grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
     shift = 0.0
@@ -362,10 +362,10 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
                 continue
         if not math.isfinite(energy):
             return _NAN, it, size
-        if not _factor(band, work, diag, 0.0, n, bw):
+        if not _factor(band, work, diag, 0.0, n, profile):
             if not tight_shift:
                 shift = max(shift, 1e-6)
-                while not _factor(band, work, diag, shift, n, bw):
+                while not _factor(band, work, diag, shift, n, profile):
                     shift *= 4.0
                     if shift > 1e12:
                         return _DIVERGED, it, size
@@ -375,16 +375,16 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
                 # crawl, so a fresh shift is within twice the least that makes the tangent
                 # definite; a running one is raised fourfold until it works.
                 if shift == 0.0:
-                    shift = _least_shift(band, work, diag, 1e-6, 1.0, n, bw)
+                    shift = _least_shift(band, work, diag, 1e-6, 1.0, n, profile)
                     if shift < 0.0:
                         return _DIVERGED, it, size
-                while not _factor(band, work, diag, shift, n, bw):
+                while not _factor(band, work, diag, shift, n, profile):
                     shift *= 4.0
                     if shift > 1e12:
                         return _DIVERGED, it, size
             for i in range(n):
                 delta[i] = -grad[i]
-            cholesky_solve_inplace(work, n, bw, delta)
+            cholesky_solve_inplace(work, profile, delta)
             if _step_size(delta, dof, inv_len) < 1e-4:
                 # Close to a stationary point that is not a minimum (a bifurcation, or a limit
                 # point): leave it along the direction of negative curvature, as any
@@ -396,7 +396,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
             shift = 0.0
             for i in range(n):
                 delta[i] = -grad[i]
-            cholesky_solve_inplace(work, n, bw, delta)
+            cholesky_solve_inplace(work, profile, delta)
         size = _step_size(delta, dof, inv_len)
         if not math.isfinite(size):
             return _NAN, it, size
@@ -441,13 +441,13 @@ def _rotation_dot(u, v, dof):
 
 
 @njit(cache=True)
-def _load_tangent(r, rod, d_field, work, n, bw, out, ws):
+def _load_tangent(r, rod, d_field, work, n, profile, out, ws):
     """out = d(state)/d(load) = -K^-1 d(gradient)/d(load) (n,), with ``work`` holding the
     Cholesky factor of K."""
     magnetic_gradient(r, rod, d_field, out, ws)
     for i in range(n):
         out[i] = -out[i]
-    cholesky_solve_inplace(work, n, bw, out)
+    cholesky_solve_inplace(work, profile, out)
 
 
 @njit(cache=True)
@@ -472,7 +472,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
     ``extra`` = (rate, field) scratch; ``rate`` is left holding the last iteration's load
     tangent -K^-1 dg/dload. Returns (outcome, iterations, last step, load).
     """
-    rod, inv_len, diag, n, bw = system
+    rod, inv_len, diag, n, profile = system
     dof = rod.dof
     grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
     rate, field = extra
@@ -484,12 +484,12 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
         energy = assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws)
         if not math.isfinite(energy):
             return _NAN, it, size, load
-        if not _factor(band, work, diag, 0.0, n, bw):
+        if not _factor(band, work, diag, 0.0, n, profile):
             return _DIVERGED, it + 1, size, load
         for i in range(n):
             delta[i] = -grad[i]
             rate[i] = -rate[i]
-        cholesky_solve2_inplace(work, n, bw, delta, rate)
+        cholesky_solve2_inplace(work, profile, delta, rate)
         along = _rotation_dot(tangent, rate, dof)
         if not along > 0.0:
             return _DIVERGED, it + 1, size, load  # the path turns back: a limit point
@@ -516,7 +516,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
 
 
 @njit(cache=True)
-def out_of_plane_stable(x, r, rod_out, field, band_out, bw_out, ho, zero6):
+def out_of_plane_stable(x, r, rod_out, field, band_out, profile_out, ho, zero6):
     """True if the tangent's out-of-plane block at a planar state (x, r) is positive definite.
 
     At a state symmetric about the x-z plane the 3-D tangent splits into the in-plane block
@@ -529,7 +529,7 @@ def out_of_plane_stable(x, r, rod_out, field, band_out, bw_out, ho, zero6):
     if n_out == 0:
         return True
     assemble_out_of_plane(x, r, rod_out, field, band_out, ho, zero6)
-    return cholesky_inplace(band_out, n_out, bw_out) < 0
+    return cholesky_inplace(band_out, profile_out) < 0
 
 
 @njit(cache=True)
@@ -563,7 +563,7 @@ def solve(model, loads, opts, certify, out, path):
     ``out.exit_load`` and stops with status LEFT_PLANE.
     """
     nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
-    node_index, node_bw = model.node_index, model.node_bw
+    profile, node_index, node_bw = model.profile, model.node_index, model.node_bw
     fields = loads.fields
     rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar)
     checking = certify != NO_CERTIFICATE and model.n_out > 0
@@ -580,7 +580,7 @@ def solve(model, loads, opts, certify, out, path):
     lap = np.empty((n_free_nodes, node_bw + 1))
     lap_rhs = np.empty((3, n_free_nodes))
     # Without a clamp (a floating part) the linear predictor is left as it is.
-    fit_chords = _chord_factor(conn, node_index, node_bw, lap)
+    fit_chords = _chord_factor(conn, node_index, model.node_profile, lap)
     x = nodes0.copy()
     r = np.zeros((n_nodes, 3, 3))
     for i in range(n_nodes):
@@ -609,7 +609,7 @@ def solve(model, loads, opts, certify, out, path):
     next_tangent = np.empty(n)
     last_tangent = np.empty(n)
     plane_scratch = (np.empty(n), np.empty(3))
-    system = (rod, model.inv_len, diag, n, bw)
+    system = (rod, model.inv_len, diag, n, profile)
     scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
     capacity = path.x.shape[0]
     path.count[0] = 0
@@ -642,7 +642,7 @@ def solve(model, loads, opts, certify, out, path):
         d_load = 1.0
         iters = 0
         assemble(x, r, rod, b_prev, 2, grad, band, ws)
-        have_factor = _factor(band, work, diag, 0.0, n, bw)
+        have_factor = _factor(band, work, diag, 0.0, n, profile)
         plane_ok = True
         tangent_ready = False
         turn_cuts = 0
@@ -659,7 +659,7 @@ def solve(model, loads, opts, certify, out, path):
                 if tangent_ready:  # computed at (or just before) this very state
                     delta[:] = next_tangent
                 else:
-                    _load_tangent(r, rod, d_field, work, n, bw, delta, ws)
+                    _load_tangent(r, rod, d_field, work, n, profile, delta, ws)
                 tangent[:] = delta
                 tangent_ready = False
                 rate = _max_rotation(delta, dof)
@@ -680,8 +680,8 @@ def solve(model, loads, opts, certify, out, path):
                 apply_increment(x, r, dof, delta, trial, rtmp, rout)
                 if fit_chords:
                     _follow_rotations(
-                        x, x_back, dof, delta, trial, conn, node_index, node_bw, lap, lap_rhs,
-                        rtmp,
+                        x, x_back, dof, delta, trial, conn, node_index, model.node_profile, lap,
+                        lap_rhs, rtmp,
                     )  # fmt: skip
             if on_plane:
                 outcome, it, size, end = _correct_on_plane(
@@ -700,7 +700,7 @@ def solve(model, loads, opts, certify, out, path):
                     plane_ok = False
                     field_at(b_prev, d_field, load, field)
                     assemble(x, r, rod, field, 2, grad, band, ws)
-                    have_factor = _factor(band, work, diag, 0.0, n, bw)
+                    have_factor = _factor(band, work, diag, 0.0, n, profile)
                     if iters > opts.max_total_iterations:
                         out.status[k] = MAX_TOTAL
                         break
@@ -755,7 +755,7 @@ def solve(model, loads, opts, certify, out, path):
                 # less than opts.max_tangent_turn (at most TURN_CUTS times per field step).
                 # Planar paths skip it and stay as they were (the planar designs it changed
                 # that were compared had agreed with the explicit solver before; docs/model.md).
-                _load_tangent(r, rod, d_field, work, n, bw, next_tangent, ws)
+                _load_tangent(r, rod, d_field, work, n, profile, next_tangent, ws)
                 if _rotation_cosine(tangent, next_tangent, dof) < math.cos(opts.max_tangent_turn):
                     outcome = _DIVERGED
                     turn_cuts += 1
@@ -766,7 +766,7 @@ def solve(model, loads, opts, certify, out, path):
             if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
                 field_at(b_prev, d_field, load + trial, field)
                 plane_stable = out_of_plane_stable(
-                    x, r, rod_out, field, band_out, model.bw_out, ho, zero6
+                    x, r, rod_out, field, band_out, model.profile_out, ho, zero6
                 )
                 stopping = certify == CERTIFY_AND_STOP
                 if not plane_stable and stopping and np.isnan(out.exit_load[k]):
@@ -818,7 +818,7 @@ def solve(model, loads, opts, certify, out, path):
                 d_load = max(0.5 * trial, opts.min_load_increment)
                 # Refactor the tangent at the restored, converged state for the next predictor.
                 assemble(x, r, rod, field_at(b_prev, d_field, load, field), 2, grad, band, ws)
-                have_factor = _factor(band, work, diag, 0.0, n, bw)
+                have_factor = _factor(band, work, diag, 0.0, n, profile)
             if iters > opts.max_total_iterations:
                 out.status[k] = MAX_TOTAL
                 break

@@ -104,7 +104,8 @@ class DofMap:
     (0-2: translations, N; 3-5: rotations, N m), or -1 where it is held (a clamp, a pin's
     translations, or the symmetry of a planar problem). Nodes are ordered by reverse
     Cuthill-McKee for a narrow band; ``node_index`` numbers the nodes that can move (-1: fixed
-    in place) in the same order.
+    in place) in the same order. ``profile`` (2, n_dofs) and ``node_profile`` (2, movable
+    nodes) are the envelopes of the tangent and of the node graph (see :mod:`.banded`).
     """
 
     index: np.ndarray
@@ -113,6 +114,8 @@ class DofMap:
     planar: bool
     node_index: np.ndarray
     node_bandwidth: int
+    profile: np.ndarray
+    node_profile: np.ndarray
 
     @classmethod
     def of(cls, structure, planar=False, components=None) -> DofMap:
@@ -143,14 +146,31 @@ class DofMap:
         node_index[order[movable[order]]] = np.arange(int(movable.sum()))
         both = (node_index[conn[:, 0]] >= 0) & (node_index[conn[:, 1]] >= 0)
         node_spread = np.abs(node_index[conn[both, 0]] - node_index[conn[both, 1]])
+        n_dofs = int(active.sum())
         return cls(
             index=index,
-            n_dofs=int(active.sum()),
+            n_dofs=n_dofs,
             bandwidth=bandwidth,
             planar=planar,
             node_index=node_index,
             node_bandwidth=int(node_spread.max(initial=0)),
+            profile=envelope(n_dofs, index[conn].reshape(conn.shape[0], 12)),
+            node_profile=envelope(int(movable.sum()), node_index[conn]),
         )
+
+
+def envelope(n, groups) -> np.ndarray:
+    """(2, n) int64 profile (see :mod:`.banded`) of a symmetric n x n matrix in which the
+    indices in each row of ``groups`` (k, g) int (-1: none) are coupled to one another."""
+    first = np.arange(n)
+    rows = np.broadcast_to(np.arange(groups.shape[0])[:, None], groups.shape)[groups >= 0]
+    if len(rows):
+        low = np.where(groups >= 0, groups, n).min(axis=1)
+        np.minimum.at(first, groups[groups >= 0], low[rows])
+    # Column i may be nonzero down to the last row whose first column is at or before i.
+    reach = np.full(n, -1)
+    np.maximum.at(reach, first, np.arange(n))
+    return np.stack([first, np.maximum.accumulate(reach)]).astype(np.int64)
 
 
 def is_planar(structure, designs) -> bool:
@@ -184,13 +204,16 @@ def _prepared(structure, planar):
         dof=dofs.index,
         n=dofs.n_dofs,
         bw=dofs.bandwidth,
+        profile=dofs.profile,
         planar=dofs.planar,
         node_index=dofs.node_index,
         node_bw=dofs.node_bandwidth,
+        node_profile=dofs.node_profile,
         inv_len=newton.inverse_node_lengths(structure.nodes, structure.elements),
         dof_out=dofs.index if out is None else out.index,
         n_out=0 if out is None else out.n_dofs,
         bw_out=0 if out is None else out.bandwidth,
+        profile_out=np.zeros((2, 0), np.int64) if out is None else out.profile,
     )
     return model, structure.element_properties()
 
