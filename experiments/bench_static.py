@@ -9,7 +9,8 @@
 * the cost of the 3-D stability certificate: the default (symmetry="auto", every converged
   increment certified) against symmetry="planar" (end states only), on the same random designs
   that are stable in 3-D, as a ratio;
-* simulate_batch on all cores against the same batch on one thread;
+* simulate_batch on all cores against the same batch on one thread, beside the most that the
+  batch's spread of costs allows (:func:`schedule_bound`);
 * with ``--reference FILE``: equilibria of random designs of every task against a file that
   ``--save-reference FILE`` wrote with another version of the code (largest node distance, L,
   over the designs whose equilibrium is continuous at the scale of rounding; the others are
@@ -65,6 +66,20 @@ def per_call(*jobs):
                 fn()
             best[k] = min(best[k], (time.perf_counter() - t0) / repeats)
     return best
+
+
+def schedule_bound(costs, n_threads, blocks=False):
+    """The speed-up over one thread that ``n_threads`` can reach on jobs of these ``costs`` in
+    order: each free thread taking the next job, or (``blocks``) each thread a contiguous
+    block of them (numba's prange under the OpenMP layer)."""
+    costs = np.asarray(costs, float)
+    if blocks:
+        busy = [part.sum() for part in np.array_split(costs, n_threads)]
+    else:
+        busy = [0.0] * n_threads
+        for cost in costs:
+            busy[int(np.argmin(busy))] += cost
+    return float(costs.sum() / max(busy))
 
 
 def _stays_planar(result):
@@ -366,10 +381,15 @@ def main(argv=None):
         hmenv.simulate_batch(beam, designs)
 
     serial, parallel = per_call((lambda: batch_on(1), 1), (lambda: batch_on(threads), 1))
+    costs = per_call(
+        *[(lambda d=d: hmenv.simulate(beam, d, record_path=False), 1) for d in designs]
+    )
     print(
         f"\nsimulate_batch of {args.batch} designs: {1e3 * serial:.1f} ms on 1 thread, "
         f"{1e3 * parallel:.1f} ms on {threads} threads: "
-        f"{serial / parallel:.2f}x"
+        f"{serial / parallel:.2f}x; the most this batch allows, from its designs' costs: "
+        f"{schedule_bound(costs, threads):.2f}x each thread taking the next design, "
+        f"{schedule_bound(costs, threads, blocks=True):.2f}x in contiguous blocks"
     )
     if args.reference:
         print()

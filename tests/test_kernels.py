@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit, prange
 
 import hmenv
 from hmenv.physics.banded import (
@@ -24,6 +25,7 @@ from hmenv.physics.kernels import (
 )
 from hmenv.physics.rotations import exp_map, jr_inv_into, log_map
 from hmenv.physics.static import DofMap, _prepared
+from hmenv.physics.workqueue import next_index
 
 L0 = 1e-3
 # l0, EA, GJ, EI2, EI3, shear penalty, area: magnetic and elastic terms of similar size.
@@ -277,3 +279,21 @@ def test_magnetic_gradient_is_the_field_part_of_the_assembled_gradient(planar):
     g_mag = np.empty(dofs.n_dofs)
     magnetic_gradient(rotations, rod, field, g_mag, ws)
     np.testing.assert_allclose(g_mag, grads[0] - grads[1], rtol=1e-9, atol=1e-12 * abs(g_mag).max())
+
+
+@njit(parallel=True)
+def _claim_all(n, n_workers, claims):
+    counter = np.zeros(1, np.int64)
+    for _ in prange(n_workers):
+        i = next_index(counter)
+        while i < n:
+            claims[i] += 1
+            i = next_index(counter)
+
+
+def test_work_queue_hands_out_every_index_once():
+    """The counter solve_many's threads draw designs from: each index exactly once, however
+    the threads interleave (a non-atomic increment would hand some out twice)."""
+    claims = np.zeros(200_000, np.int64)
+    _claim_all(len(claims), 2, claims)
+    assert (claims == 1).all()

@@ -36,6 +36,7 @@ from .kernels import (
     magnetic_gradient,
 )
 from .rotations import exp_components_into
+from .workqueue import next_index
 
 #: The structure's kernel inputs, the same for every design: ``nodes0`` (n_nodes, 3) m the
 #: reference positions; ``conn``, ``frames``, ``dof`` and ``planar`` as in :data:`kernels.Rod`;
@@ -873,28 +874,37 @@ def continue_in_3d(model3, loads, opts, out, path):
 
 
 @njit(cache=True, parallel=True)
-def solve_many(model, model3, loads, opts, certify, out):
+def solve_many(model, model3, loads, opts, certify, out, n_threads):
     """:func:`solve` over a population in parallel: ``loads`` and ``out`` gain a leading design
     axis D (``loads.props`` (D, e, 7), ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps,
     3)). No path is recorded. With CERTIFY_AND_STOP, a design whose planar path loses
     out-of-plane stability goes on in 3-D with ``model3`` on the same thread (so that one
-    parallel loop balances all the work); ``model3`` is otherwise unused."""
+    parallel loop balances all the work); ``model3`` is otherwise unused. Each of
+    ``n_threads`` workers (``numba.get_num_threads()``) takes the next unsolved design when it
+    is done with one (:func:`workqueue.next_index`); a design's result is the same whichever
+    thread solves it."""
     n_nodes = model.nodes0.shape[0]
-    for d in prange(loads.mag.shape[0]):
+    n_designs = loads.mag.shape[0]
+    claimed = np.zeros(1, np.int64)
+    for _ in prange(min(n_threads, n_designs)):
         path = PathBuffer(
             np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
             np.empty(0), np.zeros(1, np.int64),
         )  # fmt: skip
-        one = Loads(
-            loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d], loads.b0[d]
-        )
-        res = Outputs(
-            out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d], out.jumped[d],
-            out.residual[d], out.exit_load[d],
-        )  # fmt: skip
-        solve(model, one, opts, certify, res, path)
-        if certify == CERTIFY_AND_STOP:
-            continue_in_3d(model3, one, opts, res, path)
+        d = next_index(claimed)
+        while d < n_designs:
+            one = Loads(
+                loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d],
+                loads.b0[d],
+            )  # fmt: skip
+            res = Outputs(
+                out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d],
+                out.jumped[d], out.residual[d], out.exit_load[d],
+            )  # fmt: skip
+            solve(model, one, opts, certify, res, path)
+            if certify == CERTIFY_AND_STOP:
+                continue_in_3d(model3, one, opts, res, path)
+            d = next_index(claimed)
 
 
 def inverse_node_lengths(nodes0, conn):

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from numba import parallel_chunksize
+from numba import get_num_threads
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..design import DesignBatch
@@ -430,8 +430,7 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
     out = _outputs((n_designs,), n_steps, structure.n_nodes)
     x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
     loads = newton.Loads(props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
-    with parallel_chunksize(1):  # designs differ in cost: hand them to threads one at a time
-        newton.solve_many(model, model3, loads, opts, certify, out)
+    newton.solve_many(model, model3, loads, opts, certify, out, get_num_threads())
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,

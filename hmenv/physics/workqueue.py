@@ -1,0 +1,32 @@
+"""Dynamic scheduling for numba's parallel loops: a shared counter that threads draw from.
+
+numba hands a ``prange`` loop to its threads in contiguous blocks under the OpenMP threading
+layer, which ignores ``numba.parallel_chunksize``. Designs in a population differ in cost by a
+factor of 300 (a planar solve against a long 3-D continuation), so a block of expensive
+designs keeps one thread busy long after the others have finished. :func:`next_index` lets
+each thread take the next unclaimed item instead, whatever the threading layer.
+"""
+
+from __future__ import annotations
+
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+
+@intrinsic
+def next_index(typingctx, counter):
+    """Atomically add 1 to ``counter[0]`` (int64 array) and return its previous value."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
+        return None
+    sig = types.int64(counter)
+
+    def codegen(context, builder, signature, args):
+        array_type = signature.args[0]
+        array = context.make_array(array_type)(context, builder, args[0])
+        zero = context.get_constant(types.intp, 0)
+        slot = cgutils.get_item_pointer(context, builder, array_type, array, [zero])
+        one = context.get_constant(types.int64, 1)
+        return builder.atomic_rmw("add", slot, one, "monotonic")
+
+    return sig, codegen
