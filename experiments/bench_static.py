@@ -376,21 +376,30 @@ def main(argv=None):
 
     threads = numba.config.NUMBA_NUM_THREADS
 
-    def batch_on(n_threads):
+    def batch_on(n_threads, batch):
         numba.set_num_threads(n_threads)
-        hmenv.simulate_batch(beam, designs)
+        hmenv.simulate_batch(beam, batch)
 
-    serial, parallel = per_call((lambda: batch_on(1), 1), (lambda: batch_on(threads), 1))
     costs = per_call(
         *[(lambda d=d: hmenv.simulate(beam, d, record_path=False), 1) for d in designs]
     )
-    print(
-        f"\nsimulate_batch of {args.batch} designs: {1e3 * serial:.1f} ms on 1 thread, "
-        f"{1e3 * parallel:.1f} ms on {threads} threads: "
-        f"{serial / parallel:.2f}x; the most this batch allows, from its designs' costs: "
-        f"{schedule_bound(costs, threads):.2f}x each thread taking the next design, "
-        f"{schedule_bound(costs, threads, blocks=True):.2f}x in contiguous blocks"
-    )
+    # The same designs, the most expensive first: contiguous blocks would give them all to one
+    # thread, so this order shows whether the threads share the work.
+    order = np.argsort(costs)[::-1]
+    for label, batch, cost in (
+        ("", designs, costs),
+        (" (the most expensive first)", [designs[i] for i in order], np.asarray(costs)[order]),
+    ):
+        serial, parallel = per_call(
+            (lambda b=batch: batch_on(1, b), 1), (lambda b=batch: batch_on(threads, b), 1)
+        )
+        print(
+            f"\nsimulate_batch of {args.batch} designs{label}: {1e3 * serial:.1f} ms on 1 "
+            f"thread, {1e3 * parallel:.1f} ms on {threads} threads: {serial / parallel:.2f}x; "
+            f"the most this order allows, from the designs' costs: "
+            f"{schedule_bound(cost, threads):.2f}x each thread taking the next design, "
+            f"{schedule_bound(cost, threads, blocks=True):.2f}x in contiguous blocks"
+        )
     if args.reference:
         print()
         compare_to_reference(args.reference)
