@@ -10,7 +10,8 @@
   increment certified) against symmetry="planar" (end states only), on the same random designs
   that are stable in 3-D, as a ratio;
 * simulate_batch on all cores against the same batch on one thread, beside the most that the
-  batch's spread of costs allows (:func:`schedule_bound`);
+  batch's spread of costs allows (:func:`schedule_bound`) and what the host's cores give on a
+  balanced loop in the same batches; then the same designs ordered most expensive first;
 * with ``--reference FILE``: equilibria of random designs of every task against a file that
   ``--save-reference FILE`` wrote with another version of the code (largest node distance, L,
   over the designs whose equilibrium is continuous at the scale of rounding; the others are
@@ -33,6 +34,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import subprocess
 import sys
@@ -80,6 +82,17 @@ def schedule_bound(costs, n_threads, blocks=False):
         for cost in costs:
             busy[int(np.argmin(busy))] += cost
     return float(costs.sum() / max(busy))
+
+
+@numba.njit(parallel=True, cache=True)
+def _balanced_load(n, out):
+    """n equal pieces of arithmetic in parallel, about 0.1 s in all on one core: how far the
+    host's cores scale at the moment, the ceiling of any batch figure measured beside it."""
+    for i in numba.prange(n):
+        s = 0.0
+        for k in range(250_000):
+            s += math.sin(k * 1e-3 + i)
+        out[i] = s
 
 
 def _stays_planar(result):
@@ -380,6 +393,10 @@ def main(argv=None):
         numba.set_num_threads(n_threads)
         hmenv.simulate_batch(beam, batch)
 
+    def host_on(n_threads):
+        numba.set_num_threads(n_threads)
+        _balanced_load(8 * threads, np.empty(8 * threads))
+
     costs = per_call(
         *[(lambda d=d: hmenv.simulate(beam, d, record_path=False), 1) for d in designs]
     )
@@ -390,15 +407,19 @@ def main(argv=None):
         ("", designs, costs),
         (" (the most expensive first)", [designs[i] for i in order], np.asarray(costs)[order]),
     ):
-        serial, parallel = per_call(
-            (lambda b=batch: batch_on(1, b), 1), (lambda b=batch: batch_on(threads, b), 1)
+        serial, parallel, host_serial, host_parallel = per_call(
+            (lambda b=batch: batch_on(1, b), 1),
+            (lambda b=batch: batch_on(threads, b), 1),
+            (lambda: host_on(1), 1),
+            (lambda: host_on(threads), 1),
         )
         print(
             f"\nsimulate_batch of {args.batch} designs{label}: {1e3 * serial:.1f} ms on 1 "
             f"thread, {1e3 * parallel:.1f} ms on {threads} threads: {serial / parallel:.2f}x; "
             f"the most this order allows, from the designs' costs: "
             f"{schedule_bound(cost, threads):.2f}x each thread taking the next design, "
-            f"{schedule_bound(cost, threads, blocks=True):.2f}x in contiguous blocks"
+            f"{schedule_bound(cost, threads, blocks=True):.2f}x in contiguous blocks; the host "
+            f"itself, same batches: {host_serial / host_parallel:.2f}x on a balanced loop"
         )
     if args.reference:
         print()
