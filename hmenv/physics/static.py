@@ -163,10 +163,9 @@ def envelope(n, groups) -> np.ndarray:
     """(2, n) int64 profile (see :mod:`.banded`) of a symmetric n x n matrix in which the
     indices in each row of ``groups`` (k, g) int (-1: none) are coupled to one another."""
     first = np.arange(n)
-    rows = np.broadcast_to(np.arange(groups.shape[0])[:, None], groups.shape)[groups >= 0]
-    if len(rows):
-        low = np.where(groups >= 0, groups, n).min(axis=1)
-        np.minimum.at(first, groups[groups >= 0], low[rows])
+    coupled = groups >= 0
+    low = np.where(coupled, groups, n).min(axis=1, keepdims=True)  # each group's first index
+    np.minimum.at(first, groups[coupled], np.broadcast_to(low, groups.shape)[coupled])
     # Column i may be nonzero down to the last row whose first column is at or before i.
     reach = np.full(n, -1)
     np.maximum.at(reach, first, np.arange(n))
