@@ -9,6 +9,7 @@ from numba import njit, prange
 import hmenv
 from hmenv.physics.banded import (
     cholesky_inplace,
+    cholesky_shifted_into,
     cholesky_solve2_inplace,
     cholesky_solve_inplace,
     full_profile,
@@ -249,6 +250,21 @@ def test_profile_factor_is_the_full_band_factor_to_the_last_bit(case):
     cholesky_solve2_inplace(full, full_profile(model.n, model.bw), a, b)
     cholesky_solve2_inplace(skyline, model.profile, a2, b2)
     assert np.array_equal(a, a2) and np.array_equal(b, b2)
+    # Copying each row just before factoring it, shifted, into scratch that holds garbage
+    # gives the factor of the shifted copy, and leaves the source as it was.
+    diag, source = rng.uniform(0.5, 2.0, model.n), band.copy()
+    copied = band.copy()
+    copied[:, 0] += 0.25 * diag
+    assert cholesky_inplace(copied, model.profile) == -1
+    fused = np.full_like(band, np.nan)
+    assert cholesky_shifted_into(band, fused, model.profile, diag, 0.25) == -1
+    assert np.array_equal(band, source)
+    assert np.array_equal(fused, copied)
+    a, a2 = rng.normal(size=(2, model.n))
+    a2[:] = a
+    cholesky_solve_inplace(copied, model.profile, a)
+    cholesky_solve_inplace(fused, model.profile, a2)
+    assert np.array_equal(a, a2)
 
 
 @pytest.mark.parametrize("planar", [True, False])

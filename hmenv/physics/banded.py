@@ -11,6 +11,8 @@ the loops skip them: only exact zeros are left out, and the results are those of
 to the last bit. A chain of planar elements (3 unknowns per node, bw = 5) has rows of 3, 4 and
 5 entries left of the diagonal: half the factorisation's work of the full band.
 Cost is O(n bw^2): linear in the number of degrees of freedom for a fixed bandwidth.
+Indices are cast to unsigned (``uintp``): numba then leaves out the wrap-around of negative
+indices, which otherwise costs these short loops about an eighth of their time.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, uintp
 
 
 @njit(cache=True)
@@ -31,32 +33,60 @@ def full_profile(n, bw):
     return profile
 
 
+@njit(cache=True, inline="always")
+def _factor_row(band, first, i):
+    """Row i of the Cholesky factor, in place, the rows above it factored: a forward
+    substitution against them, then its pivot (stored as its reciprocal). False where the
+    pivot is not positive."""
+    row = uintp(i)
+    j0 = first[i]
+    for j in range(j0, i):
+        s = band[row, uintp(i - j)]
+        for q in range(max(j0, first[j]), j):
+            s -= band[row, uintp(i - q)] * band[uintp(j), uintp(j - q)]
+        band[row, uintp(i - j)] = s * band[uintp(j), 0]
+    s = band[row, 0]
+    for q in range(j0, i):
+        v = band[row, uintp(i - q)]
+        s -= v * v
+    if not (s > 0.0):
+        return False
+    band[row, 0] = 1.0 / math.sqrt(s)
+    return True
+
+
 @njit(cache=True)
 def cholesky_inplace(band, profile):
     """Overwrite ``band`` with its Cholesky factor L (A = L L^T), diagonal as reciprocals.
 
     Returns -1 on success, or the index of the first non-positive pivot: the matrix is then
     not positive definite (the state is not a stable equilibrium, or the step overshoots), and
-    the rows from that index on are left partly factored.
-
-    Row by row: each row is a forward substitution against the rows above it, then its pivot.
-    ``profile`` (2, n) as in the module docstring.
+    the rows from that index on are left partly factored. ``profile`` (2, n) as in the module
+    docstring.
     """
     first = profile[0]
     for i in range(band.shape[0]):
-        j0 = first[i]
-        for j in range(j0, i):
-            s = band[i, i - j]
-            for q in range(max(j0, first[j]), j):
-                s -= band[i, i - q] * band[j, j - q]
-            band[i, i - j] = s * band[j, 0]
-        s = band[i, 0]
-        for q in range(j0, i):
-            v = band[i, i - q]
-            s -= v * v
-        if not (s > 0.0):
+        if not _factor_row(band, first, i):
             return i
-        band[i, 0] = 1.0 / math.sqrt(s)
+    return -1
+
+
+@njit(cache=True)
+def cholesky_shifted_into(source, band, profile, diag, shift):
+    """:func:`cholesky_inplace` of ``source + shift diag(diag)`` into ``band``, ``source``
+    kept: each row is copied just before it is factored, the same floating-point result as
+    copying the whole matrix first, in one pass over it. ``diag`` (n,) the shift's metric;
+    ``shift`` >= 0 (0: none). Where it fails, the rows below are not copied."""
+    first = profile[0]
+    width = band.shape[1]
+    for i in range(band.shape[0]):
+        row = uintp(i)
+        for k in range(width):
+            band[row, uintp(k)] = source[row, uintp(k)]
+        if shift > 0.0:
+            band[row, 0] += shift * diag[i]
+        if not _factor_row(band, first, i):
+            return i
     return -1
 
 
@@ -66,15 +96,16 @@ def cholesky_solve_inplace(band, profile, rhs):
     n = band.shape[0]
     first, last = profile[0], profile[1]
     for i in range(n):
-        s = rhs[i]
+        row = uintp(i)
+        s = rhs[row]
         for q in range(first[i], i):
-            s -= band[i, i - q] * rhs[q]
-        rhs[i] = s * band[i, 0]
+            s -= band[row, uintp(i - q)] * rhs[uintp(q)]
+        rhs[row] = s * band[row, 0]
     for i in range(n - 1, -1, -1):
-        s = rhs[i]
+        s = rhs[uintp(i)]
         for r in range(i + 1, last[i] + 1):
-            s -= band[r, r - i] * rhs[r]
-        rhs[i] = s * band[i, 0]
+            s -= band[uintp(r), uintp(r - i)] * rhs[uintp(r)]
+        rhs[uintp(i)] = s * band[uintp(i), 0]
 
 
 @njit(cache=True)
@@ -84,20 +115,22 @@ def cholesky_solve2_inplace(band, profile, rhs_a, rhs_b):
     n = band.shape[0]
     first, last = profile[0], profile[1]
     for i in range(n):
-        sa = rhs_a[i]
-        sb = rhs_b[i]
+        row = uintp(i)
+        sa = rhs_a[row]
+        sb = rhs_b[row]
         for q in range(first[i], i):
-            lv = band[i, i - q]
-            sa -= lv * rhs_a[q]
-            sb -= lv * rhs_b[q]
-        rhs_a[i] = sa * band[i, 0]
-        rhs_b[i] = sb * band[i, 0]
+            lv = band[row, uintp(i - q)]
+            sa -= lv * rhs_a[uintp(q)]
+            sb -= lv * rhs_b[uintp(q)]
+        rhs_a[row] = sa * band[row, 0]
+        rhs_b[row] = sb * band[row, 0]
     for i in range(n - 1, -1, -1):
-        sa = rhs_a[i]
-        sb = rhs_b[i]
+        row = uintp(i)
+        sa = rhs_a[row]
+        sb = rhs_b[row]
         for r in range(i + 1, last[i] + 1):
-            lv = band[r, r - i]
-            sa -= lv * rhs_a[r]
-            sb -= lv * rhs_b[r]
-        rhs_a[i] = sa * band[i, 0]
-        rhs_b[i] = sb * band[i, 0]
+            lv = band[uintp(r), uintp(r - i)]
+            sa -= lv * rhs_a[uintp(r)]
+            sb -= lv * rhs_b[uintp(r)]
+        rhs_a[row] = sa * band[row, 0]
+        rhs_b[row] = sb * band[row, 0]

@@ -24,7 +24,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, uintp
 
 from .layout import (
     OUT_OF_PLANE_COMPONENTS,
@@ -653,13 +653,13 @@ def _scatter(eq, mode, ge, he, grad, band):
         gp = eq[p]
         if gp < 0:
             continue
-        grad[gp] += ge[p]
+        grad[uintp(gp)] += ge[p]
         if mode < 2:
             continue
         for q in range(len(eq)):
             gq = eq[q]
             if 0 <= gq <= gp:
-                band[gp, gp - gq] += he[p, q]
+                band[uintp(gp), uintp(gp - gq)] += he[p, q]
 
 
 @njit(cache=True)

@@ -25,7 +25,12 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from .banded import cholesky_inplace, cholesky_solve2_inplace, cholesky_solve_inplace
+from .banded import (
+    cholesky_inplace,
+    cholesky_shifted_into,
+    cholesky_solve2_inplace,
+    cholesky_solve_inplace,
+)
 from .kernels import (
     Rod,
     apply_increment,
@@ -221,29 +226,25 @@ def _follow_rotations(x, x_old, dof, delta, scale, conn, node_index, node_profil
 
 
 @njit(cache=True)
-def _factor(band, work, diag, shift, n, profile):
-    """work = chol(band + shift diag); True on success."""
-    work[:, :] = band
-    if shift > 0.0:
-        for i in range(n):
-            work[i, 0] += shift * diag[i]
-    return cholesky_inplace(work, profile) < 0
+def _factor(band, work, diag, shift, profile):
+    """work = chol(band + shift diag), band kept; True on success."""
+    return cholesky_shifted_into(band, work, profile, diag, shift) < 0
 
 
 @njit(cache=True)
-def _least_shift(band, work, diag, start, precision, n, profile):
+def _least_shift(band, work, diag, start, precision, profile):
     """The least s with band + s diag positive definite, found from above to within the
     fraction ``precision`` (bisection from ``start``, raised fourfold until it works); -1 if
     none up to 1e12. Overwrites ``work``."""
     hi = start
-    while not _factor(band, work, diag, hi, n, profile):
+    while not _factor(band, work, diag, hi, profile):
         hi *= 4.0
         if hi > 1e12:
             return -1.0
     lo = 0.0
     for _ in range(80):
         mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
-        if _factor(band, work, diag, mid, n, profile):
+        if _factor(band, work, diag, mid, profile):
             hi = mid
         else:
             lo = mid
@@ -308,10 +309,10 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
     """
     if _descend_along_mode(x, r, field, energy, 6, system, scratch):
         return True
-    _, _, diag, n, profile = system
+    _, _, diag, _, profile = system
     band, work = scratch[1], scratch[2]
-    least = _least_shift(band, work, diag, shift, 0.1, n, profile)
-    if least < 0.0 or not _factor(band, work, diag, least, n, profile):
+    least = _least_shift(band, work, diag, shift, 0.1, profile)
+    if least < 0.0 or not _factor(band, work, diag, least, profile):
         return False
     return _descend_along_mode(x, r, field, energy, 40, system, scratch)
 
@@ -363,10 +364,10 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
                 continue
         if not math.isfinite(energy):
             return _NAN, it, size
-        if not _factor(band, work, diag, 0.0, n, profile):
+        if not _factor(band, work, diag, 0.0, profile):
             if not tight_shift:
                 shift = max(shift, 1e-6)
-                while not _factor(band, work, diag, shift, n, profile):
+                while not _factor(band, work, diag, shift, profile):
                     shift *= 4.0
                     if shift > 1e12:
                         return _DIVERGED, it, size
@@ -376,10 +377,10 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
                 # crawl, so a fresh shift is within twice the least that makes the tangent
                 # definite; a running one is raised fourfold until it works.
                 if shift == 0.0:
-                    shift = _least_shift(band, work, diag, 1e-6, 1.0, n, profile)
+                    shift = _least_shift(band, work, diag, 1e-6, 1.0, profile)
                     if shift < 0.0:
                         return _DIVERGED, it, size
-                while not _factor(band, work, diag, shift, n, profile):
+                while not _factor(band, work, diag, shift, profile):
                     shift *= 4.0
                     if shift > 1e12:
                         return _DIVERGED, it, size
@@ -485,7 +486,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
         energy = assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws)
         if not math.isfinite(energy):
             return _NAN, it, size, load
-        if not _factor(band, work, diag, 0.0, n, profile):
+        if not _factor(band, work, diag, 0.0, profile):
             return _DIVERGED, it + 1, size, load
         for i in range(n):
             delta[i] = -grad[i]
@@ -643,7 +644,7 @@ def solve(model, loads, opts, certify, out, path):
         d_load = 1.0
         iters = 0
         assemble(x, r, rod, b_prev, 2, grad, band, ws)
-        have_factor = _factor(band, work, diag, 0.0, n, profile)
+        have_factor = _factor(band, work, diag, 0.0, profile)
         plane_ok = True
         tangent_ready = False
         turn_cuts = 0
@@ -701,7 +702,7 @@ def solve(model, loads, opts, certify, out, path):
                     plane_ok = False
                     field_at(b_prev, d_field, load, field)
                     assemble(x, r, rod, field, 2, grad, band, ws)
-                    have_factor = _factor(band, work, diag, 0.0, n, profile)
+                    have_factor = _factor(band, work, diag, 0.0, profile)
                     if iters > opts.max_total_iterations:
                         out.status[k] = MAX_TOTAL
                         break
@@ -819,7 +820,7 @@ def solve(model, loads, opts, certify, out, path):
                 d_load = max(0.5 * trial, opts.min_load_increment)
                 # Refactor the tangent at the restored, converged state for the next predictor.
                 assemble(x, r, rod, field_at(b_prev, d_field, load, field), 2, grad, band, ws)
-                have_factor = _factor(band, work, diag, 0.0, n, profile)
+                have_factor = _factor(band, work, diag, 0.0, profile)
             if iters > opts.max_total_iterations:
                 out.status[k] = MAX_TOTAL
                 break
