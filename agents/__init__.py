@@ -8,6 +8,8 @@ overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult
   (:class:`DE`); ``random``: uniform random search (:class:`RandomSearch`).
 - ``lbfgs``, ``memetic``: multi-start L-BFGS-B on the exact adjoint gradient, and CMA-ES
   polished by it (:mod:`agents.gradient`; a value-and-gradient costs 2 of the budget).
+- ``inverse``: designs proposed by the equilibrium gap (inverse statics at the target shape,
+  no solve) judged and refined on true solves (:mod:`agents.inverse`).
 - ``sac``, ``ppo``: stable-baselines3 policies trained on ``HardMagBeam-v0`` (:mod:`agents.rl`,
   the optional ``rl`` extra; without it, making one raises ImportError with install steps).
 """
@@ -21,13 +23,15 @@ from .cmaes import CMAES
 from .de import DE
 from .ga import GA
 from .gradient import LBFGS, Memetic
+from .inverse import InverseStatics
 from .pso import PSO
 from .random_search import RandomSearch
 from .rl import PPO, SAC
 from .sa import SA
 
 _AGENTS = {
-    cls.name: cls for cls in (GA, PSO, SA, CMAES, DE, RandomSearch, LBFGS, Memetic, SAC, PPO)
+    cls.name: cls
+    for cls in (GA, PSO, SA, CMAES, DE, RandomSearch, LBFGS, Memetic, InverseStatics, SAC, PPO)
 }
 
 
@@ -47,6 +51,7 @@ __all__ = [
     "CMAES",
     "DE",
     "GA",
+    "InverseStatics",
     "LBFGS",
     "PPO",
     "PSO",

@@ -1,0 +1,247 @@
+"""Inverse statics: designs that hold the target in equilibrium, refined on true solves.
+
+The equilibrium gap (:class:`hmenv.physics.gap.EquilibriumGap`) predicts where a design would
+move the beam off its target, to first order, from the equilibrium equations at the target
+shape: microseconds and no solve. This agent lets the gap propose designs and the true solver
+judge them:
+
+1. *Proposals.* Where the magnetization is a set of values along one direction and the fields
+   are fixed (Table 2), the gap is a least-squares form in the segments' values, and the
+   ``candidates`` designs of smallest gap are found exactly among all |levels|^segments of
+   them (a depth-first lattice search, Schnorr-Euchner order, pruned by the k-th best). In every
+   other domain L-BFGS-B minimises the gap over the task's continuous relaxation from
+   ``starts`` random points, and the distinct minima are the proposals, snapped to the levels.
+2. *Judging.* The proposals are solved (one forward solve each, in parallel batches), best gap
+   first, with at most ``share`` of the budget.
+3. *Refining.* From the best solved proposals the gradient agent's local search runs on true
+   solves (:mod:`agents.gradient`): the level search from a set-valued proposal, and from a
+   continuous one the descent in the relaxation, the snap, the polish and the level search.
+   Only a proposal whose solved error is within ``trust`` times the least error the gap
+   predicts for any proposal is refined: further off, the ramp has reached another equilibrium
+   than the one the gap saw, and a local search from there is wasted. Budget left then goes to
+   multi-start L-BFGS-B from random points.
+
+The gap knows neither the ramp nor stability in 3-D: a design may hold the target as an
+equilibrium the ramp from the straight beam does not reach, and the solves rank the proposals
+for that. On Table 3 (a semicircle against the field) the minima of the gap are such designs
+(solved, 50 to 700 times the least error predicted), and the agent is then multi-start
+L-BFGS-B.
+Only the cantilevers in the x-z plane with the whole-node comparison have a gap; on other tasks
+the agent is multi-start L-BFGS-B. Gap evaluations are not charged to the budget (a proposal
+phase costs about a second of wall time, which the history records).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.optimize import minimize
+
+from hmenv.objective import WHOLE, total_error
+from hmenv.physics.gap import EquilibriumGap
+from hmenv.spaces import Discrete, FixedField, bin_centre
+
+from .base import Agent, Callback, RunResult, check_float, check_int
+from .gradient import (
+    GRADIENT_COST,
+    _descend,
+    _distinct_best,
+    _Exhausted,
+    _level_search,
+    _Oracle,
+    _result,
+)
+
+
+def best_lattice_points(a: np.ndarray, basis: np.ndarray, levels: np.ndarray, k: int):
+    """The ``k`` vectors v in levels^s of smallest |a - basis v|^2, with those values, best first.
+
+    ``a`` (p,), ``basis`` (p, s), ``levels`` (l,): exact (a depth-first search over the
+    coordinates in the triangular form of a QR factorisation of ``basis``, trying each
+    coordinate's values nearest first and pruning by the k-th best found). Returns (values
+    (m,), vectors (m, s)), m = min(k, l^s).
+    """
+    q, r = np.linalg.qr(basis)
+    y = q.T @ a
+    base = float(a @ a - y @ y)  # the part of |a|^2 outside the basis' span
+    s = r.shape[1]
+    kept: list[tuple[float, int, np.ndarray]] = []  # a max-heap on the value: (-value, n, v)
+    v = np.zeros(s)
+    count = 0
+
+    def bound() -> float:
+        return -kept[0][0] if len(kept) == k else math.inf
+
+    def visit(i: int, partial: float) -> None:
+        nonlocal count
+        if i < 0:
+            count += 1
+            heapq.heappush(kept, (-partial, count, v.copy()))
+            if len(kept) > k:
+                heapq.heappop(kept)
+            return
+        centre = y[i] - r[i, i + 1 :] @ v[i + 1 :]
+        costs = (centre - r[i, i] * levels) ** 2
+        for j in np.argsort(costs, kind="stable"):
+            if partial + costs[j] >= bound():
+                break
+            v[i] = levels[j]
+            visit(i - 1, partial + costs[j])
+
+    visit(s - 1, 0.0)
+    best = sorted(kept, key=lambda item: (-item[0], item[1]))
+    values = np.array([base - neg for neg, _, _ in best])
+    return values, np.array([vec for _, _, vec in best]).reshape(len(best), s)
+
+
+def equilibrium_gap(task: Any) -> EquilibriumGap | None:
+    """The task's gap, or None where it has none (not a planar cantilever compared node by
+    node)."""
+    if task.comparison != WHOLE:
+        return None
+    try:
+        return EquilibriumGap(task.structure, task.targets)
+    except ValueError:
+        return None
+
+
+def _lattice_proposals(task: Any, gap: EquilibriumGap, count: int) -> np.ndarray | None:
+    """(m, d) designs of the task's own space of smallest gap, exactly, where the domain is a
+    set of values along one direction with every field fixed; None otherwise."""
+    space = task.space
+    domain = space.magnetization
+    if not isinstance(domain, Discrete) or not all(isinstance(f, FixedField) for f in space.fields):
+        return None
+    direction = np.asarray(domain.direction, float)
+    n_el = space.n_elements
+    directions = np.broadcast_to(direction, (n_el, 3))
+    if space.rotations is not None:
+        directions = np.einsum("eij,j->ei", np.asarray(space.rotations), direction)
+    if np.abs(directions[:, 1]).max() > 0.0:
+        return None
+    fields = np.array([f.field for f in space.fields])
+    a, jac = gap.linear_form(fields)
+    segment = space.element_segment()
+    basis = np.zeros((a.size, space.n_segments))
+    for e in np.flatnonzero(segment >= 0):
+        basis[:, segment[e]] += jac[:, e] @ directions[e, [0, 2]]
+    levels = np.asarray(domain.values, float)
+    _, values = best_lattice_points(a, basis, levels, count)
+    index = np.abs(values[..., None] - levels).argmin(axis=-1)
+    return bin_centre(index, len(levels))
+
+
+def _relaxed_proposals(
+    task: Any, gap: EquilibriumGap, starts: int, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """Distinct minima (d,) of the gap over the task's relaxation, best first, from ``starts``
+    random points (L-BFGS-B on its exact gradient, chained through the relaxed decode)."""
+    space = task.relaxed().space
+
+    def fun(u):
+        mag, fields, shear = space.decode_arrays(u[None])
+        g = None if shear is None else shear[0]
+        value, d_m, d_b, d_g = gap.value_and_grad(mag[0], fields[0], g)
+        return value, space.decode_vjp(u, d_m, d_b, d_g if g is not None else None)
+
+    found = []
+    for _ in range(starts):
+        res = minimize(fun, rng.uniform(-1.0, 1.0, task.dimension), jac=True, method="L-BFGS-B",
+                       bounds=[(-1.0, 1.0)] * task.dimension)  # fmt: skip
+        found.append((float(res.fun), res.x))
+    return _distinct_best(found, starts)
+
+
+@dataclass(frozen=True, kw_only=True)
+class InverseStatics(Agent):
+    """Designs proposed by the equilibrium gap, judged and refined on true solves
+    (``agents.make("inverse")``; module docstring).
+
+    Args:
+        candidates: designs the gap proposes in a set-valued domain with fixed fields (the
+            exact best of the lattice); None: as many as ``share`` of the budget pays for.
+        starts: L-BFGS-B runs on the gap in every other domain (their distinct minima are the
+            proposals).
+        share: fraction of the budget the proposals may take, in (0, 1].
+        refined: how many of the best solved proposals the local search starts from.
+        trust: a proposal is refined only if its solved error is at most this many times the
+            least error the gap predicts for any proposal (else the ramp reached another
+            equilibrium than the one the gap saw).
+        iterations, polish_iterations, level_moves, level_batch: as in
+            :class:`agents.LBFGS`.
+    """
+
+    candidates: int | None = None
+    starts: int = 16
+    share: float = 0.6
+    refined: int = 4
+    trust: float = 10.0
+    iterations: int = 30
+    polish_iterations: int = 30
+    level_moves: int = 16
+    level_batch: int = 4
+
+    name: ClassVar[str] = "inverse"
+
+    def __post_init__(self):
+        if self.candidates is not None:
+            check_int("candidates", self.candidates, 1)
+        check_int("starts", self.starts, 1)
+        check_float("share", self.share, 0.0, 1.0, open_low=True)
+        check_int("refined", self.refined, 1)
+        check_float("trust", self.trust, 1.0, math.inf)
+        check_int("iterations", self.iterations, 1)
+        check_int("polish_iterations", self.polish_iterations, 1)
+        check_int("level_moves", self.level_moves, 1)
+        check_int("level_batch", self.level_batch, 1)
+
+    def run(
+        self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+    ) -> RunResult:
+        """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
+        budget = task.budget if budget is None else budget
+        check_int("budget", budget, GRADIENT_COST + 1)
+        check_int("seed", seed, 0)
+        rng = np.random.default_rng(seed)
+        oracle = _Oracle(task, budget, callback)
+        gap = equilibrium_gap(task)
+        try:
+            if gap is not None:
+                self._from_proposals(oracle, gap, rng)
+            while True:
+                _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
+        except _Exhausted:
+            pass
+        return _result(self, seed, oracle)
+
+    def _from_proposals(self, oracle: _Oracle, gap: EquilibriumGap, rng) -> None:
+        task = oracle.task
+        allowed = max(1, int(self.share * oracle.budget))
+        count = allowed if self.candidates is None else min(self.candidates, allowed)
+        lattice = _lattice_proposals(task, gap, count)
+        if lattice is not None:
+            errors = oracle.values(task, lattice)
+            for i in self._trusted(task, gap, lattice, errors):
+                _level_search(oracle, oracle.levels, lattice[i], float(errors[i]), self)
+            return
+        relaxed = _relaxed_proposals(task, gap, self.starts, rng)[:allowed]
+        snapped = np.array([task.space.encode(task.relaxed().space.decode(x)) for x in relaxed])
+        errors = oracle.values(task, snapped)
+        for i in self._trusted(task, gap, snapped, errors):
+            _descend(oracle, relaxed[i], self)
+
+    def _trusted(self, task, gap, X, errors) -> np.ndarray:
+        """Indices of the ``refined`` best solved proposals X (n, d) whose solved ``errors``
+        are within ``trust`` times the least error the gap predicts for any of them, best
+        first."""
+        predicted = min(
+            float(total_error(gap.predicted_nodes(d.magnetization, d.fields, d.shear_modulus),
+                              task.targets))
+            for d in task.space.decode_batch(X[: len(errors)])
+        )  # fmt: skip
+        order = np.argsort(errors, kind="stable")[: self.refined]
+        return order[errors[order] <= self.trust * predicted]

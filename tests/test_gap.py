@@ -1,0 +1,176 @@
+"""The equilibrium gap (inverse statics at the target shape) and the agent built on it."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import agents
+import hmenv
+from agents.inverse import best_lattice_points
+from hmenv.paper import published_design
+from hmenv.physics.gap import EquilibriumGap, kirchhoff_state
+from hmenv.physics.kernels import Rod, assemble, element_workspace
+from hmenv.physics.static import _prepared
+from hmenv.spaces import Discrete
+
+SEVEN_LEVELS = Discrete((-114e3, -76e3, -38e3, 0, 38e3, 76e3, 114e3))  # Table 2's M_x
+
+
+@pytest.fixture(scope="module")
+def solved_table3():
+    """Table 3's beam, the paper's PSO design and its planar equilibrium."""
+    beam = hmenv.paper.beam()
+    design = published_design("table3-pso")
+    return beam, design, hmenv.simulate(beam, design, symmetry="planar")
+
+
+def test_the_kirchhoff_state_of_an_equilibrium_is_the_solved_state(solved_table3):
+    # A uniform field loads no part of the beam with a net force, so the solver's equilibrium
+    # carries no stretch or shear: its rotations follow from its nodes alone.
+    beam, _, result = solved_table3
+    nodes, rotations = kirchhoff_state(beam, result.nodes[0])
+    length = beam.element_lengths().sum()
+    assert np.abs(nodes - result.nodes[0]).max() < 1e-9 * length
+    assert np.abs(rotations - result.rotations[0]).max() < 1e-7
+
+
+def test_the_gap_vanishes_at_a_designs_own_equilibrium(solved_table3):
+    beam, design, result = solved_table3
+    gap = EquilibriumGap(beam, result.nodes)
+    value, *_ = gap.value_and_grad(design.magnetization, design.fields)
+    assert value < 1e-24
+    predicted = gap.predicted_nodes(design.magnetization, design.fields)
+    assert np.abs(predicted - result.nodes).max() < 1e-9 * beam.element_lengths().sum()
+
+
+def test_the_gap_is_the_elastic_newton_step_from_the_target(solved_table3):
+    # Its bilinear decomposition against the step itself: the whole gradient of another
+    # design at the target state, solved densely with the elastic tangent.
+    beam, design, result = solved_table3
+    gap = EquilibriumGap(beam, result.nodes)
+    rng = np.random.default_rng(2)
+    magnetization = design.magnetization * rng.uniform(0.5, 1.5, (beam.n_elements, 1))
+    fields = np.array([[0.021, 0.0, 0.013]])
+    shear = beam.shear_modulus * rng.uniform(0.7, 1.3, beam.n_elements)
+    model, _ = _prepared(beam, True)
+    x, r = kirchhoff_state(beam, result.nodes[0])
+    props = beam.element_properties(shear)
+    n, ws = model.n, element_workspace()
+
+    def gradient(mag, field, properties):
+        g = np.zeros(n)
+        rod = Rod(beam.elements, beam.frames, properties, mag, model.dof, True)
+        assemble(x, r, rod, field, 1, g, np.empty((0, model.bw + 1)), ws)
+        return g
+
+    band = np.zeros((n, model.bw + 1))
+    rod = Rod(beam.elements, beam.frames, beam.element_properties(), 0 * magnetization,
+              model.dof, True)  # fmt: skip
+    assemble(x, r, rod, np.zeros(3), 2, np.zeros(n), band, ws)
+    dense = np.zeros((n, n))
+    for k in range(model.bw + 1):
+        i = np.arange(k, n)
+        dense[i, i - k] = dense[i - k, i] = band[i, k]
+    step = np.linalg.solve(dense, gradient(magnetization, fields[0], props))
+    expected = x - result.nodes[0]
+    for c in (0, 2):
+        free = model.dof[:, c] >= 0
+        expected[free, c] -= step[model.dof[free, c]]
+    offsets = gap.offsets(magnetization, fields, shear)[0]
+    # (the tangent has a stiff shear penalty: a condition number near 1e9)
+    np.testing.assert_allclose(offsets, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+def test_the_gaps_gradient_matches_central_differences(solved_table3):
+    beam, design, result = solved_table3
+    gap = EquilibriumGap(beam, result.nodes)
+    rng = np.random.default_rng(5)
+    m = design.magnetization * rng.uniform(0.5, 1.5, (beam.n_elements, 1))
+    b = np.array([[0.025, 0.0, 0.01]])
+    g = beam.shear_modulus * rng.uniform(0.8, 1.2, beam.n_elements)
+    _, d_m, d_b, d_g = gap.value_and_grad(m, b, g)
+    for array, grad, index, h in ((m, d_m, (4, 2), 10.0), (b, d_b, (0, 0), 1e-6),
+                                  (g, d_g, (7,), 10.0)):  # fmt: skip
+        up, down = array.copy(), array.copy()
+        up[index] += h
+        down[index] -= h
+        plus = [up if a is array else a for a in (m, b, g)]
+        minus = [down if a is array else a for a in (m, b, g)]
+        fd = (gap.value_and_grad(*plus)[0] - gap.value_and_grad(*minus)[0]) / (2 * h)
+        assert grad[index] == pytest.approx(fd, rel=1e-6)
+
+
+def test_the_lattice_search_finds_the_best_points_of_a_brute_force_enumeration():
+    rng = np.random.default_rng(0)
+    basis = rng.normal(size=(12, 4))
+    a = rng.normal(size=12) * 3.0
+    levels = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+    every = np.array(list(itertools.product(levels, repeat=4)))
+    values = ((a - every @ basis.T) ** 2).sum(axis=1)
+    order = np.argsort(values, kind="stable")[:30]
+    found_values, found = best_lattice_points(a, basis, levels, 30)
+    np.testing.assert_allclose(found_values, values[order], rtol=1e-10)
+    np.testing.assert_array_equal(found, every[order])
+
+
+def _planted(domain, segments, seed):
+    base = hmenv.tasks.Task.custom(
+        [lambda x: 0.01 * x**2], [(0.0, 0.0, 20e-3)], domain, segments=segments
+    )
+    planted = base.space.encode(
+        base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
+    )
+    return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted
+
+
+def test_the_inverse_agent_proposes_a_planted_discrete_optimum_first():
+    # The planted design holds the target exactly: its gap is 0, the least of all 16,807.
+    task, planted = _planted(SEVEN_LEVELS, 5, 100)
+    run = agents.make("inverse").run(task, budget=40, seed=0)
+    np.testing.assert_array_equal(run.best_x, planted)
+    assert run.history.n_evaluations[0] <= 24  # found in the first batch of proposals
+
+
+def test_the_inverse_agent_beats_the_papers_best_on_table2_in_300_solves():
+    task = hmenv.tasks.make("table2")
+    run = agents.make("inverse").run(task, budget=300, seed=0)
+    assert run.n_evaluations <= 300
+    assert run.best_error < task.published_error  # 0.34 %; measured 0.18 %
+
+
+@pytest.mark.parametrize("name", ["table3", "swimmer-parabola", "gripper-robot-sine"])
+def test_the_inverse_agent_keeps_the_budget_and_is_deterministic(name):
+    # Table 3 and the swimmer: the gap's proposals over a relaxation; the gripper robot (whose
+    # arms are compared in their own frames) has no gap: multi-start L-BFGS-B alone.
+    task = hmenv.tasks.make(name)
+    first = agents.make("inverse").run(task, budget=25, seed=3)
+    again = agents.make("inverse").run(task, budget=25, seed=3)
+    assert first.n_evaluations <= 25
+    assert first.best_error == again.best_error
+    assert first.best_error == pytest.approx(task.evaluate(first.best_x[None])[0], rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "bad", [{"candidates": 0}, {"starts": 0}, {"share": 0.0}, {"refined": 0}, {"trust": 0.5}]
+)
+def test_the_inverse_agent_refuses_bad_hyperparameters(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        agents.make("inverse", **bad)
+
+
+def test_the_gap_refuses_what_it_cannot_predict(solved_table3):
+    beam, design, result = solved_table3
+    with pytest.raises(ValueError, match="structure"):
+        EquilibriumGap(hmenv.tasks.make("chiral-network").structure, result.nodes)
+    lifted = result.nodes.copy()
+    lifted[0, 3, 1] = 1e-4
+    with pytest.raises(ValueError, match="targets"):
+        EquilibriumGap(beam, lifted)
+    gap = EquilibriumGap(beam, result.nodes)
+    with pytest.raises(ValueError, match="magnetization"):
+        gap.value_and_grad(design.magnetization[:5], design.fields)
+    with pytest.raises(ValueError, match="fields"):
+        gap.value_and_grad(design.magnetization, np.full((1, 3), np.nan))
