@@ -223,7 +223,7 @@ class InverseStatics(Agent):
         allowed = max(1, int(self.share * oracle.budget))
         count = allowed if self.candidates is None else min(self.candidates, allowed)
         lattice = _lattice_proposals(task, gap, count)
-        if lattice is not None:
+        if lattice is not None and oracle.levels is not None:  # a set-valued domain has levels
             errors = oracle.values(task, lattice)
             for i in self._trusted(task, gap, lattice, errors):
                 _level_search(oracle, oracle.levels, lattice[i], float(errors[i]), self)
