@@ -99,9 +99,15 @@ def best_lattice_points(a: np.ndarray, basis: np.ndarray, levels: np.ndarray, k:
 
 
 def equilibrium_gap(task: Any) -> EquilibriumGap | None:
-    """The task's gap, or None where it has none (not a planar cantilever compared node by
-    node)."""
+    """The task's gap, or None where it has none: not a planar cantilever compared node by
+    node, or a design space with magnetizations or fields out of the x-z plane (checked on
+    random designs of it)."""
     if task.comparison != WHOLE:
+        return None
+    mag, fields, _ = task.space.decode_arrays(
+        np.random.default_rng(0).uniform(-1, 1, (8, task.dimension))
+    )
+    if np.abs(mag[..., 1]).max() > 0.0 or np.abs(fields[..., 1]).max() > 0.0:
         return None
     try:
         return EquilibriumGap(task.structure, task.targets)

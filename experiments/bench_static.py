@@ -19,10 +19,13 @@
 * with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): the Table 3
   PSO and random hybrid planar solves above, a 5000-solve CMA-ES search on table3, and the solves
   of given designs (``--designs FILE``, an .npz with X, e.g. the best designs of a long search,
-  which ``--save-sa-designs FILE`` writes), timed in both checkouts, alternating.
+  which ``--save-sa-designs FILE`` writes), timed in both checkouts, alternating; with
+  ``--bursts`` instead, planar solves at 20, 80 and 640 elements in two live processes taking
+  turns at short bursts (:func:`alternate_bursts`, for changes of a few per cent).
 
     python -m experiments.bench_static [--repeats 200] [--batch 200]
-        [--save-reference FILE | --reference FILE] [--base DIR [--designs FILE] [--only-base]]
+        [--save-reference FILE | --reference FILE]
+        [--base DIR [--designs FILE] [--only-base | --bursts]]
     python -m experiments.bench_static --save-sa-designs FILE [--sa-budget 50000]
 
 Compilation is excluded (one warm-up call each). Absolute times depend on the machine and on
@@ -287,6 +290,60 @@ def compare_checkouts(base, designs, rounds=2, cmaes=True, planar=True):
             )
 
 
+_BURST_WORKER = """
+import sys, time
+import hmenv
+from experiments.cases import table3_pso
+cases = {}
+for line in sys.stdin:
+    n, repeats = map(int, line.split())
+    if n not in cases:
+        cases[n] = table3_pso(n)
+        hmenv.simulate(*cases[n], record_path=False, symmetry="planar")
+    beam, design = cases[n]
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        hmenv.simulate(beam, design, record_path=False, symmetry="planar")
+    print((time.perf_counter() - t0) / repeats, flush=True)
+"""
+
+
+def alternate_bursts(base, sizes=(20, 80, 640), rounds=80):
+    """Table 3 PSO planar solves at ``sizes`` elements in ``base`` and in this checkout: one
+    process each, kept alive, taking turns at short bursts (about 2,000 element-solves each,
+    the order swapped every round), so both see the same swings of a shared host; prints
+    the best burst of each and the ratio."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    workers = {}
+    for label, checkout in (("before", base), ("after", here)):
+        env = dict(os.environ, PYTHONPATH=checkout, NUMBA_NUM_THREADS="1")
+        workers[label] = subprocess.Popen(
+            [sys.executable, "-c", _BURST_WORKER], cwd=checkout, env=env, text=True,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        )  # fmt: skip
+    best = {(label, n): np.inf for label in workers for n in sizes}
+    try:
+        for r in range(rounds):
+            for n in sizes:
+                order = ("before", "after") if r % 2 == 0 else ("after", "before")
+                for label in order:
+                    worker = workers[label]
+                    worker.stdin.write(f"{n} {max(1, 2000 // n)}\n")
+                    worker.stdin.flush()
+                    t = float(worker.stdout.readline())
+                    best[label, n] = min(best[label, n], t)
+    finally:
+        for worker in workers.values():
+            worker.stdin.close()
+            worker.wait()
+    for n in sizes:
+        b, a = best["before", n], best["after", n]
+        print(
+            f"Table 3 PSO planar, {n} elements, best of {rounds} bursts: before {1e3 * b:.4f} "
+            f"ms, after {1e3 * a:.4f} ms ({b / a:.3f}x)"
+        )
+
+
 def save_search_designs(path, agent="sa", budget=50_000, keep=50, seed=0):
     """Run ``agent`` on table3 for ``budget`` solves and save the ``keep`` best distinct
     designs it evaluated to ``path`` (an .npz with X (keep, d) and their errors), the designs
@@ -317,6 +374,9 @@ def main(argv=None):
     parser.add_argument("--designs", metavar="FILE")
     parser.add_argument("--only-base", action="store_true", help="only the --base comparison")
     parser.add_argument(
+        "--bursts", action="store_true", help="with --base: alternate short bursts of planar solves"
+    )
+    parser.add_argument(
         "--save-sa-designs", metavar="FILE", help="save the 50 best designs of SA on table3"
     )
     parser.add_argument("--sa-budget", type=int, default=50_000)
@@ -327,6 +387,9 @@ def main(argv=None):
     if args.save_reference:
         np.savez(args.save_reference, **reference_solves())
         print(f"saved {args.save_reference}")
+        return
+    if args.bursts:
+        alternate_bursts(args.base)
         return
     if args.only_base:
         compare_checkouts(args.base, args.designs, cmaes=not args.designs, planar=not args.designs)

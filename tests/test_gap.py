@@ -141,11 +141,17 @@ def test_the_inverse_agent_beats_the_papers_best_on_table2_in_300_solves():
     assert run.best_error < task.published_error  # 0.34 %; measured 0.18 %
 
 
-@pytest.mark.parametrize("name", ["table3", "swimmer-parabola", "gripper-robot-sine"])
+@pytest.mark.parametrize("name", ["table3", "swimmer-parabola", "gripper-robot-sine", "free3d"])
 def test_the_inverse_agent_keeps_the_budget_and_is_deterministic(name):
     # Table 3 and the swimmer: the gap's proposals over a relaxation; the gripper robot (whose
-    # arms are compared in their own frames) has no gap: multi-start L-BFGS-B alone.
-    task = hmenv.tasks.make(name)
+    # arms are compared in their own frames) and a free 3-D magnetization have no gap:
+    # multi-start L-BFGS-B alone.
+    if name == "free3d":
+        from hmenv import suites
+
+        task = suites.make("planted-v1").tasks["free3d-0"]
+    else:
+        task = hmenv.tasks.make(name)
     first = agents.make("inverse").run(task, budget=25, seed=3)
     again = agents.make("inverse").run(task, budget=25, seed=3)
     assert first.n_evaluations <= 25
