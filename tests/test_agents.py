@@ -56,8 +56,9 @@ class Quadratic:
 
 
 def test_registry():
-    # The gradient agents: tests/test_gradient_agents.py; the RL agents: tests/test_rl.py.
-    assert agents.names() == (*ALL, "lbfgs", "memetic", "sac", "ppo")
+    # The gradient agents: tests/test_gradient_agents.py; the inverse agent: tests/test_gap.py;
+    # the RL agents: tests/test_rl.py.
+    assert agents.names() == (*ALL, "lbfgs", "memetic", "inverse", "sac", "ppo")
     for name in ALL:
         agent = agents.make(name)
         assert agent.name == name and isinstance(agent.settings, dict)
