@@ -245,6 +245,13 @@ def test_profile_factor_is_the_full_band_factor_to_the_last_bit(case):
     assert cholesky_inplace(full, full_profile(model.n, model.bw)) == -1
     assert cholesky_inplace(skyline, model.profile) == -1
     assert np.array_equal(full, skyline)
+    # and it is a Cholesky factor: L L^T is the matrix (the band keeps 1 / L_ii)
+    factor, matrix = np.zeros((model.n, model.n)), np.zeros((model.n, model.n))
+    for k in range(model.bw + 1):
+        i = np.arange(k, model.n)
+        factor[i, i - k] = skyline[i, k] if k else 1.0 / skyline[i, 0]
+        matrix[i, i - k] = matrix[i - k, i] = band[i, k]
+    np.testing.assert_allclose(factor @ factor.T, matrix, rtol=0, atol=1e-13 * np.abs(matrix).max())
     a, b = rng.normal(size=(2, model.n))
     a2, b2 = a.copy(), b.copy()
     cholesky_solve2_inplace(full, full_profile(model.n, model.bw), a, b)

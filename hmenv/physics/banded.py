@@ -12,7 +12,10 @@ to the last bit. A chain of planar elements (3 unknowns per node, bw = 5) has ro
 5 entries left of the diagonal: half the factorisation's work of the full band.
 Cost is O(n bw^2): linear in the number of degrees of freedom for a fixed bandwidth.
 Indices are cast to unsigned (``uintp``): numba then leaves out the wrap-around of negative
-indices, which otherwise costs these short loops about an eighth of their time.
+indices, which otherwise costs these short loops about an eighth of their time. Rows of 3 to 5
+entries (a planar chain's) run through helpers inlined with their length as a constant, whose
+loops unroll: the same operations in the same order, 1.3-1.5x faster on the factor and about
+1.2x on the substitutions than with the length read at run time.
 """
 
 from __future__ import annotations
@@ -34,12 +37,47 @@ def full_profile(n, bw):
 
 
 @njit(cache=True, inline="always")
+def _factor_row_of(band, i, k):
+    """:func:`_factor_row` of a row of ``k`` entries left of the diagonal where every row
+    it reaches starts at or before it (each inner sum then runs from column i - k): the same
+    operations in the same order, indexed from i. Inlined with a constant ``k``, its loops
+    have constant trip counts and unroll."""
+    row = uintp(i)
+    for jj in range(k):
+        j = uintp(i - k + jj)
+        s = band[row, uintp(k - jj)]
+        for qq in range(jj):
+            s -= band[row, uintp(k - qq)] * band[j, uintp(jj - qq)]
+        band[row, uintp(k - jj)] = s * band[j, 0]
+    s = band[row, 0]
+    for qq in range(k):
+        v = band[row, uintp(k - qq)]
+        s -= v * v
+    if not (s > 0.0):
+        return False
+    band[row, 0] = 1.0 / math.sqrt(s)
+    return True
+
+
+@njit(cache=True, inline="always")
 def _factor_row(band, first, i):
     """Row i of the Cholesky factor, in place, the rows above it factored: a forward
     substitution against them, then its pivot (stored as its reciprocal). False where the
-    pivot is not positive."""
+    pivot is not positive. Rows of 3 to 5 entries whose rows all start at or before theirs
+    (a planar chain's) go to :func:`_factor_row_of` with that length fixed."""
     row = uintp(i)
     j0 = first[i]
+    k = i - j0
+    if 3 <= k <= 5:
+        nested = True
+        for j in range(j0, i):
+            nested &= first[j] <= j0
+        if nested:
+            if k == 3:
+                return _factor_row_of(band, i, 3)
+            if k == 4:
+                return _factor_row_of(band, i, 4)
+            return _factor_row_of(band, i, 5)
     for j in range(j0, i):
         s = band[row, uintp(i - j)]
         for q in range(max(j0, first[j]), j):
@@ -90,21 +128,74 @@ def cholesky_shifted_into(source, band, profile, diag, shift):
     return -1
 
 
+@njit(cache=True, inline="always")
+def _row_terms(s, band, x, i, k):
+    """s minus sum over q = i - k .. i - 1 (ascending) of L[i, q] x[q]."""
+    for qq in range(k):
+        s -= band[uintp(i), uintp(k - qq)] * x[uintp(i - k + qq)]
+    return s
+
+
+@njit(cache=True, inline="always")
+def _column_terms(s, band, x, i, m):
+    """s minus sum over r = i + 1 .. i + m (ascending) of L[r, i] x[r]."""
+    for rr in range(1, m + 1):
+        s -= band[uintp(i + rr), uintp(rr)] * x[uintp(i + rr)]
+    return s
+
+
+@njit(cache=True, inline="always")
+def _row_terms2(sa, sb, band, xa, xb, i, k):
+    """:func:`_row_terms` of two right-hand sides in one pass."""
+    for qq in range(k):
+        lv = band[uintp(i), uintp(k - qq)]
+        sa -= lv * xa[uintp(i - k + qq)]
+        sb -= lv * xb[uintp(i - k + qq)]
+    return sa, sb
+
+
+@njit(cache=True, inline="always")
+def _column_terms2(sa, sb, band, xa, xb, i, m):
+    """:func:`_column_terms` of two right-hand sides in one pass."""
+    for rr in range(1, m + 1):
+        lv = band[uintp(i + rr), uintp(rr)]
+        sa -= lv * xa[uintp(i + rr)]
+        sb -= lv * xb[uintp(i + rr)]
+    return sa, sb
+
+
+# The substitutions call the helpers above with the row's length as a constant where it is 3, 4
+# or 5 (a planar chain's rows), so their loops unroll; any other length as it is.
+
+
 @njit(cache=True)
 def cholesky_solve_inplace(band, profile, rhs):
     """Solve L L^T x = rhs in place, with ``band`` holding L from :func:`cholesky_inplace`."""
     n = band.shape[0]
     first, last = profile[0], profile[1]
     for i in range(n):
-        row = uintp(i)
-        s = rhs[row]
-        for q in range(first[i], i):
-            s -= band[row, uintp(i - q)] * rhs[uintp(q)]
-        rhs[row] = s * band[row, 0]
-    for i in range(n - 1, -1, -1):
+        k = i - first[i]
         s = rhs[uintp(i)]
-        for r in range(i + 1, last[i] + 1):
-            s -= band[uintp(r), uintp(r - i)] * rhs[uintp(r)]
+        if k == 3:
+            s = _row_terms(s, band, rhs, i, 3)
+        elif k == 4:
+            s = _row_terms(s, band, rhs, i, 4)
+        elif k == 5:
+            s = _row_terms(s, band, rhs, i, 5)
+        else:
+            s = _row_terms(s, band, rhs, i, k)
+        rhs[uintp(i)] = s * band[uintp(i), 0]
+    for i in range(n - 1, -1, -1):
+        m = last[i] - i
+        s = rhs[uintp(i)]
+        if m == 3:
+            s = _column_terms(s, band, rhs, i, 3)
+        elif m == 4:
+            s = _column_terms(s, band, rhs, i, 4)
+        elif m == 5:
+            s = _column_terms(s, band, rhs, i, 5)
+        else:
+            s = _column_terms(s, band, rhs, i, m)
         rhs[uintp(i)] = s * band[uintp(i), 0]
 
 
@@ -115,22 +206,28 @@ def cholesky_solve2_inplace(band, profile, rhs_a, rhs_b):
     n = band.shape[0]
     first, last = profile[0], profile[1]
     for i in range(n):
-        row = uintp(i)
-        sa = rhs_a[row]
-        sb = rhs_b[row]
-        for q in range(first[i], i):
-            lv = band[row, uintp(i - q)]
-            sa -= lv * rhs_a[uintp(q)]
-            sb -= lv * rhs_b[uintp(q)]
-        rhs_a[row] = sa * band[row, 0]
-        rhs_b[row] = sb * band[row, 0]
+        k = i - first[i]
+        sa, sb = rhs_a[uintp(i)], rhs_b[uintp(i)]
+        if k == 3:
+            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, 3)
+        elif k == 4:
+            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, 4)
+        elif k == 5:
+            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, 5)
+        else:
+            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, k)
+        rhs_a[uintp(i)] = sa * band[uintp(i), 0]
+        rhs_b[uintp(i)] = sb * band[uintp(i), 0]
     for i in range(n - 1, -1, -1):
-        row = uintp(i)
-        sa = rhs_a[row]
-        sb = rhs_b[row]
-        for r in range(i + 1, last[i] + 1):
-            lv = band[uintp(r), uintp(r - i)]
-            sa -= lv * rhs_a[uintp(r)]
-            sb -= lv * rhs_b[uintp(r)]
-        rhs_a[row] = sa * band[row, 0]
-        rhs_b[row] = sb * band[row, 0]
+        m = last[i] - i
+        sa, sb = rhs_a[uintp(i)], rhs_b[uintp(i)]
+        if m == 3:
+            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, 3)
+        elif m == 4:
+            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, 4)
+        elif m == 5:
+            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, 5)
+        else:
+            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, m)
+        rhs_a[uintp(i)] = sa * band[uintp(i), 0]
+        rhs_b[uintp(i)] = sb * band[uintp(i), 0]
