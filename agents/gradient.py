@@ -351,31 +351,38 @@ class Memetic(Agent):
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        from .cmaes import CMAES
-
         budget = task.budget if budget is None else budget
         check_int("budget", budget, GRADIENT_COST + 2)
         check_int("seed", seed, 0)
         oracle = _Oracle(task, budget, callback)
-        seen: list[tuple[float, np.ndarray]] = []
-
-        def keep(_, X, errors, state):
-            seen.extend((float(e), x.copy()) for x, e in zip(X, errors, strict=True))
-            oracle.used += X.shape[0]
-            oracle.record(X, np.asarray(errors, float), scored=True)
-            return oracle.stopped
-
-        CMAES().run(task, budget=max(1, int(self.global_share * budget)), seed=seed, callback=keep)
-        rng = np.random.default_rng(seed)
-        starts = _distinct_best(seen, self.polished)
         try:
-            for x in starts:
-                _descend(oracle, x if oracle.levels is None else oracle.levels.to_relaxed(x), self)
-            while True:
-                _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
+            memetic_search(oracle, self, seed)
         except _Exhausted:
             pass
         return _result(self, seed, oracle)
+
+
+def memetic_search(oracle: _Oracle, agent: Any, seed: int) -> None:
+    """:class:`Memetic`'s search on the budget ``oracle`` has left, with the ``agent``'s
+    ``global_share``, ``polished`` and local-run settings; ends by raising _Exhausted."""
+    from .cmaes import CMAES
+
+    task = oracle.task
+    seen: list[tuple[float, np.ndarray]] = []
+
+    def keep(_, X, errors, state):
+        seen.extend((float(e), x.copy()) for x, e in zip(X, errors, strict=True))
+        oracle.used += X.shape[0]
+        oracle.record(X, np.asarray(errors, float), scored=True)
+        return oracle.stopped
+
+    left = oracle.budget - oracle.used
+    CMAES().run(task, budget=max(1, int(agent.global_share * left)), seed=seed, callback=keep)
+    rng = np.random.default_rng(seed)
+    for x in _distinct_best(seen, agent.polished):
+        _descend(oracle, x if oracle.levels is None else oracle.levels.to_relaxed(x), agent)
+    while True:
+        _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), agent)
 
 
 def _has_levels(task: Any) -> bool:

@@ -19,16 +19,16 @@ judge them:
    Only a proposal whose solved error is within ``trust`` times the least error the gap
    predicts for any proposal is refined: further off, the ramp has reached another equilibrium
    than the one the gap saw, and a local search from there is wasted. Budget left then goes to
-   multi-start L-BFGS-B from random points.
+   multi-start L-BFGS-B from random points; where no proposal is trusted (or the task has no
+   gap), to the memetic agent's search (:func:`agents.gradient.memetic_search`).
 
 The gap knows neither the ramp nor stability in 3-D: a design may hold the target as an
 equilibrium the ramp from the straight beam does not reach, and the solves rank the proposals
 for that. On Table 3 (a semicircle against the field) the minima of the gap are such designs
-(solved, 50 to 700 times the least error predicted), and the agent is then multi-start
-L-BFGS-B.
-Only the cantilevers in the x-z plane with the whole-node comparison have a gap; on other tasks
-the agent is multi-start L-BFGS-B. Gap evaluations are not charged to the budget (a proposal
-phase costs about a second of wall time, which the history records).
+(solved, 50 to 700 times the least error predicted), and the agent is then the memetic
+agent. Only the cantilevers in the x-z plane with the whole-node comparison have a gap; on
+other tasks the agent is the memetic agent too. Gap evaluations are not charged to the
+budget (a proposal phase costs about a second of wall time, which the history records).
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ from .gradient import (
     _level_search,
     _Oracle,
     _result,
+    memetic_search,
 )
 
 
@@ -177,6 +178,8 @@ class InverseStatics(Agent):
         trust: a proposal is refined only if its solved error is at most this many times the
             least error the gap predicts for any proposal (else the ramp reached another
             equilibrium than the one the gap saw).
+        global_share, polished: the memetic search's (:class:`agents.Memetic`), where no
+            proposal is trusted or the task has no gap.
         iterations, polish_iterations, level_moves, level_batch: as in
             :class:`agents.LBFGS`.
     """
@@ -186,6 +189,8 @@ class InverseStatics(Agent):
     share: float = 0.6
     refined: int = 4
     trust: float = 10.0
+    global_share: float = 0.4
+    polished: int = 4
     iterations: int = 30
     polish_iterations: int = 30
     level_moves: int = 16
@@ -200,6 +205,8 @@ class InverseStatics(Agent):
         check_float("share", self.share, 0.0, 1.0, open_low=True)
         check_int("refined", self.refined, 1)
         check_float("trust", self.trust, 1.0, math.inf)
+        check_float("global_share", self.global_share, 0.0, 0.99, open_low=True)
+        check_int("polished", self.polished, 1)
         check_int("iterations", self.iterations, 1)
         check_int("polish_iterations", self.polish_iterations, 1)
         check_int("level_moves", self.level_moves, 1)
@@ -216,29 +223,33 @@ class InverseStatics(Agent):
         oracle = _Oracle(task, budget, callback)
         gap = equilibrium_gap(task)
         try:
-            if gap is not None:
-                self._from_proposals(oracle, gap, rng)
+            if gap is None or not self._from_proposals(oracle, gap, rng):
+                memetic_search(oracle, self, seed)
             while True:
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
         except _Exhausted:
             pass
         return _result(self, seed, oracle)
 
-    def _from_proposals(self, oracle: _Oracle, gap: EquilibriumGap, rng) -> None:
+    def _from_proposals(self, oracle: _Oracle, gap: EquilibriumGap, rng) -> bool:
+        """Solve the gap's proposals and refine the trusted ones; False if none was."""
         task = oracle.task
         allowed = max(1, int(self.share * oracle.budget))
         count = allowed if self.candidates is None else min(self.candidates, allowed)
         lattice = _lattice_proposals(task, gap, count)
         if lattice is not None and oracle.levels is not None:  # a set-valued domain has levels
             errors = oracle.values(task, lattice)
-            for i in self._trusted(task, gap, lattice, errors):
+            trusted = self._trusted(task, gap, lattice, errors)
+            for i in trusted:
                 _level_search(oracle, oracle.levels, lattice[i], float(errors[i]), self)
-            return
+            return trusted.size > 0
         relaxed = _relaxed_proposals(task, gap, self.starts, rng)[:allowed]
         snapped = np.array([task.space.encode(task.relaxed().space.decode(x)) for x in relaxed])
         errors = oracle.values(task, snapped)
-        for i in self._trusted(task, gap, snapped, errors):
+        trusted = self._trusted(task, gap, snapped, errors)
+        for i in trusted:
             _descend(oracle, relaxed[i], self)
+        return trusted.size > 0
 
     def _trusted(self, task, gap, X, errors) -> np.ndarray:
         """Indices of the ``refined`` best solved proposals X (n, d) whose solved ``errors``
