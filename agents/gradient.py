@@ -254,6 +254,13 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: Any, relax: bool = True) ->
     _level_search(oracle, levels, snapped, error, agent)
 
 
+def check_local_settings(agent: Any) -> None:
+    """ValueError naming the field unless the ``agent``'s local-run settings (``iterations``,
+    ``polish_iterations``, ``level_moves``, ``level_batch``) are ints >= 1."""
+    for name in ("iterations", "polish_iterations", "level_moves", "level_batch"):
+        check_int(name, getattr(agent, name), 1)
+
+
 def _result(agent: Agent, seed: int, oracle: _Oracle) -> RunResult:
     if oracle.best_x is None:
         raise RuntimeError(f"{agent.name}: the budget paid for no scored design")
@@ -290,10 +297,7 @@ class LBFGS(Agent):
     name: ClassVar[str] = "lbfgs"
 
     def __post_init__(self):
-        check_int("iterations", self.iterations, 1)
-        check_int("polish_iterations", self.polish_iterations, 1)
-        check_int("level_moves", self.level_moves, 1)
-        check_int("level_batch", self.level_batch, 1)
+        check_local_settings(self)
         if not isinstance(self.relax, bool):
             raise ValueError(f"relax: expected a bool, got {self.relax!r}")
 
@@ -342,10 +346,7 @@ class Memetic(Agent):
     def __post_init__(self):
         check_float("global_share", self.global_share, 0.0, 0.99, open_low=True)
         check_int("polished", self.polished, 1)
-        check_int("iterations", self.iterations, 1)
-        check_int("polish_iterations", self.polish_iterations, 1)
-        check_int("level_moves", self.level_moves, 1)
-        check_int("level_batch", self.level_batch, 1)
+        check_local_settings(self)
 
     def run(
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None

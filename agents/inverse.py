@@ -54,6 +54,7 @@ from .gradient import (
     _level_search,
     _Oracle,
     _result,
+    check_local_settings,
     memetic_search,
 )
 
@@ -207,10 +208,7 @@ class InverseStatics(Agent):
         check_float("trust", self.trust, 1.0, math.inf)
         check_float("global_share", self.global_share, 0.0, 0.99, open_low=True)
         check_int("polished", self.polished, 1)
-        check_int("iterations", self.iterations, 1)
-        check_int("polish_iterations", self.polish_iterations, 1)
-        check_int("level_moves", self.level_moves, 1)
-        check_int("level_batch", self.level_batch, 1)
+        check_local_settings(self)
 
     def run(
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None

@@ -25,6 +25,7 @@ __all__ = [
     "hybrid_magnetization",
     "paper_beam",
     "paper_targets",
+    "planted_cantilever_task",
     "published_design",
     "semicircle",
 ]
@@ -68,3 +69,15 @@ def design_with_a_gradient(task, rng, tries: int = 20):
         if np.isfinite(grads).all():
             break
     return x, errors, grads
+
+
+def planted_cantilever_task(domain, segments, seed):
+    """(task, planted): a cantilever task in ``domain`` (B = 20 mT along z) whose target is the
+    shape of ``planted``, a design of its own space drawn with ``seed``: its error is 0."""
+    base = hmenv.tasks.Task.custom(
+        [lambda x: 0.01 * x**2], [(0.0, 0.0, 20e-3)], domain, segments=segments
+    )
+    planted = base.space.encode(
+        base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
+    )
+    return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted

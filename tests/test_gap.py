@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from helpers import planted_cantilever_task
 
 import agents
 import hmenv
@@ -116,19 +117,9 @@ def test_the_lattice_search_finds_the_best_points_of_a_brute_force_enumeration()
     np.testing.assert_array_equal(found, every[order])
 
 
-def _planted(domain, segments, seed):
-    base = hmenv.tasks.Task.custom(
-        [lambda x: 0.01 * x**2], [(0.0, 0.0, 20e-3)], domain, segments=segments
-    )
-    planted = base.space.encode(
-        base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
-    )
-    return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted
-
-
 def test_the_inverse_agent_proposes_a_planted_discrete_optimum_first():
     # The planted design holds the target exactly: its gap is 0, the least of all 16,807.
-    task, planted = _planted(SEVEN_LEVELS, 5, 100)
+    task, planted = planted_cantilever_task(SEVEN_LEVELS, 5, 100)
     run = agents.make("inverse").run(task, budget=40, seed=0)
     np.testing.assert_array_equal(run.best_x, planted)
     assert run.history.n_evaluations[0] <= 24  # found in the first batch of proposals

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import planted_cantilever_task
 
 import agents
 import hmenv
@@ -77,21 +78,10 @@ def test_memetic_refuses_bad_hyperparameters(bad):
         agents.make("memetic", **bad)
 
 
-def _planted_task(domain, segments, seed):
-    """A cantilever task in ``domain`` whose target is the shape of one of its designs."""
-    base = hmenv.tasks.Task.custom(
-        [lambda x: 0.01 * x**2], [(0.0, 0.0, 20e-3)], domain, segments=segments
-    )
-    planted = base.space.encode(
-        base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
-    )
-    return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted
-
-
 def test_the_level_moves_are_the_one_and_two_coordinate_neighbours_best_ranked_first():
     from agents.gradient import _Levels
 
-    task, x = _planted_task(Hybrid(), 4, 0)  # 4 segments: (set |M|, angle) each
+    task, x = planted_cantilever_task(Hybrid(), 4, 0)  # 4 segments: (set |M|, angle) each
     levels = _Levels(task)
     gradient = np.random.default_rng(1).normal(size=task.dimension)
     moves = levels.moves(x, 0.01, gradient, limit=10_000)
@@ -120,7 +110,7 @@ def test_lbfgs_finds_a_planted_discrete_optimum():
     # Five segments of Table 2's seven levels: 16,807 designs, one of error 0. The level search
     # after the snap reaches it from every start tried (measured: seeds 0-2); random search
     # and CMA-ES at the same budget stay at 1.6-2.9 %.
-    task, planted = _planted_task(SEVEN_LEVELS, 5, 100)
+    task, planted = planted_cantilever_task(SEVEN_LEVELS, 5, 100)
     assert task.evaluate(planted[None])[0] < 1e-12
     for seed in (0, 1):
         run = agents.make("lbfgs").run(task, budget=400, seed=seed)
@@ -134,7 +124,7 @@ def test_the_level_search_ends_where_no_one_or_two_level_move_helps():
     # every move of one or two segments, enumerated here independently of the agent.
     import itertools
 
-    task, planted = _planted_task(SEVEN_LEVELS, 5, 101)
+    task, planted = planted_cantilever_task(SEVEN_LEVELS, 5, 101)
     run = agents.make("lbfgs", level_moves=10_000).run(task, budget=600, seed=0)
     assert run.best_error > 1e-3  # not the planted design: a real local optimum
     centres = -1.0 + (2.0 * np.arange(7) + 1.0) / 7

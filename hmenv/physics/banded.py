@@ -164,8 +164,52 @@ def _column_terms2(sa, sb, band, xa, xb, i, m):
     return sa, sb
 
 
-# The substitutions call the helpers above with the row's length as a constant where it is 3, 4
-# or 5 (a planar chain's rows), so their loops unroll; any other length as it is.
+# The substitutions reach the helpers above through these, with the row's length as a constant
+# where it is 3, 4 or 5 (a planar chain's rows), so their loops unroll; any other length as it is.
+
+
+@njit(cache=True, inline="always")
+def _row_terms_at(s, band, x, i, k):
+    if k == 3:
+        return _row_terms(s, band, x, i, 3)
+    if k == 4:
+        return _row_terms(s, band, x, i, 4)
+    if k == 5:
+        return _row_terms(s, band, x, i, 5)
+    return _row_terms(s, band, x, i, k)
+
+
+@njit(cache=True, inline="always")
+def _column_terms_at(s, band, x, i, m):
+    if m == 3:
+        return _column_terms(s, band, x, i, 3)
+    if m == 4:
+        return _column_terms(s, band, x, i, 4)
+    if m == 5:
+        return _column_terms(s, band, x, i, 5)
+    return _column_terms(s, band, x, i, m)
+
+
+@njit(cache=True, inline="always")
+def _row_terms2_at(sa, sb, band, xa, xb, i, k):
+    if k == 3:
+        return _row_terms2(sa, sb, band, xa, xb, i, 3)
+    if k == 4:
+        return _row_terms2(sa, sb, band, xa, xb, i, 4)
+    if k == 5:
+        return _row_terms2(sa, sb, band, xa, xb, i, 5)
+    return _row_terms2(sa, sb, band, xa, xb, i, k)
+
+
+@njit(cache=True, inline="always")
+def _column_terms2_at(sa, sb, band, xa, xb, i, m):
+    if m == 3:
+        return _column_terms2(sa, sb, band, xa, xb, i, 3)
+    if m == 4:
+        return _column_terms2(sa, sb, band, xa, xb, i, 4)
+    if m == 5:
+        return _column_terms2(sa, sb, band, xa, xb, i, 5)
+    return _column_terms2(sa, sb, band, xa, xb, i, m)
 
 
 @njit(cache=True)
@@ -174,28 +218,10 @@ def cholesky_solve_inplace(band, profile, rhs):
     n = band.shape[0]
     first, last = profile[0], profile[1]
     for i in range(n):
-        k = i - first[i]
-        s = rhs[uintp(i)]
-        if k == 3:
-            s = _row_terms(s, band, rhs, i, 3)
-        elif k == 4:
-            s = _row_terms(s, band, rhs, i, 4)
-        elif k == 5:
-            s = _row_terms(s, band, rhs, i, 5)
-        else:
-            s = _row_terms(s, band, rhs, i, k)
+        s = _row_terms_at(rhs[uintp(i)], band, rhs, i, i - first[i])
         rhs[uintp(i)] = s * band[uintp(i), 0]
     for i in range(n - 1, -1, -1):
-        m = last[i] - i
-        s = rhs[uintp(i)]
-        if m == 3:
-            s = _column_terms(s, band, rhs, i, 3)
-        elif m == 4:
-            s = _column_terms(s, band, rhs, i, 4)
-        elif m == 5:
-            s = _column_terms(s, band, rhs, i, 5)
-        else:
-            s = _column_terms(s, band, rhs, i, m)
+        s = _column_terms_at(rhs[uintp(i)], band, rhs, i, last[i] - i)
         rhs[uintp(i)] = s * band[uintp(i), 0]
 
 
@@ -206,28 +232,12 @@ def cholesky_solve2_inplace(band, profile, rhs_a, rhs_b):
     n = band.shape[0]
     first, last = profile[0], profile[1]
     for i in range(n):
-        k = i - first[i]
-        sa, sb = rhs_a[uintp(i)], rhs_b[uintp(i)]
-        if k == 3:
-            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, 3)
-        elif k == 4:
-            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, 4)
-        elif k == 5:
-            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, 5)
-        else:
-            sa, sb = _row_terms2(sa, sb, band, rhs_a, rhs_b, i, k)
-        rhs_a[uintp(i)] = sa * band[uintp(i), 0]
-        rhs_b[uintp(i)] = sb * band[uintp(i), 0]
+        row = uintp(i)
+        sa, sb = _row_terms2_at(rhs_a[row], rhs_b[row], band, rhs_a, rhs_b, i, i - first[i])
+        rhs_a[row] = sa * band[row, 0]
+        rhs_b[row] = sb * band[row, 0]
     for i in range(n - 1, -1, -1):
-        m = last[i] - i
-        sa, sb = rhs_a[uintp(i)], rhs_b[uintp(i)]
-        if m == 3:
-            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, 3)
-        elif m == 4:
-            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, 4)
-        elif m == 5:
-            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, 5)
-        else:
-            sa, sb = _column_terms2(sa, sb, band, rhs_a, rhs_b, i, m)
-        rhs_a[uintp(i)] = sa * band[uintp(i), 0]
-        rhs_b[uintp(i)] = sb * band[uintp(i), 0]
+        row = uintp(i)
+        sa, sb = _column_terms2_at(rhs_a[row], rhs_b[row], band, rhs_a, rhs_b, i, last[i] - i)
+        rhs_a[row] = sa * band[row, 0]
+        rhs_b[row] = sb * band[row, 0]
