@@ -97,6 +97,7 @@ class EquilibriumGap:
         self.shear_modulus = np.broadcast_to(np.asarray(structure.shear_modulus, float), (n_el,))
         ws = element_workspace()
         band = np.empty((n, model.bw + 1))
+        no_band = np.empty((0, model.bw + 1))  # a gradient-only assembly writes no tangent
         steps = targets.shape[0]
         # Predicted node offsets: x - x_target = offset - elastic @ s - sum magnetic M B.
         self.offset = np.zeros((steps, n_nodes, 3))
@@ -123,7 +124,7 @@ class EquilibriumGap:
                 alone[np.arange(n_el) != e, STIFFNESS_COLUMNS] = 0.0
                 g = np.zeros(n)
                 rod = Rod(structure.elements, structure.frames, alone, zero, model.dof, True)
-                assemble(x, r, rod, np.zeros(3), 1, g, band[:0], ws)
+                assemble(x, r, rod, np.zeros(3), 1, g, no_band, ws)
                 displacement(g, self.elastic[k, :, :, e])
                 for i, mc in enumerate(_IN_PLANE):
                     unit = zero.copy()
