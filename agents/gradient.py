@@ -254,6 +254,22 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: Any, relax: bool = True) ->
     _level_search(oracle, levels, snapped, error, agent)
 
 
+def start_run(task: Any, budget: int | None, seed: int, callback, least: int) -> _Oracle:
+    """The oracle of a run of ``budget`` solves (None: the task's), at least ``least``; checks
+    the budget and the seed."""
+    budget = task.budget if budget is None else budget
+    check_int("budget", budget, least)
+    check_int("seed", seed, 0)
+    return _Oracle(task, budget, callback)
+
+
+def check_memetic_settings(agent: Any) -> None:
+    """ValueError naming the field unless the ``agent``'s ``global_share`` is in (0, 0.99]
+    and ``polished`` an int >= 1."""
+    check_float("global_share", agent.global_share, 0.0, 0.99, open_low=True)
+    check_int("polished", agent.polished, 1)
+
+
 def check_local_settings(agent: Any) -> None:
     """ValueError naming the field unless the ``agent``'s local-run settings (``iterations``,
     ``polish_iterations``, ``level_moves``, ``level_batch``) are ints >= 1."""
@@ -305,11 +321,8 @@ class LBFGS(Agent):
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        budget = task.budget if budget is None else budget
-        check_int("budget", budget, GRADIENT_COST + 1)
-        check_int("seed", seed, 0)
+        oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 1)
         rng = np.random.default_rng(seed)
-        oracle = _Oracle(task, budget, callback)
         try:
             while True:
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self, self.relax)
@@ -344,18 +357,14 @@ class Memetic(Agent):
     name: ClassVar[str] = "memetic"
 
     def __post_init__(self):
-        check_float("global_share", self.global_share, 0.0, 0.99, open_low=True)
-        check_int("polished", self.polished, 1)
+        check_memetic_settings(self)
         check_local_settings(self)
 
     def run(
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        budget = task.budget if budget is None else budget
-        check_int("budget", budget, GRADIENT_COST + 2)
-        check_int("seed", seed, 0)
-        oracle = _Oracle(task, budget, callback)
+        oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 2)
         try:
             memetic_search(oracle, self, seed)
         except _Exhausted:

@@ -55,7 +55,9 @@ from .gradient import (
     _Oracle,
     _result,
     check_local_settings,
+    check_memetic_settings,
     memetic_search,
+    start_run,
 )
 
 
@@ -206,19 +208,15 @@ class InverseStatics(Agent):
         check_float("share", self.share, 0.0, 1.0, open_low=True)
         check_int("refined", self.refined, 1)
         check_float("trust", self.trust, 1.0, math.inf)
-        check_float("global_share", self.global_share, 0.0, 0.99, open_low=True)
-        check_int("polished", self.polished, 1)
+        check_memetic_settings(self)
         check_local_settings(self)
 
     def run(
         self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        budget = task.budget if budget is None else budget
-        check_int("budget", budget, GRADIENT_COST + 1)
-        check_int("seed", seed, 0)
+        oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 1)
         rng = np.random.default_rng(seed)
-        oracle = _Oracle(task, budget, callback)
         gap = equilibrium_gap(task)
         try:
             if gap is None or not self._from_proposals(oracle, gap, rng):
