@@ -63,13 +63,13 @@ def test_the_gap_is_the_elastic_newton_step_from_the_target(solved_table3):
 
     def gradient(mag, field, properties):
         g = np.zeros(n)
-        rod = Rod(beam.elements, beam.frames, properties, mag, model.dof, True)
+        rod = Rod(beam.elements, beam.frames, properties, mag, model.dof, True, False)
         assemble(x, r, rod, field, 1, g, np.empty((0, model.bw + 1)), ws)
         return g
 
     band = np.zeros((n, model.bw + 1))
     rod = Rod(beam.elements, beam.frames, beam.element_properties(), 0 * magnetization,
-              model.dof, True)  # fmt: skip
+              model.dof, True, False)  # fmt: skip
     assemble(x, r, rod, np.zeros(3), 2, np.zeros(n), band, ws)
     dense = np.zeros((n, n))
     for k in range(model.bw + 1):

@@ -218,7 +218,7 @@ def _tangent_band(structure, design, planar):
     r = np.stack([exp_map(rng.normal(size=3) * along) for _ in range(structure.n_nodes)])
     x = structure.nodes + 1e-4 * rng.normal(size=structure.nodes.shape) * [1, along[0], 1]
     rod = Rod(structure.elements, structure.frames, structure.element_properties(),
-              design.magnetization, model.dof, planar)  # fmt: skip
+              design.magnetization, model.dof, planar, False)  # fmt: skip
     band = np.empty((model.n, model.bw + 1))
     field = np.array([0.02, 0.0, -0.01])
     assemble(x, r, rod, field, 2, np.empty(model.n), band, element_workspace())
@@ -292,7 +292,7 @@ def test_magnetic_gradient_is_the_field_part_of_the_assembled_gradient(planar):
     dofs = DofMap.of(beam, planar=planar)
     props = beam.element_properties()
     ws = element_workspace()
-    rod = Rod(beam.elements, beam.frames, props, mag, dofs.index, planar)
+    rod = Rod(beam.elements, beam.frames, props, mag, dofs.index, planar, False)
     grads = []
     for b in (field, np.zeros(3)):
         g = np.empty(dofs.n_dofs)

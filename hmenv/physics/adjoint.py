@@ -94,7 +94,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
         planar = symmetric and not result.left_plane[k] and not dloss[k, :, 1].any()
         model = _prepared(structure, planar)[0]  # the solver's cached DOF numbering
         rod = Rod(structure.elements, structure.frames, props, design.magnetization, model.dof,
-                  planar)  # fmt: skip
+                  planar, False)  # fmt: skip
         x = np.ascontiguousarray(result.nodes[k])
         r = np.ascontiguousarray(result.rotations[k])
         field = np.ascontiguousarray(design.fields[k], float)

@@ -106,11 +106,15 @@ class EquilibriumGap:
         place = [(node, c, model.dof[node, c]) for node in range(n_nodes) for c in _IN_PLANE]
         place = [(node, c, g) for node, c, g in place if g >= 0]
         zero = np.zeros((n_el, 3))
+
+        def planar_rod(properties, magnetization):
+            return Rod(structure.elements, structure.frames, properties, magnetization, model.dof,
+                       True, False)  # fmt: skip
+
         for k in range(steps):
             x, r = kirchhoff_state(structure, targets[k])
             self.offset[k] = x - targets[k]
-            assemble(x, r, Rod(structure.elements, structure.frames, props, zero, model.dof,
-                               True), np.zeros(3), 2, np.empty(n), band, ws)  # fmt: skip
+            assemble(x, r, planar_rod(props, zero), np.zeros(3), 2, np.empty(n), band, ws)
             if cholesky_inplace(band, model.profile) >= 0:
                 raise ValueError(f"targets: step {k}'s shape has no definite elastic tangent")
 
@@ -123,13 +127,12 @@ class EquilibriumGap:
                 alone = props.copy()
                 alone[np.arange(n_el) != e, STIFFNESS_COLUMNS] = 0.0
                 g = np.zeros(n)
-                rod = Rod(structure.elements, structure.frames, alone, zero, model.dof, True)
-                assemble(x, r, rod, np.zeros(3), 1, g, no_band, ws)
+                assemble(x, r, planar_rod(alone, zero), np.zeros(3), 1, g, no_band, ws)
                 displacement(g, self.elastic[k, :, :, e])
                 for i, mc in enumerate(_IN_PLANE):
                     unit = zero.copy()
                     unit[e, mc] = 1.0
-                    rod = Rod(structure.elements, structure.frames, props, unit, model.dof, True)
+                    rod = planar_rod(props, unit)
                     for j, bc in enumerate(_IN_PLANE):
                         field = np.zeros(3)
                         field[bc] = 1.0

@@ -51,8 +51,10 @@ N_SCRATCH = 13
 #: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,
 #: d3); ``props`` (e, 7) element constants (columns: layout.PROPERTY_COLUMNS); ``mag`` (e, 3)
 #: A/m reference magnetization; ``dof`` (n_nodes, 6) int equation of each node component, -1
-#: where held; ``planar``: the DOF map holds only the x-z plane's components 0, 2, 4.
-Rod = namedtuple("Rod", ["conn", "frames", "props", "mag", "dof", "planar"])
+#: where held; ``planar``: the DOF map holds only the x-z plane's components 0, 2, 4;
+#: ``chain``: a planar chain in its rotations alone (see :func:`assemble_chain`; the DOF map
+#: then holds component 4 only).
+Rod = namedtuple("Rod", ["conn", "frames", "props", "mag", "dof", "planar", "chain"])
 
 
 @njit(cache=True)
@@ -502,6 +504,20 @@ def _planar_magnetic(ra, rb, mag, field, w, sb, cb):
 
 
 @njit(cache=True, inline="always")
+def _planar_magnetic_correction_hessian(w, sb, cb, mab, mbb, pa, pb):
+    """Second derivatives (N m) of the end correction of :func:`_planar_magnetic` in
+    (beta_A, beta_B): (d2/dbeta_A2, d2/dbeta_B2, d2/dbeta_A dbeta_B), from its outputs. (The
+    trapezoid's are w m_A . B and w m_B . B on the diagonal.)"""
+    fc = pb - pa
+    wc = w / 6.0
+    return (
+        wc * (-sb * fc - 2.0 * cb * mab + sb * pa),
+        wc * (-sb * fc - 2.0 * cb * mbb - sb * pb),
+        wc * (sb * fc + cb * (mab + mbb)),
+    )
+
+
+@njit(cache=True, inline="always")
 def element_terms_planar(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he):
     """:func:`element_terms` restricted to the x-z plane (same energy, fewer unknowns).
 
@@ -538,8 +554,6 @@ def _element_terms_turned(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he,
     hz = 0.5 * (az + bz) / l0
     gam = hx * cx + hz * cz
     e_mag, g_mag_a, g_mag_b, mab, mbb, pa, pb = _planar_magnetic(ra, rb, mag, field, w, sb, cb)
-    fc = pb - pa
-    wc = w / 6.0
     energy = 0.5 * ea * l0 * eps * eps + 0.5 * ks * l0 * gam * gam
     energy += 0.5 * ei * dbeta * dbeta / l0 + e_mag
     if mode == 0:
@@ -579,10 +593,11 @@ def _element_terms_turned(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he,
     # Second variations of gamma: d2/dbeta2 (y x (y x d3)) . c = -d3 . c; mixed with c: y x d3.
     he[2, 2] += sk * (-0.5 * (ax * cx + az * cz) / l0) + w * mab + ei / l0
     he[5, 5] += sk * (-0.5 * (bx * cx + bz * cz) / l0) + w * mbb + ei / l0
-    he[2, 2] += wc * (-sb * fc - 2.0 * cb * mab + sb * pa)
-    he[5, 5] += wc * (-sb * fc - 2.0 * cb * mbb - sb * pb)
-    he[2, 5] += wc * (sb * fc + cb * (mab + mbb)) - ei / l0
-    he[5, 2] += wc * (sb * fc + cb * (mab + mbb)) - ei / l0
+    c_aa, c_bb, c_ab = _planar_magnetic_correction_hessian(w, sb, cb, mab, mbb, pa, pb)
+    he[2, 2] += c_aa
+    he[5, 5] += c_bb
+    he[2, 5] += c_ab - ei / l0
+    he[5, 2] += c_ab - ei / l0
     for col, yx, yz in ((2, az, -ax), (5, bz, -bx)):
         for row, sign in ((0, -1.0), (3, 1.0)):
             he[row, col] += sign * sk * 0.5 * yx / l0
@@ -622,6 +637,8 @@ def assemble(x, r, rod, field, mode, grad, band, ws):
     # The element loops take the rod's arrays one by one (numba passes named tuples between
     # compiled functions more slowly than plain arguments).
     conn, frames, props, mag, dof = rod.conn, rod.frames, rod.props, rod.mag, rod.dof
+    if rod.chain:
+        return assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, field, grad)
     if rod.planar:
         return _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws)
     return _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws)
@@ -701,6 +718,13 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
     """:func:`assemble` (mode 2) and :func:`magnetic_gradient` under ``d_field`` into
     ``rate`` (n,), in one pass over the elements of a planar rod (which then share each
     element's relative rotation and its sine and cosine; the same floating-point results)."""
+    if rod.chain:
+        rate[:] = 0.0
+        grad[:] = 0.0
+        band[:, :] = 0.0
+        return assemble_chain(
+            r, rod.conn, rod.props, rod.mag, rod.dof, field, 3, grad, band, d_field, rate
+        )  # fmt: skip
     if not rod.planar:
         energy = assemble(x, r, rod, field, 2, grad, band, ws)
         magnetic_gradient(r, rod, d_field, rate, ws)
@@ -728,6 +752,80 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
         if dof[b, 4] >= 0:
             rate[dof[b, 4]] += g_b
     return total
+
+
+@njit(cache=True)
+def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, rate):
+    """:func:`assemble` of a planar chain in its nodal rotations alone (``dof`` numbers
+    component 4, the rotation about y, only; ``grad`` and ``band`` (n, 2) as in assemble, and
+    zeroed by the caller).
+
+    Under a uniform field no load acts on the positions, so at every equilibrium of a chain
+    clamped at one end each element's force vanishes: it is unstretched and unsheared, its
+    chord l0 R_A exp(dbeta / 2 [y]x) d1 (:func:`kirchhoff_positions`). Eliminating the
+    positions so leaves the bending and magnetic energy of the rotations, whose Hessian is the
+    exact Schur complement of the full planar tangent (positive definite exactly where that
+    is): the same equilibria and stability, with a third of the unknowns and a tridiagonal
+    tangent. Mode 3 is mode 2 plus the magnetic gradient under ``d_field`` added into ``rate``
+    (sharing each element's trigonometry, as :func:`assemble_with_rate`).
+    """
+    total = 0.0
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        dbeta = planar_relative_rotation(r[a], r[b])
+        sb = math.sin(dbeta)
+        cb = math.cos(dbeta)
+        l0 = props[e, P_LENGTH]
+        ei = props[e, P_EI2]
+        w = 0.5 * props[e, P_AREA] * l0
+        e_mag, g_a, g_b, mab, mbb, pa, pb = _planar_magnetic(r[a], r[b], mag[e], field, w, sb, cb)
+        total += 0.5 * ei * dbeta * dbeta / l0 + e_mag
+        if mode == 0:
+            continue
+        m_bend = ei * dbeta / l0
+        ga = dof[a, 4]
+        gb = dof[b, 4]
+        if ga >= 0:
+            grad[uintp(ga)] += g_a - m_bend
+        if gb >= 0:
+            grad[uintp(gb)] += g_b + m_bend
+        if mode == 1:
+            continue
+        c_aa, c_bb, c_ab = _planar_magnetic_correction_hessian(w, sb, cb, mab, mbb, pa, pb)
+        if ga >= 0:
+            band[uintp(ga), 0] += w * mab + ei / l0 + c_aa
+        if gb >= 0:
+            band[uintp(gb), 0] += w * mbb + ei / l0 + c_bb
+        if ga >= 0 and gb >= 0:
+            band[uintp(max(ga, gb)), uintp(abs(gb - ga))] += c_ab - ei / l0
+        if mode == 3:
+            _, d_a, d_b, _, _, _, _ = _planar_magnetic(r[a], r[b], mag[e], d_field, w, sb, cb)
+            if ga >= 0:
+                rate[uintp(ga)] += d_a
+            if gb >= 0:
+                rate[uintp(gb)] += d_b
+    return total
+
+
+@njit(cache=True)
+def kirchhoff_positions(x, r, conn, frames, props):
+    """Place the nodes of a chain from its rotations: x_B = x_A + l0 R_A exp(dbeta / 2 [y]x)
+    d1 for each element in order (each element's start placed before it), the unstretched,
+    unsheared chord of :func:`assemble_chain`. ``x`` (n_nodes, 3) m keeps the first start."""
+    for e in range(conn.shape[0]):
+        a = conn[e, 0]
+        b = conn[e, 1]
+        half = 0.5 * planar_relative_rotation(r[a], r[b])
+        c = math.cos(half)
+        s = math.sin(half)
+        l0 = props[e, P_LENGTH]
+        t0, t2 = frames[e, 0, 0], frames[e, 2, 0]
+        vx = l0 * (c * t0 + s * t2)
+        vz = l0 * (c * t2 - s * t0)
+        for i in range(3):
+            x[b, i] = x[a, i] + r[a, i, 0] * vx + r[a, i, 2] * vz
+    return x
 
 
 @njit(cache=True, inline="always")

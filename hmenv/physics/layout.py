@@ -25,3 +25,5 @@ SPATIAL_COMPONENTS = (0, 1, 2, 3, 4, 5)
 PLANAR_COMPONENTS = (0, 2, 4)
 #: The rest, which a planar state leaves at zero: y translation, rotations about x and z.
 OUT_OF_PLANE_COMPONENTS = (1, 3, 5)
+#: The one component of a planar chain solved in its rotations alone: the rotation about y.
+CHAIN_COMPONENTS = (4,)

@@ -38,6 +38,7 @@ from .kernels import (
     assemble_out_of_plane,
     assemble_with_rate,
     element_workspace,
+    kirchhoff_positions,
     magnetic_gradient,
 )
 from .rotations import exp_components_into
@@ -50,10 +51,13 @@ from .workqueue import next_index
 #: place), ``node_bw`` and ``node_profile`` the node graph's half-bandwidth and envelope;
 #: ``inv_len`` (n_nodes,) 1/m from :func:`inverse_node_lengths`; ``dof_out`` (n_nodes, 6) int,
 #: ``n_out``, ``bw_out``, ``profile_out``: the numbering of the out-of-plane components (1, 3,
-#: 5) of a planar model, whose tangent block certifies 3-D stability (n_out = 0 for a 3-D model).
+#: 5) of a planar model, whose tangent block certifies 3-D stability (n_out = 0 for a 3-D model);
+#: ``chain``: a planar chain clamped at its first node, solved in its rotations alone (``dof``
+#: numbers the rotation about y only; the positions follow, see kernels.assemble_chain).
 Model = namedtuple(
     "Model", ["nodes0", "conn", "frames", "dof", "n", "bw", "profile", "planar", "node_index",
-              "node_bw", "node_profile", "inv_len", "dof_out", "n_out", "bw_out", "profile_out"],
+              "node_bw", "node_profile", "inv_len", "dof_out", "n_out", "bw_out", "profile_out",
+              "chain"],
 )  # fmt: skip
 #: One design's kernel inputs: ``props`` (e, 7) element constants (layout.PROPERTY_COLUMNS),
 #: ``mag`` (e, 3) A/m reference magnetization, ``fields`` (n_steps, 3) T; the solve starts from
@@ -89,7 +93,9 @@ PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
 
 # Status codes per step (see static.py: REASONS). LEFT_PLANE: a planar path lost out-of-plane
 # stability and the solve stopped there, for the caller to continue in 3-D.
-OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE = 0, 1, 2, 3, 4, 5
+# AT_LIMIT: a chain model reached a limit point and stopped there, for :func:`solve_design` to
+# solve the design again by the full model.
+OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE, AT_LIMIT = 0, 1, 2, 3, 4, 5, 6
 #: ``certify`` values of :func:`solve`: no out-of-plane check (3-D models); check the end of
 #: each field step only and stay in the plane (the planar idealisation, whose ``stable`` still
 #: tells 3-D stability); check every converged increment and stop at the first loss.
@@ -365,6 +371,8 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
         if not math.isfinite(energy):
             return _NAN, it, size
         if not _factor(band, work, diag, 0.0, profile):
+            if rod.chain:  # no shifted steps: the increment is cut back (see solve_design)
+                return _DIVERGED, it + 1, size
             if not tight_shift:
                 shift = max(shift, 1e-6)
                 while not _factor(band, work, diag, shift, profile):
@@ -567,9 +575,9 @@ def solve(model, loads, opts, certify, out, path):
     nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
     profile, node_index, node_bw = model.profile, model.node_index, model.node_bw
     fields = loads.fields
-    rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar)
+    rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar, model.chain)
     checking = certify != NO_CERTIFICATE and model.n_out > 0
-    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False)
+    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, False)
     band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
     ho = np.empty((6, 6))
     zero6 = np.zeros(6)
@@ -728,6 +736,9 @@ def solve(model, loads, opts, certify, out, path):
                 if outcome == _CONVERGED and far:
                     outcome = _DIVERGED  # left the path: treat as a failure and cut back
             at_limit = outcome != _CONVERGED and trial <= opts.min_load_increment
+            if at_limit and rod.chain:
+                out.status[k] = AT_LIMIT
+                break
             if at_limit:
                 # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
                 outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
@@ -763,6 +774,8 @@ def solve(model, loads, opts, certify, out, path):
                     turn_cuts += 1
                 else:
                     tangent_ready = True  # the next predictor's, at this state
+            if outcome == _CONVERGED and model.chain:
+                kirchhoff_positions(x, r, conn, model.frames, loads.props)
             stop = False
             last = load + trial >= 1.0  # the step's final increment
             if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
@@ -825,6 +838,8 @@ def solve(model, loads, opts, certify, out, path):
                 out.status[k] = MAX_TOTAL
                 break
         out.iterations[k] = iters
+        if model.chain:
+            kirchhoff_positions(x, r, conn, model.frames, loads.props)
         if out.status[k] != OK or not plane_stable:
             out.stable[k] = False
         if out.status[k] != OK:
@@ -833,6 +848,32 @@ def solve(model, loads, opts, certify, out, path):
         out.r[k] = r
         for i in range(3):
             b_prev[i] = fields[k, i]
+
+
+@njit(cache=True)
+def solve_design(first, model, loads, opts, certify, out, path):
+    """:func:`solve` by ``first`` where it is a chain model (:data:`Model` ``chain``), and
+    again by the full ``model`` if a field step of that solve did not converge; else by
+    ``model`` alone.
+
+    The chain's equilibria and their stability are the full model's (kernels.assemble_chain),
+    so along a path of stable equilibria both solves follow the same curve and agree to
+    rounding. Where the path ends (a limit point, a bifurcation), which equilibrium the
+    shifted descent lands on depends on the unknowns it descends in, so the chain's Newton
+    takes no shifted step: an increment whose tangent is not positive definite is cut back,
+    down to the least increment, where the chain solve stops (status AT_LIMIT) and the full
+    model's solve decides, as it always has.
+    """
+    if first.chain:
+        solve(first, loads, opts, certify, out, path)
+        settled = True
+        for k in range(out.status.shape[0]):
+            if out.status[k] != OK and out.status[k] != LEFT_PLANE:
+                settled = False
+        if settled:
+            return
+        path.count[0] = 0
+    solve(model, loads, opts, certify, out, path)
 
 
 @njit(cache=True)
@@ -875,15 +916,15 @@ def continue_in_3d(model3, loads, opts, out, path):
 
 
 @njit(cache=True, parallel=True)
-def solve_many(model, model3, loads, opts, certify, out, n_threads):
-    """:func:`solve` over a population in parallel: ``loads`` and ``out`` gain a leading design
-    axis D (``loads.props`` (D, e, 7), ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps,
-    3)). No path is recorded. With CERTIFY_AND_STOP, a design whose planar path loses
-    out-of-plane stability goes on in 3-D with ``model3`` on the same thread (so that one
-    parallel loop balances all the work); ``model3`` is otherwise unused. Each of
-    ``n_threads`` workers (``numba.get_num_threads()``) takes the next unsolved design when it
-    is done with one (:func:`workqueue.next_index`); a design's result is the same whichever
-    thread solves it."""
+def solve_many(first, model, model3, loads, opts, certify, out, n_threads):
+    """:func:`solve_design` (``first``, then ``model``) over a population in parallel:
+    ``loads`` and ``out`` gain a leading design axis D (``loads.props`` (D, e, 7),
+    ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps, 3)). No path is recorded. With
+    CERTIFY_AND_STOP, a design whose planar path loses out-of-plane stability goes on in 3-D
+    with ``model3`` on the same thread (so that one parallel loop balances all the work);
+    ``model3`` is otherwise unused. Each of ``n_threads`` workers (``numba.get_num_threads()``)
+    takes the next unsolved design when it is done with one (:func:`workqueue.next_index`); a
+    design's result is the same whichever thread solves it."""
     n_nodes = model.nodes0.shape[0]
     n_designs = loads.mag.shape[0]
     claimed = np.zeros(1, np.int64)
@@ -902,7 +943,7 @@ def solve_many(model, model3, loads, opts, certify, out, n_threads):
                 out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d],
                 out.jumped[d], out.residual[d], out.exit_load[d],
             )  # fmt: skip
-            solve(model, one, opts, certify, res, path)
+            solve_design(first, model, one, opts, certify, res, path)
             if certify == CERTIFY_AND_STOP:
                 continue_in_3d(model3, one, opts, res, path)
             d = next_index(claimed)

@@ -18,7 +18,12 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 from ..design import DesignBatch
 from . import newton
 from .kernels import Rod, assemble, element_workspace
-from .layout import OUT_OF_PLANE_COMPONENTS, PLANAR_COMPONENTS, SPATIAL_COMPONENTS
+from .layout import (
+    CHAIN_COMPONENTS,
+    OUT_OF_PLANE_COMPONENTS,
+    PLANAR_COMPONENTS,
+    SPATIAL_COMPONENTS,
+)
 from .result import BatchResult, Path, SimulationResult
 
 REASONS = {
@@ -30,6 +35,8 @@ REASONS = {
     "(lower min_load_increment, or cross-check with solver='explicit')",
     newton.SKIPPED: "not attempted: an earlier field step failed",
     newton.LEFT_PLANE: "the planar path lost out-of-plane stability",
+    newton.AT_LIMIT: "the rotations-only chain solve reached a limit point (solved again by "
+    "the full model, so never returned)",
 }
 #: Values of ``symmetry``: "auto" solves a problem symmetric about the x-z plane in that plane
 #: while it is stable in 3-D, and in full 3-D from where it is not; "planar" keeps it in the
@@ -213,8 +220,38 @@ def _prepared(structure, planar):
         n_out=0 if out is None else out.n_dofs,
         bw_out=0 if out is None else out.bandwidth,
         profile_out=np.zeros((2, 0), np.int64) if out is None else out.profile,
+        chain=False,
     )
     return model, structure.element_properties()
+
+
+@lru_cache(maxsize=64)
+def _chain_model(structure):
+    """The kernel :data:`newton.Model` of a planar chain (elements (i, i + 1) in order,
+    clamped at node 0 alone, nothing pinned), solved in its rotations alone
+    (kernels.assemble_chain); None for any other structure."""
+    e = structure.n_elements
+    chain = np.array_equal(structure.elements, np.stack([np.arange(e), np.arange(1, e + 1)], 1))
+    held = set(np.asarray(structure.clamped).tolist()) | set(np.asarray(structure.pinned).tolist())
+    if not (chain and held == {0} and _structure_is_planar(structure)):
+        return None
+    dofs = DofMap.of(structure, planar=True, components=CHAIN_COMPONENTS)
+    return _prepared(structure, True)[0]._replace(
+        dof=dofs.index,
+        n=dofs.n_dofs,
+        bw=dofs.bandwidth,
+        profile=dofs.profile,
+        node_index=dofs.node_index,
+        node_bw=dofs.node_bandwidth,
+        node_profile=dofs.node_profile,
+        chain=True,
+    )
+
+
+def _first_model(structure, planar, model):
+    """The model a solve tries first: the chain model of a planar chain, else ``model``."""
+    chain = _chain_model(structure) if planar else None
+    return model if chain is None else chain
 
 
 def _plan(structure, designs, symmetry):
@@ -308,7 +345,9 @@ def solve_static(
     out = _outputs((), design.n_steps, structure.n_nodes)
     buf = _path_buffer(cap, structure.n_nodes)
     loads = _loads(props, design, *_reference_state(structure))
-    newton.solve(model, loads, opts, certify, out, buf)
+    newton.solve_design(
+        _first_model(structure, planar, model), model, loads, opts, certify, out, buf
+    )
     parts = [(0, 0.0, buf)]
     # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
     stopping = certify == newton.CERTIFY_AND_STOP
@@ -429,7 +468,8 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
     out = _outputs((n_designs,), n_steps, structure.n_nodes)
     x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
     loads = newton.Loads(props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
-    newton.solve_many(model, model3, loads, opts, certify, out, get_num_threads())
+    first = _first_model(structure, planar, model)
+    newton.solve_many(first, model, model3, loads, opts, certify, out, get_num_threads())
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,
@@ -456,7 +496,7 @@ def tangent_stiffness(structure, design, nodes, rotations, field, planar=False):
     band = np.empty((n, bw + 1))
     rod = Rod(
         structure.elements, structure.frames, structure.element_properties(design.shear_modulus),
-        design.magnetization, dofs.index, planar,
+        design.magnetization, dofs.index, planar, False,
     )  # fmt: skip
     assemble(
         np.ascontiguousarray(nodes, float), np.ascontiguousarray(rotations, float), rod,
