@@ -58,7 +58,7 @@ def test_chain_energy_gradient_and_tangent_are_the_full_models_with_positions_el
     field = np.array([0.02, 0.0, -0.01])
     r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
     for node in range(1, beam.n_nodes):
-        rotate_about_y(r[node], rng.uniform(-1.5, 1.5))
+        rotate_about_y(r, node, rng.uniform(-1.5, 1.5))
     x = kirchhoff_positions(beam.nodes.copy(), r, beam.elements, beam.frames, props)
     e_full, g_full, k_full = _assembled(full, x, r, props, mag, field)
     e_chain, g_chain, k_chain = _assembled(chain, x, r, props, mag, field)

@@ -486,15 +486,23 @@ def _planar_magnetic(ra, rb, mag, field, w, sb, cb):
     :func:`magnetic_correction`), p = (y x m) . B, dp/dbeta = -m . B. Returns (energy J,
     d/dbeta_A, d/dbeta_B (N m), m_A . B, m_B . B, p_A, p_B).
     """
-    # Magnetization in the current configuration, and its couple about y, (y x m) . B.
+    # Magnetization in the current configuration.
     max_ = ra[0, 0] * mag[0] + ra[0, 2] * mag[2]
     maz = ra[2, 0] * mag[0] + ra[2, 2] * mag[2]
     mbx = rb[0, 0] * mag[0] + rb[0, 2] * mag[2]
     mbz = rb[2, 0] * mag[0] + rb[2, 2] * mag[2]
-    mab = max_ * field[0] + maz * field[2]
-    mbb = mbx * field[0] + mbz * field[2]
-    pa = maz * field[0] - max_ * field[2]
-    pb = mbz * field[0] - mbx * field[2]
+    return _planar_magnetic_of(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb)
+
+
+@njit(cache=True, inline="always")
+def _planar_magnetic_of(max_, maz, mbx, mbz, bx, bz, w, sb, cb):
+    """:func:`_planar_magnetic` from the current magnetizations m_A = (max_, maz), m_B = (mbx,
+    mbz) (A/m, x-z components) and the field (bx, bz) (T)."""
+    # The magnetizations' components along B, and their couples about y, (y x m) . B.
+    mab = max_ * bx + maz * bz
+    mbb = mbx * bx + mbz * bz
+    pa = maz * bx - max_ * bz
+    pb = mbz * bx - mbx * bz
     fc = pb - pa
     wc = w / 6.0
     energy = -w * (mab + mbb) + wc * sb * fc
@@ -773,13 +781,20 @@ def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, r
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]
-        dbeta = planar_relative_rotation(r[a], r[b])
-        sb = math.sin(dbeta)
-        cb = math.cos(dbeta)
+        # The nodes' rotations about y (x-z entries; scalars, not views, which numba counts).
+        a00, a02, a20, a22 = r[a, 0, 0], r[a, 0, 2], r[a, 2, 0], r[a, 2, 2]
+        b00, b02, b20, b22 = r[b, 0, 0], r[b, 0, 2], r[b, 2, 0], r[b, 2, 2]
+        sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+        dbeta = math.atan2(sb, cb)
         l0 = props[e, P_LENGTH]
         ei = props[e, P_EI2]
         w = 0.5 * props[e, P_AREA] * l0
-        e_mag, g_a, g_b, mab, mbb, pa, pb = _planar_magnetic(r[a], r[b], mag[e], field, w, sb, cb)
+        m0, m2 = mag[e, 0], mag[e, 2]
+        max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
+        mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
+        e_mag, g_a, g_b, mab, mbb, pa, pb = _planar_magnetic_of(
+            max_, maz, mbx, mbz, field[0], field[2], w, sb, cb
+        )  # fmt: skip
         total += 0.5 * ei * dbeta * dbeta / l0 + e_mag
         if mode == 0:
             continue
@@ -800,12 +815,22 @@ def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, r
         if ga >= 0 and gb >= 0:
             band[uintp(max(ga, gb)), uintp(abs(gb - ga))] += c_ab - ei / l0
         if mode == 3:
-            _, d_a, d_b, _, _, _, _ = _planar_magnetic(r[a], r[b], mag[e], d_field, w, sb, cb)
+            _, d_a, d_b, _, _, _, _ = _planar_magnetic_of(
+                max_, maz, mbx, mbz, d_field[0], d_field[2], w, sb, cb
+            )  # fmt: skip
             if ga >= 0:
                 rate[uintp(ga)] += d_a
             if gb >= 0:
                 rate[uintp(gb)] += d_b
     return total
+
+
+@njit(cache=True, inline="always")
+def _relative_sine_cosine(a00, a20, b00, b02, b20, b22):
+    """(sin, cos) of the rotation about y from node A to node B of a planar element, the
+    entries (0, 2) and (0, 0) of R_A^T R_B (R_A's first column (a00, 0, a20), R_B's x-z
+    entries)."""
+    return a00 * b02 + a20 * b22, a00 * b00 + a20 * b20
 
 
 @njit(cache=True)
@@ -816,15 +841,18 @@ def kirchhoff_positions(x, r, conn, frames, props):
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]
-        half = 0.5 * planar_relative_rotation(r[a], r[b])
-        c = math.cos(half)
-        s = math.sin(half)
+        a00, a02, a20, a22 = r[a, 0, 0], r[a, 0, 2], r[a, 2, 0], r[a, 2, 2]
+        sb, cb = _relative_sine_cosine(a00, a20, r[b, 0, 0], r[b, 0, 2], r[b, 2, 0], r[b, 2, 2])
+        # Half the angle (|dbeta| < pi): cos = sqrt((1 + cos dbeta) / 2), sin = sin dbeta / 2 cos.
+        c = math.sqrt(0.5 * (1.0 + cb))
+        s = 0.5 * sb / c
         l0 = props[e, P_LENGTH]
         t0, t2 = frames[e, 0, 0], frames[e, 2, 0]
         vx = l0 * (c * t0 + s * t2)
         vz = l0 * (c * t2 - s * t0)
-        for i in range(3):
-            x[b, i] = x[a, i] + r[a, i, 0] * vx + r[a, i, 2] * vz
+        x[b, 0] = x[a, 0] + a00 * vx + a02 * vz
+        x[b, 1] = x[a, 1]
+        x[b, 2] = x[a, 2] + a20 * vx + a22 * vz
     return x
 
 
@@ -887,17 +915,18 @@ def magnetic_gradient(r, rod, field, grad, ws):
 
 
 @njit(cache=True, inline="always")
-def rotate_about_y(rot, angle):
-    """rot (3, 3) <- exp(angle [y]x) rot: :func:`rotations.exp_components_into` (0, angle, 0)
-    times rot, with its zero products left out (the same floating-point result)."""
+def rotate_about_y(r, node, angle):
+    """r[node] (3, 3) <- exp(angle [y]x) r[node]: :func:`rotations.exp_components_into` (0,
+    angle, 0) times it, with its zero products left out (the same floating-point result).
+    Indexed, not a view (numba counts references to views)."""
     a, b = exp_coefficients(angle * angle)
     c = 1.0 - b * (angle * angle)
     s = a * angle
     for j in range(3):
-        r0 = rot[0, j]
-        r2 = rot[2, j]
-        rot[0, j] = c * r0 + s * r2
-        rot[2, j] = -s * r0 + c * r2
+        r0 = r[node, 0, j]
+        r2 = r[node, 2, j]
+        r[node, 0, j] = c * r0 + s * r2
+        r[node, 2, j] = -s * r0 + c * r2
 
 
 @njit(cache=True)
@@ -911,7 +940,7 @@ def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
         ga, gb, gc = dof[node, 3], dof[node, 4], dof[node, 5]
         if ga < 0 and gc < 0:  # a rotation about y alone (a planar model), or none
             if gb >= 0:
-                rotate_about_y(r[node], scale * delta[gb])
+                rotate_about_y(r, node, scale * delta[gb])
             continue
         exp_components_into(
             scale * delta[ga] if ga >= 0 else 0.0,

@@ -877,6 +877,18 @@ def solve_design(first, model, loads, opts, certify, out, path):
 
 
 @njit(cache=True)
+def solve_design_from_tuples(first, model, loads, opts, certify, out, path):
+    """:func:`solve_design` with each named tuple (:data:`Model` twice, :data:`Loads`,
+    :data:`Options`, :data:`Outputs`, :data:`PathBuffer`) passed as a plain tuple of its fields
+    in order: numba's dispatcher types a plain tuple in C and a named one in Python, about
+    10 µs a call for these six (a tenth of a 20-element planar solve)."""
+    solve_design(
+        Model(*first), Model(*model), Loads(*loads), Options(*opts), certify, Outputs(*out),
+        PathBuffer(*path),
+    )  # fmt: skip
+
+
+@njit(cache=True)
 def continue_in_3d(model3, loads, opts, out, path):
     """Where a certified planar solve (:func:`solve` with ``loads`` into ``out``) stopped with
     LEFT_PLANE at step k, go on in full 3-D (``model3``) from that state and the field where the

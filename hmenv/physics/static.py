@@ -343,11 +343,11 @@ def solve_static(
     props = _properties(structure, design, props)
     cap = int(max_path_frames) if record_path else 0
     out = _outputs((), design.n_steps, structure.n_nodes)
-    buf = _path_buffer(cap, structure.n_nodes)
+    buf = _path_buffer(cap, structure.n_nodes) if cap else _no_path(structure.n_nodes)
     loads = _loads(props, design, *_reference_state(structure))
-    newton.solve_design(
-        _first_model(structure, planar, model), model, loads, opts, certify, out, buf
-    )
+    first = _first_model(structure, planar, model)
+    named = (first, model, loads, opts)
+    newton.solve_design_from_tuples(*map(tuple, named), certify, tuple(out), tuple(buf))
     parts = [(0, 0.0, buf)]
     # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
     stopping = certify == newton.CERTIFY_AND_STOP
@@ -394,6 +394,13 @@ def _path_buffer(capacity, n_nodes) -> newton.PathBuffer:
         load=np.empty(capacity),
         count=np.zeros(1, np.int64),
     )
+
+
+@lru_cache(maxsize=64)
+def _no_path(n_nodes) -> newton.PathBuffer:
+    """A :data:`newton.PathBuffer` of capacity 0, made once (the kernel writes only its count,
+    0)."""
+    return _path_buffer(0, n_nodes)
 
 
 def _path(parts, fields) -> Path:
