@@ -12,6 +12,7 @@ from hmenv.physics import newton
 from hmenv.physics.kernels import (
     Rod,
     assemble,
+    assemble_out_of_plane,
     element_workspace,
     kirchhoff_positions,
     rotate_about_y,
@@ -73,6 +74,35 @@ def test_chain_energy_gradient_and_tangent_are_the_full_models_with_positions_el
         k_full[np.ix_(pos, pos)], k_full[np.ix_(pos, rot)]
     )
     np.testing.assert_allclose(schur, k_chain[np.ix_(order, order)], rtol=0, atol=1e-7 * scale)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_chain_certificate_is_the_out_of_plane_block_with_the_y_translations_eliminated(seed):
+    rng = np.random.default_rng(seed)
+    beam = paper_beam(8)
+    full, props = _prepared(beam, True)
+    chain = _chain_model(beam)
+    mag = hybrid_magnetization(rng.uniform(0, 114, 8), rng.uniform(0, 360, 8), 8)
+    field = np.array([-0.02, 0.0, 0.01])
+    r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
+    for node in range(1, beam.n_nodes):
+        rotate_about_y(r, node, rng.uniform(-1.5, 1.5))
+    x = kirchhoff_positions(beam.nodes.copy(), r, beam.elements, beam.frames, props)
+    blocks = []
+    for model in (full, chain):
+        band = np.empty((model.n_out, model.bw_out + 1))
+        rod = Rod(model.conn, model.frames, props, mag, model.dof_out, False, model.chain)
+        assemble_out_of_plane(x, r, rod, field, band, np.empty((6, 6)), np.zeros(6))
+        blocks.append(_dense(band))
+    k, reduced = blocks
+    ys = [full.dof_out[node, 1] for node in range(1, beam.n_nodes)]
+    rot = [full.dof_out[node, c] for node in range(1, beam.n_nodes) for c in (3, 5)]
+    order = [chain.dof_out[node, c] for node in range(1, beam.n_nodes) for c in (3, 5)]
+    schur = k[np.ix_(rot, rot)] - k[np.ix_(rot, ys)] @ np.linalg.solve(
+        k[np.ix_(ys, ys)], k[np.ix_(ys, rot)]
+    )
+    scale = np.abs(reduced).max()
+    np.testing.assert_allclose(schur, reduced[np.ix_(order, order)], rtol=0, atol=1e-8 * scale)
 
 
 def _solve(model, full, beam, design, certify):

@@ -146,7 +146,9 @@ def test_out_of_plane_block_is_the_3d_hessian_at_a_planar_state(frame_angle, fli
         ge, he, s3, v3, g12, sm, vm = element_workspace()
         element_terms(xa, xb, ra, rb, frame, props, mag, field, 2, ge, he, s3, v3, g12, sm, vm)
         ho = np.empty((6, 6))
-        element_out_of_plane_hessian(xa, xb, ra, rb, frame, props, mag, field, ho)
+        rod = Rod(np.array([[0, 1]]), frame[None], props[None], mag[None],
+                  -np.ones((2, 6), np.int64), True, False)  # fmt: skip
+        element_out_of_plane_hessian(np.stack([xa, xb]), np.stack([ra, rb]), rod, 0, field, ho)
         want = he[np.ix_(idx, idx)]
         for block in ([0, 3], [1, 2, 4, 5]):  # translations y; rotations about x and z
             sub = np.ix_(block, block)

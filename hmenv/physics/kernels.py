@@ -958,40 +958,51 @@ def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
         r[node, :, :] = rot_out
 
 
-@njit(cache=True)
-def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho):
-    """ho (6, 6) = the out-of-plane block of :func:`element_terms`' Hessian at a planar state.
+@njit(cache=True, inline="always")
+def element_out_of_plane_hessian(x, r, rod, e, field, ho):
+    """ho (6, 6) = the out-of-plane block of :func:`element_terms`' Hessian at a planar state,
+    for element ``e`` of the :data:`Rod` ``rod`` at the state ``x`` (n_nodes, 3), ``r``
+    (n_nodes, 3, 3) (read entry by entry: numba counts references to views).
 
     For an element of a state symmetric about the x-z plane (nodes at y = 0, rotations about y,
     d2 = +-y, M and B in the plane) the 12 x 12 Hessian splits into in-plane and out-of-plane
     blocks; this is the latter, in the local order [y_A, theta_x_A, theta_z_A, y_B, theta_x_B,
     theta_z_B] (local entries 1, 3, 5, 7, 9, 11 of element_terms), in closed form: at such a
     state the relative rotation is psi = (0, phi, 0) in the element frame, phi = s2 dbeta.
+    For a chain (``rod.chain``) the width-wise shear's term is left out: at an unstrained state
+    of a chain, eliminating the y translations (which only it couples to the rotations) removes
+    exactly that term from the Schur complement on the rotations.
     """
-    l0 = prop[P_LENGTH]
-    ks = prop[P_SHEAR]
-    w = 0.5 * prop[P_AREA] * l0
-    s2 = frame[1, 1]  # d2 = s2 y at both nodes
+    a = rod.conn[e, 0]
+    b = rod.conn[e, 1]
+    frames, props = rod.frames, rod.props
+    l0 = props[e, P_LENGTH]
+    ks = props[e, P_SHEAR]
+    w = 0.5 * props[e, P_AREA] * l0
+    s2 = frames[e, 1, 1]  # d2 = s2 y at both nodes
+    t1x, t1z, t3x, t3z = frames[e, 0, 0], frames[e, 2, 0], frames[e, 0, 2], frames[e, 2, 2]
+    a00, a02, a20, a22 = r[a, 0, 0], r[a, 0, 2], r[a, 2, 0], r[a, 2, 2]
+    b00, b02, b20, b22 = r[b, 0, 0], r[b, 0, 2], r[b, 2, 0], r[b, 2, 2]
     # x and z components of the directors d3 at both nodes and d1 at B (R about y keeps y).
-    a3x = ra[0, 0] * frame[0, 2] + ra[0, 2] * frame[2, 2]
-    a3z = ra[2, 0] * frame[0, 2] + ra[2, 2] * frame[2, 2]
-    b1x = rb[0, 0] * frame[0, 0] + rb[0, 2] * frame[2, 0]
-    b1z = rb[2, 0] * frame[0, 0] + rb[2, 2] * frame[2, 0]
-    b3x = rb[0, 0] * frame[0, 2] + rb[0, 2] * frame[2, 2]
-    b3z = rb[2, 0] * frame[0, 2] + rb[2, 2] * frame[2, 2]
-    cx = xb[0] - xa[0]
-    cz = xb[2] - xa[2]
+    a3x = a00 * t3x + a02 * t3z
+    a3z = a20 * t3x + a22 * t3z
+    b1x = b00 * t1x + b02 * t1z
+    b1z = b20 * t1x + b22 * t1z
+    b3x = b00 * t3x + b02 * t3z
+    b3z = b20 * t3x + b22 * t3z
+    cx = x[b, 0] - x[a, 0]
+    cz = x[b, 2] - x[a, 2]
     clen = math.sqrt(cx * cx + cz * cz)
     ho[:, :] = 0.0
     # Stretch: the axial force's geometric stiffness across the plane, N / |c|.
-    kn = prop[P_EA] * (clen / l0 - 1.0) / clen
+    kn = props[e, P_EA] * (clen / l0 - 1.0) / clen
     ho[0, 0] += kn
     ho[3, 3] += kn
     ho[0, 3] -= kn
     ho[3, 0] -= kn
     # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
     grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
-    for i in range(6):
+    for i in range(0 if rod.chain else 6):
         gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
         for j in range(6):
             gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
@@ -1012,13 +1023,14 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho):
     # Bending and twist. With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
     # q = 1 - c phi^2, and mu = (0, m, 0), the Hessian of _bending_hessian on the local axes
     # d1 and d3 is [[h11, h13], [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
-    dbeta = planar_relative_rotation(ra, rb)
+    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+    dbeta = math.atan2(sb, cb)
     phi = s2 * dbeta
     cc, _ = jr_inv_coefficients(abs(phi))
     q = 1.0 - cc * phi * phi
-    c_twist = prop[P_GJ] / l0
-    c_thick = prop[P_EI3] / l0
-    m = prop[P_EI2] * phi / l0
+    c_twist = props[e, P_GJ] / l0
+    c_thick = props[e, P_EI3] / l0
+    m = props[e, P_EI2] * phi / l0
     spin = (q * cc - 0.25) * phi * m
     h11 = q * q * c_twist + 0.25 * phi * phi * c_thick + spin
     h33 = 0.25 * phi * phi * c_twist + q * q * c_thick + spin
@@ -1037,20 +1049,18 @@ def element_out_of_plane_hessian(xa, xb, ra, rb, frame, prop, mag, field, ho):
     ho[5, 1] += 0.5 * m_y
     ho[2, 4] -= 0.5 * m_y
     ho[4, 2] -= 0.5 * m_y
-    _planar_magnetic_out_of_plane(ra, rb, mag, field, w, math.sin(dbeta), math.cos(dbeta), ho)
+    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
+    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
+    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
+    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
 
 
 @njit(cache=True, inline="always")
-def _planar_magnetic_out_of_plane(ra, rb, mag, field, w, sb, cb, ho):
+def _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, bx, bz, w, sb, cb, ho):
     """Add the out-of-plane rotation block of the magnetic potential's Hessian (trapezoid and
     end correction, :func:`magnetic_terms`) at a planar state to ``ho`` (6, 6), entries
-    1, 2 (theta_x, theta_z at A) and 4, 5 (at B). ``sb``, ``cb``: sin, cos of dbeta."""
-    bx = field[0]
-    bz = field[2]
-    max_ = ra[0, 0] * mag[0] + ra[0, 2] * mag[2]
-    maz = ra[2, 0] * mag[0] + ra[2, 2] * mag[2]
-    mbx = rb[0, 0] * mag[0] + rb[0, 2] * mag[2]
-    mbz = rb[2, 0] * mag[0] + rb[2, 2] * mag[2]
+    1, 2 (theta_x, theta_z at A) and 4, 5 (at B). m_A = (max_, maz), m_B = (mbx, mbz) the
+    current magnetizations (A/m), (bx, bz) the field (T); ``sb``, ``cb``: sin, cos of dbeta."""
     c = w / 6.0
     # (u x B)_y = cr . u with cr = (-B_z, B_x); tau_y = ((m_B - m_A) x B)_y.
     tau_y = (mbz - maz) * bx - (mbx - max_) * bz
@@ -1103,7 +1113,9 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6):
     """The tangent's out-of-plane block at a planar state into ``band`` (n_out, bw + 1).
 
     ``rod_out`` is the design's :data:`Rod` whose ``dof`` numbers only the out-of-plane
-    components (layout.OUT_OF_PLANE_COMPONENTS); ``ho`` (6, 6) and ``zero6`` (6,) zeros are
+    components (layout.OUT_OF_PLANE_COMPONENTS), or for a chain (``rod_out.chain``) only the
+    rotations (layout.CHAIN_OUT_OF_PLANE_COMPONENTS: the block's Schur complement on them,
+    positive definite exactly where the block is); ``ho`` (6, 6) and ``zero6`` (6,) zeros are
     scratch.
     """
     band[:, :] = 0.0
@@ -1111,9 +1123,7 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6):
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]
-        element_out_of_plane_hessian(
-            x[a], x[b], r[a], r[b], rod_out.frames[e], rod_out.props[e], rod_out.mag[e], field, ho
-        )
+        element_out_of_plane_hessian(x, r, rod_out, e, field, ho)
         eq = _equations3(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS)
         _scatter(eq, 2, zero6, ho, zero6, band)
 

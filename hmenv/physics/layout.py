@@ -27,3 +27,6 @@ PLANAR_COMPONENTS = (0, 2, 4)
 OUT_OF_PLANE_COMPONENTS = (1, 3, 5)
 #: The one component of a planar chain solved in its rotations alone: the rotation about y.
 CHAIN_COMPONENTS = (4,)
+#: The out-of-plane components a chain's certificate keeps: the rotations about x and z (its y
+#: translations eliminated, as its in-plane translations are).
+CHAIN_OUT_OF_PLANE_COMPONENTS = (3, 5)

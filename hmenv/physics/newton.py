@@ -51,7 +51,8 @@ from .workqueue import next_index
 #: place), ``node_bw`` and ``node_profile`` the node graph's half-bandwidth and envelope;
 #: ``inv_len`` (n_nodes,) 1/m from :func:`inverse_node_lengths`; ``dof_out`` (n_nodes, 6) int,
 #: ``n_out``, ``bw_out``, ``profile_out``: the numbering of the out-of-plane components (1, 3,
-#: 5) of a planar model, whose tangent block certifies 3-D stability (n_out = 0 for a 3-D model);
+#: 5) of a planar model (of a chain: 3, 5), whose tangent block certifies 3-D stability (n_out = 0
+#: for a 3-D model);
 #: ``chain``: a planar chain clamped at its first node, solved in its rotations alone (``dof``
 #: numbers the rotation about y only; the positions follow, see kernels.assemble_chain).
 Model = namedtuple(
@@ -577,7 +578,7 @@ def solve(model, loads, opts, certify, out, path):
     fields = loads.fields
     rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar, model.chain)
     checking = certify != NO_CERTIFICATE and model.n_out > 0
-    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, False)
+    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, model.chain)
     band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
     ho = np.empty((6, 6))
     zero6 = np.zeros(6)

@@ -20,6 +20,7 @@ from . import newton
 from .kernels import Rod, assemble, element_workspace
 from .layout import (
     CHAIN_COMPONENTS,
+    CHAIN_OUT_OF_PLANE_COMPONENTS,
     OUT_OF_PLANE_COMPONENTS,
     PLANAR_COMPONENTS,
     SPATIAL_COMPONENTS,
@@ -236,6 +237,7 @@ def _chain_model(structure):
     if not (chain and held == {0} and _structure_is_planar(structure)):
         return None
     dofs = DofMap.of(structure, planar=True, components=CHAIN_COMPONENTS)
+    out = DofMap.of(structure, components=CHAIN_OUT_OF_PLANE_COMPONENTS)
     return _prepared(structure, True)[0]._replace(
         dof=dofs.index,
         n=dofs.n_dofs,
@@ -244,6 +246,10 @@ def _chain_model(structure):
         node_index=dofs.node_index,
         node_bw=dofs.node_bandwidth,
         node_profile=dofs.node_profile,
+        dof_out=out.index,
+        n_out=out.n_dofs,
+        bw_out=out.bandwidth,
+        profile_out=out.profile,
         chain=True,
     )
 
