@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+from functools import cache
+
 from ..design import Design
 from .result import BatchResult, SimulationResult
+from .static import SYMMETRIES, solve_static, solve_static_batch
 
 SOLVERS = ("static", "explicit")
 
 
 def _check_symmetry(symmetry):
-    from .static import SYMMETRIES
-
     if symmetry not in SYMMETRIES:
         raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
 
@@ -20,12 +21,18 @@ def _check_solver(solver):
         raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
 
 
+@cache
+def _structure_class():
+    """hmenv.Structure, imported on first use (hmenv.structure imports the physics layout)."""
+    from ..structure import Structure
+
+    return Structure
+
+
 def _check_types(structure, *designs) -> None:
     """ValueError naming the argument unless ``structure`` is a Structure and each of
     ``designs`` a Design."""
-    from ..structure import Structure  # here: hmenv.structure imports the physics layout
-
-    if not isinstance(structure, Structure):
+    if not isinstance(structure, _structure_class()):
         raise ValueError(f"structure: expected a hmenv.Structure, got {type(structure).__name__}")
     for design in designs:
         if not isinstance(design, Design):
@@ -53,8 +60,6 @@ def simulate(structure, design, solver="static", record_path=True, **options) ->
     _check_types(structure, design)
     _check_solver(solver)
     if solver == "static":
-        from .static import solve_static
-
         frames = options.pop("max_path_frames", 200)
         symmetry = options.pop("symmetry", "auto")
         opts = options.pop("options", None) or options or None
@@ -78,8 +83,6 @@ def simulate_batch(structure, designs, solver="static", **options) -> BatchResul
         raise ValueError("designs: expected a sequence of designs, got one Design (use simulate)")
     _check_solver(solver)
     if solver == "static":
-        from .static import solve_static_batch
-
         symmetry = options.pop("symmetry", "auto")
         opts = options.pop("options", None) or options or None
         return solve_static_batch(structure, designs, opts, symmetry)
