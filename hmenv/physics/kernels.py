@@ -645,7 +645,7 @@ def assemble(x, r, rod, field, mode, grad, band, ws):
     # The element loops take the rod's arrays one by one (numba passes named tuples between
     # compiled functions more slowly than plain arguments).
     conn, frames, props, mag, dof = rod.conn, rod.frames, rod.props, rod.mag, rod.dof
-    if rod.chain:
+    if rod.chain:  # modes 0-2 read no d_field and write no rate: field and grad stand in
         return assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, field, grad)
     if rod.planar:
         return _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws)
