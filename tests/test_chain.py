@@ -46,21 +46,34 @@ def _assembled(model, x, r, props, mag, field):
     return energy, grad, _dense(band)
 
 
+def _random_chain_state(seed):
+    """An 8-element paper beam, its full and chain models, a random hybrid magnetization and
+    random rotations about y with the nodes where kirchhoff_positions puts them."""
+    rng = np.random.default_rng(seed)
+    beam = paper_beam(8)
+    full, props = _prepared(beam, True)
+    mag = hybrid_magnetization(rng.uniform(0, 114, 8), rng.uniform(0, 360, 8), 8)
+    r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
+    for node in range(1, beam.n_nodes):
+        rotate_about_y(r, node, rng.uniform(-1.5, 1.5))
+    x = kirchhoff_positions(beam.nodes.copy(), r, beam.elements, beam.frames, props)
+    return beam, full, _chain_model(beam), props, mag, x, r
+
+
+def _schur(k, keep, eliminate):
+    """The Schur complement of the dense ``k`` on the indices ``keep``."""
+    return k[np.ix_(keep, keep)] - k[np.ix_(keep, eliminate)] @ np.linalg.solve(
+        k[np.ix_(eliminate, eliminate)], k[np.ix_(eliminate, keep)]
+    )
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_chain_energy_gradient_and_tangent_are_the_full_models_with_positions_eliminated(seed):
     # At any rotations, the full planar model with the nodes where kirchhoff_positions puts
     # them has no strain: no energy beyond bending and magnetic, no force on any node, the
     # chain's moments, and its tangent's Schur complement on the rotations is the chain's.
-    rng = np.random.default_rng(seed)
-    beam = paper_beam(8)
-    full, props = _prepared(beam, True)
-    chain = _chain_model(beam)
-    mag = hybrid_magnetization(rng.uniform(0, 114, 8), rng.uniform(0, 360, 8), 8)
+    beam, full, chain, props, mag, x, r = _random_chain_state(seed)
     field = np.array([0.02, 0.0, -0.01])
-    r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
-    for node in range(1, beam.n_nodes):
-        rotate_about_y(r, node, rng.uniform(-1.5, 1.5))
-    x = kirchhoff_positions(beam.nodes.copy(), r, beam.elements, beam.frames, props)
     e_full, g_full, k_full = _assembled(full, x, r, props, mag, field)
     e_chain, g_chain, k_chain = _assembled(chain, x, r, props, mag, field)
     rot = [full.dof[node, 4] for node in range(1, beam.n_nodes)]
@@ -70,24 +83,15 @@ def test_chain_energy_gradient_and_tangent_are_the_full_models_with_positions_el
     assert e_chain == pytest.approx(e_full, rel=1e-12)
     assert np.abs(g_full[pos]).max() < 1e-9 * scale / beam.element_lengths().min()
     np.testing.assert_allclose(g_full[rot], g_chain[order], rtol=0, atol=1e-9 * scale)
-    schur = k_full[np.ix_(rot, rot)] - k_full[np.ix_(rot, pos)] @ np.linalg.solve(
-        k_full[np.ix_(pos, pos)], k_full[np.ix_(pos, rot)]
+    np.testing.assert_allclose(
+        _schur(k_full, rot, pos), k_chain[np.ix_(order, order)], rtol=0, atol=1e-7 * scale
     )
-    np.testing.assert_allclose(schur, k_chain[np.ix_(order, order)], rtol=0, atol=1e-7 * scale)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_chain_certificate_is_the_out_of_plane_block_with_the_y_translations_eliminated(seed):
-    rng = np.random.default_rng(seed)
-    beam = paper_beam(8)
-    full, props = _prepared(beam, True)
-    chain = _chain_model(beam)
-    mag = hybrid_magnetization(rng.uniform(0, 114, 8), rng.uniform(0, 360, 8), 8)
+    beam, full, chain, props, mag, x, r = _random_chain_state(seed)
     field = np.array([-0.02, 0.0, 0.01])
-    r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
-    for node in range(1, beam.n_nodes):
-        rotate_about_y(r, node, rng.uniform(-1.5, 1.5))
-    x = kirchhoff_positions(beam.nodes.copy(), r, beam.elements, beam.frames, props)
     blocks = []
     for model in (full, chain):
         band = np.empty((model.n_out, model.bw_out + 1))
@@ -98,11 +102,10 @@ def test_chain_certificate_is_the_out_of_plane_block_with_the_y_translations_eli
     ys = [full.dof_out[node, 1] for node in range(1, beam.n_nodes)]
     rot = [full.dof_out[node, c] for node in range(1, beam.n_nodes) for c in (3, 5)]
     order = [chain.dof_out[node, c] for node in range(1, beam.n_nodes) for c in (3, 5)]
-    schur = k[np.ix_(rot, rot)] - k[np.ix_(rot, ys)] @ np.linalg.solve(
-        k[np.ix_(ys, ys)], k[np.ix_(ys, rot)]
-    )
     scale = np.abs(reduced).max()
-    np.testing.assert_allclose(schur, reduced[np.ix_(order, order)], rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(
+        _schur(k, rot, ys), reduced[np.ix_(order, order)], rtol=0, atol=1e-8 * scale
+    )
 
 
 def _solve(model, full, beam, design, certify):
