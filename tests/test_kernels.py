@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from numba import njit, prange
@@ -322,3 +327,35 @@ def test_work_queue_hands_out_every_index_once():
     claims = np.zeros(200_000, np.int64)
     _claim_all(len(claims), 2, claims)
     assert (claims == 1).all()
+
+
+_BOUNDS_SCRIPT = """
+import json
+import numpy as np, hmenv
+from hmenv.design import Design
+beam = hmenv.tasks.make("table3", n_elements=4, segments=4).structure
+mag = np.array({mag})
+result = hmenv.simulate(beam, Design(mag, np.array([[0.03, 0.0, 0.0]])), record_path=False)
+print(json.dumps([result.nodes.tolist(), float(result.exit_load[0])]))
+"""
+
+
+def test_kernels_index_in_bounds_as_plain_python():
+    """The whole solve (chain, certificate, the jump in 3-D) run as plain Python, where every
+    index is checked (compiled kernels do not check: an index past an array's end reads and
+    writes whatever lies there), gives the compiled solve's equilibrium."""
+    mag = [[-26826.0, 0.0, -26914.0], [-26362.0, 0.0, -71282.0], [-112959.0, 0.0, -15371.0],
+           [-41278.0, 0.0, 106264.0]]  # fmt: skip
+    beam = hmenv.tasks.make("table3", n_elements=4, segments=4).structure
+    compiled = hmenv.simulate(beam, hmenv.Design(np.array(mag), np.array([[0.03, 0.0, 0.0]])))
+    assert np.isfinite(compiled.exit_load[0]) and compiled.jumped[0]  # every part of the solver
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    run = subprocess.run(
+        [sys.executable, "-c", _BOUNDS_SCRIPT.format(mag=mag)],
+        capture_output=True, text=True, env=env, timeout=600,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    nodes, exit_load = json.loads(run.stdout)
+    length = beam.element_lengths().sum()
+    assert np.abs(np.array(nodes) - compiled.nodes).max() < 1e-9 * length
+    assert abs(float(exit_load) - compiled.exit_load[0]) < 1e-9

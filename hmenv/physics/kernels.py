@@ -679,12 +679,26 @@ def _scatter(eq, mode, ge, he, grad, band):
         if gp < 0:
             continue
         grad[uintp(gp)] += ge[p]
-        if mode < 2:
-            continue
-        for q in range(len(eq)):
-            gq = eq[q]
-            if 0 <= gq <= gp:
-                band[uintp(gp), uintp(gp - gq)] += he[p, q]
+        if mode >= 2:
+            _scatter_row(eq, p, he, band)
+
+
+@njit(cache=True, inline="always")
+def _scatter_tangent(eq, he, band):
+    """:func:`_scatter` of the matrix ``he`` alone."""
+    for p in range(len(eq)):
+        if eq[p] >= 0:
+            _scatter_row(eq, p, he, band)
+
+
+@njit(cache=True, inline="always")
+def _scatter_row(eq, p, he, band):
+    """Add row p of an element's matrix ``he`` into the lower band of equation ``eq[p]``."""
+    gp = eq[p]
+    for q in range(len(eq)):
+        gq = eq[q]
+        if 0 <= gq <= gp:
+            band[uintp(gp), uintp(gp - gq)] += he[p, q]
 
 
 @njit(cache=True)
@@ -1109,14 +1123,13 @@ def _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, bx, bz, w, sb, cb, ho):
 
 
 @njit(cache=True)
-def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6):
+def assemble_out_of_plane(x, r, rod_out, field, band, ho):
     """The tangent's out-of-plane block at a planar state into ``band`` (n_out, bw + 1).
 
     ``rod_out`` is the design's :data:`Rod` whose ``dof`` numbers only the out-of-plane
     components (layout.OUT_OF_PLANE_COMPONENTS), or for a chain (``rod_out.chain``) only the
     rotations (layout.CHAIN_OUT_OF_PLANE_COMPONENTS: the block's Schur complement on them,
-    positive definite exactly where the block is); ``ho`` (6, 6) and ``zero6`` (6,) zeros are
-    scratch.
+    positive definite exactly where the block is); ``ho`` (6, 6) is scratch.
     """
     band[:, :] = 0.0
     conn = rod_out.conn
@@ -1125,7 +1138,7 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6):
         b = conn[e, 1]
         element_out_of_plane_hessian(x, r, rod_out, e, field, ho)
         eq = _equations3(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS)
-        _scatter(eq, 2, zero6, ho, zero6, band)
+        _scatter_tangent(eq, ho, band)
 
 
 @njit(cache=True, inline="always")

@@ -527,19 +527,19 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
 
 
 @njit(cache=True)
-def out_of_plane_stable(x, r, rod_out, field, band_out, profile_out, ho, zero6):
+def out_of_plane_stable(x, r, rod_out, field, band_out, profile_out, ho):
     """True if the tangent's out-of-plane block at a planar state (x, r) is positive definite.
 
     At a state symmetric about the x-z plane the 3-D tangent splits into the in-plane block
     (x, z, rotation about y) and the out-of-plane block (y, rotations about x and z), so the
     state is stable in 3-D exactly when both are positive definite. ``rod_out`` is the design's
-    :data:`kernels.Rod` with the out-of-plane DOF map; ``band_out`` (n_out, bw_out + 1), ``ho``
-    (6, 6) and ``zero6`` (6,) zeros are scratch.
+    :data:`kernels.Rod` with the out-of-plane DOF map; ``band_out`` (n_out, bw_out + 1) and
+    ``ho`` (6, 6) are scratch.
     """
     n_out = band_out.shape[0]
     if n_out == 0:
         return True
-    assemble_out_of_plane(x, r, rod_out, field, band_out, ho, zero6)
+    assemble_out_of_plane(x, r, rod_out, field, band_out, ho)
     return cholesky_inplace(band_out, profile_out) < 0
 
 
@@ -581,7 +581,6 @@ def solve(model, loads, opts, certify, out, path):
     rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, model.chain)
     band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
     ho = np.empty((6, 6))
-    zero6 = np.zeros(6)
     n_nodes = nodes0.shape[0]
     n_steps = fields.shape[0]
     n_free_nodes = 0
@@ -782,7 +781,7 @@ def solve(model, loads, opts, certify, out, path):
             if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
                 field_at(b_prev, d_field, load + trial, field)
                 plane_stable = out_of_plane_stable(
-                    x, r, rod_out, field, band_out, model.profile_out, ho, zero6
+                    x, r, rod_out, field, band_out, model.profile_out, ho
                 )
                 stopping = certify == CERTIFY_AND_STOP
                 if not plane_stable and stopping and np.isnan(out.exit_load[k]):
@@ -928,26 +927,57 @@ def continue_in_3d(model3, loads, opts, out, path):
     out.jumped[k] |= jumped
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def solve_many(first, model, model3, loads, opts, certify, out, n_threads):
     """:func:`solve_design` (``first``, then ``model``) over a population in parallel:
     ``loads`` and ``out`` gain a leading design axis D (``loads.props`` (D, e, 7),
-    ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps, 3)). No path is recorded. With
-    CERTIFY_AND_STOP, a design whose planar path loses out-of-plane stability goes on in 3-D
-    with ``model3`` on the same thread (so that one parallel loop balances all the work);
-    ``model3`` is otherwise unused. Each of ``n_threads`` workers (``numba.get_num_threads()``)
-    takes the next unsolved design when it is done with one (:func:`workqueue.next_index`); a
-    design's result is the same whichever thread solves it."""
-    n_nodes = model.nodes0.shape[0]
+    ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps, 3)). No path is recorded. Each of
+    ``n_threads`` workers (``numba.get_num_threads()``) takes the next unsolved design when it
+    is done with one (:func:`workqueue.next_index`); a design's result is the same whichever
+    thread solves it. With CERTIFY_AND_STOP, the designs whose planar path lost out-of-plane
+    stability then go on in 3-D with ``model3`` (``model3`` is otherwise unused), in a second
+    loop that hands out the longest 3-D paths first (:func:`_continuation_order`): these are a
+    few designs in ten, but most of a population's work, so one of them drawn last would keep
+    one thread busy alone."""
     n_designs = loads.mag.shape[0]
+    everyone = np.arange(n_designs)
+    _solve_in_parallel(first, model, model3, loads, opts, certify, out, n_threads, everyone, False)
+    if certify == CERTIFY_AND_STOP:
+        order = _continuation_order(out)
+        _solve_in_parallel(first, model, model3, loads, opts, certify, out, n_threads, order, True)
+
+
+@njit(cache=True)
+def _continuation_order(out):
+    """Indices of the designs that stopped with LEFT_PLANE, the longest 3-D path first: by the
+    step the plane was lost at, then by the load fraction of that step it was lost at."""
+    n_designs, n_steps = out.status.shape
+    lost_at = np.full(n_designs, np.inf)
+    for d in range(n_designs):
+        for k in range(n_steps):
+            if out.status[d, k] == LEFT_PLANE:
+                lost_at[d] = k + out.exit_load[d, k]
+                break
+    order = np.argsort(lost_at, kind="mergesort")
+    return order[: np.sum(np.isfinite(lost_at))]
+
+
+@njit(cache=True, parallel=True)
+def _solve_in_parallel(first, model, model3, loads, opts, certify, out, n_threads, which, in_3d):
+    """The designs ``which`` (indices into the design axis) on ``n_threads`` workers drawing
+    from one queue: their planar solves (:func:`solve_design`), or (``in_3d``) the 3-D
+    continuations of their planar solves (:func:`continue_in_3d`)."""
+    n_nodes = model.nodes0.shape[0]
+    n_jobs = which.shape[0]
     claimed = np.zeros(1, np.int64)
-    for _ in prange(min(n_threads, n_designs)):
+    for _ in prange(min(n_threads, n_jobs)):
         path = PathBuffer(
             np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
             np.empty(0), np.zeros(1, np.int64),
         )  # fmt: skip
-        d = next_index(claimed)
-        while d < n_designs:
+        j = next_index(claimed)
+        while j < n_jobs:
+            d = which[j]
             one = Loads(
                 loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d],
                 loads.b0[d],
@@ -956,10 +986,11 @@ def solve_many(first, model, model3, loads, opts, certify, out, n_threads):
                 out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d],
                 out.jumped[d], out.residual[d], out.exit_load[d],
             )  # fmt: skip
-            solve_design(first, model, one, opts, certify, res, path)
-            if certify == CERTIFY_AND_STOP:
+            if in_3d:
                 continue_in_3d(model3, one, opts, res, path)
-            d = next_index(claimed)
+            else:
+                solve_design(first, model, one, opts, certify, res, path)
+            j = next_index(claimed)
 
 
 def inverse_node_lengths(nodes0, conn):
