@@ -10,8 +10,9 @@
   increment certified) against symmetry="planar" (end states only), on the same random designs
   that are stable in 3-D, as a ratio;
 * simulate_batch on all cores against the same batch on one thread, beside the most that the
-  batch's spread of costs allows (:func:`schedule_bound`) and what the host's cores give on a
-  balanced loop in the same batches; then the same designs ordered most expensive first;
+  batch's spread of costs allows its two loops (planar solves, then the 3-D continuations,
+  :func:`batch_schedule_bound`) and what the host's cores give on a balanced loop in the same
+  batches; then the same designs ordered most expensive first;
 * with ``--reference FILE``: equilibria of random designs of every task against a file that
   ``--save-reference FILE`` wrote with another version of the code (largest node distance, L,
   over the designs whose equilibrium is continuous at the scale of rounding; the others are
@@ -55,16 +56,18 @@ REFERENCE_PER_TASK = 59
 
 #: Timed batches per figure; the best is kept (a shared host's load swings between batches).
 BATCHES = 15
+#: The same for the figures on all cores, whose ceiling (the host's) swings more.
+BATCH_FIGURE_BATCHES = 40
 
 
-def per_call(*jobs):
-    """[s per call] of each ``(fn, repeats)`` in ``jobs``: the best of :data:`BATCHES` timed
+def per_call(*jobs, batches=BATCHES):
+    """[s per call] of each ``(fn, repeats)`` in ``jobs``: the best of ``batches`` timed
     batches of ``repeats`` calls. The jobs' batches alternate, so that a swing of the host's
     load hits every job of a ratio alike."""
     for fn, _ in jobs:
         fn()
     best = [np.inf] * len(jobs)
-    for _ in range(BATCHES):
+    for _ in range(batches):
         for k, (fn, repeats) in enumerate(jobs):
             t0 = time.perf_counter()
             for _ in range(repeats):
@@ -73,18 +76,27 @@ def per_call(*jobs):
     return best
 
 
-def schedule_bound(costs, n_threads, blocks=False):
+def schedule_bound(costs, n_threads):
     """The speed-up over one thread that ``n_threads`` can reach on jobs of these ``costs`` in
-    order: each free thread taking the next job, or (``blocks``) each thread a contiguous
-    block of them (numba's prange under the OpenMP layer)."""
+    order, each free thread taking the next job."""
     costs = np.asarray(costs, float)
-    if blocks:
-        busy = [part.sum() for part in np.array_split(costs, n_threads)]
-    else:
-        busy = [0.0] * n_threads
-        for cost in costs:
-            busy[int(np.argmin(busy))] += cost
+    busy = [0.0] * n_threads
+    for cost in costs:
+        busy[int(np.argmin(busy))] += cost
     return float(costs.sum() / max(busy))
+
+
+def batch_schedule_bound(costs, planar_costs, exit_loads, n_threads):
+    """:func:`schedule_bound` of simulate_batch's two loops: every design's planar solve
+    (``planar_costs``) in order, then the 3-D continuations (``costs - planar_costs``) of the
+    designs that left the plane (``exit_loads`` finite), the earliest exit first."""
+    costs, planar_costs = np.asarray(costs, float), np.asarray(planar_costs, float)
+    left = np.flatnonzero(np.isfinite(exit_loads))
+    order = left[np.argsort(np.asarray(exit_loads)[left], kind="stable")]
+    in_3d = (costs - planar_costs)[order]
+    planar_time = (costs.sum() - in_3d.sum()) / schedule_bound(planar_costs, n_threads)
+    time_3d = in_3d.sum() / schedule_bound(in_3d, n_threads) if len(in_3d) else 0.0
+    return float(costs.sum() / (planar_time + time_3d))
 
 
 @numba.njit(parallel=True, cache=True)
@@ -463,25 +475,31 @@ def main(argv=None):
     costs = per_call(
         *[(lambda d=d: hmenv.simulate(beam, d, record_path=False), 1) for d in designs]
     )
+    # The planar solve to the end of the ramp stands in for the part before a design's exit.
+    planar_costs = per_call(
+        *[(lambda d=d: hmenv.simulate(beam, d, record_path=False, **planar), 1) for d in designs]
+    )
+    exits = [np.nanmin(np.r_[hmenv.simulate(beam, d).exit_load, np.inf]) for d in designs]
     # The same designs, the most expensive first: contiguous blocks would give them all to one
     # thread, so this order shows whether the threads share the work.
     order = np.argsort(costs)[::-1]
-    for label, batch, cost in (
-        ("", designs, costs),
-        (" (the most expensive first)", [designs[i] for i in order], np.asarray(costs)[order]),
-    ):
+    for label, pick in (("", np.arange(len(designs))), (" (the most expensive first)", order)):
+        batch = [designs[i] for i in pick]
+        bound = batch_schedule_bound(
+            np.asarray(costs)[pick], np.asarray(planar_costs)[pick], np.asarray(exits)[pick],
+            threads,
+        )  # fmt: skip
         serial, parallel, host_serial, host_parallel = per_call(
             (lambda b=batch: batch_on(1, b), 1),
             (lambda b=batch: batch_on(threads, b), 1),
             (lambda: host_on(1), 1),
             (lambda: host_on(threads), 1),
+            batches=BATCH_FIGURE_BATCHES,
         )
         print(
             f"\nsimulate_batch of {args.batch} designs{label}: {1e3 * serial:.1f} ms on 1 "
             f"thread, {1e3 * parallel:.1f} ms on {threads} threads: {serial / parallel:.2f}x; "
-            f"the most this order allows, from the designs' costs: "
-            f"{schedule_bound(cost, threads):.2f}x each thread taking the next design, "
-            f"{schedule_bound(cost, threads, blocks=True):.2f}x in contiguous blocks; the host "
+            f"the most its two loops allow, from the designs' costs: {bound:.2f}x; the host "
             f"itself, same batches: {host_serial / host_parallel:.2f}x on a balanced loop"
         )
     if args.reference:

@@ -355,17 +355,18 @@ def solve_static(
     named = (first, model, loads, opts)
     newton.solve_design_from_tuples(*map(tuple, named), certify, tuple(out), tuple(buf))
     parts = [(0, 0.0, buf)]
+    statuses = out.status.tolist()  # a list: a tenth of the time of array tests on a few steps
     # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
-    stopping = certify == newton.CERTIFY_AND_STOP
-    left = np.flatnonzero(out.status == newton.LEFT_PLANE) if stopping else ()
+    left = certify == newton.CERTIFY_AND_STOP and newton.LEFT_PLANE in statuses
     # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
-    in_plane = planar and not len(left)
-    if len(left):  # go on in 3-D from where the plane was lost
-        k = int(left[0])
+    in_plane = planar and not left
+    if left:  # go on in 3-D from where the plane was lost
+        k = statuses.index(newton.LEFT_PLANE)
         load = float(out.exit_load[k])
         buf3 = _path_buffer(max(cap - int(buf.count[0]), 0), structure.n_nodes)
         newton.continue_in_3d(_prepared(structure, False)[0], loads, opts, out, buf3)
         parts.append((k, load, buf3))
+        statuses = out.status.tolist()
     path = _path(parts, design.fields) if record_path else None
     converged = out.status == newton.OK
     return SimulationResult(
@@ -376,7 +377,7 @@ def solve_static(
         jumped=out.jumped,
         iterations=out.iterations,
         residual=out.residual,
-        reason=tuple(REASONS[s] for s in out.status.tolist()),
+        reason=tuple(REASONS[s] for s in statuses),
         path=path,
         solver="static",
         left_plane=(
