@@ -872,11 +872,10 @@ def kirchhoff_positions(x, r, conn, frames, props):
 
 @njit(cache=True, inline="always")
 def planar_relative_rotation(ra, rb):
-    """Angle (rad) of the rotation about y from node A to node B of a planar element."""
-    # Lambda = R_A^T R_B.
-    lam00 = ra[0, 0] * rb[0, 0] + ra[1, 0] * rb[1, 0] + ra[2, 0] * rb[2, 0]
-    lam02 = ra[0, 0] * rb[0, 2] + ra[1, 0] * rb[1, 2] + ra[2, 0] * rb[2, 2]
-    return math.atan2(lam02, lam00)
+    """Angle (rad) of the rotation about y from node A to node B of a planar element (the
+    arctangent of :func:`_relative_sine_cosine`)."""
+    sb, cb = _relative_sine_cosine(ra[0, 0], ra[2, 0], rb[0, 0], rb[0, 2], rb[2, 0], rb[2, 2])
+    return math.atan2(sb, cb)
 
 
 @njit(cache=True)
