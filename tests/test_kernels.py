@@ -359,3 +359,18 @@ def test_kernels_index_in_bounds_as_plain_python():
     length = beam.element_lengths().sum()
     assert np.abs(np.array(nodes) - compiled.nodes).max() < 1e-9 * length
     assert abs(float(exit_load) - compiled.exit_load[0]) < 1e-9
+
+
+def test_batches_continue_in_3d_the_earliest_exit_first():
+    """simulate_batch's second loop takes the designs that left the plane (and only those),
+    the one that left earliest along its field steps first."""
+    from hmenv.physics import newton
+
+    status = np.array([[0, 0], [0, 5], [5, 4], [0, 0], [5, 4], [0, 5]])
+    exit_load = np.full((6, 2), np.nan)
+    exit_load[1, 1], exit_load[2, 0], exit_load[4, 0], exit_load[5, 1] = 0.2, 0.9, 0.3, 0.1
+    out = newton.Outputs(
+        np.empty((6, 2, 1, 3)), np.empty((6, 2, 1, 3, 3)), status, np.zeros((6, 2), np.int64),
+        np.ones((6, 2), bool), np.zeros((6, 2), bool), np.zeros((6, 2)), exit_load,
+    )  # fmt: skip
+    assert newton._continuation_order(out).tolist() == [4, 2, 5, 1]
