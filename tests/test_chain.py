@@ -96,7 +96,8 @@ def test_chain_certificate_is_the_out_of_plane_block_with_the_y_translations_eli
     for model in (full, chain):
         band = np.empty((model.n_out, model.bw_out + 1))
         rod = Rod(model.conn, model.frames, props, mag, model.dof_out, False, model.chain)
-        assemble_out_of_plane(x, r, rod, field, band, np.empty((6, 6)))
+        scratch = np.empty((6, 6)), np.zeros(6), np.zeros(model.n_out)
+        assemble_out_of_plane(x, r, rod, field, band, *scratch)
         blocks.append(_dense(band))
     k, reduced = blocks
     ys = [full.dof_out[node, 1] for node in range(1, beam.n_nodes)]

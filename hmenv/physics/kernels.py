@@ -679,26 +679,12 @@ def _scatter(eq, mode, ge, he, grad, band):
         if gp < 0:
             continue
         grad[uintp(gp)] += ge[p]
-        if mode >= 2:
-            _scatter_row(eq, p, he, band)
-
-
-@njit(cache=True, inline="always")
-def _scatter_tangent(eq, he, band):
-    """:func:`_scatter` of the matrix ``he`` alone."""
-    for p in range(len(eq)):
-        if eq[p] >= 0:
-            _scatter_row(eq, p, he, band)
-
-
-@njit(cache=True, inline="always")
-def _scatter_row(eq, p, he, band):
-    """Add row p of an element's matrix ``he`` into the lower band of equation ``eq[p]``."""
-    gp = eq[p]
-    for q in range(len(eq)):
-        gq = eq[q]
-        if 0 <= gq <= gp:
-            band[uintp(gp), uintp(gp - gq)] += he[p, q]
+        if mode < 2:
+            continue
+        for q in range(len(eq)):
+            gq = eq[q]
+            if 0 <= gq <= gp:
+                band[uintp(gp), uintp(gp - gq)] += he[p, q]
 
 
 @njit(cache=True)
@@ -872,10 +858,11 @@ def kirchhoff_positions(x, r, conn, frames, props):
 
 @njit(cache=True, inline="always")
 def planar_relative_rotation(ra, rb):
-    """Angle (rad) of the rotation about y from node A to node B of a planar element (the
-    arctangent of :func:`_relative_sine_cosine`)."""
-    sb, cb = _relative_sine_cosine(ra[0, 0], ra[2, 0], rb[0, 0], rb[0, 2], rb[2, 0], rb[2, 2])
-    return math.atan2(sb, cb)
+    """Angle (rad) of the rotation about y from node A to node B of a planar element."""
+    # Lambda = R_A^T R_B.
+    lam00 = ra[0, 0] * rb[0, 0] + ra[1, 0] * rb[1, 0] + ra[2, 0] * rb[2, 0]
+    lam02 = ra[0, 0] * rb[0, 2] + ra[1, 0] * rb[1, 2] + ra[2, 0] * rb[2, 2]
+    return math.atan2(lam02, lam00)
 
 
 @njit(cache=True)
@@ -1122,13 +1109,15 @@ def _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, bx, bz, w, sb, cb, ho):
 
 
 @njit(cache=True)
-def assemble_out_of_plane(x, r, rod_out, field, band, ho):
+def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, grad):
     """The tangent's out-of-plane block at a planar state into ``band`` (n_out, bw + 1).
 
     ``rod_out`` is the design's :data:`Rod` whose ``dof`` numbers only the out-of-plane
     components (layout.OUT_OF_PLANE_COMPONENTS), or for a chain (``rod_out.chain``) only the
     rotations (layout.CHAIN_OUT_OF_PLANE_COMPONENTS: the block's Schur complement on them,
-    positive definite exactly where the block is); ``ho`` (6, 6) is scratch.
+    positive definite exactly where the block is); ``ho`` (6, 6), ``zero6`` (6,) zeros and
+    ``grad`` (n_out,) are scratch (the block's gradient, zero at a planar state, is added into
+    ``grad``, so that one scatter serves every assembly).
     """
     band[:, :] = 0.0
     conn = rod_out.conn
@@ -1137,7 +1126,7 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho):
         b = conn[e, 1]
         element_out_of_plane_hessian(x, r, rod_out, e, field, ho)
         eq = _equations3(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS)
-        _scatter_tangent(eq, ho, band)
+        _scatter(eq, 2, zero6, ho, grad, band)
 
 
 @njit(cache=True, inline="always")

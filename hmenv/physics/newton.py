@@ -527,19 +527,19 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
 
 
 @njit(cache=True)
-def out_of_plane_stable(x, r, rod_out, field, band_out, profile_out, ho):
+def out_of_plane_stable(x, r, rod_out, field, band_out, profile_out, ho, zero6, grad_out):
     """True if the tangent's out-of-plane block at a planar state (x, r) is positive definite.
 
     At a state symmetric about the x-z plane the 3-D tangent splits into the in-plane block
     (x, z, rotation about y) and the out-of-plane block (y, rotations about x and z), so the
     state is stable in 3-D exactly when both are positive definite. ``rod_out`` is the design's
-    :data:`kernels.Rod` with the out-of-plane DOF map; ``band_out`` (n_out, bw_out + 1) and
-    ``ho`` (6, 6) are scratch.
+    :data:`kernels.Rod` with the out-of-plane DOF map; ``band_out`` (n_out, bw_out + 1),
+    ``ho`` (6, 6), ``zero6`` (6,) zeros and ``grad_out`` (n_out,) are scratch.
     """
     n_out = band_out.shape[0]
     if n_out == 0:
         return True
-    assemble_out_of_plane(x, r, rod_out, field, band_out, ho)
+    assemble_out_of_plane(x, r, rod_out, field, band_out, ho, zero6, grad_out)
     return cholesky_inplace(band_out, profile_out) < 0
 
 
@@ -581,6 +581,8 @@ def solve(model, loads, opts, certify, out, path):
     rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, model.chain)
     band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
     ho = np.empty((6, 6))
+    zero6 = np.zeros(6)
+    grad_out = np.zeros(band_out.shape[0])
     n_nodes = nodes0.shape[0]
     n_steps = fields.shape[0]
     n_free_nodes = 0
@@ -781,7 +783,7 @@ def solve(model, loads, opts, certify, out, path):
             if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
                 field_at(b_prev, d_field, load + trial, field)
                 plane_stable = out_of_plane_stable(
-                    x, r, rod_out, field, band_out, model.profile_out, ho
+                    x, r, rod_out, field, band_out, model.profile_out, ho, zero6, grad_out
                 )
                 stopping = certify == CERTIFY_AND_STOP
                 if not plane_stable and stopping and np.isnan(out.exit_load[k]):
