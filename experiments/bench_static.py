@@ -479,7 +479,8 @@ def main(argv=None):
     planar_costs = per_call(
         *[(lambda d=d: hmenv.simulate(beam, d, record_path=False, **planar), 1) for d in designs]
     )
-    exits = [np.nanmin(np.r_[hmenv.simulate(beam, d).exit_load, np.inf]) for d in designs]
+    results = [hmenv.simulate(beam, d, record_path=False) for d in designs]
+    exits = [np.nanmin(np.r_[result.exit_load, np.inf]) for result in results]
     # The same designs, the most expensive first: contiguous blocks would give them all to one
     # thread, so this order shows whether the threads share the work.
     order = np.argsort(costs)[::-1]
