@@ -19,15 +19,26 @@ judge them:
    Only a proposal whose solved error is within ``trust`` times the least error the gap
    predicts for any proposal is refined: further off, the ramp has reached another equilibrium
    than the one the gap saw, and a local search from there is wasted. Budget left then goes to
-   multi-start L-BFGS-B from random points; where no proposal is trusted (or the task has no
-   gap), to the memetic agent's search (:func:`agents.gradient.memetic_search`).
+   multi-start L-BFGS-B from random points.
+4. *Field-aligned starts*, where no proposal of the gap is trusted and every field is fixed:
+   every segment magnetized at the domain's largest |M|, at a small angle (``offsets``) from
+   the field as the segment lies in the target shape, turned to either side. In the target
+   shape such a design is near its magnetic minimum: every segment nearly along the field,
+   which stiffens the beam against leaving the plane, with a small couple of one sense on
+   each. The local descent from there finds the few segments that must turn across the field
+   to hold the curvature (on Table 3 the two at the tip), where a search from random designs
+   keeps meeting designs the ramp does not take into the target, or that leave the plane. The
+   starts are solved, and the gradient agent's local run descends from the ``refined`` best
+   of them. Budget left then goes to the memetic
+   agent's search (:func:`agents.gradient.memetic_search`), as it does at once on a task
+   without a gap.
 
 The gap knows neither the ramp nor stability in 3-D: a design may hold the target as an
 equilibrium the ramp from the straight beam does not reach, and the solves rank the proposals
 for that. On Table 3 (a semicircle against the field) the minima of the gap are such designs
-(solved, 50 to 700 times the least error predicted), and the agent is then the memetic
-agent. Only the cantilevers in the x-z plane with the whole-node comparison have a gap; on
-other tasks the agent is the memetic agent too. Gap evaluations are not charged to the
+(solved, 50 to 700 times the least error predicted), and the field-aligned starts find its
+best designs instead. Only the cantilevers in the x-z plane with the whole-node comparison
+have a gap; on other tasks the agent is the memetic agent. Gap evaluations are not charged to the
 budget (a proposal phase costs about a second of wall time, which the history records).
 """
 
@@ -41,6 +52,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.optimize import minimize
 
+from hmenv.design import Design
 from hmenv.objective import WHOLE, total_error
 from hmenv.physics.gap import EquilibriumGap
 from hmenv.spaces import Discrete, FixedField, bin_centre
@@ -166,6 +178,32 @@ def _relaxed_proposals(
     return _distinct_best(found, starts)
 
 
+def aligned_proposals(task: Any, offsets: tuple[float, ...]) -> np.ndarray | None:
+    """(m, d) designs of the task's relaxation, m = 2 len(offsets) per field step: every
+    segment magnetized at the domain's largest |M|, turned by each of ``offsets`` (degrees)
+    to either side of the step's field, as the segment lies in the step's target shape (its
+    chord's angle against the reference chord, in the x-z plane). None where a field is a
+    design coordinate (no field to align with)."""
+    space = task.space
+    if not all(isinstance(f, FixedField) for f in space.fields):
+        return None
+    fields = np.array([f.field for f in space.fields], float)
+    reference = np.diff(task.structure.nodes, axis=0)
+    reference_angle = np.arctan2(reference[:, 2], reference[:, 0])
+    magnitude = space.magnetization.max_magnitude
+    relaxed = task.relaxed().space
+    designs = []
+    for target, field in zip(task.targets, fields, strict=True):
+        chord = np.diff(target, axis=0)
+        turned = np.arctan2(chord[:, 2], chord[:, 0]) - reference_angle  # (n_el,) rad
+        for offset in np.radians(np.concatenate([offsets, np.negative(offsets)])):
+            angle = np.arctan2(field[2], field[0]) + offset - turned  # in the reference frame
+            m = np.zeros((space.n_elements, 3))
+            m[:, 0], m[:, 2] = magnitude * np.cos(angle), magnitude * np.sin(angle)
+            designs.append(relaxed.encode(Design(magnetization=m, fields=fields)))
+    return np.array(designs)
+
+
 @dataclass(frozen=True, kw_only=True)
 class InverseStatics(Agent):
     """Designs proposed by the equilibrium gap, judged and refined on true solves
@@ -181,6 +219,8 @@ class InverseStatics(Agent):
         trust: a proposal is refined only if its solved error is at most this many times the
             least error the gap predicts for any proposal (else the ramp reached another
             equilibrium than the one the gap saw).
+        offsets: angles (degrees, each in (0, 90)) of the field-aligned starts from the
+            field, on either side.
         global_share, polished: the memetic search's (:class:`agents.Memetic`), where no
             proposal is trusted or the task has no gap.
         iterations, polish_iterations, level_moves, level_batch: as in
@@ -192,6 +232,7 @@ class InverseStatics(Agent):
     share: float = 0.6
     refined: int = 4
     trust: float = 10.0
+    offsets: tuple[float, ...] = (5.0, 10.0, 20.0, 30.0, 45.0)
     global_share: float = 0.4
     polished: int = 4
     iterations: int = 30
@@ -208,6 +249,20 @@ class InverseStatics(Agent):
         check_float("share", self.share, 0.0, 1.0, open_low=True)
         check_int("refined", self.refined, 1)
         check_float("trust", self.trust, 1.0, math.inf)
+        try:
+            offsets = None if isinstance(self.offsets, str) else np.asarray(self.offsets, float)
+        except (TypeError, ValueError):
+            offsets = None
+        if (
+            offsets is None
+            or offsets.ndim != 1
+            or offsets.size == 0
+            or not (np.all(offsets > 0.0) and np.all(offsets < 90.0))
+        ):
+            raise ValueError(
+                f"offsets: expected a sequence of angles in (0, 90) degrees, got {self.offsets!r}"
+            )
+        object.__setattr__(self, "offsets", tuple(offsets.tolist()))
         check_memetic_settings(self)
         check_local_settings(self)
 
@@ -220,6 +275,8 @@ class InverseStatics(Agent):
         gap = equilibrium_gap(task)
         try:
             if gap is None or not self._from_proposals(oracle, gap, rng):
+                if gap is not None:
+                    self._from_aligned(oracle)
                 memetic_search(oracle, self, seed)
             while True:
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
@@ -246,6 +303,17 @@ class InverseStatics(Agent):
         for i in trusted:
             _descend(oracle, relaxed[i], self)
         return trusted.size > 0
+
+    def _from_aligned(self, oracle: _Oracle) -> None:
+        """Solve the field-aligned starts and descend from the ``refined`` best of them."""
+        task = oracle.task
+        relaxed = aligned_proposals(task, self.offsets)
+        if relaxed is None:
+            return
+        snapped = np.array([task.space.encode(task.relaxed().space.decode(x)) for x in relaxed])
+        errors = oracle.values(task, snapped)
+        for i in np.argsort(errors, kind="stable")[: self.refined]:
+            _descend(oracle, relaxed[i], self)
 
     def _trusted(self, task, gap, X, errors) -> np.ndarray:
         """Indices of the ``refined`` best solved proposals X (n, d) whose solved ``errors``

@@ -10,7 +10,7 @@ from helpers import planted_cantilever_task
 
 import agents
 import hmenv
-from agents.inverse import best_lattice_points
+from agents.inverse import aligned_proposals, best_lattice_points
 from hmenv.paper import published_design
 from hmenv.physics.gap import EquilibriumGap, kirchhoff_state
 from hmenv.physics.kernels import Rod, assemble, element_workspace
@@ -132,6 +132,37 @@ def test_the_inverse_agent_beats_the_papers_best_on_table2_in_300_solves():
     assert run.best_error < task.published_error  # 0.34 %; measured 0.18 %
 
 
+def test_the_field_aligned_starts_lie_at_their_offsets_from_the_field_in_the_target_shape():
+    # The element's angle in the target shape from the Kirchhoff state's node rotations (a
+    # rotation about +y turns x towards -z), not from the chords the proposals are built on.
+    task = hmenv.tasks.make("table3")
+    proposals = aligned_proposals(task, (10.0, 30.0))
+    assert proposals.shape == (4, task.dimension)
+    _, rot = kirchhoff_state(task.structure, task.targets[0])
+    node_angle = np.unwrap(np.arctan2(rot[:, 2, 0], rot[:, 0, 0]))  # the turned x axis
+    element_angle = 0.5 * (node_angle[:-1] + node_angle[1:])
+    segment = task.space.element_segment()
+    for u, offset in zip(proposals, (10.0, 30.0, -10.0, -30.0), strict=True):
+        m = task.relaxed().space.decode(u).magnetization
+        assert np.all(np.linalg.norm(m, axis=1) > 0.99 * 114e3)  # the largest |M|
+        world = np.degrees(np.arctan2(m[:, 2], m[:, 0]) + element_angle)  # field along +x
+        world = (world + 180.0) % 360.0 - 180.0
+        per_segment = np.array([world[segment == s].mean() for s in range(task.space.n_segments)])
+        np.testing.assert_allclose(per_segment, offset, atol=1e-9)
+    designed = hmenv.tasks.make("swimmer-parabola")  # its fields are design coordinates
+    assert aligned_proposals(designed, (10.0,)) is None
+
+
+def test_the_inverse_agent_beats_the_papers_best_on_table3_in_300_solves():
+    # The gap's minima are not reached by the ramp here: the field-aligned starts are.
+    task = hmenv.tasks.make("table3")
+    run = agents.make("inverse").run(task, budget=300, seed=0)
+    assert run.n_evaluations <= 300
+    assert run.best_error < task.published_error  # 0.40 % (planar); measured 0.246 %
+    _, (info,) = task.evaluate_detailed(run.best_x[None])
+    assert info["stable"].all() and not info["left_plane"].any()  # realizable in 3-D
+
+
 @pytest.mark.parametrize("name", ["table3", "swimmer-parabola", "gripper-robot-sine", "free3d"])
 def test_the_inverse_agent_keeps_the_budget_and_is_deterministic(name):
     # Table 3 and the swimmer: the gap's proposals over a relaxation; the gripper robot (whose
@@ -151,7 +182,18 @@ def test_the_inverse_agent_keeps_the_budget_and_is_deterministic(name):
 
 
 @pytest.mark.parametrize(
-    "bad", [{"candidates": 0}, {"starts": 0}, {"share": 0.0}, {"refined": 0}, {"trust": 0.5}]
+    "bad",
+    [
+        {"candidates": 0},
+        {"starts": 0},
+        {"share": 0.0},
+        {"refined": 0},
+        {"trust": 0.5},
+        {"offsets": ()},
+        {"offsets": (0.0, 10.0)},
+        {"offsets": (90.0,)},
+        {"offsets": "10"},
+    ],
 )
 def test_the_inverse_agent_refuses_bad_hyperparameters(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
@@ -171,3 +213,12 @@ def test_the_gap_refuses_what_it_cannot_predict(solved_table3):
         gap.value_and_grad(design.magnetization[:5], design.fields)
     with pytest.raises(ValueError, match="fields"):
         gap.value_and_grad(design.magnetization, np.full((1, 3), np.nan))
+
+
+def test_the_table3_reach_script_prints_its_figures(capsys):
+    from experiments import table3_reach
+
+    table3_reach.main(["--budget", "300", "--iterations", "2"])
+    out = capsys.readouterr().out
+    assert "inverse agent, 300 solves: 0.246 %" in out
+    assert out.count("per-element |M|") == 2
