@@ -54,7 +54,7 @@ from scipy.optimize import minimize
 
 from hmenv.design import Design
 from hmenv.objective import WHOLE, total_error
-from hmenv.physics.gap import EquilibriumGap
+from hmenv.physics.gap import EquilibriumGap, chord_rotations
 from hmenv.spaces import Discrete, FixedField, bin_centre
 
 from .base import Agent, Callback, RunResult, check_float, check_int
@@ -188,14 +188,12 @@ def aligned_proposals(task: Any, offsets: tuple[float, ...]) -> np.ndarray | Non
     if not all(isinstance(f, FixedField) for f in space.fields):
         return None
     fields = np.array([f.field for f in space.fields], float)
-    reference = np.diff(task.structure.nodes, axis=0)
-    reference_angle = np.arctan2(reference[:, 2], reference[:, 0])
     magnitude = space.magnetization.max_magnitude
     relaxed = task.relaxed().space
+    reference = np.diff(task.structure.nodes, axis=0)
     designs = []
     for target, field in zip(task.targets, fields, strict=True):
-        chord = np.diff(target, axis=0)
-        turned = np.arctan2(chord[:, 2], chord[:, 0]) - reference_angle  # (n_el,) rad
+        turned = -chord_rotations(reference, np.diff(target, axis=0))  # rad, x towards +z
         for offset in np.radians(np.concatenate([offsets, np.negative(offsets)])):
             angle = np.arctan2(field[2], field[0]) + offset - turned  # in the reference frame
             m = np.zeros((space.n_elements, 3))

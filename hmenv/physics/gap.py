@@ -45,6 +45,14 @@ def _chain_clamped_at_0(structure) -> bool:
     return chain and np.array_equal(np.asarray(structure.clamped), [0])
 
 
+def chord_rotations(reference, chords) -> np.ndarray:
+    """(n_el,) rad: how far each of ``chords`` (n_el, 3) is turned from its ``reference`` chord
+    (n_el, 3) in the x-z plane, about +y (which turns x towards -z), unwrapped along the chain."""
+    return np.unwrap(
+        np.arctan2(-chords[:, 2], chords[:, 0]) - np.arctan2(-reference[:, 2], reference[:, 0])
+    )
+
+
 def kirchhoff_state(structure, target) -> tuple[np.ndarray, np.ndarray]:
     """(nodes (n_nodes, 3) m, rotations (n_nodes, 3, 3)): the inextensible, unshearable planar
     state closest to ``target`` (n_nodes, 3) m, as the module docstring describes."""
@@ -53,8 +61,7 @@ def kirchhoff_state(structure, target) -> tuple[np.ndarray, np.ndarray]:
     lengths = np.linalg.norm(ref, axis=1)
     chord = chord / np.linalg.norm(chord, axis=1)[:, None] * lengths[:, None]
     nodes = np.vstack([target[:1], target[0] + np.cumsum(chord, axis=0)])
-    # Rotation about +y turns x towards -z: the angle of a chord is atan2(-z, x).
-    beta = np.unwrap(np.arctan2(-chord[:, 2], chord[:, 0]) - np.arctan2(-ref[:, 2], ref[:, 0]))
+    beta = chord_rotations(ref, chord)
     theta = np.zeros(len(nodes))
     for e, b in enumerate(beta):
         theta[e + 1] = 2.0 * b - theta[e]
