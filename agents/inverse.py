@@ -29,17 +29,16 @@ judge them:
    to hold the curvature (on Table 3 the two at the tip), where a search from random designs
    keeps meeting designs the ramp does not take into the target, or that leave the plane. The
    starts are solved, and the gradient agent's local run descends from the ``refined`` best
-   of them. Budget left then goes to the memetic
-   agent's search (:func:`agents.gradient.memetic_search`), as it does at once on a task
-   without a gap.
+   of them. Budget left then goes to the memetic agent's search
+   (:func:`agents.gradient.memetic_search`), as it does at once on a task without a gap.
 
 The gap knows neither the ramp nor stability in 3-D: a design may hold the target as an
 equilibrium the ramp from the straight beam does not reach, and the solves rank the proposals
 for that. On Table 3 (a semicircle against the field) the minima of the gap are such designs
 (solved, 50 to 700 times the least error predicted), and the field-aligned starts find its
 best designs instead. Only the cantilevers in the x-z plane with the whole-node comparison
-have a gap; on other tasks the agent is the memetic agent. Gap evaluations are not charged to the
-budget (a proposal phase costs about a second of wall time, which the history records).
+have a gap; on other tasks the agent is the memetic agent. Gap evaluations are not charged to
+the budget (a proposal phase costs about a second of wall time, which the history records).
 """
 
 from __future__ import annotations
@@ -202,6 +201,13 @@ def aligned_proposals(task: Any, offsets: tuple[float, ...]) -> np.ndarray | Non
     return np.array(designs)
 
 
+def _snapped(task: Any, relaxed: Any) -> np.ndarray:
+    """(m, d) designs of the task's own space nearest the designs ``relaxed`` (m, d) of its
+    relaxation (each set coordinate snapped to its nearest level)."""
+    space = task.relaxed().space
+    return np.array([task.space.encode(space.decode(x)) for x in relaxed])
+
+
 @dataclass(frozen=True, kw_only=True)
 class InverseStatics(Agent):
     """Designs proposed by the equilibrium gap, judged and refined on true solves
@@ -295,7 +301,7 @@ class InverseStatics(Agent):
                 _level_search(oracle, oracle.levels, lattice[i], float(errors[i]), self)
             return trusted.size > 0
         relaxed = _relaxed_proposals(task, gap, self.starts, rng)[:allowed]
-        snapped = np.array([task.space.encode(task.relaxed().space.decode(x)) for x in relaxed])
+        snapped = _snapped(task, relaxed)
         errors = oracle.values(task, snapped)
         trusted = self._trusted(task, gap, snapped, errors)
         for i in trusted:
@@ -308,7 +314,7 @@ class InverseStatics(Agent):
         relaxed = aligned_proposals(task, self.offsets)
         if relaxed is None:
             return
-        snapped = np.array([task.space.encode(task.relaxed().space.decode(x)) for x in relaxed])
+        snapped = _snapped(task, relaxed)
         errors = oracle.values(task, snapped)
         for i in np.argsort(errors, kind="stable")[: self.refined]:
             _descend(oracle, relaxed[i], self)
