@@ -21,36 +21,18 @@ import argparse
 import dataclasses
 
 import numpy as np
-from scipy.optimize import minimize
 
 import agents
 import hmenv
+from agents.gradient import _local, _Oracle
 from agents.inverse import aligned_proposals
 
 
 def descend(task: hmenv.tasks.Task, x0: np.ndarray, held: np.ndarray, iterations: int):
-    """(x, error): the best point of L-BFGS-B from x0 (d,) with the coordinates ``held`` fixed;
-    a design whose gradient is undefined (a jump, or unstable) ends the run."""
-    best = {"x": x0, "error": float(task.evaluate(x0[None])[0])}
-
-    class Undefined(Exception):
-        pass
-
-    def fun(x):
-        errors, grads = task.value_and_grad(x[None])
-        if errors[0] < best["error"]:
-            best["x"], best["error"] = x.copy(), float(errors[0])
-        if not np.isfinite(grads).all():
-            raise Undefined
-        return float(errors[0]), np.where(held, 0.0, grads[0])
-
-    bounds = [(v, v) if h else (-1.0, 1.0) for v, h in zip(x0, held, strict=True)]
-    try:
-        minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                 options={"maxiter": iterations})  # fmt: skip
-    except Undefined:
-        pass
-    return best["x"], best["error"]
+    """(x, error): the best point of the gradient agents' L-BFGS-B run (no budget to speak of)
+    from x0 (d,) with the coordinates ``held`` fixed; a jump or an unstable design ends it."""
+    oracle = _Oracle(task, 10**9, None)
+    return _local(oracle, task, x0, held, iterations, float(task.evaluate(x0[None])[0]))
 
 
 def angles_from_field(task: hmenv.tasks.Task, x: np.ndarray) -> np.ndarray:
