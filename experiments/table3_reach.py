@@ -26,6 +26,7 @@ import agents
 import hmenv
 from agents.gradient import _local, _Oracle
 from agents.inverse import aligned_proposals
+from hmenv.physics.gap import chord_rotations
 
 
 def descend(task: hmenv.tasks.Task, x0: np.ndarray, held: np.ndarray, iterations: int):
@@ -39,9 +40,9 @@ def angles_from_field(task: hmenv.tasks.Task, x: np.ndarray) -> np.ndarray:
     """(n_el,) degrees: each element's magnetization from the field (+x) in the solved shape."""
     design = task.space.decode(x)
     nodes = hmenv.simulate(task.structure, design, record_path=False).nodes[-1]
-    chord = np.diff(nodes, axis=0)
+    turned = -chord_rotations(np.diff(task.structure.nodes, axis=0), np.diff(nodes, axis=0))
     m = design.magnetization
-    world = np.degrees(np.arctan2(m[:, 2], m[:, 0]) + np.arctan2(chord[:, 2], chord[:, 0]))
+    world = np.degrees(np.arctan2(m[:, 2], m[:, 0]) + turned)  # x towards +z
     return (world + 180.0) % 360.0 - 180.0
 
 
