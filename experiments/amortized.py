@@ -42,9 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
-import agents
 import hmenv
-from agents.rl import RLAgent, propose
+from hmenv import agents
+from hmenv.agents.rl import RLAgent, propose
 from hmenv.benchmark.store import KEY_FIELDS, RunStore, record_key
 from hmenv.tasks import FAMILIES, sample_targets
 

@@ -219,7 +219,8 @@ def compare_to_reference(path):
 _BASE_JOB = """
 import json, sys, time
 import numpy as np
-import agents, hmenv
+import hmenv
+from hmenv import agents
 kind, arg = sys.argv[1], sys.argv[2]
 task = hmenv.tasks.make("table3")
 if kind == "cmaes":
@@ -360,7 +361,7 @@ def save_search_designs(path, agent="sa", budget=50_000, keep=50, seed=0):
     """Run ``agent`` on table3 for ``budget`` solves and save the ``keep`` best distinct
     designs it evaluated to ``path`` (an .npz with X (keep, d) and their errors), the designs
     a long search spends its late phase on (for ``--designs``)."""
-    import agents
+    from hmenv import agents
 
     seen = {}
 

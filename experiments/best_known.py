@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-import agents
 import hmenv
+from hmenv import agents
 
 #: Solves after which the best error so far is reported.
 MARKS = (500, 1000, 2000, 5000, 10000, 20000, 50000, 100000)

@@ -21,8 +21,8 @@ import argparse
 
 import numpy as np
 
-import agents
 import hmenv
+from hmenv import agents
 from hmenv.paper import PUBLISHED_DESIGNS
 from hmenv.physics.explicit import ELEMENTS
 

@@ -10,7 +10,7 @@ Prints, as error (%) of Table 3's target (realizable physics unless the row says
    what the polished design scores in 3-D;
 3. every element given its own magnetization, |M| anywhere in [0, 114] kA/m (40 continuous
    coordinates: a space that holds every Table 3 design), L-BFGS-B for ``--iterations`` from
-   each field-aligned start (:func:`agents.inverse.aligned_proposals`), planar and realizable.
+   each field-aligned start (:func:`hmenv.agents.inverse.aligned_proposals`), planar and realizable.
 
 These are local searches: a floor they find is not a bound.
 """
@@ -22,10 +22,10 @@ import dataclasses
 
 import numpy as np
 
-import agents
 import hmenv
-from agents.gradient import _local, _Oracle
-from agents.inverse import aligned_proposals
+from hmenv import agents
+from hmenv.agents.gradient import _local, _Oracle
+from hmenv.agents.inverse import aligned_proposals
 from hmenv.physics.gap import chord_rotations
 
 

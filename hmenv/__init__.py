@@ -32,5 +32,41 @@ __all__ = [
     "total_error",
 ]
 
+# Subpackages and modules reached as attributes of ``hmenv`` on first use (PEP 562), so that
+# ``import hmenv`` stays light: ``hmenv.agents``, ``hmenv.suites``, ``hmenv.fabrication`` ...
+_LAZY_SUBMODULES = frozenset(
+    {
+        "agents",
+        "benchmark",
+        "callbacks",
+        "designio",
+        "envs",
+        "fabrication",
+        "materials",
+        "measured",
+        "objective",
+        "paper",
+        "physics",
+        "planted",
+        "plotting",
+        "rerun_log",
+        "suites",
+        "validation",
+    }
+)
+
+
+def __getattr__(name: str):
+    if name in _LAZY_SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | _LAZY_SUBMODULES)
+
+
 register_envs()
 __version__ = "0.1.0"

@@ -157,7 +157,7 @@ def _design(args) -> int:
 
     from . import rerun_log
 
-    agents = _import("agents", "the agents package")
+    agents = _import("hmenv.agents", "the agents package")
     overrides = {"symmetry": args.symmetry}
     task = tasks.make(args.task, **overrides)
     params = dict(args.param)

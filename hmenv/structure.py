@@ -23,8 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .materials import DEFAULT_POISSON_RATIO, young_modulus
-from .physics.layout import (
+from .layout import (
     P_AREA,
     P_EA,
     P_EI2,
@@ -35,6 +34,7 @@ from .physics.layout import (
     PROPERTY_COLUMNS,
     STIFFNESS_COLUMNS,
 )
+from .materials import DEFAULT_POISSON_RATIO, young_modulus
 from .validation import finite_array, per_element, positive
 
 #: Shear stiffness of the Kirchhoff (no-shear) penalty, as a multiple of EA. Under couples alone

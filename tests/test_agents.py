@@ -9,11 +9,11 @@ import threading
 import numpy as np
 import pytest
 
-import agents
 import hmenv
-from agents.ga import fitness, mutate, roulette, single_point_crossover
-from agents.pso import inertia
-from agents.sa import SA, SASearch, metropolis, temperature
+from hmenv import agents
+from hmenv.agents.ga import fitness, mutate, roulette, single_point_crossover
+from hmenv.agents.pso import inertia
+from hmenv.agents.sa import SA, SASearch, metropolis, temperature
 
 ALL = ("ga", "pso", "sa", "cmaes", "de", "random")
 POPULATION = {"ga": 100, "pso": 100, "de": 50, "random": 100}

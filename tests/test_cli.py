@@ -107,7 +107,7 @@ def test_design_writes_everything(tmp_path, fake_agents, capsys):
 
 
 def test_design_with_a_real_agent(tmp_path):
-    pytest.importorskip("agents")
+    pytest.importorskip("hmenv.agents")
     rrd = tmp_path / "rec" / "s.rrd"
     args = ["design", "table3", "--agent", "random", "--budget", "20", "--out", str(tmp_path)]
     assert cli.main([*args, "--rrd", str(rrd)]) == 0
@@ -116,7 +116,7 @@ def test_design_with_a_real_agent(tmp_path):
 
 
 def test_design_without_agents(tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "agents", None)  # import agents raises ImportError
+    monkeypatch.setitem(sys.modules, "hmenv.agents", None)  # import agents raises ImportError
     assert cli.main(["design", "table3", "--agent", "pso", "--out", str(tmp_path)]) == 1
     assert "agents package is not available" in capsys.readouterr().err
 

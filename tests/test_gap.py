@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from helpers import planted_cantilever_task
 
-import agents
 import hmenv
-from agents.inverse import aligned_proposals, best_lattice_points
+from hmenv import agents
+from hmenv.agents.inverse import aligned_proposals, best_lattice_points
 from hmenv.paper import published_design
 from hmenv.physics.gap import EquilibriumGap, kirchhoff_state
 from hmenv.physics.kernels import Rod, assemble, element_workspace

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from helpers import planted_cantilever_task
 
-import agents
 import hmenv
+from hmenv import agents
 from hmenv.spaces import Continuous, Discrete, Hybrid
 
 
@@ -79,7 +79,7 @@ def test_memetic_refuses_bad_hyperparameters(bad):
 
 
 def test_the_level_moves_are_the_one_and_two_coordinate_neighbours_best_ranked_first():
-    from agents.gradient import _Levels
+    from hmenv.agents.gradient import _Levels
 
     task, x = planted_cantilever_task(Hybrid(), 4, 0)  # 4 segments: (set |M|, angle) each
     levels = _Levels(task)

@@ -179,7 +179,7 @@ def test_search_logs_every_evaluation_on_request(tmp_path, swimmer):
 
 
 def test_search_with_a_real_agent(tmp_path, swimmer):
-    agents = pytest.importorskip("agents")
+    agents = pytest.importorskip("hmenv.agents")
     task, _ = swimmer
     rec = rerun_log.open_recording(tmp_path / "r.rrd")
     recorder = rerun_log.SearchRecorder(rec, task)

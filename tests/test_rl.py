@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-import agents
 import hmenv
+from hmenv import agents
 from hmenv.spaces import FieldAlong
 from hmenv.tasks import sample_targets
 
@@ -195,7 +195,7 @@ def test_goal_conditioned_policy_beats_random_actions(sb3):
     """PPO on random parabolas for 3072 solves (Table 1's beam, the field designed in
     [-10, 10] mT): on 32 held-out targets its designs' mean error is well below that of
     random actions on the same targets (about 5 % against 60 %)."""
-    from agents.rl import propose
+    from hmenv.agents.rl import propose
 
     task = hmenv.tasks.make("table1", fields=[FieldAlong(-0.01, 0.01)])
 

@@ -68,7 +68,7 @@ def record_race(records: list[dict], task_name: str, path) -> Path:
 
     ValueError if no record is of that task. Returns ``path``.
     """
-    import agents
+    from hmenv import agents
 
     runs = [r for r in records if r["task"] == task_name]
     if not runs:

@@ -70,7 +70,7 @@ def label(record: dict) -> str:
 
 
 def _agent_rank(name: str) -> tuple:
-    import agents
+    from hmenv import agents
 
     known = agents.names()
     return (known.index(name) if name in known else len(known), name)

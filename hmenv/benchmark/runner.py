@@ -7,7 +7,7 @@ deterministic, so the backend that ran it does not change its result. Tasks are 
 paper tasks (:func:`hmenv.tasks.names`) or a suite's instances (``suite="planted-v1"``,
 :mod:`hmenv.suites`); a sweep folder holds one suite (and version) only.
 
-Every record holds, besides :class:`agents.RunResult`'s fields and the job's, the best-so-far
+Every record holds, besides :class:`hmenv.agents.RunResult`'s fields and the job's, the best-so-far
 ``trace`` (``solves``: the solve counts at which the best error fell, from 1;
 ``best_error``: the best error then), the suite's ``suite`` and ``suite_digest`` (None for
 paper tasks) and the task's difficulty ``class`` (the task's name for paper tasks).
@@ -46,7 +46,7 @@ BACKENDS = ("local", "ray")
 
 
 def _agents():
-    import agents  # the sibling package, imported when first needed
+    from hmenv import agents  # the sibling package, imported when first needed
 
     return agents
 

@@ -78,9 +78,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design import Design
+from ..layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from ..structure import Structure
 from . import explicit_kernels as ek
-from .layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from .result import BatchResult, Path, SimulationResult
 from .static import is_planar, left_plane
 

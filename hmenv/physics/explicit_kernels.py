@@ -25,8 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..layout import P_AREA, P_EA, P_EI2, P_EI3, P_GJ, P_LENGTH
 from .kernels import element_terms, element_workspace, magnetic_couple
-from .layout import P_AREA, P_EA, P_EI2, P_EI3, P_GJ, P_LENGTH
 from .rotations import exp_into
 
 #: LLVM fast-math flags: reassociation and fused multiply-add, but NaN and inf stay honest

@@ -29,10 +29,10 @@ from functools import cached_property
 
 import numpy as np
 
+from ..layout import STIFFNESS_COLUMNS
 from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
 from .kernels import Rod, assemble, element_workspace, magnetic_gradient
-from .layout import STIFFNESS_COLUMNS
 from .static import _prepared, _structure_is_planar
 
 #: The in-plane components (x, z) of magnetizations and fields the gap is linear in.

@@ -26,7 +26,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, uintp
 
-from .layout import (
+from ..layout import (
     OUT_OF_PLANE_COMPONENTS,
     P_AREA,
     P_EA,

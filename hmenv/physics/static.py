@@ -16,15 +16,15 @@ from numba import get_num_threads
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..design import DesignBatch
-from . import newton
-from .kernels import Rod, assemble, element_workspace
-from .layout import (
+from ..layout import (
     CHAIN_COMPONENTS,
     CHAIN_OUT_OF_PLANE_COMPONENTS,
     OUT_OF_PLANE_COMPONENTS,
     PLANAR_COMPONENTS,
     SPATIAL_COMPONENTS,
 )
+from . import newton
+from .kernels import Rod, assemble, element_workspace
 from .result import BatchResult, Path, SimulationResult
 
 REASONS = {

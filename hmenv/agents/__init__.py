@@ -1,4 +1,4 @@
-"""Search agents for hmenv tasks on one ask/tell interface (:mod:`agents.base`).
+"""Search agents for hmenv tasks on one ask/tell interface (:mod:`hmenv.agents.base`).
 
 ``agents.make("pso")`` builds an agent with the paper's hyperparameters (Appendix B) unless
 overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult`.
@@ -7,11 +7,12 @@ overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult
 - ``cmaes``: CMA-ES from ``cma`` (:class:`CMAES`); ``de``: scipy's differential evolution
   (:class:`DE`); ``random``: uniform random search (:class:`RandomSearch`).
 - ``lbfgs``, ``memetic``: multi-start L-BFGS-B on the exact adjoint gradient, and CMA-ES
-  polished by it (:mod:`agents.gradient`; a value-and-gradient costs 2 of the budget).
+  polished by it (:mod:`hmenv.agents.gradient`; a value-and-gradient costs 2 of the budget).
 - ``inverse``: designs proposed by the equilibrium gap (inverse statics at the target shape,
-  no solve) judged and refined on true solves (:mod:`agents.inverse`).
-- ``sac``, ``ppo``: stable-baselines3 policies trained on ``HardMagBeam-v0`` (:mod:`agents.rl`,
-  the optional ``rl`` extra; without it, making one raises ImportError with install steps).
+  no solve) judged and refined on true solves (:mod:`hmenv.agents.inverse`).
+- ``sac``, ``ppo``: stable-baselines3 policies trained on ``HardMagBeam-v0``
+  (:mod:`hmenv.agents.rl`, the optional ``rl`` extra; without it, making one raises ImportError
+  with install steps).
 """
 
 from __future__ import annotations

@@ -336,7 +336,7 @@ class Memetic(Agent):
     """CMA-ES over the whole box, its best designs polished by L-BFGS-B
     (``agents.make("memetic")``).
 
-    CMA-ES (:class:`agents.CMAES`, default settings) spends ``global_share`` of the budget;
+    CMA-ES (:class:`hmenv.agents.CMAES`, default settings) spends ``global_share`` of the budget;
     the ``polished`` best distinct designs it met are then each descended in the relaxed space,
     snapped to the levels and polished (module docstring), best first, while the budget lasts;
     any budget left goes to multi-start L-BFGS-B.

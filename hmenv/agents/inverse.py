@@ -14,7 +14,7 @@ judge them:
 2. *Judging.* The proposals are solved (one forward solve each, in parallel batches), best gap
    first, with at most ``share`` of the budget.
 3. *Refining.* From the best solved proposals the gradient agent's local search runs on true
-   solves (:mod:`agents.gradient`): the level search from a set-valued proposal, and from a
+   solves (:mod:`hmenv.agents.gradient`): the level search from a set-valued proposal, and from a
    continuous one the descent in the relaxation, the snap, the polish and the level search.
    Only a proposal whose solved error is within ``trust`` times the least error the gap
    predicts for any proposal is refined: further off, the ramp has reached another equilibrium
@@ -30,7 +30,7 @@ judge them:
    keeps meeting designs the ramp does not take into the target, or that leave the plane. The
    starts are solved, and the gradient agent's local run descends from the ``refined`` best
    of them. Budget left then goes to the memetic agent's search
-   (:func:`agents.gradient.memetic_search`), as it does at once on a task without a gap.
+   (:func:`hmenv.agents.gradient.memetic_search`), as it does at once on a task without a gap.
 
 The gap knows neither the ramp nor stability in 3-D: a design may hold the target as an
 equilibrium the ramp from the straight beam does not reach, and the solves rank the proposals
@@ -225,10 +225,10 @@ class InverseStatics(Agent):
             equilibrium than the one the gap saw).
         offsets: angles (degrees, each in (0, 90)) of the field-aligned starts from the
             field, on either side.
-        global_share, polished: the memetic search's (:class:`agents.Memetic`), where no
+        global_share, polished: the memetic search's (:class:`hmenv.agents.Memetic`), where no
             proposal is trusted or the task has no gap.
         iterations, polish_iterations, level_moves, level_batch: as in
-            :class:`agents.LBFGS`.
+            :class:`hmenv.agents.LBFGS`.
     """
 
     candidates: int | None = None
