@@ -5,6 +5,7 @@ tasks and the ``HardMagBeam-v0`` Gymnasium environment.
 """
 
 from . import robots, spaces, targets, tasks
+from ._version import __version__
 from .design import Design
 from .envs import register_envs
 from .objective import relative_error, total_error
@@ -13,6 +14,7 @@ from .physics.adjoint import DesignGradient, adjoint
 from .structure import Beam, Structure
 
 __all__ = [
+    "__version__",
     "Beam",
     "BatchResult",
     "DesignGradient",
@@ -69,4 +71,3 @@ def __dir__() -> list[str]:
 
 
 register_envs()
-__version__ = "0.1.0"

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import __version__, tasks
+from .. import tasks
+from .._version import __version__
 from ..design import Design
 from ..materials import MATRIX_SHEAR_MODULUS, graded_particle_fraction
 from ..physics.simulate import simulate
