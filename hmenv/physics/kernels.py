@@ -47,6 +47,10 @@ from .rotations import (
 
 N_SCRATCH = 13
 
+#: What an assembly computes (its ``mode``): the energy alone, with the gradient, or with the
+#: gradient and the Hessian as well.
+ENERGY, GRADIENT, HESSIAN = 0, 1, 2
+
 #: What one assembly reads besides the state and the field (e elements, n_nodes nodes):
 #: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,
 #: d3); ``props`` (e, 7) element constants (columns: layout.PROPERTY_COLUMNS); ``mag`` (e, 3)
