@@ -1,3 +1,3 @@
 """The package's version: its one home (``pyproject.toml`` reads it from here)."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

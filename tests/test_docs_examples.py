@@ -1,0 +1,123 @@
+"""The README and the docs site as a user meets them: every Python example runs as written, the
+README stays short, its test command is what CI runs, and every public module has an API page.
+
+Each page's ```python blocks run in order in one namespace (a tutorial builds on its earlier
+blocks), in a fresh working folder. A page whose examples need an optional extra that is not
+installed (``rl``: stable-baselines3 and torch; ``dist``: Ray) skips, as after
+``pip install -e ".[dev]"``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import pkgutil
+import re
+import types
+from pathlib import Path
+
+import pytest
+
+import hmenv
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PAGES = [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]
+PYTHON_BLOCK = re.compile(r"^```python\n(.*?)^```", flags=re.S | re.M)
+EXTRAS = {"stable_baselines3": "rl", "torch": "rl", "ray": "dist"}
+README_TEST_COMMAND = 'pip install -e ".[dev,rl,dist]" && python -m pytest'
+README_MAX_LINES = 200
+
+
+def python_blocks(page: Path) -> list[str]:
+    return PYTHON_BLOCK.findall(page.read_text())
+
+
+PAGES_WITH_CODE = [page for page in PAGES if python_blocks(page)]
+
+
+def test_the_readme_and_the_tutorials_have_python_examples():
+    names = {page.relative_to(ROOT).as_posix() for page in PAGES_WITH_CODE}
+    assert "README.md" in names
+    assert {f"docs/tutorials/{t}.md" for t in ("first-design", "own-agent", "robot")} <= names
+
+
+@pytest.mark.parametrize(
+    "page", PAGES_WITH_CODE, ids=[p.relative_to(ROOT).as_posix() for p in PAGES_WITH_CODE]
+)
+def test_python_examples_run(page, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "__main__"}
+    for i, block in enumerate(python_blocks(page)):
+        try:
+            exec(compile(block, f"{page.name}, block {i}", "exec"), namespace)
+        except ImportError as error:
+            missing = [m for m in EXTRAS if importlib.util.find_spec(m) is None]
+            if not any(m in str(error) for m in missing):
+                raise
+            extras = sorted({EXTRAS[m] for m in missing})
+            pytest.skip(f"needs the {', '.join(extras)} extra ({', '.join(missing)} missing)")
+
+
+def test_the_readme_is_short():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= README_MAX_LINES, f"README.md has {len(lines)} lines"
+
+
+def test_ci_runs_what_the_readme_says():
+    readme = (ROOT / "README.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert README_TEST_COMMAND in readme
+    commands = [line.strip() for line in ci.splitlines() if not line.lstrip().startswith("#")]
+    assert 'python -m pip install --quiet -e ".[dev,rl,dist,docs]"' in commands
+    assert "python -m pytest" in commands
+    assert "mkdocs build --strict" in commands
+    assert "mkdocs build --strict" in readme and '".[dev,rl,dist,docs]"' in readme
+
+
+def test_readme_links_point_at_files():
+    readme = (ROOT / "README.md").read_text()
+    targets = re.findall(r"\]\((?!https?://|#)([^)#\s]+)", readme)
+    assert targets
+    missing = [t for t in targets if not (ROOT / t).exists()]
+    assert not missing, f"README links to missing files: {missing}"
+
+
+def public_modules() -> set[str]:
+    """Every module named in a public ``__all__`` of hmenv or its subpackages, the modules
+    ``import hmenv`` reaches lazily, and the subpackages themselves."""
+    found = {"hmenv"}
+    found |= {f"hmenv.{name}" for name in getattr(hmenv, "_LAZY_SUBMODULES", ())}
+    packages = [hmenv] + [
+        importlib.import_module(info.name)
+        for info in pkgutil.walk_packages(hmenv.__path__, "hmenv.")
+        if info.ispkg and not info.name.rsplit(".", 1)[-1].startswith("_")
+    ]
+    for package in packages:
+        found.add(package.__name__)
+        for name in getattr(package, "__all__", ()):
+            value = getattr(package, name)
+            if isinstance(value, types.ModuleType):
+                found.add(value.__name__)
+    return found
+
+
+def api_pages() -> dict[str, Path]:
+    """Module name -> the API page that renders it with mkdocstrings (``::: module``)."""
+    pages = {}
+    for page in (DOCS / "api").glob("*.md"):
+        for name in re.findall(r"^::: ([\w.]+)\s*$", page.read_text(), flags=re.M):
+            pages[name] = page
+    return pages
+
+
+def test_every_public_module_has_an_api_page():
+    documented = api_pages()
+    missing = sorted(public_modules() - set(documented))
+    assert not missing, f"no page in docs/api renders {missing}"
+
+
+def test_every_api_page_is_in_the_nav():
+    nav = (ROOT / "mkdocs.yml").read_text()
+    for page in api_pages().values():
+        assert f"api/{page.name}" in nav, page.name
