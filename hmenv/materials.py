@@ -5,14 +5,12 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from . import paper
-
-#: Magnetization of the pure magnetic particles, A/m (:data:`hmenv.paper.PARTICLE_MAGNETIZATION`).
-PARTICLE_MAGNETIZATION = paper.PARTICLE_MAGNETIZATION
-#: Shear modulus of the particle-free matrix, Pa (:data:`hmenv.paper.MATRIX_SHEAR_MODULUS`).
-MATRIX_SHEAR_MODULUS = paper.MATRIX_SHEAR_MODULUS
-#: Shear modulus of the paper's fixed-material cases, Pa (:data:`hmenv.paper.SHEAR_MODULUS`).
-DEFAULT_SHEAR_MODULUS = paper.SHEAR_MODULUS
+#: Magnetization of the pure magnetic particles, A/m (paper Eq. 15, Sec. 4.1.1).
+PARTICLE_MAGNETIZATION = 513e3
+#: Shear modulus of the particle-free matrix, Pa (paper Eq. 15, Sec. 4.1.1).
+MATRIX_SHEAR_MODULUS = 137e3
+#: Shear modulus of the paper's fixed-material cases (its beam, Sec. 4), Pa.
+DEFAULT_SHEAR_MODULUS = 303e3
 #: Poisson's ratio of an incompressible elastomer (E = 3 G).
 DEFAULT_POISSON_RATIO = 0.5
 

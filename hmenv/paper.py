@@ -2,39 +2,40 @@
 (|M|, θᴹ) → M conversion of its hybrid tables.
 
 *Programmable inverse design framework for morphing hard-magnetic soft materials*: the beam of
-Sec. 4 (all cases), the material constants of Eq. 15 (Sec. 4.1.1), the optimisers' budget
-(Appendix B), and the best designs of Tables 3 and 4 with the errors the paper reports. The
-``independent_error`` of a published design is its Eq. 17 error from a planar shooting solver
-of the exact rod equations, written apart from hmenv (docs/model.md, "The paper's cases").
-hmenv's refined meshes converge to it.
+Sec. 4 (all cases; its shear modulus and the constants of Eq. 15 are in :mod:`hmenv.materials`),
+the optimisers' budget (Appendix B), and the best designs of Tables 3 and 4 with the errors the
+paper reports. The ``independent_error`` of a published design is its Eq. 17 error from a
+planar shooting solver of the exact rod equations, written apart from hmenv (docs/model.md,
+"The paper's cases"). hmenv's refined meshes converge to it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-if TYPE_CHECKING:
-    from .design import Design
-    from .structure import Beam
+from .design import Design
+from .materials import DEFAULT_SHEAR_MODULUS
+from .structure import Beam
 
 #: Beam length L, m (every case).
 LENGTH = 17.5e-3
-#: Beam width (along y) and thickness (along z), m (Tables 1-4; Table 5 halves both).
+#: Beam width (along y) and thickness (along z), m (Tables 1-4).
 WIDTH = 0.875e-3
 THICKNESS = 0.875e-3
+#: The gripper fingers' width and thickness, m (Table 5 halves both).
+GRIPPER_WIDTH = WIDTH / 2
+GRIPPER_THICKNESS = THICKNESS / 2
+#: The network walls' width, m (Table 6; their thickness is :data:`THICKNESS`).
+NETWORK_WIDTH = 10 * WIDTH
 #: Elements of the beam and magnetization segments (of N_ELEMENTS // SEGMENTS elements each).
 N_ELEMENTS = 20
 SEGMENTS = 10
-#: Shear modulus of the fixed-material cases, Pa.
-SHEAR_MODULUS = 303e3
-#: Magnetization of the pure magnetic particles, A/m (Eq. 15, Sec. 4.1.1).
-PARTICLE_MAGNETIZATION = 513e3
-#: Shear modulus of the particle-free matrix, Pa (Eq. 15, Sec. 4.1.1).
-MATRIX_SHEAR_MODULUS = 137e3
+#: Shear modulus of the fixed-material cases, Pa (:data:`hmenv.materials.DEFAULT_SHEAR_MODULUS`).
+SHEAR_MODULUS = DEFAULT_SHEAR_MODULUS
 #: Forward solves per optimisation run (GA 100 x 50, PSO 100 x 50, SA 5000).
 BUDGET = 5000
 
@@ -88,13 +89,19 @@ def hybrid_magnetization(
     return np.repeat(segment, n_elements // mag.size, axis=0)
 
 
-def beam(n_elements: int = N_ELEMENTS, **kwargs: Any) -> Beam:
-    """The paper's cantilever (L, W, H, G above) on ``n_elements``; ``kwargs`` go to
-    :meth:`hmenv.Beam.cantilever` (e.g. ``torsion="polar"``)."""
-    from .structure import Beam
-
+def beam(
+    n_elements: int = N_ELEMENTS,
+    *,
+    width: float = WIDTH,
+    thickness: float = THICKNESS,
+    **kwargs: Any,
+) -> Beam:
+    """The paper's cantilever (L and G above) on ``n_elements``, of section ``width`` x
+    ``thickness`` m (default Tables 1-4's; Table 5's is :data:`GRIPPER_WIDTH` x
+    :data:`GRIPPER_THICKNESS`, Table 6's :data:`NETWORK_WIDTH` x :data:`THICKNESS`);
+    ``kwargs`` go to :meth:`hmenv.Beam.cantilever` (e.g. ``torsion="polar"``)."""
     return Beam.cantilever(
-        length=LENGTH, width=WIDTH, thickness=THICKNESS, n_elements=n_elements,
+        length=LENGTH, width=width, thickness=thickness, n_elements=n_elements,
         shear_modulus=SHEAR_MODULUS, **kwargs,
     )  # fmt: skip
 
@@ -116,8 +123,6 @@ class PublishedDesign:
 
     def design(self, n_elements: int = N_ELEMENTS) -> Design:
         """The design on ``n_elements`` (a multiple of the segments)."""
-        from .design import Design
-
         mag = hybrid_magnetization(self.magnitudes_ka_m, self.angles_deg, n_elements)
         return Design(mag, np.array(self.fields, float))
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from . import paper
 from .design import Design
 from .structure import RIGID, Beam, Rod, Structure, network, rotation_about
 from .validation import finite_array, positive
@@ -190,12 +191,6 @@ def _check_design(name, design, beam) -> Design:
     return design
 
 
-def _default_beam(task_name):
-    from .tasks import make
-
-    return make(task_name).structure
-
-
 def swimmer(
     tentacle_design: Design,
     *,
@@ -219,7 +214,7 @@ def swimmer(
     Args:
         tentacle_design: the tentacle's :class:`~hmenv.design.Design` (e.g. a
             ``swimmer-parabola`` or ``swimmer-sine`` result): (n, 3) A/m, (n_steps, 3) T.
-        tentacle: the tentacle beam; default the tasks' (L = 17.5 mm, 0.875 mm square, 20
+        tentacle: the tentacle beam; default the paper's (L = 17.5 mm, 0.875 mm square, 20
             elements, G = 303 kPa).
         body_length: m, x distance between the left and right tentacle roots (the paper gives
             none; default 10 mm). body_width: m, y distance between the front and rear
@@ -227,7 +222,7 @@ def swimmer(
             half. body_side: m, side of the body bars' square section (default 4 times the
             tentacle's thickness, 3.5 mm). rigidity: the body's stiffness factor.
     """
-    beam = _default_beam("swimmer-parabola") if tentacle is None else tentacle
+    beam = paper.beam() if tentacle is None else tentacle
     design = _check_design("tentacle_design", tentacle_design, beam)
     bx = 0.5 * float(positive("body_length", body_length))
     by = 0.5 * float(positive("body_width", body_width))
@@ -267,7 +262,7 @@ def gripper(
     Args:
         finger_design: the finger's :class:`~hmenv.design.Design` (a ``gripper-sine`` or
             ``gripper-quarter`` result).
-        finger: the finger beam; default the tasks' (17.5 mm, 0.4375 mm square, 20 elements).
+        finger: the finger beam; default Table 5's (17.5 mm, 0.4375 mm square, 20 elements).
         n_fingers: >= 2 (paper: 5).
         ring_radius: m (the paper gives none; default 12 mm, just above the 11.1 mm reach 2L/pi
             of the semicircle of step 2, so that the curled fingertips meet near the axis).
@@ -275,7 +270,11 @@ def gripper(
         ring_side: m, side of the ring's square section (default 4 times the finger's
             thickness, 1.75 mm). rigidity: the ring's stiffness factor.
     """
-    beam = _default_beam("gripper-sine") if finger is None else finger
+    beam = (
+        paper.beam(width=paper.GRIPPER_WIDTH, thickness=paper.GRIPPER_THICKNESS)
+        if finger is None
+        else finger
+    )
     design = _check_design("finger_design", finger_design, beam)
     if isinstance(n_fingers, bool) or not isinstance(n_fingers, int) or n_fingers < 2:
         raise ValueError(f"n_fingers: expected an int >= 2, got {n_fingers!r}")
@@ -328,7 +327,7 @@ def chiral_network(
             they are turned upright by :data:`UPRIGHT`, which takes that field to +z).
         fields: (n_steps, 3) T applied to the whole network; default type 1's (30 mT along +z).
             Fig. 8(d): 50, 100, 150 and 200 mT along +z.
-        beam: the wall beam; default the tasks' (17.5 x 8.75 x 0.875 mm, 20 elements).
+        beam: the wall beam; default Table 6's (17.5 x 8.75 x 0.875 mm, 20 elements).
         cells: (n_x, n_z) cells, each >= 1 (default 2 x 2: 12 walls, 240 elements).
         clamp: "bottom" (default) clamps every node of the bottom row j = 0 (a network
             standing on a substrate); "corner" holds (clamps) node (0, 0) only.
@@ -338,7 +337,7 @@ def chiral_network(
     single beams' shapes; the task ``chiral-network`` designs the lattice whole (see the
     README, Robots and beam networks).
     """
-    beam = _default_beam("network-1") if beam is None else beam
+    beam = paper.beam(width=paper.NETWORK_WIDTH) if beam is None else beam
     designs = list(beam_designs)
     if len(designs) != 4:
         raise ValueError(f"beam_designs: expected 4 designs (types 1-4), got {len(designs)}")

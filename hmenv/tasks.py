@@ -382,8 +382,8 @@ class Task:
 
 _HYBRID_SWIMMER = [FieldAlong(0.0, 0.03), FieldAlong(-0.03, 0.0)]  # Table 4, along +z
 _HYBRID_GRIPPER = [FieldAlong(0.0, 0.1, (1, 0, 0)), FieldAlong(0.0, 0.1, (1, 0, 0))]  # Table 5
-_NETWORK = {"width": 10 * paper.WIDTH, "thickness": paper.THICKNESS}  # Table 6
-_GRIPPER = {"width": paper.WIDTH / 2, "thickness": paper.THICKNESS / 2}  # Table 5
+_NETWORK = {"width": paper.NETWORK_WIDTH, "thickness": paper.THICKNESS}  # Table 6
+_GRIPPER = {"width": paper.GRIPPER_WIDTH, "thickness": paper.GRIPPER_THICKNESS}  # Table 5
 
 
 def _semicircle_up(length):  # Table 5 step 2: z = sqrt(R2² - (x - R2)²), R2 = L / π

@@ -252,6 +252,24 @@ def test_simulate_batch_on_a_network_matches_single_solves(solver):
         np.testing.assert_array_equal(batch.converged[k], one.converged)
 
 
+@pytest.mark.parametrize(
+    "build, keyword, task",
+    [
+        (lambda d, **kw: robots.swimmer(d, **kw), "tentacle", "swimmer-parabola"),
+        (lambda d, **kw: robots.gripper(d, **kw), "finger", "gripper-sine"),
+        (lambda d, **kw: robots.chiral_network([d] * 4, **kw), "beam", "network-1"),
+    ],
+)
+def test_each_robot_by_default_carries_the_beam_of_its_task(build, keyword, task):
+    beam = make(task).structure
+    design = hmenv.Design(np.zeros((beam.n_elements, 3)), [(0.0, 0.0, 0.01)])
+    default, given = build(design).structure, build(design, **{keyword: beam}).structure
+    for field in dataclasses.fields(given):
+        np.testing.assert_array_equal(
+            getattr(default, field.name), getattr(given, field.name), err_msg=field.name
+        )
+
+
 # --- the chiral network ---------------------------------------------------------------------
 
 
