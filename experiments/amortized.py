@@ -46,7 +46,7 @@ import hmenv
 from hmenv import agents
 from hmenv.agents.rl import RLAgent, propose
 from hmenv.benchmark.store import KEY_FIELDS, RunStore, record_key
-from hmenv.tasks import FAMILIES, sample_targets
+from hmenv.targets import FAMILIES, sample_targets
 
 #: Solves at which the curves of a row are kept (besides the budgets).
 GRID = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)

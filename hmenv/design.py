@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .plotting import millitesla  # noqa: F401  (its home is hmenv.plotting; kept importable)
 from .validation import finite_array, positive
 
 if TYPE_CHECKING:

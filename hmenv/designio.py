@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from . import tasks
-from .describe import describe_field, vector
+from .describe import vector
 from .design import Design
 
 FORMAT = "hmenv-design"
@@ -226,7 +226,7 @@ def check_design(task: tasks.Task, design: Design) -> None:
         if not np.allclose(spec.decode(spec.encode(b)), b, rtol=0.0, atol=1e-9 * scale):
             raise ValueError(
                 f"fields: step {k + 1} = {vector(b, 1e3)} mT is outside task "
-                f"{task.name!r}'s range for that step: {describe_field(spec)}"
+                f"{task.name!r}'s range for that step: {spec.describe()}"
             )
 
 

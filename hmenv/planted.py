@@ -33,7 +33,8 @@ import numpy as np
 
 from .objective import relative_error
 from .spaces import FieldAlong, FixedField, Free3D, Hybrid
-from .tasks import Graph, Task
+from .targets import Graph
+from .tasks import Task
 from .validation import finite_array
 
 #: The beams of the paper a planted task can use: width, thickness (m) and the largest field

@@ -41,6 +41,7 @@ from typing import cast
 import numpy as np
 import numpy.typing as npt
 
+from .describe import vector
 from .design import Design
 from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus, graded_shear_modulus_slope
 from .validation import finite_array, real_array
@@ -128,6 +129,11 @@ def _check_interval(name, low, high):
     return low, high
 
 
+def _ka(values) -> str:
+    """Values in A/m as ``a, b, c`` in kA/m (``%g``)."""
+    return ", ".join(f"{float(v) / 1e3:g}" for v in values)
+
+
 def _nearest(values, v):
     """Index of the nearest entry of the sorted tuple ``values`` to each v."""
     vals = np.asarray(values)
@@ -161,6 +167,10 @@ class Continuous:
     @property
     def max_magnitude(self) -> float:
         return max(abs(self.low), abs(self.high))
+
+    def describe(self) -> str:
+        """One line, in kA/m."""
+        return f"continuous M in [{_ka([self.low, self.high])}] kA/m along {vector(self.direction)}"
 
     def decode(self, u: np.ndarray) -> np.ndarray:
         """(..., 1) coordinates -> (..., 3) A/m."""
@@ -200,6 +210,10 @@ class Discrete:
     @property
     def max_magnitude(self) -> float:
         return max(abs(v) for v in self.values)
+
+    def describe(self) -> str:
+        """One line, in kA/m."""
+        return f"discrete M in {{{_ka(self.values)}}} kA/m along {vector(self.direction)}"
 
     def decode(self, u: np.ndarray) -> np.ndarray:
         k = len(self.values)
@@ -243,6 +257,10 @@ class Hybrid:
     def max_magnitude(self) -> float:
         return self.magnitudes[-1]
 
+    def describe(self) -> str:
+        """One line, in kA/m."""
+        return f"hybrid |M| in {{{_ka(self.magnitudes)}}} kA/m, θᴹ in [0°, 360°) in x-z"
+
     def decode(self, u: np.ndarray) -> np.ndarray:
         mag = np.asarray(self.magnitudes)[bin_index(u[..., 0], len(self.magnitudes))]
         theta = angle_decode(u[..., 1])
@@ -281,6 +299,10 @@ class Polar:
     @property
     def max_magnitude(self) -> float:
         return self.high
+
+    def describe(self) -> str:
+        """One line, in kA/m."""
+        return f"|M| in [0, {self.high / 1e3:g}] kA/m, θᴹ in [0°, 360°) in x-z"
 
     def decode(self, u: np.ndarray) -> np.ndarray:
         mag = interval_decode(u[..., 0], 0.0, self.high)
@@ -334,6 +356,10 @@ class Free3D:
     def max_magnitude(self) -> float:
         return self.high
 
+    def describe(self) -> str:
+        """One line, in kA/m."""
+        return f"free 3-D |M| in [0, {self.high / 1e3:g}] kA/m, any direction"
+
     def decode(self, u: np.ndarray) -> np.ndarray:
         mag = interval_decode(u[..., 0], 0.0, self.high)
         return mag[..., None] * sphere_decode(u[..., 1], u[..., 2])
@@ -364,6 +390,10 @@ class FixedField:
         object.__setattr__(self, "field", tuple(finite_array("field", self.field, (3,))))
 
     levels = ()
+
+    def describe(self) -> str:
+        """One line, in mT."""
+        return f"fixed {vector(self.field, 1e3)} mT"
 
     def decode(self, u: np.ndarray) -> np.ndarray:
         return np.broadcast_to(np.array(self.field), (*u.shape[:-1], 3))
@@ -396,6 +426,10 @@ class FieldAlong:
 
     levels = (0,)
 
+    def describe(self) -> str:
+        """One line, in mT."""
+        return f"B in [{1e3 * self.low:g}, {1e3 * self.high:g}] mT along {vector(self.direction)}"
+
     def decode(self, u: np.ndarray) -> np.ndarray:
         return interval_decode(u[..., 0], self.low, self.high)[..., None] * np.array(self.direction)
 
@@ -422,6 +456,10 @@ class FreeField:
 
     levels = (0, 0, 0)
 
+    def describe(self) -> str:
+        """One line, in mT."""
+        return f"|B| in [0, {1e3 * self.high:g}] mT, any direction"
+
     def decode(self, u: np.ndarray) -> np.ndarray:
         mag = interval_decode(u[..., 0], 0.0, self.high)
         return mag[..., None] * sphere_decode(u[..., 1], u[..., 2])
@@ -437,9 +475,15 @@ class FreeField:
         return np.concatenate([d_u0[..., None], _sphere_vjp(u[..., 1], u[..., 2], mag, d_b)], -1)
 
 
+#: A per-segment magnetization domain.
+Domain = Continuous | Discrete | Hybrid | Polar | Free3D
+#: A field-step spec.
+FieldSpec = FixedField | FieldAlong | FreeField
+
+
 def _field_step(spec):
     """A field-step spec, or a bare 3-vector (T) read as a :class:`FixedField`."""
-    if isinstance(spec, FixedField | FieldAlong | FreeField):
+    if isinstance(spec, FieldSpec):
         return spec
     return FixedField(spec)
 
@@ -474,7 +518,7 @@ class DesignSpace:
 
     n_elements: int
     segments: int | Sequence[int] | None
-    magnetization: Continuous | Discrete | Hybrid | Polar | Free3D
+    magnetization: Domain
     fields: Sequence
     graded: bool = False
     element_map: Sequence[npt.ArrayLike] | None = None
@@ -503,7 +547,7 @@ class DesignSpace:
                 raise ValueError(
                     f"segments: sizes must be >= 1 and add up to {n_el}, got {self.segments!r}"
                 )
-        if not isinstance(self.magnetization, Continuous | Discrete | Hybrid | Polar | Free3D):
+        if not isinstance(self.magnetization, Domain):
             raise ValueError(
                 "magnetization: expected Continuous, Discrete, Hybrid, Polar or Free3D, "
                 f"got {self.magnetization!r}"
@@ -561,7 +605,7 @@ class DesignSpace:
         cls,
         element_map: Sequence[npt.ArrayLike],
         n_elements: int,
-        magnetization: Continuous | Discrete | Hybrid | Polar | Free3D,
+        magnetization: Domain,
         fields: Sequence,
         *,
         inert: npt.ArrayLike = (),

@@ -12,9 +12,10 @@ gives it by name. The whole-structure cases (``chiral-network``, ``swimmer-robot
 with its target through a comparison of :mod:`hmenv.objective` (Kabsch-aligned whole
 network; each arm in its own frame).
 
-Targets are given as curves (:mod:`hmenv.targets`: :class:`Graph`, :class:`Parametric`,
-:class:`Arc`, :class:`Points`, re-exported here) or as node arrays. Non-converged steps are
-charged :func:`~hmenv.objective.nonconverged_error` (see :func:`~hmenv.objective.score`).
+Targets are given as curves of :mod:`hmenv.targets` (``Graph``, ``Parametric``, ``Arc``,
+``Points``; :func:`~hmenv.targets.sample_targets` draws random ones) or as node arrays; tasks
+with a known solution are :mod:`hmenv.planted`'s. Non-converged steps are charged
+:func:`~hmenv.objective.nonconverged_error` (see :func:`~hmenv.objective.score`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ import numpy as np
 import numpy.typing as npt
 
 from . import paper, robots
-from .describe import Domain, FieldSpec
 from .design import Design, DesignBatch
 from .objective import (
     WHOLE,
@@ -38,59 +38,40 @@ from .objective import (
     Arms,
     Comparison,
     Score,
-    nonconverged_error,
     score,
 )
 from .physics.adjoint import adjoint
 from .physics.result import BatchResult, SimulationResult
 from .physics.simulate import simulate, simulate_batch
 from .physics.static import SYMMETRIES
-from .spaces import Continuous, DesignSpace, Discrete, FieldAlong, FixedField, Hybrid
-from .structure import Beam, Structure
-from .targets import (
-    CURVES,
-    FAMILIES,
-    MM,
-    Arc,
-    Curve,
-    Graph,
-    Parametric,
-    Points,
-    check_families,
-    curve_nodes,
-    resolve_targets,
-    sample_targets,
+from .spaces import (
+    Continuous,
+    DesignSpace,
+    Discrete,
+    Domain,
+    FieldAlong,
+    FieldSpec,
+    FixedField,
+    Hybrid,
 )
+from .structure import Beam, Structure
+from .targets import MM, Arc, Curve, Graph, resolve_targets
 from .validation import finite_array
 
 __all__ = [
-    "CURVES",
-    "FAMILIES",
     "MAX_ELEMENTS",
     "PAPER_BUDGET",
     "PAPER_LENGTH",
-    "Arc",
     "CantileverCase",
-    "Curve",
-    "Graph",
     "NetworkCase",
-    "Parametric",
-    "Points",
     "RobotCase",
-    "Score",
     "Solution",
     "Task",
     "case",
     "check_count",
-    "check_families",
-    "curve_nodes",
     "element_count",
     "make",
     "names",
-    "nonconverged_error",
-    "resolve_targets",
-    "sample_targets",
-    "score",
 ]
 
 #: The paper's beam length, m (all cases): :data:`hmenv.paper.LENGTH`.
@@ -347,8 +328,8 @@ class Task:
         """A cantilever task from target curves and field steps (defaults: the paper's beam).
 
         Args:
-            targets: one curve per field step: :class:`Graph`, :class:`Parametric`,
-                :class:`Arc`, :class:`Points`, or a function ``z(x)`` (mm); or a
+            targets: one curve per field step (:mod:`hmenv.targets`: ``Graph``,
+                ``Parametric``, ``Arc``, ``Points``), or a function ``z(x)`` (mm); or a
                 (n_steps, n_elements + 1, 3) array of target nodes in m.
             fields: one spec per step: :class:`~hmenv.spaces.FixedField`,
                 :class:`~hmenv.spaces.FieldAlong`, :class:`~hmenv.spaces.FreeField`, or a

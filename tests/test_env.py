@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 from hmenv import tasks
 from hmenv.envs import ENV_ID, HardMagBeamEnv, HardMagBeamVectorEnv, register_envs
-from hmenv.tasks import Graph
+from hmenv.targets import Graph
 
 register_envs()  # idempotent; `import hmenv` does it once hmenv/__init__.py calls it
 

@@ -12,7 +12,7 @@ import pytest
 import hmenv
 from hmenv import agents
 from hmenv.spaces import FieldAlong
-from hmenv.tasks import sample_targets
+from hmenv.targets import sample_targets
 
 #: Small, fast settings of each agent (four envs: four solves per vector step).
 SMALL = {

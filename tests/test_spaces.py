@@ -14,6 +14,7 @@ from hmenv.spaces import (
     Free3D,
     FreeField,
     Hybrid,
+    Polar,
     bin_index,
 )
 
@@ -179,3 +180,20 @@ def test_invalid_specs():
     with pytest.raises(ValueError, match="magnetization"):
         DesignSpace(20, 10, "hybrid", [(0, 0, 0.01)])
     assert Discrete((3.0, 1.0, 3.0)).values == (1.0, 3.0)
+
+
+@pytest.mark.parametrize(
+    "spec, line",
+    [
+        (Continuous(-38e3, 114e3, (0, 0, -1)), "continuous M in [-38, 114] kA/m along (0, 0, -1)"),
+        (Discrete((38e3, -114e3, 0)), "discrete M in {-114, 0, 38} kA/m along (1, 0, 0)"),
+        (Hybrid(), "hybrid |M| in {0, 38, 76, 114} kA/m, θᴹ in [0°, 360°) in x-z"),
+        (Polar(76e3), "|M| in [0, 76] kA/m, θᴹ in [0°, 360°) in x-z"),
+        (Free3D(), "free 3-D |M| in [0, 114] kA/m, any direction"),
+        (FixedField((0.03, 0, -0.0)), "fixed (30, 0, 0) mT"),
+        (FieldAlong(-0.03, 0.0), "B in [-30, 0] mT along (0, 0, 1)"),
+        (FreeField(0.1), "|B| in [0, 100] mT, any direction"),
+    ],
+)
+def test_each_domain_and_field_spec_describes_itself_in_ka_m_and_mt(spec, line):
+    assert spec.describe() == line

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from helpers import design_with_a_gradient
 
-from hmenv import objective, robots, tasks
+from hmenv import robots, targets, tasks
 from hmenv.objective import Aligned, Arms, kabsch, score
 from hmenv.spaces import DesignSpace, Hybrid
 from hmenv.structure import rotation_about
@@ -33,11 +33,12 @@ def test_the_registry_builds_every_old_task_as_before_the_split():
             np.testing.assert_allclose(g, ref[f"{name}/shear_modulus"], rtol=1e-12)
 
 
-def test_the_public_names_still_import_from_tasks():
-    from hmenv.tasks import Arc, Graph, Parametric, Points, Task, nonconverged_error  # noqa: F401
-
-    assert tasks.Graph is __import__("hmenv.targets").targets.Graph
-    assert tasks.score is objective.score
+def test_tasks_exports_its_own_names_and_the_curves_live_in_targets():
+    assert all(hasattr(tasks, name) for name in tasks.__all__)
+    moved = {"Arc", "Graph", "Parametric", "Points", "FAMILIES", "sample_targets", "score"}
+    assert not moved & set(tasks.__all__)
+    assert not hasattr(tasks, "planted") and not hasattr(tasks, "PlantedTask")
+    assert all(hasattr(targets, name) for name in moved - {"score"})
 
 
 def test_unknown_names_and_overrides_are_refused_by_name():

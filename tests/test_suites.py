@@ -11,7 +11,7 @@ import hmenv
 from hmenv import planted as planted_module
 from hmenv import suites
 from hmenv.objective import relative_error
-from hmenv.tasks import planted
+from hmenv.planted import planted
 
 KINDS = [
     {"segments": 5},

@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
-from hmenv import paper, tasks
+from hmenv import objective, paper, targets, tasks
 from hmenv.design import Design
 from hmenv.objective import total_error
 from hmenv.physics.simulate import simulate_batch
 from hmenv.spaces import FieldAlong, Free3D, FreeField
-from hmenv.tasks import Arc, Graph, Parametric, Points, Task
+from hmenv.targets import Arc, Graph, Parametric, Points
+from hmenv.tasks import Task
 
 L = 17.5e-3
 N = 20
@@ -197,7 +198,7 @@ def test_nonconverged_steps_get_the_documented_penalty(monkeypatch):
 
     monkeypatch.setattr(tasks, "simulate_batch", failing)
     errors, infos = task.evaluate_detailed(x)
-    bound = tasks.nonconverged_error(task.targets, task.length)
+    bound = objective.nonconverged_error(task.targets, task.length)
     assert np.all(np.isfinite(errors))
     assert infos[0]["converged"].all() and infos[0]["penalty"] == 0
     assert infos[1]["converged"].tolist() == [False, True]
@@ -217,24 +218,24 @@ def test_penalty_exceeds_any_shape_of_the_beam():
     seg = task.length / N * np.stack([np.cos(angle), 0 * angle, np.sin(angle)], -1)
     nodes = np.concatenate([np.zeros((200, 1, 3)), np.cumsum(seg, axis=1)], axis=1)
     worst = total_error(nodes[:, None], task.targets).max()
-    assert worst < tasks.nonconverged_error(task.targets, task.length)[0]
+    assert worst < objective.nonconverged_error(task.targets, task.length)[0]
 
 
 def test_sample_targets_is_seeded_and_well_formed():
-    a, fam_a = tasks.sample_targets(np.random.default_rng(7), 2, L, N)
-    b, fam_b = tasks.sample_targets(np.random.default_rng(7), 2, L, N)
+    a, fam_a = targets.sample_targets(np.random.default_rng(7), 2, L, N)
+    b, fam_b = targets.sample_targets(np.random.default_rng(7), 2, L, N)
     np.testing.assert_array_equal(a, b)
-    assert fam_a == fam_b and set(fam_a) <= set(tasks.FAMILIES)
+    assert fam_a == fam_b and set(fam_a) <= set(targets.FAMILIES)
     seen = set()
     rng = np.random.default_rng(8)
     for _ in range(40):
-        nodes, fams = tasks.sample_targets(rng, 1, L, N)
+        nodes, fams = targets.sample_targets(rng, 1, L, N)
         seen |= set(fams)
         _assert_chords_of_equal_arcs(nodes[0])
         assert np.all(nodes[0, 0] == 0)
-    assert seen == set(tasks.FAMILIES)
+    assert seen == set(targets.FAMILIES)
     with pytest.raises(ValueError, match="families"):
-        tasks.sample_targets(rng, 1, L, N, families=("spiral",))
+        targets.sample_targets(rng, 1, L, N, families=("spiral",))
 
 
 def test_solve_returns_the_score_and_the_path_of_one_solve():

@@ -231,7 +231,7 @@ class RLAgent(Agent):
         from stable_baselines3.common.env_util import make_vec_env
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        from hmenv.tasks import FAMILIES
+        from hmenv.targets import FAMILIES
 
         kwargs = {
             "task": task,

@@ -15,7 +15,8 @@ from gymnasium.vector.utils import batch_space
 from ..objective import WHOLE
 from ..physics.simulate import SOLVERS
 from ..plotting import render_frame
-from ..tasks import FAMILIES, Task, check_families, make, sample_targets
+from ..targets import FAMILIES, check_families, sample_targets
+from ..tasks import Task, make
 
 RENDER_MODES = ("rgb_array",)
 _RESET_OPTIONS = ("targets",)
