@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import check_suite
-from .store import read_records
+from .store import check_suite, read_records
 
 log = logging.getLogger(__name__)
 

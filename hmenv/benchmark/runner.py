@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import functools
 import json
 import multiprocessing
 import os
@@ -34,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import suites
 from .. import tasks as _tasks
 from ..callbacks import solves_after
 from ..physics.static import SYMMETRIES
-from .store import RunStore, SweepLock, job_key
+from .report import plot_convergence, summary_markdown
+from .store import RunStore, SweepLock, check_suite, job_key, load_suite, suite_digest
 
 #: Threshold of the summary's "solves to reach" column (a fraction: 1 %).
 TARGET_ERROR = 0.01
@@ -54,11 +53,6 @@ def _agents():
 def _check_int(name, value, low) -> None:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
         raise ValueError(f"{name}: expected an int >= {low}, got {value!r}")
-
-
-@functools.lru_cache(maxsize=4)
-def _suite(name: str) -> suites.Suite:
-    return suites.make(name)
 
 
 @dataclass
@@ -110,7 +104,7 @@ class Settings:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {self.backend!r}")
         if self.symmetry is not None and self.symmetry not in SYMMETRIES:
             raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {self.symmetry!r}")
-        known = _tasks.names() if self.suite is None else tuple(_suite(self.suite).tasks)
+        known = _tasks.names() if self.suite is None else tuple(load_suite(self.suite).tasks)
         if self.suite is None and not self.tasks:
             raise ValueError("tasks: expected at least one task (or a suite)")
         for name in self.tasks:
@@ -134,7 +128,7 @@ class Settings:
     def task_names(self) -> list[str]:
         """The sweep's tasks: ``tasks``, or every instance of the suite."""
         if self.suite is not None and not self.tasks:
-            return list(_suite(self.suite).tasks)
+            return list(load_suite(self.suite).tasks)
         return list(self.tasks)
 
     def jobs(self) -> list[Job]:
@@ -174,17 +168,13 @@ class Job:
 def resolve_task(name: str, suite: str | None = None, symmetry: str | None = None) -> _tasks.Task:
     """The paper task ``name``, or the instance ``name`` of ``suite``, with ``symmetry`` (None:
     the task's own)."""
-    task = _tasks.make(name) if suite is None else _suite(suite).tasks[name]
+    task = _tasks.make(name) if suite is None else load_suite(suite).tasks[name]
     return task if symmetry is None else dataclasses.replace(task, symmetry=symmetry)
 
 
 def task_class(name: str, suite: str | None = None) -> str:
     """The difficulty class of an instance of ``suite``; a paper task is its own class."""
-    return name if suite is None else _suite(suite).classes[name]
-
-
-def suite_digest(suite: str | None) -> str | None:
-    return None if suite is None else _suite(suite).digest
+    return name if suite is None else load_suite(suite).classes[name]
 
 
 class Trace:
@@ -328,19 +318,6 @@ def make_backend(settings: Settings) -> Backend:
 # --- the sweep ------------------------------------------------------------------------------
 
 
-def check_suite(records, suite: str | None, where) -> None:
-    """ValueError unless every record comes from ``suite`` at its current version."""
-    want = (suite, suite_digest(suite))
-    for r in records:
-        got = (r.get("suite"), r.get("suite_digest"))
-        if got != want:
-            raise ValueError(
-                f"{where}: holds results of suite {got[0] or 'none (paper tasks)'} "
-                f"(version {got[1]}), not of {suite or 'the paper tasks'} (version {want[1]}); "
-                "use another --out"
-            )
-
-
 def run_sweep(settings: Settings, on_record: Callable[[dict], None] | None = None) -> list[dict]:
     """Run every job of ``settings`` not yet in ``<out>/runs.jsonl`` (holding the folder's
     :class:`~.store.SweepLock`), then write the summary and the convergence figures.
@@ -349,8 +326,6 @@ def run_sweep(settings: Settings, on_record: Callable[[dict], None] | None = Non
     ``on_record(record)`` is called after each run is stored.
     """
     from tqdm import tqdm
-
-    from .report import plot_convergence, summary_markdown
 
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)

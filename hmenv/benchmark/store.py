@@ -9,14 +9,21 @@ already there. Their runs are then simply missing, so the sweep runs them again.
 
 :class:`SweepLock` (``sweep.lock``, holding the owner's pid) refuses a second sweep on a folder
 while the first one lives; a lock left by a dead process is taken over with a warning.
+
+A folder holds the runs of one suite at one version: :func:`check_suite` refuses records of
+another (:func:`suite_digest`: a suite's version).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
+from collections.abc import Iterable
 from pathlib import Path
+
+from .. import suites
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +33,30 @@ KEY_FIELDS = ("agent", "task", "seed", "budget", "hyperparameters")
 REQUIRED_KEYS = (*KEY_FIELDS, "best_error", "n_evaluations", "trace")
 REJECTED_NAME = "runs.rejected.jsonl"
 LOCK_NAME = "sweep.lock"
+
+
+@functools.lru_cache(maxsize=4)
+def load_suite(name: str) -> suites.Suite:
+    """The suite ``name`` (:func:`hmenv.suites.make`), read once per process."""
+    return suites.make(name)
+
+
+def suite_digest(suite: str | None) -> str | None:
+    """The version (digest) of ``suite``, None for the paper tasks."""
+    return None if suite is None else load_suite(suite).digest
+
+
+def check_suite(records: Iterable[dict], suite: str | None, where: object) -> None:
+    """ValueError unless every record comes from ``suite`` at its current version."""
+    want = (suite, suite_digest(suite))
+    for r in records:
+        got = (r.get("suite"), r.get("suite_digest"))
+        if got != want:
+            raise ValueError(
+                f"{where}: holds results of suite {got[0] or 'none (paper tasks)'} "
+                f"(version {got[1]}), not of {suite or 'the paper tasks'} (version {want[1]}); "
+                "use another --out"
+            )
 
 
 def job_key(agent, task, seed, budget, hyperparameters, symmetry=None) -> str:

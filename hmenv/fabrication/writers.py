@@ -246,7 +246,7 @@ def write_protocol_png(plan: Plan, out: Path) -> Path:
     """The predicted shape at each field step: the figure ``hmenv design`` writes."""
     from matplotlib.image import imsave
 
-    from ..envs.hardmag import render_frame
+    from ..plotting import render_frame
 
     path = Path(out) / "protocol.png"
     imsave(path, render_frame(plan.task, plan.task.targets, plan.step_info))
