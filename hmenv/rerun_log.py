@@ -38,9 +38,12 @@ import logging
 import os
 import sys
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
@@ -51,6 +54,11 @@ from .objective import relative_error
 from .physics.result import Path as SolverPath
 from .physics.simulate import simulate
 from .plotting import millitesla
+
+if TYPE_CHECKING:
+    from .physics.result import SimulationResult
+    from .structure import Structure
+    from .tasks import Task
 
 logger = logging.getLogger(__name__)
 
@@ -74,11 +82,11 @@ ENV_FLAGS = ("converged", "stable", "left_plane")
 # --- recordings and the blueprint -----------------------------------------------------------
 
 
-def default_blueprint(origins=None) -> rrb.Blueprint:
+def default_blueprint(origins: Iterable[str] | None = None) -> rrb.Blueprint:
     """The 3-D view (beam, mm) beside the time series (errors, load); with ``origins`` (entity
     paths, e.g. one per env of a vector env), one such pair per origin, each in a tab."""
 
-    def views(origin, name):
+    def views(origin: str, name: str) -> rrb.Horizontal:
         return rrb.Horizontal(
             rrb.Spatial3DView(origin=origin, name=f"{name}beam (mm)"),
             rrb.TimeSeriesView(origin=origin, name=f"{name}time series"),
@@ -98,7 +106,13 @@ def _has_display() -> bool:
 
 
 def open_recording(
-    path, *, spawn=False, serve=False, port=9876, recording_id=None, blueprint=None
+    path: str | os.PathLike[str],
+    *,
+    spawn: bool = False,
+    serve: bool = False,
+    port: int = 9876,
+    recording_id: str | None = None,
+    blueprint: rrb.Blueprint | None = None,
 ) -> rr.RecordingStream:
     """A ``rerun.RecordingStream`` that saves to the .rrd file ``path`` (parents are created),
     with ``blueprint`` (default :func:`default_blueprint`) as its default blueprint.
@@ -119,7 +133,7 @@ def open_recording(
     except OSError as exc:
         raise OSError(f"path: cannot write the recording {str(path)!r}: {exc}") from exc
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    sinks = [rr.FileSink(str(path))]
+    sinks: list[rr.FileSink | rr.GrpcSink | rr.GrpcServerSink] = [rr.FileSink(str(path))]
     if spawn and not _has_display():
         logger.warning("spawn: no display found, not starting a viewer; saving to %s", path)
     elif spawn:
@@ -139,7 +153,7 @@ def open_recording(
     return rec
 
 
-def close_recording(rec, timeout=10.0) -> None:
+def close_recording(rec: rr.RecordingStream, timeout: float = 10.0) -> None:
     """Flush ``rec`` (at most ``timeout`` s for live sinks) and close it (writes the footer)."""
     try:
         rec.flush(timeout_sec=timeout)
@@ -151,7 +165,7 @@ def close_recording(rec, timeout=10.0) -> None:
 # --- morphing sequences ---------------------------------------------------------------------
 
 
-def _chains(structure) -> list[np.ndarray]:
+def _chains(structure: Structure) -> list[np.ndarray]:
     """Node index runs to draw as strips: the whole chain for a beam, else one per element."""
     el = structure.elements
     if np.array_equal(el[1:, 0], el[:-1, 1]):
@@ -159,12 +173,14 @@ def _chains(structure) -> list[np.ndarray]:
     return list(el)
 
 
-def _strips(chains, nodes) -> list[np.ndarray]:
+def _strips(chains: Sequence[np.ndarray], nodes: np.ndarray) -> list[np.ndarray]:
     """Strips (mm) of each frame of ``nodes`` (F, n_nodes, 3) m, frame-major."""
     return [frame[c] * SCALE for frame in nodes for c in chains]
 
 
-def _arrow_anchors(elements, segments):
+def _arrow_anchors(
+    elements: np.ndarray, segments: npt.ArrayLike | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Node pairs (a, b) whose mean places each arrow, and the element whose M it shows.
 
     ``segments`` None: one arrow per element at its midpoint. Else (n_segments,) sizes of runs
@@ -180,26 +196,26 @@ def _arrow_anchors(elements, segments):
     return middle[:, 0], np.where(odd, middle[:, 1], middle[:, 0]), first
 
 
-def _colors(values) -> np.ndarray:
+def _colors(values: npt.ArrayLike) -> np.ndarray:
     """(n, 3) uint8 viridis colours of ``values`` in [0, 1]."""
     return (colormaps["viridis"](np.clip(values, 0.0, 1.0))[:, :3] * 255).astype(np.uint8)
 
 
 def log_morph(
-    rec,
-    structure,
-    design,
-    result,
-    targets=None,
-    prefix="morph",
+    rec: rr.RecordingStream,
+    structure: Structure,
+    design: Design,
+    result: SimulationResult | SolverPath,
+    targets: npt.ArrayLike | None = None,
+    prefix: str = "morph",
     *,
-    frame_timeline="frame",
-    step_timeline="step",
-    first_frame=0,
-    times=None,
-    magnetization_scale=None,
-    segments=None,
-    styles=True,
+    frame_timeline: str = "frame",
+    step_timeline: str = "step",
+    first_frame: int = 0,
+    times: Mapping[str, int] | None = None,
+    magnetization_scale: float | None = None,
+    segments: npt.ArrayLike | None = None,
+    styles: bool = True,
 ) -> int:
     """Log ``result.path`` (the morphing sequence of ``design`` on ``structure``) to ``rec``.
 
@@ -229,7 +245,7 @@ def log_morph(
     n = path.n_frames
     frames = first_frame + np.arange(n)
 
-    def index(rows):
+    def index(rows: slice | np.ndarray) -> list[rr.TimeColumn]:
         cols = [
             rr.TimeColumn(frame_timeline, sequence=frames[rows]),
             rr.TimeColumn(step_timeline, sequence=path.step[rows]),
@@ -307,25 +323,25 @@ def log_morph(
     rec.send_columns(f"{prefix}/load", index(every), rr.Scalars.columns(scalars=path.load))
 
     if targets is not None:
-        targets = np.asarray(targets, float)
-        error = relative_error(path.nodes, targets[path.step])
+        target_nodes = np.asarray(targets, float)
+        error = relative_error(path.nodes, target_nodes[path.step])
         if styles:
             rec.log(f"{prefix}/error", rr.SeriesLines(names="node error (Eq. 14)"), static=True)
         rec.send_columns(f"{prefix}/error", index(every), rr.Scalars.columns(scalars=error))
         first = np.flatnonzero(np.r_[True, np.diff(path.step) != 0])
-        shown = targets[path.step[first]]
-        n_nodes = shown.shape[1]
+        shown_targets = target_nodes[path.step[first]]
+        n_nodes = shown_targets.shape[1]
         rec.send_columns(
             f"{prefix}/target",
             index(first),
             [
                 *rr.LineStrips3D.columns(
-                    strips=_strips(chains, shown),
+                    strips=_strips(chains, shown_targets),
                     radii=np.full(len(first) * len(chains), 0.3 * radius, np.float32),
                     colors=np.tile(np.array(TARGET_COLOR, np.uint8), (len(first) * len(chains), 1)),
                 ).partition(np.full(len(first), len(chains))),
                 *rr.Points3D.columns(
-                    positions=shown.reshape(-1, 3) * SCALE,
+                    positions=shown_targets.reshape(-1, 3) * SCALE,
                     radii=np.full(len(first) * n_nodes, 0.6 * radius, np.float32),
                     colors=np.tile(np.array(TARGET_COLOR, np.uint8), (len(first) * n_nodes, 1)),
                 ).partition(np.full(len(first), n_nodes)),
@@ -337,7 +353,7 @@ def log_morph(
 # --- searches -------------------------------------------------------------------------------
 
 
-def _log_search_styles(rec, prefix) -> None:
+def _log_search_styles(rec: rr.RecordingStream, prefix: str) -> None:
     rec.log(f"{prefix}/best_error", rr.SeriesLines(names="best error", widths=2.0), static=True)
     rec.log(f"{prefix}/mean_error", rr.SeriesLines(names="mean error"), static=True)
     rec.log(
@@ -347,7 +363,15 @@ def _log_search_styles(rec, prefix) -> None:
     )
 
 
-def _send_search(rec, prefix, generations, evaluations, best, mean, populations=None) -> None:
+def _send_search(
+    rec: rr.RecordingStream,
+    prefix: str,
+    generations: Sequence[int],
+    evaluations: Sequence[int],
+    best: Sequence[float],
+    mean: Sequence[float],
+    populations: Sequence[np.ndarray] | None = None,
+) -> None:
     """One row per generation: best-so-far and mean errors, and optionally the population's."""
     index = [
         rr.TimeColumn("generation", sequence=generations),
@@ -365,7 +389,13 @@ def _send_search(rec, prefix, generations, evaluations, best, mean, populations=
 
 
 def log_search(
-    rec, generation, errors, best_error, mean_error, n_evaluations, prefix="search"
+    rec: rr.RecordingStream,
+    generation: int,
+    errors: npt.ArrayLike | None,
+    best_error: float,
+    mean_error: float,
+    n_evaluations: int,
+    prefix: str = "search",
 ) -> None:
     """Log one generation of a search: ``errors`` (n,) of its designs (or None), the best error
     so far, the generation's mean error and the solves so far (timelines ``generation`` and
@@ -406,18 +436,18 @@ class SearchRecorder:
 
     def __init__(
         self,
-        rec,
-        task,
-        every=1,
-        log_population=True,
-        log_best_morph=True,
-        log_evaluations=False,
+        rec: rr.RecordingStream,
+        task: Task,
+        every: int = 1,
+        log_population: bool = True,
+        log_best_morph: bool = True,
+        log_evaluations: bool = False,
         *,
-        max_overhead=0.03,
-        solver="static",
-        prefix="search",
-        flush_interval=0.5,
-    ):
+        max_overhead: float | None = 0.03,
+        solver: str = "static",
+        prefix: str = "search",
+        flush_interval: float = 0.5,
+    ) -> None:
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every: expected an int >= 1, got {every!r}")
         if max_overhead is not None and not max_overhead > 0:
@@ -428,11 +458,20 @@ class SearchRecorder:
         self.log_population, self.log_best_morph = log_population, log_best_morph
         self.log_evaluations, self.max_overhead = log_evaluations, max_overhead
         self.solver, self.flush_interval = solver, flush_interval
-        self.best_error, self.best_x, self.n_evaluations = np.inf, None, 0
+        self.best_error: float = np.inf
+        self.best_x: np.ndarray | None = None
+        self.n_evaluations = 0
         self.overhead = 0.0
         self._calls = 0
-        self._rows = ([], [], [], [], [])  # generation, evaluations, best, mean, population
-        self._pending = None  # (generation, evaluations) of a best not yet logged
+        # generation, evaluations, best, mean, population
+        self._rows: tuple[list[int], list[int], list[float], list[float], list[np.ndarray]] = (
+            [],
+            [],
+            [],
+            [],
+            [],
+        )
+        self._pending: tuple[int, int] | None = None  # (generation, evaluations) of a best
         self._morph_cost = 0.0
         self._frames = {"best_frame": 0, "evaluation_frame": 0}
         if log_best_morph or log_evaluations:  # load the compiled solver before the clock starts
@@ -440,30 +479,36 @@ class SearchRecorder:
         self._start = self._last_flush = time.perf_counter()
         _log_search_styles(rec, prefix)
 
-    def __call__(self, generation, X, errors, state=None):
+    def __call__(
+        self,
+        generation: int,
+        X: npt.ArrayLike,
+        errors: npt.ArrayLike,
+        state: Mapping[str, Any] | None = None,
+    ) -> None:
         t0 = time.perf_counter()
-        errors = np.array(errors, dtype=float).ravel()  # a copy: agents may reuse their arrays
-        if errors.size == 0:
+        errs = np.array(errors, dtype=float).ravel()  # a copy: agents may reuse their arrays
+        if errs.size == 0:
             return
-        X = np.asarray(X, float).reshape(errors.size, -1)
+        designs = np.asarray(X, float).reshape(errs.size, -1)
         if self.log_evaluations:
-            for k, x in enumerate(X):
+            for k, x in enumerate(designs):
                 self._log_morph(
                     x, "evaluations", "evaluation_frame", evaluation=self.n_evaluations + k
                 )
-        self.n_evaluations = solves_after(state, self.n_evaluations, errors.size)
-        i = int(np.argmin(errors))
-        if errors[i] < self.best_error:
-            self.best_error, self.best_x = float(errors[i]), X[i].copy()
+        self.n_evaluations = solves_after(state, self.n_evaluations, errs.size)
+        i = int(np.argmin(errs))
+        if errs[i] < self.best_error:
+            self.best_error, self.best_x = float(errs[i]), designs[i].copy()
             if self.log_best_morph:
                 self._pending = (int(generation), self.n_evaluations)
         if self._calls % self.every == 0:
-            for row, value in zip(
-                self._rows,
-                (int(generation), self.n_evaluations, self.best_error, errors.mean(), errors),
-                strict=True,
-            ):
-                row.append(value)
+            generations, evaluations, best, mean, populations = self._rows
+            generations.append(int(generation))
+            evaluations.append(self.n_evaluations)
+            best.append(self.best_error)
+            mean.append(float(errs.mean()))
+            populations.append(errs)
         self._calls += 1
         now = time.perf_counter()
         if self._pending is not None and self._may_spend(now, now - t0):
@@ -478,13 +523,13 @@ class SearchRecorder:
         if self._pending is not None:
             self._log_best()
 
-    def _may_spend(self, now, current) -> bool:
+    def _may_spend(self, now: float, current: float) -> bool:
         if self.max_overhead is None:
             return True
         spent = self.overhead + current
         return spent + self._morph_cost <= self.max_overhead * (now - self._start - spent)
 
-    def _log_morph(self, x, name, frame_timeline, **times) -> None:
+    def _log_morph(self, x: np.ndarray, name: str, frame_timeline: str, **times: int) -> None:
         design = self.task.space.decode(x)
         result = self.task.solve(design, self.solver).result
         self._frames[frame_timeline] += log_morph(
@@ -501,6 +546,7 @@ class SearchRecorder:
         )
 
     def _log_best(self) -> None:
+        assert self._pending is not None and self.best_x is not None  # a best is waiting
         t0 = time.perf_counter()
         generation, evaluations = self._pending
         self._log_morph(
@@ -529,7 +575,9 @@ class SearchRecorder:
 # --- reinforcement learning -----------------------------------------------------------------
 
 
-def log_episode(rec, episode, error, prefix="rl") -> None:
+def log_episode(
+    rec: rr.RecordingStream, episode: npt.ArrayLike, error: npt.ArrayLike, prefix: str = "rl"
+) -> None:
     """Log the error of one episode, or of several at once (``episode`` (E,) int, ``error``
     (E,)), as ``prefix/episode_error`` on the timeline ``episode``."""
     episodes = np.atleast_1d(np.asarray(episode, np.int64))
@@ -546,7 +594,15 @@ def log_episode(rec, episode, error, prefix="rl") -> None:
 
 
 def log_env_episode(
-    rec, task, info, reward, episode, prefix="env", first_frame=0, *, styles=True
+    rec: rr.RecordingStream,
+    task: Task,
+    info: Mapping[str, Any],
+    reward: float,
+    episode: int,
+    prefix: str = "env",
+    first_frame: int = 0,
+    *,
+    styles: bool = True,
 ) -> int:
     """Log one finished episode of ``HardMagBeam-v0`` (entities in the module docstring).
 

@@ -18,10 +18,13 @@ roots. Much larger factors gain nothing and lose precision to round-off.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .layout import (
     P_AREA,
@@ -45,7 +48,7 @@ KIRCHHOFF_PENALTY = 1.0
 RIGID = 1e6
 
 
-def saint_venant_torsion_constant(width, thickness):
+def saint_venant_torsion_constant(width: npt.ArrayLike, thickness: npt.ArrayLike) -> np.ndarray:
     """Torsion constant J (m^4) of a solid rectangle, a >= b its sides (Roark's formula).
 
     ``J = a b^3 [1/3 - 0.21 (b/a) (1 - (b/a)^4 / 12)]``; a square gives J = 0.1408 a^4
@@ -77,6 +80,9 @@ class Structure:
             part of a rigid body.
         pinned: (p,) int, nodes whose position is held at the reference while they turn freely
             (a pin joint; a node both clamped and pinned is clamped).
+
+    The constructor takes array-likes (scalars for the per-element values); every attribute is
+    then a read-only array of the shape above.
     """
 
     nodes: np.ndarray
@@ -88,10 +94,27 @@ class Structure:
     poisson_ratio: np.ndarray
     clamped: np.ndarray
     torsion: str = "saint-venant"
-    rigidity: np.ndarray | float = 1.0
-    pinned: np.ndarray = ()
+    rigidity: np.ndarray = field(default_factory=lambda: np.array(1.0))
+    pinned: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
 
-    def __post_init__(self):
+    if TYPE_CHECKING:
+
+        def __init__(
+            self,
+            nodes: npt.ArrayLike,
+            elements: npt.ArrayLike,
+            frames: npt.ArrayLike,
+            width: npt.ArrayLike,
+            thickness: npt.ArrayLike,
+            shear_modulus: npt.ArrayLike,
+            poisson_ratio: npt.ArrayLike,
+            clamped: npt.ArrayLike,
+            torsion: str = "saint-venant",
+            rigidity: npt.ArrayLike = 1.0,
+            pinned: npt.ArrayLike = (),
+        ) -> None: ...
+
+    def __post_init__(self) -> None:
         nodes = finite_array("nodes", self.nodes, (None, 3))
         elements = finite_array("elements", self.elements, (None, 2), dtype=np.int64)
         n_el = elements.shape[0]
@@ -134,7 +157,7 @@ class Structure:
             val.setflags(write=False)
             object.__setattr__(self, key, val)
 
-    def __setstate__(self, state):
+    def __setstate__(self, state: dict[str, Any]) -> None:
         # Unpickled arrays come back writable; freeze them again so that the kernels see the
         # same array types as before (numba compiles one version per type).
         for val in state.values():
@@ -165,12 +188,12 @@ class Structure:
         j = i2 + i3 if self.torsion == "polar" else saint_venant_torsion_constant(w, h)
         return np.linalg.norm(chord, axis=1), w * h, i2, i3, j
 
-    def element_properties(self, shear_modulus=None) -> np.ndarray:
+    def element_properties(self, shear_modulus: npt.ArrayLike | None = None) -> np.ndarray:
         """(e, 7) float64 per-element constants for the kernels, columns :data:`PROPERTY_COLUMNS`.
 
         ``shear_modulus`` (e,) Pa overrides the structure's (graded designs, paper Eq. 15).
         """
-        g = self.shear_modulus if shear_modulus is None else shear_modulus
+        g = self.shear_modulus if shear_modulus is None else np.asarray(shear_modulus, float)
         e_mod = young_modulus(g, self.poisson_ratio)
         lengths, area, i2, i3, j = self._section
         props = np.empty((self.n_elements, len(PROPERTY_COLUMNS)))
@@ -185,7 +208,9 @@ class Structure:
         props.setflags(write=False)  # kernels are compiled for read-only inputs
         return props
 
-    def moved(self, rotation=None, offset=None) -> Structure:
+    def moved(
+        self, rotation: npt.ArrayLike | None = None, offset: npt.ArrayLike | None = None
+    ) -> Structure:
         """A copy turned by ``rotation`` (3, 3) about the origin, then shifted by ``offset``
         (3,) m: nodes ``Q X + offset``, frames ``Q E``. Design vectors turn with it: the
         magnetization (e, 3) becomes ``M Q^T``."""
@@ -206,7 +231,7 @@ class Structure:
         )
 
 
-def _node_set(name, value, n_nodes) -> np.ndarray:
+def _node_set(name: str, value: npt.ArrayLike, n_nodes: int) -> np.ndarray:
     """Sorted unique node indices (k,) int64 from ``value``; ValueError naming ``name``."""
     nodes = np.unique(finite_array(name, value, (None,), dtype=np.int64))
     if nodes.size and (nodes.min() < 0 or nodes.max() >= n_nodes):
@@ -214,14 +239,14 @@ def _node_set(name, value, n_nodes) -> np.ndarray:
     return nodes
 
 
-def _rotation(name, value) -> np.ndarray:
+def _rotation(name: str, value: npt.ArrayLike) -> np.ndarray:
     q = finite_array(name, value, (3, 3))
     if not np.allclose(q.T @ q, np.eye(3), atol=1e-9) or np.linalg.det(q) < 0:
         raise ValueError(f"{name}: expected a proper rotation matrix (orthonormal, det +1)")
     return q
 
 
-def rotation_about(axis, angle) -> np.ndarray:
+def rotation_about(axis: npt.ArrayLike, angle: float) -> np.ndarray:
     """(3, 3) rotation by ``angle`` (rad, right-handed) about ``axis`` (3,), Rodrigues' formula."""
     k = finite_array("axis", axis, (3,))
     norm = np.linalg.norm(k)
@@ -232,7 +257,7 @@ def rotation_about(axis, angle) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * kx @ kx
 
 
-def element_frame(direction, width_axis=None) -> np.ndarray:
+def element_frame(direction: npt.ArrayLike, width_axis: npt.ArrayLike | None = None) -> np.ndarray:
     """(3, 3) directors as columns: d1 along ``direction``, d2 the part of ``width_axis`` normal
     to it (default +y, or -x for a rod along y), d3 = d1 x d2."""
     d1 = finite_array("direction", direction, (3,))
@@ -243,7 +268,7 @@ def element_frame(direction, width_axis=None) -> np.ndarray:
         width_axis = (0.0, 1.0, 0.0) if abs(d1[1]) < 0.9 else (-1.0, 0.0, 0.0)
     w = finite_array("width_axis", width_axis, (3,))
     d2 = w - (w @ d1) * d1
-    if np.linalg.norm(d2) < 1e-9 * max(np.linalg.norm(w), 1e-300):
+    if np.linalg.norm(d2) < 1e-9 * max(float(np.linalg.norm(w)), 1e-300):
         raise ValueError("width_axis: must not be parallel to the rod")
     d2 /= np.linalg.norm(d2)
     return np.stack([d1, d2, np.cross(d1, d2)], axis=1)
@@ -261,13 +286,13 @@ class Rod:
         rigidity: stiffness factor (:class:`Structure`); :data:`RIGID` for a rigid body.
     """
 
-    start: tuple
-    end: tuple
+    start: npt.ArrayLike
+    end: npt.ArrayLike
     n_elements: int
     width: float
     thickness: float
     shear_modulus: float
-    width_axis: tuple | None = None
+    width_axis: npt.ArrayLike | None = None
     rigidity: float = 1.0
 
     def nodes(self) -> np.ndarray:
@@ -294,18 +319,18 @@ class Network:
     """
 
     structure: Structure
-    rod_elements: tuple
-    rod_nodes: tuple
+    rod_elements: tuple[np.ndarray, ...]
+    rod_nodes: tuple[np.ndarray, ...]
 
 
 def network(
-    rods,
-    clamped=(),
+    rods: Iterable[Rod],
+    clamped: npt.ArrayLike = (),
     *,
-    pinned=(),
-    poisson_ratio=DEFAULT_POISSON_RATIO,
-    torsion="saint-venant",
-    tolerance=1e-6,
+    pinned: npt.ArrayLike = (),
+    poisson_ratio: npt.ArrayLike = DEFAULT_POISSON_RATIO,
+    torsion: str = "saint-venant",
+    tolerance: float = 1e-6,
 ) -> Network:
     """Join straight rods into one structure: nodes closer than ``tolerance`` times the
     shortest element merge into one (a rigid joint).
@@ -325,17 +350,20 @@ def network(
     if shortest <= 0:
         raise ValueError("rods: a rod has zero length")
     tol = float(positive("tolerance", tolerance)) * shortest
-    nodes, rod_nodes, elements, frames = [], [], [], []
+    points: list[np.ndarray] = []
+    rod_nodes: list[np.ndarray] = []
+    elements: list[np.ndarray] = []
+    frames: list[np.ndarray] = []
     for rod, pts in zip(rods, pieces, strict=True):
-        index = np.array([_node_index(nodes, p, tol) for p in pts])
+        index = np.array([_node_index(points, p, tol) for p in pts])
         rod_nodes.append(index)
         elements.append(np.stack([index[:-1], index[1:]], axis=1))
         frames.append(np.repeat(rod.frame()[None], len(pts) - 1, axis=0))
-    nodes = np.array(nodes)
+    nodes = np.array(points)
     clamps = _nodes_at("clamped", clamped, nodes, tol)
     pins = _nodes_at("pinned", pinned, nodes, tol)
 
-    def each(attr):
+    def each(attr: str) -> np.ndarray:
         return np.concatenate([np.full(r.n_elements, float(getattr(r, attr))) for r in rods])
 
     structure = Structure(
@@ -356,13 +384,13 @@ def network(
     return Network(structure, rod_elements, tuple(rod_nodes))
 
 
-def _nodes_at(name, points, nodes, tol) -> np.ndarray:
+def _nodes_at(name: str, points: npt.ArrayLike, nodes: np.ndarray, tol: float) -> np.ndarray:
     """(k,) int64 indices of the nodes (n, 3) within ``tol`` m of each of ``points`` (k, 3) m."""
-    points = finite_array(name, points, dtype=float)
-    if points.size % 3:
-        raise ValueError(f"{name}: expected points of shape (k, 3), got {points.shape}")
+    xyz = finite_array(name, points, dtype=float)
+    if xyz.size % 3:
+        raise ValueError(f"{name}: expected points of shape (k, 3), got {xyz.shape}")
     found = []
-    for p in points.reshape(-1, 3):
+    for p in xyz.reshape(-1, 3):
         dist = np.linalg.norm(nodes - p, axis=1)
         if dist.min() > tol:
             raise ValueError(f"{name}: no node at {p.tolist()} m")
@@ -370,7 +398,7 @@ def _nodes_at(name, points, nodes, tol) -> np.ndarray:
     return np.array(found, np.int64)
 
 
-def _node_index(nodes, point, tol) -> int:
+def _node_index(nodes: list[np.ndarray], point: np.ndarray, tol: float) -> int:
     """Index of the node of the list ``nodes`` within ``tol`` of ``point``, appended if none."""
     if nodes:
         dist = np.linalg.norm(np.asarray(nodes) - point, axis=1)
@@ -381,7 +409,7 @@ def _node_index(nodes, point, tol) -> int:
     return len(nodes) - 1
 
 
-def _count(name, value) -> int:
+def _count(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise ValueError(f"{name}: expected an int, got {value!r}")
     if value < 1:
@@ -395,13 +423,13 @@ class Beam(Structure):
     @classmethod
     def cantilever(
         cls,
-        length,
-        width,
-        thickness,
-        n_elements,
-        shear_modulus,
-        poisson_ratio=DEFAULT_POISSON_RATIO,
-        torsion="saint-venant",
+        length: float,
+        width: npt.ArrayLike,
+        thickness: npt.ArrayLike,
+        n_elements: int,
+        shear_modulus: npt.ArrayLike,
+        poisson_ratio: npt.ArrayLike = DEFAULT_POISSON_RATIO,
+        torsion: str = "saint-venant",
     ) -> Beam:
         """A cantilever along +x clamped at the origin, width along y, thickness along z.
 
