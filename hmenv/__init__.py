@@ -3,9 +3,9 @@
 The forward model (a 3-D hard-magnetic Kirchhoff rod), the paper's shape error, design spaces,
 tasks and the ``HardMagBeam-v0`` Gymnasium environment (registered by ``import hmenv``).
 
-``import hmenv`` stays light: the public names and the subpackages (``hmenv.tasks``,
-``hmenv.agents``, ``hmenv.suites``, ``hmenv.fabrication``, ...) are imported on first use
-(PEP 562), and type checkers see them through the ``TYPE_CHECKING`` imports below.
+The public names and the subpackages (``hmenv.tasks``, ``hmenv.agents``, ``hmenv.suites``,
+``hmenv.fabrication``, ...) are imported on first use (PEP 562); type checkers see them
+through the ``TYPE_CHECKING`` imports below.
 """
 
 from __future__ import annotations
