@@ -25,7 +25,7 @@ import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -40,7 +40,7 @@ from .objective import (
     Score,
     score,
 )
-from .physics.adjoint import adjoint
+from .physics.adjoint import DesignGradient, adjoint
 from .physics.result import BatchResult, SimulationResult
 from .physics.simulate import simulate, simulate_batch
 from .physics.static import SYMMETRIES
@@ -229,35 +229,64 @@ class Task:
     def value_and_grad(self, X: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Errors (n,) of :meth:`evaluate` and their exact gradients (n, d) in u.
 
-        Each design is solved (static solver) and its Eq. 17 error differentiated by the
-        adjoint (:func:`hmenv.adjoint`), chained through :meth:`DesignSpace.decode_vjp`; a
+        Each design is solved (static solver) and differentiated by :meth:`gradient`; a
         value-and-gradient costs one solve and one back-substitution per field step. Set
         coordinates (|M| levels, discrete M) get 0: use :meth:`relaxed` to move them. A row
         is NaN where the gradient is undefined: a step did not converge (the error then holds
-        the constant penalty), jumped, or is unstable. Every comparison is differentiated: the
-        whole-node one, the Kabsch alignment (through the rotation's derivative) and the
-        per-arm frames.
+        the constant penalty), jumped, or is unstable.
         """
         X = self.space.clip(X, "X", batched=True)
         errors = np.empty(X.shape[0])
-        grads = np.full(X.shape, np.nan)
+        grads = np.empty(X.shape)
         for i, x in enumerate(X):
-            design = self.space.decode(x)
-            result = simulate(self.structure, design, record_path=False, symmetry=self.symmetry)
-            sc = score(
-                result.nodes[None],
-                result.converged[None],
-                self.targets,
-                self.length,
-                self.comparison,
-            )
-            errors[i] = sc.error[0]
-            if not result.all_converged:
-                continue
-            dloss = self.comparison.gradient(result.nodes, self.targets)
-            g = adjoint(self.structure, design, result, dloss)
-            grads[i] = self.space.decode_vjp(x, g.magnetization, g.fields, g.shear_modulus)
+            solution = self.solve(x, record_path=False)
+            errors[i] = solution.error
+            grads[i] = self.gradient(x, solution)
         return errors, grads
+
+    @overload
+    def gradient(self, x: Design, solution: Solution | None = None) -> DesignGradient: ...
+    @overload
+    def gradient(self, x: npt.ArrayLike, solution: Solution | None = None) -> np.ndarray: ...
+
+    def gradient(
+        self, x: npt.ArrayLike | Design, solution: Solution | None = None
+    ) -> np.ndarray | DesignGradient:
+        """The exact gradient of the Eq. 17 error of one design: the one loss-gradient path.
+
+        The error of the static solve is differentiated by the adjoint (:func:`hmenv.adjoint`)
+        through the task's comparison (every one is differentiated: the whole-node one, the
+        Kabsch alignment through the rotation's derivative, the per-arm frames).
+
+        ``x``: a design vector (d,) (clipped to [-1, 1]): returns dE/du (d,), chained through
+        :meth:`DesignSpace.decode_vjp` (set coordinates get 0), NaN where undefined. Or a
+        :class:`~hmenv.design.Design`: returns its :class:`~hmenv.DesignGradient` in SI
+        (NaN, with the reason per step, where undefined). Undefined: a step did not converge,
+        jumped, or is unstable. ``solution``: this design's static :meth:`solve`, if already
+        made (it is solved otherwise).
+        """
+        if solution is None:
+            solution = self.solve(x, record_path=False)
+        result = solution.result
+        if isinstance(x, Design):
+            design = x
+        else:
+            x = self.space.clip(x, "x")
+            if not result.all_converged:
+                return np.full(x.shape, np.nan)
+            design = self.space.decode(x)
+        if not result.all_converged:
+            return DesignGradient(
+                np.full(design.magnetization.shape, np.nan),
+                np.full(design.fields.shape, np.nan),
+                np.full(self.structure.n_elements, np.nan),
+                tuple(f"the step did not converge ({why})" if why else "" for why in result.reason),
+            )
+        dloss = self.comparison.gradient(result.nodes, self.targets)
+        grad = adjoint(self.structure, design, result, dloss)
+        if isinstance(x, Design):
+            return grad
+        return self.space.decode_vjp(x, grad.magnetization, grad.fields, grad.shear_modulus)
 
     def relaxed(self) -> Task:
         """This task on :meth:`DesignSpace.relaxed` (every coordinate continuous)."""
@@ -710,6 +739,3 @@ def make(name: str, **overrides: Any) -> Task:
     ValueError naming them.
     """
     return case(name).build(**overrides)
-
-
-from .planted import PlantedTask, planted  # noqa: E402, F401  (re-export; planted builds on Task)

@@ -275,8 +275,9 @@ def test_derivatives_against_the_tasks_own_coordinates():
         mag = design.magnetization.copy()
         mag[2 * k : 2 * k + 2] *= 1 + sign * dm / 114e3
         res = hmenv.simulate(TABLE3.structure, hmenv.Design(mag, design.fields), symmetry="planar")
-        errors.append(hmenv.tasks.score(res.nodes[None], res.converged[None], TABLE3.targets,
-                                        TABLE3.length).error[0])  # fmt: skip
+        sc = hmenv.objective.score(res.nodes[None], res.converged[None], TABLE3.targets,
+                                   TABLE3.length)  # fmt: skip
+        errors.append(sc.error[0])
     assert der.d_magnitude[k] == pytest.approx((errors[0] - errors[1]) / (2 * dm), rel=1e-3)
 
 

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import tasks
 from .._version import __version__
 from ..design import Design
 from ..materials import MATRIX_SHEAR_MODULUS, graded_particle_fraction
+from ..objective import score
 from ..physics.simulate import simulate
 from ..tasks import Task
 from .segments import Layers, SegmentTable, discrete_layers, segment_table
@@ -102,7 +102,7 @@ class Plan:
 
 def _protocol(task: Task, design: Design) -> tuple[list, dict]:
     result = simulate(task.structure, design, record_path=False, symmetry=task.symmetry)
-    sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
+    sc = score(result.nodes[None], result.converged[None], task.targets, task.length)
     steps, previous = [], np.zeros(3)
     for k, b in enumerate(design.fields):
         steps.append(
@@ -138,7 +138,7 @@ def as_made_error(task: Task, design: Design, table: SegmentTable, template: Tem
     m = as_made_magnetization(template, table, task.structure.element_lengths())
     made = Design(m, design.fields, design.shear_modulus)
     result = simulate(task.structure, made, record_path=False, symmetry=task.symmetry)
-    sc = tasks.score(result.nodes[None], result.converged[None], task.targets, task.length)
+    sc = score(result.nodes[None], result.converged[None], task.targets, task.length)
     return float(sc.error[0])
 
 

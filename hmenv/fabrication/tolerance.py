@@ -31,11 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import spaces, tasks
+from .. import spaces
 from ..design import Design
 from ..materials import PARTICLE_MAGNETIZATION, graded_shear_modulus_slope
-from ..objective import relative_error_gradient
-from ..physics.adjoint import adjoint
+from ..physics.adjoint import DesignGradient
 from ..tasks import Task
 from .segments import SegmentTable
 
@@ -108,24 +107,23 @@ class Derivatives:
 def error_derivatives(task: Task, design: Design, table: SegmentTable) -> Derivatives:
     """dE/dθᴹ and dE/d|M| of every segment.
 
-    Exactly, by the adjoint (:func:`hmenv.adjoint` of the Eq. 17 error: one solve and one
-    back-substitution per field step), chained through each segment's
+    Exactly, by the adjoint (:meth:`hmenv.tasks.Task.gradient` of the Eq. 17 error: one solve
+    and one back-substitution per field step), chained through each segment's
     ``M = |M| (cos θᴹ, 0, sin θᴹ)`` (and Eq. 15's modulus where the task is graded). Where the
     adjoint is undefined (a step did not converge or jumped), by central differences through
     ``Task.evaluate`` on :func:`continuous_twin` instead. θᴹ of a segment with |M| = 0 has no
     effect (derivative 0).
     """
-    result = task.solve(design, record_path=False).result
-    if result.all_converged and not result.jumped.any():
-        grad = adjoint(
-            task.structure, design, result, relative_error_gradient(result.nodes, task.targets)
-        )
-        if grad.defined:
-            return _adjoint_derivatives(task, design, table, result, grad)
+    solution = task.solve(design, record_path=False)
+    grad = task.gradient(design, solution)
+    if grad.defined:
+        return _adjoint_derivatives(task, design, table, solution.error, grad)
     return _difference_derivatives(task, design, table)
 
 
-def _adjoint_derivatives(task, design, table, result, grad) -> Derivatives:
+def _adjoint_derivatives(
+    task: Task, design: Design, table: SegmentTable, error: float, grad: DesignGradient
+) -> Derivatives:
     segment = task.space.element_segment()
     d_m = np.zeros((table.n_segments, 3))
     np.add.at(d_m, segment, grad.magnetization)
@@ -136,9 +134,6 @@ def _adjoint_derivatives(task, design, table, result, grad) -> Derivatives:
     theta = np.nan_to_num(table.theta)
     unit = in_plane(np.ones(table.n_segments), theta)
     turn = in_plane(table.magnitude, theta + 0.5 * np.pi)  # d M / d theta
-    error = float(
-        tasks.score(result.nodes[None], result.converged[None], task.targets, task.length).error[0]
-    )
     return Derivatives(
         error=error,
         d_theta=np.sum(d_m * turn, axis=1),
