@@ -24,26 +24,24 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 import numpy as np
 
 from . import tasks
-from .describe import describe_domain, describe_field, vector
+from ._version import __version__
+from .describe import vector
+from .design import Design
 from .designio import load_task_design, save_design, write_magnetization_table
 from .physics.simulate import SOLVERS
 from .physics.static import SYMMETRIES
+from .physics.warmup import warm_up
 from .plotting import write_shapes_png
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away (``hmenv tasks | head``)
-#: The compiled modules of hmenv.physics each solver needs (for the cold-cache message).
-_SOLVER_MODULES = {
-    "static": ("banded", "kernels", "newton", "rotations"),
-    "explicit": ("explicit_kernels", "kernels", "rotations"),  # kernels: the rod element
-}
 
 
 class CommandError(Exception):
@@ -73,9 +71,9 @@ def _tasks(args) -> int:
         )
         print(f"{name}: {sp.n_steps} step(s), d = {sp.dimension}{published}")
         graded = ", graded G (Eq. 15)" if sp.graded else ""
-        print(f"  domain: {describe_domain(sp.magnetization)}, {sp.n_segments} segments{graded}")
+        print(f"  domain: {sp.magnetization.describe()}, {sp.n_segments} segments{graded}")
         for k, spec in enumerate(sp.fields):
-            print(f"  field {k + 1}: {describe_field(spec)}")
+            print(f"  field {k + 1}: {spec.describe()}")
         if args.verbose:
             print(f"  {task.description}")
     return 0
@@ -119,32 +117,6 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
-def kernels_cached(solver: str = "static") -> bool:
-    """Whether numba's on-disk cache holds up-to-date compiled kernels for ``solver``.
-
-    A heuristic on the cache index files (``MODULE.*.nbi`` where numba keeps that module's
-    cache: its ``__pycache__``, or a user-wide or ``NUMBA_CACHE_DIR`` folder): each module
-    ``solver`` needs has an index newer than its source.
-    """
-    for name in _SOLVER_MODULES[solver]:
-        module = importlib.import_module(f"{__package__}.physics.{name}")
-        source = Path(module.__file__ or "")
-        folders = {
-            Path(path)
-            for value in vars(module).values()
-            if (path := getattr(getattr(value, "_cache", None), "_cache_path", None))
-        } or {source.parent / "__pycache__"}
-        stamp = source.stat().st_mtime
-        if not any(f.stat().st_mtime >= stamp for d in folders for f in d.glob(f"{name}.*.nbi")):
-            return False
-    return True
-
-
-def _announce_compilation(solver: str = "static") -> None:
-    if not kernels_cached(solver):
-        print("hmenv: compiling kernels (once, about a minute)", file=sys.stderr, flush=True)
-
-
 def _import(module, what):
     try:
         return importlib.import_module(module)
@@ -168,10 +140,11 @@ def _design(args) -> int:
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
-    _announce_compilation()
-    task.evaluate(np.zeros((1, task.dimension)))  # compile (or load) before the ETA starts
+    warm_up()  # before the progress bar's ETA starts
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
-    recorder = rerun_log.SearchRecorder(rec, task)
+    solutions = _LastSolution(task)
+    # The recorder reads the task's attributes and solves through it: _LastSolution serves.
+    recorder = rerun_log.SearchRecorder(rec, cast(tasks.Task, solutions))
     try:
         with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
 
@@ -190,9 +163,9 @@ def _design(args) -> int:
             return EXIT_INTERRUPTED
         best_x, n_evaluations = recorder.best_x, recorder.n_evaluations
         search_best, interrupted = recorder.best_error, True
-    recorder.close()
+    recorder.close()  # it solves the best if its morph was still waiting
     design = task.space.decode(best_x)
-    solved = task.solve(design)  # one solve gives the file's errors and the recorded morph
+    solved = solutions.of(design)  # the file's errors and the recorded morph
     rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
     meta = {
         "error": solved.error,
@@ -230,6 +203,35 @@ def _design(args) -> int:
     return 0
 
 
+class _LastSolution:
+    """A task as the search recorder sees it, keeping the last :class:`~hmenv.tasks.Solution`
+    the recorder solved (the morph of its best design), so that ``hmenv design`` solves the
+    winner once. Every other attribute is the task's."""
+
+    def __init__(self, task: tasks.Task):
+        self.task = task
+        self.last: tuple[Design, tasks.Solution] | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.task, name)
+
+    def solve(self, design: Design, *args: Any, **kwargs: Any) -> tasks.Solution:
+        solution = self.task.solve(design, *args, **kwargs)
+        self.last = design, solution
+        return solution
+
+    def of(self, design: Design) -> tasks.Solution:
+        """``design``'s static solve with its path: the last one if it was of ``design``."""
+        if self.last is not None and _same_design(self.last[0], design):
+            return self.last[1]
+        return self.task.solve(design)
+
+
+def _same_design(a: Design, b: Design) -> bool:
+    names = ("magnetization", "fields", "shear_modulus")  # shear_modulus may be None in both
+    return all(np.array_equal(getattr(a, name), getattr(b, name)) for name in names)
+
+
 def _finish(rec, serving) -> None:
     """Close ``rec``; while serving from a terminal, first wait for Enter."""
     from . import rerun_log
@@ -257,7 +259,7 @@ def _solve_file(args, record_path: bool):
             raise CommandError("--time-step: applies to --solver explicit only")
         options["time_step"] = args.time_step
     task, design, _ = _load(args.design)
-    _announce_compilation(args.solver)
+    warm_up(args.solver)
     try:
         solved = task.solve(design, args.solver, record_path=record_path, **options)
     except ValueError as exc:  # e.g. a time step above the explicit solver's stability limit
@@ -524,6 +526,7 @@ def _viewer_options(parser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hmenv", description="Inverse design of hard-magnetic soft beams.")
+    parser.add_argument("--version", action="version", version=f"hmenv {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("tasks", help="list the tasks with their domains and fields")

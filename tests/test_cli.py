@@ -14,6 +14,7 @@ from rerun.chunk import RrdReader
 
 import hmenv
 from hmenv import cli, designio
+from hmenv.physics import warmup
 
 
 def rows(path) -> dict:
@@ -60,7 +61,7 @@ class FakeAgent:
 def fake_agents(monkeypatch):
     module = types.ModuleType("agents")
     module.make = lambda name, **kwargs: FakeAgent()
-    monkeypatch.setitem(sys.modules, "agents", module)
+    monkeypatch.setitem(sys.modules, "hmenv.agents", module)
 
 
 def test_help_of_every_subcommand(capsys):
@@ -358,7 +359,7 @@ class InterruptedAgent(FakeAgent):
 def test_ctrl_c_writes_the_best_design_so_far_and_exits_130(tmp_path, monkeypatch, capsys):
     module = types.ModuleType("agents")
     module.make = lambda name, **kwargs: InterruptedAgent(after=2)
-    monkeypatch.setitem(sys.modules, "agents", module)
+    monkeypatch.setitem(sys.modules, "hmenv.agents", module)
     out = tmp_path / "run"
     argv = ["design", "table3", "--agent", "fake", "--budget", "100", "--out", str(out)]
     code, stdout, err = run_cli(argv, capsys)
@@ -376,7 +377,7 @@ def test_ctrl_c_writes_the_best_design_so_far_and_exits_130(tmp_path, monkeypatc
 def test_ctrl_c_before_the_first_solve_writes_nothing(tmp_path, monkeypatch, capsys):
     module = types.ModuleType("agents")
     module.make = lambda name, **kwargs: InterruptedAgent(after=0)
-    monkeypatch.setitem(sys.modules, "agents", module)
+    monkeypatch.setitem(sys.modules, "hmenv.agents", module)
     out = tmp_path / "run"
     argv = ["design", "table3", "--agent", "fake", "--budget", "100", "--out", str(out)]
     code, _, err = run_cli(argv, capsys)
@@ -390,31 +391,96 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
     import tqdm
 
     order = []
-    evaluate, bar = hmenv.tasks.Task.evaluate, tqdm.tqdm
+    warm_up, bar = cli.warm_up, tqdm.tqdm
 
-    def counted_evaluate(self, X, solver="static"):
-        order.append("solve")
-        return evaluate(self, X, solver)
+    def counted_warm_up(solver="static"):
+        order.append(f"warm_up {solver}")
+        warm_up(solver)
 
     class CountedBar(bar):
         def __init__(self, *args, **kwargs):
             order.append("bar")
             super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(hmenv.tasks.Task, "evaluate", counted_evaluate)
+    monkeypatch.setattr(cli, "warm_up", counted_warm_up)
     monkeypatch.setattr(tqdm, "tqdm", CountedBar)
-    monkeypatch.setattr(cli, "kernels_cached", lambda solver="static": False)
+    monkeypatch.setattr(warmup, "kernels_cached", lambda solver="static": False)
     argv = ["design", "table3", "--agent", "fake", "--budget", "10", "--out", str(tmp_path)]
     code, _, err = run_cli(argv, capsys)
     assert code == 0
-    assert "hmenv: compiling kernels (once, about a minute)" in err
-    assert order[:2] == ["solve", "bar"]  # the ETA starts after the compilation
+    assert "compiling the static solver's kernels (once, about a minute)" in err
+    assert order == ["warm_up static", "bar"]  # the ETA starts after the compilation
 
 
 def test_kernels_cached_after_a_solve():
     task = hmenv.tasks.make("table3")
     task.evaluate(np.zeros((1, task.dimension)))
-    assert cli.kernels_cached("static")
+    assert warmup.kernels_cached("static")
+
+
+def test_warm_up_leaves_nothing_to_compile_for_a_task():
+    # In a fresh process: after warm_up, a task's batch and single solves find every kernel
+    # signature they need already compiled (or loaded from the cache).
+    code = """
+import json, sys
+import numba
+import numpy as np
+import hmenv
+from hmenv.physics import warm_up
+
+def signatures():
+    return {
+        f"{name}.{attr}": len(value.signatures)
+        for name, module in list(sys.modules.items()) if name.startswith("hmenv.physics.")
+        for attr, value in vars(module).items()
+        if isinstance(value, numba.core.dispatcher.Dispatcher)
+    }
+
+warm_up()
+before = signatures()
+for name in ("table3", "swimmer-robot-sine"):
+    task = hmenv.tasks.make(name)
+    X = np.random.default_rng(0).uniform(-1, 1, (3, task.dimension))
+    task.evaluate(X)
+    task.solve(X[0])
+after = signatures()
+print(json.dumps({k: [before.get(k, 0), n] for k, n in after.items() if n != before.get(k, 0)}))
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(run.stdout) == {}
+
+
+def test_warm_up_refuses_an_unknown_solver():
+    with pytest.raises(ValueError, match="solver: expected one of"):
+        warmup.warm_up("implicit")
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"hmenv {hmenv._version.__version__}\n"
+
+
+def test_design_solves_the_winner_once(tmp_path, fake_agents, monkeypatch, capsys):
+    solved = []
+    solve = hmenv.tasks.Task.solve
+
+    def counted_solve(self, x, *args, **kwargs):
+        solved.append(x)
+        return solve(self, x, *args, **kwargs)
+
+    monkeypatch.setattr(hmenv.tasks.Task, "solve", counted_solve)
+    argv = ["design", "table3", "--agent", "fake", "--budget", "30", "--out", str(tmp_path)]
+    code, _, _ = run_cli(argv, capsys)
+    assert code == 0
+    _, design, _ = designio.load_design(tmp_path / "design.json")
+    winner = [
+        d for d in solved
+        if isinstance(d, hmenv.Design) and np.array_equal(d.magnetization, design.magnetization)
+        and np.array_equal(d.fields, design.fields)
+    ]  # fmt: skip
+    assert len(winner) == 1
 
 
 def test_a_closed_pipe_is_no_traceback():

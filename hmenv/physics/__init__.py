@@ -2,5 +2,6 @@
 
 from .result import BatchResult, Path, SimulationResult
 from .simulate import simulate, simulate_batch
+from .warmup import warm_up
 
-__all__ = ["BatchResult", "Path", "SimulationResult", "simulate", "simulate_batch"]
+__all__ = ["BatchResult", "Path", "SimulationResult", "simulate", "simulate_batch", "warm_up"]
