@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 from hmenv import tasks
 from hmenv.envs import ENV_ID, HardMagBeamEnv, HardMagBeamVectorEnv, register_envs
+from hmenv.objective import nonconverged_error
 from hmenv.targets import Graph
 
 register_envs()  # idempotent; `import hmenv` does it once hmenv/__init__.py calls it
@@ -216,7 +217,7 @@ def test_nonconverged_solve_is_flagged_and_penalised(monkeypatch):
     _, reward, info = _step(env, np.zeros(22))
     task = env.unwrapped.task
     assert info["converged"].tolist() == [True, False]
-    assert info["penalty"] == tasks.nonconverged_error(task.targets, task.length)[1]
+    assert info["penalty"] == nonconverged_error(task.targets, task.length)[1]
     assert info["reward_nonconverged"] == -info["penalty"] < 0
 
 
@@ -273,3 +274,20 @@ def test_registered_on_import_hmenv_in_a_fresh_process():
     )
     root = Path(__file__).resolve().parents[1]
     subprocess.run([sys.executable, "-c", code], check=True, timeout=300, cwd=root)
+
+
+def test_a_step_solved_elsewhere_is_concluded_by_the_public_api():
+    # What HardMagBeamVectorEnv uses of each copy: its episode's targets and conclude.
+    task = tasks.make("table3")
+    env, reference = HardMagBeamEnv(task), HardMagBeamEnv(task)
+    curves = [Graph(lambda x: 0.02 * x**2)]
+    env.reset(options={"targets": curves})
+    reference.reset(options={"targets": curves})
+    np.testing.assert_array_equal(env.targets, task.with_targets(curves).targets)
+    x = np.full(task.dimension, 0.25)
+    _, infos = task.evaluate_detailed(x[None], "static", env.targets[None])
+    obs, reward, terminated, truncated, info = env.conclude(infos[0], x)
+    want = reference.step(x)
+    np.testing.assert_array_equal(obs, want[0])
+    assert (reward, terminated, truncated) == want[1:4]
+    assert reward == -info["error"] and info["step_errors"] == pytest.approx(want[4]["step_errors"])

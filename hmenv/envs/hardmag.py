@@ -50,7 +50,7 @@ class HardMagBeamEnv(gym.Env):
     ## Rewards
     ``reward = -error``, with error the sum over steps of Eq. 14 (0 is a perfect match). A
     step whose solve did not converge is charged ``1 + (N + 1) L / sum_i |x_target_i|``
-    instead (:func:`hmenv.tasks.nonconverged_error`), worse than any shape the beam can take.
+    instead (:func:`hmenv.objective.nonconverged_error`), worse than any shape the beam can take.
     ``info["reward_shape"] + info["reward_nonconverged"] == reward``. The reward is a finite
     Python float; the env never returns NaN.
 
@@ -59,10 +59,10 @@ class HardMagBeamEnv(gym.Env):
 
     ## Starting State
     ``reset(seed=None, options=None)`` sets the episode's targets: ``options={"targets": ...}``
-    takes one curve per step (:class:`~hmenv.tasks.Graph`, :class:`~hmenv.tasks.Arc`, ...) or
+    takes one curve per step (:class:`~hmenv.targets.Graph`, :class:`~hmenv.targets.Arc`, ...) or
     a (n_steps, N + 1, 3) array of nodes in m, for that episode only. Otherwise the task's
     targets are used, or, with ``random_targets=True``, targets sampled from ``families``
-    with ``self.np_random`` (:func:`hmenv.tasks.sample_targets`), one curve per field step of
+    with ``self.np_random`` (:func:`hmenv.targets.sample_targets`), one curve per field step of
     the task. Reset info holds ``families`` (the family of each step) in random mode.
 
     ## Info
@@ -91,6 +91,13 @@ class HardMagBeamEnv(gym.Env):
     ``simulate_batch``. With ``vectorization_mode="sync"`` or ``"async"`` pass
     ``vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}``: under the default
     next-step autoreset every second step of a one-step env is a wasted reset.
+
+    ## Version History
+    * v0: Initial version: one-step episodes whose action is the whole design vector of a
+      :mod:`hmenv.tasks` task, solved by hmenv's static (or explicit) Kirchhoff rod solver;
+      reward minus the paper's Eq. 17 error, non-converged steps charged a constant penalty;
+      the observation is the targets over the beam length; fixed, per-episode or random
+      targets; a native vector env solving all copies in one batch.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 2}
@@ -125,7 +132,7 @@ class HardMagBeamEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (self.task.dimension,), np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, (n_obs,), np.float32)
         self._targets = self.task.targets
-        self._info = None  # the last step's info, for render
+        self._info: dict[str, Any] | None = None  # the last step's info, for render
         #: When True, each step's info also holds ``path`` (the morphing sequence, from one
         #: more solve with the path recorded) and ``targets`` (n_steps, N + 1, 3) m; set by
         #: :class:`hmenv.envs.RecordRerun` for the episodes it logs. Results are unchanged.
@@ -155,7 +162,7 @@ class HardMagBeamEnv(gym.Env):
     def step(self, action: npt.ArrayLike) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         x = self.task.space.clip(action, "action")
         _, infos = self.task.evaluate_detailed(x[None], self.solver, self._targets[None])
-        return self._conclude(infos[0], x)
+        return self.conclude(infos[0], x)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -163,13 +170,26 @@ class HardMagBeamEnv(gym.Env):
             return None
         return render_frame(self.task, self._targets, self._info)
 
+    @property
+    def targets(self) -> np.ndarray:
+        """(n_steps, N + 1, 3) m: the current episode's target nodes (set by ``reset``)."""
+        return self._targets
+
     def _observation(self) -> np.ndarray:
         obs = (self._targets / self.task.length).ravel().astype(np.float32)
         return np.clip(obs, -1.0, 1.0)
 
-    def _conclude(self, info, x):
-        """Add the reward terms (and the path on request) to the info of the step that played
-        the clipped action ``x`` (d,), and return the step's 5-tuple."""
+    def conclude(
+        self, info: dict[str, Any], x: np.ndarray
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Finish a step whose solve was made elsewhere and return the step's 5-tuple.
+
+        ``info``: the solve's info dict (:meth:`hmenv.tasks.Task.evaluate_detailed` against
+        :attr:`targets`) for the clipped action ``x`` (d,); the reward terms (and, with
+        ``record_path``, the path and targets) are added to it. :meth:`step` solves one
+        action and ends here; :class:`HardMagBeamVectorEnv` solves all its copies' actions
+        in one batch and ends each copy's step here.
+        """
         if self.record_path:
             design = self.task.space.decode(x)
             info["path"] = self.task.solve(design, self.solver).result.path
@@ -250,14 +270,14 @@ class HardMagBeamVectorEnv(VectorEnv):
         x = self.task.space.clip(actions, "actions", batched=True)
         if x.shape[0] != self.num_envs:
             raise ValueError(f"actions: expected {self.num_envs} rows, got {x.shape[0]}")
-        targets = np.stack([env._targets for env in self.envs])
+        targets = np.stack([env.targets for env in self.envs])
         _, step_infos = self.task.evaluate_detailed(x, self.solver, targets)
         obs = np.empty((self.num_envs, self.task.targets.size), np.float32)
         rewards = np.empty(self.num_envs)
         infos: dict[str, Any] = {}
         for i, (env, info) in enumerate(zip(self.envs, step_infos, strict=True)):
-            final_obs, rewards[i], _, _, final_info = env._conclude(info, x[i])
-            self._final[i] = (env._targets, final_info)
+            final_obs, rewards[i], _, _, final_info = env.conclude(info, x[i])
+            self._final[i] = (env.targets, final_info)
             infos = self._add_info(infos, {"final_obs": final_obs, "final_info": final_info}, i)
             obs[i], reset_info = env.reset()
             infos = self._add_info(infos, reset_info, i)
@@ -270,7 +290,7 @@ class HardMagBeamVectorEnv(VectorEnv):
             gym.logger.warn("render: no render_mode was set (use render_mode='rgb_array')")
             return None
         return tuple(
-            render_frame(self.task, *(final or (env._targets, None)))
+            render_frame(self.task, *(final or (env.targets, None)))
             for env, final in zip(self.envs, self._final, strict=True)
         )
 
