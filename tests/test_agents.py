@@ -367,3 +367,23 @@ def test_smoke_on_table3(name):
     assert run.best_design.magnetization.shape == (20, 3)
     assert 0 < run.best_error < 1.0
     assert task.evaluate(run.best_x[None])[0] == pytest.approx(run.best_error, rel=1e-9)
+
+
+def test_the_run_trace_keeps_the_books_of_a_run():
+    stops = []
+    trace = agents.RunTrace(10, lambda g, X, errors, state: stops.append(state) or g == 1)
+    X = np.array([[0.1], [0.2]])
+    trace.charge(2)
+    trace.record(X, np.array([0.5, 0.3]), "relaxed", scored=False)  # not of the task's space
+    assert trace.best_x is None and trace.rows == [] and stops == []
+    trace.charge(2)
+    trace.record(X, np.array([0.4, 0.6]), "first")
+    assert trace.best_error == 0.4 and trace.best_x.tolist() == [0.1] and not trace.stopped
+    trace.charge(3)
+    trace.record(X[::-1], np.array([0.7, 0.2]), "second")
+    assert trace.best_error == 0.2 and trace.best_x.tolist() == [0.1] and trace.stopped
+    assert stops == ["first", "second"] and trace.solves == 7
+    history = trace.history()
+    assert history.n_evaluations.tolist() == [4, 7]
+    assert history.best_error.tolist() == [0.4, 0.2]
+    np.testing.assert_allclose(history.mean_error, [0.5, 0.45], rtol=1e-15)

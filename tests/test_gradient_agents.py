@@ -140,3 +140,58 @@ def test_the_level_search_ends_where_no_one_or_two_level_move_helps():
     assert len(neighbours) == 5 * 6 + 10 * 36
     errors = task.evaluate(centres[np.array(sorted(neighbours))])
     assert errors.min() >= run.best_error
+
+
+class _Bowl:
+    """A gradient task that is not a hmenv Task: error |u - c|² on the continuous space of a
+    small cantilever task (which decodes the designs), its gradient 2 (u - c)."""
+
+    def __init__(self):
+        self.task = hmenv.tasks.Task.custom(
+            [lambda x: 0.01 * x**2], [(0.0, 0.0, 10e-3)], Continuous(-114e3, 114e3), segments=3
+        )
+        self.space, self.dimension, self.budget = self.task.space, self.task.dimension, 100
+        self.centre = np.linspace(-0.5, 0.5, self.dimension)
+
+    def evaluate(self, X):
+        return ((np.asarray(X, float) - self.centre) ** 2).sum(axis=1)
+
+    def value_and_grad(self, X):
+        X = np.asarray(X, float)
+        return self.evaluate(X), 2 * (X - self.centre)
+
+    def relaxed(self):
+        return self
+
+
+def test_the_inverse_agent_on_a_task_without_a_gap_is_the_memetic_agent():
+    bowl = _Bowl()
+    inverse = agents.make("inverse").run(bowl, budget=60, seed=2)
+    memetic = agents.make("memetic").run(bowl, budget=60, seed=2)
+    assert inverse.best_error == memetic.best_error < 1e-6
+    np.testing.assert_array_equal(inverse.best_x, memetic.best_x)
+    np.testing.assert_array_equal(inverse.history.best_error, memetic.history.best_error)
+
+
+def test_the_inverse_agent_takes_the_memetic_settings_and_checks():
+    inverse, memetic = agents.make("inverse"), agents.make("memetic")
+    assert isinstance(inverse, agents.Memetic)
+    assert memetic.settings.items() <= inverse.settings.items()  # the same fields and defaults
+    for bad in ({"global_share": 0.0}, {"polished": 0}, {"level_batch": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            agents.make("inverse", **bad)
+
+
+def test_value_and_grad_is_the_task_gradient_at_each_design():
+    # The gradient's correctness: tests/test_adjoint.py (against central differences).
+    task, _ = _planted_continuous_task()
+    X = np.random.default_rng(5).uniform(-0.5, 0.5, (2, task.dimension))
+    errors, grads = task.value_and_grad(X)
+    for x, error, grad in zip(X, errors, grads, strict=True):
+        solution = task.solve(x, record_path=False)
+        assert solution.error == error
+        np.testing.assert_array_equal(task.gradient(x), grad)
+        g = task.gradient(task.space.decode(x), solution)  # in SI, then through the space
+        assert g.defined
+        via = task.space.decode_vjp(x, g.magnetization, g.fields, g.shear_modulus)
+        np.testing.assert_array_equal(via, grad)

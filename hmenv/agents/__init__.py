@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .base import Agent, History, RunResult, Search
+from .base import Agent, AgentTask, GradientTask, History, RunResult, RunTrace, Search
 from .cmaes import CMAES
 from .de import DE
 from .ga import GA
@@ -59,10 +59,13 @@ __all__ = [
     "SA",
     "SAC",
     "Agent",
+    "AgentTask",
+    "GradientTask",
     "History",
     "Memetic",
     "RandomSearch",
     "RunResult",
+    "RunTrace",
     "Search",
     "make",
     "names",

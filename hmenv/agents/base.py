@@ -9,9 +9,8 @@ An :class:`Agent` holds hyperparameters only. :meth:`Agent.run` makes a fresh :c
 
 The budget counts forward solves (rows of X). The loop never exceeds it: the rows of the last
 generation past the budget are dropped before evaluation and ``tell`` receives the shorter
-batch. The task is anything with ``evaluate(X) -> (n,)``, ``dimension``, ``budget``,
-``space.levels`` ((d,) int, k for a coordinate that decodes to one of k values, 0 if continuous)
-and ``space.decode(x) -> Design``; :class:`hmenv.tasks.Task` is one.
+batch. The task is an :class:`AgentTask` (:class:`hmenv.tasks.Task` is one); the gradient
+agents need a :class:`GradientTask`. Every agent keeps its run's books in one :class:`RunTrace`.
 """
 
 from __future__ import annotations
@@ -22,12 +21,13 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from hmenv.tasks import Task
+    from hmenv.spaces import DesignSpace
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +35,48 @@ log = logging.getLogger(__name__)
 #: Each row of X is one forward solve, unless ``state`` has an int attribute ``solves``: the
 #: solves used so far (:func:`hmenv.callbacks.solves_after` reads it).
 Callback = Callable[[int, np.ndarray, np.ndarray, "Search"], Any]
+
+
+class AgentTask(Protocol):
+    """What a search agent uses of a task (:class:`hmenv.tasks.Task` is one).
+
+    ``space`` decodes a design vector (``space.decode(x) -> Design``) and marks its set
+    coordinates (``space.levels``: (d,) int, k for a coordinate that decodes to one of k
+    values, 0 if continuous).
+    """
+
+    @property
+    def dimension(self) -> int:
+        """d, the length of a design vector."""
+        ...
+
+    @property
+    def budget(self) -> int:
+        """Forward solves of a run when the caller gives none."""
+        ...
+
+    @property
+    def space(self) -> DesignSpace: ...
+
+    def evaluate(self, X: npt.ArrayLike) -> np.ndarray:
+        """(n,) errors of the design vectors X (n, d) in [-1, 1], one batch."""
+        ...
+
+
+class GradientTask(AgentTask, Protocol):
+    """An :class:`AgentTask` with the exact gradient the gradient agents descend on."""
+
+    def value_and_grad(self, X: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) errors and (n, d) their gradients in u (rows NaN where undefined)."""
+        ...
+
+    def relaxed(self) -> GradientTask:
+        """The task on its continuous relaxation (every coordinate continuous)."""
+        ...
+
+
+#: The task type an agent takes: what it uses of a task.
+TaskT = TypeVar("TaskT", bound=AgentTask, contravariant=True)
 
 
 class Search:
@@ -120,8 +162,84 @@ class RunResult:
         }
 
 
-class Agent:
-    """Base class: subclasses are frozen keyword-only dataclasses of hyperparameters."""
+class RunTrace:
+    """The books of one run, kept the same way by every agent: the forward solves charged
+    against the budget, the best design so far, the history rows and the run's callback.
+
+    :meth:`charge` counts solves, :meth:`record` takes each evaluated batch, :meth:`result`
+    makes the :class:`RunResult`. Only designs of the task's own space (``scored``) can be the
+    best; the history starts at the first of them.
+
+    Attributes:
+        budget: forward solves the run may use.
+        used: forward solves charged so far (``solves`` too: the count
+            :func:`hmenv.callbacks.solves_after` reads).
+        best_error, best_x: the best scored design so far (inf and None before the first).
+        rows: one (solves, best error, mean error, wall time s) per recorded batch.
+        stopped: the callback returned True.
+    """
+
+    def __init__(self, budget: int, callback: Callback | None):
+        self.budget, self.callback = budget, callback
+        self.used = 0
+        self.best_error: float = math.inf
+        self.best_x: np.ndarray | None = None
+        self.rows: list[tuple[int, float, float, float]] = []
+        self.stopped = False
+        self.start = time.perf_counter()
+
+    @property
+    def solves(self) -> int:
+        return self.used
+
+    def charge(self, solves: int) -> None:
+        """Count ``solves`` more forward solves."""
+        self.used += solves
+
+    def record(self, X: np.ndarray, errors: np.ndarray, state: Any, scored: bool = True) -> None:
+        """Take the designs X (n, d) with their ``errors`` (n,), already charged: keep the best
+        if ``scored``, add a history row, and call the callback with ``state`` (the agent's
+        run state), which may set ``stopped``."""
+        i = int(np.argmin(errors))
+        if scored and (self.best_x is None or errors[i] < self.best_error):
+            self.best_error, self.best_x = float(errors[i]), X[i].copy()
+        if self.best_x is None:
+            return  # the history starts at the first design of the task's own space
+        wall = time.perf_counter() - self.start
+        self.rows.append((self.used, self.best_error, float(np.mean(errors)), wall))
+        if self.callback is not None and self.callback(len(self.rows) - 1, X, errors, state):
+            self.stopped = True
+
+    def history(self) -> History:
+        n, best, mean, wall = np.array(self.rows, float).reshape(-1, 4).T
+        return History(n.astype(np.int64), best, mean, wall)
+
+    def result(
+        self,
+        agent: Agent[Any],
+        seed: int,
+        task: AgentTask,
+        result_type: type[RunResult] = RunResult,
+        **extra: Any,
+    ) -> RunResult:
+        """The run's :class:`RunResult`, or of its subclass ``result_type`` with the ``extra``
+        fields (e.g. :class:`hmenv.agents.rl.RLRunResult`)."""
+        if self.best_x is None:
+            raise RuntimeError(f"{agent.name}: the run evaluated no design of the task's space")
+        history = self.history()
+        return result_type(
+            agent.name, seed, agent.settings, self.best_error, self.best_x,
+            task.space.decode(self.best_x), self.used, history, float(history.wall_time[-1]),
+            **extra,
+        )  # fmt: skip
+
+
+class Agent(Generic[TaskT]):
+    """Base class: subclasses are frozen keyword-only dataclasses of hyperparameters.
+
+    ``Agent[T]`` runs on tasks of type T: the ask/tell agents on any :class:`AgentTask`, the
+    gradient agents on a :class:`GradientTask`, the RL agents on a :class:`hmenv.tasks.Task`.
+    """
 
     name: ClassVar[str]
 
@@ -137,7 +255,11 @@ class Agent:
         return dataclasses.asdict(self)  # type: ignore[call-overload]  # subclasses are dataclasses
 
     def run(
-        self, task: Task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self,
+        task: TaskT,
+        budget: int | None = None,
+        seed: int = 0,
+        callback: Callback | None = None,
     ) -> RunResult:
         """Minimise ``task.evaluate`` with at most ``budget`` forward solves (default
         ``task.budget``), drawing all randomness from ``np.random.Generator(seed)``.
@@ -151,45 +273,26 @@ class Agent:
         dim = int(task.dimension)
         levels = np.asarray(task.space.levels, dtype=np.int64)
         search = self.search(dim, levels, budget, np.random.default_rng(seed))
-        start = time.perf_counter()
-        rows, best_error, best_x, used = [], math.inf, None, 0
+        trace = RunTrace(budget, callback)
         try:
-            while used < budget:
+            while trace.used < budget and not trace.stopped:
                 X = np.asarray(search.ask(), dtype=float)
                 if X.ndim != 2 or X.shape[1] != dim:
                     raise ValueError(f"ask: expected shape (n, {dim}), got {X.shape}")
                 if X.shape[0] == 0:
                     break
-                X = X[: budget - used]
+                X = X[: budget - trace.used]
                 errors = np.asarray(task.evaluate(X), dtype=float)
                 if errors.shape != (X.shape[0],) or np.isnan(errors).any():
                     raise ValueError(f"evaluate: expected {X.shape[0]} errors without NaN")
-                used += X.shape[0]
+                trace.charge(X.shape[0])
                 search.tell(X, errors)
-                i = int(np.argmin(errors))
-                if best_x is None or errors[i] < best_error:
-                    best_error, best_x = float(errors[i]), X[i].copy()
-                rows.append((used, best_error, float(errors.mean()), time.perf_counter() - start))
-                if callback is not None and callback(len(rows) - 1, X, errors, search):
-                    break
+                trace.record(X, errors, search)
         finally:
             search.close()
-        if best_x is None:
-            raise RuntimeError(f"{self.name}: the search proposed no candidate")
-        n, best, mean, wall = (np.array(c) for c in zip(*rows, strict=True))
-        history = History(n.astype(np.int64), best, mean, wall)
-        log.debug("%s seed %d: best %.4g after %d solves", self.name, seed, best_error, used)
-        return RunResult(
-            self.name,
-            seed,
-            self.settings,
-            best_error,
-            best_x,
-            task.space.decode(best_x),
-            used,
-            history,
-            float(wall[-1]),
-        )
+        log.debug("%s seed %d: best %.4g after %d solves", self.name, seed, trace.best_error,
+                  trace.used)  # fmt: skip
+        return trace.result(self, seed, task)
 
 
 # --- validation and shared pieces -----------------------------------------------------------

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import cma
 import numpy as np
 
-from .base import Agent, Search, check_float, check_int
+from .base import Agent, AgentTask, Search, check_float, check_int
 
 
 def integer_genotype(
@@ -59,7 +59,7 @@ class _PrivateGlobalRandom:
 
 
 @dataclass(frozen=True, kw_only=True)
-class CMAES(Agent):
+class CMAES(Agent[AgentTask]):
     """CMA-ES (``cma.CMAEvolutionStrategy``) on the design vector, bounded to [-1, 1]^d.
 
     Discrete coordinates use cma's ``integer_variables``: they are searched as bin indices

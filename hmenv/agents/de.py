@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from .base import Agent, Search, check_choice, check_float, check_int, uniform
+from .base import Agent, AgentTask, Search, check_choice, check_float, check_int, uniform
 
 STRATEGIES = ("best1bin", "rand1bin", "currenttobest1bin", "best2bin", "rand2bin", "randtobest1bin")
 
@@ -78,7 +78,7 @@ class ThreadedSearch(Search):
 
 
 @dataclass(frozen=True, kw_only=True)
-class DE(Agent):
+class DE(Agent[AgentTask]):
     """Differential evolution (``scipy.optimize.differential_evolution``) on [-1, 1]^d.
 
     scipy runs with ``vectorized=True`` (so ``updating="deferred"``): each generation of

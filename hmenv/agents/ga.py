@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, Search, check_choice, check_float, check_int, reflect, uniform
+from .base import Agent, AgentTask, Search, check_choice, check_float, check_int, reflect, uniform
 
 FITNESS = ("inverse", "linear")
 
@@ -67,7 +67,7 @@ def mutate(
 
 
 @dataclass(frozen=True, kw_only=True)
-class GA(Agent):
+class GA(Agent[AgentTask]):
     """Genetic algorithm of paper Appendix B.1 (defaults: the paper's settings).
 
     Genes are real numbers in [-1, 1], one per coordinate of the task's design vector; a

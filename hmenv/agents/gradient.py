@@ -31,16 +31,15 @@ method), with no step size to tune per task.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
-from typing import Any, ClassVar, cast
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.optimize import minimize
 
 from hmenv.spaces import bin_centre, bin_index
 
-from .base import Agent, Callback, History, RunResult, check_float, check_int
+from .base import Agent, Callback, GradientTask, RunResult, RunTrace, check_float, check_int
 
 #: Budget charged for one value-and-gradient, in forward solves.
 GRADIENT_COST = 2
@@ -54,59 +53,37 @@ class _Undefined(Exception):
     """The gradient is undefined here (a jump or an unconverged step): end the local run."""
 
 
-class _Oracle:
-    """Evaluations of one run: charges the budget, keeps the best design and the history."""
+class _Oracle(RunTrace):
+    """The evaluations of one run, on its books: each is charged first (_Exhausted when the
+    budget cannot pay for it or the callback stopped the run), then recorded. The callback's
+    state is the oracle (``solves``: what it charged)."""
 
-    def __init__(self, task: Any, budget: int, callback: Callback | None):
-        self.task, self.budget, self.callback = task, budget, callback
-        self.used = 0
-        self.best_error, self.best_x = math.inf, None
-        self.rows: list[tuple[int, float, float, float]] = []
-        self.start = time.perf_counter()
-        self.stopped = False
+    def __init__(self, task: GradientTask, budget: int, callback: Callback | None):
+        super().__init__(budget, callback)
+        self.task = task
         self.levels = _Levels(task) if _has_levels(task) else None
 
     def _charge(self, cost: int) -> None:
         if self.stopped or self.used + cost > self.budget:
             raise _Exhausted
-        self.used += cost
+        self.charge(cost)
 
-    @property
-    def solves(self) -> int:
-        """Forward solves charged so far (the callbacks' count: ``hmenv.callbacks``)."""
-        return self.used
-
-    def record(self, X: np.ndarray, errors: np.ndarray, scored: bool) -> None:
-        """Keep the best of a batch of designs X (n, d) with ``errors`` (n,), already charged;
-        ``scored``: they are of the task's own space (not of its relaxation)."""
-        i = int(np.argmin(errors))
-        if scored and errors[i] < self.best_error:
-            self.best_error, self.best_x = float(errors[i]), X[i].copy()
-        best = self.best_error
-        if not math.isfinite(best):
-            return  # the history starts at the first design of the task's own space
-        wall = time.perf_counter() - self.start
-        self.rows.append((self.used, best, float(np.mean(errors)), wall))
-        state = cast(Any, self)  # the run's state, where the search agents pass their Search
-        if self.callback is not None and self.callback(len(self.rows) - 1, X, errors, state):
-            self.stopped = True
-
-    def value(self, task: Any, x: np.ndarray) -> float:
+    def value(self, task: GradientTask, x: np.ndarray) -> float:
         return float(self.values(task, x[None])[0])
 
-    def values(self, task: Any, X: np.ndarray) -> np.ndarray:
+    def values(self, task: GradientTask, X: np.ndarray) -> np.ndarray:
         """Errors of the designs X (n, d), one batch; only the first rows the budget pays for
         are evaluated (at least one, or _Exhausted)."""
         n = min(X.shape[0], self.budget - self.used)
         self._charge(max(n, 1))
         errors = np.asarray(task.evaluate(X[:n]), float)
-        self.record(X[:n], errors, scored=task is self.task)
+        self.record(X[:n], errors, self, scored=task is self.task)
         return errors
 
-    def value_and_grad(self, task: Any, x: np.ndarray) -> tuple[float, np.ndarray]:
+    def value_and_grad(self, task: GradientTask, x: np.ndarray) -> tuple[float, np.ndarray]:
         self._charge(GRADIENT_COST)
         errors, grads = task.value_and_grad(x[None])
-        self.record(x[None], errors[:1], scored=task is self.task)
+        self.record(x[None], errors[:1], self, scored=task is self.task)
         if not np.isfinite(grads).all():
             raise _Undefined
         return float(errors[0]), grads[0]
@@ -114,7 +91,7 @@ class _Oracle:
 
 def _local(
     oracle: _Oracle,
-    task: Any,
+    task: GradientTask,
     x0: np.ndarray,
     fixed: np.ndarray,
     iterations: int,
@@ -152,7 +129,7 @@ class _Levels:
     index, whose value depends on that level alone.
     """
 
-    def __init__(self, task: Any):
+    def __init__(self, task: GradientTask):
         self.relaxed = task.relaxed()
         self.counts = np.asarray(task.space.levels)
         self.index = np.flatnonzero(self.counts > 0)
@@ -208,7 +185,7 @@ class _Levels:
 
 
 def _level_search(
-    oracle: _Oracle, levels: _Levels, x: np.ndarray, error: float, agent: Any
+    oracle: _Oracle, levels: _Levels, x: np.ndarray, error: float, agent: LBFGS | Memetic
 ) -> None:
     """From the design x (d,) of ``error``: the level search of the module docstring, with the
     ``agent``'s ``level_moves`` moves per round, ``level_batch`` per evaluation, and
@@ -234,7 +211,7 @@ def _level_search(
             x, error = _local(oracle, task, x, ~continuous, agent.polish_iterations, error)
 
 
-def _descend(oracle: _Oracle, x0: np.ndarray, agent: Any, relax: bool = True) -> None:
+def _descend(oracle: _Oracle, x0: np.ndarray, agent: LBFGS | Memetic, relax: bool = True) -> None:
     """One local run from ``x0``, with the ``agent``'s iterations (:class:`LBFGS` fields).
 
     Where the task has set coordinates and ``relax``: descend in the relaxed space, snap to the
@@ -254,7 +231,7 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: Any, relax: bool = True) ->
     _level_search(oracle, levels, snapped, error, agent)
 
 
-def start_run(task: Any, budget: int | None, seed: int, callback, least: int) -> _Oracle:
+def start_run(task: GradientTask, budget: int | None, seed: int, callback, least: int) -> _Oracle:
     """The oracle of a run of ``budget`` solves (None: the task's), at least ``least``; checks
     the budget and the seed."""
     budget = task.budget if budget is None else budget
@@ -277,19 +254,8 @@ def check_local_settings(agent: Any) -> None:
         check_int(name, getattr(agent, name), 1)
 
 
-def _result(agent: Agent, seed: int, oracle: _Oracle) -> RunResult:
-    if oracle.best_x is None:
-        raise RuntimeError(f"{agent.name}: the budget paid for no scored design")
-    n, best, mean, wall = (np.array(c) for c in zip(*oracle.rows, strict=True))
-    return RunResult(
-        agent.name, seed, agent.settings, oracle.best_error, oracle.best_x,
-        oracle.task.space.decode(oracle.best_x), oracle.used,
-        History(n.astype(np.int64), best, mean, wall), float(wall[-1]),
-    )  # fmt: skip
-
-
 @dataclass(frozen=True, kw_only=True)
-class LBFGS(Agent):
+class LBFGS(Agent[GradientTask]):
     """Multi-start L-BFGS-B on the exact adjoint gradient (``agents.make("lbfgs")``).
 
     Each start is uniform in the (relaxed) box; see the module docstring for set coordinates.
@@ -318,7 +284,11 @@ class LBFGS(Agent):
             raise ValueError(f"relax: expected a bool, got {self.relax!r}")
 
     def run(
-        self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self,
+        task: GradientTask,
+        budget: int | None = None,
+        seed: int = 0,
+        callback: Callback | None = None,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
         oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 1)
@@ -328,11 +298,11 @@ class LBFGS(Agent):
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self, self.relax)
         except _Exhausted:
             pass
-        return _result(self, seed, oracle)
+        return oracle.result(self, seed, oracle.task)
 
 
 @dataclass(frozen=True, kw_only=True)
-class Memetic(Agent):
+class Memetic(Agent[GradientTask]):
     """CMA-ES over the whole box, its best designs polished by L-BFGS-B
     (``agents.make("memetic")``).
 
@@ -361,7 +331,11 @@ class Memetic(Agent):
         check_local_settings(self)
 
     def run(
-        self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self,
+        task: GradientTask,
+        budget: int | None = None,
+        seed: int = 0,
+        callback: Callback | None = None,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
         oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 2)
@@ -369,10 +343,10 @@ class Memetic(Agent):
             memetic_search(oracle, self, seed)
         except _Exhausted:
             pass
-        return _result(self, seed, oracle)
+        return oracle.result(self, seed, oracle.task)
 
 
-def memetic_search(oracle: _Oracle, agent: Any, seed: int) -> None:
+def memetic_search(oracle: _Oracle, agent: Memetic, seed: int) -> None:
     """:class:`Memetic`'s search on the budget ``oracle`` has left, with the ``agent``'s
     ``global_share``, ``polished`` and local-run settings; ends by raising _Exhausted."""
     from .cmaes import CMAES
@@ -382,8 +356,8 @@ def memetic_search(oracle: _Oracle, agent: Any, seed: int) -> None:
 
     def keep(_, X, errors, state):
         seen.extend((float(e), x.copy()) for x, e in zip(X, errors, strict=True))
-        oracle.used += X.shape[0]
-        oracle.record(X, np.asarray(errors, float), scored=True)
+        oracle.charge(X.shape[0])
+        oracle.record(X, np.asarray(errors, float), oracle)
         return oracle.stopped
 
     left = oracle.budget - oracle.used
@@ -395,7 +369,7 @@ def memetic_search(oracle: _Oracle, agent: Any, seed: int) -> None:
         _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), agent)
 
 
-def _has_levels(task: Any) -> bool:
+def _has_levels(task: GradientTask) -> bool:
     return bool((np.asarray(task.space.levels) > 0).any())
 
 

@@ -55,18 +55,17 @@ from hmenv.design import Design
 from hmenv.objective import WHOLE, total_error
 from hmenv.physics.gap import EquilibriumGap, chord_rotations
 from hmenv.spaces import Discrete, FixedField, bin_centre
+from hmenv.tasks import Task
 
-from .base import Agent, Callback, RunResult, check_float, check_int
+from .base import Callback, GradientTask, RunResult, check_float, check_int
 from .gradient import (
     GRADIENT_COST,
+    Memetic,
     _descend,
     _distinct_best,
     _Exhausted,
     _level_search,
     _Oracle,
-    _result,
-    check_local_settings,
-    check_memetic_settings,
     memetic_search,
     start_run,
 )
@@ -113,7 +112,7 @@ def best_lattice_points(a: np.ndarray, basis: np.ndarray, levels: np.ndarray, k:
     return values, np.array([vec for _, _, vec in best]).reshape(len(best), s)
 
 
-def equilibrium_gap(task: Any) -> EquilibriumGap | None:
+def equilibrium_gap(task: Task) -> EquilibriumGap | None:
     """The task's gap, or None where it has none: not a planar cantilever compared node by
     node, or a design space with magnetizations or fields out of the x-z plane (checked on
     random designs of it)."""
@@ -209,11 +208,16 @@ def _snapped(task: Any, relaxed: Any) -> np.ndarray:
 
 
 @dataclass(frozen=True, kw_only=True)
-class InverseStatics(Agent):
+class InverseStatics(Memetic):
     """Designs proposed by the equilibrium gap, judged and refined on true solves
     (``agents.make("inverse")``; module docstring).
 
-    Args:
+    Its memetic part is a :class:`hmenv.agents.Memetic`: the settings ``global_share``,
+    ``polished`` (the memetic search where no proposal is trusted or the task has no gap),
+    ``iterations``, ``polish_iterations``, ``level_moves`` and ``level_batch`` (every local
+    run) are that agent's, with its defaults and checks.
+
+    Args (besides :class:`~hmenv.agents.Memetic`'s):
         candidates: designs the gap proposes in a set-valued domain with fixed fields (the
             exact best of the lattice); None: as many as ``share`` of the budget pays for.
         starts: L-BFGS-B runs on the gap in every other domain (their distinct minima are the
@@ -225,10 +229,6 @@ class InverseStatics(Agent):
             equilibrium than the one the gap saw).
         offsets: angles (degrees, each in (0, 90)) of the field-aligned starts from the
             field, on either side.
-        global_share, polished: the memetic search's (:class:`hmenv.agents.Memetic`), where no
-            proposal is trusted or the task has no gap.
-        iterations, polish_iterations, level_moves, level_batch: as in
-            :class:`hmenv.agents.LBFGS`.
     """
 
     candidates: int | None = None
@@ -237,16 +237,11 @@ class InverseStatics(Agent):
     refined: int = 4
     trust: float = 10.0
     offsets: tuple[float, ...] = (5.0, 10.0, 20.0, 30.0, 45.0)
-    global_share: float = 0.4
-    polished: int = 4
-    iterations: int = 30
-    polish_iterations: int = 30
-    level_moves: int = 16
-    level_batch: int = 4
 
     name: ClassVar[str] = "inverse"
 
     def __post_init__(self):
+        super().__post_init__()  # the memetic settings
         if self.candidates is not None:
             check_int("candidates", self.candidates, 1)
         check_int("starts", self.starts, 1)
@@ -267,16 +262,20 @@ class InverseStatics(Agent):
                 f"offsets: expected a sequence of angles in (0, 90) degrees, got {self.offsets!r}"
             )
         object.__setattr__(self, "offsets", tuple(offsets.tolist()))
-        check_memetic_settings(self)
-        check_local_settings(self)
 
     def run(
-        self, task: Any, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self,
+        task: GradientTask,
+        budget: int | None = None,
+        seed: int = 0,
+        callback: Callback | None = None,
     ) -> RunResult:
-        """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
+        """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2); the gap
+        needs a :class:`hmenv.tasks.Task` (its structure and targets): on any other task this
+        is the memetic agent."""
         oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 1)
         rng = np.random.default_rng(seed)
-        gap = equilibrium_gap(task)
+        gap = equilibrium_gap(task) if isinstance(task, Task) else None
         try:
             if gap is None or not self._from_proposals(oracle, gap, rng):
                 if gap is not None:
@@ -286,7 +285,7 @@ class InverseStatics(Agent):
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
         except _Exhausted:
             pass
-        return _result(self, seed, oracle)
+        return oracle.result(self, seed, oracle.task)
 
     def _from_proposals(self, oracle: _Oracle, gap: EquilibriumGap, rng) -> bool:
         """Solve the gap's proposals and refine the trusted ones; False if none was."""

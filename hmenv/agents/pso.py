@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, Search, check_float, check_int, uniform
+from .base import Agent, AgentTask, Search, check_float, check_int, uniform
 
 
 def inertia(k: int, n_updates: int, w_max: float = 0.9, w_min: float = 0.4) -> float:
@@ -50,7 +50,7 @@ def pso_step(
 
 
 @dataclass(frozen=True, kw_only=True)
-class PSO(Agent):
+class PSO(Agent[AgentTask]):
     """Particle swarm optimisation of paper Appendix B.2 (defaults: the paper's settings).
 
     Positions are the task's design vectors in [-1, 1]^d (discrete coordinates decode by

@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, Search, check_int, uniform
+from .base import Agent, AgentTask, Search, check_int, uniform
 
 
 @dataclass(frozen=True, kw_only=True)
-class RandomSearch(Agent):
+class RandomSearch(Agent[AgentTask]):
     """Uniform draws from [-1, 1]^d, ``batch`` per generation (one batch evaluation each).
 
     Args:

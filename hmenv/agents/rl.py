@@ -23,7 +23,7 @@ X (n_envs, d) and errors (one history row per vector step) and calls the run's
 so the recording shows training like a search. Returning True stops training.
 
 **Goal-conditioned training.** :meth:`RLAgent.train` with ``random_targets=True`` draws new
-targets at every reset (:func:`hmenv.tasks.sample_targets`), or with ``target_pool`` each
+targets at every reset (:func:`hmenv.targets.sample_targets`), or with ``target_pool`` each
 step's target from a pool of curves drawn beforehand (sampling a curve costs about two solves);
 :func:`propose` then gives the policy's design for any target in one forward pass
 (``experiments/amortized.py``).
@@ -43,7 +43,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import random
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
@@ -53,7 +52,7 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
-from .base import Agent, Callback, History, RunResult, check_float, check_int
+from .base import Agent, Callback, RunResult, RunTrace, check_float, check_int
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -123,39 +122,26 @@ class PooledTargets(gym.Wrapper):
         return self.env.reset(options={"targets": self.pool[index]})
 
 
-class _Tracker:
-    """SB3 step callback (called with the algorithm's locals): solves used, the best design,
-    the history rows and the run's callback; stops training before a vector step would pass
-    ``limit`` solves."""
+class _Tracker(RunTrace):
+    """The run's books as an SB3 step callback (called with the algorithm's locals): each
+    vector step's designs and errors are charged and recorded (the callback's state is the
+    model); training stops before a vector step would pass ``limit`` solves."""
 
-    def __init__(self, task, limit: int, callback: Callback | None):
-        self.task, self.limit, self.callback = task, limit, callback
-        self.used, self.best_error = 0, np.inf
-        self.best_x: np.ndarray | None = None
-        self.rows: list[tuple[int, float, float, float]] = []  # used, best, mean, time
-        self.stopped = False
-        self.start = time.perf_counter()
+    def __init__(self, task: Task, limit: int, callback: Callback | None):
+        super().__init__(limit, callback)
+        self.task = task
 
     def __call__(self, locals_, globals_) -> bool:
         env = locals_["env"]
         X = self.task.space.clip(locals_["actions"], "actions", batched=True)
         errors = np.array([info["error"] for info in locals_["infos"]])
         self.add(X, errors, locals_["self"])
-        return not self.stopped and self.used + env.num_envs <= self.limit
+        return not self.stopped and self.used + env.num_envs <= self.budget
 
-    def add(self, X: np.ndarray, errors: np.ndarray, model) -> None:
-        self.used += len(errors)
-        i = int(np.argmin(errors))
-        if errors[i] < self.best_error:
-            self.best_error, self.best_x = float(errors[i]), X[i].copy()
-        now = time.perf_counter() - self.start
-        self.rows.append((self.used, self.best_error, float(errors.mean()), now))
-        if self.callback is not None and self.callback(len(self.rows) - 1, X, errors, model):
-            self.stopped = True
-
-    def history(self) -> History:
-        n, best, mean, wall = np.array(self.rows, float).reshape(-1, 4).T
-        return History(n.astype(np.int64), best, mean, wall)
+    def add(self, X: np.ndarray, errors: np.ndarray, model: Any) -> None:
+        """Charge and record the solved designs X (n, d) with their ``errors`` (n,)."""
+        self.charge(len(errors))
+        self.record(X, errors, model)
 
 
 @dataclass(frozen=True)
@@ -182,7 +168,7 @@ class RLRunResult(RunResult):
 
 
 @dataclass(frozen=True, kw_only=True)
-class RLAgent(Agent):
+class RLAgent(Agent["Task"]):
     """Base of the SB3 agents: a policy trained on ``HardMagBeam-v0``, then asked once.
 
     Args:
@@ -267,7 +253,7 @@ class RLAgent(Agent):
         """Train a fresh model for at most ``steps`` solves (whole vector steps).
 
         ``random_targets``: goal-conditioned training on new targets at every reset, from
-        ``families`` (default: all of :data:`hmenv.tasks.FAMILIES`). ``target_pool``: (K,
+        ``families`` (default: all of :data:`hmenv.targets.FAMILIES`). ``target_pool``: (K,
         N + 1, 3) m curves instead, each step of an episode drawing one at random (from the
         env's generator). Returns ``(model, tracker)``; the tracker holds ``used`` (solves),
         ``best_error``/``best_x`` (the best evaluated; with random targets, against different
@@ -300,23 +286,12 @@ class RLAgent(Agent):
         check_int("seed", seed, 0)
         model, tracker = self.train(task, budget - 1, seed, callback=callback)
         x = propose(model, task, task.targets[None])
-        tracker.add(x, np.asarray(task.evaluate(x), float), model)
-        history = tracker.history()
-        best_x = cast(np.ndarray, tracker.best_x)  # set by the policy's own solve at least
-        return RLRunResult(
-            self.name,
-            seed,
-            self.settings,
-            tracker.best_error,
-            best_x,
-            task.space.decode(best_x),
-            tracker.used,
-            history,
-            float(history.wall_time[-1]),
-            policy_error=float(history.mean_error[-1]),
-            policy_x=x[0],
-            model=model,
+        errors = np.asarray(task.evaluate(x), float)
+        tracker.add(x, errors, model)
+        result = tracker.result(
+            self, seed, task, RLRunResult, policy_error=float(errors[0]), policy_x=x[0], model=model
         )
+        return cast(RLRunResult, result)
 
 
 def propose(model: BaseAlgorithm, task: Task, targets: npt.ArrayLike) -> np.ndarray:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, Search, check_float, check_int, reflect, uniform
+from .base import Agent, AgentTask, Search, check_float, check_int, reflect, uniform
 
 
 def temperature(k: int, t0: float = 200.0, cooling: float = 0.95) -> float:
@@ -24,7 +24,7 @@ def metropolis(delta: float, energy: float, rng: np.random.Generator) -> bool:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SA(Agent):
+class SA(Agent[AgentTask]):
     """Simulated annealing of paper Appendix B.3 (defaults: the paper's settings).
 
     The state S is a design vector in [-1, 1]^d (discrete coordinates decode by binning),
