@@ -6,6 +6,8 @@ repo_name: hmenv
 docs_dir: docs
 site_dir: build/site  # build/ is ignored by git
 strict: true
+extra_css:
+  - stylesheets/extra.css
 exclude_docs: |
   _griffe/
 
@@ -84,33 +86,37 @@ nav:
       - Speed: speed.md
   - API reference:
       - api/index.md
-      - hmenv: api/hmenv.md
-      - hmenv.tasks: api/hmenv.tasks.md
-      - hmenv.spaces: api/hmenv.spaces.md
-      - hmenv.targets: api/hmenv.targets.md
-      - hmenv.objective: api/hmenv.objective.md
-      - hmenv.structure: api/hmenv.structure.md
-      - hmenv.design: api/hmenv.design.md
-      - hmenv.physics: api/hmenv.physics.md
-      - hmenv.physics.simulate: api/hmenv.physics.simulate.md
-      - hmenv.physics.static: api/hmenv.physics.static.md
-      - hmenv.physics.explicit: api/hmenv.physics.explicit.md
-      - hmenv.physics.adjoint: api/hmenv.physics.adjoint.md
-      - hmenv.physics.gap: api/hmenv.physics.gap.md
-      - hmenv.physics.result: api/hmenv.physics.result.md
-      - hmenv.agents: api/hmenv.agents.md
-      - hmenv.envs: api/hmenv.envs.md
-      - hmenv.benchmark: api/hmenv.benchmark.md
-      - hmenv.fabrication: api/hmenv.fabrication.md
-      - hmenv.suites: api/hmenv.suites.md
-      - hmenv.planted: api/hmenv.planted.md
-      - hmenv.rerun_log: api/hmenv.rerun_log.md
-      - hmenv.callbacks: api/hmenv.callbacks.md
-      - hmenv.measured: api/hmenv.measured.md
-      - hmenv.robots: api/hmenv.robots.md
-      - hmenv.designio: api/hmenv.designio.md
-      - hmenv.plotting: api/hmenv.plotting.md
-      - hmenv.materials: api/hmenv.materials.md
-      - hmenv.paper: api/hmenv.paper.md
-      - hmenv.validation: api/hmenv.validation.md
+      - Core:
+          - hmenv: api/hmenv.md
+          - hmenv.tasks: api/hmenv.tasks.md
+          - hmenv.spaces: api/hmenv.spaces.md
+          - hmenv.targets: api/hmenv.targets.md
+          - hmenv.objective: api/hmenv.objective.md
+          - hmenv.structure: api/hmenv.structure.md
+          - hmenv.design: api/hmenv.design.md
+          - hmenv.robots: api/hmenv.robots.md
+      - Physics:
+          - hmenv.physics: api/hmenv.physics.md
+          - hmenv.physics.simulate: api/hmenv.physics.simulate.md
+          - hmenv.physics.static: api/hmenv.physics.static.md
+          - hmenv.physics.explicit: api/hmenv.physics.explicit.md
+          - hmenv.physics.adjoint: api/hmenv.physics.adjoint.md
+          - hmenv.physics.gap: api/hmenv.physics.gap.md
+          - hmenv.physics.result: api/hmenv.physics.result.md
+      - Agents and benchmarks:
+          - hmenv.agents: api/hmenv.agents.md
+          - hmenv.callbacks: api/hmenv.callbacks.md
+          - hmenv.envs: api/hmenv.envs.md
+          - hmenv.benchmark: api/hmenv.benchmark.md
+          - hmenv.suites: api/hmenv.suites.md
+          - hmenv.planted: api/hmenv.planted.md
+      - Files, figures and data:
+          - hmenv.designio: api/hmenv.designio.md
+          - hmenv.fabrication: api/hmenv.fabrication.md
+          - hmenv.rerun_log: api/hmenv.rerun_log.md
+          - hmenv.plotting: api/hmenv.plotting.md
+          - hmenv.measured: api/hmenv.measured.md
+          - hmenv.materials: api/hmenv.materials.md
+          - hmenv.paper: api/hmenv.paper.md
+          - hmenv.validation: api/hmenv.validation.md
   - Changelog: changelog.md

@@ -121,3 +121,20 @@ def test_every_api_page_is_in_the_nav():
     nav = (ROOT / "mkdocs.yml").read_text()
     for page in api_pages().values():
         assert f"api/{page.name}" in nav, page.name
+
+
+def test_the_api_pages_render_rest_roles_as_code():
+    griffe = pytest.importorskip("griffe", reason="needs the docs extra")
+    spec = importlib.util.spec_from_file_location("roles", DOCS / "_griffe" / "roles.py")
+    roles = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(roles)
+    docstring = griffe.Docstring(
+        "Scores with :func:`score`, see :class:`~hmenv.tasks.Task` and :mod:`.runner`.\n\n"
+        "A design file is a JSON object::\n\n    {}\n\nSlices stay: ``x[::2]``."
+    )
+    obj = types.SimpleNamespace(docstring=docstring)
+    roles.ReSTRoles().on_instance(node=None, obj=obj, agent=None)
+    assert obj.docstring.value == (
+        "Scores with `score`, see `Task` and `.runner`.\n\n"
+        "A design file is a JSON object:\n\n    {}\n\nSlices stay: ``x[::2]``."
+    )

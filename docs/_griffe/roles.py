@@ -1,6 +1,7 @@
 """A griffe extension for the docs site: hmenv's docstrings cite code with reST-ish roles
 (``:func:`score` ``, ``:class:`~hmenv.tasks.Task` ``); Markdown has no roles, so each becomes
-inline code (``~`` keeps the last name, as in Sphinx)."""
+inline code (``~`` keeps the last name, as in Sphinx). A paragraph that ends in reST's ``::``
+before its literal block ends in one colon (the indented block is code in Markdown too)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 import griffe
 
 ROLE = re.compile(r":(?:func|class|meth|mod|data|attr|exc|obj):`(~?)([^`]+)`")
+LITERAL_BLOCK_MARK = re.compile(r"(?<=\S)::$", flags=re.M)
 
 
 def _as_code(match: re.Match[str]) -> str:
@@ -18,8 +20,9 @@ def _as_code(match: re.Match[str]) -> str:
 
 
 class ReSTRoles(griffe.Extension):
-    """Rewrite every docstring's roles as inline code before it is parsed."""
+    """Rewrite every docstring's roles and literal-block marks before it is parsed."""
 
     def on_instance(self, *, obj: griffe.Object, **kwargs: Any) -> None:
         if obj.docstring is not None:
-            obj.docstring.value = ROLE.sub(_as_code, obj.docstring.value)
+            text = ROLE.sub(_as_code, obj.docstring.value)
+            obj.docstring.value = LITERAL_BLOCK_MARK.sub(":", text)
