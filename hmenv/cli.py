@@ -7,6 +7,7 @@
     hmenv export DESIGN.json [--out DIR]
     hmenv benchmark [--suite planted-v1] --agents ... --seeds ... [--out DIR]
     hmenv report RESULTS --out DIR [--race TASK]
+    hmenv --version
 
 Design files are described in :mod:`hmenv.designio`. Exit codes: 0 done, 2 a command-line
 mistake or a bad file (one line on stderr), 1 a missing optional package, 130 interrupted

@@ -1,9 +1,10 @@
 """Gradient agents on the exact adjoint: multi-start L-BFGS-B, and CMA-ES polished by it.
 
 Both need ``task.value_and_grad(X) -> (errors (n,), gradients (n, d))`` and ``task.relaxed()``
-(:class:`hmenv.tasks.Task` has them). The budget counts a forward solve as 1 and a
-value-and-gradient as 2 (a solve plus the adjoint's back-substitutions, measured at about 1.1
-to 1.5 solves by ``experiments/bench_adjoint.py``), and is never exceeded.
+(a :class:`~hmenv.agents.base.GradientTask`; :class:`hmenv.tasks.Task` is one). The budget
+counts a forward solve as 1 and a value-and-gradient as 2 (a solve plus the adjoint's
+back-substitutions, measured at about 1.1 to 1.5 solves by ``experiments/bench_adjoint.py``),
+and is never exceeded.
 
 Set coordinates (|M| levels, discrete M) have no derivative. A local run moves them in the
 task's continuous relaxation (|M| continuous in [0, max], discrete M between its extreme

@@ -69,7 +69,7 @@ def warm_up(solver: str = "static") -> None:
     """
     _check_solver(solver)
     if not kernels_cached(solver):
-        log.info("compiling the %s solver's kernels (once, about a minute)", solver)
+        log.info("compiling kernels for the %s solver (once, about a minute)", solver)
     beam = Beam.cantilever(10e-3, 1e-3, 1e-3, 4, 100e3)
     design = Design(np.tile([100e3, 0.0, 0.0], (beam.n_elements, 1)), np.array([[0.0, 0.0, 10e-3]]))
     if solver == "static":
