@@ -138,3 +138,38 @@ def test_the_api_pages_render_rest_roles_as_code():
         "Scores with `score`, see `Task` and `.runner`.\n\n"
         "A design file is a JSON object:\n\n    {}\n\nSlices stay: ``x[::2]``."
     )
+
+
+DOTTED_NAME = re.compile(r"\bhmenv(?:\.[A-Za-z_]\w*)+")
+LINK_TARGET = re.compile(r"\]\([^)]*\)")
+
+
+def resolves(dotted: str) -> bool:
+    """Whether ``hmenv.a.b.c`` names a module or an attribute reached from one."""
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for name in parts[i:]:
+                obj = getattr(obj, name)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(ROOT).as_posix() for p in PAGES])
+def test_the_names_a_page_cites_exist(page):
+    # The changelog cites old names on purpose; every other page must follow the renames.
+    if page.name == "changelog.md":
+        return
+    if page.name == "model.md":
+        # Being edited in another branch; it still cites hmenv.tasks.nonconverged_error.
+        pytest.skip("docs/model.md: its renames land with its own branch")
+    text = LINK_TARGET.sub("]", page.read_text())  # link targets are files, not names
+    cited = sorted(set(DOTTED_NAME.findall(text)))
+    missing = [name for name in cited if not resolves(name)]
+    assert not missing, f"{page.name} cites names that do not exist: {missing}"
