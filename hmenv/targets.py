@@ -18,9 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from .formula import Formula
 from .validation import finite_array, positive
 
 MM = 1e-3
+#: A polyline target may be this fraction shorter than the beam: it is extended along its last
+#: chord (measured nodes of a beam are: their chords are shorter than its arc).
+SHORT_POLYLINE = 0.05
 #: Random target families of :func:`sample_targets`.
 FAMILIES = ("parabola", "cosine", "sine", "arc")
 _DENSE = 4001  # points of the dense polyline used to measure arc length
@@ -29,14 +33,28 @@ _DENSE = 4001  # points of the dense polyline used to measure arc length
 def resample_polyline(points: npt.ArrayLike, length: float, n_elements: int) -> np.ndarray:
     """(n_elements + 1, 3) m: nodes at equal arc length ``length / n_elements`` along ``points``.
 
-    ``points`` is a (K, 3) polyline in metres starting at the clamp; it must be at least
-    ``length`` long.
+    ``points`` is a (K, 3) polyline in metres starting at the clamp. One up to
+    :data:`SHORT_POLYLINE` shorter than ``length`` is extended along its last chord; a shorter
+    one is refused.
     """
     pts = finite_array("points", points, (None, 3))
     if pts.shape[0] < 2:
         raise ValueError("points: a curve needs at least two points")
+    pts = _extended(pts, float(positive("length", length)))
     s, s_nodes = _arc_lengths(pts, length, n_elements)
     return np.stack([np.interp(s_nodes, s, pts[:, k]) for k in range(3)], axis=1)
+
+
+def _extended(pts: np.ndarray, length: float) -> np.ndarray:
+    """``pts`` with its last point moved out along the last chord until the polyline is
+    ``length`` long, where it is shorter by at most :data:`SHORT_POLYLINE`."""
+    chords = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    short = length - chords.sum()
+    if short <= 0.0 or short > SHORT_POLYLINE * length or chords[-1] == 0.0:
+        return pts
+    out = pts.copy()
+    out[-1] += (pts[-1] - pts[-2]) * (short / chords[-1])
+    return out
 
 
 def _arc_lengths(pts, length, n_elements):
@@ -128,14 +146,19 @@ def _embed(a, b, plane):
 
 @dataclass(frozen=True, eq=False)
 class Graph:
-    """A graph ``b = func(a)`` in formula units (mm), from a = 0: ``Graph(lambda x: 0.03 * x**2)``.
+    """A graph ``b = func(a)`` in formula units (mm), from a = 0: ``Graph("0.03 * x**2")``.
 
-    ``axis="z"`` reads it as ``x = func(z)``.
+    ``func`` is a formula in the graph's variable (:class:`hmenv.formula.Formula`) or a Python
+    function. ``axis="z"`` reads it as ``x = func(z)``.
     """
 
-    func: Callable
+    func: Callable | str
     axis: str = "x"
     unit: float = MM
+
+    def __post_init__(self):
+        if isinstance(self.func, str):
+            object.__setattr__(self, "func", Formula(self.func, self.axis, "func"))
 
     def nodes(self, length: float, n_elements: int) -> np.ndarray:
         return graph(self.func, length, n_elements, unit=self.unit, axis=self.axis)
@@ -143,11 +166,18 @@ class Graph:
 
 @dataclass(frozen=True, eq=False)
 class Parametric:
-    """A curve ``curve(t) -> (x, z)`` in formula units (mm) for t in [0, t_end]; starts at 0."""
+    """A curve ``curve(t) -> (x, z)`` in formula units (mm) for t in [0, t_end]; starts at 0.
 
-    curve: Callable
+    ``curve`` is a Python function, or a pair of formulas in t, ``("t", "0.1 * t**2")``.
+    """
+
+    curve: Callable | tuple[str, str]
     t_end: float
     unit: float = MM
+
+    def __post_init__(self):
+        if isinstance(self.curve, tuple | list):
+            object.__setattr__(self, "curve", FormulaCurve(*self.curve))
 
     def nodes(self, length: float, n_elements: int) -> np.ndarray:
         return parametric(self.curve, self.t_end, length, n_elements, unit=self.unit)
@@ -193,9 +223,29 @@ class Points:
         return resample_polyline(pts, length, n_elements)
 
 
-CURVES = (Graph, Parametric, Arc, Points)
+class FormulaCurve:
+    """A parametric curve ``t -> (x(t), z(t))`` from two formulas in t."""
+
+    def __init__(self, x: str, z: str):
+        self.x, self.z = Formula(x, "t", "curve.x"), Formula(z, "t", "curve.z")
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.x(t), self.z(t)
+
+
+@dataclass(frozen=True, eq=False)
+class Nodes:
+    """Target nodes given exactly: (n_elements + 1, 3) m, taken as they are."""
+
+    values: np.ndarray
+
+    def nodes(self, length: float, n_elements: int) -> np.ndarray:
+        return finite_array("nodes", self.values, (n_elements + 1, 3))
+
+
+CURVES = (Graph, Parametric, Arc, Points, Nodes)
 #: A target curve: one of :data:`CURVES`, or a function z(x) in mm (read as a :class:`Graph`).
-Curve = Graph | Parametric | Arc | Points | Callable[[np.ndarray], np.ndarray]
+Curve = Graph | Parametric | Arc | Points | Nodes | Callable[[np.ndarray], np.ndarray]
 
 
 def curve_nodes(curve: Curve, length: float, n_elements: int) -> np.ndarray:
@@ -205,7 +255,7 @@ def curve_nodes(curve: Curve, length: float, n_elements: int) -> np.ndarray:
     if callable(curve):
         return Graph(curve).nodes(length, n_elements)
     raise ValueError(
-        f"targets: expected Graph, Parametric, Arc, Points or a function z(x), got {curve!r}"
+        f"targets: expected Graph, Parametric, Arc, Points, Nodes or a function z(x), got {curve!r}"
     )
 
 

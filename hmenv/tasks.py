@@ -24,12 +24,13 @@ import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from . import paper, robots
+from . import paper, robots, taskfile
 from .describe import Domain, FieldSpec
 from .design import Design, DesignBatch
 from .objective import (
@@ -61,6 +62,7 @@ from .targets import (
     resolve_targets,
     sample_targets,
 )
+from .taskfile import TaskSource
 from .validation import finite_array
 
 __all__ = [
@@ -133,6 +135,10 @@ class Task:
             :data:`~hmenv.objective.WHOLE` (every node as solved, the default; the targets
             must then start at the clamp), :class:`~hmenv.objective.Aligned` or
             :class:`~hmenv.objective.Arms`.
+        recipe: the keywords of :meth:`custom` that made the task (None for a task made
+            otherwise); :meth:`to_file` writes them.
+        source: the task file the task was loaded from (:class:`hmenv.taskfile.TaskSource`),
+            or None.
     """
 
     name: str
@@ -144,6 +150,8 @@ class Task:
     description: str = ""
     symmetry: str = "auto"
     comparison: Comparison = WHOLE
+    recipe: dict[str, Any] | None = dataclasses.field(default=None, repr=False)
+    source: TaskSource | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self):
         st, sp = self.structure, self.space
@@ -375,7 +383,25 @@ class Task:
         domain = Hybrid() if magnetization is None else magnetization
         space = DesignSpace(n_elements, segments, domain, fields, graded)
         nodes = resolve_targets(targets, space.n_steps, beam.length, n_elements)
-        return cls(name, beam, space, nodes, budget, published_error, description, symmetry)
+        recipe = {
+            "targets": targets, "fields": fields, "magnetization": domain, "length": length,
+            "width": width, "thickness": thickness, "n_elements": n_elements,
+            "segments": segments, "shear_modulus": shear_modulus, "graded": graded,
+            "torsion": torsion,
+        }  # fmt: skip
+        return cls(
+            name, beam, space, nodes, budget, published_error, description, symmetry,
+            recipe=recipe,
+        )  # fmt: skip
+
+    @classmethod
+    def from_file(cls, path: str | Path, **overrides: Any) -> Task:
+        """The task of a task file (TOML, docs/taskfile.md): :func:`load`."""
+        return load(path, **overrides)
+
+    def to_file(self, path: str | Path) -> None:
+        """Write the task as a task file (:func:`hmenv.taskfile.dumps`) that loads back to it."""
+        Path(path).write_text(taskfile.dumps(self), encoding="utf-8")
 
 
 # --- the paper's cases (docs/model.md, "The paper's cases") ----------------------------------
@@ -392,7 +418,7 @@ def _semicircle_up(length):  # Table 5 step 2: z = sqrt(R2² - (x - R2)²), R2 =
 
 _CANTILEVERS: dict[str, Callable[[float], dict]] = {
     "table1": lambda L: {
-        "targets": [Graph(lambda x: 0.03 * x**2)],
+        "targets": [Graph("0.03 * x**2")],
         "fields": [(0.0, 0.0, 10e-3)],
         "magnetization": Continuous(0.0, 114e3),
         "graded": True,
@@ -400,7 +426,7 @@ _CANTILEVERS: dict[str, Callable[[float], dict]] = {
         "z = 0.03 x²",
     },
     "table2": lambda L: {
-        "targets": [Graph(lambda x: 3 * (1 - np.cos(0.06 * np.pi * x)))],
+        "targets": [Graph("3 * (1 - cos(0.06 * pi * x))")],
         "fields": [(0.0, 0.0, 20e-3)],
         "magnetization": Discrete((-114e3, -76e3, -38e3, 0.0, 38e3, 76e3, 114e3)),
         "description": "Table 2: discrete Mx in {-114..114} kA/m, B = 20 mT +z, "
@@ -412,22 +438,22 @@ _CANTILEVERS: dict[str, Callable[[float], dict]] = {
         "description": "Table 3: hybrid, B = 30 mT +x, semicircle x = sqrt(R² - (z - R)²), R = L/π",
     },
     "swimmer-parabola": lambda L: {
-        "targets": [Graph(lambda x: 0.05 * x**2), Graph(lambda x: -0.2 * x**2)],
+        "targets": [Graph("0.05 * x**2"), Graph("-0.2 * x**2")],
         "fields": _HYBRID_SWIMMER,
         "description": "Table 4 parabola: hybrid, B1 in [0, 30] mT, B2 in [-30, 0] mT along z, "
         "z1 = 0.05 x², z2 = -0.2 x²",
     },
     "swimmer-sine": lambda L: {
         "targets": [
-            Graph(lambda x: 3 * (1 - np.cos(0.06 * np.pi * x))),
-            Graph(lambda x: -6 * (1 - np.cos(0.07 * np.pi * x))),
+            Graph("3 * (1 - cos(0.06 * pi * x))"),
+            Graph("-6 * (1 - cos(0.07 * pi * x))"),
         ],
         "fields": _HYBRID_SWIMMER,
         "description": "Table 4 sine: hybrid, B1 in [0, 30] mT, B2 in [-30, 0] mT along z, "
         "z1 = 3 (1 - cos(0.06 π x)), z2 = -6 (1 - cos(0.07 π x))",
     },
     "gripper-sine": lambda L: {
-        "targets": [Graph(lambda x: 5.69 * np.sin(0.0306 * np.pi * x)), _semicircle_up(L)],
+        "targets": [Graph("5.69 * sin(0.0306 * pi * x)"), _semicircle_up(L)],
         "fields": _HYBRID_GRIPPER,
         **_GRIPPER,
         "description": "Table 5 case 1: hybrid, B1, B2 in [0, 100] mT along x, "
@@ -441,13 +467,13 @@ _CANTILEVERS: dict[str, Callable[[float], dict]] = {
         "z1 = quarter circle of radius 2L/π, z2 = semicircle of radius L/π",
     },
     "network-1": lambda L: {
-        "targets": [Graph(lambda x: -3 * np.sin(0.062 * np.pi * x))],
+        "targets": [Graph("-3 * sin(0.062 * pi * x)")],
         "fields": [(0.0, 0.0, 30e-3)],
         **_NETWORK,
         "description": "Table 6 beam 1: hybrid, B = 30 mT +z, z = -3 sin(0.062 π x)",
     },
     "network-2": lambda L: {
-        "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
+        "targets": [Graph("3 * sin(0.062 * pi * x)")],
         "fields": [(0.0, 0.0, 30e-3)],
         **_NETWORK,
         "description": "Table 6 beam 2: hybrid, B = 30 mT +z, z = 3 sin(0.062 π x)",
@@ -457,14 +483,14 @@ _CANTILEVERS: dict[str, Callable[[float], dict]] = {
     # takes +z to the cantilever's +x: the target becomes z = +/-3 sin(0.062 π x) and the field
     # 30 mT along +x (along the beam). hmenv.robots.chiral_network turns them back upright.
     "network-3": lambda L: {
-        "targets": [Graph(lambda x: 3 * np.sin(0.062 * np.pi * x))],
+        "targets": [Graph("3 * sin(0.062 * pi * x)")],
         "fields": [(30e-3, 0.0, 0.0)],
         **_NETWORK,
         "description": "Table 6 beam 3: hybrid, x = -3 sin(0.062 π z) with B = 30 mT +z, in "
         "the beam's own frame: z = 3 sin(0.062 π x), B = 30 mT +x",
     },
     "network-4": lambda L: {
-        "targets": [Graph(lambda x: -3 * np.sin(0.062 * np.pi * x))],
+        "targets": [Graph("-3 * sin(0.062 * pi * x)")],
         "fields": [(30e-3, 0.0, 0.0)],
         **_NETWORK,
         "description": "Table 6 beam 4: hybrid, x = 3 sin(0.062 π z) with B = 30 mT +z, in "
@@ -720,15 +746,41 @@ def names() -> tuple[str, ...]:
     return tuple(_CASES)
 
 
-def make(name: str, **overrides: Any) -> Task:
-    """The registered task ``name`` built with ``overrides`` (the keywords its case takes).
+def load(path: str | Path | TaskSource, **overrides: Any) -> Task:
+    """The task of the task file at ``path`` (TOML, docs/taskfile.md), or of a recorded
+    :class:`~hmenv.taskfile.TaskSource`; ``overrides`` (keywords of :meth:`Task.custom`, or
+    of the base task's case) apply on top of the file's keys."""
+    spec = taskfile.read_source(path) if isinstance(path, TaskSource) else taskfile.read(path)
+    keywords = {**spec.keywords, **overrides}
+    name = keywords.pop("name", spec.name)
+    try:
+        if spec.base is None:
+            task = Task.custom(name=name, **keywords)
+        else:
+            task = dataclasses.replace(make(spec.base, **keywords), name=name)
+    except ValueError as exc:
+        raise ValueError(f"{spec.source.path}: {exc}") from None
+    spec.warn_lengths(task.length)
+    return dataclasses.replace(task, source=spec.source)
+
+
+def is_task_file(name: str | Path) -> bool:
+    """Whether ``name`` names a task file (ends in ``.toml``) rather than a registered task."""
+    return str(name).endswith(".toml")
+
+
+def make(name: str | Path, **overrides: Any) -> Task:
+    """The registered task ``name`` built with ``overrides`` (the keywords its case takes), or,
+    where ``name`` ends in ``.toml``, the task of that task file (:func:`load`).
 
     E.g. ``make("table3", n_elements=40, segments=20)`` (a cantilever case takes the keywords
     of :meth:`Task.custom`; targets that depend on L follow an overridden ``length``), or
     ``make("chiral-network", fields=[(0, 0, 0.05)])``. Unknown names and keywords raise
     ValueError naming them.
     """
-    return case(name).build(**overrides)
+    if is_task_file(name):
+        return load(name, **overrides)
+    return case(str(name)).build(**overrides)
 
 
 from .planted import PlantedTask, planted  # noqa: E402, F401  (re-export; planted builds on Task)
