@@ -7,6 +7,8 @@ A design file is a JSON object::
       "version": 1,
       "task": "table3",                        # a name from hmenv.tasks.names()
       "task_overrides": {"n_elements": 40},    # optional: keywords of hmenv.tasks.make
+      "task_file": {"path": ..., "sha256": ..., "text": ..., "files": {...}},
+                                               # optional: the task file the task came from
       "units": {"magnetization": "A/m", "fields": "T", "shear_modulus": "Pa"},
       "magnetization": [[Mx, My, Mz], ...],   # (n_elements, 3) A/m, reference configuration
       "fields": [[Bx, By, Bz], ...],          # (n_steps, 3) T, applied one after another
@@ -18,6 +20,11 @@ Floats are written with Python's shortest round-trip repr, so :func:`load_design
 exactly the arrays :func:`save_design` wrote. Loading checks the file against its task (shapes,
 |M| within the task's domain, each field within its step's range) and raises ValueError naming
 the offending field.
+
+A design for a task loaded from a task file records that file (its text and the CSV and SVG
+files it reads, each with its sha256: :class:`hmenv.taskfile.TaskSource`) under
+``task_file``, and ``task`` is then the file's ``name``: the design file alone rebuilds the
+task, on any machine.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ import numpy as np
 from . import tasks
 from .describe import describe_field, vector
 from .design import Design
+from .taskfile import TaskSource
 
 FORMAT = "hmenv-design"
 VERSION = 1
@@ -53,6 +61,7 @@ KEYS = (
     "version",
     "task",
     "task_overrides",
+    "task_file",
     "units",
     "magnetization",
     "fields",
@@ -82,23 +91,27 @@ def save_design(
     design: Design,
     *,
     task_overrides: dict[str, Any] | None = None,
+    task_file: TaskSource | None = None,
     **meta: Any,
 ) -> Path:
     """Write ``design`` for the registered task ``task_name`` to ``path`` (JSON, SI units).
 
     ``task_overrides``: keywords of :func:`hmenv.tasks.make` that made the task (JSON scalars,
     e.g. ``{"n_elements": 40, "segments": 20}``), so that loading rebuilds the same task.
+    ``task_file``: the task file a task came from (``task.source``), recorded whole; the task
+    is then rebuilt from it rather than from the registry.
     ``meta``: extra JSON-able values (numpy arrays allowed), e.g. ``error=0.004, agent="pso"``.
     The design is checked against the task first (see :func:`check_design`). Returns the path.
     """
     overrides = _overrides(task_overrides)
-    check_design(_task(task_name, overrides), design)
+    check_design(_task(task_name, overrides, task_file), design)
     g = design.shear_modulus
     doc = {
         "format": FORMAT,
         "version": VERSION,
         "task": task_name,
         **({"task_overrides": overrides} if overrides else {}),
+        **({"task_file": task_file.to_dict()} if task_file is not None else {}),
         "units": UNITS,
         "magnetization": design.magnetization.tolist(),
         "fields": design.fields.tolist(),
@@ -161,8 +174,17 @@ def load_task_design(path: str | Path) -> tuple[tasks.Task, Design, dict[str, An
     if not isinstance(meta, dict):
         raise ValueError("meta: expected an object")
     name, overrides = doc["task"], _overrides(doc.get("task_overrides"))
-    _check_sizes(doc, name, overrides)  # before the task or the design is built
-    task = _task(name, overrides)
+    source = None
+    if "task_file" in doc:
+        try:
+            source = TaskSource.from_dict(doc["task_file"])
+        except RecursionError:
+            raise ValueError("task_file: nested too deeply") from None
+        task = _task(name, overrides, source)  # a task file is bounded: cheap to build
+        _check_sizes(doc, task.structure.n_elements)
+    else:
+        _check_sizes(doc, _element_count(name, overrides))  # before anything is built
+        task = _task(name, overrides)
     design = Design(doc["magnetization"], doc["fields"], doc.get("shear_modulus"))
     check_design(task, design)
     return task, design, meta
@@ -181,13 +203,17 @@ def _check_keys(where: str, doc: dict, known: tuple[str, ...], required: tuple[s
         raise ValueError(f"{prefix}{missing[0]}: missing")
 
 
-def _check_sizes(doc: dict, name: object, overrides: dict) -> None:
-    """ValueError unless the task's element count is bounded and the arrays of ``doc`` have
-    one row per element (magnetization, shear_modulus) and at most one per field step."""
+def _element_count(name: object, overrides: dict) -> int:
+    """The element count of the registered task ``name`` with ``overrides``, bounded."""
     try:
-        n_elements = tasks.element_count(_check_task_name(name), **overrides)
+        return tasks.element_count(_check_task_name(name), **overrides)
     except ValueError as exc:
         raise ValueError(f"task_overrides: {exc}") from None
+
+
+def _check_sizes(doc: dict, n_elements: int) -> None:
+    """ValueError unless the arrays of ``doc`` have one row per element (magnetization,
+    shear_modulus) and at most one per field step."""
     for key in ("magnetization", "shear_modulus"):
         value = doc.get(key)
         if key == "shear_modulus" and value is None:
@@ -236,7 +262,16 @@ def _check_task_name(name: object) -> str:
     return name
 
 
-def _task(name: str, overrides: dict) -> tasks.Task:
+def _task(name: str, overrides: dict, source: TaskSource | None = None) -> tasks.Task:
+    """The registered task ``name``, or the task of ``source``, with ``overrides``."""
+    if source is not None:
+        try:
+            task = tasks.load(source, **overrides)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"task_file: {exc}") from None
+        if task.name != name:
+            raise ValueError(f"task: the task file names {task.name!r}, not {name!r}")
+        return task
     _check_task_name(name)
     try:
         return tasks.make(name, **overrides)

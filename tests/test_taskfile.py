@@ -304,3 +304,21 @@ def test_a_recorded_source_rebuilds_the_task_without_its_files(tmp_path):
     missing = dataclasses.replace(task.source, files={})
     with pytest.raises(ValueError, match="not in the record"):
         tasks.load(missing)
+
+
+def test_a_design_file_of_a_task_file_rebuilds_it_without_the_originals(tmp_path):
+    from hmenv.designio import load_task_design, save_design
+
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    for name in ("measured-hook.toml", "hook-measured.csv"):
+        (folder / name).write_text((EXAMPLES / name).read_text())
+    task = tasks.load(folder / "measured-hook.toml")
+    design = task.space.decode(np.zeros(task.dimension))
+    path = save_design(tmp_path / "design.json", task.name, design, task_file=task.source)
+    for name in ("measured-hook.toml", "hook-measured.csv"):
+        (folder / name).unlink()
+    again, loaded, _ = load_task_design(path)
+    assert again.name == "measured-hook" and again.source.sha256 == task.source.sha256
+    np.testing.assert_array_equal(again.targets, task.targets)
+    np.testing.assert_array_equal(loaded.magnetization, design.magnetization)
