@@ -322,3 +322,18 @@ def test_a_design_file_of_a_task_file_rebuilds_it_without_the_originals(tmp_path
     assert again.name == "measured-hook" and again.source.sha256 == task.source.sha256
     np.testing.assert_array_equal(again.targets, task.targets)
     np.testing.assert_array_equal(loaded.magnetization, design.magnetization)
+
+
+def test_the_format_pages_task_files_are_valid():
+    """Every task file shown in the docs parses (the files it names need not exist)."""
+    import re
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    blocks = [
+        block
+        for page in ("taskfile.md", "tutorial-own-problem.md")
+        for block in re.findall(r"```toml\n(.*?)```", (docs / page).read_text(), flags=re.S)
+    ]
+    assert len(blocks) >= 3
+    for block in blocks:
+        taskfile.parse(block, "docs")
