@@ -17,13 +17,13 @@ from hmenv.physics.kernels import (
     kirchhoff_positions,
     rotate_about_y,
 )
+from hmenv.physics.prepare import prepared_model
 from hmenv.physics.static import (
     DEFAULT_OPTIONS,
     _chain_model,
     _loads,
     _outputs,
     _path_buffer,
-    _prepared,
     _reference_state,
 )
 
@@ -51,7 +51,7 @@ def _random_chain_state(seed):
     random rotations about y with the nodes where kirchhoff_positions puts them."""
     rng = np.random.default_rng(seed)
     beam = paper_beam(8)
-    full, props = _prepared(beam, True)
+    full, props = prepared_model(beam, True)
     mag = hybrid_magnetization(rng.uniform(0, 114, 8), rng.uniform(0, 360, 8), 8)
     r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
     for node in range(1, beam.n_nodes):
@@ -110,13 +110,14 @@ def test_chain_certificate_is_the_out_of_plane_block_with_the_y_translations_eli
 
 
 def _solve(model, full, beam, design, certify):
-    props = _prepared(beam, True)[1]
+    props = prepared_model(beam, True).properties
     out = _outputs((), design.n_steps, beam.n_nodes)
     path = _path_buffer(0, beam.n_nodes)
     loads = _loads(props, design, *_reference_state(beam))
     opts = DEFAULT_OPTIONS.as_kernel()
     newton.solve_design(model, full, loads, opts, certify, out, path)
-    newton.continue_in_3d(_prepared(beam, False)[0], loads, opts, out, path)  # where it left
+    # where it left the plane
+    newton.continue_in_3d(prepared_model(beam, False).model, loads, opts, out, path)
     return out
 
 
@@ -124,7 +125,7 @@ def _solve(model, full, beam, design, certify):
 def test_chain_and_full_solves_reach_the_same_equilibria(certify):
     rng = np.random.default_rng(7)
     beam = paper_beam()
-    full = _prepared(beam, True)[0]
+    full = prepared_model(beam, True).model
     chain = _chain_model(beam)
     length = beam.element_lengths().sum()
     fewer = 0
@@ -149,7 +150,7 @@ def test_a_jump_is_left_to_the_full_model():
     # elastica; which of the two mirror images it lands on is the full model's descent's.
     beam = paper_beam(40)
     design = axial_design(4.0, 180.0, 40)
-    full = _prepared(beam, True)[0]
+    full = prepared_model(beam, True).model
     a = _solve(_chain_model(beam), full, beam, design, newton.CERTIFY)
     b = _solve(full, full, beam, design, newton.CERTIFY)
     assert a.jumped[0]

@@ -14,7 +14,7 @@ from hmenv.agents.inverse import aligned_proposals, best_lattice_points
 from hmenv.paper import published_design
 from hmenv.physics.gap import EquilibriumGap, kirchhoff_state
 from hmenv.physics.kernels import Rod, assemble, element_workspace
-from hmenv.physics.static import _prepared
+from hmenv.physics.prepare import prepared_model
 from hmenv.spaces import Discrete
 
 SEVEN_LEVELS = Discrete((-114e3, -76e3, -38e3, 0, 38e3, 76e3, 114e3))  # Table 2's M_x
@@ -56,7 +56,7 @@ def test_the_gap_is_the_elastic_newton_step_from_the_target(solved_table3):
     magnetization = design.magnetization * rng.uniform(0.5, 1.5, (beam.n_elements, 1))
     fields = np.array([[0.021, 0.0, 0.013]])
     shear = beam.shear_modulus * rng.uniform(0.7, 1.3, beam.n_elements)
-    model, _ = _prepared(beam, True)
+    model, _ = prepared_model(beam, True)
     x, r = kirchhoff_state(beam, result.nodes[0])
     props = beam.element_properties(shear)
     n, ws = model.n, element_workspace()

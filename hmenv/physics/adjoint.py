@@ -18,15 +18,19 @@ gradient is undefined: it is NaN, with the reason in :attr:`DesignGradient.reaso
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..design import Design
 from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
-from .kernels import Rod, assemble, design_sensitivities, element_workspace
+from .kernels import HESSIAN, Rod, assemble, design_sensitivities, element_workspace
+from .prepare import design_properties, is_planar, prepared_model
 from .result import SimulationResult
-from .static import _prepared, _properties, is_planar
+
+if TYPE_CHECKING:
+    from ..structure import Structure
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +55,9 @@ class DesignGradient:
         return not any(self.reason)
 
 
-def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -> DesignGradient:
+def adjoint(
+    structure: Structure, design: Design, result: SimulationResult, dloss_dnodes: np.ndarray
+) -> DesignGradient:
     """dL/d(design) at the equilibria of ``result``, given ``dloss_dnodes`` = dL/dx.
 
     Args:
@@ -78,7 +84,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
     if failed.size:
         k = int(failed[0])
         raise ValueError(f"result: field step {k} did not converge ({result.reason[k]})")
-    props = _properties(structure, design, _prepared(structure, False)[1])
+    props = design_properties(structure, design, prepared_model(structure, False).properties)
     symmetric = is_planar(structure, [design])
     grad_m = np.zeros((structure.n_elements, 3))
     grad_b = np.zeros((n_steps, 3))
@@ -92,7 +98,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
         # In the plane, the in-plane tangent alone is exact where the loss does not pull out of
         # it: the out-of-plane response then contributes nothing (d/dM_y = d/dB_y = 0).
         planar = symmetric and not result.left_plane[k] and not dloss[k, :, 1].any()
-        model = _prepared(structure, planar)[0]  # the solver's cached DOF numbering
+        model = prepared_model(structure, planar).model  # the solver's DOF numbering
         rod = Rod(structure.elements, structure.frames, props, design.magnetization, model.dof,
                   planar, False)  # fmt: skip
         x = np.ascontiguousarray(result.nodes[k])
@@ -100,7 +106,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
         field = np.ascontiguousarray(design.fields[k], float)
         n, bw = model.n, model.bw
         band = np.empty((n, bw + 1))
-        assemble(x, r, rod, field, 2, np.empty(n), band, ws)
+        assemble(x, r, rod, field, HESSIAN, np.empty(n), band, ws)
         if not reason and cholesky_inplace(band, model.profile) >= 0:
             reason = "the tangent is not positive definite: not a stable equilibrium"
         reasons.append(reason)
@@ -125,7 +131,7 @@ def adjoint(structure, design: Design, result: SimulationResult, dloss_dnodes) -
     return DesignGradient(grad_m, grad_b, grad_s / shear, tuple(reasons))
 
 
-def _shear_modulus(structure, design) -> np.ndarray:
+def _shear_modulus(structure: Structure, design: Design) -> np.ndarray:
     """(n_elements,) Pa, the shear modulus each element is solved with."""
     g = structure.shear_modulus if design.shear_modulus is None else design.shear_modulus
     return np.broadcast_to(np.asarray(g, float), (structure.n_elements,))

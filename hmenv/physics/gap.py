@@ -26,26 +26,30 @@ magnetizations and fields in that plane.
 from __future__ import annotations
 
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..layout import STIFFNESS_COLUMNS
 from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
-from .kernels import Rod, assemble, element_workspace, magnetic_gradient
-from .static import _prepared, _structure_is_planar
+from .kernels import GRADIENT, HESSIAN, Rod, assemble, element_workspace, magnetic_gradient
+from .prepare import prepared_model, structure_is_planar
+
+if TYPE_CHECKING:
+    from ..structure import Structure
 
 #: The in-plane components (x, z) of magnetizations and fields the gap is linear in.
 _IN_PLANE = (0, 2)
 
 
-def _chain_clamped_at_0(structure) -> bool:
+def _chain_clamped_at_0(structure: Structure) -> bool:
     conn = structure.elements
     chain = np.array_equal(conn, np.stack([np.arange(len(conn)), np.arange(1, len(conn) + 1)], 1))
     return chain and np.array_equal(np.asarray(structure.clamped), [0])
 
 
-def chord_rotations(reference, chords) -> np.ndarray:
+def chord_rotations(reference: np.ndarray, chords: np.ndarray) -> np.ndarray:
     """(n_el,) rad: how far each of ``chords`` (n_el, 3) is turned from its ``reference`` chord
     (n_el, 3) in the x-z plane, about +y (which turns x towards -z), unwrapped along the chain."""
     return np.unwrap(
@@ -53,7 +57,7 @@ def chord_rotations(reference, chords) -> np.ndarray:
     )
 
 
-def kirchhoff_state(structure, target) -> tuple[np.ndarray, np.ndarray]:
+def kirchhoff_state(structure: Structure, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(nodes (n_nodes, 3) m, rotations (n_nodes, 3, 3)): the inextensible, unshearable planar
     state closest to ``target`` (n_nodes, 3) m, as the module docstring describes."""
     ref = np.diff(structure.nodes, axis=0)
@@ -87,8 +91,8 @@ class EquilibriumGap:
     and an upper bound of it otherwise), with its exact derivatives.
     """
 
-    def __init__(self, structure, targets):
-        if not (_structure_is_planar(structure) and _chain_clamped_at_0(structure)):
+    def __init__(self, structure: Structure, targets: np.ndarray) -> None:
+        if not (structure_is_planar(structure) and _chain_clamped_at_0(structure)):
             raise ValueError(
                 "structure: the equilibrium gap needs a chain of elements clamped at node 0 in "
                 "the x-z plane"
@@ -99,7 +103,7 @@ class EquilibriumGap:
             raise ValueError("targets: the equilibrium gap needs planar targets (y = 0)")
         self.structure = structure
         self.targets = targets
-        model, props = _prepared(structure, True)
+        model, props = prepared_model(structure, True)
         n = model.n
         self.shear_modulus = np.broadcast_to(np.asarray(structure.shear_modulus, float), (n_el,))
         ws = element_workspace()
@@ -114,18 +118,18 @@ class EquilibriumGap:
         place = [(node, c, g) for node, c, g in place if g >= 0]
         zero = np.zeros((n_el, 3))
 
-        def planar_rod(properties, magnetization):
+        def planar_rod(properties: np.ndarray, magnetization: np.ndarray) -> Rod:
             return Rod(structure.elements, structure.frames, properties, magnetization, model.dof,
                        True, False)  # fmt: skip
 
         for k in range(steps):
             x, r = kirchhoff_state(structure, targets[k])
             self.offset[k] = x - targets[k]
-            assemble(x, r, planar_rod(props, zero), np.zeros(3), 2, np.empty(n), band, ws)
+            assemble(x, r, planar_rod(props, zero), np.zeros(3), HESSIAN, np.empty(n), band, ws)
             if cholesky_inplace(band, model.profile) >= 0:
                 raise ValueError(f"targets: step {k}'s shape has no definite elastic tangent")
 
-            def displacement(g, out):
+            def displacement(g: np.ndarray, out: np.ndarray) -> None:
                 cholesky_solve_inplace(band, model.profile, g)
                 for node, c, j in place:
                     out[node, c] = g[j]
@@ -134,7 +138,7 @@ class EquilibriumGap:
                 alone = props.copy()
                 alone[np.arange(n_el) != e, STIFFNESS_COLUMNS] = 0.0
                 g = np.zeros(n)
-                assemble(x, r, planar_rod(alone, zero), np.zeros(3), 1, g, no_band, ws)
+                assemble(x, r, planar_rod(alone, zero), np.zeros(3), GRADIENT, g, no_band, ws)
                 displacement(g, self.elastic[k, :, :, e])
                 for i, mc in enumerate(_IN_PLANE):
                     unit = zero.copy()
@@ -151,7 +155,9 @@ class EquilibriumGap:
     def n_steps(self) -> int:
         return self.targets.shape[0]
 
-    def _check(self, magnetization, fields, shear_modulus):
+    def _check(
+        self, magnetization: np.ndarray, fields: np.ndarray, shear_modulus: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_el = self.structure.n_elements
         m = finite_array("magnetization", magnetization, (n_el, 3))
         b = finite_array("fields", fields, (self.n_steps, 3))
@@ -164,7 +170,9 @@ class EquilibriumGap:
             s = finite_array("shear_modulus", shear_modulus, (n_el,)) / self.shear_modulus
         return m[:, _IN_PLANE], b[:, _IN_PLANE], s
 
-    def offsets(self, magnetization, fields, shear_modulus=None) -> np.ndarray:
+    def offsets(
+        self, magnetization: np.ndarray, fields: np.ndarray, shear_modulus: np.ndarray | None = None
+    ) -> np.ndarray:
         """(n_steps, n_nodes, 3) m: predicted nodes minus target nodes."""
         m, b, s = self._check(magnetization, fields, shear_modulus)
         return (
@@ -173,11 +181,15 @@ class EquilibriumGap:
             - np.einsum("knceij,ei,kj->knc", self.magnetic, m, b, optimize=True)
         )
 
-    def predicted_nodes(self, magnetization, fields, shear_modulus=None) -> np.ndarray:
+    def predicted_nodes(
+        self, magnetization: np.ndarray, fields: np.ndarray, shear_modulus: np.ndarray | None = None
+    ) -> np.ndarray:
         """(n_steps, n_nodes, 3) m: the equilibrium the gap predicts, step by step."""
         return self.targets + self.offsets(magnetization, fields, shear_modulus)
 
-    def value_and_grad(self, magnetization, fields, shear_modulus=None):
+    def value_and_grad(
+        self, magnetization: np.ndarray, fields: np.ndarray, shear_modulus: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """(value, d/dM (n_el, 3) per A/m, d/dB (n_steps, 3) per T, d/dG (n_el,) per Pa)."""
         m, b, _ = self._check(magnetization, fields, shear_modulus)
         off = self.offsets(magnetization, fields, shear_modulus)
@@ -192,10 +204,12 @@ class EquilibriumGap:
         return value, d_m, d_b, d_g
 
     @cached_property
-    def _flat(self):
+    def _flat(self) -> np.ndarray:
         return self.magnetic.reshape(self.n_steps, -1, self.structure.n_elements, 2, 2)
 
-    def linear_form(self, fields, shear_modulus=None) -> tuple[np.ndarray, np.ndarray]:
+    def linear_form(
+        self, fields: np.ndarray, shear_modulus: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(a (p,), J (p, n_el, 2)) with the gap's value ``|a - J . M_xz|^2`` at fixed ``fields``
         and shear modulus, M_xz (n_el, 2) the in-plane magnetization: a least-squares form for
         searches over sets of magnetizations (p = n_steps * n_nodes * 3)."""

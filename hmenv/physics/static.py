@@ -7,25 +7,25 @@ kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
 from numba import get_num_threads
-from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..design import DesignBatch
-from ..layout import (
-    CHAIN_COMPONENTS,
-    CHAIN_OUT_OF_PLANE_COMPONENTS,
-    OUT_OF_PLANE_COMPONENTS,
-    PLANAR_COMPONENTS,
-    SPATIAL_COMPONENTS,
-)
+from ..layout import CHAIN_COMPONENTS, CHAIN_OUT_OF_PLANE_COMPONENTS
 from . import newton
-from .kernels import Rod, assemble, element_workspace
+from .kernels import HESSIAN, Rod, assemble, element_workspace
+from .prepare import DofMap, design_properties, is_planar, prepared_model, structure_is_planar
 from .result import BatchResult, Path, SimulationResult
+
+if TYPE_CHECKING:
+    from ..design import Design
+    from ..structure import Structure
 
 REASONS = {
     newton.OK: "",
@@ -83,7 +83,7 @@ class StaticOptions:
     exit_load_tolerance: float = 1e-3
     max_tangent_turn: float = 0.45
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
@@ -104,141 +104,23 @@ if set(_OPTION_NAMES) != set(newton.Options._fields):  # one list of names, chec
 
 
 DEFAULT_OPTIONS = StaticOptions()
-
-
-@dataclass(frozen=True, eq=False)
-class DofMap:
-    """Free-DOF numbering: ``index[node, c]`` is the equation of component c of ``node``
-    (0-2: translations, N; 3-5: rotations, N m), or -1 where it is held (a clamp, a pin's
-    translations, or the symmetry of a planar problem). Nodes are ordered by reverse
-    Cuthill-McKee for a narrow band; ``node_index`` numbers the nodes that can move (-1: fixed
-    in place) in the same order. ``profile`` (2, n_dofs) and ``node_profile`` (2, movable
-    nodes) are the envelopes of the tangent and of the node graph (see :mod:`.banded`).
-    """
-
-    index: np.ndarray
-    n_dofs: int
-    bandwidth: int
-    planar: bool
-    node_index: np.ndarray
-    node_bandwidth: int
-    profile: np.ndarray
-    node_profile: np.ndarray
-
-    @classmethod
-    def of(cls, structure, planar=False, components=None) -> DofMap:
-        """The numbering of ``structure``'s free DOFs: the x-z plane's (``planar``), all six
-        per node, or the node ``components`` given (e.g. layout.OUT_OF_PLANE_COMPONENTS)."""
-        conn = structure.elements
-        adj = sp.coo_matrix(
-            (np.ones(conn.shape[0]), (conn[:, 0], conn[:, 1])), shape=(structure.n_nodes,) * 2
-        )
-        order = reverse_cuthill_mckee((adj + adj.T).tocsr(), symmetric_mode=True)
-        if order[0] > order[-1]:
-            order = order[::-1]  # a chain keeps its natural order (same bandwidth)
-        if components is None:
-            components = PLANAR_COMPONENTS if planar else SPATIAL_COMPONENTS
-        active = np.zeros((structure.n_nodes, 6), bool)
-        active[:, list(components)] = True
-        active[structure.pinned, :3] = False
-        active[structure.clamped] = False
-        index = -np.ones((structure.n_nodes, 6), np.int64)
-        ordered = active[order]
-        index[order] = np.where(ordered, np.cumsum(ordered).reshape(ordered.shape) - 1, -1)
-        ends = index[conn].reshape(conn.shape[0], 12).astype(float)
-        ends[ends < 0] = np.nan
-        spread = np.nanmax(ends, axis=1) - np.nanmin(ends, axis=1)
-        bandwidth = int(np.nanmax(spread, initial=0)) if np.any(np.isfinite(spread)) else 0
-        movable = active[:, :3].any(axis=1)
-        node_index = -np.ones(structure.n_nodes, np.int64)
-        node_index[order[movable[order]]] = np.arange(int(movable.sum()))
-        both = (node_index[conn[:, 0]] >= 0) & (node_index[conn[:, 1]] >= 0)
-        node_spread = np.abs(node_index[conn[both, 0]] - node_index[conn[both, 1]])
-        n_dofs = int(active.sum())
-        return cls(
-            index=index,
-            n_dofs=n_dofs,
-            bandwidth=bandwidth,
-            planar=planar,
-            node_index=node_index,
-            node_bandwidth=int(node_spread.max(initial=0)),
-            profile=envelope(n_dofs, index[conn].reshape(conn.shape[0], 12)),
-            node_profile=envelope(int(movable.sum()), node_index[conn]),
-        )
-
-
-def envelope(n, groups) -> np.ndarray:
-    """(2, n) int64 profile (see :mod:`.banded`) of a symmetric n x n matrix in which the
-    indices in each row of ``groups`` (k, g) int (-1: none) are coupled to one another."""
-    first = np.arange(n)
-    coupled = groups >= 0
-    low = np.where(coupled, groups, n).min(axis=1, keepdims=True)  # each group's first index
-    np.minimum.at(first, groups[coupled], np.broadcast_to(low, groups.shape)[coupled])
-    # Column i may be nonzero down to the last row whose first column is at or before i.
-    reach = np.full(n, -1)
-    np.maximum.at(reach, first, np.arange(n))
-    return np.stack([first, np.maximum.accumulate(reach)]).astype(np.int64)
-
-
-def is_planar(structure, designs) -> bool:
-    """True if the problem is symmetric about the x-z plane: nodes at y = 0, every element's
-    width axis d2 along y, and all magnetizations and fields in the x-z plane. Such a problem's
-    equilibrium path stays in the plane (the paper's explicit dynamics keeps it there exactly)."""
-    # count_nonzero: a third of the time of any() on these small strided views.
-    return _structure_is_planar(structure) and all(
-        not np.count_nonzero(d.magnetization[..., 1]) and not np.count_nonzero(d.fields[..., 1])
-        for d in designs
-    )
+#: :func:`prepare.prepared_model` by the name tests/test_kernels.py imports it under.
+_prepared = prepared_model
 
 
 @lru_cache(maxsize=64)
-def _structure_is_planar(structure) -> bool:
-    return not structure.nodes[:, 1].any() and bool(
-        np.allclose(np.abs(structure.frames[:, 1, 1]), 1.0, rtol=0, atol=1e-12)
-    )
-
-
-@lru_cache(maxsize=64)
-def _prepared(structure, planar):
-    """The kernel :data:`newton.Model` and the default element constants (structures are
-    immutable, so both are made once per structure)."""
-    dofs = DofMap.of(structure, planar=planar)
-    out = DofMap.of(structure, components=OUT_OF_PLANE_COMPONENTS) if planar else None
-    model = newton.Model(
-        nodes0=structure.nodes,
-        conn=structure.elements,
-        frames=structure.frames,
-        dof=dofs.index,
-        n=dofs.n_dofs,
-        bw=dofs.bandwidth,
-        profile=dofs.profile,
-        planar=dofs.planar,
-        node_index=dofs.node_index,
-        node_bw=dofs.node_bandwidth,
-        node_profile=dofs.node_profile,
-        inv_len=newton.inverse_node_lengths(structure.nodes, structure.elements),
-        dof_out=dofs.index if out is None else out.index,
-        n_out=0 if out is None else out.n_dofs,
-        bw_out=0 if out is None else out.bandwidth,
-        profile_out=np.zeros((2, 0), np.int64) if out is None else out.profile,
-        chain=False,
-    )
-    return model, structure.element_properties()
-
-
-@lru_cache(maxsize=64)
-def _chain_model(structure):
+def _chain_model(structure: Structure) -> newton.Model | None:
     """The kernel :data:`newton.Model` of a planar chain (elements (i, i + 1) in order,
     clamped at node 0 alone, nothing pinned), solved in its rotations alone
     (kernels.assemble_chain); None for any other structure."""
     e = structure.n_elements
     chain = np.array_equal(structure.elements, np.stack([np.arange(e), np.arange(1, e + 1)], 1))
     held = set(np.asarray(structure.clamped).tolist()) | set(np.asarray(structure.pinned).tolist())
-    if not (chain and held == {0} and _structure_is_planar(structure)):
+    if not (chain and held == {0} and structure_is_planar(structure)):
         return None
     dofs = DofMap.of(structure, planar=True, components=CHAIN_COMPONENTS)
     out = DofMap.of(structure, components=CHAIN_OUT_OF_PLANE_COMPONENTS)
-    return _prepared(structure, True)[0]._replace(
+    return prepared_model(structure, True).model._replace(
         dof=dofs.index,
         n=dofs.n_dofs,
         bw=dofs.bandwidth,
@@ -254,13 +136,15 @@ def _chain_model(structure):
     )
 
 
-def _first_model(structure, planar, model):
+def _first_model(structure: Structure, planar: bool, model: newton.Model) -> newton.Model:
     """The model a solve tries first: the chain model of a planar chain, else ``model``."""
     chain = _chain_model(structure) if planar else None
     return model if chain is None else chain
 
 
-def _plan(structure, designs, symmetry):
+def _plan(
+    structure: Structure, designs: Sequence[Design | DesignBatch], symmetry: str
+) -> tuple[bool, int]:
     """(planar, certify): whether to solve in the x-z plane, and the kernel's ``certify``."""
     if symmetry not in SYMMETRIES:
         raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
@@ -269,7 +153,12 @@ def _plan(structure, designs, symmetry):
     return True, newton.CERTIFY_AND_STOP if symmetry == "auto" else newton.CERTIFY
 
 
-def left_plane(structure, nodes, rotations, designs) -> np.ndarray:
+def left_plane(
+    structure: Structure,
+    nodes: np.ndarray,
+    rotations: np.ndarray,
+    designs: Sequence[Design | DesignBatch],
+) -> np.ndarray:
     """(..., n_steps) bool: the state has left the x-z plane (by :data:`PLANE_DEPARTURE`).
 
     ``nodes`` (..., n_steps, n_nodes, 3) m, ``rotations`` (..., n_steps, n_nodes, 3, 3). Always
@@ -285,7 +174,9 @@ def left_plane(structure, nodes, rotations, designs) -> np.ndarray:
     return off | (turn > PLANE_DEPARTURE)
 
 
-def _reference_state(structure, lead=()):
+def _reference_state(
+    structure: Structure, lead: tuple[int, ...] = ()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x0, r0, b0) of the reference configuration under no field, with leading axes."""
     if not lead:
         return _start(structure)
@@ -296,20 +187,14 @@ def _reference_state(structure, lead=()):
 
 
 @lru_cache(maxsize=64)
-def _start(structure):
+def _start(structure: Structure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_reference_state` of one design, made once per structure (the kernel reads it
     only)."""
     n = structure.n_nodes
     return np.ascontiguousarray(structure.nodes, float), np.tile(np.eye(3), (n, 1, 1)), np.zeros(3)
 
 
-def _properties(structure, design, default):
-    if design.shear_modulus is None:
-        return default
-    return structure.element_properties(design.shear_modulus)
-
-
-def _options(options) -> newton.Options:
+def _options(options: StaticOptions | Mapping[str, Any] | None) -> newton.Options:
     if options is None:
         return _DEFAULT_KERNEL_OPTIONS
     if isinstance(options, StaticOptions):
@@ -321,8 +206,13 @@ _DEFAULT_KERNEL_OPTIONS = DEFAULT_OPTIONS.as_kernel()
 
 
 def solve_static(
-    structure, design, record_path=True, max_path_frames=200, options=None, symmetry="auto"
-):
+    structure: Structure,
+    design: Design,
+    record_path: bool = True,
+    max_path_frames: int = 200,
+    options: StaticOptions | Mapping[str, Any] | None = None,
+    symmetry: str = "auto",
+) -> SimulationResult:
     """Equilibria of ``design`` on ``structure`` at the end of each field step.
 
     Args:
@@ -345,15 +235,16 @@ def solve_static(
     design.check_fits(structure)
     opts = _options(options)
     planar, certify = _plan(structure, [design], symmetry)
-    model, props = _prepared(structure, planar)
-    props = _properties(structure, design, props)
+    model, props = prepared_model(structure, planar)
+    props = design_properties(structure, design, props)
     cap = int(max_path_frames) if record_path else 0
     out = _outputs((), design.n_steps, structure.n_nodes)
     buf = _path_buffer(cap, structure.n_nodes) if cap else _no_path(structure.n_nodes)
     loads = _loads(props, design, *_reference_state(structure))
     first = _first_model(structure, planar, model)
-    named = (first, model, loads, opts)
-    newton.solve_design_from_tuples(*map(tuple, named), certify, tuple(out), tuple(buf))
+    newton.solve_design_from_tuples(
+        tuple(first), tuple(model), tuple(loads), tuple(opts), certify, tuple(out), tuple(buf)
+    )
     parts = [(0, 0.0, buf)]
     statuses = out.status.tolist()  # a list: a tenth of the time of array tests on a few steps
     # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
@@ -364,7 +255,7 @@ def solve_static(
         k = statuses.index(newton.LEFT_PLANE)
         load = float(out.exit_load[k])
         buf3 = _path_buffer(max(cap - int(buf.count[0]), 0), structure.n_nodes)
-        newton.continue_in_3d(_prepared(structure, False)[0], loads, opts, out, buf3)
+        newton.continue_in_3d(prepared_model(structure, False).model, loads, opts, out, buf3)
         parts.append((k, load, buf3))
         statuses = out.status.tolist()
     path = _path(parts, design.fields) if record_path else None
@@ -389,11 +280,13 @@ def solve_static(
     )
 
 
-def _loads(props, design, x0, r0, b0) -> newton.Loads:
+def _loads(
+    props: np.ndarray, design: Design, x0: np.ndarray, r0: np.ndarray, b0: np.ndarray
+) -> newton.Loads:
     return newton.Loads(props, design.magnetization, design.fields, x0, r0, b0)
 
 
-def _path_buffer(capacity, n_nodes) -> newton.PathBuffer:
+def _path_buffer(capacity: int, n_nodes: int) -> newton.PathBuffer:
     return newton.PathBuffer(
         x=np.empty((capacity, n_nodes, 3)),
         r=np.empty((capacity, n_nodes, 3, 3)),
@@ -404,13 +297,13 @@ def _path_buffer(capacity, n_nodes) -> newton.PathBuffer:
 
 
 @lru_cache(maxsize=64)
-def _no_path(n_nodes) -> newton.PathBuffer:
+def _no_path(n_nodes: int) -> newton.PathBuffer:
     """A :data:`newton.PathBuffer` of capacity 0, made once (the kernel writes only its count,
     0)."""
     return _path_buffer(0, n_nodes)
 
 
-def _path(parts, fields) -> Path:
+def _path(parts: list[tuple[int, float, newton.PathBuffer]], fields: np.ndarray) -> Path:
     """One :class:`Path` from the kernel's buffers: ``parts`` = [(first step, its start load,
     buffer)], a continuation's loads rescaled to the whole ramp of its first step."""
     steps, loads, xs, rs = [], [], [], []
@@ -431,7 +324,7 @@ def _path(parts, fields) -> Path:
     return Path(step, load, field, np.concatenate(xs), np.concatenate(rs))
 
 
-def _outputs(lead, n_steps, n_nodes) -> newton.Outputs:
+def _outputs(lead: tuple[int, ...], n_steps: int, n_nodes: int) -> newton.Outputs:
     """Empty :data:`newton.Outputs` with leading axes ``lead`` (a tuple) before n_steps."""
     shape = (*lead, n_steps)
     return newton.Outputs(
@@ -446,7 +339,12 @@ def _outputs(lead, n_steps, n_nodes) -> newton.Outputs:
     )
 
 
-def solve_static_batch(structure, designs, options=None, symmetry="auto") -> BatchResult:
+def solve_static_batch(
+    structure: Structure,
+    designs: DesignBatch | Sequence[Design],
+    options: StaticOptions | Mapping[str, Any] | None = None,
+    symmetry: str = "auto",
+) -> BatchResult:
     """:func:`solve_static` for many designs, in parallel over all cores (no paths).
 
     ``designs``: a :class:`~hmenv.design.DesignBatch` (stacked arrays, as a population decodes
@@ -471,9 +369,9 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
         )
     opts = _options(options)
     planar, certify = _plan(structure, [batch], symmetry)
-    model, default = _prepared(structure, planar)
+    model, default = prepared_model(structure, planar)
     # Designs that lose the plane go on in 3-D inside the same parallel loop.
-    model3 = _prepared(structure, False)[0] if certify == newton.CERTIFY_AND_STOP else model
+    model3 = prepared_model(structure, False).model if certify == newton.CERTIFY_AND_STOP else model
     n_designs = len(batch)
     if batch.shear_modulus is None:
         props = np.repeat(default[None], n_designs, axis=0)
@@ -495,7 +393,14 @@ def solve_static_batch(structure, designs, options=None, symmetry="auto") -> Bat
     )
 
 
-def tangent_stiffness(structure, design, nodes, rotations, field, planar=False):
+def tangent_stiffness(
+    structure: Structure,
+    design: Design,
+    nodes: np.ndarray,
+    rotations: np.ndarray,
+    field: np.ndarray,
+    planar: bool = False,
+) -> tuple[np.ndarray, sp.csr_matrix, DofMap]:
     """Gradient (n,) and tangent (n, n) sparse CSR of the total energy at a given state.
 
     ``nodes`` (n_nodes, 3) m and ``rotations`` (n_nodes, 3, 3) describe the state (e.g. one step
@@ -514,7 +419,7 @@ def tangent_stiffness(structure, design, nodes, rotations, field, planar=False):
     )  # fmt: skip
     assemble(
         np.ascontiguousarray(nodes, float), np.ascontiguousarray(rotations, float), rod,
-        np.ascontiguousarray(field, float), 2, grad, band, element_workspace(),
+        np.ascontiguousarray(field, float), HESSIAN, grad, band, element_workspace(),
     )  # fmt: skip
     rows, offsets = np.nonzero(band)
     lower = sp.coo_matrix((band[rows, offsets], (rows, rows - offsets)), shape=(n, n))
