@@ -50,6 +50,8 @@ N_SCRATCH = 13
 #: What an assembly computes (its ``mode``): the energy alone, with the gradient, or with the
 #: gradient and the Hessian as well.
 ENERGY, GRADIENT, HESSIAN = 0, 1, 2
+#: :func:`assemble_chain`'s HESSIAN plus the magnetic gradient under a field rate.
+HESSIAN_AND_RATE = 3
 
 #: What one assembly reads besides the state and the field (e elements, n_nodes nodes):
 #: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,
@@ -117,8 +119,9 @@ def magnetic_terms(ra, rb, mag, field, w, mode, ge, he, sm, vm):
 
     The trapezoidal rule on the nodal rotations, ``-w (m_A + m_B) . B`` with m = R M and
     ``w = A l0 / 2`` (m^3), plus the Euler-Maclaurin end correction of
-    :func:`magnetic_correction`. Adds the gradient (mode >= 1) and Hessian (mode 2) to the
-    rotation entries (3-5, 9-11) of ``ge`` (12,) and ``he`` (12, 12), which the caller zeroes.
+    :func:`magnetic_correction`. Adds the gradient (mode >= GRADIENT) and the Hessian (mode
+    HESSIAN) to the rotation entries (3-5, 9-11) of ``ge`` (12,) and ``he`` (12, 12), which the
+    caller zeroes.
     The potential is bilinear in M and B, so calls with unit M or B give its exact partial
     derivatives in them. ``sm`` (8, 3, 3) and ``vm`` (8, 3) are scratch.
     """
@@ -127,12 +130,12 @@ def magnetic_terms(ra, rb, mag, field, w, mode, ge, he, sm, vm):
         rot = ra if side == 0 else rb
         couple, mb_ = magnetic_couple(rot, mag, field)
         energy -= w * mb_
-        if mode == 0:
+        if mode == ENERGY:
             continue
         o = 3 + 6 * side
         for i in range(3):
             ge[o + i] -= w * couple[i]
-        if mode == 2:
+        if mode == HESSIAN:
             # w [(m . B) I - sym(m B^T)] at the node.
             m0 = rot[0, 0] * mag[0] + rot[0, 1] * mag[1] + rot[0, 2] * mag[2]
             m1 = rot[1, 0] * mag[0] + rot[1, 1] * mag[1] + rot[1, 2] * mag[2]
@@ -172,11 +175,25 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     _cross_diff(mb, ma, field, tau)
     c = w / 6.0
     energy = c * (k0[0] * tau[0] + k0[1] * tau[1] + k0[2] * tau[2])
-    if mode == 0:
+    if mode == ENERGY:
         return energy
     trp = pm[0, 0] + pm[1, 1] + pm[2, 2]
     beta = vm[4]
     _cross(field, k0, beta)
+    _add_correction_gradient(pm, tau, ma, mb, beta, trp, c, ge, vm)
+    if mode == GRADIENT:
+        return energy
+    _add_correction_hessian_of_p2(pm, tau, k0, c, he, sm, vm)
+    _add_correction_hessian_of_p1(pm, ma, mb, field, trp, c, he, sm)
+    _add_correction_hessian_of_tau2(ma, mb, beta, c, he)
+    return energy
+
+
+@njit(cache=True)
+def _add_correction_gradient(pm, tau, ma, mb, beta, trp, c, ge, vm):
+    """Add the gradient of :func:`magnetic_correction` (weight ``c`` = w / 6) to the rotation
+    entries of ``ge`` (12,), from P = R_B R_A^T ``pm``, its trace ``trp``, tau = dm x B,
+    m_A ``ma``, m_B ``mb`` and beta = B x k0 (3,); vm[5:7] are scratch."""
     ua = vm[5]
     ub = vm[6]
     _cross(ma, beta, ua)
@@ -187,9 +204,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
         pt = pm[i, 0] * tau[0] + pm[i, 1] * tau[1] + pm[i, 2] * tau[2]
         ge[9 + i] += c * (0.5 * (trp * tau[i] - ptt) + ub[i])
         ge[3 + i] += c * (-0.5 * (trp * tau[i] - pt) - ua[i])
-    if mode == 1:
-        return energy
-    # (i) second-order terms of P: 1/2 [b]^2 P + 1/2 P [a]^2 - [b] P [a].
+
+
+@njit(cache=True)
+def _add_correction_hessian_of_p2(pm, tau, k0, c, he, sm, vm):
+    """Add the Hessian of :func:`magnetic_correction` from the second-order terms of P
+    (1/2 [b]^2 P + 1/2 P [a]^2 - [b] P [a]) in k0 . tau, to the rotation blocks of ``he``;
+    sm[1:4] and vm[7] are scratch."""
     x = sm[1]
     _trace_skew_into(pm, tau, x)  # P [tau]
     tr_x = x[0, 0] + x[1, 1] + x[2, 2]
@@ -218,7 +239,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + j, 9 + i] += c * 0.5 * xij
     _add_skew_block(he, 9, 3, ptau, 0.5 * c)
     _add_skew_block(he, 3, 9, ptau, -0.5 * c)
-    # (ii) V(P1) . tau1 with V(P1) = G_b b - G_a a, tau1 = T_b b - T_a a.
+
+
+@njit(cache=True)
+def _add_correction_hessian_of_p1(pm, ma, mb, field, trp, c, he, sm):
+    """Add the Hessian of :func:`magnetic_correction` from V(P1) . tau1, with
+    V(P1) = G_b b - G_a a and tau1 = T_b b - T_a a, to the rotation blocks of ``he``;
+    sm[4:8] are scratch."""
     gb = sm[4]
     ga = sm[5]
     for i in range(3):
@@ -251,7 +278,12 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + i, 3 + j] += c * saa
             he[9 + i, 3 + j] -= c * sba
             he[3 + j, 9 + i] -= c * sba
-    # (iii) k0 . tau2: H_bb += sym(m_B beta^T) - (m_B . beta) I; H_aa -= the same with m_A.
+
+
+@njit(cache=True)
+def _add_correction_hessian_of_tau2(ma, mb, beta, c, he):
+    """Add the Hessian of :func:`magnetic_correction` from k0 . tau2 to the rotation blocks of
+    ``he``: H_bb += sym(m_B beta^T) - (m_B . beta) I; H_aa -= the same with m_A."""
     mbe = mb[0] * beta[0] + mb[1] * beta[1] + mb[2] * beta[2]
     mae = ma[0] * beta[0] + ma[1] * beta[1] + ma[2] * beta[2]
     for i in range(3):
@@ -260,7 +292,6 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + i, 3 + j] -= c * 0.5 * (ma[i] * beta[j] + beta[i] * ma[j])
         he[9 + i, 9 + i] -= c * mbe
         he[3 + i, 3 + i] += c * mae
-    return energy
 
 
 @njit(cache=True)
@@ -357,7 +388,7 @@ def _bending_hessian(psi, mu, prop, jinv, hs, s3, v3):
 def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3, grad, sm, vm):
     """Energy (J) of one element; fills ``ge`` (12,) and ``he`` (12, 12) by ``mode``.
 
-    mode 0: energy only; 1: energy and gradient; 2: energy, gradient and Hessian.
+    ENERGY: energy only; GRADIENT: energy and gradient; HESSIAN: energy, gradient and Hessian.
     ``s3`` (N_SCRATCH, 3, 3), ``v3`` (N_SCRATCH, 3), ``grad`` (12,), ``sm`` (8, 3, 3) and
     ``vm`` (8, 3) are scratch space.
     """
@@ -384,8 +415,8 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
             g += 0.5 * (da[i, k + 1] + db[i, k + 1]) * c[i]
         gam[k] = g / l0
         energy += 0.5 * ks * l0 * gam[k] * gam[k]
-    if mode == 0:
-        return energy + magnetic_terms(ra, rb, mag, field, w, 0, ge, he, sm, vm)
+    if mode == ENERGY:
+        return energy + magnetic_terms(ra, rb, mag, field, w, ENERGY, ge, he, sm, vm)
 
     for i in range(12):
         ge[i] = 0.0
@@ -395,13 +426,33 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         tdir[i] = c[i] / clen
         ge[6 + i] += ea * eps * tdir[i]
         ge[i] -= ea * eps * tdir[i]
-    # Shear penalty: gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0), h/l0, (d^B x c)/(2 l0)).
-    cr = v3[6]
-    dk = v3[7]
-    if mode == 2:
+    if mode == HESSIAN:
         for i in range(12):
             for j in range(12):
                 he[i, j] = 0.0
+    _add_shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3)
+    jinv = s3[3]
+    ms = _add_bending_gradient(db, psi, mu, jinv, ge, v3)
+    if mode == GRADIENT:
+        return energy + magnetic_terms(ra, rb, mag, field, w, GRADIENT, ge, he, sm, vm)
+
+    _add_stretch_hessian(ea, l0, eps, clen, tdir, he)
+    hs = s3[5]
+    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
+    _add_bending_stiffness(db, hs, ms, he, s3)
+    return energy + magnetic_terms(ra, rb, mag, field, w, HESSIAN, ge, he, sm, vm)
+
+
+@njit(cache=True)
+def _add_shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3):
+    """Add the Kirchhoff shear penalty's gradient, and by ``mode`` its Hessian, to ``ge`` (12,)
+    and ``he`` (12, 12), from the nodal triads ``da``, ``db`` (3, 3), the chord ``c`` (3,) m
+    and the shear strains ``gam`` (2,). The gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0),
+    h/l0, (d^B x c)/(2 l0)), built in ``grad`` (12,); v3[6:8] are scratch."""
+    l0 = prop[P_LENGTH]
+    ks = prop[P_SHEAR]
+    cr = v3[6]
+    dk = v3[7]
     for k in range(2):
         sk = ks * l0 * gam[k]
         for i in range(3):
@@ -413,7 +464,7 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         _cross(dk, c, cr)
         for i in range(3):
             grad[3 + i] = 0.5 * cr[i] / l0
-        if mode == 2:
+        if mode == HESSIAN:
             _director_hessian(he, 3, dk, c, 0.5 * sk / l0)
             # d/dc of (a x d^A) . c / (2 l0) = -[d^A]x a / (2 l0): rows x_B (+), x_A (-).
             _add_skew_block(he, 6, 3, dk, -0.5 * sk / l0)
@@ -425,7 +476,7 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         _cross(dk, c, cr)
         for i in range(3):
             grad[9 + i] = 0.5 * cr[i] / l0
-        if mode == 2:
+        if mode == HESSIAN:
             _director_hessian(he, 9, dk, c, 0.5 * sk / l0)
             _add_skew_block(he, 6, 9, dk, -0.5 * sk / l0)
             _add_skew_block(he, 0, 9, dk, 0.5 * sk / l0)
@@ -437,8 +488,12 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         for i in range(12):
             ge[i] += sk * grad[i]
 
-    # Bending: moment at B is D_B Jr^-T(psi) mu, at A its opposite.
-    jinv = s3[3]
+
+@njit(cache=True)
+def _add_bending_gradient(db, psi, mu, jinv, ge, v3):
+    """Add the bending and twist moments to ``ge`` (12,): at B, m_s = D_B Jr^-T(psi) mu (N m),
+    at A its opposite. Fills ``jinv`` (3, 3) with Jr^-1(psi); returns m_s (v3[6]); v3[9] is
+    scratch."""
     jr_inv_into(psi, jinv)
     rho = v3[9]
     for i in range(3):
@@ -448,10 +503,13 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
         ge[9 + i] += ms[i]
         ge[3 + i] -= ms[i]
-    if mode == 1:
-        return energy + magnetic_terms(ra, rb, mag, field, w, 1, ge, he, sm, vm)
+    return ms
 
-    # Stretch Hessian.
+
+@njit(cache=True)
+def _add_stretch_hessian(ea, l0, eps, clen, tdir, he):
+    """Add the stretch Hessian (N/m) to the position blocks of ``he`` (12, 12): EA / l0 along
+    the chord direction ``tdir`` (3,), the axial force over ``clen`` (m) across it."""
     n_axial = ea * eps
     for i in range(3):
         for j in range(3):
@@ -462,9 +520,13 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
             he[6 + i, 6 + j] += kc
             he[i, 6 + j] -= kc
             he[6 + i, j] -= kc
-    hs = s3[5]
-    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
-    # K_s = D_B H D_B^T, then the spins: aa, bb: +K_s; ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2.
+
+
+@njit(cache=True)
+def _add_bending_stiffness(db, hs, ms, he, s3):
+    """Add the bending and twist Hessian to the rotation blocks of ``he`` (12, 12): K_s =
+    D_B H D_B^T from ``hs`` = H (3, 3), then the spins of the moment ``ms`` (3,): aa, bb: +K_s;
+    ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2. s3[7] is scratch."""
     tmp = s3[7]
     for i in range(3):
         for j in range(3):
@@ -478,7 +540,6 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
             he[9 + i, 3 + j] -= ksij
     _add_skew_block(he, 3, 9, ms, 0.5)
     _add_skew_block(he, 9, 3, ms, -0.5)
-    return energy + magnetic_terms(ra, rb, mag, field, w, 2, ge, he, sm, vm)
 
 
 @njit(cache=True, inline="always")
@@ -568,7 +629,7 @@ def _element_terms_turned(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he,
     e_mag, g_mag_a, g_mag_b, mab, mbb, pa, pb = _planar_magnetic(ra, rb, mag, field, w, sb, cb)
     energy = 0.5 * ea * l0 * eps * eps + 0.5 * ks * l0 * gam * gam
     energy += 0.5 * ei * dbeta * dbeta / l0 + e_mag
-    if mode == 0:
+    if mode == ENERGY:
         return energy
     n_ax = ea * eps
     tx = cx / clen
@@ -585,7 +646,7 @@ def _element_terms_turned(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he,
     ge[3] = -ge[0]
     ge[4] = -ge[1]
     ge[5] = sk * g_bb + m_bend + g_mag_b
-    if mode == 1:
+    if mode == GRADIENT:
         return energy
     for i in range(6):
         for j in range(6):
@@ -639,12 +700,13 @@ def assemble(x, r, rod, field, mode, grad, band, ws):
 
     ``x`` (n_nodes, 3) m and ``r`` (n_nodes, 3, 3) the state, ``rod`` a :data:`Rod`, ``field``
     (3,) T. ``band`` is lower-banded, shape (n, bw + 1); see banded.py. ``ws`` is the element
-    workspace from :func:`element_workspace`. ``mode``: 0 energy only, 1 and the gradient, 2
-    and the Hessian. ``rod.planar`` selects :func:`element_terms_planar`.
+    workspace from :func:`element_workspace`. ``mode``: ENERGY (the energy alone), GRADIENT
+    (and the gradient) or HESSIAN (and the Hessian). ``rod.planar`` selects
+    :func:`element_terms_planar`.
     """
-    if mode >= 1:
+    if mode >= GRADIENT:
         grad[:] = 0.0
-    if mode == 2:
+    if mode == HESSIAN:
         band[:, :] = 0.0
     # The element loops take the rod's arrays one by one (numba passes named tuples between
     # compiled functions more slowly than plain arguments).
@@ -676,14 +738,14 @@ def _equations6(a, b, dof):
 
 @njit(cache=True, inline="always")
 def _scatter(eq, mode, ge, he, grad, band):
-    """Add an element's vector ``ge`` and (mode 2) matrix ``he`` into ``grad`` and ``band``;
+    """Add an element's vector ``ge`` and (mode HESSIAN) matrix ``he`` into ``grad`` and ``band``;
     local entry p is equation ``eq[p]`` (:func:`_equations3`, :func:`_equations6`)."""
     for p in range(len(eq)):
         gp = eq[p]
         if gp < 0:
             continue
         grad[uintp(gp)] += ge[p]
-        if mode < 2:
+        if mode < HESSIAN:
             continue
         for q in range(len(eq)):
             gq = eq[q]
@@ -703,7 +765,7 @@ def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, ban
         total += element_terms_planar(
             x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he
         )
-        if mode > 0:
+        if mode >= GRADIENT:
             _scatter(_equations3(a, b, dof, PLANAR_COMPONENTS), mode, ge, he, grad, band)
     return total
 
@@ -720,14 +782,14 @@ def _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, ba
             x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, mode, ge, he, s3, v3,
             g12, sm, vm,
         )  # fmt: skip
-        if mode > 0:
+        if mode >= GRADIENT:
             _scatter(_equations6(a, b, dof), mode, ge, he, grad, band)
     return total
 
 
 @njit(cache=True)
 def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
-    """:func:`assemble` (mode 2) and :func:`magnetic_gradient` under ``d_field`` into
+    """:func:`assemble` (mode HESSIAN) and :func:`magnetic_gradient` under ``d_field`` into
     ``rate`` (n,), in one pass over the elements of a planar rod (which then share each
     element's relative rotation and its sine and cosine; the same floating-point results)."""
     if rod.chain:
@@ -735,10 +797,11 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
         grad[:] = 0.0
         band[:, :] = 0.0
         return assemble_chain(
-            r, rod.conn, rod.props, rod.mag, rod.dof, field, 3, grad, band, d_field, rate
+            r, rod.conn, rod.props, rod.mag, rod.dof, field, HESSIAN_AND_RATE, grad, band,
+            d_field, rate,
         )  # fmt: skip
     if not rod.planar:
-        energy = assemble(x, r, rod, field, 2, grad, band, ws)
+        energy = assemble(x, r, rod, field, HESSIAN, grad, band, ws)
         magnetic_gradient(r, rod, d_field, rate, ws)
         return energy
     grad[:] = 0.0
@@ -754,9 +817,10 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
         sb = math.sin(dbeta)
         cb = math.cos(dbeta)
         total += _element_terms_turned(
-            x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, 2, ge, he, dbeta, sb, cb
-        )
-        _scatter(_equations3(a, b, dof, PLANAR_COMPONENTS), 2, ge, he, grad, band)
+            x[a], x[b], r[a], r[b], frames[e], props[e], mag[e], field, HESSIAN, ge, he, dbeta,
+            sb, cb,
+        )  # fmt: skip
+        _scatter(_equations3(a, b, dof, PLANAR_COMPONENTS), HESSIAN, ge, he, grad, band)
         w = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
         _, g_a, g_b, _, _, _, _ = _planar_magnetic(r[a], r[b], mag[e], d_field, w, sb, cb)
         if dof[a, 4] >= 0:
@@ -778,8 +842,8 @@ def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, r
     positions so leaves the bending and magnetic energy of the rotations, whose Hessian is the
     exact Schur complement of the full planar tangent (positive definite exactly where that
     is): the same equilibria and stability, with a third of the unknowns and a tridiagonal
-    tangent. Mode 3 is mode 2 plus the magnetic gradient under ``d_field`` added into ``rate``
-    (sharing each element's trigonometry, as :func:`assemble_with_rate`).
+    tangent. Mode HESSIAN_AND_RATE is HESSIAN plus the magnetic gradient under ``d_field``
+    added into ``rate`` (sharing each element's trigonometry, as :func:`assemble_with_rate`).
     """
     total = 0.0
     for e in range(conn.shape[0]):
@@ -800,7 +864,7 @@ def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, r
             max_, maz, mbx, mbz, field[0], field[2], w, sb, cb
         )  # fmt: skip
         total += 0.5 * ei * dbeta * dbeta / l0 + e_mag
-        if mode == 0:
+        if mode == ENERGY:
             continue
         m_bend = ei * dbeta / l0
         ga = dof[a, 4]
@@ -809,7 +873,7 @@ def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, r
             grad[uintp(ga)] += g_a - m_bend
         if gb >= 0:
             grad[uintp(gb)] += g_b + m_bend
-        if mode == 1:
+        if mode == GRADIENT:
             continue
         c_aa, c_bb, c_ab = _planar_magnetic_correction_hessian(w, sb, cb, mab, mbb, pa, pb)
         if ga >= 0:
@@ -818,7 +882,7 @@ def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, r
             band[uintp(gb), 0] += w * mbb + ei / l0 + c_bb
         if ga >= 0 and gb >= 0:
             band[uintp(max(ga, gb)), uintp(abs(gb - ga))] += c_ab - ei / l0
-        if mode == 3:
+        if mode == HESSIAN_AND_RATE:
             _, d_a, d_b, _, _, _, _ = _planar_magnetic_of(
                 max_, maz, mbx, mbz, d_field[0], d_field[2], w, sb, cb
             )  # fmt: skip
@@ -887,7 +951,7 @@ def element_magnetic_gradient(r, rod, e, mag, field, ge, ws):
         ge[5] = g_b
         return
     he, sm, vm = ws[1], ws[5], ws[6]
-    magnetic_terms(r[a], r[b], mag, field, w, 1, ge, he, sm, vm)
+    magnetic_terms(r[a], r[b], mag, field, w, GRADIENT, ge, he, sm, vm)
 
 
 @njit(cache=True)
@@ -915,7 +979,7 @@ def magnetic_gradient(r, rod, field, grad, ws):
         return
     for e in range(conn.shape[0]):
         element_magnetic_gradient(r, rod, e, rod.mag[e], field, ge, ws)
-        _scatter(_equations6(conn[e, 0], conn[e, 1], dof), 1, ge, ws[1], grad, ws[1])
+        _scatter(_equations6(conn[e, 0], conn[e, 1], dof), GRADIENT, ge, ws[1], grad, ws[1])
 
 
 @njit(cache=True, inline="always")
@@ -981,7 +1045,6 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b = rod.conn[e, 1]
     frames, props = rod.frames, rod.props
     l0 = props[e, P_LENGTH]
-    ks = props[e, P_SHEAR]
     w = 0.5 * props[e, P_AREA] * l0
     s2 = frames[e, 1, 1]  # d2 = s2 y at both nodes
     t1x, t1z, t3x, t3z = frames[e, 0, 0], frames[e, 2, 0], frames[e, 0, 2], frames[e, 2, 2]
@@ -996,17 +1059,35 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b3z = b20 * t3x + b22 * t3z
     cx = x[b, 0] - x[a, 0]
     cz = x[b, 2] - x[a, 2]
-    clen = math.sqrt(cx * cx + cz * cz)
     ho[:, :] = 0.0
+    ea, ks = props[e, P_EA], props[e, P_SHEAR]
+    _add_out_of_plane_stretch_and_shear(l0, ea, ks, s2, cx, cz, a3x, a3z, b3x, b3z, rod.chain, ho)
+    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+    phi = s2 * math.atan2(sb, cb)
+    gj, ei2, ei3 = props[e, P_GJ], props[e, P_EI2], props[e, P_EI3]
+    _add_out_of_plane_bending(l0, gj, ei2, ei3, s2, phi, b1x, b1z, b3x, b3z, ho)
+    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
+    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
+    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
+    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
+
+
+@njit(cache=True)
+def _add_out_of_plane_stretch_and_shear(l0, ea, ks, s2, cx, cz, a3x, a3z, b3x, b3z, chain, ho):
+    """Add the stretch and shear terms of :func:`element_out_of_plane_hessian` to ``ho``
+    (6, 6), from the element's length ``l0`` (m), EA (N) and shear penalty ``ks`` (N), d2 =
+    ``s2`` y, the chord (``cx``, 0, ``cz``) m and the x-z components of the thickness directors
+    d3 at A and B; ``chain`` leaves out the width-wise shear's term."""
+    clen = math.sqrt(cx * cx + cz * cz)
     # Stretch: the axial force's geometric stiffness across the plane, N / |c|.
-    kn = props[e, P_EA] * (clen / l0 - 1.0) / clen
+    kn = ea * (clen / l0 - 1.0) / clen
     ho[0, 0] += kn
     ho[3, 3] += kn
     ho[0, 3] -= kn
     ho[3, 0] -= kn
     # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
     grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
-    for i in range(0 if rod.chain else 6):
+    for i in range(0 if chain else 6):
         gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
         for j in range(6):
             gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
@@ -1024,17 +1105,22 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
             ho[o, row] += sign * t * dz
             ho[row, o + 1] -= sign * t * dx
             ho[o + 1, row] -= sign * t * dx
-    # Bending and twist. With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
+
+
+@njit(cache=True)
+def _add_out_of_plane_bending(l0, gj, ei2, ei3, s2, phi, b1x, b1z, b3x, b3z, ho):
+    """Add the bending and twist terms of :func:`element_out_of_plane_hessian` to ``ho``
+    (6, 6), from the element's length ``l0`` (m) and stiffnesses GJ, EI2, EI3 (N m^2),
+    d2 = ``s2`` y, psi = (0, ``phi``, 0) (rad) and the x-z components of the directors d1
+    and d3 at B."""
+    # With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
     # q = 1 - c phi^2, and mu = (0, m, 0), the Hessian of _bending_hessian on the local axes
     # d1 and d3 is [[h11, h13], [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
-    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
-    dbeta = math.atan2(sb, cb)
-    phi = s2 * dbeta
     cc, _ = jr_inv_coefficients(abs(phi))
     q = 1.0 - cc * phi * phi
-    c_twist = props[e, P_GJ] / l0
-    c_thick = props[e, P_EI3] / l0
-    m = props[e, P_EI2] * phi / l0
+    c_twist = gj / l0
+    c_thick = ei3 / l0
+    m = ei2 * phi / l0
     spin = (q * cc - 0.25) * phi * m
     h11 = q * q * c_twist + 0.25 * phi * phi * c_thick + spin
     h33 = 0.25 * phi * phi * c_twist + q * q * c_thick + spin
@@ -1053,10 +1139,6 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     ho[5, 1] += 0.5 * m_y
     ho[2, 4] -= 0.5 * m_y
     ho[4, 2] -= 0.5 * m_y
-    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
-    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
-    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
-    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
 
 
 @njit(cache=True, inline="always")
@@ -1130,7 +1212,7 @@ def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, grad):
         b = conn[e, 1]
         element_out_of_plane_hessian(x, r, rod_out, e, field, ho)
         eq = _equations3(a, b, rod_out.dof, OUT_OF_PLANE_COMPONENTS)
-        _scatter(eq, 2, zero6, ho, grad, band)
+        _scatter(eq, HESSIAN, zero6, ho, grad, band)
 
 
 @njit(cache=True, inline="always")
@@ -1179,11 +1261,11 @@ def design_sensitivities(x, r, rod, field, lam, out_mag, out_field, out_stiffnes
             out_field[j] += _local_dot(lam, a, b, dof, planar, ge)
         if planar:
             element_terms_planar(
-                x[a], x[b], r[a], r[b], rod.frames[e], rod.props[e], no_mag, field, 1, ge, he
+                x[a], x[b], r[a], r[b], rod.frames[e], rod.props[e], no_mag, field, GRADIENT, ge, he
             )
         else:
             element_terms(
-                x[a], x[b], r[a], r[b], rod.frames[e], rod.props[e], no_mag, field, 1, ge, he,
-                s3, v3, g12, sm, vm,
+                x[a], x[b], r[a], r[b], rod.frames[e], rod.props[e], no_mag, field, GRADIENT,
+                ge, he, s3, v3, g12, sm, vm,
             )  # fmt: skip
         out_stiffness[e] += _local_dot(lam, a, b, dof, planar, ge)
