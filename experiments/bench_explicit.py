@@ -6,12 +6,22 @@ the static-to-explicit speed ratio, measured in the same run, both on one core. 
 best of 15 timed batches (one explicit solve, or 200 static solves, per batch); compilation is
 excluded (one warm-up solve each).
 
-    python -m experiments.bench_explicit
+With ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``) it instead times
+the same kernels in both checkouts, alternating: the explicit solver with the paper's element
+and with the rod model's (``element="rod"``, the 3-D element gradient), each 0.2 s of simulated
+time, and the static solver in 3-D (``symmetry="none"``, the 3-D element Hessian). One live
+process per checkout takes turns at short bursts, the order swapped every round, so both see
+the same swings of a shared host; it prints the best burst of each and the ratio.
+
+    python -m experiments.bench_explicit [--base DIR [--rounds 30]]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
 
 import numba
 import numpy as np
@@ -21,9 +31,83 @@ from experiments.bench_static import per_call
 from experiments.cases import table3_pso
 from hmenv.physics.explicit import solve_explicit
 
+#: What each checkout's worker times, one burst per line read ("job repeats"); it answers with
+#: the time per call (s). It runs on the code of either checkout: the options object is passed
+#: positionally, which both the old and the new solve_explicit take.
+_BURST_WORKER = """
+import sys, time
+import numba
+import hmenv
+from experiments.cases import table3_pso
+from hmenv.physics.explicit import ExplicitOptions, solve_explicit
+numba.set_num_threads(1)
+beam, design = table3_pso()
+paper = ExplicitOptions(duration=0.2)
+rod = ExplicitOptions(duration=0.2, element="rod")
+jobs = {
+    "paper": lambda: solve_explicit(beam, design, paper, record_path=False),
+    "rod": lambda: solve_explicit(beam, design, rod, record_path=False),
+    "static-3d": lambda: hmenv.simulate(beam, design, symmetry="none", record_path=False),
+}
+warm = set()
+for line in sys.stdin:
+    name, repeats = line.split()
+    if name not in warm:
+        jobs[name]()
+        warm.add(name)
+    t0 = time.perf_counter()
+    for _ in range(int(repeats)):
+        jobs[name]()
+    print((time.perf_counter() - t0) / int(repeats), flush=True)
+"""
+#: (job, calls per burst, what it measures).
+_BURSTS = (
+    ("paper", 2, "explicit, paper's element, 0.2 s (20,000 time steps x 20 elements)"),
+    ("rod", 1, "explicit, rod model's element, 0.2 s (20,000 time steps x 20 elements)"),
+    ("static-3d", 20, "static, Table 3 PSO in 3-D (symmetry='none')"),
+)
+
+
+def alternate_bursts(base, rounds):
+    """The :data:`_BURSTS` in ``base`` and in this checkout, taking turns (order swapped every
+    round); prints the best of ``rounds`` bursts of each and the ratio before / after."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    workers = {}
+    for label, checkout in (("before", base), ("after", here)):
+        env = dict(os.environ, PYTHONPATH=checkout, NUMBA_NUM_THREADS="1")
+        workers[label] = subprocess.Popen(
+            [sys.executable, "-c", _BURST_WORKER], cwd=checkout, env=env, text=True,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        )  # fmt: skip
+    best = {(label, job): np.inf for label in workers for job, _, _ in _BURSTS}
+    try:
+        for r in range(rounds):
+            for job, repeats, _ in _BURSTS:
+                for label in ("before", "after") if r % 2 == 0 else ("after", "before"):
+                    worker = workers[label]
+                    worker.stdin.write(f"{job} {repeats}\n")
+                    worker.stdin.flush()
+                    best[label, job] = min(best[label, job], float(worker.stdout.readline()))
+    finally:
+        for worker in workers.values():
+            worker.stdin.close()
+            worker.wait()
+    for job, _, what in _BURSTS:
+        b, a = best["before", job], best["after", job]
+        print(
+            f"{what}, best of {rounds} bursts: before {1e3 * b:.3f} ms, after {1e3 * a:.3f} ms "
+            f"per solve ({b / a:.3f}x)"
+        )
+
 
 def main():
-    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", metavar="DIR", help="time against the checkout DIR")
+    parser.add_argument("--rounds", type=int, default=30, help="with --base: bursts per job")
+    args = parser.parse_args()
+    if args.base:
+        alternate_bursts(args.base, args.rounds)
+        return
     numba.set_num_threads(1)
     beam, design = table3_pso()
     res = solve_explicit(beam, design, record_path=False)

@@ -19,7 +19,12 @@ from scipy.optimize import brentq
 
 import hmenv
 from hmenv.design import Design
-from hmenv.physics.explicit import critical_time_step, solve_explicit, solve_explicit_batch
+from hmenv.physics.explicit import (
+    ExplicitOptions,
+    critical_time_step,
+    solve_explicit,
+    solve_explicit_batch,
+)
 from hmenv.physics.rotations import exp_map
 from hmenv.structure import Beam
 
@@ -180,7 +185,8 @@ def test_elastica_error_falls_with_element_count():
         design = Design(
             np.tile([M_MAX, 0, 0], (n_el, 1)), [[0, 0, 5.0 * ei / (area * M_MAX * L**2)]]
         )
-        tip = solve_explicit(beam, design, time_step=dt, record_path=False).nodes[0, -1] / L
+        res = solve_explicit(beam, design, ExplicitOptions(time_step=dt), record_path=False)
+        tip = res.nodes[0, -1] / L
         errors.append(np.hypot(tip[0] - 0.61237, tip[2] - 0.71379))
     assert errors[0] < 2e-3
     assert errors[1] < errors[0] / 3.0
@@ -202,7 +208,7 @@ def test_table3_pso_mesh_convergence_against_the_planar_ode():
         beam = cantilever(n_el)
         ei, area = section(beam)
         design = published_design("table3-pso", n_el)
-        res = solve_explicit(beam, design, time_step=dt, record_path=False)
+        res = solve_explicit(beam, design, ExplicitOptions(time_step=dt), record_path=False)
         mag = np.array(TABLE3_PSO[0]) * 1e3
         theta = np.deg2rad(TABLE3_PSO[1])
         ref = planar_reference(mag, theta, TABLE3_FIELD[0], ei, area, n_el + 1, tip_angle(res))
@@ -218,9 +224,9 @@ def test_frame_invariance_in_3d():
     fields = np.array([[0.01, 0.02, -0.015]])
     q = exp_map([0.3, -1.1, 0.7])
     turned = beam.moved(q)
-    kw = dict(duration=1.0, record_path=False)
-    a = solve_explicit(beam, Design(mag, fields), **kw)
-    b = solve_explicit(turned, Design(mag @ q.T, fields @ q.T), **kw)
+    opts = ExplicitOptions(duration=1.0)
+    a = solve_explicit(beam, Design(mag, fields), opts, record_path=False)
+    b = solve_explicit(turned, Design(mag @ q.T, fields @ q.T), opts, record_path=False)
     assert a.converged.all() and b.converged.all()
     assert np.abs(a.nodes[0, -1, 1]) > 0.02 * L  # really out of plane
     np.testing.assert_allclose(b.nodes[0], a.nodes[0] @ q.T, atol=1e-10 * L)
@@ -263,7 +269,7 @@ def test_a_3d_load_cycle_returns_to_straight_up_to_the_paper_elements_drift(elem
     beam = cantilever(thickness=0.5e-3)
     mag = np.random.default_rng(1).normal(size=(N_EL, 3)) * 80e3
     design = Design(mag, [[0.01, 0.02, -0.015], [0, 0, 0]])
-    res = solve_explicit(beam, design, element=element, record_path=False)
+    res = solve_explicit(beam, design, ExplicitOptions(element=element), record_path=False)
     assert res.converged.all()
     drift = np.abs(res.nodes[1] - beam.nodes).max() / L
     assert drift < (2e-6 if element == "rod" else 2e-3)
@@ -273,7 +279,7 @@ def test_a_3d_load_cycle_returns_to_straight_up_to_the_paper_elements_drift(elem
 
 def test_the_path_follows_the_ramp(beam):
     design = published_design("sine-ga")
-    res = solve_explicit(beam, design, duration=0.4, record_every=2e-3)
+    res = solve_explicit(beam, design, ExplicitOptions(duration=0.4, record_every=2e-3))
     path = res.path
     assert path.n_frames == 2 * 200
     np.testing.assert_allclose(path.time, np.arange(1, 401) * 2e-3, rtol=1e-12)
@@ -307,17 +313,18 @@ def test_paper_damping_read_as_absolute_does_not_settle(beam, table3):
     # f = zeta v with zeta = 20 N s/m on a real mass is ~1e7 times critical: a gradient flow
     # that barely moves in 2 s. The mass-proportional reading settles (fixture).
     design, settled = table3
-    res = solve_explicit(beam, design, damping_model="absolute", duration=0.2, record_path=False)
+    absolute = ExplicitOptions(damping_model="absolute", duration=0.2)
+    res = solve_explicit(beam, design, absolute, record_path=False)
     assert settled.converged.all()
     assert not res.converged.any() and "residual" in res.reason[0]
 
 
 def test_batch_matches_single_solves(beam):
     designs = random_hybrid_designs(3, seed=5)
-    kw = dict(duration=0.2)
-    batch = solve_explicit_batch(beam, designs, **kw)
+    opts = ExplicitOptions(duration=0.2)
+    batch = solve_explicit_batch(beam, designs, opts)
     for k, d in enumerate(designs):
-        single = solve_explicit(beam, d, record_path=False, **kw)
+        single = solve_explicit(beam, d, opts, record_path=False)
         np.testing.assert_array_equal(batch.nodes[k], single.nodes)
         np.testing.assert_array_equal(batch.converged[k], single.converged)
 
@@ -330,9 +337,10 @@ def test_time_step_above_the_critical_one_raises(beam, table3):
     dt_crit = critical_time_step(beam, design)
     assert 1.5e-5 < dt_crit < 2.5e-5  # the paper's 1e-5 s is stable at 2000 kg/m^3
     with pytest.raises(ValueError, match="time_step") as info:
-        solve_explicit(beam, design, time_step=1.05 * dt_crit)
+        solve_explicit(beam, design, ExplicitOptions(time_step=1.05 * dt_crit))
     assert f"{dt_crit:.3g}" in str(info.value)
-    ok = solve_explicit(beam, design, time_step=dt_crit, duration=0.1, record_path=False)
+    opts = ExplicitOptions(time_step=dt_crit, duration=0.1)
+    ok = solve_explicit(beam, design, opts, record_path=False)
     assert np.isfinite(ok.nodes).all() and ok.residual[0] < 1.0
     # Lighter beams need smaller steps.
     assert critical_time_step(beam, design, density=500.0) < dt_crit
@@ -340,28 +348,27 @@ def test_time_step_above_the_critical_one_raises(beam, table3):
 
 @pytest.mark.parametrize("name", ["duration", "time_step", "damping", "density", "record_every"])
 @pytest.mark.parametrize("value", [0.0, -1.0, np.nan, np.inf, "x"])
-def test_bad_keywords_raise_naming_the_argument(beam, table3, name, value):
+def test_bad_options_raise_naming_the_argument(beam, table3, name, value):
     design, _ = table3
     with pytest.raises(ValueError, match=name):
-        solve_explicit(beam, design, **{name: value})
+        solve_explicit(beam, design, ExplicitOptions(**{name: value}))
 
 
 def test_bad_choices_raise(beam, table3):
     design, _ = table3
     with pytest.raises(ValueError, match="damping_model"):
-        solve_explicit(beam, design, damping_model="viscous")
+        solve_explicit(beam, design, ExplicitOptions(damping_model="viscous"))
     with pytest.raises(ValueError, match="magnetization"):
         solve_explicit(cantilever(10), design)
     with pytest.raises(ValueError, match="duration"):
-        solve_explicit(beam, design, duration=1e-5)
+        solve_explicit(beam, design, ExplicitOptions(duration=1e-5))
 
 
 def test_a_blow_up_returns_the_last_finite_state(beam):
     # -10 T along M with Eq. 13's axial force: a compressive stress above E collapses elements.
     design = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[-10.0, 0, 0], [0.01, 0, 0]])
-    res = solve_explicit(
-        beam, design, axial_magnetic_force=True, element="paper", density=5000.0, duration=0.2
-    )
+    opts = ExplicitOptions(axial_magnetic_force=True, element="paper", density=5000.0, duration=0.2)
+    res = solve_explicit(beam, design, opts)
     assert not res.converged.any() and not res.stable.any()
     assert "non-finite" in res.reason[0] and "not run" in res.reason[1]
     assert np.isfinite(res.nodes).all() and np.isfinite(res.rotations).all()
@@ -395,7 +402,7 @@ def agreement_designs():
 def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name, element):
     # "auto" takes the paper's element here (planar problems); "rod" the rod model's forces.
     design = agreement_designs()[name]
-    expl = solve_explicit(beam, design, element=element, record_path=False)
+    expl = solve_explicit(beam, design, ExplicitOptions(element=element), record_path=False)
     stat = static(beam, design)
     assert expl.converged.all() and stat.converged.all()
     assert (mean_distance(expl.nodes, stat.nodes) / L < 2e-3).all()
@@ -438,23 +445,23 @@ def test_simulate_dispatches_to_the_explicit_solver(beam, static):
     import hmenv
 
     design = published_design("table3-pso")
-    res = hmenv.simulate(beam, design, solver="explicit", duration=0.2, record_path=False)
+    opts = ExplicitOptions(duration=0.2)
+    res = hmenv.simulate(beam, design, solver="explicit", options=opts, record_path=False)
     assert res.solver == "explicit" and res.path is None
     np.testing.assert_array_equal(res.iterations, [20_000])
 
 
-def test_explicit_options_are_one_dataclass_taken_whole_or_by_keyword(beam):
-    from hmenv.physics.explicit import ExplicitOptions
-
+def test_explicit_options_are_one_dataclass_and_loose_keywords_are_refused(beam):
     design = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[0, 0, 0.01]])
     opts = ExplicitOptions(duration=0.2, damping=40.0)
     by_object = solve_explicit(beam, design, opts, record_path=False)
-    by_keyword = solve_explicit(beam, design, duration=0.2, damping=40.0, record_path=False)
-    np.testing.assert_array_equal(by_object.nodes, by_keyword.nodes)
-    with pytest.raises(
-        ValueError, match=r"options: unknown explicit solver option\(s\) \['dampng'\]"
-    ):
-        solve_explicit(beam, design, dampng=40.0)
+    np.testing.assert_array_equal(by_object.iterations, [20_000])
+    with pytest.raises(TypeError, match="damping"):
+        solve_explicit(beam, design, damping=40.0)
+    with pytest.raises(ValueError, match="options: expected ExplicitOptions, got dict"):
+        solve_explicit(beam, design, {"damping": 40.0})
+    with pytest.raises(TypeError, match="dampng"):
+        ExplicitOptions(dampng=40.0)
     with pytest.raises(ValueError, match="damping: must be positive"):
         ExplicitOptions(damping=-1.0)
     with pytest.raises(ValueError, match="damping_model"):

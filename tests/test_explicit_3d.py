@@ -18,7 +18,7 @@ from scipy.linalg import eigh
 
 import hmenv
 from hmenv.paper import PUBLISHED_DESIGNS
-from hmenv.physics.explicit import _lumped, critical_time_step, solve_explicit
+from hmenv.physics.explicit import ExplicitOptions, _lumped, critical_time_step, solve_explicit
 from hmenv.physics.static import tangent_stiffness
 
 #: y -> -y: the mirror image in the x-z plane.
@@ -55,14 +55,14 @@ def twisted(task, amplitude=0.5, scale=1.0):
 def test_a_genuinely_3d_design_settles_on_the_static_equilibrium(table3):
     design = twisted(table3)
     static = hmenv.simulate(table3.structure, design, symmetry="none", record_path=False)
-    dynamic = solve_explicit(table3.structure, design, duration=4.0, record_path=False)
+    four_seconds = ExplicitOptions(duration=4.0)
+    dynamic = solve_explicit(table3.structure, design, four_seconds, record_path=False)
     assert static.converged.all() and dynamic.converged.all()
     assert np.abs(static.nodes[0, -1, 1]) > 0.5 * table3.length  # far out of the plane
     assert mean_distance(dynamic.nodes, static.nodes, table3.length).max() < 1e-6
     # The paper's incremental element keeps its path-dependent error in 3-D (was the cause).
-    paper = solve_explicit(
-        table3.structure, design, duration=4.0, element="paper", record_path=False
-    )
+    paper_element = ExplicitOptions(duration=4.0, element="paper")
+    paper = solve_explicit(table3.structure, design, paper_element, record_path=False)
     assert mean_distance(paper.nodes, static.nodes, table3.length).max() > 0.05
 
 
@@ -111,10 +111,10 @@ def test_explicit_lands_on_the_static_default_where_the_plane_is_left(name):
     task, design = left_plane_designs()[name]
     static = hmenv.simulate(task.structure, design, record_path=False)
     assert static.left_plane.any()
+    imperfect_field = ExplicitOptions(imperfection=1e-4, duration=4.0)
     dynamic = hmenv.simulate(
-        task.structure, design, solver="explicit", imperfection=1e-4, duration=4.0,
-        record_path=False,
-    )  # fmt: skip
+        task.structure, design, solver="explicit", options=imperfect_field, record_path=False
+    )
     assert dynamic.converged.all() and dynamic.left_plane.any()
     dist = np.minimum(
         mean_distance(dynamic.nodes, static.nodes, task.length),
@@ -146,10 +146,10 @@ def check_stalled(record, duration):
     static = hmenv.simulate(
         structure, imperfect(design, 1e-4), symmetry=symmetry, record_path=False
     )
+    imperfect_field = ExplicitOptions(imperfection=1e-4, duration=duration)
     dynamic = hmenv.simulate(
-        structure, design, solver="explicit", imperfection=1e-4, duration=duration,
-        record_path=False,
-    )  # fmt: skip
+        structure, design, solver="explicit", options=imperfect_field, record_path=False
+    )
     assert static.converged.all() and dynamic.converged.all()
     assert np.abs(static.nodes - dynamic.nodes).max() < 1e-2 * length
 
@@ -168,6 +168,6 @@ def test_formerly_stalled_robots_agree_with_damped_dynamics(index):
 def test_the_axial_magnetic_force_belongs_to_the_paper_element(table3):
     design = twisted(table3)
     with pytest.raises(ValueError, match="axial_magnetic_force"):
-        solve_explicit(table3.structure, design, axial_magnetic_force=True)
+        solve_explicit(table3.structure, design, ExplicitOptions(axial_magnetic_force=True))
     with pytest.raises(ValueError, match="element"):
-        solve_explicit(table3.structure, design, element="beam")
+        solve_explicit(table3.structure, design, ExplicitOptions(element="beam"))

@@ -7,6 +7,7 @@ import pytest
 from helpers import LENGTH, hybrid_magnetization, published_design
 
 import hmenv
+from hmenv.physics import ExplicitOptions, StaticOptions
 from hmenv.physics.static import tangent_stiffness
 
 
@@ -64,15 +65,47 @@ def test_a_design_that_does_not_fit_the_structure_is_refused(beam):
     with pytest.raises(ValueError, match="solver"):
         hmenv.simulate(beam, _design(), solver="implicit")
     with pytest.raises(ValueError, match="tolerance"):
-        hmenv.simulate(beam, _design(), tolerance=-1.0)
+        hmenv.simulate(beam, _design(), options=StaticOptions(tolerance=-1.0))
     with pytest.raises(ValueError, match="symmetry"):
         hmenv.simulate(beam, _design(), symmetry="mirror")
+
+
+def test_solver_options_are_one_typed_object_not_loose_keywords(beam):
+    design = _design()
+    with pytest.raises(TypeError, match="tolerance"):
+        hmenv.simulate(beam, design, tolerance=1e-8)
+    with pytest.raises(TypeError, match="duration"):
+        hmenv.simulate(beam, design, solver="explicit", duration=0.2)
+    with pytest.raises(TypeError, match="tolerance"):
+        hmenv.simulate_batch(beam, [design], tolerance=1e-8)
+    with pytest.raises(TypeError):
+        hmenv.simulate(beam, design, "static", False)  # record_path is keyword-only
+    with pytest.raises(ValueError, match="options: solver 'static' takes StaticOptions or None"):
+        hmenv.simulate(beam, design, options=ExplicitOptions())
+    with pytest.raises(ValueError, match="options: solver 'explicit' takes ExplicitOptions"):
+        hmenv.simulate(beam, design, solver="explicit", options=StaticOptions())
+    with pytest.raises(ValueError, match="options: .* got dict"):
+        hmenv.simulate(beam, design, options={"tolerance": 1e-8})
+    with pytest.raises(ValueError, match="options: solver 'explicit'"):
+        hmenv.simulate_batch(beam, [design], solver="explicit", options=StaticOptions())
+    with pytest.raises(ValueError, match="options: solver 'static'"):
+        hmenv.simulate_batch(beam, [design], options=ExplicitOptions())
+    with pytest.raises(ValueError, match="max_path_frames"):
+        hmenv.simulate(beam, design, solver="explicit", max_path_frames=10)
+
+
+def test_the_typed_keywords_reach_the_static_solver(beam):
+    fields = [[0, 0, 5e-3], [0, 0, -5e-3]]
+    assert hmenv.simulate(beam, _design(fields)).path.n_frames > 3
+    assert hmenv.simulate(beam, _design(fields), max_path_frames=3).path.n_frames == 3
+    planar = hmenv.simulate(beam, _design(fields), symmetry="planar", record_path=False)
+    assert planar.path is None and planar.converged.all()
 
 
 def test_a_failed_solve_reports_why_and_returns_finite_nodes(beam):
     mag = published_design("table3-pso").magnetization
     design = hmenv.Design(mag, [[0.03, 0, 0], [0.0, 0, 0]])
-    res = hmenv.simulate(beam, design, max_total_iterations=3)
+    res = hmenv.simulate(beam, design, options=StaticOptions(max_total_iterations=3))
     assert not res.converged.any()
     assert "iteration limit" in res.reason[0]
     assert "earlier field step failed" in res.reason[1]
@@ -179,4 +212,4 @@ def test_simulate_batch_takes_stacked_arrays_as_it_takes_designs():
 def test_bad_static_options_raise_value_errors_naming_them(beam, options, name):
     design = hmenv.Design(np.zeros((beam.n_elements, 3)), [[0.0, 0.0, 0.01]])
     with pytest.raises(ValueError, match=name):
-        hmenv.simulate(beam, design, options=options)
+        hmenv.simulate(beam, design, options=StaticOptions(**options))

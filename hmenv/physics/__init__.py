@@ -1,6 +1,16 @@
 """The forward model: numba kernels at the bottom, thin Python above."""
 
+from .explicit import ExplicitOptions
 from .result import BatchResult, Path, SimulationResult
 from .simulate import simulate, simulate_batch
+from .static import StaticOptions
 
-__all__ = ["BatchResult", "Path", "SimulationResult", "simulate", "simulate_batch"]
+__all__ = [
+    "BatchResult",
+    "ExplicitOptions",
+    "Path",
+    "SimulationResult",
+    "StaticOptions",
+    "simulate",
+    "simulate_batch",
+]

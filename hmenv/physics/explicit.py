@@ -1,77 +1,19 @@
 """The paper's explicit solver (Appendix A): damped rod dynamics by central differences.
 
-Each field step is a damped dynamic run of ``duration`` seconds: the field ramps linearly from
-the previous step's field (zero before step 0) over the first half and is held over the second,
-starting from the state the previous step ended in. What counts is the state at the end.
-
-Choices the paper leaves open (all keyword arguments of :func:`solve_explicit`):
-
-* **Damping.** The paper writes ``f_dmp = zeta x'``, ``m_dmp = zeta theta'`` with zeta = 20.
-  Read as an absolute coefficient (N s/m) on the paper's beam at a real density (nodes of
-  1.3e-6 kg), zeta / m = 1.5e7 1/s: the motion becomes a gradient flow whose first bending
-  mode relaxes with a time constant of about 4000 s, and 2 s barely move the beam. Read as
-  mass-proportional damping, ``f_dmp = zeta m x'`` and
-  ``m_dmp = zeta J omega`` with zeta in 1/s, every mode decays as exp(-zeta t / 2); the
-  paper's beam has damping ratio 0.16 on its first bending mode (61.7 rad/s at 2000 kg/m^3)
-  and the 1 s hold shrinks any transient by exp(-10) ~ 5e-5. That is the default
-  (``damping_model="mass"``); ``"absolute"`` keeps the literal reading. Damping uses central
-  velocities, so it never limits the time step.
-* **Density** (default 2000 kg/m^3): a silicone matrix (about 1070 kg/m^3) carrying the
-  paper's 22 vol% of NdFeB (7600 kg/m^3, |M| = 114 of 513 kA/m) weighs about 2500 kg/m^3;
-  2000 kg/m^3 keeps the paper's time step at half the stability limit of its beam. Mass is a
-  numerical parameter: it changes the path, not the equilibrium. Nodes carry lumped mass
-  rho A l0 / 2 and rotary inertia (rho l0 / 2) diag(I2 + I3, I2, I3) (element axes) from each
-  element. An element of a rigid body (``Structure.rigidity`` f > 1: stiffness times f) gets
-  density f rho, so its frequencies, and the critical time step, are unchanged.
-* **Magnetic loads** (``element="paper"``). Each element gives each of its two nodes the
-  couple (A l0 / 2) (R_i M) x B (R_i that node's rotation): the trapezoidal rule. (The rod
-  model adds the rule's O(h^2) end correction; on the paper's cases the two differ by < 1e-3 L
-  at 20 elements, and the difference falls as h^2.) The small axial force of Eq. 13 (first
-  line), -A B1 M1 along d1, is off unless ``axial_magnetic_force=True``.
-* **Residual.** At the end of each step: the largest out-of-balance force on a free node over
-  EI / l0^2 and the largest moment over EI / l0 (whichever is larger), with l0 the mean
-  element length and EI the node's own bending scale: the largest, over the node's elements,
-  of the element's smaller bending stiffness (one value for a uniform beam). A rigid body's
-  nodes are thus measured against its own stiffness, where the round-off of its large
-  internal forces would otherwise read as an out-of-balance. Inertia and damping are
-  not counted, so a residual near zero means static equilibrium.
-* **Stability.** A damped central-difference step on a free node settles only at a stable
-  equilibrium, so ``stable`` is ``converged``. (A perfectly symmetric state, such as a
-  straight beam under an exactly antiparallel field, can rest on an unstable branch: no
-  perturbation is ever created.)
-* **Jumps.** A step ``jumped`` when the largest kinetic energy during it exceeds
-  ``jump_energy`` times the magnetic energy scale sum_e A l0 |M_e| |B| (|B| the larger of the
-  step's start and end fields). A snap-through releases a fixed fraction of the magnetic
-  energy whatever the ramp rate; a quasi-static ramp's kinetic energy falls as 1 / ramp
-  time^2. With the paper's 2 s steps the paper's designs and random hybrid designs stay below
-  2e-3, steep but continuous passages (a field reversed onto M with a 5 degree tilt, 30 to 100
-  mT) near 5e-3, a snap off a vanishing branch near 0.16; the default threshold is 0.02.
-  Much shorter steps can flag fast continuous passages. At a snap the solver follows the
-  damped dynamic path and lands on whichever stable branch the motion settles on.
-
-Internal forces (``element``). The paper's co-rotational element (Eq. 18-26, ``"paper"``)
-updates its triad and its local forces incrementally: it adds up rotation increments, which
-commute only about a fixed axis. Planar paths, such as all of the paper's beam cases, are
-exact. A 3-D path leaves a path-dependent error: the element triads drift in twist against
-their nodes (0.2 to 0.3 rad on a bent and twisted table3 beam at 30 mT, local moments off by
-their own size), so 3-D equilibria land 2 to 45 % of L from the static solver's, whatever the
-ramp time and the imperfection. ``"rod"`` takes the forces from the rod model's
-energy (``kernels.element_terms``: bending and twist through log(D_A^T D_B), stretch, the
-Kirchhoff shear penalty, the magnetic potential with its end correction), a function of the
-state alone. The dynamics is then that of the discrete rod the static solver solves, and the
-state it settles in is one of the static solver's equilibria, picked by damped dynamics: on
-3-D designs the two agree to 1e-12 L, in the plane the two elements to < 2e-3 L (20
-elements). The default, ``"auto"``, takes ``"paper"`` where the problem is symmetric about the
-x-z plane (``static.is_planar``, no ``imperfection``: the motion stays in the plane, where the
-paper's element is exact and about 8 times cheaper per time step) and ``"rod"`` otherwise.
+:func:`solve_explicit` runs each field step of a design as a damped dynamic run and returns the
+state it ends in; :class:`ExplicitOptions` holds the solver's settings, and
+:func:`critical_time_step` the largest stable time step. The compiled time loop is in
+``explicit_kernels``. The scheme, and the choices the paper leaves open (damping, density,
+magnetic loads, residual, stability, jumps, internal forces), are described in docs/model.md,
+section "The explicit scheme".
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import os
+from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -90,7 +32,7 @@ PAPER_TIME_STEP = 1e-5
 
 #: kg/m^3, default mass density.
 DEFAULT_DENSITY = 2000.0
-#: Residual (see module docstring) below which a step counts as converged.
+#: Residual (docs/model.md, "The explicit scheme") below which a step counts as converged.
 DEFAULT_TOLERANCE = 1e-6
 #: Default threshold on (largest kinetic energy / magnetic energy scale) for ``jumped``.
 DEFAULT_JUMP_ENERGY = 0.02
@@ -206,18 +148,19 @@ class ExplicitOptions:
             :func:`critical_time_step`, with a logged warning; a time step given above the
             limit raises ValueError.
         damping: zeta (paper: 20); 1/s for ``damping_model="mass"`` (f = zeta m v), N s/m
-            and N m s for ``"absolute"`` (f = zeta v, m = zeta omega). See the module docstring.
+            and N m s for ``"absolute"`` (f = zeta v, m = zeta omega); see docs/model.md,
+            "The explicit scheme".
         density: kg/m^3 of the lumped mass and rotary inertia.
         record_every: s of simulated time between recorded frames of ``result.path``
             (rounded to whole time steps; each step's last state is always recorded).
         damping_model: "mass" (default) or "absolute".
         axial_magnetic_force: add Eq. 13's axial force -A B1 M1 along each element.
         tolerance: a step is ``converged`` when its end residual is below this.
-        jump_energy: threshold of the jump rule (module docstring).
+        jump_energy: threshold of the jump rule (docs/model.md, "The explicit scheme").
         element: the internal forces: "rod", the rod model's energy (the discrete rod the
             static solver uses, ``kernels.element_terms``), "paper", the paper's incremental
             co-rotational element, or "auto" (default): "paper" for a problem symmetric about
-            the x-z plane, "rod" otherwise (module docstring, Internal forces).
+            the x-z plane, "rod" otherwise (docs/model.md, "The explicit scheme").
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
             (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
@@ -265,28 +208,12 @@ def resolve_element(structure: Structure, design: Design, element: str = "auto")
     return element
 
 
-def explicit_options(options=None, **keywords) -> ExplicitOptions:
-    """An :class:`ExplicitOptions` from ``options`` (one, or None) with ``keywords`` (its
-    fields) on top; an unknown keyword raises ValueError naming it."""
-    base = ExplicitOptions() if options is None else options
-    if not isinstance(base, ExplicitOptions):
-        raise ValueError(f"options: expected ExplicitOptions, got {type(base).__name__}")
-    unknown = set(keywords) - set(ExplicitOptions.__dataclass_fields__)
-    if unknown:
-        raise ValueError(
-            f"options: unknown explicit solver option(s) {sorted(unknown)}; known: "
-            f"{sorted(ExplicitOptions.__dataclass_fields__)}"
-        )
-    return dataclasses.replace(base, **keywords) if keywords else base
-
-
 def solve_explicit(
     structure: Structure,
     design: Design,
     options: ExplicitOptions | None = None,
     *,
     record_path: bool = True,
-    **keywords,
 ) -> SimulationResult:
     """Equilibria of ``design`` on ``structure`` by the paper's explicit dynamics (Appendix A).
 
@@ -296,7 +223,6 @@ def solve_explicit(
         design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
         options: an :class:`ExplicitOptions` (default: the paper's settings).
         record_path: record ``result.path``; False leaves it None (faster, less memory).
-        **keywords: fields of :class:`ExplicitOptions`, on top of ``options``.
 
     Returns:
         A :class:`SimulationResult` with solver "explicit": ``iterations`` counts time steps,
@@ -308,22 +234,66 @@ def solve_explicit(
     if not isinstance(design, Design):
         raise ValueError(f"design: expected a Design, got {type(design).__name__}")
     design.check_fits(structure)
-    opts = explicit_options(options, **keywords)
-    duration, density = opts.duration, opts.density
-    tolerance, jump_energy = opts.tolerance, opts.jump_energy
-    perfect = design
-    if opts.imperfection:
-        tilt = opts.imperfection * np.linalg.norm(design.fields, axis=1)
-        design = Design(design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0],
-                        design.shear_modulus)  # fmt: skip
-    element = resolve_element(structure, design, opts.element)
-    if opts.axial_magnetic_force and element != "paper":
+    if options is None:
+        options = ExplicitOptions()
+    elif not isinstance(options, ExplicitOptions):
+        raise ValueError(f"options: expected ExplicitOptions, got {type(options).__name__}")
+    applied = _with_imperfection(design, options.imperfection)
+    element = resolve_element(structure, applied, options.element)
+    if options.axial_magnetic_force and element != "paper":
         raise ValueError(
             "axial_magnetic_force: Eq. 13's axial force belongs to element='paper' (the rod "
-            f"model's magnetic energy has none); element {opts.element!r} is 'rod' here"
+            f"model's magnetic energy has none); element {options.element!r} is 'rod' here"
         )
-    dt_crit = critical_time_step(structure, design, density=density, element=element)
-    time_step = opts.time_step
+    time_step, n_time = _time_stepping(structure, applied, options, element)
+    props = np.ascontiguousarray(structure.element_properties(applied.shear_modulus))
+    stride = max(1, int(round(options.record_every / time_step))) if record_path else 0
+    model = _kernel_model(structure, applied, props, options, element, time_step, n_time, stride)
+    outputs = _kernel_outputs(structure.n_nodes, applied.n_steps, n_time, stride)
+    ek.solve(model, _rest_state(structure), outputs)
+    stats = outputs.stats
+    residual = np.maximum(stats[:, ek.FORCE], stats[:, ek.MOMENT])
+    status = stats[:, ek.STATUS].astype(int)
+    converged = (status == ek.OK) & (residual < options.tolerance)
+    path = None
+    if stride:
+        ends = stats[:, ek.FRAME_END].astype(int)
+        path = _path(applied.fields, ends, stride, n_time, time_step, outputs)
+    return SimulationResult(
+        nodes=outputs.out_pos,
+        rotations=outputs.out_rot,
+        converged=converged,
+        stable=converged.copy(),
+        jumped=_jumped(applied, props, stats, options.jump_energy),
+        iterations=stats[:, ek.STEPS].astype(np.int64),
+        residual=residual,
+        reason=_reasons(stats, converged, residual, options.tolerance, n_time * time_step),
+        path=path,
+        solver="explicit",
+        left_plane=left_plane(structure, outputs.out_pos, outputs.out_rot, [design]),
+        exit_load=np.full(applied.n_steps, np.nan),
+    )
+
+
+def _with_imperfection(design: Design, imperfection: float) -> Design:
+    """``design`` with an out-of-plane field part along +y of ``imperfection`` times each
+    step's |B| (the design itself for 0)."""
+    if not imperfection:
+        return design
+    tilt = imperfection * np.linalg.norm(design.fields, axis=1)
+    return Design(
+        design.magnetization, design.fields + tilt[:, None] * [0.0, 1.0, 0.0], design.shear_modulus
+    )
+
+
+def _time_stepping(
+    structure: Structure, design: Design, options: ExplicitOptions, element: str
+) -> tuple[float, int]:
+    """(time step s, time steps per field step): ``options.time_step``, or the paper's where
+    it is stable and 0.9 of the stability limit otherwise (with a logged warning); ValueError
+    for a duration shorter than two time steps or a time step above the limit."""
+    dt_crit = critical_time_step(structure, design, density=options.density, element=element)
+    time_step = options.time_step
     if time_step is None:
         time_step = PAPER_TIME_STEP if PAPER_TIME_STEP <= dt_crit else 0.9 * dt_crit
         if time_step != PAPER_TIME_STEP:
@@ -331,93 +301,114 @@ def solve_explicit(
                 "explicit solver: the paper's time step %.3g s is above this structure's "
                 "stability limit %.3g s; using %.3g s", PAPER_TIME_STEP, dt_crit, time_step,
             )  # fmt: skip
-    n_time = int(round(duration / time_step))
+    n_time = int(round(options.duration / time_step))
     if n_time < 2:
-        raise ValueError(f"duration: {duration} s is shorter than two time steps ({time_step} s)")
+        raise ValueError(
+            f"duration: {options.duration} s is shorter than two time steps ({time_step} s)"
+        )
     if time_step > dt_crit:
         raise ValueError(
             f"time_step: {time_step:.3g} s is above the stability limit; the largest stable "
-            f"time step for this structure at density {density:g} kg/m^3 is {dt_crit:.3g} s"
+            f"time step for this structure at density {options.density:g} kg/m^3 is "
+            f"{dt_crit:.3g} s"
         )
-    damping, damping_model = opts.damping, opts.damping_model
-    record_every, axial_magnetic_force = opts.record_every, opts.axial_magnetic_force
+    return time_step, n_time
 
-    props = np.ascontiguousarray(structure.element_properties(design.shear_modulus))
-    mass, inertia = _lumped(structure, props, density)
+
+def _kernel_model(structure, design, props, options, element, time_step, n_time, stride):
+    """The :data:`explicit_kernels.ExplicitModel` of one run: ``props`` (e, 7) the element
+    properties, ``element`` resolved ("rod" or "paper"), ``stride`` time steps between
+    recorded frames (0: none)."""
+    mass, inertia = _lumped(structure, props, options.density)
     turns = mass > 0.0  # nodes whose rotation is free
     turns[structure.clamped] = False
     free = turns.copy()  # nodes whose position is free
     free[structure.pinned] = False
     trans_coef, rot_coef = _update_coefficients(
-        mass, inertia, free, turns, damping, damping_model, time_step
+        mass, inertia, free, turns, options.damping, options.damping_model, time_step
+    )
+    return ek.ExplicitModel(
+        conn=structure.elements,
+        props=props,
+        frames=structure.frames,
+        mag=design.magnetization,
+        trans_coef=trans_coef,
+        rot_coef=rot_coef,
+        mass=np.where(free, mass, 0.0),
+        inertia=inertia,
+        fields=design.fields,
+        time_step=time_step,
+        n_time=n_time,
+        rod_model=element == "rod",
+        axial_magnetic=bool(options.axial_magnetic_force),
+        record_stride=stride,
+        node_scale=_residual_scales(structure, props),
     )
 
-    n, n_steps = structure.n_nodes, design.n_steps
-    stride = max(1, int(round(record_every / time_step))) if record_path else 0
-    per_step = 0 if stride == 0 else -(-n_time // stride)
-    rec_pos = np.zeros((n_steps * per_step, n, 3))
-    rec_rot = np.zeros((n_steps * per_step, n, 3, 3))
-    pos = structure.nodes.copy()
-    rot = np.repeat(np.eye(3)[None], n, axis=0)
-    out_pos = np.empty((n_steps, n, 3))
-    out_rot = np.empty((n_steps, n, 3, 3))
-    stats = np.zeros((n_steps, ek.N_STATS))
-    ek.solve(
-        pos, np.zeros((n, 3)), rot, np.zeros((n, 3)), structure.frames.copy(),
-        np.zeros((structure.n_elements, 6)), structure.elements, props, structure.frames,
-        design.magnetization, trans_coef, rot_coef, np.where(free, mass, 0.0), inertia,
-        design.fields, time_step, n_time, element == "rod",
-        bool(axial_magnetic_force), stride, _residual_scales(structure, props), out_pos, out_rot,
-        stats, rec_pos, rec_rot,
-    )  # fmt: skip
 
-    residual = np.maximum(stats[:, ek.FORCE], stats[:, ek.MOMENT])
-    status = stats[:, ek.STATUS].astype(int)
-    converged = (status == ek.OK) & (residual < tolerance)
+def _rest_state(structure: Structure):
+    """The :data:`explicit_kernels.ExplicitState` of ``structure`` in its reference
+    configuration, at rest and unloaded."""
+    n = structure.n_nodes
+    return ek.ExplicitState(
+        pos=structure.nodes.copy(),
+        vel=np.zeros((n, 3)),
+        rot=np.repeat(np.eye(3)[None], n, axis=0),
+        omega=np.zeros((n, 3)),
+        elem_frame=structure.frames.copy(),
+        elem_force=np.zeros((structure.n_elements, 6)),
+    )
+
+
+def _kernel_outputs(n: int, n_steps: int, n_time: int, stride: int):
+    """Empty :data:`explicit_kernels.ExplicitOutputs` for ``n`` nodes and ``n_steps`` field
+    steps of ``n_time`` time steps, with room for a frame every ``stride`` time steps."""
+    per_step = 0 if stride == 0 else -(-n_time // stride)
+    return ek.ExplicitOutputs(
+        out_pos=np.empty((n_steps, n, 3)),
+        out_rot=np.empty((n_steps, n, 3, 3)),
+        stats=np.zeros((n_steps, ek.N_STATS)),
+        rec_pos=np.zeros((n_steps * per_step, n, 3)),
+        rec_rot=np.zeros((n_steps * per_step, n, 3, 3)),
+    )
+
+
+def _jumped(design: Design, props, stats, jump_energy: float):
+    """(k,) bool: the steps that ran whose largest kinetic energy exceeds ``jump_energy`` times
+    the magnetic energy scale sum_e A l0 |M_e| |B| (|B| the larger of the step's start and end
+    fields)."""
     b_norm = np.linalg.norm(design.fields, axis=1)
     b_scale = np.maximum(b_norm, np.concatenate([[0.0], b_norm[:-1]]))
     volume = props[:, P_AREA] * props[:, P_LENGTH]
     e_mag = (volume * np.linalg.norm(design.magnetization, axis=1)).sum()
-    jumped = (status == ek.OK) & (stats[:, ek.KINETIC] > jump_energy * e_mag * b_scale)
+    status = stats[:, ek.STATUS].astype(int)
+    return (status == ek.OK) & (stats[:, ek.KINETIC] > jump_energy * e_mag * b_scale)
+
+
+def _reasons(stats, converged, residual, tolerance: float, duration: float) -> tuple[str, ...]:
+    """Why each step did not converge ("" where it did), from the kernel's ``stats``."""
     reasons = []
-    for k in range(n_steps):
-        if status[k] == ek.BLEW_UP:
+    for k, status in enumerate(stats[:, ek.STATUS].astype(int)):
+        if status == ek.BLEW_UP:
             reasons.append(
                 f"the state became non-finite; returned the last finite state, "
                 f"{stats[k, ek.STATE_TIME]:.4g} s into the step"
             )
-        elif status[k] == ek.NOT_RUN:
+        elif status == ek.NOT_RUN:
             reasons.append("not run: an earlier step blew up; the last finite state is returned")
         elif not converged[k]:
             reasons.append(
                 f"residual {residual[k]:.3g} is not below the tolerance {tolerance:.3g} "
-                f"after {n_time * time_step:.4g} s"
+                f"after {duration:.4g} s"
             )
         else:
             reasons.append("")
-
-    path = None
-    if stride:
-        ends = stats[:, ek.FRAME_END].astype(int)
-        path = _path(design.fields, ends, stride, n_time, time_step, rec_pos, rec_rot)
-    return SimulationResult(
-        nodes=out_pos,
-        rotations=out_rot,
-        converged=converged,
-        stable=converged.copy(),
-        jumped=jumped,
-        iterations=stats[:, ek.STEPS].astype(np.int64),
-        residual=residual,
-        reason=tuple(reasons),
-        path=path,
-        solver="explicit",
-        left_plane=left_plane(structure, out_pos, out_rot, [perfect]),
-        exit_load=np.full(n_steps, np.nan),
-    )
+    return tuple(reasons)
 
 
 def _residual_scales(structure, props):
-    """(n, 2): l0^2 / EI and l0 / EI per node (see the module docstring, Residual)."""
+    """(n, 2): l0^2 / EI and l0 / EI per node (the residual's scales: docs/model.md, "The
+    explicit scheme")."""
     ei = np.zeros(structure.n_nodes)
     for end in (0, 1):
         np.maximum.at(ei, structure.elements[:, end], props[:, [P_EI2, P_EI3]].min(axis=1))
@@ -450,7 +441,7 @@ def _update_coefficients(mass, inertia, free, turns, damping, damping_model, tim
     return trans_coef, rot_coef
 
 
-def _path(fields, ends, stride, n_time, time_step, rec_pos, rec_rot):
+def _path(fields, ends, stride, n_time, time_step, outputs):
     """The recorded frames as a :class:`Path`; ``ends`` (k,) is one past each step's last."""
     per_step = -(-n_time // stride)
     counts = np.diff(np.concatenate([[0], ends]))
@@ -463,26 +454,32 @@ def _path(fields, ends, stride, n_time, time_step, rec_pos, rec_rot):
         step=step,
         load=load,
         fields=starts[step] + load[:, None] * (fields - starts)[step],
-        nodes=rec_pos[: ends[-1]],
-        rotations=rec_rot[: ends[-1]],
+        nodes=outputs.rec_pos[: ends[-1]],
+        rotations=outputs.rec_rot[: ends[-1]],
         time=step * (n_time * time_step) + local_t,
     )
 
 
-def solve_explicit_batch(structure: Structure, designs, **options) -> BatchResult:
+def solve_explicit_batch(
+    structure: Structure, designs: Iterable[Design], options: ExplicitOptions | None = None
+) -> BatchResult:
     """:func:`solve_explicit` for each of ``designs`` (same number of field steps), in threads.
 
     The compiled solve releases the GIL, so the designs run in parallel on all cores.
-    ``options`` are the keywords of :func:`solve_explicit` (no path is recorded).
+    ``options`` is an :class:`ExplicitOptions` (default: the paper's settings); no path is
+    recorded.
     """
-    designs = list(designs)
-    if not designs:
+    batch = list(designs)
+    if not batch:
         raise ValueError("designs: expected at least one design")
-    if len({d.n_steps for d in designs}) != 1:
+    if len({d.n_steps for d in batch}) != 1:
         raise ValueError("designs: every design needs the same number of field steps")
-    options["record_path"] = False
-    with ThreadPoolExecutor(max_workers=min(len(designs), os.cpu_count() or 1)) as pool:
-        results = list(pool.map(lambda d: solve_explicit(structure, d, **options), designs))
+
+    def solve(design: Design) -> SimulationResult:
+        return solve_explicit(structure, design, options, record_path=False)
+
+    with ThreadPoolExecutor(max_workers=min(len(batch), os.cpu_count() or 1)) as pool:
+        results = list(pool.map(solve, batch))
     return BatchResult(
         nodes=np.stack([r.nodes for r in results]),
         converged=np.stack([r.converged for r in results]),
