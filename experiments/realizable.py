@@ -64,8 +64,10 @@ def describe(task, design, duration, element):
         )
     same = hmenv.simulate(task.structure, imperfect(design), symmetry="none", record_path=False)
     explicit = task.solve(
-        design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
-        element=element, record_path=False,
+        design, solver="explicit", record_path=False,
+        options=hmenv.physics.ExplicitOptions(
+            imperfection=IMPERFECTION, duration=duration, element=element
+        ),
     )  # fmt: skip
     nodes = explicit.result.nodes
     from_auto = 100 * worst_step(auto.nodes, nodes, task.length)
@@ -110,8 +112,10 @@ def main(argv=None):
             full = hmenv.simulate(task.structure, design, symmetry="none", record_path=False)
             agree += worst_step(auto.nodes, full.nodes, task.length) < 1e-5
             explicit = hmenv.simulate(
-                task.structure, design, solver="explicit", imperfection=IMPERFECTION,
-                duration=args.duration, element=args.element, record_path=False,
+                task.structure, design, solver="explicit", record_path=False,
+                options=hmenv.physics.ExplicitOptions(
+                    imperfection=IMPERFECTION, duration=args.duration, element=args.element
+                ),
             )  # fmt: skip
             distances.append(worst_step(auto.nodes, explicit.nodes, task.length))
             print(f"  {name}: explicit against static {100 * distances[-1]:.4f} % of L", flush=True)

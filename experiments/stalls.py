@@ -196,8 +196,10 @@ def against_explicit(record: dict, duration: float, damping: float = 20.0) -> di
     else:
         t0 = time.perf_counter()
         dynamic = hmenv.simulate(
-            structure, design, solver="explicit", imperfection=IMPERFECTION, duration=duration,
-            damping=damping, record_path=False,
+            structure, design, solver="explicit", record_path=False,
+            options=hmenv.physics.ExplicitOptions(
+                imperfection=IMPERFECTION, duration=duration, damping=damping
+            ),
         )  # fmt: skip
         nodes, converged = dynamic.nodes, bool(dynamic.converged.all())
         seconds = time.perf_counter() - t0

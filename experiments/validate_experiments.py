@@ -90,8 +90,9 @@ def explicit_deflection(
     design = series.design(magnitudes[first:], n_elements, tilt)
     time_step = TIME_STEP_FRACTION * critical_time_step(beam, design)
     res = hmenv.simulate(
-        beam, design, solver="explicit", record_path=False, duration=duration, time_step=time_step
-    )
+        beam, design, solver="explicit", record_path=False,
+        options=hmenv.physics.ExplicitOptions(duration=duration, time_step=time_step),
+    )  # fmt: skip
     if not res.all_converged:
         raise RuntimeError(f"{series.name}: explicit solve failed: {set(res.reason) - {''}}")
     out[first:] = series.tip_deflection(res.nodes)

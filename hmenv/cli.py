@@ -31,6 +31,7 @@ import numpy as np
 from . import tasks
 from .describe import describe_domain, describe_field, vector
 from .designio import load_task_design, save_design, write_magnetization_table
+from .physics.explicit import ExplicitOptions
 from .physics.simulate import SOLVERS
 from .physics.static import SYMMETRIES
 from .plotting import write_shapes_png
@@ -255,7 +256,7 @@ def _solve_file(args, record_path: bool):
     if args.time_step is not None:
         if args.solver != "explicit":
             raise CommandError("--time-step: applies to --solver explicit only")
-        options["time_step"] = args.time_step
+        options["options"] = ExplicitOptions(time_step=args.time_step)
     task, design, _ = _load(args.design)
     _announce_compilation(args.solver)
     try:

@@ -302,8 +302,8 @@ class Task:
         ``x``: a design vector (d,) (clipped to [-1, 1]) or a :class:`~hmenv.design.Design`
         that fits the structure and has one field per step. ``record_path`` keeps the morphing
         sequence in ``result.path``; ``options`` go to :func:`hmenv.simulate` (e.g.
-        ``time_step=`` for the explicit solver). The error and info equal those of
-        :meth:`evaluate_one` for the same design.
+        ``options=ExplicitOptions(time_step=...)`` for the explicit solver). The error and
+        info equal those of :meth:`evaluate_one` for the same design.
         """
         if isinstance(x, Design):
             design = x
@@ -316,7 +316,7 @@ class Task:
         else:
             design = self.space.decode(self.space.clip(x, "x"))
         options.setdefault("symmetry", self.symmetry)
-        result = simulate(self.structure, design, solver, record_path, **options)
+        result = simulate(self.structure, design, solver, record_path=record_path, **options)
         sc = score(
             result.nodes[None], result.converged[None], self.targets, self.length, self.comparison
         )

@@ -244,7 +244,7 @@ def test_simulate_batch_on_a_network_matches_single_solves(solver):
     net = robots.chiral_network(network_designs(10), beam=beam10, cells=(1, 1))
     other = hmenv.Design(-net.design.magnetization, net.design.fields)
     designs = [net.design, other]
-    kw = {"duration": 1.0} if solver == "explicit" else {}
+    kw = {"options": hmenv.physics.ExplicitOptions(duration=1.0)} if solver == "explicit" else {}
     batch = hmenv.simulate_batch(net.structure, designs, solver=solver, **kw)
     for k, d in enumerate(designs):
         one = hmenv.simulate(net.structure, d, solver=solver, record_path=False, **kw)
@@ -278,14 +278,18 @@ def test_the_network_walls_need_a_shorter_explicit_time_step():
     net = robots.chiral_network(network_designs(), fields=[[0, 0, 0.05]])
     assert critical_time_step(net.structure, net.design) < 1e-5
     with pytest.raises(ValueError, match="time_step: .* above the stability limit"):
-        hmenv.simulate(net.structure, net.design, solver="explicit", time_step=1e-5)
+        hmenv.simulate(
+            net.structure, net.design, solver="explicit",
+            options=hmenv.physics.ExplicitOptions(time_step=1e-5),
+        )  # fmt: skip
 
 
 def _explicit_against_static(net, time_step):
     static = hmenv.simulate(net.structure, net.design)
     explicit = hmenv.simulate(
-        net.structure, net.design, solver="explicit", record_path=False, time_step=time_step
-    )
+        net.structure, net.design, solver="explicit", record_path=False,
+        options=hmenv.physics.ExplicitOptions(time_step=time_step),
+    )  # fmt: skip
     assert static.all_converged and explicit.all_converged
     moved = np.linalg.norm(static.nodes - net.structure.nodes, axis=-1).max()
     assert moved > 0.3 * LENGTH  # a large deformation

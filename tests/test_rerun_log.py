@@ -95,7 +95,10 @@ def test_morph_rows_timelines_and_units(tmp_path, swimmer):
 
 def test_morph_explicit_has_sim_time(tmp_path, swimmer):
     task, design = swimmer
-    result = hmenv.simulate(task.structure, design, solver="explicit", duration=0.05)
+    result = hmenv.simulate(
+        task.structure, design, solver="explicit",
+        options=hmenv.physics.ExplicitOptions(duration=0.05),
+    )  # fmt: skip
     rec = rerun_log.open_recording(tmp_path / "e.rrd")
     rerun_log.log_morph(rec, task.structure, design, result, prefix="replay")
     rerun_log.close_recording(rec)
