@@ -34,6 +34,7 @@ from ._version import __version__
 from .describe import vector
 from .design import Design
 from .designio import load_task_design, save_design, write_magnetization_table
+from .physics.explicit import ExplicitOptions
 from .physics.simulate import SOLVERS
 from .physics.static import SYMMETRIES
 from .physics.warmup import warm_up
@@ -258,7 +259,7 @@ def _solve_file(args, record_path: bool):
     if args.time_step is not None:
         if args.solver != "explicit":
             raise CommandError("--time-step: applies to --solver explicit only")
-        options["time_step"] = args.time_step
+        options["options"] = ExplicitOptions(time_step=args.time_step)
     task, design, _ = _load(args.design)
     warm_up(args.solver)
     try:

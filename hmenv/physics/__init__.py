@@ -1,7 +1,18 @@
 """The forward model: numba kernels at the bottom, thin Python above."""
 
+from .explicit import ExplicitOptions
 from .result import BatchResult, Path, SimulationResult
 from .simulate import simulate, simulate_batch
+from .static import StaticOptions
 from .warmup import warm_up
 
-__all__ = ["BatchResult", "Path", "SimulationResult", "simulate", "simulate_batch", "warm_up"]
+__all__ = [
+    "BatchResult",
+    "ExplicitOptions",
+    "Path",
+    "SimulationResult",
+    "StaticOptions",
+    "simulate",
+    "simulate_batch",
+    "warm_up",
+]
