@@ -8,7 +8,7 @@ For each task of :attr:`Settings.tasks` (its beam and design space; one- and two
 
 1. Train a policy (``agents.make(algorithm)``) on random targets: every episode draws new
    targets from ``families`` (parabolas, cosines, sines and arcs with random coefficients,
-   :func:`hmenv.tasks.sample_targets`), and the observation is the target. Drawing a curve
+   :func:`hmenv.targets.sample_targets`), and the observation is the target. Drawing a curve
    costs about two solves, so by default each step's curve comes from a pool of
    ``target_pool`` curves drawn beforehand by sample_targets (a two-step episode picks two);
    ``target_pool=None`` uses the env's own random-target mode, a fresh draw per reset. The
@@ -60,7 +60,7 @@ class Settings:
     """Registered tasks (``hmenv.tasks.names()``): their beams and design spaces; targets are
     random."""
     families: list[str] = field(default_factory=lambda: list(FAMILIES))
-    """Target families of training and of the held-out targets (``hmenv.tasks.FAMILIES``)."""
+    """Target families of training and of the held-out targets (``hmenv.targets.FAMILIES``)."""
     algorithm: str = "ppo"
     """The RL agent, ``ppo`` or ``sac``."""
     hyperparameters: dict = field(default_factory=lambda: {"net_arch": [128, 128]})
@@ -93,7 +93,7 @@ class Settings:
         unknown = set(self.tasks) - set(hmenv.tasks.names())
         if not self.tasks or unknown:
             raise ValueError(f"tasks: expected registered task names, got {self.tasks!r}")
-        hmenv.tasks.check_families(self.families)
+        hmenv.targets.check_families(self.families)
         if self.algorithm not in ("ppo", "sac"):
             raise ValueError(f"algorithm: expected 'ppo' or 'sac', got {self.algorithm!r}")
         for name in ("train_steps", "seed", "target_seed"):

@@ -25,14 +25,13 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn, cast
+from typing import Any, NoReturn
 
 import numpy as np
 
-from . import tasks
+from . import taskfile, tasks
 from ._version import __version__
 from .describe import vector
-from .design import Design
 from .designio import load_task_design, save_design, write_magnetization_table
 from .physics.explicit import ExplicitOptions
 from .physics.simulate import SOLVERS
@@ -65,6 +64,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _tasks(args) -> int:
+    if args.action == "show":
+        return _show_task(args)
     for name in tasks.names():
         task = tasks.make(name)
         sp = task.space
@@ -79,6 +80,42 @@ def _tasks(args) -> int:
         if args.verbose:
             print(f"  {task.description}")
     return 0
+
+
+def _show_task(args) -> int:
+    """``hmenv tasks show NAME [--toml]``: one task, as the listing gives it or as a task file."""
+    if args.name is None:
+        raise CommandError("tasks show: give a task name or a task file")
+    task = _make_task(args.name)
+    if args.toml:
+        print(taskfile.dumps(task), end="")
+        return 0
+    sp = task.space
+    print(f"{task.name}: {sp.n_steps} step(s), d = {sp.dimension}, {task.structure.n_elements} "
+          f"elements, budget {task.budget}, symmetry {task.symmetry}")  # fmt: skip
+    print(f"  domain: {sp.magnetization.describe()}, {sp.n_segments} segments")
+    for k, spec in enumerate(sp.fields):
+        print(f"  field {k + 1}: {spec.describe()}")
+    if task.description:
+        print(f"  {task.description}")
+    return 0
+
+
+def _task_argument(text: str) -> str:
+    """A registered task name or a task file's path (argparse type)."""
+    if tasks.is_task_file(text) or text in tasks.names():
+        return text
+    raise argparse.ArgumentTypeError(
+        f"unknown task {text!r}: a name from `hmenv tasks`, or a task file (.toml)"
+    )
+
+
+def _make_task(name: str, **overrides: Any) -> tasks.Task:
+    """The task ``name`` (registered, or a task file), or a CommandError saying why not."""
+    try:
+        return tasks.make(name, **overrides)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
 
 
 # --- design ---------------------------------------------------------------------------------
@@ -133,7 +170,7 @@ def _design(args) -> int:
 
     agents = _import("hmenv.agents", "the agents package")
     overrides = {"symmetry": args.symmetry}
-    task = tasks.make(args.task, **overrides)
+    task = _make_task(args.task, **overrides)
     params = dict(args.param)
     try:
         agent = agents.make(args.agent, **params)
@@ -144,9 +181,7 @@ def _design(args) -> int:
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
     warm_up()  # before the progress bar's ETA starts
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
-    solutions = _LastSolution(task)
-    # The recorder reads the task's attributes and solves through it: _LastSolution serves.
-    recorder = rerun_log.SearchRecorder(rec, cast(tasks.Task, solutions))
+    recorder = rerun_log.SearchRecorder(rec, task)
     try:
         with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
 
@@ -165,9 +200,10 @@ def _design(args) -> int:
             return EXIT_INTERRUPTED
         best_x, n_evaluations = recorder.best_x, recorder.n_evaluations
         search_best, interrupted = recorder.best_error, True
-    recorder.close()  # it solves the best if its morph was still waiting
+    solved = recorder.close()  # the solve of the recorder's best, if it logged one
     design = task.space.decode(best_x)
-    solved = solutions.of(design)  # the file's errors and the recorded morph
+    if solved is None or recorder.best_x is None or not np.array_equal(recorder.best_x, best_x):
+        solved = task.solve(design)  # the file's errors and the recorded morph
     rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
     meta = {
         "error": solved.error,
@@ -184,7 +220,12 @@ def _design(args) -> int:
     }
     files = {
         "design": save_design(
-            out / "design.json", task.name, design, task_overrides=overrides, **meta
+            out / "design.json",
+            task.name,
+            design,
+            task_overrides=overrides,
+            task_file=task.source,
+            **meta,
         ),
         "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
         "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
@@ -203,35 +244,6 @@ def _design(args) -> int:
         print(f"  {what}: {path}")
     _finish(rec, args.serve)
     return 0
-
-
-class _LastSolution:
-    """A task as the search recorder sees it, keeping the last :class:`~hmenv.tasks.Solution`
-    the recorder solved (the morph of its best design), so that ``hmenv design`` solves the
-    winner once. Every other attribute is the task's."""
-
-    def __init__(self, task: tasks.Task):
-        self.task = task
-        self.last: tuple[Design, tasks.Solution] | None = None
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.task, name)
-
-    def solve(self, design: Design, *args: Any, **kwargs: Any) -> tasks.Solution:
-        solution = self.task.solve(design, *args, **kwargs)
-        self.last = design, solution
-        return solution
-
-    def of(self, design: Design) -> tasks.Solution:
-        """``design``'s static solve with its path: the last one if it was of ``design``."""
-        if self.last is not None and _same_design(self.last[0], design):
-            return self.last[1]
-        return self.task.solve(design)
-
-
-def _same_design(a: Design, b: Design) -> bool:
-    names = ("magnetization", "fields", "shear_modulus")  # shear_modulus may be None in both
-    return all(np.array_equal(getattr(a, name), getattr(b, name)) for name in names)
 
 
 def _finish(rec, serving) -> None:
@@ -406,7 +418,10 @@ def benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--agents", nargs="+", default=["ga", "pso", "sa"], help="agent names")
     p.add_argument("--suite", help="a suite of planted instances, e.g. planted-v1")
     p.add_argument(
-        "--tasks", nargs="+", default=None, help="paper tasks (default table3), or instances"
+        "--tasks",
+        nargs="+",
+        default=None,
+        help="paper tasks or task files (FILE.toml; default table3), or a suite's instances",
     )
     p.add_argument("--seeds", nargs="+", type=_int_at_least(0), default=[0, 1, 2])
     p.add_argument(
@@ -531,7 +546,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"hmenv {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("tasks", help="list the tasks with their domains and fields")
+    p = sub.add_parser(
+        "tasks",
+        help="list the tasks with their domains and fields, or show one",
+        description="List the registered tasks; `hmenv tasks show NAME` shows one (a name or a "
+        "task file), and `--toml` prints it as a task file.",
+    )
+    p.add_argument("action", nargs="?", choices=["show"], help="show one task")
+    p.add_argument("name", nargs="?", help="with show: a task name or a task file (.toml)")
+    p.add_argument("--toml", action="store_true", help="with show: print it as a task file")
     p.add_argument("-v", "--verbose", action="store_true", help="also print each description")
     p.set_defaults(func=_tasks)
 
@@ -542,7 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
         "OUT/magnetization.csv (per segment, for fabrication), OUT/shapes.png (target against "
         "achieved shape per step) and the Rerun recording.",
     )
-    p.add_argument("task", choices=tasks.names(), metavar="TASK", help="a task from `hmenv tasks`")
+    p.add_argument(
+        "task",
+        type=_task_argument,
+        metavar="TASK",
+        help="a task from `hmenv tasks`, or a task file (FILE.toml, docs/taskfile.md)",
+    )
     p.add_argument("--agent", required=True, help="search agent name (agents.make), e.g. pso")
     p.add_argument(
         "--budget", type=_int_at_least(1), default=tasks.PAPER_BUDGET, help="forward solves"

@@ -61,7 +61,7 @@ class Formula:
             raise ValueError(f"{name}: {text!r} is not a formula ({exc.msg})") from None
         _check_form(tree.body, text, name)
         for node in ast.walk(tree.body):  # floats throughout: 9**9**9 overflows, not hangs
-            if isinstance(node, ast.Constant):
+            if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
                 node.value = float(node.value)
         self._tree = tree.body
         self._evaluator = simpleeval.SimpleEval(

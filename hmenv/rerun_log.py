@@ -52,13 +52,13 @@ from .callbacks import solves_after
 from .design import Design
 from .objective import relative_error
 from .physics.result import Path as SolverPath
-from .physics.simulate import simulate
+from .physics.warmup import warm_up
 from .plotting import millitesla
 
 if TYPE_CHECKING:
     from .physics.result import SimulationResult
     from .structure import Structure
-    from .tasks import Task
+    from .tasks import Solution, Task
 
 logger = logging.getLogger(__name__)
 
@@ -430,8 +430,10 @@ class SearchRecorder:
         flush_interval: s between sends of the buffered per-generation rows.
 
     Attributes: ``best_error``, ``best_x`` (d,), ``n_evaluations``, ``overhead`` (s spent in
-    the callback). Making a recorder that re-simulates runs one solve first, so that loading
-    the compiled solver (about 1 s on its first use in a process) is not charged to the search.
+    the callback). Making a recorder that re-simulates warms the solver up first
+    (:func:`hmenv.physics.warm_up`), so that loading it is not charged to the search.
+    :meth:`close` returns the solve of ``best_x`` it logged, so that a caller need not solve
+    the winner again.
     """
 
     def __init__(
@@ -474,8 +476,9 @@ class SearchRecorder:
         self._pending: tuple[int, int] | None = None  # (generation, evaluations) of a best
         self._morph_cost = 0.0
         self._frames = {"best_frame": 0, "evaluation_frame": 0}
+        self._best_solution: Solution | None = None
         if log_best_morph or log_evaluations:  # load the compiled solver before the clock starts
-            simulate(task.structure, task.space.decode(np.zeros(task.dimension)), solver=solver)
+            warm_up(solver)
         self._start = self._last_flush = time.perf_counter()
         _log_search_styles(rec, prefix)
 
@@ -517,11 +520,13 @@ class SearchRecorder:
             self._flush()
         self.overhead += time.perf_counter() - t0
 
-    def close(self) -> None:
-        """Send the buffered rows and the last best's morph if it is still waiting."""
+    def close(self) -> Solution | None:
+        """Send the buffered rows and the last best's morph if it is still waiting; return the
+        solve (with its path) of ``best_x`` that was logged, or None if none was."""
         self._flush()
         if self._pending is not None:
             self._log_best()
+        return self._best_solution
 
     def _may_spend(self, now: float, current: float) -> bool:
         if self.max_overhead is None:
@@ -529,14 +534,14 @@ class SearchRecorder:
         spent = self.overhead + current
         return spent + self._morph_cost <= self.max_overhead * (now - self._start - spent)
 
-    def _log_morph(self, x: np.ndarray, name: str, frame_timeline: str, **times: int) -> None:
+    def _log_morph(self, x: np.ndarray, name: str, frame_timeline: str, **times: int) -> Solution:
         design = self.task.space.decode(x)
-        result = self.task.solve(design, self.solver).result
+        solution = self.task.solve(design, self.solver)
         self._frames[frame_timeline] += log_morph(
             self.rec,
             self.task.structure,
             design,
-            result,
+            solution.result,
             self.task.targets,
             f"{self.prefix}/{name}",
             frame_timeline=frame_timeline,
@@ -544,12 +549,13 @@ class SearchRecorder:
             times=times,
             magnetization_scale=self.task.space.magnetization.max_magnitude,
         )
+        return solution
 
     def _log_best(self) -> None:
         assert self._pending is not None and self.best_x is not None  # a best is waiting
         t0 = time.perf_counter()
         generation, evaluations = self._pending
-        self._log_morph(
+        self._best_solution = self._log_morph(
             self.best_x, "best", "best_frame", generation=generation, evaluations=evaluations
         )
         self._pending = None

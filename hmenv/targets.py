@@ -161,7 +161,9 @@ class Graph:
             object.__setattr__(self, "func", Formula(self.func, self.axis, "func"))
 
     def nodes(self, length: float, n_elements: int) -> np.ndarray:
-        return graph(self.func, length, n_elements, unit=self.unit, axis=self.axis)
+        func = self.func
+        assert callable(func)  # a formula's text became a Formula in __post_init__
+        return graph(func, length, n_elements, unit=self.unit, axis=self.axis)
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,7 +182,9 @@ class Parametric:
             object.__setattr__(self, "curve", FormulaCurve(*self.curve))
 
     def nodes(self, length: float, n_elements: int) -> np.ndarray:
-        return parametric(self.curve, self.t_end, length, n_elements, unit=self.unit)
+        curve = self.curve
+        assert callable(curve)  # formulas' texts became a FormulaCurve in __post_init__
+        return parametric(curve, self.t_end, length, n_elements, unit=self.unit)
 
 
 @dataclass(frozen=True)

@@ -134,10 +134,11 @@ class FieldKeys(_Keys):
         return self
 
     def spec(self) -> spaces.FieldSpec:
-        if self.along is not None:
+        if self.along is not None and self.low is not None and self.high is not None:
             return spaces.FieldAlong(self.low, self.high, tuple(self.along))
         if self.fixed is not None:
             return spaces.FixedField(tuple(self.fixed))
+        assert self.free is not None  # _one_kind: exactly one of the three
         return spaces.FreeField(self.free)
 
 
@@ -412,6 +413,7 @@ def _curve(target: TargetKeys, files: _Files, key: str):
     if target.points is not None:
         return Points(_csv_points(files.text(target.points, f"{key}.points"), f"{where}.points"),
                       unit=unit)  # fmt: skip
+    assert target.svg is not None  # TargetKeys holds exactly one kind
     text = files.text(target.svg, f"{key}.svg")
     return Points(_svg_points(text, target.path_id, f"{where}.svg"), unit=unit)
 

@@ -63,8 +63,8 @@ class Settings:
     agents: list[str]
     """Agent names (``agents.names()``)."""
     tasks: list[str]
-    """Task names (``hmenv.tasks.names()``), or with ``suite`` a subset of its instances
-    (empty: all of them)."""
+    """Task names (``hmenv.tasks.names()``) or task files (``FILE.toml``), or with ``suite`` a
+    subset of its instances (empty: all of them)."""
     seeds: list[int]
     """Seeds of ``np.random.Generator``; one run per seed."""
     budget: int | None = None
@@ -108,7 +108,9 @@ class Settings:
         if self.suite is None and not self.tasks:
             raise ValueError("tasks: expected at least one task (or a suite)")
         for name in self.tasks:
-            if name not in known:
+            if self.suite is None and _tasks.is_task_file(name):
+                _tasks.load(name)  # a bad task file is refused before any run
+            elif name not in known:
                 where = "registered" if self.suite is None else f"in suite {self.suite}"
                 raise ValueError(f"tasks: unknown task {name!r}; {where}: {', '.join(known)}")
         hp = self.hyperparameters

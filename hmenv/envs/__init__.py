@@ -3,10 +3,14 @@ wrappers."""
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING
+
 import gymnasium as gym
 
-from .hardmag import HardMagBeamEnv, HardMagBeamVectorEnv
-from .record import RecordRerun, RecordRerunVector
+if TYPE_CHECKING:
+    from .hardmag import HardMagBeamEnv, HardMagBeamVectorEnv
+    from .record import RecordRerun, RecordRerunVector
 
 ENV_ID = "HardMagBeam-v0"
 
@@ -18,6 +22,22 @@ __all__ = [
     "RecordRerunVector",
     "register_envs",
 ]
+
+
+#: Where each class lives; imported on first use (PEP 562), so that registering the env, which
+#: ``import hmenv`` does, loads neither the solver nor Rerun.
+_LAZY = {
+    "HardMagBeamEnv": "hardmag",
+    "HardMagBeamVectorEnv": "hardmag",
+    "RecordRerun": "record",
+    "RecordRerunVector": "record",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register_envs() -> None:

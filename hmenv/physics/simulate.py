@@ -18,6 +18,12 @@ DEFAULT_PATH_FRAMES = 200
 _Options = TypeVar("_Options", StaticOptions, ExplicitOptions)
 
 
+def check_solver(solver: str) -> None:
+    """ValueError naming ``solver`` unless it is one of :data:`SOLVERS`."""
+    if solver not in SOLVERS:
+        raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+
+
 def _check(structure, designs, solver, symmetry) -> None:
     """ValueError naming the argument unless ``structure`` is a Structure, each of ``designs``
     a Design, ``solver`` one of :data:`SOLVERS` and ``symmetry`` one of ``static.SYMMETRIES``."""
@@ -26,8 +32,7 @@ def _check(structure, designs, solver, symmetry) -> None:
     for design in designs:
         if not isinstance(design, Design):
             raise ValueError(f"design: expected a hmenv.Design, got {type(design).__name__}")
-    if solver not in SOLVERS:
-        raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+    check_solver(solver)
     if symmetry not in SYMMETRIES:
         raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
 

@@ -16,7 +16,8 @@ import numpy as np
 
 from ..design import Design
 from ..structure import Beam
-from .simulate import _check_solver, simulate, simulate_batch
+from .explicit import ExplicitOptions
+from .simulate import check_solver, simulate, simulate_batch
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +37,7 @@ def kernels_cached(solver: str = "static") -> bool:
     cache: its ``__pycache__``, or a user-wide or ``NUMBA_CACHE_DIR`` folder): each module
     ``solver`` needs has an index newer than its source.
     """
-    _check_solver(solver)
+    check_solver(solver)
     for name in SOLVER_MODULES[solver]:
         module = importlib.import_module(f"{__package__}.{name}")
         source = Path(module.__file__ or "")
@@ -67,7 +68,7 @@ def warm_up(solver: str = "static") -> None:
     A cold cache compiles (about a minute per solver, once per checkout; logged at INFO
     first); a warm one takes about a second, the first time in a process.
     """
-    _check_solver(solver)
+    check_solver(solver)
     if not kernels_cached(solver):
         log.info("compiling kernels for the %s solver (once, about a minute)", solver)
     beam = Beam.cantilever(10e-3, 1e-3, 1e-3, 4, 100e3)
@@ -77,4 +78,5 @@ def warm_up(solver: str = "static") -> None:
         simulate_batch(beam, [design, design])
     else:
         for element in ("paper", "rod"):
-            simulate(beam, design, "explicit", False, duration=_EXPLICIT_DURATION, element=element)
+            options = ExplicitOptions(duration=_EXPLICIT_DURATION, element=element)
+            simulate(beam, design, "explicit", record_path=False, options=options)
