@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import warnings
 from pathlib import Path
 
@@ -337,3 +338,52 @@ def test_the_format_pages_task_files_are_valid():
     assert len(blocks) >= 3
     for block in blocks:
         taskfile.parse(block, "docs")
+
+
+# --- the command line -------------------------------------------------------------------------
+
+
+def hmenv_command(*argv: str, cwd: Path):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "hmenv.cli", *argv], cwd=cwd, capture_output=True, text=True
+    )
+
+
+@pytest.mark.slow
+def test_a_task_file_goes_through_design_replay_and_export(tmp_path):
+    """The tutorial's commands on a copy of the example, the replay and the export run from
+    the design file alone after the task file and its CSV are gone."""
+    for name in ("measured-hook.toml", "hook-measured.csv"):
+        (tmp_path / name).write_text((EXAMPLES / name).read_text())
+    done = hmenv_command("design", "measured-hook.toml", "--agent", "random", "--budget", "8",
+                         "--out", "out", cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    doc = json.loads((tmp_path / "out" / "design.json").read_text())
+    assert doc["task"] == "measured-hook" and "hook-measured.csv" in doc["task_file"]["files"]
+    for name in ("measured-hook.toml", "hook-measured.csv"):
+        (tmp_path / name).unlink()
+    replay = hmenv_command("replay", "out/design.json", "--rrd", "out/replay.rrd", cwd=tmp_path)
+    assert replay.returncode == 0, replay.stderr
+    assert (tmp_path / "out" / "replay.rrd").stat().st_size > 0
+    export = hmenv_command("export", "out/design.json", "--out", "fab", cwd=tmp_path)
+    assert export.returncode == 0, export.stderr  # an infeasible template is written too
+    assert (tmp_path / "fab" / "summary.json").exists()
+
+
+def test_a_bad_task_file_on_the_command_line_is_one_line_and_rc_2(tmp_path):
+    write(tmp_path, MINIMAL + "[beam]\nlenght = 0.02\n", "bad.toml")
+    done = hmenv_command("design", "bad.toml", "--agent", "random", "--budget", "4",
+                         "--out", "out", cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == ["hmenv: error: bad.toml: beam.lenght: unknown key"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_tasks_show_toml_prints_a_file_that_loads_back(tmp_path):
+    done = hmenv_command("tasks", "show", "swimmer-sine", "--toml", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    path = write(tmp_path, done.stdout)
+    np.testing.assert_array_equal(tasks.load(path).targets, tasks.make("swimmer-sine").targets)
