@@ -73,12 +73,14 @@ nav:
       - Your own agent: tutorials/own-agent.md
       - The env with stable-baselines3: tutorials/stable-baselines3.md
       - A robot: tutorials/robot.md
+      - Your own problem: tutorials/own-problem.md
   - How-to guides:
       - Fabricate a design: how-to/fabrication.md
       - Benchmark agents: how-to/benchmarking.md
       - Run sweeps on Ray: how-to/ray.md
       - Record in Rerun: how-to/rerun.md
       - The hmenv command: how-to/cli.md
+  - Task files: taskfile.md
   - Background:
       - The forward model: model.md
       - Agents and their results: agents.md
@@ -91,6 +93,8 @@ nav:
           - hmenv.tasks: api/hmenv.tasks.md
           - hmenv.spaces: api/hmenv.spaces.md
           - hmenv.targets: api/hmenv.targets.md
+          - hmenv.taskfile: api/hmenv.taskfile.md
+          - hmenv.formula: api/hmenv.formula.md
           - hmenv.objective: api/hmenv.objective.md
           - hmenv.structure: api/hmenv.structure.md
           - hmenv.design: api/hmenv.design.md
@@ -99,6 +103,7 @@ nav:
           - hmenv.physics: api/hmenv.physics.md
           - hmenv.physics.simulate: api/hmenv.physics.simulate.md
           - hmenv.physics.static: api/hmenv.physics.static.md
+          - hmenv.physics.prepare: api/hmenv.physics.prepare.md
           - hmenv.physics.explicit: api/hmenv.physics.explicit.md
           - hmenv.physics.adjoint: api/hmenv.physics.adjoint.md
           - hmenv.physics.gap: api/hmenv.physics.gap.md

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from . import designio as designio
     from . import envs as envs
     from . import fabrication as fabrication
+    from . import formula as formula
     from . import materials as materials
     from . import measured as measured
     from . import objective as objective
@@ -35,6 +36,7 @@ if TYPE_CHECKING:
     from . import spaces as spaces
     from . import suites as suites
     from . import targets as targets
+    from . import taskfile as taskfile
     from . import tasks as tasks
     from . import validation as validation
     from .design import Design
@@ -88,6 +90,7 @@ _LAZY_SUBMODULES = frozenset(
         "designio",
         "envs",
         "fabrication",
+        "formula",
         "materials",
         "measured",
         "objective",
@@ -99,6 +102,7 @@ _LAZY_SUBMODULES = frozenset(
         "robots",
         "spaces",
         "suites",
+        "taskfile",
         "targets",
         "tasks",
         "validation",

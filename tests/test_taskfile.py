@@ -332,7 +332,7 @@ def test_the_format_pages_task_files_are_valid():
     docs = Path(__file__).resolve().parents[1] / "docs"
     blocks = [
         block
-        for page in ("taskfile.md", "tutorial-own-problem.md")
+        for page in ("taskfile.md", "tutorials/own-problem.md")
         for block in re.findall(r"```toml\n(.*?)```", (docs / page).read_text(), flags=re.S)
     ]
     assert len(blocks) >= 3
