@@ -387,3 +387,11 @@ def test_tasks_show_toml_prints_a_file_that_loads_back(tmp_path):
     assert done.returncode == 0, done.stderr
     path = write(tmp_path, done.stdout)
     np.testing.assert_array_equal(tasks.load(path).targets, tasks.make("swimmer-sine").targets)
+
+
+def test_the_env_takes_a_task_file(tmp_path):
+    import gymnasium as gym
+
+    env = gym.make("HardMagBeam-v0", task=str(write(tmp_path, MINIMAL)))
+    assert env.unwrapped.task.name == "mine"
+    assert env.action_space.shape == (tasks.load(tmp_path / "task.toml").dimension,)
