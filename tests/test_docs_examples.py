@@ -166,9 +166,6 @@ def test_the_names_a_page_cites_exist(page):
     # The changelog cites old names on purpose; every other page must follow the renames.
     if page.name == "changelog.md":
         return
-    if page.name == "model.md":
-        # Being edited in another branch; it still cites hmenv.tasks.nonconverged_error.
-        pytest.skip("docs/model.md: its renames land with its own branch")
     text = LINK_TARGET.sub("]", page.read_text())  # link targets are files, not names
     cited = sorted(set(DOTTED_NAME.findall(text)))
     missing = [name for name in cited if not resolves(name)]
