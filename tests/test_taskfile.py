@@ -395,3 +395,25 @@ def test_the_env_takes_a_task_file(tmp_path):
     env = gym.make("HardMagBeam-v0", task=str(write(tmp_path, MINIMAL)))
     assert env.unwrapped.task.name == "mine"
     assert env.action_space.shape == (tasks.load(tmp_path / "task.toml").dimension,)
+
+
+@pytest.mark.parametrize("case", BAD_FILES, ids=list(BAD_FILES))
+def test_each_bad_file_is_one_line_and_rc_2_on_the_command_line(case, tmp_path, capsys):
+    from hmenv.cli import main
+
+    text, key = BAD_FILES[case]
+    path = write(tmp_path, text, "bad.toml")
+    out = tmp_path / "out"
+    code = main(["design", str(path), "--agent", "random", "--budget", "4", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and key in err[0] and str(path) in err[0]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["measured-hook", "drawn-hook", "two-step-formulas"])
+def test_each_example_file_runs_a_search(name):
+    from hmenv import agents
+
+    task = tasks.load(EXAMPLES / f"{name}.toml")
+    run = agents.make("random").run(task, budget=6, seed=0)
+    assert run.n_evaluations == 6 and 0.0 < run.best_error < 1.0
