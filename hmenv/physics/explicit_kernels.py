@@ -134,168 +134,121 @@ def element_forces(
         p1x, p1y, p1z = elem_frame[e, 0, 0], elem_frame[e, 1, 0], elem_frame[e, 2, 0]
         p2x, p2y, p2z = elem_frame[e, 0, 1], elem_frame[e, 1, 1], elem_frame[e, 2, 1]
         p3x, p3y, p3z = elem_frame[e, 0, 2], elem_frame[e, 1, 2], elem_frame[e, 2, 2]
-        sx, sy, sz, cos_ab, scale = _swing(p1x, p1y, p1z, e1x, e1y, e1z)
         # Eq. 20: rigid rotation = the swing taking d1^a to d1^b plus node A's twist about d1^a.
+        sx = p1y * e1z - p1z * e1y
+        sy = p1z * e1x - p1x * e1z
+        sz = p1x * e1y - p1y * e1x
+        sin_ab = math.sqrt(sx * sx + sy * sy + sz * sz)
+        cos_ab = p1x * e1x + p1y * e1y + p1z * e1z
+        if sin_ab < 1e-3 and cos_ab > 0.0:  # angle / sin(angle) by its series, to 1e-19
+            s2 = sin_ab * sin_ab
+            scale = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0)))
+        else:
+            scale = math.atan2(sin_ab, cos_ab) / sin_ab
+        gsx = scale * sx
+        gsy = scale * sy
+        gsz = scale * sz
         twist = dth[a, 0] * p1x + dth[a, 1] * p1y + dth[a, 2] * p1z
-        gx = twist * p1x + scale * sx
-        gy = twist * p1y + scale * sy
-        gz = twist * p1z + scale * sz
-        tor, m_ay, m_by, m_az, m_bz = _advance_local_moments(
-            e, a, b, dth, gx, gy, gz, p1x, p1y, p1z, p2x, p2y, p2z, p3x, p3y, p3z, props,
-            elem_force,
-        )  # fmt: skip
+        gx = twist * p1x + gsx
+        gy = twist * p1y + gsy
+        gz = twist * p1z + gsz
+        # Eq. 22: nodal rotation increments without the rigid part, in the old local frame.
+        ux = dth[a, 0] - gx
+        uy = dth[a, 1] - gy
+        uz = dth[a, 2] - gz
+        rot_ay = ux * p2x + uy * p2y + uz * p2z
+        rot_az = ux * p3x + uy * p3y + uz * p3z
+        ux = dth[b, 0] - gx
+        uy = dth[b, 1] - gy
+        uz = dth[b, 2] - gz
+        rot_bx = ux * p1x + uy * p1y + uz * p1z
+        rot_by = ux * p2x + uy * p2y + uz * p2z
+        rot_bz = ux * p3x + uy * p3y + uz * p3z
+        # Eq. 23-25 in Eq. 5: linear increments of the local forces (cubic bending).
+        k2 = props[e, P_EI2] / l0
+        k3 = props[e, P_EI3] / l0
+        tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
+        m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
+        m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
+        m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
+        m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
         # Axial: the sum of the increments EA dl / l0 is EA (l - l0) / l0 exactly.
         axial = props[e, P_EA] * (length - l0) / l0
         elem_force[e, 0] = axial
+        elem_force[e, 1] = tor
+        elem_force[e, 2] = m_ay
+        elem_force[e, 3] = m_by
+        elem_force[e, 4] = m_az
+        elem_force[e, 5] = m_bz
         if axial_magnetic:
             # Eq. 13, first line: -A B1 M1 along d1 (M1: reference axial component of M).
             b1 = field[0] * e1x + field[1] * e1y + field[2] * e1z
             m1 = mag[e, 0] * frames[e, 0, 0] + mag[e, 1] * frames[e, 1, 0]
             m1 += mag[e, 2] * frames[e, 2, 0]
             axial -= props[e, P_AREA] * b1 * m1
-        d2x, d2y, d2z, d3x, d3y, d3z = _advance_triad(
-            e, elem_frame, e1x, e1y, e1z, sx, sy, sz, cos_ab, twist, p2x, p2y, p2z, p3x, p3y, p3z
-        )  # fmt: skip
-        _add_element_loads(
-            a, b, length, axial, tor, m_ay, m_by, m_az, m_bz, e1x, e1y, e1z, d2x, d2y, d2z, d3x,
-            d3y, d3z, force, torque,
-        )  # fmt: skip
+        # New triad: twist d2 about d1^a, then swing it with the smallest rotation taking d1^a
+        # to d1^b, I + [s]x + [s]x^2 / (1 + cos_ab) with s = d1^a x d1^b; re-orthogonalise.
+        if abs(twist) < 1e-4:  # cos and sin by their series, exact to double precision
+            t2 = twist * twist
+            ct = 1.0 - t2 * (0.5 - t2 / 24.0)
+            st = twist * (1.0 - t2 / 6.0)
+        else:
+            ct = math.cos(twist)
+            st = math.sin(twist)
+        qx = ct * p2x + st * p3x
+        qy = ct * p2y + st * p3y
+        qz = ct * p2z + st * p3z
+        wx = sy * qz - sz * qy
+        wy = sz * qx - sx * qz
+        wz = sx * qy - sy * qx
+        inv = 1.0 / (1.0 + cos_ab)
+        d2x = qx + wx + (sy * wz - sz * wy) * inv
+        d2y = qy + wy + (sz * wx - sx * wz) * inv
+        d2z = qz + wz + (sx * wy - sy * wx) * inv
+        dot = d2x * e1x + d2y * e1y + d2z * e1z
+        d2x -= dot * e1x
+        d2y -= dot * e1y
+        d2z -= dot * e1z
+        inv = 1.0 / math.sqrt(d2x * d2x + d2y * d2y + d2z * d2z)
+        d2x *= inv
+        d2y *= inv
+        d2z *= inv
+        d3x = e1y * d2z - e1z * d2y
+        d3y = e1z * d2x - e1x * d2z
+        d3z = e1x * d2y - e1y * d2x
+        elem_frame[e, 0, 0] = e1x
+        elem_frame[e, 1, 0] = e1y
+        elem_frame[e, 2, 0] = e1z
+        elem_frame[e, 0, 1] = d2x
+        elem_frame[e, 1, 1] = d2y
+        elem_frame[e, 2, 1] = d2z
+        elem_frame[e, 0, 2] = d3x
+        elem_frame[e, 1, 2] = d3y
+        elem_frame[e, 2, 2] = d3z
+        # Eq. 26: local nodal forces to global. Shear from moment balance on the current chord.
+        f_bz = (m_ay + m_by) / length
+        f_by = -(m_az + m_bz) / length
+        fx = axial * e1x + f_by * d2x + f_bz * d3x
+        fy = axial * e1y + f_by * d2y + f_bz * d3y
+        fz = axial * e1z + f_by * d2z + f_bz * d3z
+        force[a, 0] += fx
+        force[a, 1] += fy
+        force[a, 2] += fz
+        force[b, 0] -= fx
+        force[b, 1] -= fy
+        force[b, 2] -= fz
+        torque[a, 0] -= -tor * e1x + m_ay * d2x + m_az * d3x
+        torque[a, 1] -= -tor * e1y + m_ay * d2y + m_az * d3y
+        torque[a, 2] -= -tor * e1z + m_ay * d2z + m_az * d3z
+        torque[b, 0] -= tor * e1x + m_by * d2x + m_bz * d3x
+        torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
+        torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
         # Eq. 13, second line, lumped: each node gets (A l0 / 2) (R_i M) x B.
         half = 0.5 * props[e, P_AREA] * l0
         for node in (a, b):
             couple, _ = magnetic_couple(rot[node], mag[e], field)
             for i in range(3):
                 torque[node, i] += half * couple[i]
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _swing(p1x, p1y, p1z, e1x, e1y, e1z):
-    """The smallest rotation taking the old chord direction d1^a = ``p1`` to the new one
-    d1^b = ``e1`` (unit vectors): (s = d1^a x d1^b (three floats), cos = d1^a . d1^b, and
-    angle / sin(angle)), so that the rotation vector is scale * s (Eq. 20)."""
-    sx = p1y * e1z - p1z * e1y
-    sy = p1z * e1x - p1x * e1z
-    sz = p1x * e1y - p1y * e1x
-    sin_ab = math.sqrt(sx * sx + sy * sy + sz * sz)
-    cos_ab = p1x * e1x + p1y * e1y + p1z * e1z
-    if sin_ab < 1e-3 and cos_ab > 0.0:  # angle / sin(angle) by its series, to 1e-19
-        s2 = sin_ab * sin_ab
-        scale = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0)))
-    else:
-        scale = math.atan2(sin_ab, cos_ab) / sin_ab
-    return sx, sy, sz, cos_ab, scale
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _advance_local_moments(
-    e, a, b, dth, gx, gy, gz, p1x, p1y, p1z, p2x, p2y, p2z, p3x, p3y, p3z, props, elem_force
-):  # fmt: skip
-    """Add element ``e``'s linear moment increments (Eq. 22-25 in Eq. 5, cubic bending) to its
-    local forces ``elem_force[e, 1:]`` and return them (torque, M_Ay, M_By, M_Az, M_Bz, N m),
-    from the nodes' rotation increments ``dth`` less the rigid rotation ``g`` (rad), in the old
-    triad ``p1``, ``p2``, ``p3``."""
-    l0 = props[e, P_LENGTH]
-    # Eq. 22: nodal rotation increments without the rigid part, in the old local frame.
-    ux = dth[a, 0] - gx
-    uy = dth[a, 1] - gy
-    uz = dth[a, 2] - gz
-    rot_ay = ux * p2x + uy * p2y + uz * p2z
-    rot_az = ux * p3x + uy * p3y + uz * p3z
-    ux = dth[b, 0] - gx
-    uy = dth[b, 1] - gy
-    uz = dth[b, 2] - gz
-    rot_bx = ux * p1x + uy * p1y + uz * p1z
-    rot_by = ux * p2x + uy * p2y + uz * p2z
-    rot_bz = ux * p3x + uy * p3y + uz * p3z
-    # Eq. 23-25 in Eq. 5: linear increments of the local forces (cubic bending).
-    k2 = props[e, P_EI2] / l0
-    k3 = props[e, P_EI3] / l0
-    tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
-    m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
-    m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
-    m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
-    m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
-    elem_force[e, 1] = tor
-    elem_force[e, 2] = m_ay
-    elem_force[e, 3] = m_by
-    elem_force[e, 4] = m_az
-    elem_force[e, 5] = m_bz
-    return tor, m_ay, m_by, m_az, m_bz
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _advance_triad(
-    e, elem_frame, e1x, e1y, e1z, sx, sy, sz, cos_ab, twist, p2x, p2y, p2z, p3x, p3y, p3z
-):  # fmt: skip
-    """Write element ``e``'s new triad into ``elem_frame[e]`` and return its d2 and d3 (six
-    floats): twist the old d2 ``p2`` about d1^a by ``twist`` (rad), swing it with the smallest
-    rotation taking d1^a to d1^b = ``e1``, I + [s]x + [s]x^2 / (1 + cos_ab) with s = d1^a x
-    d1^b, and re-orthogonalise."""
-    if abs(twist) < 1e-4:  # cos and sin by their series, exact to double precision
-        t2 = twist * twist
-        ct = 1.0 - t2 * (0.5 - t2 / 24.0)
-        st = twist * (1.0 - t2 / 6.0)
-    else:
-        ct = math.cos(twist)
-        st = math.sin(twist)
-    qx = ct * p2x + st * p3x
-    qy = ct * p2y + st * p3y
-    qz = ct * p2z + st * p3z
-    wx = sy * qz - sz * qy
-    wy = sz * qx - sx * qz
-    wz = sx * qy - sy * qx
-    inv = 1.0 / (1.0 + cos_ab)
-    d2x = qx + wx + (sy * wz - sz * wy) * inv
-    d2y = qy + wy + (sz * wx - sx * wz) * inv
-    d2z = qz + wz + (sx * wy - sy * wx) * inv
-    dot = d2x * e1x + d2y * e1y + d2z * e1z
-    d2x -= dot * e1x
-    d2y -= dot * e1y
-    d2z -= dot * e1z
-    inv = 1.0 / math.sqrt(d2x * d2x + d2y * d2y + d2z * d2z)
-    d2x *= inv
-    d2y *= inv
-    d2z *= inv
-    d3x = e1y * d2z - e1z * d2y
-    d3y = e1z * d2x - e1x * d2z
-    d3z = e1x * d2y - e1y * d2x
-    elem_frame[e, 0, 0] = e1x
-    elem_frame[e, 1, 0] = e1y
-    elem_frame[e, 2, 0] = e1z
-    elem_frame[e, 0, 1] = d2x
-    elem_frame[e, 1, 1] = d2y
-    elem_frame[e, 2, 1] = d2z
-    elem_frame[e, 0, 2] = d3x
-    elem_frame[e, 1, 2] = d3y
-    elem_frame[e, 2, 2] = d3z
-    return d2x, d2y, d2z, d3x, d3y, d3z
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _add_element_loads(
-    a, b, length, axial, tor, m_ay, m_by, m_az, m_bz, e1x, e1y, e1z, d2x, d2y, d2z, d3x, d3y,
-    d3z, force, torque,
-):  # fmt: skip
-    """Eq. 26: subtract an element's local nodal forces, turned to global axes by its triad
-    (``e1``, ``d2``, ``d3``), from ``force`` and ``torque`` at its nodes ``a`` and ``b``;
-    the shear forces from moment balance on the current chord of ``length`` m."""
-    f_bz = (m_ay + m_by) / length
-    f_by = -(m_az + m_bz) / length
-    fx = axial * e1x + f_by * d2x + f_bz * d3x
-    fy = axial * e1y + f_by * d2y + f_bz * d3y
-    fz = axial * e1z + f_by * d2z + f_bz * d3z
-    force[a, 0] += fx
-    force[a, 1] += fy
-    force[a, 2] += fz
-    force[b, 0] -= fx
-    force[b, 1] -= fy
-    force[b, 2] -= fz
-    torque[a, 0] -= -tor * e1x + m_ay * d2x + m_az * d3x
-    torque[a, 1] -= -tor * e1y + m_ay * d2y + m_az * d3y
-    torque[a, 2] -= -tor * e1z + m_ay * d2z + m_az * d3z
-    torque[b, 0] -= tor * e1x + m_by * d2x + m_bz * d3x
-    torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
-    torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
 
 
 @njit(cache=True, error_model="numpy")
@@ -354,78 +307,58 @@ def node_update(
     kinetic = 0.0
     finite = True
     for i in range(pos.shape[0]):
-        if trans_coef[i, 1] != 0.0:  # the position is free
-            kinetic, moved_finite = _translate(
-                i, pos, vel, force, trans_coef, mass, time_step, kinetic
-            )
-            if not moved_finite:
+        c1 = trans_coef[i, 1]
+        if c1 != 0.0:  # the position is free
+            c0 = trans_coef[i, 0]
+            s2 = 0.0
+            for j in range(3):
+                kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
+                vj = c0 * vel[i, j] + c1 * force[i, j]
+                vel[i, j] = vj
+                pos[i, j] += time_step * vj
+                s2 += vj * vj
+            if not s2 < 1e300:
                 finite = False
         if rot_coef[i, 1, 0, 0] == 0.0:  # the rotation is held (a clamp)
             continue
-        kinetic = _turn(
-            i, rot, omega, dth, torque, rot_coef, inertia, time_step, work_v, work_m, kinetic
-        )
+        # Body-frame torque minus the gyroscopic term, then the damped update.
+        for j in range(3):
+            work_v[j] = (
+                rot[i, 0, j] * torque[i, 0]
+                + rot[i, 1, j] * torque[i, 1]
+                + rot[i, 2, j] * torque[i, 2]
+            )
+        jw0 = inertia[i, 0, 0] * omega[i, 0] + inertia[i, 0, 1] * omega[i, 1]
+        jw0 += inertia[i, 0, 2] * omega[i, 2]
+        jw1 = inertia[i, 1, 0] * omega[i, 0] + inertia[i, 1, 1] * omega[i, 1]
+        jw1 += inertia[i, 1, 2] * omega[i, 2]
+        jw2 = inertia[i, 2, 0] * omega[i, 0] + inertia[i, 2, 1] * omega[i, 1]
+        jw2 += inertia[i, 2, 2] * omega[i, 2]
+        work_v[0] -= omega[i, 1] * jw2 - omega[i, 2] * jw1
+        work_v[1] -= omega[i, 2] * jw0 - omega[i, 0] * jw2
+        work_v[2] -= omega[i, 0] * jw1 - omega[i, 1] * jw0
+        o0, o1, o2 = omega[i, 0], omega[i, 1], omega[i, 2]
+        kinetic += 0.5 * (o0 * jw0 + o1 * jw1 + o2 * jw2)
+        for j in range(3):
+            omega[i, j] = (
+                rot_coef[i, 0, j, 0] * o0
+                + rot_coef[i, 0, j, 1] * o1
+                + rot_coef[i, 0, j, 2] * o2
+                + rot_coef[i, 1, j, 0] * work_v[0]
+                + rot_coef[i, 1, j, 1] * work_v[1]
+                + rot_coef[i, 1, j, 2] * work_v[2]
+            )
+        for j in range(3):
+            dth[i, j] = time_step * (
+                rot[i, j, 0] * omega[i, 0] + rot[i, j, 1] * omega[i, 1] + rot[i, j, 2] * omega[i, 2]
+            )
+        exp_into(dth[i], work_m)
+        for k in range(3):
+            r0, r1, r2 = rot[i, 0, k], rot[i, 1, k], rot[i, 2, k]
+            for j in range(3):
+                rot[i, j, k] = work_m[j, 0] * r0 + work_m[j, 1] * r1 + work_m[j, 2] * r2
     if not finite:
         return math.inf
-    return kinetic
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _translate(i, pos, vel, force, trans_coef, mass, time_step, kinetic):
-    """Central-difference step of free node ``i``'s position (see :func:`node_update`); returns
-    ``kinetic`` (J) plus the node's translational kinetic energy before the step, and whether
-    the new velocity is finite."""
-    c0 = trans_coef[i, 0]
-    c1 = trans_coef[i, 1]
-    s2 = 0.0
-    for j in range(3):
-        kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
-        vj = c0 * vel[i, j] + c1 * force[i, j]
-        vel[i, j] = vj
-        pos[i, j] += time_step * vj
-        s2 += vj * vj
-    return kinetic, s2 < 1e300
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _turn(i, rot, omega, dth, torque, rot_coef, inertia, time_step, work_v, work_m, kinetic):
-    """Central-difference step of free node ``i``'s rotation (see :func:`node_update`): the
-    body-frame torque minus the gyroscopic term, the damped update of ``omega``, the spatial
-    increment into ``dth`` and the rotation. Returns ``kinetic`` (J) plus the node's rotational
-    kinetic energy before the step."""
-    for j in range(3):
-        work_v[j] = (
-            rot[i, 0, j] * torque[i, 0] + rot[i, 1, j] * torque[i, 1] + rot[i, 2, j] * torque[i, 2]
-        )
-    jw0 = inertia[i, 0, 0] * omega[i, 0] + inertia[i, 0, 1] * omega[i, 1]
-    jw0 += inertia[i, 0, 2] * omega[i, 2]
-    jw1 = inertia[i, 1, 0] * omega[i, 0] + inertia[i, 1, 1] * omega[i, 1]
-    jw1 += inertia[i, 1, 2] * omega[i, 2]
-    jw2 = inertia[i, 2, 0] * omega[i, 0] + inertia[i, 2, 1] * omega[i, 1]
-    jw2 += inertia[i, 2, 2] * omega[i, 2]
-    work_v[0] -= omega[i, 1] * jw2 - omega[i, 2] * jw1
-    work_v[1] -= omega[i, 2] * jw0 - omega[i, 0] * jw2
-    work_v[2] -= omega[i, 0] * jw1 - omega[i, 1] * jw0
-    o0, o1, o2 = omega[i, 0], omega[i, 1], omega[i, 2]
-    kinetic += 0.5 * (o0 * jw0 + o1 * jw1 + o2 * jw2)
-    for j in range(3):
-        omega[i, j] = (
-            rot_coef[i, 0, j, 0] * o0
-            + rot_coef[i, 0, j, 1] * o1
-            + rot_coef[i, 0, j, 2] * o2
-            + rot_coef[i, 1, j, 0] * work_v[0]
-            + rot_coef[i, 1, j, 1] * work_v[1]
-            + rot_coef[i, 1, j, 2] * work_v[2]
-        )
-    for j in range(3):
-        dth[i, j] = time_step * (
-            rot[i, j, 0] * omega[i, 0] + rot[i, j, 1] * omega[i, 1] + rot[i, j, 2] * omega[i, 2]
-        )
-    exp_into(dth[i], work_m)
-    for k in range(3):
-        r0, r1, r2 = rot[i, 0, k], rot[i, 1, k], rot[i, 2, k]
-        for j in range(3):
-            rot[i, j, k] = work_m[j, 0] * r0 + work_m[j, 1] * r1 + work_m[j, 2] * r2
     return kinetic
 
 

@@ -180,20 +180,6 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     trp = pm[0, 0] + pm[1, 1] + pm[2, 2]
     beta = vm[4]
     _cross(field, k0, beta)
-    _add_correction_gradient(pm, tau, ma, mb, beta, trp, c, ge, vm)
-    if mode == GRADIENT:
-        return energy
-    _add_correction_hessian_of_p2(pm, tau, k0, c, he, sm, vm)
-    _add_correction_hessian_of_p1(pm, ma, mb, field, trp, c, he, sm)
-    _add_correction_hessian_of_tau2(ma, mb, beta, c, he)
-    return energy
-
-
-@njit(cache=True)
-def _add_correction_gradient(pm, tau, ma, mb, beta, trp, c, ge, vm):
-    """Add the gradient of :func:`magnetic_correction` (weight ``c`` = w / 6) to the rotation
-    entries of ``ge`` (12,), from P = R_B R_A^T ``pm``, its trace ``trp``, tau = dm x B,
-    m_A ``ma``, m_B ``mb`` and beta = B x k0 (3,); vm[5:7] are scratch."""
     ua = vm[5]
     ub = vm[6]
     _cross(ma, beta, ua)
@@ -204,13 +190,9 @@ def _add_correction_gradient(pm, tau, ma, mb, beta, trp, c, ge, vm):
         pt = pm[i, 0] * tau[0] + pm[i, 1] * tau[1] + pm[i, 2] * tau[2]
         ge[9 + i] += c * (0.5 * (trp * tau[i] - ptt) + ub[i])
         ge[3 + i] += c * (-0.5 * (trp * tau[i] - pt) - ua[i])
-
-
-@njit(cache=True)
-def _add_correction_hessian_of_p2(pm, tau, k0, c, he, sm, vm):
-    """Add the Hessian of :func:`magnetic_correction` from the second-order terms of P
-    (1/2 [b]^2 P + 1/2 P [a]^2 - [b] P [a]) in k0 . tau, to the rotation blocks of ``he``;
-    sm[1:4] and vm[7] are scratch."""
+    if mode == GRADIENT:
+        return energy
+    # (i) second-order terms of P: 1/2 [b]^2 P + 1/2 P [a]^2 - [b] P [a].
     x = sm[1]
     _trace_skew_into(pm, tau, x)  # P [tau]
     tr_x = x[0, 0] + x[1, 1] + x[2, 2]
@@ -239,13 +221,7 @@ def _add_correction_hessian_of_p2(pm, tau, k0, c, he, sm, vm):
             he[3 + j, 9 + i] += c * 0.5 * xij
     _add_skew_block(he, 9, 3, ptau, 0.5 * c)
     _add_skew_block(he, 3, 9, ptau, -0.5 * c)
-
-
-@njit(cache=True)
-def _add_correction_hessian_of_p1(pm, ma, mb, field, trp, c, he, sm):
-    """Add the Hessian of :func:`magnetic_correction` from V(P1) . tau1, with
-    V(P1) = G_b b - G_a a and tau1 = T_b b - T_a a, to the rotation blocks of ``he``;
-    sm[4:8] are scratch."""
+    # (ii) V(P1) . tau1 with V(P1) = G_b b - G_a a, tau1 = T_b b - T_a a.
     gb = sm[4]
     ga = sm[5]
     for i in range(3):
@@ -278,12 +254,7 @@ def _add_correction_hessian_of_p1(pm, ma, mb, field, trp, c, he, sm):
             he[3 + i, 3 + j] += c * saa
             he[9 + i, 3 + j] -= c * sba
             he[3 + j, 9 + i] -= c * sba
-
-
-@njit(cache=True)
-def _add_correction_hessian_of_tau2(ma, mb, beta, c, he):
-    """Add the Hessian of :func:`magnetic_correction` from k0 . tau2 to the rotation blocks of
-    ``he``: H_bb += sym(m_B beta^T) - (m_B . beta) I; H_aa -= the same with m_A."""
+    # (iii) k0 . tau2: H_bb += sym(m_B beta^T) - (m_B . beta) I; H_aa -= the same with m_A.
     mbe = mb[0] * beta[0] + mb[1] * beta[1] + mb[2] * beta[2]
     mae = ma[0] * beta[0] + ma[1] * beta[1] + ma[2] * beta[2]
     for i in range(3):
@@ -292,6 +263,7 @@ def _add_correction_hessian_of_tau2(ma, mb, beta, c, he):
             he[3 + i, 3 + j] -= c * 0.5 * (ma[i] * beta[j] + beta[i] * ma[j])
         he[9 + i, 9 + i] -= c * mbe
         he[3 + i, 3 + i] += c * mae
+    return energy
 
 
 @njit(cache=True)
@@ -426,33 +398,13 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
         tdir[i] = c[i] / clen
         ge[6 + i] += ea * eps * tdir[i]
         ge[i] -= ea * eps * tdir[i]
+    # Shear penalty: gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0), h/l0, (d^B x c)/(2 l0)).
+    cr = v3[6]
+    dk = v3[7]
     if mode == HESSIAN:
         for i in range(12):
             for j in range(12):
                 he[i, j] = 0.0
-    _add_shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3)
-    jinv = s3[3]
-    ms = _add_bending_gradient(db, psi, mu, jinv, ge, v3)
-    if mode == GRADIENT:
-        return energy + magnetic_terms(ra, rb, mag, field, w, GRADIENT, ge, he, sm, vm)
-
-    _add_stretch_hessian(ea, l0, eps, clen, tdir, he)
-    hs = s3[5]
-    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
-    _add_bending_stiffness(db, hs, ms, he, s3)
-    return energy + magnetic_terms(ra, rb, mag, field, w, HESSIAN, ge, he, sm, vm)
-
-
-@njit(cache=True)
-def _add_shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3):
-    """Add the Kirchhoff shear penalty's gradient, and by ``mode`` its Hessian, to ``ge`` (12,)
-    and ``he`` (12, 12), from the nodal triads ``da``, ``db`` (3, 3), the chord ``c`` (3,) m
-    and the shear strains ``gam`` (2,). The gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0),
-    h/l0, (d^B x c)/(2 l0)), built in ``grad`` (12,); v3[6:8] are scratch."""
-    l0 = prop[P_LENGTH]
-    ks = prop[P_SHEAR]
-    cr = v3[6]
-    dk = v3[7]
     for k in range(2):
         sk = ks * l0 * gam[k]
         for i in range(3):
@@ -488,12 +440,8 @@ def _add_shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3):
         for i in range(12):
             ge[i] += sk * grad[i]
 
-
-@njit(cache=True)
-def _add_bending_gradient(db, psi, mu, jinv, ge, v3):
-    """Add the bending and twist moments to ``ge`` (12,): at B, m_s = D_B Jr^-T(psi) mu (N m),
-    at A its opposite. Fills ``jinv`` (3, 3) with Jr^-1(psi); returns m_s (v3[6]); v3[9] is
-    scratch."""
+    # Bending: moment at B is D_B Jr^-T(psi) mu, at A its opposite.
+    jinv = s3[3]
     jr_inv_into(psi, jinv)
     rho = v3[9]
     for i in range(3):
@@ -503,13 +451,10 @@ def _add_bending_gradient(db, psi, mu, jinv, ge, v3):
         ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
         ge[9 + i] += ms[i]
         ge[3 + i] -= ms[i]
-    return ms
+    if mode == GRADIENT:
+        return energy + magnetic_terms(ra, rb, mag, field, w, GRADIENT, ge, he, sm, vm)
 
-
-@njit(cache=True)
-def _add_stretch_hessian(ea, l0, eps, clen, tdir, he):
-    """Add the stretch Hessian (N/m) to the position blocks of ``he`` (12, 12): EA / l0 along
-    the chord direction ``tdir`` (3,), the axial force over ``clen`` (m) across it."""
+    # Stretch Hessian.
     n_axial = ea * eps
     for i in range(3):
         for j in range(3):
@@ -520,13 +465,9 @@ def _add_stretch_hessian(ea, l0, eps, clen, tdir, he):
             he[6 + i, 6 + j] += kc
             he[i, 6 + j] -= kc
             he[6 + i, j] -= kc
-
-
-@njit(cache=True)
-def _add_bending_stiffness(db, hs, ms, he, s3):
-    """Add the bending and twist Hessian to the rotation blocks of ``he`` (12, 12): K_s =
-    D_B H D_B^T from ``hs`` = H (3, 3), then the spins of the moment ``ms`` (3,): aa, bb: +K_s;
-    ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2. s3[7] is scratch."""
+    hs = s3[5]
+    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
+    # K_s = D_B H D_B^T, then the spins: aa, bb: +K_s; ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2.
     tmp = s3[7]
     for i in range(3):
         for j in range(3):
@@ -540,6 +481,7 @@ def _add_bending_stiffness(db, hs, ms, he, s3):
             he[9 + i, 3 + j] -= ksij
     _add_skew_block(he, 3, 9, ms, 0.5)
     _add_skew_block(he, 9, 3, ms, -0.5)
+    return energy + magnetic_terms(ra, rb, mag, field, w, HESSIAN, ge, he, sm, vm)
 
 
 @njit(cache=True, inline="always")
@@ -1045,6 +987,7 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b = rod.conn[e, 1]
     frames, props = rod.frames, rod.props
     l0 = props[e, P_LENGTH]
+    ks = props[e, P_SHEAR]
     w = 0.5 * props[e, P_AREA] * l0
     s2 = frames[e, 1, 1]  # d2 = s2 y at both nodes
     t1x, t1z, t3x, t3z = frames[e, 0, 0], frames[e, 2, 0], frames[e, 0, 2], frames[e, 2, 2]
@@ -1059,35 +1002,17 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b3z = b20 * t3x + b22 * t3z
     cx = x[b, 0] - x[a, 0]
     cz = x[b, 2] - x[a, 2]
-    ho[:, :] = 0.0
-    ea, ks = props[e, P_EA], props[e, P_SHEAR]
-    _add_out_of_plane_stretch_and_shear(l0, ea, ks, s2, cx, cz, a3x, a3z, b3x, b3z, rod.chain, ho)
-    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
-    phi = s2 * math.atan2(sb, cb)
-    gj, ei2, ei3 = props[e, P_GJ], props[e, P_EI2], props[e, P_EI3]
-    _add_out_of_plane_bending(l0, gj, ei2, ei3, s2, phi, b1x, b1z, b3x, b3z, ho)
-    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
-    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
-    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
-    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
-
-
-@njit(cache=True)
-def _add_out_of_plane_stretch_and_shear(l0, ea, ks, s2, cx, cz, a3x, a3z, b3x, b3z, chain, ho):
-    """Add the stretch and shear terms of :func:`element_out_of_plane_hessian` to ``ho``
-    (6, 6), from the element's length ``l0`` (m), EA (N) and shear penalty ``ks`` (N), d2 =
-    ``s2`` y, the chord (``cx``, 0, ``cz``) m and the x-z components of the thickness directors
-    d3 at A and B; ``chain`` leaves out the width-wise shear's term."""
     clen = math.sqrt(cx * cx + cz * cz)
+    ho[:, :] = 0.0
     # Stretch: the axial force's geometric stiffness across the plane, N / |c|.
-    kn = ea * (clen / l0 - 1.0) / clen
+    kn = props[e, P_EA] * (clen / l0 - 1.0) / clen
     ho[0, 0] += kn
     ho[3, 3] += kn
     ho[0, 3] -= kn
     ho[3, 0] -= kn
     # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
     grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
-    for i in range(0 if chain else 6):
+    for i in range(0 if rod.chain else 6):
         gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
         for j in range(6):
             gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
@@ -1105,22 +1030,17 @@ def _add_out_of_plane_stretch_and_shear(l0, ea, ks, s2, cx, cz, a3x, a3z, b3x, b
             ho[o, row] += sign * t * dz
             ho[row, o + 1] -= sign * t * dx
             ho[o + 1, row] -= sign * t * dx
-
-
-@njit(cache=True)
-def _add_out_of_plane_bending(l0, gj, ei2, ei3, s2, phi, b1x, b1z, b3x, b3z, ho):
-    """Add the bending and twist terms of :func:`element_out_of_plane_hessian` to ``ho``
-    (6, 6), from the element's length ``l0`` (m) and stiffnesses GJ, EI2, EI3 (N m^2),
-    d2 = ``s2`` y, psi = (0, ``phi``, 0) (rad) and the x-z components of the directors d1
-    and d3 at B."""
-    # With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
+    # Bending and twist. With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
     # q = 1 - c phi^2, and mu = (0, m, 0), the Hessian of _bending_hessian on the local axes
     # d1 and d3 is [[h11, h13], [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
+    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+    dbeta = math.atan2(sb, cb)
+    phi = s2 * dbeta
     cc, _ = jr_inv_coefficients(abs(phi))
     q = 1.0 - cc * phi * phi
-    c_twist = gj / l0
-    c_thick = ei3 / l0
-    m = ei2 * phi / l0
+    c_twist = props[e, P_GJ] / l0
+    c_thick = props[e, P_EI3] / l0
+    m = props[e, P_EI2] * phi / l0
     spin = (q * cc - 0.25) * phi * m
     h11 = q * q * c_twist + 0.25 * phi * phi * c_thick + spin
     h33 = 0.25 * phi * phi * c_twist + q * q * c_thick + spin
@@ -1139,6 +1059,10 @@ def _add_out_of_plane_bending(l0, gj, ei2, ei3, s2, phi, b1x, b1z, b3x, b3z, ho)
     ho[5, 1] += 0.5 * m_y
     ho[2, 4] -= 0.5 * m_y
     ho[4, 2] -= 0.5 * m_y
+    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
+    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
+    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
+    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
 
 
 @njit(cache=True, inline="always")
