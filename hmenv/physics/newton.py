@@ -32,8 +32,6 @@ from .banded import (
     cholesky_solve_inplace,
 )
 from .kernels import (
-    ENERGY,
-    HESSIAN,
     Rod,
     apply_increment,
     assemble,
@@ -93,16 +91,6 @@ PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
 # ``scratch`` = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout): grad and delta (n,),
 #     band and work (n, bw + 1), x_try (n_nodes, 3), r_try (n_nodes, 3, 3), ws the element
 #     workspace, rtmp and rout (3, 3).
-# and, between :func:`solve`'s field steps and increments:
-# ``ramp`` = (b_prev, d_field, field): the field at the step's start and its change over the
-#     step (3,) T, and scratch (3,) for the field at a load fraction (:func:`field_at`);
-# ``back`` = (x_back, r_back): the last converged state, shaped as x and r;
-# ``predictor`` = (tangent, next_tangent, last_tangent, fit_chords, chords): the load tangents
-#     (n,) of the increment, of the next one where known, and of the last converged one; the
-#     chord fit's inputs (:func:`_chord_workspace`);
-# ``check`` = (checking, certify, certificate): whether the out-of-plane certificate runs, the
-#     ``certify`` of :func:`solve`, and :func:`out_of_plane_stable`'s inputs after (x, r)
-#     (rod_out, band_out, profile_out, ho, zero6, grad_out).
 
 # Status codes per step (see static.py: REASONS). LEFT_PLANE: a planar path lost out-of-plane
 # stability and the solve stopped there, for the caller to continue in 3-D.
@@ -121,61 +109,6 @@ JUMP_RETRIES = 3
 #: (Options.max_tangent_turn); past them a turn is accepted (where near-degenerate modes, a
 #: robot's identical arms, swing the tangent at every increment, however small).
 TURN_CUTS = 8
-# Newton's tunings: shifts are multiples of the metric ``diag``, step sizes as _step_size
-# measures them (rad, and fraction of the element length).
-#: Largest Levenberg-Marquardt shift tried before a factorisation is given up.
-MAX_SHIFT = 1e12
-#: Factor by which a shift that leaves the tangent indefinite is raised.
-SHIFT_GROWTH = 4.0
-#: Factor by which the shift is lowered after each step that passes the energy check.
-SHIFT_DECAY = 0.25
-#: A shift lowered below this is dropped (plain Newton again).
-SHIFT_FLOOR = 1e-10
-#: The least fresh shift where the tangent is indefinite.
-FRESH_SHIFT = 1e-6
-#: Precision (fraction) of a fresh shift of the 3-D descents after a limit point: within twice
-#: the least that makes the tangent positive definite.
-TIGHT_FRESH_PRECISION = 1.0
-#: The least shift after a step that no backtracking made descend.
-BACKTRACK_SHIFT = 1e-4
-#: Bisections of _least_shift, and the fraction of the upper bound its first probe tries.
-SHIFT_BISECTIONS, FIRST_BISECTION = 80, 0.1
-#: Armijo's sufficient-decrease fraction of the energy's slope along a checked step.
-ARMIJO = 1e-4
-#: Factor of each backtracking cut of a step that raised the energy.
-BACKTRACK = 0.5
-#: The smallest fraction of a step that backtracking tries before it raises the shift.
-MIN_STEP_FRACTION = 1e-9
-#: A shifted Newton step below this is at a stationary point that is not a minimum.
-STATIONARY_STEP = 1e-4
-#: An unshifted Newton step below this is taken whole, without an energy check.
-SMALL_STEP = 0.05
-#: Largest nodal rotation (rad) of one checked Newton step.
-MAX_NEWTON_ROTATION = 1.0
-#: Largest nodal rotation (rad) of one step of the normal-plane corrector.
-MAX_CORRECTOR_ROTATION = 0.5
-#: Inverse iterations that isolate an unstable mode: first, and after the shift is tightened.
-MODE_ITERATIONS, TIGHT_MODE_ITERATIONS = 6, 40
-#: Precision (fraction) of that tightened shift.
-TIGHT_SHIFT_PRECISION = 0.1
-#: Largest nodal rotation (rad) of the first trial step along an unstable mode.
-MODE_STEP = 0.2
-#: Halvings of the trial step along an unstable mode before the descent gives up.
-MODE_HALVINGS = 40
-#: The metric's floor (the tangent's diagonal at rest, which is positive).
-METRIC_FLOOR = 1e-300
-# The continuation's tunings.
-#: A converged increment that turned a node more than this many times
-#: Options.max_rotation_increment left the path.
-PATH_DEPARTURE = 2.0
-#: Each retry of a failed jump starts this many times further along the ramp.
-JUMP_RETRY_GROWTH = 10.0
-#: An increment converged in at most this many Newton iterations lets the next one grow.
-FAST_INCREMENT = 4
-#: Factor by which the next load increment grows after a fast one (up to the whole step).
-LOAD_GROWTH = 2.0
-#: Factor by which a failed load increment is cut back (down to Options.min_load_increment).
-LOAD_CUT = 0.5
 # Corrector outcomes.
 _CONVERGED, _DIVERGED, _NAN = 0, 1, 2
 
@@ -309,15 +242,15 @@ def _factor(band, work, diag, shift, profile):
 def _least_shift(band, work, diag, start, precision, profile):
     """The least s with band + s diag positive definite, found from above to within the
     fraction ``precision`` (bisection from ``start``, raised fourfold until it works); -1 if
-    none up to MAX_SHIFT. Overwrites ``work``."""
+    none up to 1e12. Overwrites ``work``."""
     hi = start
     while not _factor(band, work, diag, hi, profile):
-        hi *= SHIFT_GROWTH
-        if hi > MAX_SHIFT:
+        hi *= 4.0
+        if hi > 1e12:
             return -1.0
     lo = 0.0
-    for _ in range(SHIFT_BISECTIONS):
-        mid = FIRST_BISECTION * hi if lo == 0.0 else 0.5 * (lo + hi)
+    for _ in range(80):
+        mid = 0.1 * hi if lo == 0.0 else 0.5 * (lo + hi)
         if _factor(band, work, diag, mid, profile):
             hi = mid
         else:
@@ -354,13 +287,13 @@ def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
                 big = tmp[i]
         for i in range(n):
             v[i] = tmp[i] / big
-    scale = MODE_STEP / _step_size(v, dof, inv_len)
-    for _ in range(MODE_HALVINGS):
+    scale = 0.2 / _step_size(v, dof, inv_len)
+    for _ in range(40):
         for sign in (1.0, -1.0):
             x_try[:, :] = x
             r_try[:, :, :] = r
             apply_increment(x_try, r_try, dof, v, sign * scale, rtmp, rout)
-            e_try = assemble(x_try, r_try, rod, field, ENERGY, tmp, band, ws)
+            e_try = assemble(x_try, r_try, rod, field, 0, tmp, band, ws)  # fmt: skip
             if e_try < energy:
                 x[:, :] = x_try
                 r[:, :, :] = r_try
@@ -376,86 +309,19 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
     ``work`` holds the factor of the tangent (``band``) plus ``shift`` times the metric. A
     shift far above the most negative eigenvalue leaves inverse iteration unable to separate
     the unstable mode from the softest stable ones (the common case on a robot, whose identical
-    arms go unstable together with tiny, nearly equal eigenvalues): when MODE_ITERATIONS give
-    no descent, the shift is lowered to within TIGHT_SHIFT_PRECISION of the least that keeps
-    the factor positive definite (:func:`_least_shift`), and more iterations isolate the
-    unstable modes. Returns False if that fails too.
+    arms go unstable together with tiny, nearly equal eigenvalues): when six iterations give
+    no descent, the shift is lowered to within 10 % of the least that keeps the factor
+    positive definite (:func:`_least_shift`), and more iterations isolate the unstable modes.
+    Returns False if that fails too.
     """
-    if _descend_along_mode(x, r, field, energy, MODE_ITERATIONS, system, scratch):
+    if _descend_along_mode(x, r, field, energy, 6, system, scratch):
         return True
     _, _, diag, _, profile = system
     band, work = scratch[1], scratch[2]
-    least = _least_shift(band, work, diag, shift, TIGHT_SHIFT_PRECISION, profile)
+    least = _least_shift(band, work, diag, shift, 0.1, profile)
     if least < 0.0 or not _factor(band, work, diag, least, profile):
         return False
-    return _descend_along_mode(x, r, field, energy, TIGHT_MODE_ITERATIONS, system, scratch)
-
-
-@njit(cache=True)
-def _definite_shift(band, work, diag, shift, tight_shift, profile):
-    """A shift that makes the indefinite tangent ``band`` plus shift times ``diag`` positive
-    definite, its factor left in ``work``; -1 if none up to MAX_SHIFT. ``shift`` is the running
-    one (0: none yet). A fresh shift is at least FRESH_SHIFT, or with ``tight_shift`` within
-    twice the least that works; a running one is raised fourfold until it works."""
-    if not tight_shift:
-        shift = max(shift, FRESH_SHIFT)
-    elif shift == 0.0:
-        # Several modes may be unstable together with tiny eigenvalues (a robot's identical
-        # arms at a 3-D bifurcation): a fixed floor would dwarf them and crawl.
-        shift = _least_shift(band, work, diag, FRESH_SHIFT, TIGHT_FRESH_PRECISION, profile)
-        if shift < 0.0:
-            return -1.0
-    while not _factor(band, work, diag, shift, profile):
-        shift *= SHIFT_GROWTH
-        if shift > MAX_SHIFT:
-            return -1.0
-    return shift
-
-
-@njit(cache=True)
-def _newton_direction(grad, work, profile, delta, n):
-    """delta = -K^-1 grad (n,), with ``work`` holding the Cholesky factor of K."""
-    for i in range(n):
-        delta[i] = -grad[i]
-    cholesky_solve_inplace(work, profile, delta)
-
-
-@njit(cache=True)
-def _check_descent(x, r, energy, e_prev, slope, alpha, shift, dof, scratch):
-    """The energy check (Armijo) of a step of fraction ``alpha`` taken from the state kept in
-    ``x_try``, ``r_try``, at the next assembly's ``energy``. Returns (passed, pending, alpha,
-    shift): passed, the shift is lowered; failed, (x, r) goes back and takes half the step
-    (pending its own check), or, past MIN_STEP_FRACTION, stays back under a raised shift."""
-    _, _, _, delta, x_try, r_try, _, rtmp, rout = scratch
-    if math.isfinite(energy) and energy <= e_prev + ARMIJO * alpha * slope:
-        shift *= SHIFT_DECAY
-        if shift < SHIFT_FLOOR:
-            shift = 0.0
-        return True, False, alpha, shift
-    x[:, :] = x_try
-    r[:, :, :] = r_try
-    alpha *= BACKTRACK
-    if alpha < MIN_STEP_FRACTION:
-        return False, False, alpha, max(SHIFT_GROWTH * shift, BACKTRACK_SHIFT)
-    apply_increment(x, r, dof, delta, alpha, rtmp, rout)
-    return False, True, alpha, shift
-
-
-@njit(cache=True)
-def _take_checked_step(x, r, grad, n, dof, scratch):
-    """Take the large Newton step ``delta`` (at most MAX_NEWTON_ROTATION), keeping the state
-    before it in ``x_try``, ``r_try`` for :func:`_check_descent`. Returns (the energy's slope
-    along delta, the step's fraction alpha)."""
-    _, _, _, delta, x_try, r_try, _, rtmp, rout = scratch
-    slope = 0.0
-    for i in range(n):
-        slope += grad[i] * delta[i]
-    rot = _max_rotation(delta, dof)
-    alpha = MAX_NEWTON_ROTATION / rot if rot > MAX_NEWTON_ROTATION else 1.0
-    x_try[:, :] = x
-    r_try[:, :, :] = r
-    apply_increment(x, r, dof, delta, alpha, rtmp, rout)
-    return slope, alpha
+    return _descend_along_mode(x, r, field, energy, 40, system, scratch)
 
 
 @njit(cache=True)
@@ -469,14 +335,14 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
     _CONVERGED, ``work`` holds the Cholesky factor of the final tangent. ``tol`` bounds the
     last Newton step (rad, fraction of element length). It gives up after ``max_iter``
     iterations, or after ``stall_limit`` steps in a row that do not shrink the smallest step.
-    A fresh shift is as :func:`_definite_shift` makes it (``tight_shift``: the 3-D descents
-    after a limit point).
+    A fresh shift is at least 1e-6, or with ``tight_shift`` (the 3-D descents after a limit
+    point) within twice the least that makes the tangent positive definite.
 
     ``system`` and ``scratch`` are the tuples described at the top of this module.
     """
     rod, inv_len, diag, n, profile = system
     dof = rod.dof
-    grad, band, work, delta, _, _, ws, rtmp, rout = scratch
+    grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
     shift = 0.0
     size = np.inf
     pending = False  # the last step waits for its energy check at the next assembly
@@ -486,32 +352,62 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
     slope = 0.0
     alpha = 1.0
     for it in range(max_iter):
-        energy = assemble(x, r, rod, field, HESSIAN, grad, band, ws)
+        energy = assemble(x, r, rod, field, 2, grad, band, ws)
         if pending:
-            passed, pending, alpha, shift = _check_descent(
-                x, r, energy, e_prev, slope, alpha, shift, dof, scratch
-            )
-            if not passed:
+            if math.isfinite(energy) and energy <= e_prev + 1e-4 * alpha * slope:  # Armijo
+                pending = False
+                shift *= 0.25
+                if shift < 1e-10:
+                    shift = 0.0
+            else:  # back to the previous state (kept in x_try, r_try), half the step
+                x[:, :] = x_try
+                r[:, :, :] = r_try
+                alpha *= 0.5
+                if alpha < 1e-9:
+                    pending = False
+                    shift = max(4.0 * shift, 1e-4)
+                else:
+                    apply_increment(x, r, dof, delta, alpha, rtmp, rout)
                 continue
         if not math.isfinite(energy):
             return _NAN, it, size
-        if _factor(band, work, diag, 0.0, profile):
-            shift = 0.0
-            _newton_direction(grad, work, profile, delta, n)
-        else:
+        if not _factor(band, work, diag, 0.0, profile):
             if rod.chain:  # no shifted steps: the increment is cut back (see solve_design)
                 return _DIVERGED, it + 1, size
-            shift = _definite_shift(band, work, diag, shift, tight_shift, profile)
-            if shift < 0.0:
-                return _DIVERGED, it, size
-            _newton_direction(grad, work, profile, delta, n)
-            if _step_size(delta, dof, inv_len) < STATIONARY_STEP:
+            if not tight_shift:
+                shift = max(shift, 1e-6)
+                while not _factor(band, work, diag, shift, profile):
+                    shift *= 4.0
+                    if shift > 1e12:
+                        return _DIVERGED, it, size
+            else:
+                # Several modes may be unstable together with tiny eigenvalues (a robot's
+                # identical arms at a 3-D bifurcation): a fixed floor would dwarf them and
+                # crawl, so a fresh shift is within twice the least that makes the tangent
+                # definite; a running one is raised fourfold until it works.
+                if shift == 0.0:
+                    shift = _least_shift(band, work, diag, 1e-6, 1.0, profile)
+                    if shift < 0.0:
+                        return _DIVERGED, it, size
+                while not _factor(band, work, diag, shift, profile):
+                    shift *= 4.0
+                    if shift > 1e12:
+                        return _DIVERGED, it, size
+            for i in range(n):
+                delta[i] = -grad[i]
+            cholesky_solve_inplace(work, profile, delta)
+            if _step_size(delta, dof, inv_len) < 1e-4:
                 # Close to a stationary point that is not a minimum (a bifurcation, or a limit
                 # point): leave it along the direction of negative curvature, as any
                 # imperfection would make damped dynamics do.
                 if not _negative_curvature_step(x, r, field, energy, shift, system, scratch):
                     return _DIVERGED, it + 1, size
                 continue
+        else:
+            shift = 0.0
+            for i in range(n):
+                delta[i] = -grad[i]
+            cholesky_solve_inplace(work, profile, delta)
         size = _step_size(delta, dof, inv_len)
         if not math.isfinite(size):
             return _NAN, it, size
@@ -526,13 +422,20 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
         if shift == 0.0 and size < tol:
             apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
             return _CONVERGED, it + 1, size
-        if shift == 0.0 and size < SMALL_STEP:
+        if shift == 0.0 and size < 0.05:
             apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
             continue
         # A large step: take it, and check the energy decrease at the next assembly.
-        slope, alpha = _take_checked_step(x, r, grad, n, dof, scratch)
+        slope = 0.0
+        for i in range(n):
+            slope += grad[i] * delta[i]
+        rot = _max_rotation(delta, dof)
+        alpha = 1.0 / rot if rot > 1.0 else 1.0  # at most 1 rad per Newton step
+        x_try[:, :] = x
+        r_try[:, :, :] = r
         e_prev = energy
         pending = True
+        apply_increment(x, r, dof, delta, alpha, rtmp, rout)
     return _DIVERGED, max_iter, size
 
 
@@ -614,7 +517,7 @@ def _correct_on_plane(x, r, b_prev, d_field, load, tangent, tol, max_iter, syste
             stalled += 1
             if stalled >= STALL_LIMIT:
                 return _DIVERGED, it + 1, size, load
-        if _max_rotation(delta, dof) > MAX_CORRECTOR_ROTATION:
+        if _max_rotation(delta, dof) > 0.5:
             return _DIVERGED, it + 1, size, load  # too far from the path for a full step
         apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
         load += d_load
@@ -649,111 +552,6 @@ def field_at(b_prev, d_field, load, out):
 
 
 @njit(cache=True)
-def _tolerance(end, opts):
-    """The corrector's tolerance for an increment ending at load ``end``: intermediate
-    increments only need to stay on the path; the end of the ramp is solved to full tolerance."""
-    return opts.tolerance if end >= 1.0 else opts.path_tolerance
-
-
-@njit(cache=True)
-def _refactor(x, r, field, system, scratch):
-    """Assemble the tangent at (x, r) under ``field`` (3,) T into ``band`` and factor it into
-    ``work``; True if it is positive definite."""
-    rod, _, diag, _, profile = system
-    grad, band, work, _, _, _, ws, _, _ = scratch
-    assemble(x, r, rod, field, HESSIAN, grad, band, ws)
-    return _factor(band, work, diag, 0.0, profile)
-
-
-@njit(cache=True)
-def _restore(x, r, load, ramp, back, system, scratch):
-    """Put (x, r) back to the last converged state ``back`` = (x_back, r_back), at ``load``,
-    and refactor the tangent there for the next predictor; True if it is positive definite."""
-    x[:, :] = back[0]
-    r[:, :, :] = back[1]
-    b_prev, d_field, field = ramp
-    return _refactor(x, r, field_at(b_prev, d_field, load, field), system, scratch)
-
-
-@njit(cache=True)
-def _predict(x, r, load, trial, last_load, have_last, tangent_ready, ramp, back, predictor, opts,
-             system, scratch):  # fmt: skip
-    """Tangent predictor of the increment ``trial`` from ``load``: move (x, r) along the load
-    tangent d(state)/d(load) = -K^-1 d(gradient)/d(load) (from ``work``'s factor, or the
-    ``next_tangent`` already known with ``tangent_ready``), kept in ``tangent``.
-
-    With ``have_last`` (planar paths), the tangent's rate of change, from the secant of the
-    last two tangents (``last_tangent`` at ``last_load``), bends the predictor along the path's
-    curvature (second order). The chords then follow the rotations (:func:`_follow_rotations`,
-    where the predictor's ``fit_chords``). Returns the increment, cut so that no node turns
-    more than opts.max_rotation_increment.
-    """
-    rod, _, _, n, profile = system
-    dof = rod.dof
-    _, _, work, delta, _, _, ws, rtmp, rout = scratch
-    tangent, next_tangent, last_tangent, fit_chords, chords = predictor
-    if tangent_ready:  # computed at (or just before) this very state
-        delta[:] = next_tangent
-    else:
-        _load_tangent(r, rod, ramp[1], work, n, profile, delta, ws)
-    tangent[:] = delta
-    rate = _max_rotation(delta, dof)
-    if rate * trial > opts.max_rotation_increment:
-        trial = opts.max_rotation_increment / rate
-    if have_last:
-        c = 0.5 * trial / (load - last_load)
-        for i in range(n):
-            delta[i] += c * (tangent[i] - last_tangent[i])
-        rate = _max_rotation(delta, dof)
-        if rate * trial > opts.max_rotation_increment:
-            trial = opts.max_rotation_increment / rate
-    apply_increment(x, r, dof, delta, trial, rtmp, rout)
-    if fit_chords:
-        conn, node_index, node_profile, lap, lap_rhs = chords
-        _follow_rotations(
-            x, back[0], dof, delta, trial, conn, node_index, node_profile, lap, lap_rhs, rtmp
-        )
-    return trial
-
-
-@njit(cache=True)
-def _left_path(r, r_back, opts):
-    """True if an increment from ``r_back`` to ``r`` turned a node more than PATH_DEPARTURE
-    times opts.max_rotation_increment: its corrector left the path."""
-    return _max_rotation_between(r, r_back) > PATH_DEPARTURE * opts.max_rotation_increment
-
-
-@njit(cache=True)
-def _correct(x, r, load, trial, on_plane, ramp, back, tangent, plane_scratch, opts, system,
-             scratch):  # fmt: skip
-    """Newton corrector of the predicted increment ``trial`` from ``load``: on the plane
-    normal to ``tangent`` with the load free (``on_plane``, :func:`_correct_on_plane`), else at
-    the fixed load ``load + trial`` (:func:`_minimise`, its field left in the ramp's ``field``).
-    An increment that left the path (:func:`_left_path`), or a normal-plane one that ended
-    outside the ramp, failed. Returns (outcome, iterations, last step, trial), trial the
-    increment a normal-plane corrector ended at.
-    """
-    b_prev, d_field, field = ramp
-    r_back = back[1]
-    if on_plane:
-        outcome, it, size, end = _correct_on_plane(
-            x, r, b_prev, d_field, load + trial, tangent, opts.path_tolerance,
-            int(opts.max_iterations), system, scratch, plane_scratch,
-        )  # fmt: skip
-        if outcome == _CONVERGED and not _left_path(r, r_back, opts) and load < end < 1.0:
-            return _CONVERGED, it, size, end - load
-        return _DIVERGED, it, size, trial
-    field_at(b_prev, d_field, load + trial, field)
-    tol = _tolerance(load + trial, opts)
-    outcome, it, size = _minimise(
-        x, r, field, tol, int(opts.max_iterations), STALL_LIMIT, False, system, scratch
-    )
-    if outcome == _CONVERGED and _left_path(r, r_back, opts):
-        outcome = _DIVERGED  # left the path: treat as a failure and cut back
-    return outcome, it, size, trial
-
-
-@njit(cache=True)
 def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
     """The shifted descent at ``field`` from (x_back, r_back) into (x, r) after a limit point
     or bifurcation; returns :func:`_minimise`'s (outcome, iterations, last step)."""
@@ -761,247 +559,6 @@ def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
     r[:, :, :] = r_back
     limit = int(opts.max_shifted_iterations)
     return _minimise(x, r, field, tol, limit, limit, not system[0].planar, system, scratch)
-
-
-@njit(cache=True)
-def _jump_past_limit(x, r, load, trial, ramp, back, opts, system, scratch):
-    """Limit point or bifurcation (the increment failed at its least size): follow the damped
-    (shifted) descent to a minimum at the increment's end, from the last converged state.
-
-    At the critical load itself the unstable mode's curvature can be below what the energy
-    resolves (the predictor, bounded in rotation, creeps up to it in tiny increments): a failed
-    descent is tried again from JUMP_RETRY_GROWTH times further along the ramp, up to
-    JUMP_RETRIES times. Returns (outcome, iterations, last step, trial), trial the increment
-    the last descent ended at. The ramp's ``field`` holds the end load's field on entry.
-    """
-    b_prev, d_field, field = ramp
-    x_back, r_back = back
-    tol = _tolerance(load + trial, opts)
-    outcome, iters, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
-    for _ in range(JUMP_RETRIES):
-        if outcome == _CONVERGED or load + trial >= 1.0:
-            break
-        trial = min(max(JUMP_RETRY_GROWTH * trial, opts.min_load_increment), 1.0 - load)
-        tol = _tolerance(load + trial, opts)
-        field_at(b_prev, d_field, load + trial, field)
-        outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
-        iters += it
-    return outcome, iters, size, trial
-
-
-@njit(cache=True)
-def _check_turn(r, outcome, trial, predicted, at_limit, turn_cuts, tangent_ready, ramp, predictor,
-                opts, system, scratch):  # fmt: skip
-    """The turn of the path's tangent over a converged, predicted 3-D increment: returns
-    (outcome, turn_cuts, tangent_ready), outcome _DIVERGED where it turned more than
-    opts.max_tangent_turn, and tangent_ready where the tangent at its end (into
-    ``next_tangent``, from ``work``'s factor) is the next predictor's.
-
-    In 3-D, where two branches pass close (near a bifurcation that an imperfection or an
-    asymmetry has split), the corrector of a long increment can land on the other one, both
-    stable, and nothing else would tell. The path's tangent turns sharply there, so the
-    increment is cut back until it turns less (at most TURN_CUTS times per field step).
-    Planar paths skip it and stay as they were (the planar designs it changed that were
-    compared had agreed with the explicit solver before; docs/model.md).
-    """
-    rod, _, _, n, profile = system
-    checked = not rod.planar and predicted and not at_limit and turn_cuts < TURN_CUTS
-    if not (outcome == _CONVERGED and checked and trial > opts.min_load_increment):
-        return outcome, turn_cuts, tangent_ready
-    tangent, next_tangent = predictor[0], predictor[1]
-    _load_tangent(r, rod, ramp[1], scratch[2], n, profile, next_tangent, scratch[6])
-    if _rotation_cosine(tangent, next_tangent, rod.dof) < math.cos(opts.max_tangent_turn):
-        return _DIVERGED, turn_cuts + 1, tangent_ready
-    return outcome, turn_cuts, True
-
-
-@njit(cache=True)
-def _certify_increment(x, r, outcome, end, trial, plane_ok, plane_stable, ramp, check, opts,
-                       exit_load, k):  # fmt: skip
-    """The 3-D stability certificate of a converged increment ending at load ``end``, where
-    ``check`` = (checking, certify, certificate workspace) asks for it (``certify`` as in
-    :func:`solve`). Returns (outcome, plane_ok, plane_stable, stop), each as given where
-    nothing is checked. With CERTIFY_AND_STOP, the first loss of out-of-plane stability cuts
-    the increment back (outcome _DIVERGED), to find where the plane is lost under load control
-    (not plane_ok: the normal-plane corrector would let the load run past it again), until it
-    is below opts.exit_load_tolerance; then ``exit_load[k]`` records ``end`` and the solve
-    stops."""
-    checking, certify, certificate = check
-    if not (outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or end >= 1.0)):
-        return outcome, plane_ok, plane_stable, False
-    b_prev, d_field, field = ramp
-    rod_out, band_out, profile_out, ho, zero6, grad_out = certificate
-    field_at(b_prev, d_field, end, field)
-    stable = out_of_plane_stable(x, r, rod_out, field, band_out, profile_out, ho, zero6, grad_out)
-    if stable or certify != CERTIFY_AND_STOP or not np.isnan(exit_load[k]):
-        return outcome, plane_ok, stable, False
-    if trial > opts.exit_load_tolerance:
-        return _DIVERGED, False, stable, False
-    exit_load[k] = end
-    return outcome, plane_ok, stable, True
-
-
-@njit(cache=True)
-def _record(path, x, r, step, load):
-    """Append the state (x, r) at ``load`` of field step ``step`` to ``path`` while it has
-    room."""
-    j = path.count[0]
-    if j < path.x.shape[0]:
-        path.x[j] = x
-        path.r[j] = r
-        path.step[j] = step
-        path.load[j] = load
-        path.count[0] = j + 1
-
-
-@njit(cache=True)
-def _accept(x, r, k, load, trial, it, on_plane, predicted, tangent_ready, last_load, system,
-            predictor, plane_scratch, out, path):  # fmt: skip
-    """Take the converged increment ``trial`` from ``load`` (``it`` iterations, 0 after a jump):
-    keep the tangents the next predictor needs, record the state in ``path``. Returns (load,
-    the next increment, tangent_ready, have_last, last_load)."""
-    tangent, next_tangent, last_tangent = predictor[0], predictor[1], predictor[2]
-    if on_plane and not tangent_ready:
-        # The normal-plane corrector's last iteration solved for the load tangent (at the
-        # state before its last, small step): the next predictor's.
-        next_tangent[:] = plane_scratch[0]
-        tangent_ready = True
-    # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that rounding does
-    # not decide to other branches (up to 0.16 L).
-    have_last = system[0].planar and predicted and not out.jumped[k]
-    if have_last:
-        last_tangent[:] = tangent
-        last_load = load
-    load += trial
-    d_load = min(LOAD_GROWTH * trial, 1.0) if it <= FAST_INCREMENT else trial
-    _record(path, x, r, k, load)
-    return load, d_load, tangent_ready, have_last, last_load
-
-
-@njit(cache=True)
-def _ramp(k, x, r, ramp, back, predictor, plane_scratch, check, opts, system, scratch, out,
-          path):  # fmt: skip
-    """Field step k of :func:`solve`: ramp the field from b_prev by d_field (``ramp`` =
-    (b_prev, d_field, field scratch)) in adaptive load increments from the state (x, r), each
-    predicted, corrected, and on failure cut back (``back`` = (x_back, r_back) the last
-    converged state). Writes out.status, jumped, residual, exit_load and iterations at k;
-    returns whether the end state is stable out of the plane (True where not certified).
-    """
-    rod = system[0]
-    x_back, r_back = back
-    have_factor = _refactor(x, r, ramp[0], system, scratch)
-    load, d_load, iters, turn_cuts = 0.0, 1.0, 0, 0
-    plane_ok, plane_stable, tangent_ready = True, True, False
-    have_last, last_load = False, 0.0  # last_tangent: the tangent at the last converged increment
-    while load < 1.0:
-        trial = min(d_load, 1.0 - load)
-        x_back[:, :] = x
-        r_back[:, :, :] = r
-        predicted = have_factor
-        if predicted:
-            trial = _predict(x, r, load, trial, last_load, have_last, tangent_ready, ramp, back,
-                             predictor, opts, system, scratch)  # fmt: skip
-            tangent_ready = False
-        # Intermediate increments leave the load free (normal-plane corrector); the last one
-        # must end on the step's field.
-        on_plane = predicted and plane_ok and load + trial < 1.0
-        outcome, it, size, trial = _correct(x, r, load, trial, on_plane, ramp, back, predictor[0],
-                                            plane_scratch, opts, system, scratch)  # fmt: skip
-        iters += it
-        if on_plane and outcome != _CONVERGED:
-            # Retry this increment under load control, which cuts back and detects limit
-            # points; refactor the tangent at the restored state first.
-            plane_ok = False
-            have_factor = _restore(x, r, load, ramp, back, system, scratch)
-            if iters > opts.max_total_iterations:
-                out.status[k] = MAX_TOTAL
-                break
-            continue
-        at_limit = outcome != _CONVERGED and trial <= opts.min_load_increment
-        if at_limit and rod.chain:
-            out.status[k] = AT_LIMIT
-            break
-        if at_limit:
-            outcome, it, size, trial = _jump_past_limit(x, r, load, trial, ramp, back, opts,
-                                                        system, scratch)  # fmt: skip
-            iters += it
-            if outcome == _CONVERGED:
-                out.jumped[k] = True
-                it = 0  # the next increment may grow again
-        outcome, turn_cuts, tangent_ready = _check_turn(
-            r, outcome, trial, predicted, at_limit, turn_cuts, tangent_ready, ramp, predictor,
-            opts, system, scratch,
-        )  # fmt: skip
-        if outcome == _CONVERGED and rod.chain:
-            kirchhoff_positions(x, r, rod.conn, rod.frames, rod.props)
-        outcome, plane_ok, plane_stable, stop = _certify_increment(
-            x, r, outcome, load + trial, trial, plane_ok, plane_stable, ramp, check, opts,
-            out.exit_load, k,
-        )  # fmt: skip
-        if outcome == _CONVERGED:
-            load, d_load, tangent_ready, have_last, last_load = _accept(
-                x, r, k, load, trial, it, on_plane, predicted, tangent_ready, last_load, system,
-                predictor, plane_scratch, out, path,
-            )  # fmt: skip
-            plane_ok = True
-            out.residual[k] = size
-            have_factor = True
-            if stop:
-                out.status[k] = LEFT_PLANE
-                break
-        else:
-            have_factor = _restore(x, r, load, ramp, back, system, scratch)
-            tangent_ready = False
-            if at_limit:  # every descent failed: nothing smaller to try
-                out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
-                break
-            d_load = max(LOAD_CUT * trial, opts.min_load_increment)
-        if iters > opts.max_total_iterations:
-            out.status[k] = MAX_TOTAL
-            break
-    out.iterations[k] = iters
-    return plane_stable
-
-
-@njit(cache=True)
-def _workspace(model, rod, loads):
-    """The state (x, r) (n_nodes, 3), (n_nodes, 3, 3) set to loads.x0, loads.r0, and the
-    ``system`` and ``scratch`` tuples (see the top of this module), whose ``diag``, the
-    Levenberg-Marquardt metric, is the tangent's diagonal at rest (positive)."""
-    n, bw = model.n, model.bw
-    n_nodes = model.nodes0.shape[0]
-    x = model.nodes0.copy()
-    r = np.zeros((n_nodes, 3, 3))
-    for i in range(n_nodes):
-        for k in range(3):
-            r[i, k, k] = 1.0
-    grad = np.empty(n)
-    band = np.empty((n, bw + 1))
-    ws = element_workspace()
-    assemble(x, r, rod, np.zeros(3), HESSIAN, grad, band, ws)
-    diag = np.empty(n)
-    for i in range(n):
-        diag[i] = max(band[i, 0], METRIC_FLOOR)
-    x[:, :] = loads.x0
-    r[:, :, :] = loads.r0
-    system = (rod, model.inv_len, diag, n, model.profile)
-    scratch = (grad, band, np.empty((n, bw + 1)), np.empty(n), x.copy(), r.copy(), ws,
-               np.empty((3, 3)), np.empty((3, 3)))  # fmt: skip
-    return x, r, system, scratch
-
-
-@njit(cache=True)
-def _chord_workspace(conn, node_index, node_profile, node_bw):
-    """(fit_chords, chords): ``chords`` = (conn, node_index, node_profile, lap, rhs), the
-    inputs of :func:`_follow_rotations` with the chord fit's factor ``lap``; ``fit_chords``
-    False for a floating part with no clamp, whose linear predictor is left as it is."""
-    n_free_nodes = 0
-    for i in range(node_index.shape[0]):
-        if node_index[i] >= 0:
-            n_free_nodes += 1
-    lap = np.empty((n_free_nodes, node_bw + 1))
-    fit_chords = _chord_factor(conn, node_index, node_profile, lap)
-    return fit_chords, (conn, node_index, node_profile, lap, np.empty((3, n_free_nodes)))
 
 
 @njit(cache=True)
@@ -1016,34 +573,75 @@ def solve(model, loads, opts, certify, out, path):
     the increment back until its load is known to ``opts.exit_load_tolerance``, records it in
     ``out.exit_load`` and stops with status LEFT_PLANE.
     """
-    conn, frames, n, fields = model.conn, model.frames, model.n, loads.fields
-    rod = Rod(conn, frames, loads.props, loads.mag, model.dof, model.planar, model.chain)
+    nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
+    profile, node_index, node_bw = model.profile, model.node_index, model.node_bw
+    fields = loads.fields
+    rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar, model.chain)
     checking = certify != NO_CERTIFICATE and model.n_out > 0
-    rod_out = Rod(conn, frames, loads.props, loads.mag, model.dof_out, False, model.chain)
+    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, model.chain)
     band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
-    certificate = (rod_out, band_out, model.profile_out, np.empty((6, 6)), np.zeros(6),
-                   np.zeros(band_out.shape[0]))  # fmt: skip
-    check = (checking, certify, certificate)
-    x, r, system, scratch = _workspace(model, rod, loads)
-    fit_chords, chords = _chord_workspace(conn, model.node_index, model.node_profile, model.node_bw)
-    # tangent: the predictor's; next_tangent: the next one's, where known in advance;
-    # last_tangent: the tangent at the previous converged increment.
-    predictor = (np.empty(n), np.empty(n), np.empty(n), fit_chords, chords)
+    ho = np.empty((6, 6))
+    zero6 = np.zeros(6)
+    grad_out = np.zeros(band_out.shape[0])
+    n_nodes = nodes0.shape[0]
+    n_steps = fields.shape[0]
+    n_free_nodes = 0
+    for i in range(n_nodes):
+        if node_index[i] >= 0:
+            n_free_nodes += 1
+    lap = np.empty((n_free_nodes, node_bw + 1))
+    lap_rhs = np.empty((3, n_free_nodes))
+    # Without a clamp (a floating part) the linear predictor is left as it is.
+    fit_chords = _chord_factor(conn, node_index, model.node_profile, lap)
+    x = nodes0.copy()
+    r = np.zeros((n_nodes, 3, 3))
+    for i in range(n_nodes):
+        for k in range(3):
+            r[i, k, k] = 1.0
+    # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
+    grad = np.empty(n)
+    band = np.empty((n, bw + 1))
+    ws = element_workspace()
+    assemble(x, r, rod, np.zeros(3), 2, grad, band, ws)
+    diag = np.empty(n)
+    for i in range(n):
+        diag[i] = max(band[i, 0], 1e-300)
+    x[:, :] = loads.x0
+    r[:, :, :] = loads.r0
+    x_back = x.copy()
+    r_back = r.copy()
+    x_try = x.copy()
+    r_try = r.copy()
+    rtmp = np.empty((3, 3))
+    rout = np.empty((3, 3))
+    work = np.empty((n, bw + 1))
+    delta = np.empty(n)
+    field = np.zeros(3)
+    tangent = np.empty(n)
+    next_tangent = np.empty(n)
+    last_tangent = np.empty(n)
     plane_scratch = (np.empty(n), np.empty(3))
-    back = (x.copy(), r.copy())
+    system = (rod, model.inv_len, diag, n, profile)
+    scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
+    capacity = path.x.shape[0]
     path.count[0] = 0
-    _record(path, x, r, 0, 0.0)
+    if capacity > 0:
+        path.x[0] = x
+        path.r[0] = r
+        path.step[0] = 0
+        path.load[0] = 0.0
+        path.count[0] = 1
     b_prev = loads.b0.copy()
     d_field = np.empty(3)
-    ramp = (b_prev, d_field, np.zeros(3))
     failed = False
-    for k in range(fields.shape[0]):
+    for k in range(n_steps):
         out.status[k] = OK
         out.stable[k] = True
         out.jumped[k] = False
         out.iterations[k] = 0
         out.residual[k] = 0.0
         out.exit_load[k] = np.nan
+        plane_stable = True
         if failed:
             out.status[k] = SKIPPED
             out.stable[k] = False
@@ -1052,13 +650,202 @@ def solve(model, loads, opts, certify, out, path):
             continue
         for i in range(3):
             d_field[i] = fields[k, i] - b_prev[i]
-        plane_stable = _ramp(k, x, r, ramp, back, predictor, plane_scratch, check, opts, system,
-                             scratch, out, path)  # fmt: skip
+        load = 0.0
+        d_load = 1.0
+        iters = 0
+        assemble(x, r, rod, b_prev, 2, grad, band, ws)
+        have_factor = _factor(band, work, diag, 0.0, profile)
+        plane_ok = True
+        tangent_ready = False
+        turn_cuts = 0
+        have_last = False  # last_tangent: the tangent at the previous converged increment
+        last_load = 0.0
+        while load < 1.0:
+            trial = min(d_load, 1.0 - load)
+            x_back[:, :] = x
+            r_back[:, :, :] = r
+            # Predictor: d(state)/d(load) = -K^-1 d(gradient)/d(load), from the last factor.
+            on_plane = False
+            predicted = have_factor
+            if have_factor:
+                if tangent_ready:  # computed at (or just before) this very state
+                    delta[:] = next_tangent
+                else:
+                    _load_tangent(r, rod, d_field, work, n, profile, delta, ws)
+                tangent[:] = delta
+                tangent_ready = False
+                rate = _max_rotation(delta, dof)
+                if rate * trial > opts.max_rotation_increment:
+                    trial = opts.max_rotation_increment / rate
+                if have_last:
+                    # Second order: the tangent's rate of change, from the secant of the last
+                    # two tangents, bends the predictor along the path's curvature.
+                    c = 0.5 * trial / (load - last_load)
+                    for i in range(n):
+                        delta[i] += c * (tangent[i] - last_tangent[i])
+                    rate = _max_rotation(delta, dof)
+                    if rate * trial > opts.max_rotation_increment:
+                        trial = opts.max_rotation_increment / rate
+                # Intermediate increments leave the load free (normal-plane corrector); the
+                # last one must end on the step's field.
+                on_plane = plane_ok and load + trial < 1.0
+                apply_increment(x, r, dof, delta, trial, rtmp, rout)
+                if fit_chords:
+                    _follow_rotations(
+                        x, x_back, dof, delta, trial, conn, node_index, model.node_profile, lap,
+                        lap_rhs, rtmp,
+                    )  # fmt: skip
+            if on_plane:
+                outcome, it, size, end = _correct_on_plane(
+                    x, r, b_prev, d_field, load + trial, tangent, opts.path_tolerance,
+                    int(opts.max_iterations), system, scratch, plane_scratch,
+                )  # fmt: skip
+                iters += it
+                far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
+                if outcome == _CONVERGED and not far and load < end < 1.0:
+                    trial = end - load
+                else:
+                    # Retry this increment under load control, which cuts back and detects
+                    # limit points; refactor the tangent at the restored state first.
+                    x[:, :] = x_back
+                    r[:, :, :] = r_back
+                    plane_ok = False
+                    field_at(b_prev, d_field, load, field)
+                    assemble(x, r, rod, field, 2, grad, band, ws)
+                    have_factor = _factor(band, work, diag, 0.0, profile)
+                    if iters > opts.max_total_iterations:
+                        out.status[k] = MAX_TOTAL
+                        break
+                    continue
+            else:
+                field_at(b_prev, d_field, load + trial, field)
+                # Intermediate increments only need to stay on the path; the end of the ramp
+                # is solved to full tolerance.
+                tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
+                outcome, it, size = _minimise(
+                    x,
+                    r,
+                    field,
+                    tol,
+                    int(opts.max_iterations),
+                    STALL_LIMIT,
+                    False,
+                    system,
+                    scratch,
+                )
+                iters += it
+                far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
+                if outcome == _CONVERGED and far:
+                    outcome = _DIVERGED  # left the path: treat as a failure and cut back
+            at_limit = outcome != _CONVERGED and trial <= opts.min_load_increment
+            if at_limit and rod.chain:
+                out.status[k] = AT_LIMIT
+                break
+            if at_limit:
+                # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
+                outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
+                iters += it
+                # At the critical load itself the unstable mode's curvature can be below what
+                # the energy resolves (the predictor, bounded in rotation, creeps up to it in
+                # tiny increments): descend from a little further along the ramp instead.
+                for _ in range(JUMP_RETRIES):
+                    if outcome == _CONVERGED or load + trial >= 1.0:
+                        break
+                    trial = min(max(10.0 * trial, opts.min_load_increment), 1.0 - load)
+                    tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
+                    field_at(b_prev, d_field, load + trial, field)
+                    outcome, it, size = _jump(
+                        x, r, x_back, r_back, field, tol, opts, system, scratch
+                    )
+                    iters += it
+                if outcome == _CONVERGED:
+                    out.jumped[k] = True
+                    it = 0  # the next increment may grow again
+            checked = not rod.planar and predicted and not at_limit and turn_cuts < TURN_CUTS
+            if outcome == _CONVERGED and checked and trial > opts.min_load_increment:
+                # In 3-D, where two branches pass close (near a bifurcation that an
+                # imperfection or an asymmetry has split), the corrector of a long increment
+                # can land on the other one, both stable, and nothing else would tell. The
+                # path's tangent turns sharply there: cut the increment back until it turns
+                # less than opts.max_tangent_turn (at most TURN_CUTS times per field step).
+                # Planar paths skip it and stay as they were (the planar designs it changed
+                # that were compared had agreed with the explicit solver before; docs/model.md).
+                _load_tangent(r, rod, d_field, work, n, profile, next_tangent, ws)
+                if _rotation_cosine(tangent, next_tangent, dof) < math.cos(opts.max_tangent_turn):
+                    outcome = _DIVERGED
+                    turn_cuts += 1
+                else:
+                    tangent_ready = True  # the next predictor's, at this state
+            if outcome == _CONVERGED and model.chain:
+                kirchhoff_positions(x, r, conn, model.frames, loads.props)
+            stop = False
+            last = load + trial >= 1.0  # the step's final increment
+            if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
+                field_at(b_prev, d_field, load + trial, field)
+                plane_stable = out_of_plane_stable(
+                    x, r, rod_out, field, band_out, model.profile_out, ho, zero6, grad_out
+                )
+                stopping = certify == CERTIFY_AND_STOP
+                if not plane_stable and stopping and np.isnan(out.exit_load[k]):
+                    if trial > opts.exit_load_tolerance:
+                        # Cut back to find where the plane is lost, under load control (the
+                        # normal-plane corrector would let the load run past it again).
+                        outcome = _DIVERGED
+                        plane_ok = False
+                    else:
+                        out.exit_load[k] = load + trial
+                        stop = True
+            if outcome == _CONVERGED:
+                if on_plane and not tangent_ready:
+                    # The normal-plane corrector's last iteration solved for the load tangent
+                    # (at the state before its last, small step): the next predictor's.
+                    next_tangent[:] = plane_scratch[0]
+                    tangent_ready = True
+                # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that
+                # rounding does not decide to other branches (up to 0.16 L).
+                have_last = rod.planar and predicted and not out.jumped[k]
+                if have_last:
+                    last_tangent[:] = tangent
+                    last_load = load
+                load += trial
+                plane_ok = True
+                out.residual[k] = size
+                have_factor = True
+                if it <= 4:
+                    d_load = min(2.0 * trial, 1.0)
+                else:
+                    d_load = trial
+                if path.count[0] < capacity:
+                    j = path.count[0]
+                    path.x[j] = x
+                    path.r[j] = r
+                    path.step[j] = k
+                    path.load[j] = load
+                    path.count[0] = j + 1
+                if stop:
+                    out.status[k] = LEFT_PLANE
+                    break
+            else:
+                x[:, :] = x_back
+                r[:, :, :] = r_back
+                tangent_ready = False
+                if at_limit:  # every descent failed: nothing smaller to try
+                    out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
+                    break
+                d_load = max(0.5 * trial, opts.min_load_increment)
+                # Refactor the tangent at the restored, converged state for the next predictor.
+                assemble(x, r, rod, field_at(b_prev, d_field, load, field), 2, grad, band, ws)
+                have_factor = _factor(band, work, diag, 0.0, profile)
+            if iters > opts.max_total_iterations:
+                out.status[k] = MAX_TOTAL
+                break
+        out.iterations[k] = iters
         if model.chain:
-            kirchhoff_positions(x, r, conn, frames, loads.props)
+            kirchhoff_positions(x, r, conn, model.frames, loads.props)
         if out.status[k] != OK or not plane_stable:
             out.stable[k] = False
-        failed = out.status[k] != OK
+        if out.status[k] != OK:
+            failed = True
         out.x[k] = x
         out.r[k] = r
         for i in range(3):
