@@ -32,6 +32,8 @@ from .banded import (
     cholesky_solve_inplace,
 )
 from .kernels import (
+    ENERGY,
+    HESSIAN,
     Rod,
     apply_increment,
     assemble,
@@ -293,7 +295,7 @@ def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
             x_try[:, :] = x
             r_try[:, :, :] = r
             apply_increment(x_try, r_try, dof, v, sign * scale, rtmp, rout)
-            e_try = assemble(x_try, r_try, rod, field, 0, tmp, band, ws)  # fmt: skip
+            e_try = assemble(x_try, r_try, rod, field, ENERGY, tmp, band, ws)  # fmt: skip
             if e_try < energy:
                 x[:, :] = x_try
                 r[:, :, :] = r_try
@@ -352,7 +354,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
     slope = 0.0
     alpha = 1.0
     for it in range(max_iter):
-        energy = assemble(x, r, rod, field, 2, grad, band, ws)
+        energy = assemble(x, r, rod, field, HESSIAN, grad, band, ws)
         if pending:
             if math.isfinite(energy) and energy <= e_prev + 1e-4 * alpha * slope:  # Armijo
                 pending = False
@@ -602,7 +604,7 @@ def solve(model, loads, opts, certify, out, path):
     grad = np.empty(n)
     band = np.empty((n, bw + 1))
     ws = element_workspace()
-    assemble(x, r, rod, np.zeros(3), 2, grad, band, ws)
+    assemble(x, r, rod, np.zeros(3), HESSIAN, grad, band, ws)
     diag = np.empty(n)
     for i in range(n):
         diag[i] = max(band[i, 0], 1e-300)
@@ -653,7 +655,7 @@ def solve(model, loads, opts, certify, out, path):
         load = 0.0
         d_load = 1.0
         iters = 0
-        assemble(x, r, rod, b_prev, 2, grad, band, ws)
+        assemble(x, r, rod, b_prev, HESSIAN, grad, band, ws)
         have_factor = _factor(band, work, diag, 0.0, profile)
         plane_ok = True
         tangent_ready = False
@@ -711,7 +713,7 @@ def solve(model, loads, opts, certify, out, path):
                     r[:, :, :] = r_back
                     plane_ok = False
                     field_at(b_prev, d_field, load, field)
-                    assemble(x, r, rod, field, 2, grad, band, ws)
+                    assemble(x, r, rod, field, HESSIAN, grad, band, ws)
                     have_factor = _factor(band, work, diag, 0.0, profile)
                     if iters > opts.max_total_iterations:
                         out.status[k] = MAX_TOTAL
@@ -834,7 +836,7 @@ def solve(model, loads, opts, certify, out, path):
                     break
                 d_load = max(0.5 * trial, opts.min_load_increment)
                 # Refactor the tangent at the restored, converged state for the next predictor.
-                assemble(x, r, rod, field_at(b_prev, d_field, load, field), 2, grad, band, ws)
+                assemble(x, r, rod, field_at(b_prev, d_field, load, field), HESSIAN, grad, band, ws)
                 have_factor = _factor(band, work, diag, 0.0, profile)
             if iters > opts.max_total_iterations:
                 out.status[k] = MAX_TOTAL
