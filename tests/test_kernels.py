@@ -30,7 +30,7 @@ from hmenv.physics.kernels import (
     magnetic_gradient,
 )
 from hmenv.physics.rotations import exp_map, jr_inv_into, log_map
-from hmenv.physics.static import DofMap, _prepared
+from hmenv.physics.prepare import DofMap, prepared_model
 from hmenv.physics.workqueue import next_index
 
 L0 = 1e-3
@@ -219,7 +219,7 @@ def test_banded_cholesky_solves_and_detects_indefinite_matrices():
 
 def _tangent_band(structure, design, planar):
     """The assembled tangent band of ``design`` at a bent state, and the solver's profile."""
-    model = _prepared(structure, planar)[0]
+    model = prepared_model(structure, planar).model
     rng = np.random.default_rng(3)
     along = [0, 1, 0] if planar else [1, 1, 1]  # rotation vectors about y only in the plane
     r = np.stack([exp_map(rng.normal(size=3) * along) for _ in range(structure.n_nodes)])

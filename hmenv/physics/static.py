@@ -104,8 +104,6 @@ if set(_OPTION_NAMES) != set(newton.Options._fields):  # one list of names, chec
 
 
 DEFAULT_OPTIONS = StaticOptions()
-#: :func:`prepare.prepared_model` by the name tests/test_kernels.py imports it under.
-_prepared = prepared_model
 
 
 @lru_cache(maxsize=64)
