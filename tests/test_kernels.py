@@ -29,8 +29,8 @@ from hmenv.physics.kernels import (
     magnetic_correction,
     magnetic_gradient,
 )
-from hmenv.physics.rotations import exp_map, jr_inv_into, log_map
 from hmenv.physics.prepare import DofMap, prepared_model
+from hmenv.physics.rotations import exp_map, jr_inv_into, log_map
 from hmenv.physics.workqueue import next_index
 
 L0 = 1e-3
