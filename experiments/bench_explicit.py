@@ -19,15 +19,12 @@ the same swings of a shared host; it prints the best burst of each and the ratio
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
 
 import numba
 import numpy as np
 
 import hmenv
-from experiments.bench_static import per_call
+from experiments.bench_static import burst_workers, per_call
 from experiments.cases import table3_pso
 from hmenv.physics.explicit import solve_explicit
 
@@ -71,14 +68,7 @@ _BURSTS = (
 def alternate_bursts(base, rounds):
     """The :data:`_BURSTS` in ``base`` and in this checkout, taking turns (order swapped every
     round); prints the best of ``rounds`` bursts of each and the ratio before / after."""
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    workers = {}
-    for label, checkout in (("before", base), ("after", here)):
-        env = dict(os.environ, PYTHONPATH=checkout, NUMBA_NUM_THREADS="1")
-        workers[label] = subprocess.Popen(
-            [sys.executable, "-c", _BURST_WORKER], cwd=checkout, env=env, text=True,
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        )  # fmt: skip
+    workers = burst_workers(base, _BURST_WORKER)
     best = {(label, job): np.inf for label in workers for job, _, _ in _BURSTS}
     try:
         for r in range(rounds):

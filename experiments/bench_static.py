@@ -321,19 +321,26 @@ for line in sys.stdin:
 """
 
 
-def alternate_bursts(base, sizes=(20, 80, 640), rounds=80):
-    """Table 3 PSO planar solves at ``sizes`` elements in ``base`` and in this checkout: one
-    process each, kept alive, taking turns at short bursts (about 2,000 element-solves each,
-    the order swapped every round), so both see the same swings of a shared host; prints
-    the best burst of each and the ratio."""
+def burst_workers(base, worker):
+    """One single-threaded process of the Python code ``worker`` in ``base`` ("before") and
+    one in this checkout ("after"), each reading jobs from its stdin, kept alive."""
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     workers = {}
     for label, checkout in (("before", base), ("after", here)):
         env = dict(os.environ, PYTHONPATH=checkout, NUMBA_NUM_THREADS="1")
         workers[label] = subprocess.Popen(
-            [sys.executable, "-c", _BURST_WORKER], cwd=checkout, env=env, text=True,
+            [sys.executable, "-c", worker], cwd=checkout, env=env, text=True,
             stdin=subprocess.PIPE, stdout=subprocess.PIPE,
         )  # fmt: skip
+    return workers
+
+
+def alternate_bursts(base, sizes=(20, 80, 640), rounds=80):
+    """Table 3 PSO planar solves at ``sizes`` elements in ``base`` and in this checkout: one
+    process each, kept alive, taking turns at short bursts (about 2,000 element-solves each,
+    the order swapped every round), so both see the same swings of a shared host; prints
+    the best burst of each and the ratio."""
+    workers = burst_workers(base, _BURST_WORKER)
     best = {(label, n): np.inf for label in workers for n in sizes}
     try:
         for r in range(rounds):

@@ -68,18 +68,24 @@ def _tasks(args) -> int:
         return _show_task(args)
     for name in tasks.names():
         task = tasks.make(name)
-        sp = task.space
         published = (
             "" if task.published_error is None else f", paper {100 * task.published_error:.2f} %"
         )
-        print(f"{name}: {sp.n_steps} step(s), d = {sp.dimension}{published}")
-        graded = ", graded G (Eq. 15)" if sp.graded else ""
-        print(f"  domain: {sp.magnetization.describe()}, {sp.n_segments} segments{graded}")
-        for k, spec in enumerate(sp.fields):
-            print(f"  field {k + 1}: {spec.describe()}")
-        if args.verbose:
-            print(f"  {task.description}")
+        _print_task(task, published, args.verbose)
     return 0
+
+
+def _print_task(task: tasks.Task, extra: str, description: bool) -> None:
+    """A task's lines of ``hmenv tasks``: its steps, dimension (and ``extra``), domain and
+    field specs, and with ``description`` its description."""
+    sp = task.space
+    print(f"{task.name}: {sp.n_steps} step(s), d = {sp.dimension}{extra}")
+    graded = ", graded G (Eq. 15)" if sp.graded else ""
+    print(f"  domain: {sp.magnetization.describe()}, {sp.n_segments} segments{graded}")
+    for k, spec in enumerate(sp.fields):
+        print(f"  field {k + 1}: {spec.describe()}")
+    if description and task.description:
+        print(f"  {task.description}")
 
 
 def _show_task(args) -> int:
@@ -90,14 +96,10 @@ def _show_task(args) -> int:
     if args.toml:
         print(taskfile.dumps(task), end="")
         return 0
-    sp = task.space
-    print(f"{task.name}: {sp.n_steps} step(s), d = {sp.dimension}, {task.structure.n_elements} "
-          f"elements, budget {task.budget}, symmetry {task.symmetry}")  # fmt: skip
-    print(f"  domain: {sp.magnetization.describe()}, {sp.n_segments} segments")
-    for k, spec in enumerate(sp.fields):
-        print(f"  field {k + 1}: {spec.describe()}")
-    if task.description:
-        print(f"  {task.description}")
+    extra = (
+        f", {task.structure.n_elements} elements, budget {task.budget}, symmetry {task.symmetry}"
+    )
+    _print_task(task, extra, description=True)
     return 0
 
 
