@@ -13,6 +13,7 @@ import importlib
 import importlib.util
 import pkgutil
 import re
+import shutil
 import types
 from pathlib import Path
 
@@ -46,6 +47,9 @@ def test_the_readme_and_the_tutorials_have_python_examples():
     "page", PAGES_WITH_CODE, ids=[p.relative_to(ROOT).as_posix() for p in PAGES_WITH_CODE]
 )
 def test_python_examples_run(page, tmp_path, monkeypatch):
+    # As a reader runs them from the repository's root, in a scratch folder: the examples'
+    # task files are there, the files the blocks write land in tmp_path.
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
     monkeypatch.chdir(tmp_path)
     namespace: dict = {"__name__": "__main__"}
     for i, block in enumerate(python_blocks(page)):
