@@ -105,7 +105,11 @@ def test_a_3d_path_keeps_its_branch_where_two_pass_close():
 
     def distance(**options):
         res = hmenv.simulate(
-            structure, imperfect, record_path=False, symmetry=symmetry, options=options
+            structure,
+            imperfect,
+            record_path=False,
+            symmetry=symmetry,
+            options=hmenv.physics.StaticOptions(**options),
         )
         assert res.converged.all(), res.reason
         return np.abs(res.nodes - explicit).max() / length
