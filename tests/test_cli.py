@@ -408,7 +408,7 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
     argv = ["design", "table3", "--agent", "fake", "--budget", "10", "--out", str(tmp_path)]
     code, _, err = run_cli(argv, capsys)
     assert code == 0
-    assert "hmenv: INFO: compiling kernels for the static solver (once, about a minute)" in err
+    assert "hmenv: INFO: compiling kernels for the static solver (once; minutes on 2 cores)" in err
     assert order == ["warm_up static", "bar"]  # the ETA starts after the compilation
 
 

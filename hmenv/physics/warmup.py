@@ -65,12 +65,13 @@ def warm_up(solver: str = "static") -> None:
     - ``"explicit"``: 1 ms of the explicit dynamics with each internal-force element
       (``"paper"`` and ``"rod"``; modules ``explicit_kernels``, ``kernels``, ``rotations``).
 
-    A cold cache compiles (about a minute per solver, once per checkout; logged at INFO
-    first); a warm one takes about a second, the first time in a process.
+    A cold cache compiles, once per checkout and logged at INFO first: minutes, not seconds (the
+    Quick start's first run took 7.6 min of CPU on 2 cores for this release). A warm cache
+    takes about a second, the first time in a process.
     """
     check_solver(solver)
     if not kernels_cached(solver):
-        log.info("compiling kernels for the %s solver (once, about a minute)", solver)
+        log.info("compiling kernels for the %s solver (once; minutes on 2 cores)", solver)
     beam = Beam.cantilever(10e-3, 1e-3, 1e-3, 4, 100e3)
     design = Design(np.tile([100e3, 0.0, 0.0], (beam.n_elements, 1)), np.array([[0.0, 0.0, 10e-3]]))
     if solver == "static":
