@@ -181,9 +181,8 @@ def _design(args) -> int:
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
-    warm_up()  # before the progress bar's ETA starts
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
-    recorder = rerun_log.SearchRecorder(rec, task)
+    recorder = rerun_log.SearchRecorder(rec, task)  # it warms the solver up before the bar
     try:
         with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
 

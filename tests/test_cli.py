@@ -390,8 +390,10 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
 ):
     import tqdm
 
+    from hmenv import rerun_log
+
     order = []
-    warm_up, bar = cli.warm_up, tqdm.tqdm
+    warm_up, bar = rerun_log.warm_up, tqdm.tqdm
 
     def counted_warm_up(solver="static"):
         order.append(f"warm_up {solver}")
@@ -402,7 +404,7 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
             order.append("bar")
             super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(cli, "warm_up", counted_warm_up)
+    monkeypatch.setattr(rerun_log, "warm_up", counted_warm_up)  # the search recorder's
     monkeypatch.setattr(tqdm, "tqdm", CountedBar)
     monkeypatch.setattr(warmup, "kernels_cached", lambda solver="static": False)
     argv = ["design", "table3", "--agent", "fake", "--budget", "10", "--out", str(tmp_path)]
