@@ -33,10 +33,11 @@ from . import taskfile, tasks
 from ._version import __version__
 from .describe import vector
 from .designio import load_task_design, save_design, write_magnetization_table
+from .physics.compilecache import KERNEL_GROUPS
 from .physics.explicit import ExplicitOptions
 from .physics.simulate import SOLVERS
 from .physics.static import SYMMETRIES
-from .physics.warmup import warm_up
+from .physics.warmup import compile_groups, warm_up
 from .plotting import write_shapes_png
 
 EXIT_BAD_INPUT = 2
@@ -182,7 +183,8 @@ def _design(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
-    recorder = rerun_log.SearchRecorder(rec, task)  # it warms the solver up before the bar
+    # It warms up the kernels that the run needs, before the bar.
+    recorder = rerun_log.SearchRecorder(rec, task, gradient=agent.uses_gradient)
     try:
         with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
 
@@ -329,6 +331,25 @@ def _finite_float(low=None, inclusive=False):
         return value
 
     return parse
+
+
+def _compile(args) -> int:
+    """Fill numba's cache with the kernel groups of ``args.groups`` (default all of them)."""
+    names = args.groups or list(KERNEL_GROUPS)
+    where = os.environ.get("NUMBA_CACHE_DIR") or "each module's __pycache__"
+    print(f"compiling {len(names)} kernel groups into {where}", flush=True)
+
+    def progress(i, n, group, seconds):
+        if seconds is None:
+            print(f"[{i}/{n}] {group.description} ...", end="", flush=True)
+        else:
+            print(f" {seconds:.1f} s", flush=True)
+
+    try:
+        compile_groups(names, progress, args.jobs)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    return 0
 
 
 def _export(args) -> int:
@@ -664,6 +685,23 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="Monte Carlo seed")
     p.set_defaults(func=_export)
+
+    p = sub.add_parser(
+        "compile",
+        help="compile every solver kernel into numba's cache (for images, CI and clusters)",
+        description="Compile the kernel groups (default: all) into numba's on-disk cache, so "
+        "that no later run compiles. The cache is each module's __pycache__, or NUMBA_CACHE_DIR "
+        "if set. Cold: about two minutes on 2 cores; cached: seconds.",
+    )
+    p.add_argument(
+        "groups", nargs="*", metavar="GROUP",
+        help=f"kernel groups to compile, of {', '.join(KERNEL_GROUPS)} (default all)",
+    )  # fmt: skip
+    p.add_argument(
+        "-j", "--jobs", type=_int_at_least(1), default=min(2, os.cpu_count() or 1),
+        help="processes compiling side by side (default: 2 where there are 2 cores)",
+    )  # fmt: skip
+    p.set_defaults(func=_compile)
 
     # Listed for the help text only: main() hands "benchmark ..." and "report ..." to their
     # own parsers.

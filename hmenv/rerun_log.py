@@ -428,6 +428,7 @@ class SearchRecorder:
         solver: forward solver of the re-simulations.
         prefix: entity path prefix.
         flush_interval: s between sends of the buffered per-generation rows.
+        gradient: the search descends on gradients, so the warm-up compiles the adjoint too.
 
     Attributes: ``best_error``, ``best_x`` (d,), ``n_evaluations``, ``overhead`` (s spent in
     the callback). Making a recorder that re-simulates warms the solver up first
@@ -449,6 +450,7 @@ class SearchRecorder:
         solver: str = "static",
         prefix: str = "search",
         flush_interval: float = 0.5,
+        gradient: bool = False,
     ) -> None:
         if isinstance(every, bool) or not isinstance(every, int) or every < 1:
             raise ValueError(f"every: expected an int >= 1, got {every!r}")
@@ -478,7 +480,7 @@ class SearchRecorder:
         self._frames = {"best_frame": 0, "evaluation_frame": 0}
         self._best_solution: Solution | None = None
         if log_best_morph or log_evaluations:  # load the compiled solver before the clock starts
-            warm_up(solver)
+            warm_up(solver, gradient)
         self._start = self._last_flush = time.perf_counter()
         _log_search_styles(rec, prefix)
 

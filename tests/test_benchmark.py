@@ -76,6 +76,7 @@ def _sweep_command(out):
     return [sys.executable, "-m", "hmenv.cli", "benchmark", *argv]
 
 
+@pytest.mark.slow
 def test_a_sweep_killed_with_sigkill_resumes_to_the_same_report(tmp_path):
     out = tmp_path / "killed"
     path = out / "runs.jsonl"
@@ -128,6 +129,7 @@ def _alive(pid):
     return fields[0] != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
 def test_pool_workers_end_when_the_sweep_is_killed(tmp_path):
     out = tmp_path / "killed"
@@ -404,6 +406,7 @@ def test_budget_defaults_to_each_tasks_and_keys_include_hyperparameters(tmp_path
     assert len(suite_settings(tmp_path, tasks=[]).jobs()) == 2 * 30 * 2  # the whole suite
 
 
+@pytest.mark.slow
 def test_process_pool_gives_the_same_results(tmp_path):
     serial = run_sweep(settings(tmp_path / "one", agents=["pso"], seeds=[0, 1]))
     pool = run_sweep(settings(tmp_path / "two", agents=["pso"], seeds=[0, 1], workers=2))
@@ -411,6 +414,7 @@ def test_process_pool_gives_the_same_results(tmp_path):
         assert (a["seed"], a["best_x"], a["trace"]) == (b["seed"], b["best_x"], b["trace"])
 
 
+@pytest.mark.slow
 def test_local_ray_with_two_cpus_gives_the_same_results(tmp_path):
     pytest.importorskip("ray")
     kwargs = {"agents": ["pso", "sa"], "seeds": [0, 1]}

@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 
 import hmenv
 from hmenv import cli, designio
-from hmenv.physics import warmup
+from hmenv.physics import compilecache, warmup
 
 
 def rows(path) -> dict:
@@ -35,6 +35,8 @@ def design_file(tmp_path):
 
 class FakeAgent:
     """Stand-in with the agents contract: generations of 10 random designs."""
+
+    uses_gradient = False
 
     def run(self, task, budget, seed, callback=None):
         rng = np.random.default_rng(seed)
@@ -290,6 +292,7 @@ def test_time_step_only_with_the_explicit_solver(design_file, capsys):
     assert_one_line_exit_2(code, err, "--time-step: applies to --solver explicit only")
 
 
+@pytest.mark.slow
 def test_explicit_on_a_network_beam_picks_or_takes_a_time_step(tmp_path, capsys):
     # Table 6's 8.75 mm wide beams bend fast in their plane: 1e-5 s is above their limit, so
     # the solver takes 0.9 of the limit by itself and says so; a step above it is refused.
@@ -395,9 +398,9 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
     order = []
     warm_up, bar = rerun_log.warm_up, tqdm.tqdm
 
-    def counted_warm_up(solver="static"):
-        order.append(f"warm_up {solver}")
-        warm_up(solver)
+    def counted_warm_up(solver="static", gradient=False):
+        order.append(f"warm_up {solver} gradient={gradient}")
+        warm_up(solver, gradient)
 
     class CountedBar(bar):
         def __init__(self, *args, **kwargs):
@@ -406,23 +409,47 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
 
     monkeypatch.setattr(rerun_log, "warm_up", counted_warm_up)  # the search recorder's
     monkeypatch.setattr(tqdm, "tqdm", CountedBar)
-    monkeypatch.setattr(warmup, "kernels_cached", lambda solver="static": False)
+    monkeypatch.setattr(compilecache, "kernels_cached", lambda names=(): False)
+    monkeypatch.setattr(compilecache, "_announced", set())
     argv = ["design", "table3", "--agent", "fake", "--budget", "10", "--out", str(tmp_path)]
     code, _, err = run_cli(argv, capsys)
     assert code == 0
-    assert "hmenv: INFO: compiling kernels for the static solver (once; minutes on 2 cores)" in err
-    assert order == ["warm_up static", "bar"]  # the ETA starts after the compilation
+    estimate = compilecache.cold_seconds(compilecache.SOLVER_GROUPS["static"])
+    assert (
+        "hmenv: WARNING: compiling the static solver's kernels, once per installation: "
+        f"about {estimate:.0f} s on 2 cores" in err
+    )
+    groups = [line for line in err.splitlines() if "compiling kernels" in line]
+    assert groups == [
+        "hmenv: INFO: compiling kernels 1/2: the static solver, planar and 3-D (about "
+        f"{compilecache.KERNEL_GROUPS['static'].cold_seconds:.0f} s)",
+        "hmenv: INFO: compiling kernels 2/2: the parallel batch solve (about "
+        f"{compilecache.KERNEL_GROUPS['batch'].cold_seconds:.0f} s)",
+    ]
+    assert order == ["warm_up static gradient=False", "bar"]  # the ETA starts after compiling
+
+
+def test_the_python_api_warns_once_before_it_compiles(monkeypatch, caplog):
+    monkeypatch.setattr(compilecache, "kernels_cached", lambda names=(): False)
+    monkeypatch.setattr(compilecache, "_announced", set())
+    task = hmenv.tasks.make("table3")
+    with caplog.at_level("WARNING", logger="hmenv"):
+        task.evaluate(np.zeros((2, task.dimension)))
+        task.solve(np.zeros(task.dimension))
+    warned = [r.getMessage() for r in caplog.records if "kernels" in r.getMessage()]
+    assert len(warned) == 1 and "`hmenv compile`" in warned[0]
 
 
 def test_kernels_cached_after_a_solve():
     task = hmenv.tasks.make("table3")
     task.evaluate(np.zeros((1, task.dimension)))
-    assert warmup.kernels_cached("static")
+    assert compilecache.kernels_cached(compilecache.SOLVER_GROUPS["static"])
 
 
 def test_warm_up_leaves_nothing_to_compile_for_a_task():
     # In a fresh process: after warm_up, a task's batch and single solves find every kernel
-    # signature they need already compiled (or loaded from the cache).
+    # signature they need already compiled (or loaded from the cache); after
+    # warm_up(gradient=True) its gradient too.
     code = """
 import json, sys
 import numba
@@ -438,23 +465,47 @@ def signatures():
         if isinstance(value, numba.core.dispatcher.Dispatcher)
     }
 
+def changed(before):
+    return {k: [before.get(k, 0), n] for k, n in signatures().items() if n != before.get(k, 0)}
+
 warm_up()
 before = signatures()
-for name in ("table3", "swimmer-robot-sine"):
-    task = hmenv.tasks.make(name)
+tasks = [hmenv.tasks.make(name) for name in ("table3", "swimmer-robot-sine")]
+for task in tasks:
     X = np.random.default_rng(0).uniform(-1, 1, (3, task.dimension))
     task.evaluate(X)
     task.solve(X[0])
-after = signatures()
-print(json.dumps({k: [before.get(k, 0), n] for k, n in after.items() if n != before.get(k, 0)}))
+solves = changed(before)
+warm_up(gradient=True)
+before = signatures()
+tasks[0].gradient(np.zeros(tasks[0].dimension))
+print(json.dumps([solves, changed(before)]))
 """
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert json.loads(run.stdout) == {}
+    assert json.loads(run.stdout) == [{}, {}]
 
 
 def test_warm_up_refuses_an_unknown_solver():
     with pytest.raises(ValueError, match="solver: expected one of"):
         warmup.warm_up("implicit")
+
+
+def test_every_kernel_group_has_its_warm_up_solve():
+    assert list(warmup.RUNS) == list(compilecache.KERNEL_GROUPS)
+
+
+def test_compile_fills_the_cache_group_by_group(capsys):
+    code, out, _ = run_cli(["compile", "static", "adjoint"], capsys)
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].startswith("compiling 2 kernel groups into ")
+    assert lines[1].startswith("[1/2] the static solver, planar and 3-D ... ")
+    assert lines[2].startswith("[2/2] the adjoint gradient ... ") and lines[2].endswith(" s")
+
+
+def test_compile_refuses_an_unknown_group(capsys):
+    code, _, err = run_cli(["compile", "static", "implicit"], capsys)
+    assert_one_line_exit_2(code, err, "groups:", "implicit")
 
 
 def test_version(capsys):

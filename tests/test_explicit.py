@@ -202,6 +202,7 @@ def test_table3_pso_matches_the_exact_planar_equilibrium(beam, table3):
     assert mean_distance(res.nodes[0], ref) / L < 1.5e-3
 
 
+@pytest.mark.slow
 def test_table3_pso_mesh_convergence_against_the_planar_ode():
     errors = []
     for n_el, dt in ((20, 1e-5), (40, 7e-6)):
@@ -216,6 +217,7 @@ def test_table3_pso_mesh_convergence_against_the_planar_ode():
     assert errors[1] < errors[0] / 3.5
 
 
+@pytest.mark.slow
 def test_frame_invariance_in_3d():
     # A rotated clamp, M and B give the rotated solution: out of plane, with twist.
     beam = cantilever(thickness=0.5e-3)

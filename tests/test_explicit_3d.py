@@ -52,6 +52,7 @@ def twisted(task, amplitude=0.5, scale=1.0):
     return hmenv.Design(mag, design.fields * scale)
 
 
+@pytest.mark.slow
 def test_a_genuinely_3d_design_settles_on_the_static_equilibrium(table3):
     design = twisted(table3)
     static = hmenv.simulate(table3.structure, design, symmetry="none", record_path=False)
@@ -66,6 +67,7 @@ def test_a_genuinely_3d_design_settles_on_the_static_equilibrium(table3):
     assert mean_distance(paper.nodes, static.nodes, table3.length).max() > 0.05
 
 
+@pytest.mark.slow
 def test_the_critical_time_step_bounds_the_exact_one(table3):
     # The exact limit 2 / omega_max: the dense tangent at the straight state against the lumped
     # mass matrix.
@@ -105,6 +107,7 @@ def left_plane_designs():
     ["table3-pso", pytest.param("swimmer-1", marks=pytest.mark.slow),
      pytest.param("swimmer-5", marks=pytest.mark.slow)],
 )  # fmt: skip
+@pytest.mark.slow
 def test_explicit_lands_on_the_static_default_where_the_plane_is_left(name):
     # Issue 12: mean node distance <= 0.5 % of L, mirror images identified (the imperfection
     # picks +y, the static sign rule may pick the other side).
@@ -154,6 +157,7 @@ def check_stalled(record, duration):
     assert np.abs(static.nodes - dynamic.nodes).max() < 1e-2 * length
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", [0, 1])
 def test_formerly_stalled_lone_beams_agree_with_damped_dynamics(index):
     check_stalled(stalled(None)[index], duration=2.0)

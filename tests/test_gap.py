@@ -153,6 +153,7 @@ def test_the_field_aligned_starts_lie_at_their_offsets_from_the_field_in_the_tar
     assert aligned_proposals(designed, (10.0,)) is None
 
 
+@pytest.mark.slow
 def test_the_inverse_agent_beats_the_papers_best_on_table3_in_300_solves():
     # The gap's minima are not reached by the ramp here: the field-aligned starts are.
     task = hmenv.tasks.make("table3")
@@ -163,6 +164,7 @@ def test_the_inverse_agent_beats_the_papers_best_on_table3_in_300_solves():
     assert info["stable"].all() and not info["left_plane"].any()  # realizable in 3-D
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["table3", "swimmer-parabola", "gripper-robot-sine", "free3d"])
 def test_the_inverse_agent_keeps_the_budget_and_is_deterministic(name):
     # Table 3 and the swimmer: the gap's proposals over a relaxation; the gripper robot (whose
@@ -215,6 +217,7 @@ def test_the_gap_refuses_what_it_cannot_predict(solved_table3):
         gap.value_and_grad(design.magnetization, np.full((1, 3), np.nan))
 
 
+@pytest.mark.slow
 def test_the_table3_reach_script_prints_its_figures(capsys):
     from experiments import table3_reach
 

@@ -6,10 +6,11 @@ import json
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from numba import njit, prange
+from numba import njit
 
 import hmenv
 from hmenv.physics.banded import (
@@ -93,6 +94,7 @@ def test_element_gradient_and_hessian_match_finite_differences(seed, spread):
     assert np.allclose(h, h.T, rtol=0, atol=1e-12 * np.abs(h).max())
 
 
+@pytest.mark.slow
 def test_magnetic_correction_integrates_a_uniformly_curved_element_to_fourth_order():
     # Element with a constant rotation rate: R(t) = exp(t k) R_A. The trapezoid rule's error
     # is O(|k|^2); with the end correction it is O(|k|^4).
@@ -311,21 +313,22 @@ def test_magnetic_gradient_is_the_field_part_of_the_assembled_gradient(planar):
     np.testing.assert_allclose(g_mag, grads[0] - grads[1], rtol=1e-9, atol=1e-12 * abs(g_mag).max())
 
 
-@njit(parallel=True)
-def _claim_all(n, n_workers, claims):
-    counter = np.zeros(1, np.int64)
-    for _ in prange(n_workers):
+@njit(nogil=True)
+def _claim_all(counter, claims):
+    i = next_index(counter)
+    while i < claims.shape[0]:
+        claims[i] += 1
         i = next_index(counter)
-        while i < n:
-            claims[i] += 1
-            i = next_index(counter)
 
 
 def test_work_queue_hands_out_every_index_once():
-    """The counter solve_many's threads draw designs from: each index exactly once, however
+    """The counter a batch solve's threads draw designs from: each index exactly once, however
     the threads interleave (a non-atomic increment would hand some out twice)."""
-    claims = np.zeros(200_000, np.int64)
-    _claim_all(len(claims), 2, claims)
+    claims = np.zeros(2_000_000, np.int64)
+    counter = np.zeros(1, np.int64)
+    _claim_all(counter, claims[:0])  # compile before the threads start
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(lambda _: _claim_all(counter, claims), range(4)))
     assert (claims == 1).all()
 
 
@@ -340,6 +343,7 @@ print(json.dumps([result.nodes.tolist(), float(result.exit_load[0])]))
 """
 
 
+@pytest.mark.slow
 def test_kernels_index_in_bounds_as_plain_python():
     """The whole solve (chain, certificate, the jump in 3-D) run as plain Python, where every
     index is checked (compiled kernels do not check: an index past an array's end reads and
@@ -373,4 +377,4 @@ def test_batches_continue_in_3d_the_earliest_exit_first():
         np.empty((6, 2, 1, 3)), np.empty((6, 2, 1, 3, 3)), status, np.zeros((6, 2), np.int64),
         np.ones((6, 2), bool), np.zeros((6, 2), bool), np.zeros((6, 2)), exit_load,
     )  # fmt: skip
-    assert newton._continuation_order(out).tolist() == [4, 2, 5, 1]
+    assert newton.continuation_order(out).tolist() == [4, 2, 5, 1]

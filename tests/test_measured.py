@@ -45,6 +45,7 @@ def test_static_solver_matches_the_measured_bending_series(bending):
     assert rms(deflection, bending.deflection) <= BENDING_RMS
 
 
+@pytest.mark.slow
 def test_explicit_solver_matches_the_measured_bending_series(bending):
     # About 15 s: 12 levels of 2 s (the paper's step) at 0.9 of the stable time step.
     deflection, res, time_step = explicit_deflection(bending, bending.field, 20, duration=2.0)

@@ -159,6 +159,7 @@ def test_the_gripper_fingers_take_the_single_beam_shape():
     assert np.abs(gripper.arm_shapes(res.nodes) - single.nodes[:, None]).max() < 1e-6 * LENGTH
 
 
+@pytest.mark.slow
 def test_rigid_bodies_keep_the_explicit_time_step_limit_and_agree_with_static():
     design = published_design("parabola-pso")
     swimmer = robots.swimmer(design)

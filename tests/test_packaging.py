@@ -26,6 +26,7 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_the_wheel_holds_hmenv_alone(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     tops = {name.split("/")[0] for name in names}
@@ -35,6 +36,7 @@ def test_the_wheel_holds_hmenv_alone(wheel):
     assert {"hmenv/py.typed", "hmenv/data/planted-v1.json"} <= set(names)
 
 
+@pytest.mark.slow
 def test_the_installed_wheel_works_from_another_folder(wheel, tmp_path):
     """Installed (not editable) into a folder of its own and run from a third one: the package
     found is the installed one, its agents and env are reachable, and the install put no other

@@ -191,6 +191,7 @@ def test_search_recorder_records_training(sb3, task, tmp_path):
 # --- learning -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_goal_conditioned_policy_beats_random_actions(sb3):
     """PPO on random parabolas for 3072 solves (Table 1's beam, the field designed in
     [-10, 10] mT): on 32 held-out targets its designs' mean error is well below that of

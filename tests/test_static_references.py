@@ -195,6 +195,7 @@ def test_planar_reduction_equals_the_full_3d_solve_on_a_stable_planar_case():
     np.testing.assert_allclose(full.nodes, planar.nodes, rtol=0, atol=1e-10 * LENGTH)
 
 
+@pytest.mark.slow
 def test_mesh_converges_to_the_exact_rod_ode_on_the_table3_pso_design():
     mag = [114, 76, 114, 76, 114, 114, 76, 114, 114, 114]
     angle = [148.5, 225.5, 0.5, 224.0, 331.9, 215.4, 282.0, 225.3, 135.0, 100.0]

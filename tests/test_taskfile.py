@@ -352,6 +352,7 @@ def hmenv_command(*argv: str, cwd: Path):
     )
 
 
+@pytest.mark.slow
 def test_a_task_file_goes_through_design_replay_and_export(tmp_path):
     """The tutorial's commands on a copy of the example, the replay and the export run from
     the design file alone after the task file and its CSV are gone."""

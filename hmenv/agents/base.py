@@ -242,6 +242,8 @@ class Agent(Generic[TaskT]):
     """
 
     name: ClassVar[str]
+    #: Whether it calls ``task.value_and_grad`` (so a run needs the adjoint's kernels).
+    uses_gradient: ClassVar[bool] = False
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator

@@ -278,6 +278,7 @@ class LBFGS(Agent[GradientTask]):
     relax: bool = True
 
     name: ClassVar[str] = "lbfgs"
+    uses_gradient: ClassVar[bool] = True
 
     def __post_init__(self):
         check_local_settings(self)
@@ -326,6 +327,7 @@ class Memetic(Agent[GradientTask]):
     level_batch: int = 4
 
     name: ClassVar[str] = "memetic"
+    uses_gradient: ClassVar[bool] = True
 
     def __post_init__(self):
         check_memetic_settings(self)

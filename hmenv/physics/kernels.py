@@ -48,10 +48,12 @@ from .rotations import (
 N_SCRATCH = 13
 
 #: What an assembly computes (its ``mode``): the energy alone, with the gradient, or with the
-#: gradient and the Hessian as well.
-ENERGY, GRADIENT, HESSIAN = 0, 1, 2
+#: gradient and the Hessian as well. numpy integers, not Python ones: numba compiles a function
+#: again for each literal Python int that a caller passes it, so ``assemble(..., HESSIAN, ...)``
+#: and ``assemble(..., GRADIENT, ...)`` would be two compilations of the whole assembly.
+ENERGY, GRADIENT, HESSIAN = np.int64(0), np.int64(1), np.int64(2)
 #: :func:`assemble_chain`'s HESSIAN plus the magnetic gradient under a field rate.
-HESSIAN_AND_RATE = 3
+HESSIAN_AND_RATE = np.int64(3)
 
 #: What one assembly reads besides the state and the field (e elements, n_nodes nodes):
 #: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,

@@ -23,7 +23,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .banded import (
     cholesky_inplace,
@@ -102,9 +102,13 @@ OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE, AT_LIMIT = 0, 1, 2, 3, 
 #: ``certify`` values of :func:`solve`: no out-of-plane check (3-D models); check the end of
 #: each field step only and stay in the plane (the planar idealisation, whose ``stable`` still
 #: tells 3-D stability); check every converged increment and stop at the first loss.
-NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = 0, 1, 2
+#: (numpy integers, as kernels.HESSIAN is: one compilation of :func:`solve` for all three.)
+NO_CERTIFICATE, CERTIFY, CERTIFY_AND_STOP = np.int64(0), np.int64(1), np.int64(2)
 #: Newton steps in a row that may fail to shrink the smallest step so far before giving up.
-STALL_LIMIT = 3
+STALL_LIMIT = np.int64(3)
+#: Inverse iterations of a descent along negative curvature at the given shift, and then at
+#: the least shift (:func:`_negative_curvature_step`).
+FIRST_DESCENTS, MORE_DESCENTS = np.int64(6), np.int64(40)
 #: Further descents after a failed jump, each from 10 times further along the ramp.
 JUMP_RETRIES = 3
 #: Increments per field step that may be cut back for turning the path's tangent too far
@@ -316,14 +320,14 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
     positive definite (:func:`_least_shift`), and more iterations isolate the unstable modes.
     Returns False if that fails too.
     """
-    if _descend_along_mode(x, r, field, energy, 6, system, scratch):
+    if _descend_along_mode(x, r, field, energy, FIRST_DESCENTS, system, scratch):
         return True
     _, _, diag, _, profile = system
     band, work = scratch[1], scratch[2]
     least = _least_shift(band, work, diag, shift, 0.1, profile)
     if least < 0.0 or not _factor(band, work, diag, least, profile):
         return False
-    return _descend_along_mode(x, r, field, energy, 40, system, scratch)
+    return _descend_along_mode(x, r, field, energy, MORE_DESCENTS, system, scratch)
 
 
 @njit(cache=True)
@@ -731,7 +735,7 @@ def solve(model, loads, opts, certify, out, path):
                     tol,
                     int(opts.max_iterations),
                     STALL_LIMIT,
-                    False,
+                    np.False_,  # not a literal False: one compilation, as _jump's call
                     system,
                     scratch,
                 )
@@ -881,15 +885,23 @@ def solve_design(first, model, loads, opts, certify, out, path):
 
 
 @njit(cache=True)
-def solve_design_from_tuples(first, model, loads, opts, certify, out, path):
-    """:func:`solve_design` with each named tuple (:data:`Model` twice, :data:`Loads`,
-    :data:`Options`, :data:`Outputs`, :data:`PathBuffer`) passed as a plain tuple of its fields
-    in order: numba's dispatcher types a plain tuple in C and a named one in Python, about
-    10 µs a call for these six (a tenth of a 20-element planar solve)."""
-    solve_design(
-        Model(*first), Model(*model), Loads(*loads), Options(*opts), certify, Outputs(*out),
-        PathBuffer(*path),
-    )  # fmt: skip
+def solve_design_from_tuples(first, model, model3, loads, opts, certify, out, path, path3):
+    """One design from Python: :func:`solve_design`, then (with CERTIFY_AND_STOP, where the
+    planar path lost out-of-plane stability) :func:`continue_in_3d` with ``model3``, whose
+    increments go to ``path3`` up to the room ``path`` left (``path3``'s capacity is
+    ``path``'s). Each named tuple (:data:`Model` three times, :data:`Loads`, :data:`Options`,
+    :data:`Outputs`, :data:`PathBuffer` twice) comes as a plain tuple of its fields in order:
+    numba's dispatcher types a plain tuple in C and a named one in Python, about 10 µs a call
+    for these (a tenth of a 20-element planar solve)."""
+    loads, opts, out = Loads(*loads), Options(*opts), Outputs(*out)
+    planar_path = PathBuffer(*path)
+    solve_design(Model(*first), Model(*model), loads, opts, certify, out, planar_path)
+    if certify == CERTIFY_AND_STOP:
+        room = max(path3[0].shape[0] - planar_path.count[0], 0)
+        rest = PathBuffer(
+            path3[0][:room], path3[1][:room], path3[2][:room], path3[3][:room], path3[4]
+        )
+        continue_in_3d(Model(*model3), loads, opts, out, rest)
 
 
 @njit(cache=True)
@@ -932,27 +944,7 @@ def continue_in_3d(model3, loads, opts, out, path):
 
 
 @njit(cache=True)
-def solve_many(first, model, model3, loads, opts, certify, out, n_threads):
-    """:func:`solve_design` (``first``, then ``model``) over a population in parallel:
-    ``loads`` and ``out`` gain a leading design axis D (``loads.props`` (D, e, 7),
-    ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps, 3)). No path is recorded. Each of
-    ``n_threads`` workers (``numba.get_num_threads()``) takes the next unsolved design when it
-    is done with one (:func:`workqueue.next_index`); a design's result is the same whichever
-    thread solves it. With CERTIFY_AND_STOP, the designs whose planar path lost out-of-plane
-    stability then go on in 3-D with ``model3`` (``model3`` is otherwise unused), in a second
-    loop that hands out the longest 3-D paths first (:func:`_continuation_order`): these are a
-    few designs in ten, but most of a population's work, so one of them drawn last would keep
-    one thread busy alone."""
-    n_designs = loads.mag.shape[0]
-    everyone = np.arange(n_designs)
-    _solve_in_parallel(first, model, model3, loads, opts, certify, out, n_threads, everyone, False)
-    if certify == CERTIFY_AND_STOP:
-        order = _continuation_order(out)
-        _solve_in_parallel(first, model, model3, loads, opts, certify, out, n_threads, order, True)
-
-
-@njit(cache=True)
-def _continuation_order(out):
+def continuation_order(out):
     """Indices of the designs that stopped with LEFT_PLANE, the longest 3-D path first: by the
     step the plane was lost at, then by the load fraction of that step it was lost at."""
     n_designs, n_steps = out.status.shape
@@ -966,35 +958,39 @@ def _continuation_order(out):
     return order[: np.sum(np.isfinite(lost_at))]
 
 
-@njit(cache=True, parallel=True)
-def _solve_in_parallel(first, model, model3, loads, opts, certify, out, n_threads, which, in_3d):
-    """The designs ``which`` (indices into the design axis) on ``n_threads`` workers drawing
-    from one queue: their planar solves (:func:`solve_design`), or (``in_3d``) the 3-D
-    continuations of their planar solves (:func:`continue_in_3d`)."""
+@njit(cache=True, nogil=True)
+def solve_queue(first, model, model3, loads, opts, certify, out, which, in_3d, claimed):
+    """One worker of a batch solve; it runs without the GIL, so threads run it side by side.
+
+    ``loads`` and ``out`` have a leading design axis D (``loads.props`` (D, e, 7),
+    ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps, 3)). The worker takes the next
+    unclaimed index j of ``which`` (``claimed``: an int64 counter (1,) that every worker of the
+    batch shares, :func:`workqueue.next_index`) until none is left, and solves design
+    ``which[j]``: its planar or chain solve (:func:`solve_design`), or (``in_3d``) the 3-D
+    continuation of that solve (:func:`continue_in_3d` with ``model3``). No path is recorded;
+    a design's result is the same whichever worker solves it.
+    """
     n_nodes = model.nodes0.shape[0]
     n_jobs = which.shape[0]
-    claimed = np.zeros(1, np.int64)
-    for _ in prange(min(n_threads, n_jobs)):
-        path = PathBuffer(
-            np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
-            np.empty(0), np.zeros(1, np.int64),
+    path = PathBuffer(
+        np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
+        np.empty(0), np.zeros(1, np.int64),
+    )  # fmt: skip
+    j = next_index(claimed)
+    while j < n_jobs:
+        d = which[j]
+        one = Loads(
+            loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d], loads.b0[d]
+        )
+        res = Outputs(
+            out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d],
+            out.jumped[d], out.residual[d], out.exit_load[d],
         )  # fmt: skip
+        if in_3d:
+            continue_in_3d(model3, one, opts, res, path)
+        else:
+            solve_design(first, model, one, opts, certify, res, path)
         j = next_index(claimed)
-        while j < n_jobs:
-            d = which[j]
-            one = Loads(
-                loads.props[d], loads.mag[d], loads.fields[d], loads.x0[d], loads.r0[d],
-                loads.b0[d],
-            )  # fmt: skip
-            res = Outputs(
-                out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d],
-                out.jumped[d], out.residual[d], out.exit_load[d],
-            )  # fmt: skip
-            if in_3d:
-                continue_in_3d(model3, one, opts, res, path)
-            else:
-                solve_design(first, model, one, opts, certify, res, path)
-            j = next_index(claimed)
 
 
 def inverse_node_lengths(nodes0, conn):

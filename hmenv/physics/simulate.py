@@ -7,6 +7,7 @@ from typing import TypeVar
 
 from ..design import Design, DesignBatch
 from ..structure import Structure
+from .compilecache import announce_compile
 from .explicit import ExplicitOptions, solve_explicit, solve_explicit_batch
 from .result import BatchResult, SimulationResult
 from .static import SYMMETRIES, StaticOptions, solve_static, solve_static_batch
@@ -78,6 +79,7 @@ def simulate(
             takes no ``max_path_frames``.
     """
     _check(structure, [design], solver, symmetry)
+    announce_compile(solver)
     if solver == "explicit":
         explicit = _solver_options(ExplicitOptions, solver, options)
         if max_path_frames is not None:
@@ -108,6 +110,7 @@ def simulate_batch(
     a leading design axis.
     """
     _check(structure, [], solver, symmetry)
+    announce_compile(solver)
     if isinstance(designs, Design):
         raise ValueError("designs: expected a sequence of designs, got one Design (use simulate)")
     if solver == "explicit":

@@ -8,6 +8,7 @@ kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -187,9 +188,9 @@ def _reference_state(
 @lru_cache(maxsize=64)
 def _start(structure: Structure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_reference_state` of one design, made once per structure (the kernel reads it
-    only)."""
+    only). Writable arrays, as a batch's and a 3-D continuation's are: one compilation."""
     n = structure.n_nodes
-    return np.ascontiguousarray(structure.nodes, float), np.tile(np.eye(3), (n, 1, 1)), np.zeros(3)
+    return np.array(structure.nodes, float), np.tile(np.eye(3), (n, 1, 1)), np.zeros(3)
 
 
 def _options(options: StaticOptions | Mapping[str, Any] | None) -> newton.Options:
@@ -240,22 +241,22 @@ def solve_static(
     buf = _path_buffer(cap, structure.n_nodes) if cap else _no_path(structure.n_nodes)
     loads = _loads(props, design, *_reference_state(structure))
     first = _first_model(structure, planar, model)
+    # The 3-D continuation of a path that loses the plane, in the same call.
+    model3 = prepared_model(structure, False).model if certify == newton.CERTIFY_AND_STOP else model
+    buf3 = _path_buffer(cap, structure.n_nodes) if cap else _no_path(structure.n_nodes)
     newton.solve_design_from_tuples(
-        tuple(first), tuple(model), tuple(loads), tuple(opts), certify, tuple(out), tuple(buf)
-    )
+        tuple(first), tuple(model), tuple(model3), tuple(loads), tuple(opts), certify,
+        tuple(out), tuple(buf), tuple(buf3),
+    )  # fmt: skip
     parts = [(0, 0.0, buf)]
     statuses = out.status.tolist()  # a list: a tenth of the time of array tests on a few steps
     # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
-    left = certify == newton.CERTIFY_AND_STOP and newton.LEFT_PLANE in statuses
+    left = certify == newton.CERTIFY_AND_STOP and bool(np.isfinite(out.exit_load).any())
     # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
     in_plane = planar and not left
-    if left:  # go on in 3-D from where the plane was lost
-        k = statuses.index(newton.LEFT_PLANE)
-        load = float(out.exit_load[k])
-        buf3 = _path_buffer(max(cap - int(buf.count[0]), 0), structure.n_nodes)
-        newton.continue_in_3d(prepared_model(structure, False).model, loads, opts, out, buf3)
-        parts.append((k, load, buf3))
-        statuses = out.status.tolist()
+    if left:  # it went on in 3-D from where the plane was lost
+        k = int(np.argmax(np.isfinite(out.exit_load)))
+        parts.append((k, float(out.exit_load[k]), buf3))
     path = _path(parts, design.fields) if record_path else None
     converged = out.status == newton.OK
     return SimulationResult(
@@ -375,11 +376,12 @@ def solve_static_batch(
         props = np.repeat(default[None], n_designs, axis=0)
     else:
         props = np.stack([structure.element_properties(g) for g in batch.shear_modulus])
+    props.setflags(write=False)  # read-only, as a single solve's: one compilation for both
     out = _outputs((n_designs,), n_steps, structure.n_nodes)
     x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
     loads = newton.Loads(props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
     first = _first_model(structure, planar, model)
-    newton.solve_many(first, model, model3, loads, opts, certify, out, get_num_threads())
+    _solve_many(first, model, model3, loads, opts, certify, out)
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,
@@ -389,6 +391,44 @@ def solve_static_batch(
         iterations=out.iterations,
         left_plane=left_plane(structure, out.x, out.r, [batch]),
     )
+
+
+def _solve_many(
+    first: newton.Model,
+    model: newton.Model,
+    model3: newton.Model,
+    loads: newton.Loads,
+    opts: newton.Options,
+    certify: int,
+    out: newton.Outputs,
+) -> None:
+    """Solve every design of ``loads`` into ``out`` (both with a leading design axis) on
+    ``numba.get_num_threads()`` threads, each running :func:`newton.solve_queue` without the
+    GIL. With CERTIFY_AND_STOP the designs whose planar path lost out-of-plane stability go on
+    in 3-D (``model3``) in a second round, the longest continuation handed out first
+    (:func:`newton.continuation_order`): they are a few designs in ten but most of the work,
+    and one of them drawn last would keep one thread busy alone."""
+    rounds = [(np.arange(out.status.shape[0]), False)]
+    if certify == newton.CERTIFY_AND_STOP:
+        rounds.append((None, True))
+    for which, in_3d in rounds:
+        if which is None:
+            which = newton.continuation_order(out)
+        claimed = np.zeros(1, np.int64)
+        n_workers = min(get_num_threads(), len(which))
+        args = (first, model, model3, loads, opts, certify, out, which, in_3d, claimed)
+        if n_workers <= 1:
+            newton.solve_queue(*args)
+            continue
+        workers = [_pool(n_workers).submit(newton.solve_queue, *args) for _ in range(n_workers)]
+        for worker in workers:
+            worker.result()
+
+
+@lru_cache(maxsize=4)
+def _pool(n_workers: int) -> ThreadPoolExecutor:
+    """The batch solve's threads, started once per process and size."""
+    return ThreadPoolExecutor(max_workers=n_workers, thread_name_prefix="hmenv-solve")
 
 
 def tangent_stiffness(

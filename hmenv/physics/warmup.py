@@ -1,83 +1,149 @@
-"""Compile (or load from numba's on-disk cache) a solver's kernels before timing anything.
+"""Compile (or load from numba's on-disk cache) the solvers' kernels before timing anything.
 
-numba compiles each kernel on its first call in a fresh checkout (minutes, once: the machine
-code is cached in ``__pycache__``) and loads it from that cache on its first call in a process
-(about a second). :func:`warm_up` pays either cost up front, e.g. before a progress bar's clock
-starts, by solving a tiny structure.
+Each :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` group is compiled by solving a tiny
+structure: a 4-element cantilever (10 mm, 1 mm square, G = 100 kPa) with M = 100 kA/m along +x
+under B = 10 mT along +z. :func:`warm_up` pays for the groups a run needs up front, e.g. before
+a progress bar's clock starts; ``hmenv compile`` (:func:`compile_groups`) for all of them.
 """
 
 from __future__ import annotations
 
-import importlib
 import logging
-from pathlib import Path
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
 from ..design import Design
 from ..structure import Beam
+from .compilecache import SOLVER_GROUPS, KernelGroup, announce_compile, expect_compile, groups
 from .explicit import ExplicitOptions
 from .simulate import check_solver, simulate, simulate_batch
 
 log = logging.getLogger(__name__)
 
-#: The compiled modules of hmenv.physics each solver needs.
-SOLVER_MODULES = {
-    "static": ("banded", "kernels", "newton", "rotations"),
-    "explicit": ("explicit_kernels", "kernels", "rotations"),  # kernels: the rod element
-}
 #: The explicit warm-up's simulated time per field step, s (100 time steps of 1e-5 s).
 _EXPLICIT_DURATION = 1e-3
 
-
-def kernels_cached(solver: str = "static") -> bool:
-    """Whether numba's on-disk cache holds up-to-date compiled kernels for ``solver``.
-
-    A heuristic on the cache index files (``MODULE.*.nbi`` where numba keeps that module's
-    cache: its ``__pycache__``, or a user-wide or ``NUMBA_CACHE_DIR`` folder): each module
-    ``solver`` needs has an index newer than its source.
-    """
-    check_solver(solver)
-    for name in SOLVER_MODULES[solver]:
-        module = importlib.import_module(f"{__package__}.{name}")
-        source = Path(module.__file__ or "")
-        folders = {
-            Path(path)
-            for value in vars(module).values()
-            if (path := getattr(getattr(value, "_cache", None), "_cache_path", None))
-        } or {source.parent / "__pycache__"}
-        stamp = source.stat().st_mtime
-        if not any(f.stat().st_mtime >= stamp for d in folders for f in d.glob(f"{name}.*.nbi")):
-            return False
-    return True
+#: ``progress(i, n, group, seconds)``: before group i of n (``seconds`` None), and after it.
+Progress = Callable[[int, int, KernelGroup, "float | None"], None]
 
 
-def warm_up(solver: str = "static") -> None:
-    """Compile, or load from numba's cache, every kernel ``solver`` runs.
-
-    It solves a 4-element cantilever (10 mm, 1 mm square, G = 100 kPa, M = 100 kA/m along
-    +x, B = 10 mT along +z, ``symmetry="auto"``):
-
-    - ``"static"``: one design alone (:func:`~hmenv.physics.simulate`) and two in the
-      parallel batch (:func:`~hmenv.physics.simulate_batch`): the rod element's energy,
-      gradient and Hessian assembly, the banded Cholesky and the Newton continuation
-      (modules ``kernels``, ``banded``, ``newton``, ``rotations``);
-    - ``"explicit"``: 1 ms of the explicit dynamics with each internal-force element
-      (``"paper"`` and ``"rod"``; modules ``explicit_kernels``, ``kernels``, ``rotations``).
-
-    A cold cache compiles, once per checkout and logged at INFO first: minutes, not seconds (the
-    Quick start's first run took 7.6 min of CPU on 2 cores for this release). A warm cache
-    takes about a second, the first time in a process.
-    """
-    check_solver(solver)
-    if not kernels_cached(solver):
-        log.info("compiling kernels for the %s solver (once; minutes on 2 cores)", solver)
+def _cantilever() -> tuple[Beam, Design]:
     beam = Beam.cantilever(10e-3, 1e-3, 1e-3, 4, 100e3)
     design = Design(np.tile([100e3, 0.0, 0.0], (beam.n_elements, 1)), np.array([[0.0, 0.0, 10e-3]]))
-    if solver == "static":
-        simulate(beam, design, record_path=False)
-        simulate_batch(beam, [design, design])
-    else:
-        for element in ("paper", "rod"):
-            options = ExplicitOptions(duration=_EXPLICIT_DURATION, element=element)
-            simulate(beam, design, "explicit", record_path=False, options=options)
+    return beam, design
+
+
+def _static() -> None:
+    beam, design = _cantilever()
+    simulate(beam, design, record_path=False)  # planar, with the 3-D certificate
+    simulate(beam, design, symmetry="none")  # full 3-D, with its path
+
+
+def _batch() -> None:
+    beam, design = _cantilever()
+    simulate_batch(beam, [design, design])
+
+
+def _adjoint() -> None:
+    from .adjoint import adjoint
+
+    beam, design = _cantilever()
+    for symmetry in ("auto", "none"):
+        result = simulate(beam, design, symmetry=symmetry, record_path=False)
+        adjoint(beam, design, result, np.ones_like(result.nodes))
+
+
+def _explicit() -> None:
+    beam, design = _cantilever()
+    for element in ("paper", "rod"):
+        options = ExplicitOptions(duration=_EXPLICIT_DURATION, element=element)
+        simulate(beam, design, "explicit", record_path=False, options=options)
+
+
+#: The solve that compiles each kernel group.
+RUNS = {"static": _static, "batch": _batch, "adjoint": _adjoint, "explicit": _explicit}
+
+
+def compile_groups(names: Iterable[str], progress: Progress | None = None, jobs: int = 1) -> None:
+    """Compile (or load) the kernel groups ``names``, in
+    :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` order, in up to ``jobs`` processes.
+
+    Groups that need none of the others (``KernelGroup.needs``) start a lane each, and every
+    other group joins the lane of what it needs; the longest lane compiles in this process and
+    the others each in a child process beside it (numba's cache takes concurrent writers), so
+    two idle cores compile the static and the explicit solver at once.
+    """
+    todo = groups(names)
+    expect_compile()
+    lanes = _lanes(todo, max(1, jobs))
+    children = [
+        (lane, subprocess.Popen([sys.executable, "-c", _CHILD.format([g.name for g in lane])]))
+        for lane in lanes[1:]
+    ]
+    done = 0
+    t0 = time.perf_counter()
+    for group in lanes[0]:
+        done += 1
+        if progress is not None:
+            progress(done, len(todo), group, None)
+        t = time.perf_counter()
+        RUNS[group.name]()
+        if progress is not None:
+            progress(done, len(todo), group, time.perf_counter() - t)
+    for lane, child in children:
+        if child.wait():
+            failed = [g.name for g in lane]
+            raise RuntimeError(f"compiling {failed} failed (exit {child.returncode})")
+        for group in lane:  # each child's groups, reported with its wall time since the start
+            done += 1
+            if progress is not None:
+                progress(done, len(todo), group, None)
+                progress(done, len(todo), group, time.perf_counter() - t0)
+
+
+#: What a child process of :func:`compile_groups` runs.
+_CHILD = "from hmenv.physics.warmup import compile_groups; compile_groups({})"
+
+
+def _lanes(todo: list[KernelGroup], jobs: int) -> list[list[KernelGroup]]:
+    """``todo`` split into at most ``jobs`` lanes, the longest (by ``cold_seconds``) first."""
+    if jobs == 1:
+        return [todo]
+    names = {group.name for group in todo}
+    roots: dict[str, list[KernelGroup]] = {}
+    for group in todo:
+        root = next((need for need in group.needs if need in names), group.name)
+        roots.setdefault(root, []).append(group)
+
+    def length(lane: list[KernelGroup]) -> float:
+        return -sum(group.cold_seconds for group in lane)
+
+    lanes = sorted(roots.values(), key=length)
+    while len(lanes) > jobs:  # merge the two shortest
+        shortest = lanes.pop()
+        lanes[-1] += shortest
+        lanes.sort(key=length)
+    return lanes
+
+
+def _log_progress(i: int, n: int, group: KernelGroup, seconds: float | None) -> None:
+    if seconds is None:
+        log.info("compiling kernels %d/%d: %s (about %.0f s)", i, n, group.description,
+                 group.cold_seconds)  # fmt: skip
+
+
+def warm_up(solver: str = "static", gradient: bool = False) -> None:
+    """Compile, or load from numba's cache, every kernel a run of ``solver`` needs: its
+    :data:`~hmenv.physics.compilecache.SOLVER_GROUPS`, and with ``gradient`` the adjoint's.
+
+    A cold cache compiles once per installation: a WARNING gives the measured estimate
+    (:func:`~hmenv.physics.compilecache.announce_compile`) and an INFO line counts the kernel
+    groups as each starts. A warm cache takes about a second, the first time in a process.
+    """
+    check_solver(solver)
+    names = SOLVER_GROUPS[solver] + (("adjoint",) if gradient and solver == "static" else ())
+    compile_groups(names, _log_progress if announce_compile(solver, names) else None)

@@ -1,10 +1,10 @@
-"""Dynamic scheduling for numba's parallel loops: a shared counter that threads draw from.
+"""Dynamic scheduling for a batch solve's threads: a shared counter that they draw from.
 
-numba hands a ``prange`` loop to its threads in contiguous blocks under the OpenMP threading
-layer, which ignores ``numba.parallel_chunksize``. Designs in a population differ in cost by a
-factor of 300 (a planar solve against a long 3-D continuation), so a block of expensive
-designs keeps one thread busy long after the others have finished. :func:`next_index` lets
-each thread take the next unclaimed item instead, whatever the threading layer.
+Designs in a population differ in cost by a factor of 300 (a planar solve against a long 3-D
+continuation), so a fixed share of the designs per thread keeps one thread busy long after the
+others have finished. :func:`next_index` lets each thread take the next unclaimed design
+instead. (The threads are Python's, each running a compiled worker without the GIL: a numba
+``prange`` loop costs minutes more to compile.)
 """
 
 from __future__ import annotations
