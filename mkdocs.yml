@@ -108,6 +108,8 @@ nav:
           - hmenv.physics.adjoint: api/hmenv.physics.adjoint.md
           - hmenv.physics.gap: api/hmenv.physics.gap.md
           - hmenv.physics.result: api/hmenv.physics.result.md
+          - hmenv.physics.warmup: api/hmenv.physics.warmup.md
+          - hmenv.physics.compilecache: api/hmenv.physics.compilecache.md
       - Agents and benchmarks:
           - hmenv.agents: api/hmenv.agents.md
           - hmenv.callbacks: api/hmenv.callbacks.md

@@ -137,7 +137,9 @@ def test_budget_defaults_to_the_tasks():
 TOLERANCE = {"ga": 0.05, "pso": 1e-4, "sa": 0.01, "cmaes": 1e-10, "de": 1e-10, "random": 0.3}
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in ("cmaes", "sa") else n for n in ALL]
+)
 def test_reaches_the_sphere_optimum(name):
     for seed in range(3):
         run = agents.make(name).run(Quadratic(), 5000, seed)

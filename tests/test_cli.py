@@ -494,8 +494,19 @@ def test_every_kernel_group_has_its_warm_up_solve():
     assert list(warmup.RUNS) == list(compilecache.KERNEL_GROUPS)
 
 
+def test_compile_runs_the_static_and_the_explicit_lanes_side_by_side():
+    everything = list(compilecache.KERNEL_GROUPS.values())
+    lanes = warmup._lanes(everything, 2)
+    assert [[g.name for g in lane] for lane in lanes] == [
+        ["static", "batch", "adjoint"],
+        ["explicit"],
+    ]
+    assert warmup._lanes(everything, 1) == [everything]
+    assert len(warmup._lanes(everything, 8)) == 2  # a lane per group that needs no other
+
+
 def test_compile_fills_the_cache_group_by_group(capsys):
-    code, out, _ = run_cli(["compile", "static", "adjoint"], capsys)
+    code, out, _ = run_cli(["compile", "static", "adjoint", "--jobs", "1"], capsys)
     assert code == 0
     lines = out.splitlines()
     assert lines[0].startswith("compiling 2 kernel groups into ")

@@ -43,8 +43,20 @@ def test_the_readme_and_the_tutorials_have_python_examples():
     assert {f"docs/tutorials/{t}.md" for t in ("first-design", "own-agent", "robot")} <= names
 
 
+#: Pages whose examples train a policy: run with the slow tests.
+SLOW_PAGES = {"docs/tutorials/stable-baselines3.md"}
+
+
 @pytest.mark.parametrize(
-    "page", PAGES_WITH_CODE, ids=[p.relative_to(ROOT).as_posix() for p in PAGES_WITH_CODE]
+    "page",
+    [
+        pytest.param(
+            page,
+            id=page.relative_to(ROOT).as_posix(),
+            marks=[pytest.mark.slow] if page.relative_to(ROOT).as_posix() in SLOW_PAGES else [],
+        )
+        for page in PAGES_WITH_CODE
+    ],
 )
 def test_python_examples_run(page, tmp_path, monkeypatch):
     # As a reader runs them from the repository's root, in a scratch folder: the examples'

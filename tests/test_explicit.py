@@ -263,7 +263,7 @@ def test_a_field_then_zero_returns_to_straight(beam, table3):
     )
 
 
-@pytest.mark.parametrize("element", ["rod", "paper"])
+@pytest.mark.parametrize("element", [pytest.param("rod", marks=pytest.mark.slow), "paper"])
 def test_a_3d_load_cycle_returns_to_straight_up_to_the_paper_elements_drift(element):
     # The paper's incremental update (Eq. 22-25) adds up rotation increments, which do not
     # commute in 3-D: a loaded-unloaded 3-D path keeps a small set (planar paths keep none,
@@ -399,7 +399,8 @@ def agreement_designs():
 
 @pytest.mark.parametrize(
     ("name", "element"),
-    [(name, "auto") for name in agreement_designs()] + [("table3-pso", "rod"), ("random-0", "rod")],
+    [(name, "auto") for name in agreement_designs()]
+    + [pytest.param(name, "rod", marks=pytest.mark.slow) for name in ("table3-pso", "random-0")],
 )
 def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name, element):
     # "auto" takes the paper's element here (planar problems); "rod" the rod model's forces.

@@ -85,7 +85,12 @@ TASK_OF = {"table3": "table3", "parabola": "swimmer-parabola", "sine": "swimmer-
 
 @pytest.mark.parametrize(
     "case, field_angle",
-    [("table3-pso", 0.0), ("table3-ga", 37.0), ("parabola-pso", -90.0), ("sine-ga", 200.0)],
+    [
+        pytest.param("table3-pso", 0.0, marks=pytest.mark.slow),
+        ("table3-ga", 37.0),
+        ("parabola-pso", -90.0),
+        ("sine-ga", 200.0),
+    ],
 )
 def test_round_trip_through_the_written_template(case, field_angle, tmp_path):
     """Magnetise the written polyline in silico: each segment's straight part gives its frame

@@ -327,6 +327,7 @@ def test_work_queue_hands_out_every_index_once():
     claims = np.zeros(2_000_000, np.int64)
     counter = np.zeros(1, np.int64)
     _claim_all(counter, claims[:0])  # compile before the threads start
+    counter[0] = 0
     with ThreadPoolExecutor(4) as pool:
         list(pool.map(lambda _: _claim_all(counter, claims), range(4)))
     assert (claims == 1).all()
