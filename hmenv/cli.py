@@ -466,12 +466,13 @@ def benchmark_settings(argv):
 
 
 def _benchmark(argv) -> int:
-    from .benchmark import SweepLockedError, run_sweep
+    from .benchmark import run_sweep
+    from .folderlock import FolderLockedError
 
     settings = benchmark_settings(argv)
     try:
         run_sweep(settings)
-    except (SweepLockedError, ValueError) as exc:
+    except (FolderLockedError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     print((Path(settings.out) / "summary.md").read_text(), end="")
     print(f"runs: {Path(settings.out) / 'runs.jsonl'}", file=sys.stderr)

@@ -31,12 +31,13 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import tasks
+from . import atomic, tasks
 from .describe import vector
 from .design import Design
 from .taskfile import TaskSource
@@ -74,14 +75,17 @@ MAX_FIELD_STEPS = 1000
 _RELATIVE_TOLERANCE = 1e-9
 
 
-def _jsonable(value):
-    """``value`` with numpy arrays and scalars turned into JSON types (recursively)."""
+def _jsonable(value, where: str):
+    """``value`` with numpy arrays and scalars turned into JSON types (recursively); a
+    non-finite float raises ValueError naming its place ``where`` (e.g. ``meta.error``)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): _jsonable(v, f"{where}.{k}") for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
     if isinstance(value, np.ndarray | np.generic):
-        return value.tolist()
+        return _jsonable(value.tolist(), where)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{where}: {value} is not finite (a design file holds finite numbers)")
     return value
 
 
@@ -116,11 +120,9 @@ def save_design(
         "magnetization": design.magnetization.tolist(),
         "fields": design.fields.tolist(),
         "shear_modulus": None if g is None else g.tolist(),
-        "meta": _jsonable(meta),
+        "meta": _jsonable(meta, "meta"),
     }
-    path = Path(path)
-    path.write_text(_dumps(doc))
-    return path
+    return atomic.write_text(path, _dumps(doc))
 
 
 def _dumps(doc: dict) -> str:
@@ -306,7 +308,7 @@ def write_magnetization_table(path: str | Path, task: tasks.Task, design: Design
         mag = np.einsum("eji,ej->ei", np.asarray(task.space.rotations), mag)
     segment = task.space.element_segment()
     path = Path(path)
-    with path.open("w", newline="") as fh:
+    with atomic.replacing(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(TABLE_COLUMNS)
         for s in range(task.space.n_segments):

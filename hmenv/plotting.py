@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from . import atomic
 from .targets import MM
 
 if TYPE_CHECKING:
@@ -60,5 +61,6 @@ def write_shapes_png(path: str | Path, task: Task, info: dict[str, Any]) -> Path
     """
     from matplotlib.image import imsave
 
-    imsave(path, render_frame(task, task.targets, info))
+    with atomic.replacing(path) as tmp:
+        imsave(tmp, render_frame(task, task.targets, info))
     return Path(path)

@@ -38,6 +38,7 @@ import logging
 import os
 import sys
 import time
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -48,6 +49,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
 
+from . import atomic
 from .callbacks import solves_after
 from .design import Design
 from .objective import relative_error
@@ -75,6 +77,10 @@ ARROW_ELEMENTS = 1.5
 FIELD_ARROW_LENGTH = 0.3
 #: One millitesla in T (fields are logged in mT).
 MILLITESLA = 1e-3
+#: The temporary file and the file of each open recording of :func:`open_recording`.
+_FILES: weakref.WeakKeyDictionary[rr.RecordingStream, tuple[Path, Path]] = (
+    weakref.WeakKeyDictionary()
+)
 #: The boolean per-field-step info flags of ``HardMagBeam-v0`` that :func:`log_env_episode` logs.
 ENV_FLAGS = ("converged", "stable", "left_plane")
 
@@ -113,6 +119,7 @@ def open_recording(
     port: int = 9876,
     recording_id: str | None = None,
     blueprint: rrb.Blueprint | None = None,
+    in_place: bool = False,
 ) -> rr.RecordingStream:
     """A ``rerun.RecordingStream`` that saves to the .rrd file ``path`` (parents are created),
     with ``blueprint`` (default :func:`default_blueprint`) as its default blueprint.
@@ -122,18 +129,26 @@ def open_recording(
     ``port`` (its URI is logged at INFO) for a viewer to connect to; not with ``spawn``. Close
     it with :func:`close_recording`. A recording stream is not picklable: make one per process.
     A path that cannot be written raises OSError naming it, before anything is recorded.
+
+    The file sink writes a temporary file beside ``path`` (:mod:`hmenv.atomic`), which
+    replaces ``path`` only when :func:`close_recording` keeps it: a recording cut off midway
+    never overwrites an earlier one. ``in_place``: write ``path`` itself as the recording
+    goes instead, so that a killed process leaves what was flushed (a long stream's choice).
     """
     if spawn and serve:
         raise ValueError("spawn, serve: choose one live viewer option")
     path = Path(path)
+    tmp = path if in_place else atomic.temporary_path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb"):  # the file sink only reports failures in its own thread
+        with open(tmp, "wb"):  # the file sink only reports failures in its own thread
             pass
     except OSError as exc:
         raise OSError(f"path: cannot write the recording {str(path)!r}: {exc}") from exc
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    sinks: list[rr.FileSink | rr.GrpcSink | rr.GrpcServerSink] = [rr.FileSink(str(path))]
+    if not in_place:
+        _FILES[rec] = (tmp, path)
+    sinks: list[rr.FileSink | rr.GrpcSink | rr.GrpcServerSink] = [rr.FileSink(str(tmp))]
     if spawn and not _has_display():
         logger.warning("spawn: no display found, not starting a viewer; saving to %s", path)
     elif spawn:
@@ -153,13 +168,22 @@ def open_recording(
     return rec
 
 
-def close_recording(rec: rr.RecordingStream, timeout: float = 10.0) -> None:
-    """Flush ``rec`` (at most ``timeout`` s for live sinks) and close it (writes the footer)."""
+def close_recording(rec: rr.RecordingStream, timeout: float = 10.0, keep: bool = True) -> None:
+    """Flush ``rec`` (at most ``timeout`` s for live sinks) and close it (writes the footer).
+
+    A recording of :func:`open_recording` then replaces its file if ``keep``; otherwise its
+    temporary file is removed and the file is left as it was.
+    """
     try:
         rec.flush(timeout_sec=timeout)
     except RuntimeError as exc:  # a viewer that went away
         logger.warning("recording: could not flush every sink (%s)", exc)
     rec.disconnect()
+    files = _FILES.pop(rec, None)
+    if files is not None and keep:
+        atomic.commit(*files)
+    elif files is not None:
+        files[0].unlink(missing_ok=True)
 
 
 # --- morphing sequences ---------------------------------------------------------------------

@@ -42,6 +42,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import atomic
 from .planted import PlantedTask, from_dict, planted, to_dict
 
 DATA = Path(__file__).parent / "data"
@@ -124,8 +125,7 @@ def write(name: str) -> Path:
     """Draw suite ``name`` and write its data file; returns the file's path."""
     out = path(name)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"suite": name, "instances": draw(name)}) + "\n")
-    return out
+    return atomic.write_text(out, json.dumps({"suite": name, "instances": draw(name)}) + "\n")
 
 
 def make(name: str) -> Suite:

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple, overload
 import numpy as np
 import numpy.typing as npt
 
-from . import paper, robots, taskfile
+from . import atomic, paper, robots, taskfile
 from .design import Design, DesignBatch
 from .objective import (
     WHOLE,
@@ -411,7 +411,7 @@ class Task:
 
     def to_file(self, path: str | Path) -> None:
         """Write the task as a task file (:func:`hmenv.taskfile.dumps`) that loads back to it."""
-        Path(path).write_text(taskfile.dumps(self), encoding="utf-8")
+        atomic.write_text(path, taskfile.dumps(self))
 
 
 # --- the paper's cases (docs/model.md, "The paper's cases") ----------------------------------

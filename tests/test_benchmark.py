@@ -17,9 +17,10 @@ from rerun.chunk import RrdReader
 
 from experiments import paper_tables
 from hmenv import cli
-from hmenv.benchmark import SweepLockedError, load_records, race, report, run_sweep
+from hmenv.benchmark import load_records, race, report, run_sweep
 from hmenv.benchmark.runner import Settings
 from hmenv.benchmark.store import REJECTED_NAME, RunStore
+from hmenv.folderlock import LOCK_NAME, FolderLockedError
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE_TASKS = ["seg5-0", "steps2-1"]
@@ -60,7 +61,7 @@ def test_killed_sweep_resumes_without_loss_or_duplicates(tmp_path):
         run_sweep(s, on_record=kill_after_two)
     path = tmp_path / "sweep" / "runs.jsonl"
     assert len(lines(path)) == 2
-    assert not (tmp_path / "sweep" / "sweep.lock").exists()  # released on the way out
+    assert not (tmp_path / "sweep" / LOCK_NAME).exists()  # released on the way out
     rerun = []
     records = run_sweep(s, on_record=rerun.append)
     assert len(rerun) == 4  # only the missing runs ran
@@ -89,7 +90,7 @@ def test_a_sweep_killed_with_sigkill_resumes_to_the_same_report(tmp_path):
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     assert proc.wait() == -signal.SIGKILL
-    assert (out / "sweep.lock").exists()  # left behind by the kill: stale
+    assert (out / LOCK_NAME).exists()  # left behind by the kill: stale
     n_before = len(path.read_bytes().splitlines())
     assert 5 <= n_before < 24
     done = subprocess.run(_sweep_command(out), cwd=ROOT, env=env, capture_output=True, text=True)
@@ -212,9 +213,9 @@ def test_a_clean_store_is_left_as_it_is(tmp_path, caplog):
 def test_a_second_sweep_on_a_folder_is_refused_while_the_first_lives(tmp_path, capsys):
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
-        (tmp_path / "sweep.lock").write_text(f"{sleeper.pid}\n")
+        (tmp_path / LOCK_NAME).write_text(f"{sleeper.pid}\n")
         with pytest.raises(
-            SweepLockedError, match=f"{tmp_path}: another sweep \\(pid {sleeper.pid}"
+            FolderLockedError, match=f"{tmp_path}: another hmenv command \\(pid {sleeper.pid}"
         ):
             run_sweep(settings(tmp_path))
         argv = ["benchmark", "--agents", "random", "--seeds", "0", "--out", str(tmp_path)]
@@ -230,11 +231,11 @@ def test_a_second_sweep_on_a_folder_is_refused_while_the_first_lives(tmp_path, c
 def test_a_stale_lock_is_taken_over_with_a_warning(tmp_path, caplog):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    (tmp_path / "sweep.lock").write_text(f"{dead.pid}\n")
-    with caplog.at_level(logging.WARNING, logger="hmenv.benchmark.store"):
+    (tmp_path / LOCK_NAME).write_text(f"{dead.pid}\n")
+    with caplog.at_level(logging.WARNING, logger="hmenv.folderlock"):
         records = run_sweep(settings(tmp_path, agents=["random"], seeds=[0]))
     assert len(records) == 1 and "stale lock" in caplog.text and str(dead.pid) in caplog.text
-    assert not (tmp_path / "sweep.lock").exists()
+    assert not (tmp_path / LOCK_NAME).exists()
 
 
 # --- suites in sweeps -----------------------------------------------------------------------

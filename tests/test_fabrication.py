@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -362,12 +365,18 @@ def test_export_writes_everything(table3_file, tmp_path, capsys):
         rows = list(csv.DictReader(fh))
     assert len(rows) == 10 and rows[0]["elements"] == "1-2"
     assert float(rows[0]["theta_M_deg"]) == pytest.approx(148.5)
-    # a feasible export into the same folder replaces the infeasible template files
+    # a feasible export into the same folder replaces the infeasible template files, removes
+    # the Monte Carlo figure it does not draw, and the temporary folder of a killed export
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / f".fab.export-{dead.pid}-x1y2").mkdir()
+    (tmp_path / f".fab.export-{os.getpid()}-x1y2").mkdir()  # a live export's: kept
     assert cli.main(["export", str(table3_file), "--out", str(out), "--draws", "0",
                      "--strain-limit", "2"]) == 0  # fmt: skip
     names = {p.name for p in out.iterdir()}
     assert {"template.svg", "template.csv", "template.png"} <= names
-    assert not any("INFEASIBLE" in n for n in names)
+    assert not any("INFEASIBLE" in n for n in names) and "tolerance.png" not in names
+    assert [p.name for p in tmp_path.glob(".fab.*")] == [f".fab.export-{os.getpid()}-x1y2"]
 
 
 def test_design_sha256_changes_with_the_design():

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from .store import check_suite, read_records
 
 log = logging.getLogger(__name__)
@@ -281,7 +282,7 @@ def plot_ecdf(records: list[dict], refs: dict[str, float], path, by_class=False)
     axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1), fontsize="small")
     fig.suptitle(f"runtime ECDF, targets {targets}", fontsize="medium")
     fig.tight_layout()
-    fig.savefig(path, dpi=120, metadata={"Software": None})
+    atomic.savefig(fig, path, dpi=120, metadata={"Software": None})
     plt.close(fig)
     return Path(path)
 
@@ -320,7 +321,7 @@ def plot_best_so_far(records: list[dict], path) -> Path:
     axes[0, 0].set_ylabel("best error (%), median and range")
     axes[0, -1].legend(loc="upper left", bbox_to_anchor=(1.02, 1), fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=120, metadata={"Software": None})
+    atomic.savefig(fig, path, dpi=120, metadata={"Software": None})
     plt.close(fig)
     return Path(path)
 
@@ -345,7 +346,7 @@ def plot_convergence(records: list[dict], path) -> None:
     axes[0, 0].set_ylabel("error (%)")
     axes[0, 0].legend(loc="upper right", fontsize="small", markerscale=4)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    atomic.savefig(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -376,8 +377,8 @@ def write_report(records: list[dict], out) -> dict[str, Path]:
         "ecdf_by_class": out / "ecdf_by_class.png",
         "best_so_far": out / "best_so_far.png",
     }
-    files["report"].write_text(md)
-    files["runs"].write_text(runs_csv(records, refs))
+    atomic.write_text(files["report"], md)
+    atomic.write_text(files["runs"], runs_csv(records, refs))
     plot_ecdf(records, refs, files["ecdf"])
     plot_ecdf(records, refs, files["ecdf_by_class"], by_class=True)
     plot_best_so_far(records, files["best_so_far"])

@@ -33,11 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from .. import tasks as _tasks
 from ..callbacks import solves_after
+from ..folderlock import FolderLock
 from ..physics.static import SYMMETRIES
 from .report import plot_convergence, summary_markdown
-from .store import RunStore, SweepLock, check_suite, job_key, load_suite, suite_digest
+from .store import RunStore, check_suite, job_key, load_suite, suite_digest
 
 #: Threshold of the summary's "solves to reach" column (a fraction: 1 %).
 TARGET_ERROR = 0.01
@@ -322,7 +324,7 @@ def make_backend(settings: Settings) -> Backend:
 
 def run_sweep(settings: Settings, on_record: Callable[[dict], None] | None = None) -> list[dict]:
     """Run every job of ``settings`` not yet in ``<out>/runs.jsonl`` (holding the folder's
-    :class:`~.store.SweepLock`), then write the summary and the convergence figures.
+    :class:`hmenv.folderlock.FolderLock`), then write the summary and the convergence figures.
     Returns the sweep's records (agent, task, seed order).
 
     ``on_record(record)`` is called after each run is stored.
@@ -330,11 +332,10 @@ def run_sweep(settings: Settings, on_record: Callable[[dict], None] | None = Non
     from tqdm import tqdm
 
     out = Path(settings.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with SweepLock(out):
+    with FolderLock(out):
         store = RunStore(out / "runs.jsonl")
         check_suite(store.records.values(), settings.suite, store.path)
-        (out / "settings.json").write_text(json.dumps(dataclasses.asdict(settings), indent=2))
+        atomic.write_text(out / "settings.json", json.dumps(dataclasses.asdict(settings), indent=2))
         jobs = settings.jobs()
         todo = [job for job in jobs if job.key not in store.records]
         backend = make_backend(settings)
@@ -346,7 +347,7 @@ def run_sweep(settings: Settings, on_record: Callable[[dict], None] | None = Non
                 if on_record is not None:
                     on_record(record)
         records = [store.records[job.key] for job in jobs]
-    (out / "summary.md").write_text(summary_markdown(records))
+    atomic.write_text(out / "summary.md", summary_markdown(records))
     for cls in dict.fromkeys(r["class"] for r in records):
         plot_convergence([r for r in records if r["class"] == cls], out / f"convergence_{cls}.png")
     return records

@@ -1,4 +1,4 @@
-"""The sweep's store of finished runs (``runs.jsonl``) and the lock that keeps one sweep per folder.
+"""The sweep's store of finished runs (``runs.jsonl``).
 
 ``runs.jsonl`` holds one JSON record per line, appended and fsynced one run at a time. Opening
 it for a sweep (:class:`RunStore`) moves every line that is not a whole record into
@@ -7,8 +7,7 @@ a line that does not decode (a write cut off by a kill, with or without its newl
 in the file), a record missing one of :data:`REQUIRED_KEYS`, or a second record of a run
 already there. Their runs are then simply missing, so the sweep runs them again.
 
-:class:`SweepLock` (``sweep.lock``, holding the owner's pid) refuses a second sweep on a folder
-while the first one lives; a lock left by a dead process is taken over with a warning.
+:func:`hmenv.benchmark.run_sweep` holds the folder's :class:`hmenv.folderlock.FolderLock`.
 
 A folder holds the runs of one suite at one version: :func:`check_suite` refuses records of
 another (:func:`suite_digest`: a suite's version).
@@ -23,7 +22,7 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-from .. import suites
+from .. import atomic, suites
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +31,6 @@ KEY_FIELDS = ("agent", "task", "seed", "budget", "hyperparameters")
 #: Keys a record needs to be kept: its identity, its result and its best-so-far trace.
 REQUIRED_KEYS = (*KEY_FIELDS, "best_error", "n_evaluations", "trace")
 REJECTED_NAME = "runs.rejected.jsonl"
-LOCK_NAME = "sweep.lock"
 
 
 @functools.lru_cache(maxsize=4)
@@ -109,16 +107,6 @@ def read_records(path, required=REQUIRED_KEYS) -> tuple[dict[str, dict], list[di
     return records, rejected
 
 
-def _write_durably(path: Path, data: bytes) -> None:
-    """Replace ``path`` by ``data`` atomically (a temporary file, fsynced, then renamed)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 class RunStore:
     """``runs.jsonl`` of a sweep: the records so far (by :func:`record_key`) and appends.
 
@@ -144,7 +132,7 @@ class RunStore:
             )
         if self.path.exists() and (rejected or not self.path.read_bytes().endswith(b"\n")):
             lines = "".join(json.dumps(r) + "\n" for r in self.records.values())
-            _write_durably(self.path, lines.encode())
+            atomic.write_text(self.path, lines)
 
     def append(self, record: dict) -> None:
         """Append one record (a line, flushed and fsynced)."""
@@ -153,58 +141,3 @@ class RunStore:
             f.flush()
             os.fsync(f.fileno())
         self.records[record_key(record)] = record
-
-
-class SweepLockedError(RuntimeError):
-    """Another live process holds the folder's sweep lock."""
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process
-        return True
-    return True
-
-
-class SweepLock:
-    """``<folder>/sweep.lock``, created exclusively with this process's pid; a context manager.
-
-    Entering raises :class:`SweepLockedError` (naming the folder and the owner's pid) while
-    another live process holds it; a lock whose pid is dead, or that names no pid, is stale
-    and is taken over with a warning. Exiting removes it.
-    """
-
-    def __init__(self, folder):
-        self.folder = Path(folder)
-        self.path = self.folder / LOCK_NAME
-
-    def __enter__(self) -> SweepLock:
-        while True:
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                self._clear_stale()
-                continue
-            with os.fdopen(fd, "w") as f:
-                f.write(f"{os.getpid()}\n")
-            return self
-
-    def _clear_stale(self) -> None:
-        try:
-            text = self.path.read_text().strip()
-        except FileNotFoundError:
-            return  # released meanwhile
-        pid = int(text) if text.isdigit() else None
-        if pid is not None and pid != os.getpid() and _alive(pid):
-            raise SweepLockedError(
-                f"{self.folder}: another sweep (pid {pid}) is running on this folder "
-                f"(lock {self.path}); wait for it, or use another --out"
-            )
-        log.warning("%s: taking over a stale lock (pid %s is not running)", self.path, text)
-        self.path.unlink(missing_ok=True)
-
-    def __exit__(self, *exc) -> None:
-        self.path.unlink(missing_ok=True)

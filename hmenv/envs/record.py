@@ -46,7 +46,11 @@ class _Recording:
             raise ValueError(f"recording: expected a rerun.RecordingStream, got {recording!r}")
         self.every = int(every)
         self.owned = recording is None
-        self.rec = rerun_log.open_recording(path, blueprint=blueprint) if self.owned else recording
+        self.rec = (
+            rerun_log.open_recording(path, blueprint=blueprint, in_place=True)
+            if self.owned
+            else recording
+        )
         self.closed = False
 
     def logs(self, episode: int) -> bool:

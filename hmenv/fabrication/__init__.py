@@ -15,16 +15,21 @@
   sha256), the template's feasibility, the round trip, tolerances and the field protocol.
 
 Everything is computed first (:func:`make_plan`: bad input raises ValueError before any file
-exists), written into a temporary folder next to ``out`` and then moved into place.
+exists), written into a temporary folder next to ``out`` (``.OUT.export-PID-XXXX``) and then
+moved into place; such a folder left by a killed export is removed by the next export to the
+same ``out``.
 """
 
 from __future__ import annotations
 
+import glob
+import os
 import shutil
 import tempfile
 from pathlib import Path
 
 from ..design import Design
+from ..folderlock import alive
 from ..tasks import Task
 from . import writers
 from .plan import Plan, design_sha256, make_plan
@@ -52,6 +57,7 @@ __all__ = [
     "direct_angle_tolerances",
     "discrete_layers",
     "error_derivatives",
+    "FILE_NAMES",
     "export",
     "magnetise",
     "magnetising_template",
@@ -61,19 +67,39 @@ __all__ = [
     "write_plan",
 ]
 
-_TEMPLATE_SUFFIXES = (".svg", ".csv", ".png")
+#: The files an export writes only sometimes: the template of either feasibility, and the
+#: Monte Carlo figure (not with ``draws=0``).
+_OPTIONAL_FILES = (
+    *(f"{stem}{suffix}" for stem in ("template", "template-INFEASIBLE")
+      for suffix in (".svg", ".csv", ".png")),
+    "tolerance.png",
+)  # fmt: skip
+
+
+#: Every file an export can write into its folder.
+FILE_NAMES = ("segments.csv", "segments.json", "protocol.png", "summary.json", *_OPTIONAL_FILES)
+
+
+def _remove_stale_folders(out: Path) -> None:
+    """Remove the temporary folders of ``out`` whose export process is no longer running."""
+    for folder in out.parent.glob(f"{glob.escape(f'.{out.name}')}.export-*"):
+        pid = folder.name.removeprefix(f".{out.name}.export-").split("-")[0]
+        if pid.isdigit() and not alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def write_plan(plan: Plan, out) -> dict[str, Path]:
     """Write every file of ``plan`` into the directory ``out``; returns {what: path}.
 
     The files are written into a temporary folder beside ``out`` and moved in only when all
-    are complete; a template file of the other feasibility left by an earlier export is
-    removed, so that ``out`` never holds a stale template.
+    are complete; a file an earlier export wrote and this one does not (a template of the
+    other feasibility, a Monte Carlo figure) is removed, so that ``out`` never holds a stale
+    file.
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    _remove_stale_folders(out)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.export-{os.getpid()}-", dir=out.parent))
     try:
         files = {
             "segment table": writers.write_segments_csv(plan, tmp),
@@ -87,12 +113,9 @@ def write_plan(plan: Plan, out) -> dict[str, Path]:
             files["tolerance Monte Carlo"] = writers.write_tolerance_png(plan, tmp)
         files["summary"] = writers.write_summary(plan, tmp, files)
         out.mkdir(exist_ok=True)
-        for stem in ("template", "template-INFEASIBLE"):
-            for suffix in _TEMPLATE_SUFFIXES:
-                (out / f"{stem}{suffix}").unlink(missing_ok=True)
-        moved = {}
-        for what, path in files.items():
-            moved[what] = Path(shutil.move(path, out / path.name))
+        moved = {what: Path(shutil.move(path, out / path.name)) for what, path in files.items()}
+        for name in set(_OPTIONAL_FILES) - {path.name for path in moved.values()}:
+            (out / name).unlink(missing_ok=True)
         return moved
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from .plan import Plan
 
 #: Columns of the per-segment table (elements 1-based and inclusive; angles in degrees).
@@ -78,7 +79,7 @@ def segment_rows(plan: Plan) -> list[dict]:
 
 def write_segments_csv(plan: Plan, out: Path) -> Path:
     path = Path(out) / "segments.csv"
-    with path.open("w", newline="") as fh:
+    with atomic.replacing(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, SEGMENT_COLUMNS)
         writer.writeheader()
         for row in segment_rows(plan):
@@ -102,7 +103,7 @@ def write_segments_json(plan: Plan, out: Path) -> Path:
         "allowed_increase_pp": 100 * plan.tolerances.allowed_increase,
         "segments": segment_rows(plan),
     }
-    path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    atomic.write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return path
 
 
@@ -111,7 +112,7 @@ def write_template_csv(plan: Plan, out: Path) -> Path:
     straight/fillet."""
     tp = plan.template
     path = Path(out) / f"{template_stem(plan)}.csv"
-    with path.open("w", newline="") as fh:
+    with atomic.replacing(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["s_mm", "x_mm", "z_mm", "segment", "part"])
         for s, (x, z), k, straight in zip(tp.s, tp.points, tp.segment, tp.straight, strict=True):
@@ -169,7 +170,7 @@ def write_template_svg(plan: Plan, out: Path) -> Path:
         f"B_mag</text></svg>"
     )
     path = Path(out) / f"{template_stem(plan)}.svg"
-    path.write_text("\n".join(parts) + "\n")
+    atomic.write_text(path, "\n".join(parts) + "\n")
     return path
 
 
@@ -238,19 +239,14 @@ def template_figure(plan: Plan):
 
 def write_template_png(plan: Plan, out: Path) -> Path:
     path = Path(out) / f"{template_stem(plan)}.png"
-    template_figure(plan).savefig(path)
-    return path
+    return atomic.savefig(template_figure(plan), path)
 
 
 def write_protocol_png(plan: Plan, out: Path) -> Path:
     """The predicted shape at each field step: the figure ``hmenv design`` writes."""
-    from matplotlib.image import imsave
+    from ..plotting import write_shapes_png
 
-    from ..plotting import render_frame
-
-    path = Path(out) / "protocol.png"
-    imsave(path, render_frame(plan.task, plan.task.targets, plan.step_info))
-    return path
+    return write_shapes_png(Path(out) / "protocol.png", plan.task, plan.step_info)
 
 
 def tolerance_figure(plan: Plan):
@@ -279,8 +275,7 @@ def tolerance_figure(plan: Plan):
 
 def write_tolerance_png(plan: Plan, out: Path) -> Path:
     path = Path(out) / "tolerance.png"
-    tolerance_figure(plan).savefig(path)
-    return path
+    return atomic.savefig(tolerance_figure(plan), path)
 
 
 def summary(plan: Plan) -> dict:
@@ -338,5 +333,5 @@ def summary(plan: Plan) -> dict:
 def write_summary(plan: Plan, out: Path, files: dict) -> Path:
     path = Path(out) / "summary.json"
     doc = {**summary(plan), "files": {k: Path(v).name for k, v in files.items()}}
-    path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    atomic.write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return path
