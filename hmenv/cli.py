@@ -174,8 +174,8 @@ def _design(args) -> int:
     overrides = {"symmetry": args.symmetry}
     task = _make_task(args.task, **overrides)
     params = dict(args.param)
-    try:
-        agent = agents.make(args.agent, **params)
+    try:  # every setting checked here, for this run, before any solve
+        agent = agents.make(args.agent, budget=args.budget, dimension=task.dimension, **params)
     except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
         raise CommandError(f"agent: {exc}") from None
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")

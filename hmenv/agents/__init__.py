@@ -41,11 +41,24 @@ def names() -> tuple[str, ...]:
     return tuple(_AGENTS)
 
 
-def make(name: str, **hyperparameters: Any) -> Agent:
-    """The agent ``name`` with its hyperparameters (see each class's docstring)."""
+def make(
+    name: str, /, *, budget: int | None = None, dimension: int | None = None, **hyperparameters: Any
+) -> Agent:
+    """The agent ``name`` with its hyperparameters (see each class's docstring).
+
+    Every hyperparameter is checked here against its declared type and finite range
+    (:func:`hmenv.agents.base.setting`); with the run's ``budget`` and task ``dimension``,
+    also what depends on them (:meth:`Agent.check_run`), so that a run never starts with a
+    setting it cannot use. A bad one raises ValueError naming it (an unknown one TypeError).
+    """
     if name not in _AGENTS:
         raise ValueError(f"name: unknown agent {name!r}; registered: {', '.join(_AGENTS)}")
-    return _AGENTS[name](**hyperparameters)
+    agent = _AGENTS[name](**hyperparameters)
+    if budget is not None or dimension is not None:
+        if budget is None or dimension is None:
+            raise ValueError("budget, dimension: give both or neither")
+        agent.check_run(dimension, budget)
+    return agent
 
 
 __all__ = [

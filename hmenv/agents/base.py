@@ -11,6 +11,12 @@ The budget counts forward solves (rows of X). The loop never exceeds it: the row
 generation past the budget are dropped before evaluation and ``tell`` receives the shorter
 batch. The task is an :class:`AgentTask` (:class:`hmenv.tasks.Task` is one); the gradient
 agents need a :class:`GradientTask`. Every agent keeps its run's books in one :class:`RunTrace`.
+
+Every hyperparameter is declared once, as a dataclass field made by :func:`setting`: its type
+is the field's annotation and its finite range a :class:`Bounds`. Making an agent checks them
+all (:func:`check_settings`: a ValueError naming the setting); :meth:`Agent.check_run` adds
+what depends on the run (sizes bounded by the budget, shapes by the dimension) and runs before
+any solve.
 """
 
 from __future__ import annotations
@@ -18,7 +24,10 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import sys
 import time
+import types
+import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar
@@ -243,6 +252,25 @@ class Agent(Generic[TaskT]):
 
     name: ClassVar[str]
 
+    def __post_init__(self) -> None:
+        check_settings(self)
+
+    def check_run(self, dimension: int, budget: int) -> None:
+        """ValueError naming the setting unless the settings fit a run of ``budget`` solves
+        on d = ``dimension`` coordinates: a size declared ``per_budget`` is at most the
+        budget (or its default, if larger). Runs before any solve."""
+        check_int("budget", budget, 1)
+        check_int("dimension", dimension, 1)
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]  # subclasses are dataclasses
+            bounds, value = f.metadata.get("bounds"), getattr(self, f.name)
+            if bounds is not None and bounds.per_budget and value is not None:
+                default = f.default if isinstance(f.default, int) else 0
+                if value > max(budget, default):
+                    most = f" or the default ({default})" if default > budget else ""
+                    raise ValueError(
+                        f"{f.name}: expected at most the budget ({budget}){most}, got {value}"
+                    )
+
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
     ) -> Search:
@@ -270,6 +298,7 @@ class Agent(Generic[TaskT]):
         budget = task.budget if budget is None else budget
         check_int("budget", budget, 1)
         check_int("seed", seed, 0)
+        self.check_run(int(task.dimension), budget)
         dim = int(task.dimension)
         levels = np.asarray(task.space.levels, dtype=np.int64)
         search = self.search(dim, levels, budget, np.random.default_rng(seed))
@@ -298,29 +327,109 @@ class Agent(Generic[TaskT]):
 # --- validation and shared pieces -----------------------------------------------------------
 
 
-def check_int(name: str, value: Any, low: int) -> None:
-    """ValueError naming ``name`` unless ``value`` is an int >= ``low``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise ValueError(f"{name}: expected an int >= {low}, got {value!r}")
+def check_int(name: str, value: Any, low: int, high: float = math.inf) -> None:
+    """ValueError naming ``name`` unless ``value`` is an int (not a bool) in [low, high]."""
+    bad = isinstance(value, bool) or not isinstance(value, int | np.integer)
+    if bad or not low <= value <= high:
+        most = "" if high == math.inf else f" and <= {high:g}"
+        raise ValueError(f"{name}: expected an int >= {low}{most}, got {value!r}")
 
 
 def check_float(
     name: str, value: Any, low: float, high: float = math.inf, open_low: bool = False
 ) -> None:
-    """ValueError naming ``name`` unless ``value`` is a real in [low, high] ((low, high] if
-    ``open_low``)."""
+    """ValueError naming ``name`` unless ``value`` is a finite real (not a bool, not
+    subnormal) in [low, high] ((low, high] if ``open_low``)."""
     ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
     if ok:
-        ok = (value > low if open_low else value >= low) and value <= high
+        ok = math.isfinite(value) and not 0 < abs(value) < sys.float_info.min
+        ok = ok and (value > low if open_low else value >= low) and value <= high
     if not ok:
-        interval = f"{'(' if open_low else '['}{low}, {high}]"
-        raise ValueError(f"{name}: expected a number in {interval}, got {value!r}")
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+        raise ValueError(f"{name}: expected a finite number in {interval}, got {value!r}")
 
 
 def check_choice(name: str, value: Any, choices: Sequence[Any]) -> None:
     """ValueError naming ``name`` unless ``value`` is one of ``choices``."""
     if value not in choices:
         raise ValueError(f"{name}: expected one of {choices}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The declared range of one hyperparameter (see :func:`setting`).
+
+    A number, and each item of a tuple, lies in [low, high] ((low, high] if ``open_low``);
+    ``per_budget``: a size also at most the run's budget (:meth:`Agent.check_run`);
+    ``choices``: the allowed strings; ``length``: (least, most) items of a ``tuple[X, ...]``.
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    open_low: bool = False
+    per_budget: bool = False
+    choices: tuple[str, ...] = ()
+    length: tuple[int, int] = (1, 64)
+
+
+def setting(default: Any, **bounds: Any) -> Any:
+    """A hyperparameter: a dataclass field of ``default`` declaring its :class:`Bounds`
+    (keywords); its type is the field's annotation."""
+    return dataclasses.field(default=default, metadata={"bounds": Bounds(**bounds)})
+
+
+def check_settings(agent: Any) -> None:
+    """Check every field of the dataclass ``agent`` against its annotation and
+    :class:`Bounds` (:func:`checked`); store the normalised values (lists as tuples)."""
+    hints = typing.get_type_hints(type(agent))
+    for f in dataclasses.fields(agent):
+        bounds = f.metadata.get("bounds", Bounds())
+        value = checked(f.name, getattr(agent, f.name), hints[f.name], bounds)
+        object.__setattr__(agent, f.name, value)
+
+
+def checked(name: str, value: Any, hint: Any, bounds: Bounds) -> Any:
+    """``value`` as the type ``hint`` (bool, int, float, str, ``X | None``, ``tuple[X, ...]``,
+    ``tuple[X, Y]``) within ``bounds``; else ValueError naming ``name``."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        (hint,) = (a for a in args if a is not type(None))
+    if typing.get_origin(hint) is tuple:
+        return _checked_tuple(name, value, typing.get_args(hint), bounds)
+    if hint is bool:
+        if not isinstance(value, bool | np.bool_):
+            raise ValueError(f"{name}: expected true or false, got {value!r}")
+        return bool(value)
+    if hint is int:
+        check_int(name, value, int(bounds.low), bounds.high)
+        return int(value)
+    if hint is float:
+        check_float(name, value, bounds.low, bounds.high, bounds.open_low)
+        return float(value)
+    if hint is str:
+        if bounds.choices:
+            check_choice(name, value, bounds.choices)
+        elif not (isinstance(value, str) and value):
+            raise ValueError(f"{name}: expected a non-empty string, got {value!r}")
+        return value
+    raise TypeError(f"{name}: a setting of type {hint} cannot be checked")
+
+
+def _checked_tuple(name: str, value: Any, items: tuple, bounds: Bounds) -> tuple:
+    """``value`` (a list or tuple) as a tuple of ``items`` (``(X, ...)`` or one type each)."""
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        raise ValueError(f"{name}: expected a list, got {value!r}")
+    least, most = bounds.length if items[-1] is Ellipsis else (len(items), len(items))
+    if not least <= len(value) <= most:
+        count = least if least == most else f"{least} to {most}"
+        raise ValueError(f"{name}: expected {count} items, got {value!r}")
+    types_ = items[:1] * len(value) if items[-1] is Ellipsis else items
+    return tuple(
+        checked(f"{name}[{i}]", v, t, bounds)
+        for i, (v, t) in enumerate(zip(value, types_, strict=True))
+    )
 
 
 def uniform(rng: np.random.Generator, n: int, dimension: int) -> np.ndarray:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import cma
 import numpy as np
 
-from .base import Agent, AgentTask, Search, check_float, check_int
+from .base import Agent, AgentTask, Search, setting
 
 
 def integer_genotype(
@@ -82,27 +82,19 @@ class CMAES(Agent[AgentTask]):
     """
 
     name = "cmaes"
-    sigma0: float = 0.5
-    popsize: int | None = None
-    restarts: int = 9
-    x0: tuple[float, ...] | None = None
+    sigma0: float = setting(0.5, low=1e-6, high=10.0)
+    popsize: int | None = setting(None, low=2, high=10**6, per_budget=True)
+    restarts: int = setting(9, low=0, high=100)
+    x0: tuple[float, ...] | None = setting(None, low=-1.0, high=1.0, length=(1, 10**5))
 
-    def __post_init__(self):
-        check_float("sigma0", self.sigma0, 0.0, open_low=True)
-        if self.popsize is not None:
-            check_int("popsize", self.popsize, 2)
-        check_int("restarts", self.restarts, 0)
-        if self.x0 is not None:
-            x0 = np.asarray(self.x0, dtype=float)
-            if x0.ndim != 1 or not np.all(np.abs(x0) <= 1.0):
-                raise ValueError(f"x0: expected a vector in [-1, 1]^d, got {self.x0!r}")
-            object.__setattr__(self, "x0", tuple(x0.tolist()))
+    def check_run(self, dimension: int, budget: int) -> None:
+        super().check_run(dimension, budget)
+        if self.x0 is not None and len(self.x0) != dimension:
+            raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
     ) -> CMAESearch:
-        if self.x0 is not None and len(self.x0) != dimension:
-            raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
         return CMAESearch(self, dimension, levels, rng)
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from .base import Agent, AgentTask, Search, check_choice, check_float, check_int, uniform
+from .base import Agent, AgentTask, Search, setting, uniform
 
 STRATEGIES = ("best1bin", "rand1bin", "currenttobest1bin", "best2bin", "rand2bin", "randtobest1bin")
 
@@ -96,23 +96,16 @@ class DE(Agent[AgentTask]):
     """
 
     name = "de"
-    population: int = 50
-    strategy: str = "best1bin"
-    mutation: tuple = (0.5, 1.0)
-    recombination: float = 0.7
+    population: int = setting(50, low=5, high=10**6, per_budget=True)
+    strategy: str = setting("best1bin", choices=STRATEGIES)
+    mutation: tuple[float, float] = setting((0.5, 1.0), low=0.0, high=2.0)
+    recombination: float = setting(0.7, low=0.0, high=1.0)
 
     def __post_init__(self):
-        check_int("population", self.population, 5)
-        check_choice("strategy", self.strategy, STRATEGIES)
-        m = tuple(self.mutation) if isinstance(self.mutation, tuple | list) else ()
-        if len(m) != 2 or not all(isinstance(v, int | float) for v in m):
-            raise ValueError(f"mutation: expected (low, high), got {self.mutation!r}")
-        check_float("mutation", m[0], 0.0, 2.0)
-        check_float("mutation", m[1], m[0], 2.0)
-        if m[1] >= 2.0:
-            raise ValueError(f"mutation: expected high < 2, got {m[1]}")
-        object.__setattr__(self, "mutation", m)
-        check_float("recombination", self.recombination, 0.0, 1.0)
+        super().__post_init__()
+        low, high = self.mutation
+        if not low <= high < 2.0:
+            raise ValueError(f"mutation: expected low <= high < 2, got {self.mutation!r}")
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, AgentTask, Search, check_choice, check_float, check_int, reflect, uniform
+from .base import Agent, AgentTask, Search, reflect, setting, uniform
 
 FITNESS = ("inverse", "linear")
 
@@ -94,25 +94,18 @@ class GA(Agent[AgentTask]):
     """
 
     name = "ga"
-    population: int = 100
-    pc: float = 0.8
-    pm: float = 0.01
-    elite: int = 5
-    fitness: str = "inverse"
-    eps: float = 1e-3
-    mutation_scale: float | None = None
+    population: int = setting(100, low=2, high=10**6, per_budget=True)
+    pc: float = setting(0.8, low=0.0, high=1.0)
+    pm: float = setting(0.01, low=0.0, high=1.0)
+    elite: int = setting(5, low=0, high=10**6)
+    fitness: str = setting("inverse", choices=FITNESS)
+    eps: float = setting(1e-3, low=1e-12, high=1e3)
+    mutation_scale: float | None = setting(None, low=1e-9, high=10.0)
 
     def __post_init__(self):
-        check_int("population", self.population, 2)
-        check_float("pc", self.pc, 0.0, 1.0)
-        check_float("pm", self.pm, 0.0, 1.0)
-        check_int("elite", self.elite, 0)
+        super().__post_init__()
         if self.elite >= self.population:
             raise ValueError(f"elite: expected < population = {self.population}, got {self.elite}")
-        check_choice("fitness", self.fitness, FITNESS)
-        check_float("eps", self.eps, 0.0, open_low=True)
-        if self.mutation_scale is not None:
-            check_float("mutation_scale", self.mutation_scale, 0.0, open_low=True)
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator

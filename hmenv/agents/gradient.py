@@ -40,7 +40,7 @@ from scipy.optimize import minimize
 
 from hmenv.spaces import bin_centre, bin_index
 
-from .base import Agent, Callback, GradientTask, RunResult, RunTrace, check_float, check_int
+from .base import Agent, Callback, GradientTask, RunResult, RunTrace, check_int, setting
 
 #: Budget charged for one value-and-gradient, in forward solves.
 GRADIENT_COST = 2
@@ -57,17 +57,33 @@ class _Undefined(Exception):
 class _Oracle(RunTrace):
     """The evaluations of one run, on its books: each is charged first (_Exhausted when the
     budget cannot pay for it or the callback stopped the run), then recorded. The callback's
-    state is the oracle (``solves``: what it charged)."""
+    state is the oracle (``solves``: what it charged).
+
+    Until a design of the task's own space is scored, one solve of the budget is kept back
+    from the relaxation's evaluations; :meth:`result` spends it on the best relaxed design,
+    snapped to the levels, if the run scored none (a budget too small for a whole local run).
+    """
 
     def __init__(self, task: GradientTask, budget: int, callback: Callback | None):
         super().__init__(budget, callback)
         self.task = task
         self.levels = _Levels(task) if _has_levels(task) else None
+        self.relaxed_error, self.relaxed_x = math.inf, None
 
-    def _charge(self, cost: int) -> None:
-        if self.stopped or self.used + cost > self.budget:
+    def _room(self, task: GradientTask) -> int:
+        """Solves ``task``'s evaluations may still charge."""
+        kept = 1 if task is not self.task and self.best_x is None else 0
+        return self.budget - self.used - kept
+
+    def _charge(self, task: GradientTask, cost: int) -> None:
+        if self.stopped or cost > self._room(task):
             raise _Exhausted
         self.charge(cost)
+
+    def _record(self, task: GradientTask, X: np.ndarray, errors: np.ndarray) -> None:
+        if task is not self.task and errors.min() < self.relaxed_error:
+            self.relaxed_error, self.relaxed_x = float(errors.min()), X[np.argmin(errors)].copy()
+        self.record(X, errors, self, scored=task is self.task)
 
     def value(self, task: GradientTask, x: np.ndarray) -> float:
         return float(self.values(task, x[None])[0])
@@ -75,19 +91,26 @@ class _Oracle(RunTrace):
     def values(self, task: GradientTask, X: np.ndarray) -> np.ndarray:
         """Errors of the designs X (n, d), one batch; only the first rows the budget pays for
         are evaluated (at least one, or _Exhausted)."""
-        n = min(X.shape[0], self.budget - self.used)
-        self._charge(max(n, 1))
+        n = min(X.shape[0], self._room(task))
+        self._charge(task, max(n, 1))
         errors = np.asarray(task.evaluate(X[:n]), float)
-        self.record(X[:n], errors, self, scored=task is self.task)
+        self._record(task, X[:n], errors)
         return errors
 
     def value_and_grad(self, task: GradientTask, x: np.ndarray) -> tuple[float, np.ndarray]:
-        self._charge(GRADIENT_COST)
+        self._charge(task, GRADIENT_COST)
         errors, grads = task.value_and_grad(x[None])
-        self.record(x[None], errors[:1], self, scored=task is self.task)
+        self._record(task, x[None], np.asarray(errors[:1], float))
         if not np.isfinite(grads).all():
             raise _Undefined
         return float(errors[0]), grads[0]
+
+    def result(self, *args: Any, **kwargs: Any) -> RunResult:
+        if self.best_x is None and self.levels is not None and self.relaxed_x is not None:
+            x = self.levels.snap(self.relaxed_x)[None]  # on the solve kept back for it
+            self.charge(1)
+            self.record(x, np.asarray(self.task.evaluate(x), float), self)
+        return super().result(*args, **kwargs)
 
 
 def _local(
@@ -131,6 +154,7 @@ class _Levels:
     """
 
     def __init__(self, task: GradientTask):
+        self.space = task.space
         self.relaxed = task.relaxed()
         self.counts = np.asarray(task.space.levels)
         self.index = np.flatnonzero(self.counts > 0)
@@ -141,6 +165,11 @@ class _Levels:
             u[self.index] = bin_centre(np.minimum(j, counts - 1), counts)
             v = self.relaxed.space.encode(task.space.decode(u))[self.index]
             self.relaxed_value[self.index, j] = np.where(j < counts, v, np.nan)
+
+    def snap(self, x: np.ndarray) -> np.ndarray:
+        """x (d,) of the relaxation as the nearest design of the task's own space (each set
+        coordinate at its nearest level)."""
+        return self.space.encode(self.relaxed.space.decode(x))
 
     def level(self, x: np.ndarray) -> np.ndarray:
         """Level of each set coordinate of x (d,)."""
@@ -225,38 +254,37 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: LBFGS | Memetic, relax: boo
         _local(oracle, task, x0, held, agent.iterations)
         return
     x, _ = _local(oracle, levels.relaxed, x0, np.zeros_like(held), agent.iterations)
-    snapped = task.space.encode(levels.relaxed.space.decode(x))
+    snapped = levels.snap(x)
     error = oracle.value(task, snapped)
     if not held.all():  # polish the continuous coordinates with the levels held
         snapped, error = _local(oracle, task, snapped, held, agent.polish_iterations, error)
     _level_search(oracle, levels, snapped, error, agent)
 
 
-def start_run(task: GradientTask, budget: int | None, seed: int, callback, least: int) -> _Oracle:
-    """The oracle of a run of ``budget`` solves (None: the task's), at least ``least``; checks
-    the budget and the seed."""
+def start_run(
+    agent: Agent[Any], task: GradientTask, budget: int | None, seed: int, callback, least: int
+) -> _Oracle:
+    """The oracle of ``agent``'s run of ``budget`` solves (None: the task's), at least
+    ``least``; checks the budget, the seed and the settings for the run."""
     budget = task.budget if budget is None else budget
     check_int("budget", budget, least)
     check_int("seed", seed, 0)
+    agent.check_run(int(task.dimension), budget)
     return _Oracle(task, budget, callback)
 
 
-def check_memetic_settings(agent: Any) -> None:
-    """ValueError naming the field unless the ``agent``'s ``global_share`` is in (0, 0.99]
-    and ``polished`` an int >= 1."""
-    check_float("global_share", agent.global_share, 0.0, 0.99, open_low=True)
-    check_int("polished", agent.polished, 1)
+@dataclass(frozen=True, kw_only=True)
+class LocalSettings:
+    """The settings of every local run of the gradient agents (see :class:`LBFGS`)."""
 
-
-def check_local_settings(agent: Any) -> None:
-    """ValueError naming the field unless the ``agent``'s local-run settings (``iterations``,
-    ``polish_iterations``, ``level_moves``, ``level_batch``) are ints >= 1."""
-    for name in ("iterations", "polish_iterations", "level_moves", "level_batch"):
-        check_int(name, getattr(agent, name), 1)
+    iterations: int = setting(30, low=1, high=10**4)
+    polish_iterations: int = setting(30, low=1, high=10**4)
+    level_moves: int = setting(16, low=1, high=10**5)
+    level_batch: int = setting(4, low=1, high=10**4, per_budget=True)
 
 
 @dataclass(frozen=True, kw_only=True)
-class LBFGS(Agent[GradientTask]):
+class LBFGS(LocalSettings, Agent[GradientTask]):
     """Multi-start L-BFGS-B on the exact adjoint gradient (``agents.make("lbfgs")``).
 
     Each start is uniform in the (relaxed) box; see the module docstring for set coordinates.
@@ -271,18 +299,9 @@ class LBFGS(Agent[GradientTask]):
             start's random levels and descend in the continuous coordinates alone (False).
     """
 
-    iterations: int = 30
-    polish_iterations: int = 30
-    level_moves: int = 16
-    level_batch: int = 4
-    relax: bool = True
+    relax: bool = setting(True)
 
     name: ClassVar[str] = "lbfgs"
-
-    def __post_init__(self):
-        check_local_settings(self)
-        if not isinstance(self.relax, bool):
-            raise ValueError(f"relax: expected a bool, got {self.relax!r}")
 
     def run(
         self,
@@ -292,7 +311,7 @@ class LBFGS(Agent[GradientTask]):
         callback: Callback | None = None,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 1)
+        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1)
         rng = np.random.default_rng(seed)
         try:
             while True:
@@ -303,7 +322,7 @@ class LBFGS(Agent[GradientTask]):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Memetic(Agent[GradientTask]):
+class Memetic(LocalSettings, Agent[GradientTask]):
     """CMA-ES over the whole box, its best designs polished by L-BFGS-B
     (``agents.make("memetic")``).
 
@@ -318,18 +337,10 @@ class Memetic(Agent[GradientTask]):
         iterations, polish_iterations, level_moves, level_batch: as in :class:`LBFGS`.
     """
 
-    global_share: float = 0.4
-    polished: int = 4
-    iterations: int = 30
-    polish_iterations: int = 30
-    level_moves: int = 16
-    level_batch: int = 4
+    global_share: float = setting(0.4, low=0.0, high=0.99, open_low=True)
+    polished: int = setting(4, low=1, high=10**4, per_budget=True)
 
     name: ClassVar[str] = "memetic"
-
-    def __post_init__(self):
-        check_memetic_settings(self)
-        check_local_settings(self)
 
     def run(
         self,
@@ -339,7 +350,7 @@ class Memetic(Agent[GradientTask]):
         callback: Callback | None = None,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 2)
+        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 2)
         try:
             memetic_search(oracle, self, seed)
         except _Exhausted:

@@ -57,7 +57,7 @@ from hmenv.physics.gap import EquilibriumGap, chord_rotations
 from hmenv.spaces import Discrete, FixedField, bin_centre
 from hmenv.tasks import Task
 
-from .base import Callback, GradientTask, RunResult, check_float, check_int
+from .base import Callback, GradientTask, RunResult, setting
 from .gradient import (
     GRADIENT_COST,
     Memetic,
@@ -221,7 +221,7 @@ class InverseStatics(Memetic):
         candidates: designs the gap proposes in a set-valued domain with fixed fields (the
             exact best of the lattice); None: as many as ``share`` of the budget pays for.
         starts: L-BFGS-B runs on the gap in every other domain (their distinct minima are the
-            proposals).
+            proposals); at most as many as ``share`` of the budget pays for.
         share: fraction of the budget the proposals may take, in (0, 1].
         refined: how many of the best solved proposals the local search starts from.
         trust: a proposal is refined only if its solved error is at most this many times the
@@ -231,37 +231,21 @@ class InverseStatics(Memetic):
             field, on either side.
     """
 
-    candidates: int | None = None
-    starts: int = 16
-    share: float = 0.6
-    refined: int = 4
-    trust: float = 10.0
-    offsets: tuple[float, ...] = (5.0, 10.0, 20.0, 30.0, 45.0)
+    candidates: int | None = setting(None, low=1, high=10**6, per_budget=True)
+    starts: int = setting(16, low=1, high=10**4, per_budget=True)
+    share: float = setting(0.6, low=0.0, high=1.0, open_low=True)
+    refined: int = setting(4, low=1, high=10**4, per_budget=True)
+    trust: float = setting(10.0, low=1.0, high=1e6)
+    offsets: tuple[float, ...] = setting(
+        (5.0, 10.0, 20.0, 30.0, 45.0), low=0.0, high=90.0, open_low=True
+    )
 
     name: ClassVar[str] = "inverse"
 
     def __post_init__(self):
-        super().__post_init__()  # the memetic settings
-        if self.candidates is not None:
-            check_int("candidates", self.candidates, 1)
-        check_int("starts", self.starts, 1)
-        check_float("share", self.share, 0.0, 1.0, open_low=True)
-        check_int("refined", self.refined, 1)
-        check_float("trust", self.trust, 1.0, math.inf)
-        try:
-            offsets = None if isinstance(self.offsets, str) else np.asarray(self.offsets, float)
-        except (TypeError, ValueError):
-            offsets = None
-        if (
-            offsets is None
-            or offsets.ndim != 1
-            or offsets.size == 0
-            or not (np.all(offsets > 0.0) and np.all(offsets < 90.0))
-        ):
-            raise ValueError(
-                f"offsets: expected a sequence of angles in (0, 90) degrees, got {self.offsets!r}"
-            )
-        object.__setattr__(self, "offsets", tuple(offsets.tolist()))
+        super().__post_init__()
+        if max(self.offsets) >= 90.0:
+            raise ValueError(f"offsets: expected angles in (0, 90) degrees, got {self.offsets!r}")
 
     def run(
         self,
@@ -273,7 +257,7 @@ class InverseStatics(Memetic):
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2); the gap
         needs a :class:`hmenv.tasks.Task` (its structure and targets): on any other task this
         is the memetic agent."""
-        oracle = start_run(task, budget, seed, callback, GRADIENT_COST + 1)
+        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1)
         rng = np.random.default_rng(seed)
         gap = equilibrium_gap(task) if isinstance(task, Task) else None
         try:
@@ -299,7 +283,8 @@ class InverseStatics(Memetic):
             for i in trusted:
                 _level_search(oracle, oracle.levels, lattice[i], float(errors[i]), self)
             return trusted.size > 0
-        relaxed = _relaxed_proposals(task, gap, self.starts, rng)[:allowed]
+        # each start may become a solve: no more of them than the proposals' share pays for
+        relaxed = _relaxed_proposals(task, gap, min(self.starts, allowed), rng)[:allowed]
         snapped = _snapped(task, relaxed)
         errors = oracle.values(task, snapped)
         trusted = self._trusted(task, gap, snapped, errors)

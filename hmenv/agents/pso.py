@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, AgentTask, Search, check_float, check_int, uniform
+from .base import Agent, AgentTask, Search, check_float, setting, uniform
 
 
 def inertia(k: int, n_updates: int, w_max: float = 0.9, w_min: float = 0.4) -> float:
@@ -69,20 +69,16 @@ class PSO(Agent[AgentTask]):
     """
 
     name = "pso"
-    particles: int = 100
-    c1: float = 2.0
-    c2: float = 2.0
-    w_max: float = 0.9
-    w_min: float = 0.4
-    v_max: float = 0.4
+    particles: int = setting(100, low=1, high=10**6, per_budget=True)
+    c1: float = setting(2.0, low=0.0, high=10.0)
+    c2: float = setting(2.0, low=0.0, high=10.0)
+    w_max: float = setting(0.9, low=0.0, high=2.0)
+    w_min: float = setting(0.4, low=0.0, high=2.0)
+    v_max: float = setting(0.4, low=1e-9, high=2.0)
 
     def __post_init__(self):
-        check_int("particles", self.particles, 1)
-        check_float("c1", self.c1, 0.0)
-        check_float("c2", self.c2, 0.0)
-        check_float("w_max", self.w_max, 0.0)
+        super().__post_init__()
         check_float("w_min", self.w_min, 0.0, self.w_max)
-        check_float("v_max", self.v_max, 0.0, open_low=True)
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator

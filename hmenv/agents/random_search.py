@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, AgentTask, Search, check_int, uniform
+from .base import Agent, AgentTask, Search, setting, uniform
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -18,10 +18,7 @@ class RandomSearch(Agent[AgentTask]):
     """
 
     name = "random"
-    batch: int = 100
-
-    def __post_init__(self):
-        check_int("batch", self.batch, 1)
+    batch: int = setting(100, low=1, high=10**6, per_budget=True)
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator

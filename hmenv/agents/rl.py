@@ -52,7 +52,7 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
-from .base import Agent, Callback, RunResult, RunTrace, check_float, check_int
+from .base import Agent, Callback, RunResult, RunTrace, check_int, setting
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -179,21 +179,14 @@ class RLAgent(Agent["Task"]):
     """
 
     algorithm: ClassVar[type]
-    n_envs: int = 8
-    net_arch: tuple[int, ...] = (64, 64)
-    learning_rate: float = 1e-3
-    device: str = "cpu"
+    n_envs: int = setting(8, low=1, high=1024, per_budget=True)
+    net_arch: tuple[int, ...] = setting((64, 64), low=1, high=4096, length=(1, 16))
+    learning_rate: float = setting(1e-3, low=1e-9, high=1.0)
+    device: str = setting("cpu")
 
     def __post_init__(self):
         require_rl()
-        check_int("n_envs", self.n_envs, 1)
-        arch = tuple(self.net_arch) if isinstance(self.net_arch, Sequence) else None
-        if not arch or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in arch):
-            raise ValueError(f"net_arch: expected a sequence of ints >= 1, got {self.net_arch!r}")
-        object.__setattr__(self, "net_arch", arch)
-        check_float("learning_rate", self.learning_rate, 0.0, open_low=True)
-        if not isinstance(self.device, str):
-            raise ValueError(f"device: expected a torch device name, got {self.device!r}")
+        super().__post_init__()
 
     def model_kwargs(self) -> dict:
         """Keyword arguments of the SB3 algorithm (besides policy, env, seed)."""
@@ -284,6 +277,7 @@ class RLAgent(Agent["Task"]):
         budget = task.budget if budget is None else budget
         check_int("budget", budget, 1)
         check_int("seed", seed, 0)
+        self.check_run(int(task.dimension), budget)
         model, tracker = self.train(task, budget - 1, seed, callback=callback)
         x = propose(model, task, task.targets[None])
         errors = np.asarray(task.evaluate(x), float)
@@ -320,19 +314,11 @@ class SAC(RLAgent):
     """
 
     name = "sac"
-    learning_starts: int = 256
-    batch_size: int = 256
-    gradient_steps: int = 1
-    buffer_size: int = 200_000
-    tau: float = 0.005
-
-    def __post_init__(self):
-        super().__post_init__()
-        check_int("learning_starts", self.learning_starts, 0)
-        check_int("batch_size", self.batch_size, 1)
-        check_int("gradient_steps", self.gradient_steps, 1)
-        check_int("buffer_size", self.buffer_size, 1)
-        check_float("tau", self.tau, 0.0, 1.0, open_low=True)
+    learning_starts: int = setting(256, low=0, high=10**8)
+    batch_size: int = setting(256, low=1, high=10**6)
+    gradient_steps: int = setting(1, low=1, high=10**4)
+    buffer_size: int = setting(200_000, low=1, high=10**8)
+    tau: float = setting(0.005, low=0.0, high=1.0, open_low=True)
 
     @property
     def algorithm(self) -> type[BaseAlgorithm]:  # type: ignore[override]
@@ -365,21 +351,16 @@ class PPO(RLAgent):
     """
 
     name = "ppo"
-    n_steps: int = 32
-    batch_size: int = 64
-    n_epochs: int = 10
-    ent_coef: float = 0.0
-    log_std_init: float = -0.5
+    n_steps: int = setting(32, low=1, high=10**6)
+    batch_size: int = setting(64, low=2, high=10**6)
+    n_epochs: int = setting(10, low=1, high=10**4)
+    ent_coef: float = setting(0.0, low=0.0, high=10.0)
+    log_std_init: float = setting(-0.5, low=-20.0, high=5.0)
 
     def __post_init__(self):
         super().__post_init__()
-        check_int("n_steps", self.n_steps, 1)
         if self.n_steps * self.n_envs < 2:
             raise ValueError("n_steps: a rollout of n_steps * n_envs needs at least 2 solves")
-        check_int("batch_size", self.batch_size, 2)
-        check_int("n_epochs", self.n_epochs, 1)
-        check_float("ent_coef", self.ent_coef, 0.0)
-        check_float("log_std_init", self.log_std_init, -np.inf)
 
     @property
     def algorithm(self) -> type[BaseAlgorithm]:  # type: ignore[override]

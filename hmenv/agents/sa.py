@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Agent, AgentTask, Search, check_float, check_int, reflect, uniform
+from .base import Agent, AgentTask, Search, reflect, setting, uniform
 
 
 def temperature(k: int, t0: float = 200.0, cooling: float = 0.95) -> float:
@@ -53,18 +53,11 @@ class SA(Agent[AgentTask]):
     """
 
     name = "sa"
-    t0: float = 200.0
-    chain_length: int = 100
-    cooling: float = 0.95
-    step_scale: float = 1.0 / 200.0
-    error_scale: float = 0.01
-
-    def __post_init__(self):
-        check_float("t0", self.t0, 0.0, open_low=True)
-        check_int("chain_length", self.chain_length, 1)
-        check_float("cooling", self.cooling, 0.0, 1.0, open_low=True)
-        check_float("step_scale", self.step_scale, 0.0, open_low=True)
-        check_float("error_scale", self.error_scale, 0.0, open_low=True)
+    t0: float = setting(200.0, low=1e-9, high=1e12)
+    chain_length: int = setting(100, low=1, high=10**9)
+    cooling: float = setting(0.95, low=1e-6, high=1.0)
+    step_scale: float = setting(1.0 / 200.0, low=1e-12, high=1e3)
+    error_scale: float = setting(0.01, low=1e-12, high=1e3)
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
