@@ -11,38 +11,50 @@
 
 Design files are described in :mod:`hmenv.designio`. Exit codes: 0 done, 2 a command-line
 mistake or a bad file (one line on stderr), 1 a missing optional package, 130 interrupted
-(Ctrl-C; ``hmenv design`` first writes the best design so far).
+(Ctrl-C), 143 terminated (SIGTERM), 129 hung up (SIGHUP); on any of the three ``hmenv design``
+first writes the best design so far. Every file is written atomically (:mod:`hmenv.atomic`),
+and an ``--out`` folder is locked while a command writes into it (:mod:`hmenv.folderlock`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import logging
 import math
 import os
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-import numpy as np
+try:  # Ctrl-C while the command starts up: one line, no traceback
+    import numpy as np
 
-from . import taskfile, tasks
-from ._version import __version__
-from .describe import vector
-from .designio import load_task_design, save_design, write_magnetization_table
-from .physics.explicit import ExplicitOptions
-from .physics.simulate import SOLVERS
-from .physics.static import SYMMETRIES
-from .physics.warmup import warm_up
-from .plotting import write_shapes_png
+    from . import taskfile, tasks
+    from ._version import __version__
+    from .describe import vector
+    from .designio import load_task_design, save_design, write_magnetization_table
+    from .folderlock import FolderLock, FolderLockedError
+    from .physics.explicit import ExplicitOptions
+    from .physics.simulate import SOLVERS
+    from .physics.static import SYMMETRIES
+    from .physics.warmup import warm_up
+    from .plotting import write_shapes_png
+except KeyboardInterrupt:
+    sys.stderr.write("hmenv: interrupted\n")
+    raise SystemExit(130) from None
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away (``hmenv tasks | head``)
+#: The signals handled as Ctrl-C is while a command runs (exit code 128 + the signal).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 class CommandError(Exception):
@@ -51,6 +63,59 @@ class CommandError(Exception):
     def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
         super().__init__(message)
         self.code = code
+
+
+class Stopped(KeyboardInterrupt):
+    """A signal of :data:`STOP_SIGNALS`, raised where Ctrl-C raises KeyboardInterrupt (so
+    every ``except KeyboardInterrupt`` takes it too); ``code``: 128 + the signal."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.code = 128 + signum
+
+
+def _exit_code(interrupt: KeyboardInterrupt) -> int:
+    """130 for Ctrl-C, 128 + the signal for a :class:`Stopped`."""
+    return interrupt.code if isinstance(interrupt, Stopped) else EXIT_INTERRUPTED
+
+
+def _signal_name(interrupt: KeyboardInterrupt) -> str:
+    """`` (SIGTERM)`` for a :class:`Stopped`, nothing for Ctrl-C."""
+    return f" ({interrupt})" if isinstance(interrupt, Stopped) else ""
+
+
+@contextlib.contextmanager
+def _stop_signals_interrupt() -> Iterator[None]:
+    """While the block runs (in the main thread), the first of :data:`STOP_SIGNALS` raises
+    :class:`Stopped` and later ones are ignored, so that what it interrupts can save; the
+    previous handlers are restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised: list[int] = []
+
+    def handler(signum, frame):
+        if not raised:
+            raised.append(signum)
+            raise Stopped(signum)
+
+    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _check_outputs(inputs: Iterable[str | os.PathLike[str]], outputs: Sequence[Path]) -> None:
+    """CommandError unless every output path differs from every input file and from the
+    other outputs (a path equal to another after resolving links counts as the same)."""
+    seen = {Path(p).resolve(): f"the input file {p}" for p in inputs}
+    for path in outputs:
+        key = path.resolve()
+        if key in seen:
+            raise CommandError(f"{path}: is also {seen[key]}; give another output path")
+        seen[key] = f"the output {path}"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -166,8 +231,6 @@ def _import(module, what):
 
 
 def _design(args) -> int:
-    from tqdm import tqdm
-
     from . import rerun_log
 
     agents = _import("hmenv.agents", "the agents package")
@@ -179,9 +242,29 @@ def _design(args) -> int:
     except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
         raise CommandError(f"agent: {exc}") from None
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
-    out.mkdir(parents=True, exist_ok=True)
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
-    rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
+    inputs = [args.task] if tasks.is_task_file(args.task) else []
+    _check_outputs(
+        inputs, [out / "design.json", out / "magnetization.csv", out / "shapes.png", rrd]
+    )
+    with FolderLock(out):
+        rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
+        try:
+            code, wrote = _search_and_save(args, agent, task, overrides, out, rrd, rec)
+        except BaseException:
+            _finish(rec, False, keep=False)
+            raise
+        _finish(rec, args.serve and code == 0, keep=wrote)
+    return code
+
+
+def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, bool]:
+    """Run the search of ``hmenv design`` and write its files; (exit code, whether it wrote
+    them). An interruption keeps the best design evaluated so far."""
+    from tqdm import tqdm
+
+    from . import rerun_log
+
     recorder = rerun_log.SearchRecorder(rec, task)  # it warms the solver up before the bar
     try:
         with tqdm(total=args.budget, unit="solve", desc=f"{args.agent} on {task.name}") as bar:
@@ -193,14 +276,13 @@ def _design(args) -> int:
 
             run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback)
         best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
-        interrupted = False
-    except KeyboardInterrupt:  # keep the best the search had evaluated
+        interrupted = None
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: keep the best evaluated
         if recorder.best_x is None:
-            rerun_log.close_recording(rec)
             print("hmenv: interrupted before the first solve; nothing written", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return _exit_code(exc), False
         best_x, n_evaluations = recorder.best_x, recorder.n_evaluations
-        search_best, interrupted = recorder.best_error, True
+        search_best, interrupted = recorder.best_error, exc
     solved = recorder.close()  # the solve of the recorder's best, if it logged one
     design = task.space.decode(best_x)
     if solved is None or recorder.best_x is None or not np.array_equal(recorder.best_x, best_x):
@@ -211,12 +293,12 @@ def _design(args) -> int:
         "step_errors": solved.info["step_errors"],
         "converged": solved.info["converged"],
         "agent": args.agent,
-        "hyperparameters": params,
+        "hyperparameters": dict(args.param),
         "seed": args.seed,
         "budget": args.budget,
         "n_evaluations": n_evaluations,
         "search_best_error": search_best,
-        "interrupted": interrupted,
+        "interrupted": interrupted is not None,
         "x": best_x,
     }
     files = {
@@ -232,28 +314,27 @@ def _design(args) -> int:
         "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
         "recording": rrd,
     }
-    if interrupted:
-        rerun_log.close_recording(rec)
+    if interrupted is not None:
         print(
-            f"hmenv: interrupted after {n_evaluations} solves; the best design so far "
-            f"({100 * solved.error:.3f} %) is in {files['design']}",
+            f"hmenv: interrupted{_signal_name(interrupted)} after {n_evaluations} solves; the "
+            f"best design so far ({100 * solved.error:.3f} %) is in {files['design']}",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return _exit_code(interrupted), True
     print(f"{task.name}: best error {100 * solved.error:.3f} % after {n_evaluations} solves")
     for what, path in files.items():
         print(f"  {what}: {path}")
-    _finish(rec, args.serve)
-    return 0
+    return 0, True
 
 
-def _finish(rec, serving) -> None:
-    """Close ``rec``; while serving from a terminal, first wait for Enter."""
+def _finish(rec, serving, keep=True) -> None:
+    """Close ``rec`` (its file replaced only if ``keep``); while ``serving`` from a terminal,
+    first wait for Enter."""
     from . import rerun_log
 
     if serving and sys.stdin.isatty():
         input("Serving the recording; press Enter to stop. ")
-    rerun_log.close_recording(rec)
+    rerun_log.close_recording(rec, keep=keep)
 
 
 # --- design files ---------------------------------------------------------------------------
@@ -286,10 +367,15 @@ def _solve_file(args, record_path: bool):
 def _replay(args) -> int:
     from . import rerun_log
 
-    task, design, solved = _solve_file(args, record_path=True)
     rrd = Path(args.rrd) if args.rrd else Path(args.design).with_suffix(".rrd")
+    _check_outputs([args.design], [rrd])
+    task, design, solved = _solve_file(args, record_path=True)
     rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
-    frames = rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
+    try:
+        frames = rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
+    except BaseException:
+        _finish(rec, False, keep=False)
+        raise
     print(f"{task.name}: {frames} frames ({args.solver} solver) written to {rrd}")
     _finish(rec, args.serve)
     return 0
@@ -336,9 +422,10 @@ def _export(args) -> int:
 
     from . import fabrication
 
+    out = Path(args.out) if args.out else Path(args.design).with_name("fabrication")
+    _check_outputs([args.design], [out / name for name in fabrication.FILE_NAMES])
     task, design, meta = _load(args.design)
     overrides = json.loads(Path(args.design).read_text()).get("task_overrides")
-    out = Path(args.out) if args.out else Path(args.design).with_name("fabrication")
     options = {
         "task_overrides": overrides,
         "meta": meta,
@@ -356,7 +443,8 @@ def _export(args) -> int:
     except ValueError as exc:
         raise CommandError(f"{args.design}: {exc}") from None
     try:
-        files = fabrication.write_plan(plan, out)
+        with FolderLock(out):
+            files = fabrication.write_plan(plan, out)
     except OSError as exc:
         raise CommandError(f"{out}: cannot write ({exc})") from None
     tp, tol = plan.template, plan.tolerances
@@ -467,12 +555,11 @@ def benchmark_settings(argv):
 
 def _benchmark(argv) -> int:
     from .benchmark import run_sweep
-    from .folderlock import FolderLockedError
 
     settings = benchmark_settings(argv)
     try:
         run_sweep(settings)
-    except (FolderLockedError, ValueError) as exc:
+    except ValueError as exc:
         raise CommandError(str(exc)) from None
     print((Path(settings.out) / "summary.md").read_text(), end="")
     print(f"runs: {Path(settings.out) / 'runs.jsonl'}", file=sys.stderr)
@@ -689,15 +776,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     try:
-        code = command(args)
+        with _stop_signals_interrupt():
+            code = command(args)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
         return code
     except CommandError as exc:
         print(f"hmenv: error: {exc}", file=sys.stderr)
         return exc.code
-    except KeyboardInterrupt:
-        print("hmenv: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except FolderLockedError as exc:  # another command writes into the same --out
+        print(f"hmenv: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP
+        print(f"hmenv: interrupted{_signal_name(exc)}", file=sys.stderr)
+        return _exit_code(exc)
     except BrokenPipeError:
         # The reader stopped (``hmenv tasks | head``): point stdout at /dev/null so that the
         # interpreter's last flush does not fail again.

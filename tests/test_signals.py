@@ -1,0 +1,102 @@
+"""Every interruption saves: SIGTERM and SIGHUP during ``hmenv design`` do what Ctrl-C does
+(write the best design so far; exit 143 / 129), and Ctrl-C during start-up is one line."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hmenv import cli, designio
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+
+
+def wait_for_solves(proc, at_least: int, timeout: float = 240.0) -> str:
+    """Read the progress bar on ``proc``'s stderr until it shows ``at_least`` solves."""
+    os.set_blocking(proc.stderr.fileno(), False)
+    seen, deadline = b"", time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, seen.decode(errors="replace")
+        seen += proc.stderr.read() or b""
+        done = [int(n) for n in re.findall(rb"(\d+)/100000", seen)]
+        if done and max(done) >= at_least:
+            return seen.decode(errors="replace")
+        time.sleep(0.05)
+    raise AssertionError(f"no progress: {seen.decode(errors='replace')}")
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_a_stop_signal_during_design_saves_the_best_so_far(tmp_path, signum, code):
+    out = tmp_path / "run"
+    argv = ["design", "table3", "--agent", "random", "--budget", "100000", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hmenv.cli", *argv],
+        cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        wait_for_solves(proc, 200)
+        proc.send_signal(signum)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == code, stderr
+    last = stderr.decode().strip().splitlines()[-1]
+    name = signal.Signals(signum).name
+    assert last.startswith(f"hmenv: interrupted ({name}) after "), last
+    assert b"Traceback" not in stderr and b"best error" not in stdout
+    _, _, meta = designio.load_design(out / "design.json")
+    assert meta["interrupted"] is True and meta["n_evaluations"] >= 200
+    assert (out / "search.rrd").exists() and not (out / "hmenv.lock").exists()
+
+
+def test_the_previous_handlers_are_restored(capsys):
+    def mine(signum, frame):
+        pass
+
+    before = {s: signal.signal(s, mine) for s in cli.STOP_SIGNALS}
+    try:
+        assert cli.main(["tasks"]) == 0
+        assert all(signal.getsignal(s) is mine for s in cli.STOP_SIGNALS)
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def test_a_stop_signal_in_another_command_exits_with_its_code(monkeypatch, capsys):
+    def terminated(args):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises before this ends
+        return 0
+
+    monkeypatch.setattr(cli, "_tasks", terminated)
+    assert cli.main(["tasks"]) == 143
+    assert capsys.readouterr().err == "hmenv: interrupted (SIGTERM)\n"
+
+
+INTERRUPTED_IMPORT = """
+import sys
+
+class CtrlC:  # Ctrl-C lands while hmenv.cli imports the solver
+    def find_spec(self, name, path=None, target=None):
+        if name == "hmenv.physics.warmup":
+            raise KeyboardInterrupt
+
+sys.meta_path.insert(0, CtrlC())
+from hmenv.cli import main
+"""
+
+
+def test_ctrl_c_during_start_up_is_one_line():
+    done = subprocess.run(
+        [sys.executable, "-c", INTERRUPTED_IMPORT], env=ENV, capture_output=True, text=True
+    )
+    assert done.returncode == 130
+    assert done.stderr == "hmenv: interrupted\n"
