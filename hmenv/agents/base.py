@@ -327,12 +327,13 @@ class Agent(Generic[TaskT]):
 # --- validation and shared pieces -----------------------------------------------------------
 
 
-def check_int(name: str, value: Any, low: int, high: float = math.inf) -> None:
+def check_int(name: str, value: Any, low: float, high: float = math.inf) -> None:
     """ValueError naming ``name`` unless ``value`` is an int (not a bool) in [low, high]."""
     bad = isinstance(value, bool) or not isinstance(value, int | np.integer)
     if bad or not low <= value <= high:
+        least = "" if low == -math.inf else f" >= {low:g}"
         most = "" if high == math.inf else f" and <= {high:g}"
-        raise ValueError(f"{name}: expected an int >= {low}{most}, got {value!r}")
+        raise ValueError(f"{name}: expected an int{least}{most}, got {value!r}")
 
 
 def check_float(
@@ -380,12 +381,23 @@ def setting(default: Any, **bounds: Any) -> Any:
 
 def check_settings(agent: Any) -> None:
     """Check every field of the dataclass ``agent`` against its annotation and
-    :class:`Bounds` (:func:`checked`); store the normalised values (lists as tuples)."""
+    :class:`Bounds` (:func:`checked`); store the normalised values (lists as tuples). A field
+    not made by :func:`setting` (your own agent's) is checked by its type alone, where
+    :func:`checked` knows it."""
     hints = typing.get_type_hints(type(agent))
     for f in dataclasses.fields(agent):
-        bounds = f.metadata.get("bounds", Bounds())
-        value = checked(f.name, getattr(agent, f.name), hints[f.name], bounds)
+        bounds = f.metadata.get("bounds")
+        try:
+            value = checked(f.name, getattr(agent, f.name), hints[f.name], bounds or Bounds())
+        except _Unchecked:
+            if bounds is not None:
+                raise
+            continue
         object.__setattr__(agent, f.name, value)
+
+
+class _Unchecked(TypeError):
+    """A setting of a type :func:`checked` has no check for."""
 
 
 def checked(name: str, value: Any, hint: Any, bounds: Bounds) -> Any:
@@ -403,7 +415,7 @@ def checked(name: str, value: Any, hint: Any, bounds: Bounds) -> Any:
             raise ValueError(f"{name}: expected true or false, got {value!r}")
         return bool(value)
     if hint is int:
-        check_int(name, value, int(bounds.low), bounds.high)
+        check_int(name, value, bounds.low, bounds.high)
         return int(value)
     if hint is float:
         check_float(name, value, bounds.low, bounds.high, bounds.open_low)
@@ -414,7 +426,7 @@ def checked(name: str, value: Any, hint: Any, bounds: Bounds) -> Any:
         elif not (isinstance(value, str) and value):
             raise ValueError(f"{name}: expected a non-empty string, got {value!r}")
         return value
-    raise TypeError(f"{name}: a setting of type {hint} cannot be checked")
+    raise _Unchecked(f"{name}: a setting of type {hint} cannot be checked")
 
 
 def _checked_tuple(name: str, value: Any, items: tuple, bounds: Bounds) -> tuple:

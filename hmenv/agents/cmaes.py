@@ -82,7 +82,7 @@ class CMAES(Agent[AgentTask]):
     """
 
     name = "cmaes"
-    sigma0: float = setting(0.5, low=1e-6, high=10.0)
+    sigma0: float = setting(0.5, low=1e-12, high=10.0)
     popsize: int | None = setting(None, low=2, high=10**6, per_budget=True)
     restarts: int = setting(9, low=0, high=100)
     x0: tuple[float, ...] | None = setting(None, low=-1.0, high=1.0, length=(1, 10**5))
