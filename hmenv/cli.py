@@ -588,11 +588,12 @@ def _report(argv) -> int:
     args = report_parser().parse_args(argv)
     try:
         records = load_records(args.results)
-        files = write_report(records, args.out)
-        if args.race:
-            files["race"] = race.record_race(
-                records, args.race, Path(args.out) / f"race-{args.race}.rrd"
-            )
+        with FolderLock(args.out):
+            files = write_report(records, args.out)
+            if args.race:
+                files["race"] = race.record_race(
+                    records, args.race, Path(args.out) / f"race-{args.race}.rrd"
+                )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     print(files["report"].read_text(), end="")

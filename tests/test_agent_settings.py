@@ -143,3 +143,19 @@ def test_lbfgs_returns_a_result_at_small_budgets(budget):
     run = agents.make("lbfgs").run(task, budget=budget, seed=0)
     assert run.n_evaluations <= budget and math.isfinite(run.best_error)
     assert run.best_error == pytest.approx(task.evaluate(run.best_x[None])[0])
+
+
+@pytest.mark.parametrize(
+    "hyperparameters, needle",
+    [
+        ('{"pso": {"c1": Infinity}}', "hyperparameters: pso: c1"),
+        ('{"pso": {"particles": 500}}', "hyperparameters: pso: particles"),  # budget 100
+    ],
+)
+def test_a_sweep_refuses_a_bad_setting_before_any_run(hyperparameters, needle, tmp_path, capsys):
+    out = tmp_path / "sweep"
+    argv = ["benchmark", "--agents", "pso", "--seeds", "0", "--budget", "100", "--out", str(out)]
+    code = cli.main([*argv, "--hyperparameters", hyperparameters])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err, err
+    assert not out.exists()

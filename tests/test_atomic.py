@@ -199,3 +199,17 @@ def test_design_writes_atomically_and_releases_its_lock(tmp_path, capsys):
     names = sorted(p.name for p in out.iterdir())
     assert names == ["design.json", "magnetization.csv", "search.rrd", "shapes.png"]
     assert json.loads((out / "design.json").read_text())["meta"]["n_evaluations"] == 3
+
+
+def test_a_report_into_a_locked_out_is_refused(tmp_path, live_pid, capsys):
+    from hmenv.benchmark import Settings, run_sweep
+
+    sweep = tmp_path / "sweep"
+    run_sweep(Settings(agents=["random"], tasks=["table3"], seeds=[0], budget=3, out=str(sweep)))
+    capsys.readouterr()
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / LOCK_NAME).write_text(f"{live_pid}\n")
+    code, err = run_cli(["report", sweep, "--out", out], capsys)
+    assert_one_line_exit_2(code, err, f"pid {live_pid}")
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]

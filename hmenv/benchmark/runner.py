@@ -123,9 +123,12 @@ class Settings:
                 f"hyperparameters: {sorted(set(hp) - set(self.agents))} not among the "
                 f"sweep's agents {self.agents}"
             )
+        runs = [resolve_task(t, self.suite) for t in self.task_names()]
         for name in self.agents:
-            try:
-                agents.make(name, **hp.get(name, {}))
+            try:  # for every run, before the first: a sweep never stops on a setting
+                for t in runs:
+                    budget = t.budget if self.budget is None else self.budget
+                    agents.make(name, budget=budget, dimension=t.dimension, **hp.get(name, {}))
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"hyperparameters: {name}: {exc}") from None
 
