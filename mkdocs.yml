@@ -117,6 +117,8 @@ nav:
           - hmenv.planted: api/hmenv.planted.md
       - Files, figures and data:
           - hmenv.designio: api/hmenv.designio.md
+          - hmenv.atomic: api/hmenv.atomic.md
+          - hmenv.folderlock: api/hmenv.folderlock.md
           - hmenv.fabrication: api/hmenv.fabrication.md
           - hmenv.rerun_log: api/hmenv.rerun_log.md
           - hmenv.plotting: api/hmenv.plotting.md

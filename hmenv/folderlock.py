@@ -1,9 +1,10 @@
 """The lock that keeps one hmenv command writing into an output folder at a time.
 
-:class:`FolderLock` (``<folder>/hmenv.lock``, holding the owner's pid) is held by
-``hmenv design``, ``hmenv export`` and ``hmenv benchmark`` while they write into their
-``--out``; a second of them on the same folder is refused (:class:`FolderLockedError`) while
-the first one lives. A lock left by a dead process is taken over with a warning.
+:class:`FolderLock` (``<folder>/writer.lock``, holding the owner's pid) is held by
+``hmenv design``, ``hmenv export``, ``hmenv benchmark`` and ``hmenv report`` while they write
+into their ``--out``; a second of them on the same folder is refused
+(:class:`FolderLockedError`) while the first one lives. A lock left by a dead process is taken
+over with a warning.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-LOCK_NAME = "hmenv.lock"
+LOCK_NAME = "writer.lock"
 
 
 class FolderLockedError(RuntimeError):
@@ -33,7 +34,7 @@ def alive(pid: int) -> bool:
 
 
 class FolderLock:
-    """``<folder>/hmenv.lock``, created exclusively with this process's pid; a context manager.
+    """``<folder>/writer.lock``, created exclusively with this process's pid; a context manager.
 
     Entering creates ``folder`` if needed and raises :class:`FolderLockedError` (naming the
     folder and the owner's pid) while another live process holds it; a lock whose pid is

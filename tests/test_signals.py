@@ -54,7 +54,7 @@ def test_a_stop_signal_during_design_saves_the_best_so_far(tmp_path, signum, cod
     assert b"Traceback" not in stderr and b"best error" not in stdout
     _, _, meta = designio.load_design(out / "design.json")
     assert meta["interrupted"] is True and meta["n_evaluations"] >= 200
-    assert (out / "search.rrd").exists() and not (out / "hmenv.lock").exists()
+    assert (out / "search.rrd").exists() and not (out / "writer.lock").exists()
 
 
 def test_the_previous_handlers_are_restored(capsys):
