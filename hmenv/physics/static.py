@@ -408,21 +408,23 @@ def _solve_many(
     in 3-D (``model3``) in a second round, the longest continuation handed out first
     (:func:`newton.continuation_order`): they are a few designs in ten but most of the work,
     and one of them drawn last would keep one thread busy alone."""
-    rounds = [(np.arange(out.status.shape[0]), False)]
+    _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, False)
     if certify == newton.CERTIFY_AND_STOP:
-        rounds.append((None, True))
-    for which, in_3d in rounds:
-        if which is None:
-            which = newton.continuation_order(out)
-        claimed = np.zeros(1, np.int64)
-        n_workers = min(get_num_threads(), len(which))
-        args = (first, model, model3, loads, opts, certify, out, which, in_3d, claimed)
-        if n_workers <= 1:
-            newton.solve_queue(*args)
-            continue
-        workers = [_pool(n_workers).submit(newton.solve_queue, *args) for _ in range(n_workers)]
-        for worker in workers:
-            worker.result()
+        _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, True)
+
+
+def _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, in_3d) -> None:
+    """One round of :func:`_solve_many`: every design, or (``in_3d``) the continuations."""
+    which = newton.continuation_order(out) if in_3d else np.arange(out.status.shape[0])
+    claimed = np.zeros(1, np.int64)
+    n_workers = min(get_num_threads(), len(which))
+    args = (first, model, model3, loads, opts, certify, out, which, in_3d, claimed)
+    if n_workers <= 1:
+        newton.solve_queue(*args)
+        return
+    workers = [_pool(n_workers).submit(newton.solve_queue, *args) for _ in range(n_workers)]
+    for worker in workers:
+        worker.result()
 
 
 @lru_cache(maxsize=4)
