@@ -22,9 +22,8 @@ from hmenv.physics.static import (
     DEFAULT_OPTIONS,
     _chain_model,
     _loads,
-    _outputs,
-    _path_buffer,
     _reference_state,
+    solve_one,
 )
 
 
@@ -111,13 +110,9 @@ def test_chain_certificate_is_the_out_of_plane_block_with_the_y_translations_eli
 
 def _solve(model, full, beam, design, certify):
     props = prepared_model(beam, True).properties
-    out = _outputs((), design.n_steps, beam.n_nodes)
-    path = _path_buffer(0, beam.n_nodes)
     loads = _loads(props, design, *_reference_state(beam))
-    opts = DEFAULT_OPTIONS.as_kernel()
-    newton.solve_design(model, full, loads, opts, certify, out, path)
-    # where it left the plane
-    newton.continue_in_3d(prepared_model(beam, False).model, loads, opts, out, path)
+    model3 = prepared_model(beam, False).model  # where it left the plane
+    out, _, _ = solve_one(model, full, model3, loads, DEFAULT_OPTIONS.as_kernel(), certify)
     return out
 
 

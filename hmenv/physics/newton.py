@@ -858,7 +858,7 @@ def solve(model, loads, opts, certify, out, path):
             b_prev[i] = fields[k, i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve_design(first, model, loads, opts, certify, out, path):
     """:func:`solve` by ``first`` where it is a chain model (:data:`Model` ``chain``), and
     again by the full ``model`` if a field step of that solve did not converge; else by
@@ -884,27 +884,7 @@ def solve_design(first, model, loads, opts, certify, out, path):
     solve(model, loads, opts, certify, out, path)
 
 
-@njit(cache=True)
-def solve_design_from_tuples(first, model, model3, loads, opts, certify, out, path, path3):
-    """One design from Python: :func:`solve_design`, then (with CERTIFY_AND_STOP, where the
-    planar path lost out-of-plane stability) :func:`continue_in_3d` with ``model3``, whose
-    increments go to ``path3`` up to the room ``path`` left (``path3``'s capacity is
-    ``path``'s). Each named tuple (:data:`Model` three times, :data:`Loads`, :data:`Options`,
-    :data:`Outputs`, :data:`PathBuffer` twice) comes as a plain tuple of its fields in order:
-    numba's dispatcher types a plain tuple in C and a named one in Python, about 10 µs a call
-    for these (a tenth of a 20-element planar solve)."""
-    loads, opts, out = Loads(*loads), Options(*opts), Outputs(*out)
-    planar_path = PathBuffer(*path)
-    solve_design(Model(*first), Model(*model), loads, opts, certify, out, planar_path)
-    if certify == CERTIFY_AND_STOP:
-        room = max(path3[0].shape[0] - planar_path.count[0], 0)
-        rest = PathBuffer(
-            path3[0][:room], path3[1][:room], path3[2][:room], path3[3][:room], path3[4]
-        )
-        continue_in_3d(Model(*model3), loads, opts, out, rest)
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def continue_in_3d(model3, loads, opts, out, path):
     """Where a certified planar solve (:func:`solve` with ``loads`` into ``out``) stopped with
     LEFT_PLANE at step k, go on in full 3-D (``model3``) from that state and the field where the
@@ -959,23 +939,37 @@ def continuation_order(out):
 
 
 @njit(cache=True, nogil=True)
-def solve_queue(first, model, model3, loads, opts, certify, out, which, in_3d, claimed):
-    """One worker of a batch solve; it runs without the GIL, so threads run it side by side.
+def solve_queue(first, model, model3, loads, opts, certify, out, path, which, in_3d, claimed):
+    """The one compiled entry of every static solve: a worker that takes the next unclaimed
+    index j of ``which`` (``claimed``: an int64 counter (1,) shared by every worker of the
+    batch, :func:`workqueue.next_index`) until none is left, and solves design ``which[j]``:
+    its planar or chain solve (:func:`solve_design` by ``first``, then ``model``), or
+    (``in_3d``) the 3-D continuation of that solve (:func:`continue_in_3d` with ``model3``).
+    It runs without the GIL, so threads run it side by side; a design's result is the same
+    whichever worker solves it.
 
-    ``loads`` and ``out`` have a leading design axis D (``loads.props`` (D, e, 7),
-    ``loads.mag`` (D, e, 3), ``loads.fields`` (D, n_steps, 3)). The worker takes the next
-    unclaimed index j of ``which`` (``claimed``: an int64 counter (1,) that every worker of the
-    batch shares, :func:`workqueue.next_index`) until none is left, and solves design
-    ``which[j]``: its planar or chain solve (:func:`solve_design`), or (``in_3d``) the 3-D
-    continuation of that solve (:func:`continue_in_3d` with ``model3``). No path is recorded;
-    a design's result is the same whichever worker solves it.
+    Each named tuple (:data:`Model` three times, :data:`Loads`, :data:`Options`,
+    :data:`Outputs`, :data:`PathBuffer`) comes as a plain tuple of its fields in order:
+    numba's dispatcher types a plain tuple in C and a named one in Python, about 10 µs a call
+    for these (a tenth of a 20-element planar solve). ``loads`` and ``out`` have a leading
+    design axis D (``loads.props`` (D, e, 7), ``loads.mag`` (D, e, 3), ``loads.fields``
+    (D, n_steps, 3)). ``path`` records the converged increments where ``which`` holds one
+    design (capacity 0 for none); a batch of more records none.
+
+    (One entry, with :func:`solve_design` and :func:`continue_in_3d` inlined into it: numba
+    optimises each compiled function together with everything it calls, so every extra
+    compiled layer above :func:`solve` costs its whole call tree again at compile time.)
     """
+    first, model, model3 = Model(*first), Model(*model), Model(*model3)
+    loads, opts, out = Loads(*loads), Options(*opts), Outputs(*out)
     n_nodes = model.nodes0.shape[0]
     n_jobs = which.shape[0]
-    path = PathBuffer(
-        np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
-        np.empty(0), np.zeros(1, np.int64),
-    )  # fmt: skip
+    record = PathBuffer(*path)
+    if n_jobs > 1:
+        record = PathBuffer(
+            np.empty((0, n_nodes, 3)), np.empty((0, n_nodes, 3, 3)), np.empty(0, np.int64),
+            np.empty(0), np.zeros(1, np.int64),
+        )  # fmt: skip
     j = next_index(claimed)
     while j < n_jobs:
         d = which[j]
@@ -987,9 +981,9 @@ def solve_queue(first, model, model3, loads, opts, certify, out, which, in_3d, c
             out.jumped[d], out.residual[d], out.exit_load[d],
         )  # fmt: skip
         if in_3d:
-            continue_in_3d(model3, one, opts, res, path)
+            continue_in_3d(model3, one, opts, res, record)
         else:
-            solve_design(first, model, one, opts, certify, res, path)
+            solve_design(first, model, one, opts, certify, res, record)
         j = next_index(claimed)
 
 

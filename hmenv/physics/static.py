@@ -173,6 +173,55 @@ def left_plane(
     return off | (turn > PLANE_DEPARTURE)
 
 
+def solve_one(
+    first: newton.Model,
+    model: newton.Model,
+    model3: newton.Model,
+    loads: newton.Loads,
+    opts: newton.Options,
+    certify: int,
+    capacity: int = 0,
+) -> tuple[newton.Outputs, newton.PathBuffer, newton.PathBuffer | None]:
+    """One design's :func:`newton.solve_queue`: ``first`` then ``model``, and where (with
+    CERTIFY_AND_STOP) the planar path lost out-of-plane stability, on in 3-D by ``model3``.
+    Records up to ``capacity`` converged increments. Returns (outputs, the planar path, the
+    3-D continuation's path or None if there was none)."""
+    n_steps, n_nodes = loads.fields.shape[0], loads.x0.shape[0]
+    out = _outputs((1,), n_steps, n_nodes)
+    buf = _path_buffer(capacity, n_nodes) if capacity else _no_path(n_nodes)
+    lead = tuple(np.expand_dims(a, 0) for a in loads)
+    one = np.zeros(1, np.int64)
+    models = tuple(first), tuple(model), tuple(model3)
+    newton.solve_queue(
+        *models,
+        lead,
+        tuple(opts),
+        certify,
+        tuple(out),
+        tuple(buf),
+        one,
+        False,
+        np.zeros(1, np.int64),
+    )
+    single = newton.Outputs(*(a[0] for a in out))
+    if certify != newton.CERTIFY_AND_STOP or not np.isfinite(single.exit_load).any():
+        return single, buf, None
+    room = max(capacity - int(buf.count[0]), 0)
+    buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
+    newton.solve_queue(
+        *models,
+        lead,
+        tuple(opts),
+        certify,
+        tuple(out),
+        tuple(buf3),
+        one,
+        True,
+        np.zeros(1, np.int64),
+    )
+    return single, buf, buf3
+
+
 def _reference_state(
     structure: Structure, lead: tuple[int, ...] = ()
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -237,24 +286,15 @@ def solve_static(
     model, props = prepared_model(structure, planar)
     props = design_properties(structure, design, props)
     cap = int(max_path_frames) if record_path else 0
-    out = _outputs((), design.n_steps, structure.n_nodes)
-    buf = _path_buffer(cap, structure.n_nodes) if cap else _no_path(structure.n_nodes)
     loads = _loads(props, design, *_reference_state(structure))
     first = _first_model(structure, planar, model)
-    # The 3-D continuation of a path that loses the plane, in the same call.
     model3 = prepared_model(structure, False).model if certify == newton.CERTIFY_AND_STOP else model
-    buf3 = _path_buffer(cap, structure.n_nodes) if cap else _no_path(structure.n_nodes)
-    newton.solve_design_from_tuples(
-        tuple(first), tuple(model), tuple(model3), tuple(loads), tuple(opts), certify,
-        tuple(out), tuple(buf), tuple(buf3),
-    )  # fmt: skip
+    out, buf, buf3 = solve_one(first, model, model3, loads, opts, certify, cap)
     parts = [(0, 0.0, buf)]
     statuses = out.status.tolist()  # a list: a tenth of the time of array tests on a few steps
-    # Only CERTIFY_AND_STOP stops a planar path where it loses the plane.
-    left = certify == newton.CERTIFY_AND_STOP and bool(np.isfinite(out.exit_load).any())
     # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
-    in_plane = planar and not left
-    if left:  # it went on in 3-D from where the plane was lost
+    in_plane = planar and buf3 is None
+    if buf3 is not None:  # it went on in 3-D from where the plane was lost
         k = int(np.argmax(np.isfinite(out.exit_load)))
         parts.append((k, float(out.exit_load[k]), buf3))
     path = _path(parts, design.fields) if record_path else None
@@ -418,7 +458,9 @@ def _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, in_
     which = newton.continuation_order(out) if in_3d else np.arange(out.status.shape[0])
     claimed = np.zeros(1, np.int64)
     n_workers = min(get_num_threads(), len(which))
-    args = (first, model, model3, loads, opts, certify, out, which, in_3d, claimed)
+    models = tuple(first), tuple(model), tuple(model3)
+    path = tuple(_no_path(model.nodes0.shape[0]))
+    args = (*models, tuple(loads), tuple(opts), certify, tuple(out), path, which, in_3d, claimed)
     if n_workers <= 1:
         newton.solve_queue(*args)
         return
