@@ -189,36 +189,16 @@ def solve_one(
     n_steps, n_nodes = loads.fields.shape[0], loads.x0.shape[0]
     out = _outputs((1,), n_steps, n_nodes)
     buf = _path_buffer(capacity, n_nodes) if capacity else _no_path(n_nodes)
-    lead = tuple(np.expand_dims(a, 0) for a in loads)
+    inputs = (tuple(first), tuple(model), tuple(model3))
+    inputs += (tuple(a[None] for a in loads), tuple(opts), certify, tuple(out))
     one = np.zeros(1, np.int64)
-    models = tuple(first), tuple(model), tuple(model3)
-    newton.solve_queue(
-        *models,
-        lead,
-        tuple(opts),
-        certify,
-        tuple(out),
-        tuple(buf),
-        one,
-        False,
-        np.zeros(1, np.int64),
-    )
+    newton.solve_queue(*inputs, tuple(buf), one, False, np.zeros(1, np.int64))
     single = newton.Outputs(*(a[0] for a in out))
     if certify != newton.CERTIFY_AND_STOP or not np.isfinite(single.exit_load).any():
         return single, buf, None
     room = max(capacity - int(buf.count[0]), 0)
     buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
-    newton.solve_queue(
-        *models,
-        lead,
-        tuple(opts),
-        certify,
-        tuple(out),
-        tuple(buf3),
-        one,
-        True,
-        np.zeros(1, np.int64),
-    )
+    newton.solve_queue(*inputs, tuple(buf3), one, True, np.zeros(1, np.int64))
     return single, buf, buf3
 
 
