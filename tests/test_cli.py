@@ -449,7 +449,7 @@ def test_kernels_cached_after_a_solve():
 def test_warm_up_leaves_nothing_to_compile_for_a_task():
     # In a fresh process: after warm_up, a task's batch and single solves find every kernel
     # signature they need already compiled (or loaded from the cache); after
-    # warm_up(gradient=True) its gradient too.
+    # warm_up(gradient=True) its gradient and the inverse agent's equilibrium gap too.
     code = """
 import json, sys
 import numba
@@ -479,6 +479,7 @@ solves = changed(before)
 warm_up(gradient=True)
 before = signatures()
 tasks[0].gradient(np.zeros(tasks[0].dimension))
+hmenv.agents.make("inverse").run(tasks[0], budget=30, seed=0)
 print(json.dumps([solves, changed(before)]))
 """
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -511,7 +512,8 @@ def test_compile_fills_the_cache_group_by_group(capsys):
     lines = out.splitlines()
     assert lines[0].startswith("compiling 2 kernel groups into ")
     assert lines[1].startswith("[1/2] the static solver, planar and 3-D ... ")
-    assert lines[2].startswith("[2/2] the adjoint gradient ... ") and lines[2].endswith(" s")
+    assert lines[2].startswith("[2/2] the adjoint gradient and the equilibrium gap ... ")
+    assert lines[2].endswith(" s")
 
 
 def test_compile_refuses_an_unknown_group(capsys):

@@ -45,12 +45,15 @@ KERNEL_GROUPS = {
     for group in (
         KernelGroup(
             "static", "the static solver, planar and 3-D",
-            ("banded", "kernels", "newton", "rotations"), 60.0,
+            ("banded", "kernels", "newton", "rotations"), 141.0,
         ),
-        KernelGroup("batch", "the parallel batch solve", ("newton",), 20.0, ("static",)),
-        KernelGroup("adjoint", "the adjoint gradient", ("banded", "kernels"), 15.0, ("static",)),
+        KernelGroup("batch", "the parallel batch solve", ("newton",), 5.0, ("static",)),
         KernelGroup(
-            "explicit", "the explicit dynamics", ("explicit_kernels", "kernels", "rotations"), 30.0,
+            "adjoint", "the adjoint gradient and the equilibrium gap", ("banded", "kernels"),
+            7.0, ("static",),
+        ),
+        KernelGroup(
+            "explicit", "the explicit dynamics", ("explicit_kernels", "kernels", "rotations"), 29.0,
         ),
     )
 }  # fmt: skip

@@ -50,11 +50,14 @@ def _batch() -> None:
 
 def _adjoint() -> None:
     from .adjoint import adjoint
+    from .gap import EquilibriumGap
 
     beam, design = _cantilever()
     for symmetry in ("auto", "none"):
         result = simulate(beam, design, symmetry=symmetry, record_path=False)
         adjoint(beam, design, result, np.ones_like(result.nodes))
+    # The inverse agent's proposals: the equilibrium gap to the planar solve's own shape.
+    EquilibriumGap(beam, simulate(beam, design, record_path=False).nodes)
 
 
 def _explicit() -> None:
