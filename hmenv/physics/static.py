@@ -189,8 +189,8 @@ def solve_one(
     n_steps, n_nodes = loads.fields.shape[0], loads.x0.shape[0]
     out = _outputs((1,), n_steps, n_nodes)
     buf = _path_buffer(capacity, n_nodes) if capacity else _no_path(n_nodes)
-    inputs = (tuple(first), tuple(model), tuple(model3))
-    inputs += (tuple(a[None] for a in loads), tuple(opts), certify, tuple(out))
+    models = (tuple(first), tuple(model), tuple(model3))
+    inputs: tuple = (*models, tuple(a[None] for a in loads), tuple(opts), certify, tuple(out))
     one = np.zeros(1, np.int64)
     newton.solve_queue(*inputs, tuple(buf), one, False, np.zeros(1, np.int64))
     single = newton.Outputs(*(a[0] for a in out))
