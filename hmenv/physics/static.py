@@ -190,15 +190,17 @@ def solve_one(
     out = _outputs((1,), n_steps, n_nodes)
     buf = _path_buffer(capacity, n_nodes) if capacity else _no_path(n_nodes)
     models = (tuple(first), tuple(model), tuple(model3))
-    inputs: tuple = (*models, tuple(a[None] for a in loads), tuple(opts), certify, tuple(out))
+    inputs = (*models, tuple(a[None] for a in loads), tuple(opts), certify, tuple(out))
     one = np.zeros(1, np.int64)
-    newton.solve_queue(*inputs, tuple(buf), one, False, np.zeros(1, np.int64))
+    args: tuple = (*inputs, tuple(buf), one, False, np.zeros(1, np.int64))
+    newton.solve_queue(*args)
     single = newton.Outputs(*(a[0] for a in out))
     if certify != newton.CERTIFY_AND_STOP or not np.isfinite(single.exit_load).any():
         return single, buf, None
     room = max(capacity - int(buf.count[0]), 0)
     buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
-    newton.solve_queue(*inputs, tuple(buf3), one, True, np.zeros(1, np.int64))
+    args = (*inputs, tuple(buf3), one, True, np.zeros(1, np.int64))
+    newton.solve_queue(*args)
     return single, buf, buf3
 
 
