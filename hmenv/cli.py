@@ -234,9 +234,9 @@ def _import(module, what):
 def _design(args) -> int:
     from . import rerun_log
 
-    agents = _import("hmenv.agents", "the agents package")
     overrides = {"symmetry": args.symmetry}
-    task = _make_task(args.task, **overrides)
+    task = _make_task(args.task, **overrides)  # a bad task file is reported before the imports
+    agents = _import("hmenv.agents", "the agents package")
     params = dict(args.param)
     try:  # every setting checked here, for this run, before any solve
         agent = agents.make(args.agent, budget=args.budget, dimension=task.dimension, **params)

@@ -5,10 +5,17 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 
-import cma
 import numpy as np
 
 from .base import Agent, AgentTask, Search, setting
+
+
+def _cma():
+    """The ``cma`` package, imported on first use: it imports scipy.stats, several seconds that
+    a run of any other agent should not pay."""
+    import cma
+
+    return cma
 
 
 def integer_genotype(
@@ -125,7 +132,7 @@ class CMAESearch(Search):
         if self.popsize is not None:
             opts["popsize"] = self.popsize
         with self.random.active():
-            self.es = cma.CMAEvolutionStrategy(x0, self.agent.sigma0, opts)
+            self.es = _cma().CMAEvolutionStrategy(x0, self.agent.sigma0, opts)
         self.popsize = self.es.popsize
         self._asked = None
 
