@@ -9,13 +9,30 @@ instead. (The threads are Python's, each running a compiled worker without the G
 
 from __future__ import annotations
 
+import numpy as np
 from numba import types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
+
+
+def next_index(counter: np.ndarray) -> int:
+    """Add 1 to ``counter[0]`` (int64 array (1,)) and return its previous value: atomically in
+    compiled code; in plain Python (``NUMBA_DISABLE_JIT=1``, for debugging) under the GIL,
+    not atomically."""
+    value = int(counter[0])
+    counter[0] = value + 1
+    return value
+
+
+@overload(next_index)
+def _next_index_compiled(counter):
+    if isinstance(counter, types.Array) and counter.dtype == types.int64:
+        return lambda counter: _atomic_increment(counter)
+    return None
 
 
 @intrinsic
-def next_index(typingctx, counter):
+def _atomic_increment(typingctx, counter):
     """Atomically add 1 to ``counter[0]`` (int64 array) and return its previous value."""
     if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
         return None
