@@ -446,6 +446,7 @@ def test_kernels_cached_after_a_solve():
     assert compilecache.kernels_cached(compilecache.SOLVER_GROUPS["static"])
 
 
+@pytest.mark.slow
 def test_warm_up_leaves_nothing_to_compile_for_a_task():
     # In a fresh process: after warm_up, a task's batch and single solves find every kernel
     # signature they need already compiled (or loaded from the cache); after

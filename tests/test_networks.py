@@ -61,7 +61,7 @@ def paper_rod(start, end, n_elements=20, width_axis=None, **kwargs):
 # --- a network of one beam, any orientation -------------------------------------------------
 
 
-@pytest.mark.parametrize("solver", ["static", "explicit"])
+@pytest.mark.parametrize("solver", ["static", pytest.param("explicit", marks=pytest.mark.slow)])
 def test_a_network_of_one_beam_equals_the_cantilever(solver):
     design = published_design("sine-ga")
     net = network([paper_rod((0, 0, 0), (LENGTH, 0, 0))], clamped=[(0, 0, 0)])
