@@ -129,6 +129,15 @@ def test_single_env_seven_episodes(tmp_path):
     np.testing.assert_allclose(fields[0] * 1e-3, infos[0]["fields"], rtol=1e-12, atol=1e-15)
 
 
+def test_episodes_after_close_warn_and_are_not_counted(tmp_path):
+    env = RecordRerun(make(), tmp_path / "one.rrd")
+    play(env, 1)
+    env.close()
+    with pytest.warns(UserWarning, match="episodes after close"):
+        play(env, 2)
+    assert env.n_recorded == 1 and env.episode_id == 3
+
+
 def test_same_results_with_and_without_the_wrapper(tmp_path):
     bare = play(make(), 4, seed=5)
     wrapped = play(RecordRerun(make(), tmp_path / "w.rrd"), 4, seed=5)

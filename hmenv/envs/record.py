@@ -15,6 +15,7 @@ each process of a multi-process SB3 ``SubprocVecEnv`` its own file.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from os import PathLike
 from typing import Any
@@ -52,8 +53,19 @@ class _Recording:
             else recording
         )
         self.closed = False
+        self.warned = False
 
     def logs(self, episode: int) -> bool:
+        """Whether episode ``episode`` is logged: every ``every``-th, and none after
+        :meth:`close` (the first such episode warns)."""
+        if self.closed:
+            if not self.warned:
+                warnings.warn(
+                    "the recording is closed: episodes after close() are not recorded",
+                    stacklevel=3,
+                )
+                self.warned = True
+            return False
         return episode % self.every == 0
 
     def close(self) -> None:
