@@ -296,6 +296,7 @@ def test_bad_arguments(tmp_path):
         RecordRerun(make(), recording="x.rrd")
 
 
+@pytest.mark.slow
 def test_sb3_vec_env(tmp_path):
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.vec_env import DummyVecEnv

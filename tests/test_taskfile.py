@@ -174,7 +174,11 @@ segments = 20
 # --- round trips ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", PAPER_CANTILEVERS)
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=pytest.mark.slow) if n.startswith("gripper") else n
+     for n in PAPER_CANTILEVERS],
+)  # fmt: skip
 def test_a_paper_task_round_trips_to_the_bit(name, tmp_path):
     registered = tasks.make(name)
     path = tmp_path / f"{name}.toml"
