@@ -7,10 +7,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .validation import finite_array, positive
+from .validation import bounded_array, finite_array, row_norms
 
 if TYPE_CHECKING:
     from .structure import Structure
+
+
+def _ranged(name: str, value, shape: tuple, key: str | None = None) -> np.ndarray:
+    """A finite array of ``shape`` whose rows (vectors) have lengths within ``RANGES[key]``."""
+    return row_norms(name, finite_array(name, value, shape), name if key is None else key)
+
+
+def _modulus(value, shape: tuple) -> np.ndarray:
+    """Shear moduli, Pa, of ``shape`` within ``RANGES["shear_modulus"]``."""
+    return bounded_array("shear_modulus", finite_array("shear_modulus", value, shape))
 
 
 @dataclass(frozen=True, eq=False)
@@ -23,6 +33,9 @@ class Design:
             reached by ramping from the equilibrium of step k-1 (the unloaded beam for k = 0).
         shear_modulus: optional (n_elements,) Pa, overrides the structure's moduli; used by
             graded designs where stiffness follows the particle fraction (paper Eq. 15).
+
+    |M| of each row, |B| of each step and G lie in their :data:`~hmenv.validation.RANGES`
+    (1e7 A/m, 100 T, [1, 1e12] Pa), else ValueError naming the argument.
     """
 
     magnetization: np.ndarray
@@ -30,14 +43,14 @@ class Design:
     shear_modulus: np.ndarray | None = None
 
     def __post_init__(self):
-        mag = finite_array("magnetization", self.magnetization, (None, 3))
-        fields = finite_array("fields", self.fields, (None, 3))
+        mag = _ranged("magnetization", self.magnetization, (None, 3))
+        fields = _ranged("fields", self.fields, (None, 3), "field")
         if fields.shape[0] == 0:
             raise ValueError("fields: at least one field step is needed")
         object.__setattr__(self, "magnetization", mag)
         object.__setattr__(self, "fields", fields)
         if self.shear_modulus is not None:
-            g = positive("shear_modulus", self.shear_modulus, (mag.shape[0],))
+            g = _modulus(self.shear_modulus, (mag.shape[0],))
             object.__setattr__(self, "shear_modulus", g)
 
     @property
@@ -70,8 +83,8 @@ class DesignBatch:
     shear_modulus: np.ndarray | None = None
 
     def __post_init__(self):
-        mag = np.array(finite_array("magnetization", self.magnetization, (None, None, 3)))
-        fields = np.array(finite_array("fields", self.fields, (mag.shape[0], None, 3)))
+        mag = np.array(_ranged("magnetization", self.magnetization, (None, None, 3)))
+        fields = np.array(_ranged("fields", self.fields, (mag.shape[0], None, 3), "field"))
         if mag.shape[0] == 0:
             raise ValueError("designs: at least one design is needed")
         if fields.shape[1] == 0:
@@ -79,7 +92,7 @@ class DesignBatch:
         object.__setattr__(self, "magnetization", mag)
         object.__setattr__(self, "fields", fields)
         if self.shear_modulus is not None:
-            g = np.array(positive("shear_modulus", self.shear_modulus, mag.shape[:2]))
+            g = np.array(_modulus(self.shear_modulus, mag.shape[:2]))
             object.__setattr__(self, "shear_modulus", g)
 
     @classmethod

@@ -40,6 +40,7 @@ import numpy as np
 from . import atomic, tasks
 from .describe import vector
 from .design import Design
+from .materials import graded_shear_modulus
 from .taskfile import TaskSource
 
 FORMAT = "hmenv-design"
@@ -175,6 +176,10 @@ def load_task_design(path: str | Path) -> tuple[tasks.Task, Design, dict[str, An
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError("meta: expected an object")
+    try:
+        _jsonable(meta, "meta")  # NaN or inf refused before any task is built
+    except RecursionError:
+        raise ValueError("meta: nested too deeply") from None
     name, overrides = doc["task"], _overrides(doc.get("task_overrides"))
     source = None
     if "task_file" in doc:
@@ -233,7 +238,8 @@ def check_design(task: tasks.Task, design: Design) -> None:
     """Raise ValueError (naming the field) unless ``design`` fits ``task``.
 
     Fits: one magnetization row per element with |M| at most the domain's largest, one field
-    per step, and each field within its step's range (what the step's spec can decode to).
+    per step, each field within its step's range (what the step's spec can decode to), and
+    the task's shear modulus (:func:`check_shear_modulus`).
     """
     design.check_fits(task.structure)
     space = task.space
@@ -249,6 +255,7 @@ def check_design(task: tasks.Task, design: Design) -> None:
             f"magnetization: element {i + 1} has |M| = {magnitude[i]:.6g} A/m, above the "
             f"largest of task {task.name!r}'s domain ({space.magnetization.max_magnitude:.6g} A/m)"
         )
+    check_shear_modulus(task, design)
     for k, (spec, b) in enumerate(zip(space.fields, design.fields, strict=True)):
         scale = max(float(np.linalg.norm(b)), 1.0)
         if not np.allclose(spec.decode(spec.encode(b)), b, rtol=0.0, atol=1e-9 * scale):
@@ -256,6 +263,28 @@ def check_design(task: tasks.Task, design: Design) -> None:
                 f"fields: step {k + 1} = {vector(b, 1e3)} mT is outside task "
                 f"{task.name!r}'s range for that step: {spec.describe()}"
             )
+
+
+def check_shear_modulus(task: tasks.Task, design: Design) -> None:
+    """ValueError unless ``design``'s G is ``task``'s: for a graded task each element's
+    Eq. 15 of its |M| (required), else the structure's own (or none given)."""
+    g, graded = design.shear_modulus, task.space.graded
+    if g is None and not graded:
+        return
+    if g is None:
+        raise ValueError(f"shear_modulus: missing; task {task.name!r} is graded (G from Eq. 15)")
+    if graded:
+        want = graded_shear_modulus(np.linalg.norm(design.magnetization, axis=1))
+    else:
+        want = task.structure.shear_modulus
+    bad = np.flatnonzero(~np.isclose(g, want, rtol=_RELATIVE_TOLERANCE, atol=0.0))
+    if bad.size:
+        i = int(bad[0])
+        rule = "Eq. 15 of its |M|" if graded else "the structure's"
+        raise ValueError(
+            f"shear_modulus: element {i + 1} has G = {g[i]:.6g} Pa, but task {task.name!r} "
+            f"gives {want[i]:.6g} Pa ({rule})"
+        )
 
 
 def _check_task_name(name: object) -> str:

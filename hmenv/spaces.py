@@ -44,7 +44,7 @@ import numpy.typing as npt
 from .describe import vector
 from .design import Design
 from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus, graded_shear_modulus_slope
-from .validation import finite_array, real_array
+from .validation import boolean, finite_array, real_array
 
 #: |M| values of the paper's hybrid domain (Tables 3-6), A/m.
 PAPER_MAGNITUDES = (0.0, 38e3, 76e3, 114e3)
@@ -555,6 +555,7 @@ class DesignSpace:
         fields = tuple(_field_step(f) for f in self.fields)
         if not fields:
             raise ValueError("fields: at least one field step is needed")
+        object.__setattr__(self, "graded", boolean("graded", self.graded))
         if self.graded and self.magnetization.max_magnitude >= PARTICLE_MAGNETIZATION / 3.5:
             raise ValueError(
                 "graded: |M| must stay below Mp / 3.5 = "

@@ -38,7 +38,7 @@ from .layout import (
     STIFFNESS_COLUMNS,
 )
 from .materials import DEFAULT_POISSON_RATIO, young_modulus
-from .validation import finite_array, per_element, positive
+from .validation import bounded, bounded_array, finite_array, per_element, positive
 
 #: Shear stiffness of the Kirchhoff (no-shear) penalty, as a multiple of EA. Under couples alone
 #: (every uniform-field case) the shear force vanishes and the penalty changes nothing; where shear
@@ -46,6 +46,21 @@ from .validation import finite_array, per_element, positive
 KIRCHHOFF_PENALTY = 1.0
 #: Default rigidity factor of the elements of a rigid body (see the module docstring).
 RIGID = 1e6
+
+
+#: The per-element inputs of a Structure and the :data:`~hmenv.validation.RANGES` they lie in.
+_RANGED = (
+    ("width", "length"),
+    ("thickness", "length"),
+    ("shear_modulus", "shear_modulus"),
+    ("poisson_ratio", "poisson_ratio"),
+    ("rigidity", "rigidity"),
+)
+
+
+def _per_element(name: str, value: npt.ArrayLike, n_elements: int, key: str) -> np.ndarray:
+    """:func:`~hmenv.validation.per_element` within ``RANGES[key]``."""
+    return bounded_array(name, per_element(name, value, n_elements), key)
 
 
 def saint_venant_torsion_constant(width: npt.ArrayLike, thickness: npt.ArrayLike) -> np.ndarray:
@@ -83,6 +98,8 @@ class Structure:
 
     The constructor takes array-likes (scalars for the per-element values); every attribute is
     then a read-only array of the shape above.
+    Lengths (of elements, widths, thicknesses), moduli, Poisson's ratios and rigidities must
+    lie in their :data:`~hmenv.validation.RANGES`, else ValueError naming the argument.
     """
 
     nodes: np.ndarray
@@ -139,20 +156,15 @@ class Structure:
         pinned = _node_set("pinned", self.pinned, nodes.shape[0])
         if self.torsion not in ("saint-venant", "polar"):
             raise ValueError(f"torsion: expected 'saint-venant' or 'polar', got {self.torsion!r}")
+        bounded_array("element lengths", length, "length")
         values = {
             "nodes": nodes,
             "elements": elements,
             "frames": frames,
-            "width": per_element("width", self.width, n_el),
-            "thickness": per_element("thickness", self.thickness, n_el),
-            "shear_modulus": per_element("shear_modulus", self.shear_modulus, n_el),
-            "poisson_ratio": per_element("poisson_ratio", self.poisson_ratio, n_el),
+            **{key: _per_element(key, getattr(self, key), n_el, unit) for key, unit in _RANGED},
             "clamped": clamped,
             "pinned": pinned,
-            "rigidity": per_element("rigidity", self.rigidity, n_el),
         }
-        if np.any(values["poisson_ratio"] > 0.5):
-            raise ValueError("poisson_ratio: must lie in (0, 0.5]")
         for key, val in values.items():
             val.setflags(write=False)
             object.__setattr__(self, key, val)
@@ -440,7 +452,7 @@ class Beam(Structure):
             poisson_ratio: dimensionless, default 0.5 (incompressible, E = 3 G).
             torsion: "saint-venant" or "polar" (see :class:`Structure`).
         """
-        length = float(positive("length", length))
+        length = bounded("length", float(finite_array("length", length)))
         n = _count("n_elements", n_elements)
         x = np.linspace(0.0, length, n + 1)
         nodes = np.zeros((n + 1, 3))
