@@ -25,6 +25,7 @@ import json
 import logging
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -46,6 +47,7 @@ try:  # Ctrl-C while the command starts up: one line, no traceback
     from .physics.static import SYMMETRIES
     from .physics.warmup import compile_groups, warm_up
     from .plotting import write_shapes_png
+    from .validation import RANGES, bounded, reduced_angle
 except KeyboardInterrupt:
     sys.stderr.write("hmenv: interrupted\n")
     raise SystemExit(130) from None
@@ -119,8 +121,18 @@ def _check_outputs(inputs: Iterable[str | os.PathLike[str]], outputs: Sequence[P
         seen[key] = f"the output {path}"
 
 
+#: A negative number, also in exponent form (argparse's own test misses "-4.5e1" and takes it
+#: for an option).
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose mistakes are one line on stderr and exit code 2."""
+    """An ArgumentParser whose mistakes are one line on stderr and exit code 2, and which
+    reads "-4.5e1" as a number."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -212,16 +224,6 @@ def _int_at_least(low):
         return value
 
     return parse
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive time in s, got {text!r}")
-    return value
 
 
 def _import(module, what):
@@ -355,7 +357,7 @@ def _solve_file(args, record_path: bool):
     if args.time_step is not None:
         if args.solver != "explicit":
             raise CommandError("--time-step: applies to --solver explicit only")
-        options["options"] = ExplicitOptions(time_step=args.time_step)
+        options["options"] = ExplicitOptions(time_step=args.time_step, force=args.force)
     task, design, _ = _load(args.design)
     warm_up(args.solver)
     try:
@@ -399,24 +401,27 @@ def _simulate(args) -> int:
     return 0
 
 
-def _finite_float(low=None, inclusive=False):
-    """argparse type: a finite float, above ``low`` (or at least it, if ``inclusive``)."""
-    import math
+def _ranged(key: str, scale: float = 1.0, unit: str | None = None):
+    """argparse type: a number that, times ``scale`` (e.g. 1e-3 for mm), lies in
+    ``RANGES[key]``; the message gives the range in the option's ``unit``."""
 
     def parse(text):
         try:
-            value = float(text)
+            return bounded(key, float(text) * scale) / scale
         except ValueError:
-            value = math.nan
-        bad = not math.isfinite(value) or (
-            low is not None and (value < low if inclusive else value <= low)
-        )
-        if bad:
-            bound = "" if low is None else f" {'>=' if inclusive else '>'} {low:g}"
-            raise argparse.ArgumentTypeError(f"expected a finite number{bound}, got {text!r}")
-        return value
+            span = RANGES[key].describe(scale, unit)
+            raise argparse.ArgumentTypeError(f"expected a number in {span}, got {text!r}") from None
 
     return parse
+
+
+def _degrees(text: str) -> float:
+    """argparse type: an angle in degrees, reduced into [0, 360) (at most ±1e6 before)."""
+    try:
+        return reduced_angle("angle", float(text))
+    except ValueError:
+        span = RANGES["angle"].describe()
+        raise argparse.ArgumentTypeError(f"expected an angle in {span}, got {text!r}") from None
 
 
 def _compile(args) -> int:
@@ -439,8 +444,6 @@ def _compile(args) -> int:
 
 
 def _export(args) -> int:
-    import math
-
     from . import fabrication
 
     out = Path(args.out) if args.out else Path(args.design).with_name("fabrication")
@@ -458,6 +461,7 @@ def _export(args) -> int:
         "sigmas": [math.radians(s) for s in args.sigmas],
         "draws": args.draws,
         "seed": args.seed,
+        "force": args.force,
     }
     try:
         plan = fabrication.make_plan(task, design, **options)
@@ -501,7 +505,7 @@ def _export(args) -> int:
 # --- benchmark and report --------------------------------------------------------------------
 
 
-class _OneLineParser(argparse.ArgumentParser):
+class _OneLineParser(_Parser):
     """A parser whose mistakes raise :class:`CommandError` (one line, exit code 2)."""
 
     def error(self, message):
@@ -600,6 +604,7 @@ def report_parser() -> argparse.ArgumentParser:
         metavar="TASK",
         help="also run the recorded runs of TASK again into OUT/race-TASK.rrd (Rerun)",
     )
+    _force_option(p, "a race of more than 1,000,000 solves in all")
     return p
 
 
@@ -613,7 +618,7 @@ def _report(argv) -> int:
             files = write_report(records, args.out)
             if args.race:
                 files["race"] = race.record_race(
-                    records, args.race, Path(args.out) / f"race-{args.race}.rrd"
+                    records, args.race, Path(args.out) / f"race-{args.race}.rrd", args.force
                 )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
@@ -632,10 +637,17 @@ def _design_file_arguments(p):
     p.add_argument("--solver", choices=SOLVERS, default="static", help="forward solver")
     p.add_argument(
         "--time-step",
-        type=_positive_seconds,
+        type=_ranged("time_step"),
         metavar="DT",
         help="explicit solver's time step, s (default 1e-5, the paper's; it must be below the "
         "stability limit, which the error message gives)",
+    )
+    _force_option(p, "more than 1,000,000 explicit time steps per field step")
+
+
+def _force_option(parser, cost: str) -> None:
+    parser.add_argument(
+        "--force", action="store_true", help=f"run even a costly run ({cost}), refused otherwise"
     )
 
 
@@ -739,40 +751,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output directory (default: fabrication/ beside the design)")
     p.add_argument(
         "--field-angle",
-        type=_finite_float(),
+        type=_degrees,
         default=0.0,
         metavar="DEG",
         help="direction of the magnetising field B_mag in the x-z plane, degrees from +x "
-        "towards +z (default 0)",
+        "towards +z, reduced modulo 360 (default 0)",
     )
     p.add_argument(
-        "--field", type=_finite_float(0.0), default=1.5, metavar="T",
+        "--field", type=_ranged("magnetising_field"), default=1.5, metavar="T",
         help="|B_mag|, T (default 1.5)",
     )  # fmt: skip
     p.add_argument(
         "--fillet-length",
-        type=_finite_float(0.0),
+        type=_ranged("length", 1e-3, "mm"),
         metavar="MM",
         help="beam length over which each template corner is rounded, mm "
         "(default half the shortest segment)",
     )
     p.add_argument(
-        "--strain-limit", type=_finite_float(0.0), default=0.5,
+        "--strain-limit", type=_ranged("strain_limit"), default=0.5,
         help="largest allowed peak surface strain at a joint (default 0.5)",
     )  # fmt: skip
     p.add_argument(
-        "--allowed-increase", type=_finite_float(0.0), default=1.0, metavar="PP",
+        "--allowed-increase", type=_ranged("allowed_increase", 1e-2, "pp"), default=1.0,
+        metavar="PP",
         help="error increase the tolerances allow, percentage points (default 1)",
     )  # fmt: skip
     p.add_argument(
-        "--sigmas", type=_finite_float(0.0, True), nargs="+", default=[1.0, 2.0, 5.0],
-        metavar="DEG", help="Monte Carlo angle errors, degrees (default 1 2 5)",
+        "--sigmas", type=_ranged("angle_error", math.pi / 180, "deg"), nargs="+",
+        default=[1.0, 2.0, 5.0], metavar="DEG",
+        help="Monte Carlo angle errors, degrees (default 1 2 5)",
     )  # fmt: skip
     p.add_argument(
         "--draws", type=_int_at_least(0), default=200,
         help="Monte Carlo draws per sigma (0: skip; default 200)",
     )  # fmt: skip
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="Monte Carlo seed")
+    _force_option(p, "more than 100,000 Monte Carlo solves (draws x sigmas)")
     p.set_defaults(func=_export)
 
     p = sub.add_parser(

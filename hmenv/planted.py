@@ -35,7 +35,7 @@ from .objective import relative_error
 from .spaces import FieldAlong, FixedField, Free3D, Hybrid
 from .targets import Graph
 from .tasks import Task
-from .validation import finite_array
+from .validation import check_cost, finite_array
 
 #: The beams of the paper a planted task can use: width, thickness (m) and the largest field
 #: (T) drawn for it. ``cantilever``: Tables 1-4 (17.5 x 0.875 x 0.875 mm, 30 mT); ``gripper``:
@@ -139,6 +139,7 @@ def planted(
     structure: str = "cantilever",
     min_deflection: float = 0.2,
     name: str | None = None,
+    force: bool = False,
     **overrides,
 ) -> PlantedTask:
     """A planted task drawn from ``np.random.default_rng(seed)`` (rules in the module docstring).
@@ -153,6 +154,9 @@ def planted(
         structure: a beam of :data:`STRUCTURES`.
         min_deflection: the degeneracy threshold of the rejection rule (Eq. 14, a fraction).
         name: the task's name (default ``planted-<seed>``).
+        force: draw even if :data:`MAX_DRAWS` x ``n_steps`` exceeds
+            ``COSTS["planted_solves"]`` (800: 4 field steps), where the rejection may solve
+            every draw and then fail; otherwise ValueError before any solve.
         overrides: further keywords of :meth:`~hmenv.tasks.Task.custom` (``n_elements``,
             ``length``, ``symmetry`` where the solver takes it, ...).
     """
@@ -161,8 +165,11 @@ def planted(
     _check_choice("domain", domain, DOMAINS)
     _check_choice("fields", fields, FIELDS)
     _check_choice("structure", structure, STRUCTURES)
-    if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 1:
-        raise ValueError(f"n_steps: expected an int >= 1, got {n_steps!r}")
+    for key, value in (("segments", segments), ("n_steps", n_steps)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{key}: expected an int >= 1, got {value!r}")
+    what = f"field-step solves at most ({MAX_DRAWS} draws x {n_steps} steps)"
+    check_cost("n_steps", MAX_DRAWS * n_steps, "planted_solves", what, force)
     if not (np.isfinite(min_deflection) and 0 < min_deflection < 1):
         raise ValueError(f"min_deflection: expected a number in (0, 1), got {min_deflection!r}")
     reserved = {"targets", "fields", "magnetization", "width", "thickness", "segments"}
@@ -193,7 +200,7 @@ def planted(
         if rejection(info, task.structure.nodes, min_deflection, planar) is None:
             spec["rejected_draws"] = draw
             return cast(PlantedTask, _build(spec, x, info["nodes"], task.name))
-    raise RuntimeError(f"planted: no acceptable draw in {MAX_DRAWS} for seed {seed}")
+    raise ValueError(f"seed: no acceptable draw in {MAX_DRAWS} for seed {seed}; try another")
 
 
 def _build(spec: dict, x, targets, name) -> Task:

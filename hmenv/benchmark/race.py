@@ -23,6 +23,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .. import rerun_log
+from ..validation import check_cost
 from .report import group, label
 from .runner import Trace, resolve_task
 
@@ -63,10 +64,12 @@ class _RaceLogger(Trace):
             self.rec.log(f"{self.prefix}/best_error", rr.Scalars(error))
 
 
-def record_race(records: list[dict], task_name: str, path) -> Path:
+def record_race(records: list[dict], task_name: str, path, force: bool = False) -> Path:
     """Race the runs of ``records`` on ``task_name`` again into the .rrd file ``path``.
 
-    ValueError if no record is of that task. Returns ``path``.
+    ValueError if no record is of that task, or if their budgets add up to more than
+    ``COSTS["race_solves"]`` (1,000,000 solves) and not ``force``; both before any solve.
+    Returns ``path``.
     """
     from hmenv import agents
 
@@ -74,6 +77,10 @@ def record_race(records: list[dict], task_name: str, path) -> Path:
     if not runs:
         known = ", ".join(dict.fromkeys(r["task"] for r in records))
         raise ValueError(f"race: no run of task {task_name!r} in the results; tasks: {known}")
+    what = f"solves (the budgets of {len(runs)} run(s) of {task_name!r})"
+    budgets = [r.get("budget") for r in runs]  # a bad one is refused by Agent.run
+    cost = sum(b for b in budgets if isinstance(b, int) and not isinstance(b, bool))
+    check_cost("race", cost, "race_solves", what, force)
     task = resolve_task(task_name, runs[0].get("suite"))
     by_agent = group(runs, ("agent",))
     rec = rerun_log.open_recording(path)

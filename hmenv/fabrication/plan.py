@@ -15,6 +15,7 @@ from ..materials import MATRIX_SHEAR_MODULUS, graded_particle_fraction
 from ..objective import score
 from ..physics.simulate import simulate
 from ..tasks import Task
+from ..validation import bounded
 from .segments import Layers, SegmentTable, discrete_layers, segment_table
 from .template import (
     DEFAULT_FIELD,
@@ -35,6 +36,7 @@ from .tolerance import (
     angle_tolerances,
     direct_angle_tolerances,
     error_derivatives,
+    monte_carlo_inputs,
 )
 
 #: Fillet lengths of the trade-off table, as fractions of the longest that fits.
@@ -179,6 +181,7 @@ def make_plan(
     sigmas=DEFAULT_SIGMAS,
     draws: int = DEFAULT_DRAWS,
     seed: int = 0,
+    force: bool = False,
 ) -> Plan:
     """The fabrication :class:`Plan` of ``design`` on ``task``.
 
@@ -186,8 +189,11 @@ def make_plan(
     ``agent`` and ``seed``). ``field_angle`` (rad), ``field`` (T), ``fillet_length`` (m),
     ``strain_limit``: the template (:func:`magnetising_template`). ``allowed_increase``: ΔE
     of the tolerances. ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0``
-    skips it). Raises ValueError naming the argument on bad input.
+    skips it; more than ``COSTS["monte_carlo_solves"]`` solves need ``force``). Raises
+    ValueError naming the argument on bad input, before any solve.
     """
+    bounded("allowed_increase", allowed_increase)  # every option checked before any solve
+    sigmas = monte_carlo_inputs(sigmas, draws, force) if draws else np.zeros(0)
     table = segment_table(task, design)
     template = magnetising_template(
         table,
@@ -200,11 +206,11 @@ def make_plan(
     derivatives = error_derivatives(task, design, table)
     direct = direct_angle_tolerances(task, design, table, allowed_increase)
     tolerances = angle_tolerances(derivatives, allowed_increase, direct)
-    sigmas = np.asarray(sigmas, float)
-    if draws:
-        mc = angle_monte_carlo(task, design, table, sigmas, draws, seed)
-    else:
-        sigmas, mc = np.zeros(0), np.zeros((0, 0))
+    mc = (
+        angle_monte_carlo(task, design, table, sigmas, draws, seed, force)
+        if draws
+        else np.zeros((0, 0))
+    )
     programmed = magnetise(template, table, task.structure.n_elements)
     scale = float(np.abs(design.magnetization).max())
     round_trip = float(np.abs(programmed - design.magnetization).max() / scale) if scale else 0.0

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..materials import PARTICLE_MAGNETIZATION
+from ..validation import bounded, reduced_angle
 from .segments import SegmentTable
 
 #: Default magnetising field, T (jig protocols use about 1.1-1.8 T).
@@ -110,13 +111,6 @@ class Template:
         return out
 
 
-def _positive(name, value) -> float:
-    value = float(value)
-    if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name}: expected a finite value > 0, got {value!r}")
-    return value
-
-
 def default_fillet_length(table: SegmentTable) -> float:
     """Half the shortest segment, m: every segment keeps at least half its length straight."""
     return 0.5 * float(table.lengths.min())
@@ -159,16 +153,17 @@ def magnetising_template(
     """The template of ``table``'s design for a field of ``field`` T at ``field_angle`` rad.
 
     ``fillet_length`` (m, default :func:`default_fillet_length`) must fit: shorter than the
-    shortest inner segment and than twice the end segments. Raises ValueError naming the argument.
+    shortest inner segment and than twice the end segments. ``field_angle`` is reduced into
+    [0, 2 pi) (at most 1e6 degrees before); it, ``field``, ``fillet_length`` and
+    ``strain_limit`` lie in their :data:`~hmenv.validation.RANGES`. Raises ValueError naming
+    the argument.
     """
-    field_angle = float(field_angle)
-    if not np.isfinite(field_angle):
-        raise ValueError(f"field_angle: expected a finite angle, got {field_angle!r}")
-    field = _positive("field", field)
-    strain_limit = _positive("strain_limit", strain_limit)
+    field_angle = reduced_angle("field_angle", field_angle, 2 * np.pi)
+    field = bounded("field", field, "magnetising_field")
+    strain_limit = bounded("strain_limit", strain_limit)
     if fillet_length is None:
         fillet_length = default_fillet_length(table)
-    fillet_length = _positive("fillet_length", fillet_length)
+    fillet_length = bounded("fillet_length", fillet_length, "length")
     if fillet_length >= longest_fillet(table):
         raise ValueError(
             f"fillet_length: {fillet_length:g} m does not fit; it must be shorter than "

@@ -36,6 +36,7 @@ from ..design import Design
 from ..materials import PARTICLE_MAGNETIZATION, graded_shear_modulus_slope
 from ..physics.adjoint import DesignGradient
 from ..tasks import Task
+from ..validation import bounded, bounded_array, check_cost, finite_array
 from .segments import SegmentTable
 
 #: Default allowed error increase: one percentage point of Eq. 17.
@@ -220,10 +221,19 @@ def direct_angle_tolerances(
 
 
 def _allowed(value) -> float:
-    allowed = float(value)
-    if not np.isfinite(allowed) or allowed <= 0:
-        raise ValueError(f"allowed_increase: expected a finite value > 0, got {value!r}")
-    return allowed
+    return bounded("allowed_increase", value)
+
+
+def monte_carlo_inputs(sigmas, draws: int, force: bool = False) -> np.ndarray:
+    """``sigmas`` (rad) as an (n,) array, once ``sigmas`` and ``draws`` are checked: each σ in
+    ``RANGES["angle_error"]`` ([0, pi]), ``draws`` an int >= 1, and the n x draws solves at most
+    ``COSTS["monte_carlo_solves"]`` unless ``force``. ValueError naming the argument."""
+    sigmas = bounded_array("sigmas", finite_array("sigmas", sigmas, (None,)), "angle_error")
+    if isinstance(draws, bool) or not isinstance(draws, int | np.integer) or draws < 1:
+        raise ValueError(f"draws: expected an int >= 1, got {draws!r}")
+    what = f"solves ({draws} draws x {len(sigmas)} sigmas)"
+    check_cost("draws", len(sigmas) * draws, "monte_carlo_solves", what, force)
+    return sigmas
 
 
 @dataclass(frozen=True, eq=False)
@@ -273,17 +283,15 @@ def angle_monte_carlo(
     sigmas=DEFAULT_SIGMAS,
     draws: int = DEFAULT_DRAWS,
     seed: int = 0,
+    force: bool = False,
 ) -> np.ndarray:
     """(len(sigmas), draws) errors with a normal angle error N(0, σ²) on every segment's θᴹ.
 
     The same σ on every segment, drawn independently (one ``numpy`` generator seeded with
     ``seed``); each σ is one batch through ``Task.evaluate`` on :func:`continuous_twin`.
+    Inputs and cost as in :func:`monte_carlo_inputs`.
     """
-    sigmas = np.asarray(sigmas, float)
-    if sigmas.ndim != 1 or not np.all(np.isfinite(sigmas)) or np.any(sigmas < 0):
-        raise ValueError(f"sigmas: expected a list of angles >= 0 in rad, got {sigmas!r}")
-    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
-        raise ValueError(f"draws: expected an int >= 1, got {draws!r}")
+    sigmas = monte_carlo_inputs(sigmas, draws, force)
     twin = continuous_twin(task, design)
     rng = np.random.default_rng(seed)
     theta = np.nan_to_num(table.theta)

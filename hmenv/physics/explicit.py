@@ -22,6 +22,7 @@ import numpy as np
 from ..design import Design
 from ..layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from ..structure import Structure
+from ..validation import boolean, bounded, check_cost
 from . import explicit_kernels as ek
 from .result import BatchResult, Path, SimulationResult
 from .static import is_planar, left_plane
@@ -144,9 +145,9 @@ class ExplicitOptions:
     Attributes:
         duration: s of simulated time per field step (paper: 2), rounded to whole time steps;
             the field ramps over the first half and is held over the second.
-        time_step: s. None takes the paper's 1e-5 s where it is stable, and otherwise 0.9 of
-            :func:`critical_time_step`, with a logged warning; a time step given above the
-            limit raises ValueError.
+        time_step: s, in ``RANGES["time_step"]`` ([1e-12, 1] s). None takes the paper's
+            1e-5 s where it is stable, and otherwise 0.9 of :func:`critical_time_step`, with a
+            logged warning; a time step given above the limit raises ValueError.
         damping: zeta (paper: 20); 1/s for ``damping_model="mass"`` (f = zeta m v), N s/m
             and N m s for ``"absolute"`` (f = zeta v, m = zeta omega); see docs/model.md,
             "The explicit scheme".
@@ -165,6 +166,9 @@ class ExplicitOptions:
             (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
             never does). 0 keeps the paper's fields.
+        force: run even if duration / time_step exceeds ``COSTS["explicit_steps"]``
+            (1,000,000 time steps per field step; the paper's runs take 200,000), which
+            otherwise raises ValueError before any time step.
     """
 
     duration: float = 2.0
@@ -178,13 +182,14 @@ class ExplicitOptions:
     jump_energy: float = DEFAULT_JUMP_ENERGY
     element: str = "auto"
     imperfection: float = 0.0
+    force: bool = False
 
     def __post_init__(self):
         for name in ("duration", "damping", "density", "tolerance", "jump_energy",
                      "record_every"):  # fmt: skip
             object.__setattr__(self, name, _scalar(name, getattr(self, name)))
         if self.time_step is not None:
-            object.__setattr__(self, "time_step", _scalar("time_step", self.time_step))
+            object.__setattr__(self, "time_step", bounded("time_step", self.time_step))
         imperfection = float(self.imperfection)
         if not math.isfinite(imperfection) or imperfection < 0:
             raise ValueError(f"imperfection: expected a finite number >= 0, got {imperfection!r}")
@@ -193,7 +198,8 @@ class ExplicitOptions:
             raise ValueError(
                 f"damping_model: expected one of {DAMPING_MODELS}, got {self.damping_model!r}"
             )
-        object.__setattr__(self, "axial_magnetic_force", bool(self.axial_magnetic_force))
+        for name in ("axial_magnetic_force", "force"):
+            object.__setattr__(self, name, boolean(name, getattr(self, name)))
         if self.element not in ELEMENTS:
             raise ValueError(f"element: expected one of {ELEMENTS}, got {self.element!r}")
 
@@ -302,6 +308,8 @@ def _time_stepping(
                 "stability limit %.3g s; using %.3g s", PAPER_TIME_STEP, dt_crit, time_step,
             )  # fmt: skip
     n_time = int(round(options.duration / time_step))
+    what = f"time steps per field step ({options.duration:g} s / {time_step:.3g} s)"
+    check_cost("time_step", n_time, "explicit_steps", what, options.force)
     if n_time < 2:
         raise ValueError(
             f"duration: {options.duration} s is shorter than two time steps ({time_step} s)"
