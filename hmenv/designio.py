@@ -319,6 +319,8 @@ def _overrides(value) -> dict:
         isinstance(k, str) and isinstance(v, scalars) for k, v in value.items()
     ):
         raise ValueError(f"task_overrides: expected an object of scalar keywords, got {value!r}")
+    if "name" in value:
+        raise ValueError("task_overrides.name: the task is named by the file's 'task'")
     return dict(value)
 
 

@@ -452,7 +452,7 @@ class Beam(Structure):
             poisson_ratio: dimensionless, default 0.5 (incompressible, E = 3 G).
             torsion: "saint-venant" or "polar" (see :class:`Structure`).
         """
-        length = bounded("length", float(finite_array("length", length)))
+        length = bounded("length", length)
         n = _count("n_elements", n_elements)
         x = np.linspace(0.0, length, n + 1)
         nodes = np.zeros((n + 1, 3))

@@ -58,7 +58,7 @@ from .spaces import (
 from .structure import Beam, Structure
 from .targets import MM, Arc, Curve, Graph, resolve_targets
 from .taskfile import TaskSource
-from .validation import finite_array
+from .validation import bounded, finite_array
 
 __all__ = [
     "MAX_ELEMENTS",
@@ -534,10 +534,11 @@ class CantileverCase:
     def build(self, **overrides: Any) -> Task:
         """The task; ``overrides`` are keywords of :meth:`Task.custom`."""
         _check_overrides(self, overrides)
+        length = bounded("length", overrides.get("length", PAPER_LENGTH))  # the targets scale
         kwargs = {
             "name": self.name,
             "published_error": paper.BEST_ERRORS.get(self.name),
-            **self.options(overrides.get("length", PAPER_LENGTH)),
+            **self.options(length),
         }
         return Task.custom(**{**kwargs, **overrides})
 

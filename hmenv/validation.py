@@ -143,6 +143,8 @@ def bounded(name: str, value: Any, key: str | None = None) -> float:
     """``value`` as a float within ``RANGES[key]`` (default ``key = name``), else ValueError
     naming ``name``. Booleans, text and subnormal numbers are refused."""
     span = RANGES[name if key is None else key]
+    if isinstance(value, str | bytes):
+        raise ValueError(f"{name}: expected numbers, got text ({_short(value)})")
     v = float(value) if _is_number(value) else math.nan
     if not (span.low <= v <= span.high) or 0 < abs(v) < sys.float_info.min:
         raise ValueError(f"{name}: expected a number in {span.describe()}, got {_short(value)}")
