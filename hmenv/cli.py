@@ -642,7 +642,7 @@ def _design_file_arguments(p):
         help="explicit solver's time step, s (default 1e-5, the paper's; it must be below the "
         "stability limit, which the error message gives)",
     )
-    _force_option(p, "more than 1,000,000 explicit time steps per field step")
+    _force_option(p, "more than 5,000,000 explicit time steps per field step")
 
 
 def _force_option(parser, cost: str) -> None:

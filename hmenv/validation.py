@@ -131,11 +131,10 @@ RANGES = {
 #: The bounds on what an option multiplies, above which a run needs ``force=True`` (CLI:
 #: ``--force``); docs/model.md, "Input ranges".
 COSTS = {
-    "explicit_steps": 1_000_000,  # time steps per field step (the paper's: 200,000)
+    "explicit_steps": 5_000_000,  # time steps per field step (the paper's: 200,000)
     "monte_carlo_solves": 100_000,  # draws x sigmas of an export (default 600)
     "race_solves": 1_000_000,  # the budgets of the runs a report races, summed
     "planted_solves": 800,  # a planted task's rejection: 200 draws x 4 field steps
-    "search_bytes": 2**31,  # a search's population (largest size x dimension x 8 bytes)
 }
 
 

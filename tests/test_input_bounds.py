@@ -112,8 +112,7 @@ def test_fields_magnetization_and_moduli_outside_their_ranges(magnetization, fie
 def test_the_ranges_are_finite_and_documented():
     for key, span in RANGES.items():
         assert np.isfinite([span.low, span.high]).all() and span.low < span.high, key
-    assert set(COSTS) == {"explicit_steps", "monte_carlo_solves", "race_solves",
-                          "planted_solves", "search_bytes"}  # fmt: skip
+    assert set(COSTS) == {"explicit_steps", "monte_carlo_solves", "race_solves", "planted_solves"}
 
 
 def edit(path, **changes):

@@ -167,7 +167,7 @@ class ExplicitOptions:
             leave it where the plane is unstable, as a real beam would (the perfect dynamics
             never does). 0 keeps the paper's fields.
         force: run even if duration / time_step exceeds ``COSTS["explicit_steps"]``
-            (1,000,000 time steps per field step; the paper's runs take 200,000), which
+            (5,000,000 time steps per field step; the paper's runs take 200,000), which
             otherwise raises ValueError before any time step.
     """
 
