@@ -241,7 +241,9 @@ def _design(args) -> int:
     agents = _import("hmenv.agents", "the agents package")
     params = dict(args.param)
     try:  # every setting checked here, for this run, before any solve
-        agent = agents.make(args.agent, budget=args.budget, dimension=task.dimension, **params)
+        agent = agents.make(
+            args.agent, budget=args.budget, dimension=task.dimension, force=args.force, **params
+        )
     except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
         raise CommandError(f"agent: {exc}") from None
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
@@ -278,7 +280,8 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
                 bar.update(len(errors))
                 bar.set_postfix(best=f"{100 * recorder.best_error:.3g} %", refresh=False)
 
-            run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback)
+            forced = {"force": True} if args.force else {}  # an agent of your own needs no force
+            run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback, **forced)
         best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
         interrupted = None
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: keep the best evaluated
@@ -717,6 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", help="output directory (default results/TASK-AGENT-seedSEED)")
     p.add_argument("--rrd", help="recording file (default OUT/search.rrd)")
+    _force_option(p, "a population, or another size, of more than 2 GiB")
     _viewer_options(p)
     p.set_defaults(func=_design)
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import hmenv
-from hmenv import cli, designio, tasks
+from hmenv import agents, cli, designio, tasks
 from hmenv.benchmark import race
 from hmenv.physics import explicit
 from hmenv.planted import planted
@@ -112,7 +112,8 @@ def test_fields_magnetization_and_moduli_outside_their_ranges(magnetization, fie
 def test_the_ranges_are_finite_and_documented():
     for key, span in RANGES.items():
         assert np.isfinite([span.low, span.high]).all() and span.low < span.high, key
-    assert set(COSTS) == {"explicit_steps", "monte_carlo_solves", "race_solves", "planted_solves"}
+    assert set(COSTS) == {"explicit_steps", "monte_carlo_solves", "race_solves",
+                          "planted_solves", "search_bytes"}  # fmt: skip
 
 
 def edit(path, **changes):
@@ -211,3 +212,11 @@ def test_planted_with_many_steps_is_refused_at_once():
     assert time.process_time() - start < 1
     with pytest.raises(ValueError, match="segments: expected an int >= 1, got 2.7"):
         planted(0, segments=2.7)  # type: ignore[arg-type]
+
+
+def test_a_population_beyond_the_memory_bound_is_refused_unless_forced():
+    with pytest.raises(ValueError, match=r"population: this run costs 8,000,000,000 bytes"):
+        agents.make("ga", population=10**6, budget=10**6, dimension=1000)
+    agents.make("ga", population=10**6, budget=10**6, dimension=1000, force=True)
+    with pytest.raises(ValueError, match=r"particles: this run costs"):
+        agents.make("pso", particles=10**6).check_run(1000, 10**6)

@@ -42,7 +42,13 @@ def names() -> tuple[str, ...]:
 
 
 def make(
-    name: str, /, *, budget: int | None = None, dimension: int | None = None, **hyperparameters: Any
+    name: str,
+    /,
+    *,
+    budget: int | None = None,
+    dimension: int | None = None,
+    force: bool = False,
+    **hyperparameters: Any,
 ) -> Agent:
     """The agent ``name`` with its hyperparameters (see each class's docstring).
 
@@ -50,6 +56,7 @@ def make(
     (:func:`hmenv.agents.base.setting`); with the run's ``budget`` and task ``dimension``,
     also what depends on them (:meth:`Agent.check_run`), so that a run never starts with a
     setting it cannot use. A bad one raises ValueError naming it (an unknown one TypeError).
+    ``force`` lets a run's sizes take more than ``COSTS["search_bytes"]`` of memory.
     """
     if name not in _AGENTS:
         raise ValueError(f"name: unknown agent {name!r}; registered: {', '.join(_AGENTS)}")
@@ -57,7 +64,7 @@ def make(
     if budget is not None or dimension is not None:
         if budget is None or dimension is None:
             raise ValueError("budget, dimension: give both or neither")
-        agent.check_run(dimension, budget)
+        agent.check_run(dimension, budget, force)
     return agent
 
 

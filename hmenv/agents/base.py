@@ -35,6 +35,8 @@ from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from hmenv.validation import check_cost
+
 if TYPE_CHECKING:
     from hmenv.spaces import DesignSpace
 
@@ -257,10 +259,11 @@ class Agent(Generic[TaskT]):
     def __post_init__(self) -> None:
         check_settings(self)
 
-    def check_run(self, dimension: int, budget: int) -> None:
+    def check_run(self, dimension: int, budget: int, force: bool = False) -> None:
         """ValueError naming the setting unless the settings fit a run of ``budget`` solves
         on d = ``dimension`` coordinates: a size declared ``per_budget`` is at most the
-        budget (or its default, if larger). Runs before any solve."""
+        budget (or its default, if larger), and its size x d x 8 bytes at most
+        ``COSTS["search_bytes"]`` (2 GiB) unless ``force``. Runs before any solve."""
         check_int("budget", budget, 1)
         check_int("dimension", dimension, 1)
         for f in dataclasses.fields(self):  # type: ignore[arg-type]  # subclasses are dataclasses
@@ -272,6 +275,8 @@ class Agent(Generic[TaskT]):
                     raise ValueError(
                         f"{f.name}: expected at most the budget ({budget}){most}, got {value}"
                     )
+                what = f"bytes of memory ({value} points x {dimension} coordinates x 8 B)"
+                check_cost(f.name, 8 * value * dimension, "search_bytes", what, force)
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
@@ -290,17 +295,19 @@ class Agent(Generic[TaskT]):
         budget: int | None = None,
         seed: int = 0,
         callback: Callback | None = None,
+        force: bool = False,
     ) -> RunResult:
         """Minimise ``task.evaluate`` with at most ``budget`` forward solves (default
         ``task.budget``), drawing all randomness from ``np.random.Generator(seed)``.
 
         ``callback(generation_index, X, errors, state)`` runs after each ``tell`` (``state``
-        is the :class:`Search`); returning True stops the run.
+        is the :class:`Search`); returning True stops the run. ``force``: see
+        :meth:`check_run`.
         """
         budget = task.budget if budget is None else budget
         check_int("budget", budget, 1)
         check_int("seed", seed, 0)
-        self.check_run(int(task.dimension), budget)
+        self.check_run(int(task.dimension), budget, force)
         dim = int(task.dimension)
         levels = np.asarray(task.space.levels, dtype=np.int64)
         search = self.search(dim, levels, budget, np.random.default_rng(seed))

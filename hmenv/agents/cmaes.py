@@ -94,8 +94,8 @@ class CMAES(Agent[AgentTask]):
     restarts: int = setting(9, low=0, high=100)
     x0: tuple[float, ...] | None = setting(None, low=-1.0, high=1.0, length=(1, 10**5))
 
-    def check_run(self, dimension: int, budget: int) -> None:
-        super().check_run(dimension, budget)
+    def check_run(self, dimension: int, budget: int, force: bool = False) -> None:
+        super().check_run(dimension, budget, force)
         if self.x0 is not None and len(self.x0) != dimension:
             raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
 

@@ -262,14 +262,21 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: LBFGS | Memetic, relax: boo
 
 
 def start_run(
-    agent: Agent[Any], task: GradientTask, budget: int | None, seed: int, callback, least: int
+    agent: Agent[Any],
+    task: GradientTask,
+    budget: int | None,
+    seed: int,
+    callback,
+    least: int,
+    force: bool = False,
 ) -> _Oracle:
     """The oracle of ``agent``'s run of ``budget`` solves (None: the task's), at least
-    ``least``; checks the budget, the seed and the settings for the run."""
+    ``least``; checks the budget, the seed and the settings for the run (``force``: see
+    :meth:`Agent.check_run`)."""
     budget = task.budget if budget is None else budget
     check_int("budget", budget, least)
     check_int("seed", seed, 0)
-    agent.check_run(int(task.dimension), budget)
+    agent.check_run(int(task.dimension), budget, force)
     return _Oracle(task, budget, callback)
 
 
@@ -310,9 +317,10 @@ class LBFGS(LocalSettings, Agent[GradientTask]):
         budget: int | None = None,
         seed: int = 0,
         callback: Callback | None = None,
+        force: bool = False,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1)
+        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1, force)
         rng = np.random.default_rng(seed)
         try:
             while True:
@@ -350,9 +358,10 @@ class Memetic(LocalSettings, Agent[GradientTask]):
         budget: int | None = None,
         seed: int = 0,
         callback: Callback | None = None,
+        force: bool = False,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
-        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 2)
+        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 2, force)
         try:
             memetic_search(oracle, self, seed)
         except _Exhausted:

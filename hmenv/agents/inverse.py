@@ -253,11 +253,12 @@ class InverseStatics(Memetic):
         budget: int | None = None,
         seed: int = 0,
         callback: Callback | None = None,
+        force: bool = False,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2); the gap
         needs a :class:`hmenv.tasks.Task` (its structure and targets): on any other task this
         is the memetic agent."""
-        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1)
+        oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1, force)
         rng = np.random.default_rng(seed)
         gap = equilibrium_gap(task) if isinstance(task, Task) else None
         try:

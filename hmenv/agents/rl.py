@@ -266,7 +266,12 @@ class RLAgent(Agent["Task"]):
         return model, tracker
 
     def run(
-        self, task: Task, budget: int | None = None, seed: int = 0, callback: Callback | None = None
+        self,
+        task: Task,
+        budget: int | None = None,
+        seed: int = 0,
+        callback: Callback | None = None,
+        force: bool = False,
     ) -> RLRunResult:
         """Train on ``task``'s targets with at most ``budget - 1`` solves (default
         ``task.budget``), then score the deterministic policy's design with the last one.
@@ -277,7 +282,7 @@ class RLAgent(Agent["Task"]):
         budget = task.budget if budget is None else budget
         check_int("budget", budget, 1)
         check_int("seed", seed, 0)
-        self.check_run(int(task.dimension), budget)
+        self.check_run(int(task.dimension), budget, force)
         model, tracker = self.train(task, budget - 1, seed, callback=callback)
         x = propose(model, task, task.targets[None])
         errors = np.asarray(task.evaluate(x), float)
