@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import atomic
-from .store import check_suite, read_records
+from .store import check_suite, count_reasons, read_records
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,7 @@ def load_records(path) -> list[dict]:
         raise ValueError(f"results: {file} does not exist")
     records, rejected = read_records(file)
     if rejected:
-        log.warning("%s: skipped %d line(s) that are not whole records", file, len(rejected))
+        log.warning("%s: skipped %s", file, count_reasons(rejected))
     if not records:
         raise ValueError(f"results: {file} holds no whole record")
     first = next(iter(records.values()))

@@ -145,11 +145,12 @@ class Settings:
         budgets = {
             t: resolve_task(t, self.suite).budget if budget is None else budget for t in names
         }
+        once = dict.fromkeys  # an agent, task or seed named twice runs once
         return [
             Job(a, t, s, budgets[t], self.hyperparameters.get(a, {}), self.suite, self.symmetry)
-            for a in self.agents
-            for t in names
-            for s in self.seeds
+            for a in once(self.agents)
+            for t in once(names)
+            for s in once(self.seeds)
         ]
 
 
