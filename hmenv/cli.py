@@ -244,7 +244,9 @@ def _design(args) -> int:
         agent = agents.make(
             args.agent, budget=args.budget, dimension=task.dimension, force=args.force, **params
         )
-    except (ImportError, KeyError, TypeError, ValueError) as exc:  # ImportError: an extra
+    except ImportError as exc:  # an agent of an extra that is not installed (rl: ppo, sac)
+        raise CommandError(f"agent: {exc}", EXIT_UNAVAILABLE) from None
+    except (KeyError, TypeError, ValueError) as exc:
         raise CommandError(f"agent: {exc}") from None
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"

@@ -243,8 +243,9 @@ def test_an_rl_agent_without_its_extra_exits_with_the_install_command(
 ):
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import now raises
     argv = ["design", "table3", "--agent", "sac", "--budget", "3", "--out", str(tmp_path)]
-    assert cli.main(argv) == 2
-    assert "pip install" in capsys.readouterr().err
+    assert cli.main(argv) == 1  # an optional package is missing (docs/how-to/cli.md)
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "pip install" in err
 
 
 # --- the edges: every mistake is one line and exit code 2 -----------------------------------
