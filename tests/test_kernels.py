@@ -63,7 +63,7 @@ def _perturbed(state, z):
 
 
 @pytest.mark.parametrize("spread", [1e-7, 0.05, 0.6])
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])
 def test_element_gradient_and_hessian_match_finite_differences(seed, spread):
     rng = np.random.default_rng(seed)
     state = _random_state(rng, spread)
@@ -136,7 +136,7 @@ def test_planar_kernel_is_the_3d_kernel_restricted_to_the_plane(frame_angle):
 
 
 @pytest.mark.parametrize("frame_angle, flip", [(0.0, 1.0), (0.7, -1.0), (-2.0, 1.0)])
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2))])
 def test_out_of_plane_block_is_the_3d_hessian_at_a_planar_state(frame_angle, flip, seed):
     """The closed-form out-of-plane block against the general 3-D element Hessian, at planar
     states with large relative rotations, d2 = +y or -y, stretch and shear."""
