@@ -151,12 +151,16 @@ def bounded(name: str, value: Any, key: str | None = None) -> float:
     return v
 
 
+def _subnormal(arr: np.ndarray) -> np.ndarray:
+    """Where ``arr`` holds a non-zero value below the smallest normal float (bool, its shape)."""
+    return (arr != 0) & (np.abs(arr) < sys.float_info.min)
+
+
 def bounded_array(name: str, arr: np.ndarray, key: str | None = None) -> np.ndarray:
     """``arr`` (finite) if every entry lies within ``RANGES[key]``, else ValueError naming
     ``name`` and the first entry outside."""
     span = RANGES[name if key is None else key]
-    tiny = (arr != 0) & (np.abs(arr) < sys.float_info.min)
-    bad = np.flatnonzero((arr < span.low) | (arr > span.high) | tiny)
+    bad = np.flatnonzero((arr < span.low) | (arr > span.high) | _subnormal(arr))
     if bad.size:
         raise ValueError(
             f"{name}: expected values in {span.describe()}, got {arr.flat[bad[0]]:g}"
@@ -172,8 +176,7 @@ def row_norms(name: str, arr: np.ndarray, key: str) -> np.ndarray:
     rows = arr.reshape(-1, arr.shape[-1])
     with np.errstate(over="ignore"):
         norms = np.linalg.norm(rows, axis=1)
-    tiny = np.any((rows != 0) & (np.abs(rows) < sys.float_info.min), axis=1)
-    bad = np.flatnonzero((norms < span.low) | (norms > span.high) | tiny)
+    bad = np.flatnonzero((norms < span.low) | (norms > span.high) | _subnormal(rows).any(axis=1))
     if bad.size:
         raise ValueError(
             f"{name}: row {bad[0] + 1} = {_short(rows[bad[0]].tolist())}: its length must lie "

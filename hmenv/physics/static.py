@@ -189,19 +189,23 @@ def solve_one(
     n_steps, n_nodes = loads.fields.shape[0], loads.x0.shape[0]
     out = _outputs((1,), n_steps, n_nodes)
     buf = _path_buffer(capacity, n_nodes) if capacity else _no_path(n_nodes)
-    models = (tuple(first), tuple(model), tuple(model3))
-    inputs = (*models, tuple(a[None] for a in loads), tuple(opts), certify, tuple(out))
-    one = np.zeros(1, np.int64)
-    args: tuple = (*inputs, tuple(buf), one, False, np.zeros(1, np.int64))
-    newton.solve_queue(*args)
+    one = newton.Loads(*(a[None] for a in loads))
+    inputs = _kernel_inputs(first, model, model3, one, opts, certify, out)
+    _solve_round(inputs, out, buf, in_3d=False)
     single = newton.Outputs(*(a[0] for a in out))
     if certify != newton.CERTIFY_AND_STOP or not np.isfinite(single.exit_load).any():
         return single, buf, None
     room = max(capacity - int(buf.count[0]), 0)
     buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
-    args = (*inputs, tuple(buf3), one, True, np.zeros(1, np.int64))
-    newton.solve_queue(*args)
+    _solve_round(inputs, out, buf3, in_3d=True)
     return single, buf, buf3
+
+
+def _kernel_inputs(first, model, model3, loads, opts, certify, out) -> tuple:
+    """The leading arguments of :func:`newton.solve_queue` (those of :func:`solve_one`, and
+    ``out``), each named tuple as a plain one; ``loads`` and ``out`` with their design axis."""
+    plain = tuple(first), tuple(model), tuple(model3), tuple(loads), tuple(opts)
+    return (*plain, certify, tuple(out))
 
 
 def _reference_state(
@@ -403,7 +407,7 @@ def solve_static_batch(
     x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
     loads = newton.Loads(props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
     first = _first_model(structure, planar, model)
-    _solve_many(first, model, model3, loads, opts, certify, out)
+    _solve_many(_kernel_inputs(first, model, model3, loads, opts, certify, out), out, certify)
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,
@@ -415,34 +419,26 @@ def solve_static_batch(
     )
 
 
-def _solve_many(
-    first: newton.Model,
-    model: newton.Model,
-    model3: newton.Model,
-    loads: newton.Loads,
-    opts: newton.Options,
-    certify: int,
-    out: newton.Outputs,
-) -> None:
-    """Solve every design of ``loads`` into ``out`` (both with a leading design axis) on
+def _solve_many(inputs: tuple, out: newton.Outputs, certify: int) -> None:
+    """Solve every design of the :func:`_kernel_inputs` ``inputs`` into ``out`` on
     ``numba.get_num_threads()`` threads, each running :func:`newton.solve_queue` without the
     GIL. With CERTIFY_AND_STOP the designs whose planar path lost out-of-plane stability go on
-    in 3-D (``model3``) in a second round, the longest continuation handed out first
+    in 3-D in a second round, the longest continuation handed out first
     (:func:`newton.continuation_order`): they are a few designs in ten but most of the work,
     and one of them drawn last would keep one thread busy alone."""
-    _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, False)
+    path = _no_path(out.x.shape[-2])
+    _solve_round(inputs, out, path, in_3d=False)
     if certify == newton.CERTIFY_AND_STOP:
-        _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, True)
+        _solve_round(inputs, out, path, in_3d=True)
 
 
-def _solve_queue_on_threads(first, model, model3, loads, opts, certify, out, in_3d) -> None:
-    """One round of :func:`_solve_many`: every design, or (``in_3d``) the continuations."""
+def _solve_round(inputs: tuple, out: newton.Outputs, path: newton.PathBuffer, in_3d: bool) -> None:
+    """One round of :func:`newton.solve_queue` over every design of ``out``, or (``in_3d``)
+    over the 3-D continuations, on up to ``numba.get_num_threads()`` threads; ``path`` records
+    the increments of a round of one design."""
     which = newton.continuation_order(out) if in_3d else np.arange(out.status.shape[0])
-    claimed = np.zeros(1, np.int64)
     n_workers = min(get_num_threads(), len(which))
-    models = tuple(first), tuple(model), tuple(model3)
-    path = tuple(_no_path(model.nodes0.shape[0]))
-    args = (*models, tuple(loads), tuple(opts), certify, tuple(out), path, which, in_3d, claimed)
+    args = (*inputs, tuple(path), which, in_3d, np.zeros(1, np.int64))
     if n_workers <= 1:
         newton.solve_queue(*args)
         return
