@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 from dataclasses import dataclass, field
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -201,6 +201,54 @@ def planted(
             spec["rejected_draws"] = draw
             return cast(PlantedTask, _build(spec, x, info["nodes"], task.name))
     raise ValueError(f"seed: no acceptable draw in {MAX_DRAWS} for seed {seed}; try another")
+
+
+class PlantedTargets(NamedTuple):
+    """Targets whose optimum is known: the solved shapes of designs of a task's own space.
+
+    Attributes:
+        x: (n, d) the design vectors in [-1, 1]^d; each one's error against its own row of
+            ``targets`` is 0.
+        targets: (n, n_steps, n_nodes, 3) m, their solved nodes (the task's own symmetry).
+    """
+
+    x: np.ndarray
+    targets: np.ndarray
+
+
+#: Draws :func:`planted_targets` takes in one batch solve.
+TARGET_CHUNK = 256
+
+
+def planted_targets(task: Task, n: int, seed: int, *, force: bool = False) -> PlantedTargets:
+    """``n`` planted targets of ``task``: designs drawn uniformly from [-1, 1]^d with
+    ``np.random.default_rng(seed)``, solved with the task's own physics; a draw whose solve did
+    not converge at every step is dropped and the next one taken.
+
+    The family of the amortised designer (:mod:`hmenv.amortized`) and of the goal-conditioned
+    environment. Costs about ``n x n_steps`` field-step solves; above
+    ``COSTS["target_solves"]`` it raises ValueError unless ``force``. ValueError too if fewer
+    than one draw in four converges.
+    """
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"n: expected an int >= 1, got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+    check_cost("n", n * task.n_steps, "target_solves", "field-step solves", force)
+    rng = np.random.default_rng(int(seed))
+    xs, shapes, drawn = [], [], 0
+    while sum(len(x) for x in xs) < n:
+        if drawn >= 4 * n + TARGET_CHUNK:
+            raise ValueError(f"task: fewer than one draw in four converges ({drawn} drawn)")
+        x = rng.uniform(-1.0, 1.0, (TARGET_CHUNK, task.dimension))
+        _, info = task.evaluate_detailed(x)
+        ok = np.array([np.all(i["converged"]) for i in info])
+        xs.append(x[ok])
+        shapes.append(np.array([i["nodes"] for i, keep in zip(info, ok, strict=True) if keep]))
+        drawn += TARGET_CHUNK
+    x = np.concatenate(xs)[:n]
+    targets = np.concatenate([s.reshape(-1, *task.targets.shape) for s in shapes])[:n]
+    return PlantedTargets(x, targets)
 
 
 def _build(spec: dict, x, targets, name) -> Task:

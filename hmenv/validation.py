@@ -135,6 +135,7 @@ COSTS = {
     "monte_carlo_solves": 100_000,  # draws x sigmas of an export (default 600)
     "race_solves": 1_000_000,  # the budgets of the runs a report races, summed
     "planted_solves": 800,  # a planted task's rejection: 200 draws x 4 field steps
+    "target_solves": 2_000_000,  # planted targets drawn for a family: draws x field steps
     "search_bytes": 2**31,  # an agent's largest size (population, ...) x dimension x 8 bytes
 }
 
