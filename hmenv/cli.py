@@ -448,6 +448,37 @@ def _compile(args) -> int:
     return 0
 
 
+def _amortize(args) -> int:
+    """Train an amortised designer for a task (``hmenv amortize``)."""
+    task = _make_task(args.task)
+    amortized = _import("hmenv.amortized", "the amortised designer (needs the torch extra)")
+    try:
+        settings = amortized.TrainSettings(
+            family=args.family, train_solves=args.train_solves, batch=args.batch, seed=args.seed
+        )
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    out = Path(args.out or f"results/{task.name}-designer")
+    print(f"training {settings.steps} steps of {settings.batch} targets into {out}", flush=True)
+
+    def progress(point):
+        print(
+            f"  {point['solves']:>8,} solves: median error {100 * point['train_median']:.3g} % "
+            f"(validation {100 * point['validation_median']:.3g} %), {point['seconds']:.0f} s",
+            flush=True,
+        )
+
+    try:
+        designer = amortized.train(task, out, settings, force=args.force, progress=progress)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    print(f"designer: {out / 'designer.json'} (curve: {out / 'training.png'})")
+    median = designer.meta["validation_median"]
+    if median is not None:
+        print(f"validation median error: {100 * median:.3g} %")
+    return 0
+
+
 def _export(args) -> int:
     from . import fabrication
 
@@ -795,6 +826,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="Monte Carlo seed")
     _force_option(p, "more than 100,000 Monte Carlo solves (draws x sigmas)")
     p.set_defaults(func=_export)
+
+    p = sub.add_parser(
+        "amortize",
+        help="train a network from target shapes to designs, through the solver (torch extra)",
+        description="Train an amortised designer for TASK by gradient descent on the solved "
+        "error of its proposals (hmenv.amortized): checkpoints (a rerun resumes), the training "
+        "curve (OUT/training.png, OUT/training.rrd) and the model (OUT/designer.json, "
+        "OUT/designer.pt), which `hmenv design --init OUT` starts a search from.",
+    )
+    p.add_argument(
+        "task", type=_task_argument, metavar="TASK",
+        help="a task from `hmenv tasks`, or a task file (FILE.toml)",
+    )  # fmt: skip
+    p.add_argument(
+        "--family", default="planted",
+        help="training targets: planted (solved shapes of random designs; the default) or a "
+        "curve family (parabola, cosine, sine, arc)",
+    )  # fmt: skip
+    p.add_argument(
+        "--train-solves", type=_int_at_least(1), default=120_000,
+        help="forward solves of the whole run, targets drawn included (default 120000)",
+    )  # fmt: skip
+    p.add_argument(
+        "--batch", type=_int_at_least(1), default=64, help="targets per step (default 64)"
+    )
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="targets and weights seed")
+    p.add_argument("--out", help="output directory (default results/TASK-designer)")
+    _force_option(p, "more than 5,000,000 training solves")
+    p.set_defaults(func=_amortize)
 
     p = sub.add_parser(
         "compile",

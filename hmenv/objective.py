@@ -55,6 +55,21 @@ def relative_error_gradient(nodes: npt.ArrayLike, target_nodes: npt.ArrayLike) -
     return np.divide(diff, dist * den, out=np.zeros_like(diff), where=dist > 0)
 
 
+def relative_error_target_gradient(nodes: npt.ArrayLike, target_nodes: npt.ArrayLike) -> np.ndarray:
+    """d(Eq. 14)/d(target_nodes), per m, shape (..., n_nodes, 3) of the broadcast pair.
+
+    With D = sum_j |x_target_j| and E the error: ``-(x_i - x_target_i) / |x_i - x_target_i| / D
+    - E x_target_i / |x_target_i| / D`` (each norm's subgradient 0 where it vanishes).
+    """
+    nodes = np.asarray(nodes, float)
+    target = np.broadcast_to(np.asarray(target_nodes, float), nodes.shape)
+    norm = np.linalg.norm(target, axis=-1, keepdims=True)
+    den = norm.sum(axis=-2, keepdims=True)
+    error = relative_error(nodes, target)[..., None, None]
+    unit = np.divide(target, norm, out=np.zeros_like(target), where=norm > 0)
+    return -relative_error_gradient(nodes, target) - error * unit / den
+
+
 def nonconverged_error(targets: npt.ArrayLike, length: float) -> np.ndarray:
     """Error charged to a non-converged step: ``1 + (N + 1) L / sum_i |x_target_i|``.
 
@@ -100,6 +115,26 @@ def kabsch_vjp(nodes: npt.ArrayLike, targets: npt.ArrayLike, grad: npt.ArrayLike
     ``R^T dR = [w]_x`` and ``((tr S) I - S) w = axial(R^T dH^T - dH R)``. Undefined (inf or
     NaN) where the alignment is not unique (``tr S I - S`` singular: a degenerate shape).
     """
+    direct, dl_dh, _, tc = _kabsch_pullback(nodes, targets, grad)
+    return direct + np.einsum("...ij,...nj->...ni", dl_dh, tc)
+
+
+def kabsch_target_vjp(
+    nodes: npt.ArrayLike, targets: npt.ArrayLike, grad: npt.ArrayLike
+) -> np.ndarray:
+    """The gradient with respect to ``targets`` (..., n, 3) of a loss of
+    ``kabsch(nodes, targets)`` through the alignment alone (the centroid it moves onto and
+    the rotation); ``grad`` as in :func:`kabsch_vjp`."""
+    _, dl_dh, xc, _ = _kabsch_pullback(nodes, targets, grad)
+    g = np.asarray(grad, float)
+    shift = np.broadcast_to(g.mean(axis=-2, keepdims=True), g.shape)  # d(mean t)/dt_i = I / n
+    return shift + np.einsum("...ji,...nj->...ni", dl_dh, xc)  # H = sum_i xc_i tc_i^T
+
+
+def _kabsch_pullback(nodes, targets, grad) -> tuple[np.ndarray, ...]:
+    """(direct, dL/dH, xc, tc) of :func:`kabsch_vjp`: the gradient on the centred nodes at a
+    fixed rotation, the gradient on the covariance ``H = sum_i xc_i tc_i^T`` (..., 3, 3), and
+    the centred nodes and targets."""
     x = np.asarray(nodes, float)
     t = np.broadcast_to(np.asarray(targets, float), x.shape)
     g = np.asarray(grad, float)
@@ -120,7 +155,7 @@ def kabsch_vjp(nodes: npt.ArrayLike, targets: npt.ArrayLike, grad: npt.ArrayLike
     zx[..., 0, 1], zx[..., 0, 2], zx[..., 1, 2] = -z[..., 2], z[..., 1], -z[..., 0]
     zx[..., 1, 0], zx[..., 2, 0], zx[..., 2, 1] = z[..., 2], -z[..., 1], z[..., 0]
     dl_dh = -np.einsum("...ij,...kj->...ik", zx, r)  # -[z]_x R^T
-    return direct + np.einsum("...ij,...nj->...ni", dl_dh, tc)
+    return direct, dl_dh, xc, tc
 
 
 @dataclass(frozen=True)
@@ -134,6 +169,10 @@ class Whole:
     def gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """d(step error)/d(nodes), (..., n_nodes, 3) per m."""
         return relative_error_gradient(nodes, targets)
+
+    def target_gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """d(step error)/d(targets), (..., n_nodes, 3) per m."""
+        return relative_error_target_gradient(nodes, targets)
 
     def reach(self, length: float) -> float:
         """m, the distance bound of :func:`nonconverged_error` for a structure of ``length``."""
@@ -153,6 +192,14 @@ class Aligned:
         """d(step error)/d(nodes), (..., n_nodes, 3) per m, through the alignment."""
         t = np.broadcast_to(np.asarray(targets, float), nodes.shape)
         return kabsch_vjp(nodes, t, relative_error_gradient(kabsch(nodes, t), t))
+
+    def target_gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """d(step error)/d(targets), (..., n_nodes, 3) per m: directly and through the
+        alignment."""
+        t = np.broadcast_to(np.asarray(targets, float), nodes.shape)
+        aligned = kabsch(nodes, t)
+        pull = kabsch_target_vjp(nodes, t, relative_error_gradient(aligned, t))
+        return relative_error_target_gradient(aligned, t) + pull
 
     def reach(self, length: float) -> float:
         # A node lies within ``length`` (the total rod length) of any other, and the aligned
@@ -193,14 +240,25 @@ class Arms:
         """d(step error)/d(nodes), (..., n_nodes, 3) per m: the mean over arms, each through
         its frame (nodes of no arm get 0)."""
         x, t = self.parts(nodes, targets)
-        g_frame = relative_error_gradient(x, t) / self.nodes.shape[0]  # (..., k, n + 1, 3)
+        return self._pull_back(relative_error_gradient(x, t), nodes.shape)
+
+    def target_gradient(self, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """d(step error)/d(targets), (..., n_nodes, 3) per m, as :meth:`gradient`."""
+        x, t = self.parts(nodes, targets)
+        shape = np.broadcast_shapes(nodes.shape, np.shape(targets))
+        return self._pull_back(relative_error_target_gradient(x, t), shape)
+
+    def _pull_back(self, g_frame: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        """The world-axes gradient (``shape``: (..., n_nodes, 3)) of the mean over arms of a
+        per-arm error, from its gradient in the arm frames (..., k, n + 1, 3)."""
+        g_frame = g_frame / self.nodes.shape[0]
         g_arm = np.einsum("kij,...knj->...kni", self.rotations, g_frame)  # Q g, world axes
         g_arm[..., :, 0, :] -= g_arm.sum(axis=-2)  # the root moves the whole arm
-        lead = nodes.shape[:-2]
-        out = np.zeros((int(np.prod(lead)), nodes.shape[-2], 3))
+        lead = shape[:-2]
+        out = np.zeros((int(np.prod(lead)), shape[-2], 3))
         per_node = np.moveaxis(g_arm.reshape(out.shape[0], -1, 3), 1, 0)  # (k (n + 1), L, 3)
         np.add.at(np.moveaxis(out, 1, 0), self.nodes.ravel(), per_node)  # a view of out
-        return out.reshape(nodes.shape)
+        return out.reshape(shape)
 
     def reach(self, length: float) -> float:
         return self.length
@@ -209,6 +267,17 @@ class Arms:
 #: The default comparison: every node as solved.
 WHOLE = Whole()
 Comparison = Whole | Aligned | Arms
+
+
+def step_errors(
+    nodes: np.ndarray, targets: npt.ArrayLike, comparison: Comparison = WHOLE
+) -> np.ndarray:
+    """(..., n_steps) each step's error: the mean over the comparison's parts of Eq. 14.
+
+    ``nodes``: (..., n_steps, n_nodes, 3) m; ``targets``: the same shape or broadcastable to it
+    (e.g. (n_steps, n_nodes, 3)). Rows holding NaN give NaN.
+    """
+    return relative_error(*comparison.parts(nodes, np.asarray(targets, float))).mean(axis=-1)
 
 
 class Score(NamedTuple):
@@ -238,7 +307,7 @@ def score(
     ok = np.asarray(converged, bool) & np.isfinite(nodes).all(axis=(-2, -1))
     with np.errstate(over="ignore", invalid="ignore"):
         x, t = comparison.parts(np.where(ok[..., None, None], nodes, 0.0), np.asarray(targets))
-        raw = relative_error(x, t).mean(axis=-1)
+        raw = relative_error(x, t).mean(axis=-1)  # step_errors, keeping the parts for the bound
     ok &= np.isfinite(raw)
     bound = nonconverged_error(t, comparison.reach(length)).mean(axis=-1)
     bound = np.broadcast_to(bound, ok.shape)

@@ -64,3 +64,20 @@ def write_shapes_png(path: str | Path, task: Task, info: dict[str, Any]) -> Path
     with atomic.replacing(path) as tmp:
         imsave(tmp, render_frame(task, task.targets, info))
     return Path(path)
+
+
+def write_training_png(path: str | Path, curve: list[dict], title: str) -> Path:
+    """PNG of an amortised designer's training curve: the median error (%) of the training
+    batches and of the validation targets against forward solves (:mod:`hmenv.amortized`)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.5, 3.4), dpi=100, layout="constrained")
+    ax = fig.subplots()
+    solves = [p["solves"] for p in curve]
+    for key, label in (("train_median", "training batch"), ("validation_median", "validation")):
+        ax.plot(solves, [100 * p[key] for p in curve], label=label)
+    ax.set(xlabel="forward solves", ylabel="median error (%)", yscale="log")
+    ax.set_title(f"{title}: designer trained through the solver", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return atomic.savefig(fig, path)

@@ -136,6 +136,7 @@ COSTS = {
     "race_solves": 1_000_000,  # the budgets of the runs a report races, summed
     "planted_solves": 800,  # a planted task's rejection: 200 draws x 4 field steps
     "target_solves": 2_000_000,  # planted targets drawn for a family: draws x field steps
+    "train_solves": 5_000_000,  # forward solves of an amortised designer's training run
     "search_bytes": 2**31,  # an agent's largest size (population, ...) x dimension x 8 bytes
 }
 

@@ -18,16 +18,18 @@ gradient is undefined: it is NaN, with the reason in :attr:`DesignGradient.reaso
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from numba import get_num_threads
 
-from ..design import Design
+from ..design import Design, DesignBatch
 from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
 from .kernels import HESSIAN, Rod, assemble, design_sensitivities, element_workspace
 from .prepare import design_properties, is_planar, prepared_model
-from .result import SimulationResult
+from .result import BatchResult, SimulationResult
+from .workqueue import thread_pool
 
 if TYPE_CHECKING:
     from ..structure import Structure
@@ -84,6 +86,79 @@ def adjoint(
     if failed.size:
         k = int(failed[0])
         raise ValueError(f"result: field step {k} did not converge ({result.reason[k]})")
+    state = _State(result.nodes, result.rotations, result.jumped, result.left_plane)
+    return _gradient(structure, design, state, dloss)
+
+
+def adjoint_batch(
+    structure: Structure, designs: DesignBatch, result: BatchResult, dloss_dnodes: np.ndarray
+) -> list[DesignGradient]:
+    """:func:`adjoint` of every design of a batch solve, on all cores.
+
+    Args:
+        structure: the :class:`hmenv.Structure` the batch was solved on.
+        designs: the :class:`~hmenv.design.DesignBatch` of D designs it was solved for.
+        result: its static :class:`BatchResult`.
+        dloss_dnodes: (D, n_steps, n_nodes, 3) dL/dx per m, one row per design.
+
+    A design whose row of ``dloss_dnodes`` is zero gets a zero gradient without a solve; one
+    with a step that did not converge gets NaN, with the reason per step.
+    """
+    if not isinstance(result, BatchResult):
+        raise ValueError(f"result: expected a BatchResult, got {type(result).__name__}")
+    n = len(designs)
+    shape = (n, designs.n_steps, structure.n_nodes, 3)
+    if result.nodes.shape != shape:
+        raise ValueError(f"result: holds nodes {result.nodes.shape}, the designs need {shape}")
+    dloss = finite_array("dloss_dnodes", dloss_dnodes, shape)
+    if result.solver != "static":
+        raise ValueError("result: the adjoint needs the static solver's exact equilibria")
+    batch_designs = [designs[i] for i in range(n)]
+    batch_designs[0].check_fits(structure)
+
+    def row(i: int) -> DesignGradient:
+        design = batch_designs[i]
+        if not result.converged[i].all():
+            return _undefined(structure, design, result.converged[i])
+        if not dloss[i].any():
+            return _undefined(structure, design, result.converged[i], fill=0.0)
+        state = _State(result.nodes[i], result.rotations[i], result.jumped[i],
+                       result.left_plane[i])  # fmt: skip
+        return _gradient(structure, design, state, dloss[i])
+
+    n_workers = min(get_num_threads(), n)
+    if n_workers <= 1:
+        return [row(i) for i in range(n)]
+    return list(thread_pool(n_workers).map(row, range(n)))
+
+
+class _State(NamedTuple):
+    """The converged equilibria of one design: what :func:`_gradient` reads of a result."""
+
+    nodes: np.ndarray  # (n_steps, n_nodes, 3) m
+    rotations: np.ndarray  # (n_steps, n_nodes, 3, 3)
+    jumped: np.ndarray  # (n_steps,) bool
+    left_plane: np.ndarray  # (n_steps,) bool
+
+
+def _undefined(
+    structure: Structure, design: Design, converged: np.ndarray, fill: float = np.nan
+) -> DesignGradient:
+    """A gradient of ``fill`` everywhere; NaN ones give the steps that did not converge."""
+    reason = tuple("" if ok or fill == 0.0 else "the step did not converge" for ok in converged)
+    return DesignGradient(
+        np.full((structure.n_elements, 3), fill),
+        np.full((design.n_steps, 3), fill),
+        np.full(structure.n_elements, fill),
+        reason,
+    )
+
+
+def _gradient(
+    structure: Structure, design: Design, state: _State, dloss: np.ndarray
+) -> DesignGradient:
+    """The adjoint of one design at its converged ``state`` (checked by the callers)."""
+    n_steps = design.n_steps
     props = design_properties(structure, design, prepared_model(structure, False).properties)
     symmetric = is_planar(structure, [design])
     grad_m = np.zeros((structure.n_elements, 3))
@@ -93,16 +168,16 @@ def adjoint(
     ws = element_workspace()
     for k in range(n_steps):
         reason = ""
-        if result.jumped[k]:
+        if state.jumped[k]:
             reason = "the step jumped: its landing state is not differentiable"
         # In the plane, the in-plane tangent alone is exact where the loss does not pull out of
         # it: the out-of-plane response then contributes nothing (d/dM_y = d/dB_y = 0).
-        planar = symmetric and not result.left_plane[k] and not dloss[k, :, 1].any()
+        planar = symmetric and not state.left_plane[k] and not dloss[k, :, 1].any()
         model = prepared_model(structure, planar).model  # the solver's DOF numbering
         rod = Rod(structure.elements, structure.frames, props, design.magnetization, model.dof,
                   planar, False)  # fmt: skip
-        x = np.ascontiguousarray(result.nodes[k])
-        r = np.ascontiguousarray(result.rotations[k])
+        x = np.ascontiguousarray(state.nodes[k])
+        r = np.ascontiguousarray(state.rotations[k])
         field = np.ascontiguousarray(design.fields[k], float)
         n, bw = model.n, model.bw
         band = np.empty((n, bw + 1))

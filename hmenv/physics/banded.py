@@ -93,7 +93,7 @@ def _factor_row(band, first, i):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cholesky_inplace(band, profile):
     """Overwrite ``band`` with its Cholesky factor L (A = L L^T), diagonal as reciprocals.
 
@@ -212,7 +212,7 @@ def _column_terms2_at(sa, sb, band, xa, xb, i, m):
     return _column_terms2(sa, sb, band, xa, xb, i, m)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cholesky_solve_inplace(band, profile, rhs):
     """Solve L L^T x = rhs in place, with ``band`` holding L from :func:`cholesky_inplace`."""
     n = band.shape[0]

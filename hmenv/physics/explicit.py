@@ -490,9 +490,11 @@ def solve_explicit_batch(
         results = list(pool.map(solve, batch))
     return BatchResult(
         nodes=np.stack([r.nodes for r in results]),
+        rotations=np.stack([r.rotations for r in results]),
         converged=np.stack([r.converged for r in results]),
         stable=np.stack([r.stable for r in results]),
         jumped=np.stack([r.jumped for r in results]),
         iterations=np.stack([r.iterations for r in results]),
         left_plane=np.stack([r.left_plane for r in results]),
+        solver="explicit",
     )

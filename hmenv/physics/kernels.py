@@ -638,7 +638,7 @@ def element_workspace():
     )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def assemble(x, r, rod, field, mode, grad, band, ws):
     """Total energy (J); fills the free-DOF gradient ``grad`` (n,) and banded Hessian ``band``.
 
@@ -1159,7 +1159,7 @@ def _dot_at(lam, eq, ge):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def design_sensitivities(x, r, rod, field, lam, out_mag, out_field, out_stiffness, ws):
     """Add lam . dg/dp at one state for every design input p (the adjoint's contractions).
 

@@ -85,16 +85,20 @@ class BatchResult:
 
     Attributes:
         nodes: (D, n_steps, n_nodes, 3) m.
+        rotations: (D, n_steps, n_nodes, 3, 3), node frames (what the adjoint needs).
         converged, stable, jumped, left_plane: (D, n_steps) bool, as in SimulationResult.
         iterations: (D, n_steps) int.
+        solver: "static" or "explicit".
     """
 
     nodes: np.ndarray
+    rotations: np.ndarray
     converged: np.ndarray
     stable: np.ndarray
     jumped: np.ndarray
     iterations: np.ndarray
     left_plane: np.ndarray
+    solver: str
 
     def __len__(self) -> int:
         return self.nodes.shape[0]

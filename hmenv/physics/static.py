@@ -8,7 +8,6 @@ kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -23,6 +22,7 @@ from . import newton
 from .kernels import HESSIAN, Rod, assemble, element_workspace
 from .prepare import DofMap, design_properties, is_planar, prepared_model, structure_is_planar
 from .result import BatchResult, Path, SimulationResult
+from .workqueue import thread_pool
 
 if TYPE_CHECKING:
     from ..design import Design
@@ -386,11 +386,13 @@ def solve_static_batch(
         one = solve_static(structure, batch[0], False, options=options, symmetry=symmetry)
         return BatchResult(
             nodes=one.nodes[None],
+            rotations=one.rotations[None],
             converged=one.converged[None],
             stable=one.stable[None],
             jumped=one.jumped[None],
             iterations=one.iterations[None],
             left_plane=one.left_plane[None],
+            solver="static",
         )
     opts = _options(options)
     planar, certify = _plan(structure, [batch], symmetry)
@@ -411,11 +413,13 @@ def solve_static_batch(
     converged = out.status == newton.OK
     return BatchResult(
         nodes=out.x,
+        rotations=out.r,
         converged=converged,
         stable=out.stable & converged,
         jumped=out.jumped,
         iterations=out.iterations,
         left_plane=left_plane(structure, out.x, out.r, [batch]),
+        solver="static",
     )
 
 
@@ -442,15 +446,10 @@ def _solve_round(inputs: tuple, out: newton.Outputs, path: newton.PathBuffer, in
     if n_workers <= 1:
         newton.solve_queue(*args)
         return
-    workers = [_pool(n_workers).submit(newton.solve_queue, *args) for _ in range(n_workers)]
+    pool = thread_pool(n_workers)
+    workers = [pool.submit(newton.solve_queue, *args) for _ in range(n_workers)]
     for worker in workers:
         worker.result()
-
-
-@lru_cache(maxsize=4)
-def _pool(n_workers: int) -> ThreadPoolExecutor:
-    """The batch solve's threads, started once per process and size."""
-    return ThreadPoolExecutor(max_workers=n_workers, thread_name_prefix="hmenv-solve")
 
 
 def tangent_stiffness(

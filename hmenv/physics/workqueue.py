@@ -9,10 +9,19 @@ instead. (The threads are Python's, each running a compiled worker without the G
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
+
 import numpy as np
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
+
+
+@lru_cache(maxsize=4)
+def thread_pool(n_workers: int) -> ThreadPoolExecutor:
+    """The threads of the batch solve and the batch adjoint, started once per process and size."""
+    return ThreadPoolExecutor(max_workers=n_workers, thread_name_prefix="hmenv-solve")
 
 
 def next_index(counter: np.ndarray) -> int:
