@@ -74,6 +74,7 @@ nav:
       - The env with stable-baselines3: tutorials/stable-baselines3.md
       - A robot: tutorials/robot.md
       - Your own problem: tutorials/own-problem.md
+      - Design in one pass: tutorials/one-pass.md
   - How-to guides:
       - Fabricate a design: how-to/fabrication.md
       - Benchmark agents: how-to/benchmarking.md
@@ -117,6 +118,9 @@ nav:
           - hmenv.benchmark: api/hmenv.benchmark.md
           - hmenv.suites: api/hmenv.suites.md
           - hmenv.planted: api/hmenv.planted.md
+      - Differentiable design:
+          - hmenv.torch: api/hmenv.torch.md
+          - hmenv.amortized: api/hmenv.amortized.md
       - Files, figures and data:
           - hmenv.designio: api/hmenv.designio.md
           - hmenv.atomic: api/hmenv.atomic.md

@@ -18,6 +18,7 @@ from .envs import register_envs
 
 if TYPE_CHECKING:
     from . import agents as agents
+    from . import amortized as amortized
     from . import benchmark as benchmark
     from . import callbacks as callbacks
     from . import designio as designio
@@ -38,6 +39,7 @@ if TYPE_CHECKING:
     from . import targets as targets
     from . import taskfile as taskfile
     from . import tasks as tasks
+    from . import torch as torch
     from . import validation as validation
     from .design import Design
     from .objective import relative_error, total_error
@@ -85,6 +87,7 @@ _LAZY_NAMES = {
 _LAZY_SUBMODULES = frozenset(
     {
         "agents",
+        "amortized",
         "benchmark",
         "callbacks",
         "designio",
@@ -105,6 +108,7 @@ _LAZY_SUBMODULES = frozenset(
         "taskfile",
         "targets",
         "tasks",
+        "torch",
         "validation",
     }
 )

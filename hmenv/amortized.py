@@ -53,6 +53,7 @@ log = logging.getLogger(__name__)
 #: it, so a held-out target is never a training one.
 HELD_OUT_SEED = 2_147_483_647
 FAMILY_NAMES = ("planted", *FAMILIES)
+LOSSES = ("log", "mean")
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,12 @@ class TrainSettings:
         seed: the seed of the targets' generator and of the network's initial weights
             (not :data:`HELD_OUT_SEED`).
         checkpoint_every: training steps between checkpoints.
+        warmup_epochs: planted family only: epochs of regression onto the pool's own designs
+            before the solver's error takes over (no solves; 0: none). It starts the network
+            in the basin of a design that fits each target exactly.
+        loss: what each step descends on: ``"log"``, the mean over the batch of the log of
+            each target's error (every target's relative improvement counts alike, so the
+            median falls), or ``"mean"``, the mean error.
     """
 
     family: str = "planted"
@@ -84,13 +91,18 @@ class TrainSettings:
     learning_rate: float = 2e-3
     seed: int = 0
     checkpoint_every: int = 50
+    loss: str = "log"
+    warmup_epochs: int = 30
 
     def __post_init__(self) -> None:
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss: expected one of {LOSSES}, got {self.loss!r}")
         if self.family not in FAMILY_NAMES:
             raise ValueError(f"family: expected one of {FAMILY_NAMES}, got {self.family!r}")
         for name in ("train_solves", "batch", "validation", "validate_every", "checkpoint_every"):
             _check_int(name, getattr(self, name), 1)
         _check_int("seed", self.seed, 0)
+        _check_int("warmup_epochs", self.warmup_epochs, 0)
         if self.seed == HELD_OUT_SEED:
             raise ValueError(f"seed: {HELD_OUT_SEED} is the held-out targets' seed")
         if not (isinstance(self.pool_share, float | int) and 0 < self.pool_share < 1):
@@ -116,7 +128,8 @@ class TrainSettings:
         """Training steps: the solves left after drawing the pool, less the validation."""
         pool_cost = self.pool_size if self.family == "planted" else 0
         per_step = self.batch + self.validation / self.validate_every
-        return max(int((self.train_solves - pool_cost) / per_step), 0)
+        left = self.train_solves - pool_cost - 2 * self.validation  # the first and last checks
+        return max(int(left / per_step), 0)
 
 
 def _check_int(name: str, value: Any, low: int) -> None:
@@ -124,36 +137,68 @@ def _check_int(name: str, value: Any, low: int) -> None:
         raise ValueError(f"{name}: expected an int >= {low}, got {value!r}")
 
 
-class DesignNetwork(torch.nn.Module):
-    """Target (B, n_inputs) -> design vector (B, d) in [-1, 1]: an MLP with SiLU.
+#: :func:`coordinate_kinds`: a coordinate in an interval, an angle, and a magnitude that an
+#: angle of the same segment follows.
+INTERVAL, ANGLE, MAGNITUDE = 0, 1, 2
 
-    A periodic coordinate (an angle: u = -1 and u = 1 are one design) comes from a (cos, sin)
-    pair of outputs through atan2, so that no angle sits at a saturated end; every other
-    coordinate is a tanh.
+
+class DesignNetwork(torch.nn.Module):
+    """Target features (B, n_inputs) -> design vector (B, d) in [-1, 1]: an MLP with SiLU.
+
+    Its last layer gives each coordinate one output, by kind (:func:`coordinate_kinds`). An
+    interval coordinate is its output's tanh. A magnitude and the angle after it come from
+    their two outputs as a vector (a, b) in polar form, the magnitude's u = 2 tanh|(a, b)| - 1
+    and the angle atan2(b, a): a magnetization's Cartesian components, in which the torque
+    that bends the beam is linear. An angle on its own takes a second output as its sine.
+    Angles never sit at a saturated end (u = -1 and u = 1 are one design).
     """
 
-    def __init__(self, n_inputs: int, periodic: np.ndarray, hidden: tuple[int, ...]):
+    def __init__(self, n_inputs: int, kinds: np.ndarray, hidden: tuple[int, ...]):
         super().__init__()
-        self.register_buffer("periodic", torch.as_tensor(np.asarray(periodic, bool)))
-        n_angles = int(self.periodic.sum())
+        kinds = np.asarray(kinds, np.int64)
+        magnitude = np.flatnonzero(kinds == MAGNITUDE)
+        paired = magnitude + 1
+        lone = np.setdiff1d(np.flatnonzero(kinds == ANGLE), paired)
+        for name, index in (("magnitude", magnitude), ("paired", paired), ("lone", lone)):
+            self.register_buffer(name, torch.as_tensor(index))
         widths = (n_inputs, *hidden)
         layers: list[torch.nn.Module] = []
         for a, b in zip(widths[:-1], widths[1:], strict=True):
             layers += [torch.nn.Linear(a, b), torch.nn.SiLU()]
-        layers.append(torch.nn.Linear(widths[-1], len(periodic) + n_angles))
+        layers.append(torch.nn.Linear(widths[-1], len(kinds) + len(lone)))
         self.body = torch.nn.Sequential(*layers)
+        self.dimension = len(kinds)
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
         out = self.body(inputs)
-        d = self.periodic.shape[0]
-        n_angles = int(self.periodic.sum())
-        u = torch.tanh(out[:, :d])
-        if n_angles:  # the k-th angle: cos from its own output, sin from output d + k
-            cos, sin = out[:, :d][:, self.periodic], out[:, d:]
-            theta = torch.remainder(torch.atan2(sin, cos), 2 * math.pi)  # [0, 2π)
-            u = u.clone()
-            u[:, self.periodic] = theta / math.pi - 1.0
+        d = self.dimension
+        u = torch.tanh(out[:, :d]).clone()
+        a, b = out[:, self.magnitude], out[:, self.paired]
+        u[:, self.magnitude] = 2.0 * torch.tanh(torch.sqrt(a * a + b * b + 1e-12)) - 1.0
+        u[:, self.paired] = _angle_coordinate(a, b)
+        u[:, self.lone] = _angle_coordinate(out[:, self.lone], out[:, d:])
         return u
+
+    def outputs_of(self, u: torch.Tensor) -> torch.Tensor:
+        """Last-layer outputs (B, n_outputs) that give the design vectors ``u`` (B, d): the
+        inverse of the head (a magnitude's vector of unit norm at u = 0; u within 1e-3 of an
+        interval's end taken there)."""
+        d = self.dimension
+        u = u.clamp(-1.0 + 1e-3, 1.0 - 1e-3)
+        out = torch.zeros(u.shape[0], d + len(self.lone), dtype=u.dtype)
+        out[:, :d] = torch.atanh(u)
+        theta = torch.pi * (u[:, self.paired] + 1.0)
+        radius = torch.atanh((u[:, self.magnitude] + 1.0) / 2.0)
+        out[:, self.magnitude] = radius * torch.cos(theta)
+        out[:, self.paired] = radius * torch.sin(theta)
+        lone = torch.pi * (u[:, self.lone] + 1.0)
+        out[:, self.lone], out[:, d:] = torch.cos(lone), torch.sin(lone)
+        return out
+
+
+def _angle_coordinate(cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """u = θ / π - 1 of the angle θ = atan2(sin, cos) in [0, 2π) (:mod:`hmenv.spaces`)."""
+    return torch.remainder(torch.atan2(sin, cos), 2 * math.pi) / math.pi - 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -211,11 +256,19 @@ def n_features(target_shape: tuple[int, ...], n_elements: int) -> int:
     return 3 * n_steps * (n_nodes + n_elements)
 
 
-def periodic(task: Task) -> np.ndarray:
-    """(d,) bool: the coordinates that are angles (``theta``, ``azimuth``), where u = -1 and
-    u = 1 decode to the same design."""
-    names = [label.rsplit(".", 1)[-1] for label in task.space.labels]
-    return np.array([name in ("theta", "azimuth") for name in names])
+def coordinate_kinds(task: Task) -> np.ndarray:
+    """(d,) int, each coordinate's kind for :class:`DesignNetwork`: :data:`ANGLE` (labelled
+    ``theta`` or ``azimuth``: u = -1 and u = 1 decode to one design), :data:`MAGNITUDE` (an
+    ``|M|`` or ``|B|`` that an angle of its segment or field step follows) or
+    :data:`INTERVAL`."""
+    parts = [label.rsplit(".", 1) for label in task.space.labels]
+    kinds = np.full(len(parts), INTERVAL)
+    for j, (owner, name) in enumerate(parts):
+        if name in ("theta", "azimuth"):
+            kinds[j] = ANGLE
+            if j and parts[j - 1][0] == owner and parts[j - 1][1] in ("|M|", "|B|"):
+                kinds[j - 1] = MAGNITUDE
+    return kinds
 
 
 def held_out_targets(task: Task, n: int = 200) -> np.ndarray:
@@ -224,14 +277,16 @@ def held_out_targets(task: Task, n: int = 200) -> np.ndarray:
     return planted_targets(task, n, HELD_OUT_SEED).targets
 
 
-def draw_pool(task: Task, settings: TrainSettings) -> np.ndarray:
-    """The training targets (pool_size, n_steps, n_nodes, 3) m of ``settings``' family."""
+def draw_pool(task: Task, settings: TrainSettings) -> dict[str, np.ndarray]:
+    """The training targets of ``settings``' family: ``targets`` (pool_size, n_steps, n_nodes,
+    3) m, and for the planted family ``designs`` (pool_size, d), the design of each."""
     n, seed = settings.pool_size, settings.seed
     if settings.family == "planted":
-        return planted_targets(task, n, seed, force=True).targets
+        planted = planted_targets(task, n, seed, force=True)
+        return {"targets": planted.targets, "designs": planted.x}
     rng = np.random.default_rng(seed)
     args = (task.n_steps, task.length, task.structure.n_elements, (settings.family,))
-    return np.stack([sample_targets(rng, *args)[0] for _ in range(n)])
+    return {"targets": np.stack([sample_targets(rng, *args)[0] for _ in range(n)])}
 
 
 @dataclass
@@ -242,6 +297,7 @@ class _Run:
     optimizer: torch.optim.Optimizer
     schedule: torch.optim.lr_scheduler.LRScheduler
     rng: np.random.Generator
+    log_loss: bool = True
     step: int = 0
     solves: int = 0
     curve: list[dict] = dataclasses.field(default_factory=list)
@@ -294,13 +350,32 @@ def _descend(run: _Run, task: Task, targets: np.ndarray) -> float:
     ok = torch.isfinite(err)
     run.optimizer.zero_grad()
     if ok.any():
-        (grad_u,) = torch.autograd.grad(err[ok].mean(), u, retain_graph=True)
+        loss = err[ok].clamp_min(1e-6).log().mean() if run.log_loss else err[ok].mean()
+        (grad_u,) = torch.autograd.grad(loss, u, retain_graph=True)
         grad_u = torch.where(torch.isfinite(grad_u), grad_u, torch.zeros_like(grad_u))
         u.backward(grad_u)
         torch.nn.utils.clip_grad_norm_(run.network.parameters(), 1.0)
         run.optimizer.step()
     run.schedule.step()
     return float(torch.nanmedian(err.detach())) if ok.any() else math.nan
+
+
+def _regress(
+    run: _Run, task: Task, targets: np.ndarray, designs: np.ndarray, settings: TrainSettings
+) -> None:
+    """The warm-up: ``warmup_epochs`` of mean-squared regression of the network's last-layer
+    outputs onto those of the designs (:meth:`DesignNetwork.outputs_of`), in batches of 256,
+    with an optimizer of its own; no solve."""
+    network = run.network
+    inputs = features(targets, task.length, task.structure.elements)
+    wanted = network.outputs_of(torch.from_numpy(designs).float())
+    optimizer = torch.optim.Adam(network.parameters(), lr=settings.learning_rate)
+    for _ in range(settings.warmup_epochs):
+        for batch in np.array_split(run.rng.permutation(len(targets)), max(len(targets) // 256, 1)):
+            optimizer.zero_grad()
+            loss = torch.mean((network.body(inputs[batch]) - wanted[batch]) ** 2)
+            loss.backward()
+            optimizer.step()
 
 
 def train(
@@ -339,47 +414,59 @@ def _train_locked(task, out: Path, settings: TrainSettings, progress) -> Amortiz
     pool_path = out / "pool.npz"
     if pool_path.exists():
         with np.load(pool_path) as f:
-            pool = f["targets"]
+            drawn = dict(f)
     else:
-        pool = draw_pool(task, settings)
+        drawn = draw_pool(task, settings)
         with atomic.replacing(pool_path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, targets=pool)
+            np.savez(f, **drawn)
+    pool = drawn["targets"]
     validation, training = pool[: settings.validation], pool[settings.validation :]
     torch.manual_seed(settings.seed)
     n_in = n_features(task.targets.shape, task.structure.n_elements)
-    network = DesignNetwork(n_in, periodic(task), settings.hidden)
+    network = DesignNetwork(n_in, coordinate_kinds(task), settings.hidden)
     optimizer = torch.optim.Adam(network.parameters(), lr=settings.learning_rate)
     total = max(settings.steps, 1)
     schedule = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda k: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(k, total) / total))
     )
-    run = _Run(network, optimizer, schedule, np.random.default_rng(settings.seed + 1))
+    rng = np.random.default_rng(settings.seed + 1)
+    run = _Run(network, optimizer, schedule, rng, settings.loss == "log")
     run.solves = len(pool) if settings.family == "planted" else 0
     checkpoint = out / "checkpoint.pt"
+    if "designs" in drawn and not checkpoint.exists():
+        _regress(run, task, training, drawn["designs"][settings.validation :], settings)
     if checkpoint.exists():
         run.restore(torch.load(checkpoint, weights_only=False))
         log.info("resumed at step %d of %d", run.step, settings.steps)
     start = time.perf_counter() - (run.curve[-1]["seconds"] if run.curve else 0.0)
+
+    def check(train_median: float | None) -> None:
+        """Validate the network (its median error on the validation targets): a point of
+        the curve."""
+        with torch.no_grad():
+            errors = _proposal_errors(task, network, validation)[1].numpy()
+        run.solves += len(validation)
+        point = {
+            "step": run.step,
+            "solves": run.solves,
+            "train_median": train_median,
+            "validation_median": float(np.nanmedian(errors)),
+            "seconds": time.perf_counter() - start,
+        }
+        run.curve.append(point)
+        if progress is not None:
+            progress(point)
+
     try:
+        if not run.curve:
+            check(None)  # where the training starts (after the warm-up)
         while run.step < settings.steps:
             pick = run.rng.choice(len(training), min(settings.batch, len(training)), replace=False)
             train_median = _descend(run, task, training[pick])
             run.step += 1
             run.solves += len(pick)
             if run.step % settings.validate_every == 0 or run.step == settings.steps:
-                with torch.no_grad():
-                    check = _proposal_errors(task, network, validation)[1].numpy()
-                run.solves += len(validation)
-                point = {
-                    "step": run.step,
-                    "solves": run.solves,
-                    "train_median": train_median,
-                    "validation_median": float(np.nanmedian(check)),
-                    "seconds": time.perf_counter() - start,
-                }
-                run.curve.append(point)
-                if progress is not None:
-                    progress(point)
+                check(train_median)
             if run.step % settings.checkpoint_every == 0:
                 _save_torch(run.state(), checkpoint)
     except BaseException:
@@ -398,7 +485,7 @@ def _finish(task: Task, out: Path, settings: TrainSettings, run: _Run) -> Amorti
         "task": task.name,
         "dimension": task.dimension,
         "labels": list(task.space.labels),
-        "periodic": periodic(task).tolist(),
+        "kinds": coordinate_kinds(task).tolist(),
         "target_shape": list(task.targets.shape),
         "length": task.length,
         "elements": task.structure.elements.tolist(),
@@ -428,7 +515,7 @@ def load(path: str | Path) -> AmortizedDesigner:
     shape = meta["target_shape"]
     hidden = tuple(settings["hidden"])
     n_in = n_features(tuple(shape), len(meta["elements"]))
-    network = DesignNetwork(n_in, np.asarray(meta["periodic"]), hidden)
+    network = DesignNetwork(n_in, np.asarray(meta["kinds"]), hidden)
     network.load_state_dict(torch.load(path / "designer.pt", weights_only=True))
     network.eval()
     return AmortizedDesigner(network, meta)

@@ -462,9 +462,11 @@ def _amortize(args) -> int:
     print(f"training {settings.steps} steps of {settings.batch} targets into {out}", flush=True)
 
     def progress(point):
+        batch = point["train_median"]
+        trained = "" if batch is None else f"training batch {100 * batch:.3g} %, "
         print(
-            f"  {point['solves']:>8,} solves: median error {100 * point['train_median']:.3g} % "
-            f"(validation {100 * point['validation_median']:.3g} %), {point['seconds']:.0f} s",
+            f"  {point['solves']:>8,} solves: median error {trained}validation "
+            f"{100 * point['validation_median']:.3g} %, {point['seconds']:.0f} s",
             flush=True,
         )
 

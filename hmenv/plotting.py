@@ -68,14 +68,15 @@ def write_shapes_png(path: str | Path, task: Task, info: dict[str, Any]) -> Path
 
 def write_training_png(path: str | Path, curve: list[dict], title: str) -> Path:
     """PNG of an amortised designer's training curve: the median error (%) of the training
-    batches and of the validation targets against forward solves (:mod:`hmenv.amortized`)."""
+    batches and of the validation targets against forward solves (:mod:`hmenv.amortized`);
+    a point's None is left out."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(5.5, 3.4), dpi=100, layout="constrained")
     ax = fig.subplots()
-    solves = [p["solves"] for p in curve]
     for key, label in (("train_median", "training batch"), ("validation_median", "validation")):
-        ax.plot(solves, [100 * p[key] for p in curve], label=label)
+        points = [(p["solves"], 100 * p[key]) for p in curve if p[key] is not None]
+        ax.plot(*zip(*points, strict=True), label=label)
     ax.set(xlabel="forward solves", ylabel="median error (%)", yscale="log")
     ax.set_title(f"{title}: designer trained through the solver", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)

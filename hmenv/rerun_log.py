@@ -415,16 +415,17 @@ def _send_search(
 def write_training_rrd(path: str | os.PathLike[str], curve: Sequence[dict]) -> Path:
     """A recording of an amortised designer's training curve (:mod:`hmenv.amortized`): the
     median error of the training batches and of the validation targets, on the timelines
-    ``step`` and ``evaluations`` (forward solves)."""
+    ``step`` and ``evaluations`` (forward solves); a point's None is left out."""
     rec = open_recording(path, blueprint=rrb.Blueprint(rrb.TimeSeriesView(origin="training")))
     try:
-        index = [
-            rr.TimeColumn("step", sequence=[p["step"] for p in curve]),
-            rr.TimeColumn("evaluations", sequence=[p["solves"] for p in curve]),
-        ]
         for key in ("train_median", "validation_median"):
+            points = [p for p in curve if p[key] is not None]
+            index = [
+                rr.TimeColumn("step", sequence=[p["step"] for p in points]),
+                rr.TimeColumn("evaluations", sequence=[p["solves"] for p in points]),
+            ]
             rec.log(f"training/{key}", rr.SeriesLines(names=key.replace("_", " ")), static=True)
-            scalars = [p[key] for p in curve]
+            scalars = [p[key] for p in points]
             rec.send_columns(f"training/{key}", index, rr.Scalars.columns(scalars=scalars))
     except BaseException:
         close_recording(rec, keep=False)
