@@ -17,6 +17,12 @@ is the field's annotation and its finite range a :class:`Bounds`. Making an agen
 all (:func:`check_settings`: a ValueError naming the setting); :meth:`Agent.check_run` adds
 what depends on the run (sizes bounded by the budget, shapes by the dimension) and runs before
 any solve.
+
+Every agent takes a warm start, ``x0``: a design vector (d,) in [-1, 1] (the one setting
+declared here, on :class:`Agent`; checked for length d by :meth:`Agent.check_run`). The run
+evaluates it first, as one solve of its budget, so its best error is never worse than x0's;
+each agent's docstring says how x0 then seeds its search (the ask/tell agents through
+:meth:`Agent.warm_first`).
 """
 
 from __future__ import annotations
@@ -245,16 +251,49 @@ class RunTrace:
         )  # fmt: skip
 
 
+# --- hyperparameters ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The declared range of one hyperparameter (see :func:`setting`).
+
+    A number, and each item of a tuple, lies in [low, high] ((low, high] if ``open_low``);
+    ``per_budget``: a size also at most the run's budget (:meth:`Agent.check_run`);
+    ``choices``: the allowed strings; ``length``: (least, most) items of a ``tuple[X, ...]``.
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    open_low: bool = False
+    per_budget: bool = False
+    choices: tuple[str, ...] = ()
+    length: tuple[int, int] = (1, 64)
+
+
+def setting(default: Any, **bounds: Any) -> Any:
+    """A hyperparameter: a dataclass field of ``default`` declaring its :class:`Bounds`
+    (keywords); its type is the field's annotation."""
+    return dataclasses.field(default=default, metadata={"bounds": Bounds(**bounds)})
+
+
+@dataclass(frozen=True, kw_only=True)
 class Agent(Generic[TaskT]):
-    """Base class: subclasses are frozen keyword-only dataclasses of hyperparameters.
+    """Base class: a frozen keyword-only dataclass of hyperparameters, as its subclasses are.
 
     ``Agent[T]`` runs on tasks of type T: the ask/tell agents on any :class:`AgentTask`, the
     gradient agents on a :class:`GradientTask`, the RL agents on a :class:`hmenv.tasks.Task`.
+
+    Args:
+        x0: warm start, a design vector (d,) in [-1, 1], evaluated first (one solve of the
+            budget) and then seeding the search as the agent's docstring says; None: a cold
+            start.
     """
 
     name: ClassVar[str]
     #: Whether it calls ``task.value_and_grad`` (so a run needs the adjoint's kernels).
     uses_gradient: ClassVar[bool] = False
+    x0: tuple[float, ...] | None = setting(None, low=-1.0, high=1.0, length=(1, 10**5))
 
     def __post_init__(self) -> None:
         check_settings(self)
@@ -263,10 +302,13 @@ class Agent(Generic[TaskT]):
         """ValueError naming the setting unless the settings fit a run of ``budget`` solves
         on d = ``dimension`` coordinates: a size declared ``per_budget`` is at most the
         budget (or its default, if larger), and its size x d x 8 bytes at most
-        ``COSTS["search_bytes"]`` (2 GiB) unless ``force``. Runs before any solve."""
+        ``COSTS["search_bytes"]`` (2 GiB) unless ``force``; ``x0`` has d coordinates. Runs
+        before any solve."""
         check_int("budget", budget, 1)
         check_int("dimension", dimension, 1)
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]  # subclasses are dataclasses
+        if self.x0 is not None and len(self.x0) != dimension:
+            raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
+        for f in dataclasses.fields(self):
             bounds, value = f.metadata.get("bounds"), getattr(self, f.name)
             if bounds is not None and bounds.per_budget and value is not None:
                 default = f.default if isinstance(f.default, int) else 0
@@ -284,10 +326,18 @@ class Agent(Generic[TaskT]):
         """A fresh :class:`Search` for d = ``dimension`` coordinates and ``budget`` solves."""
         raise NotImplementedError
 
+    def warm_first(self, X: np.ndarray) -> np.ndarray:
+        """The first candidates X (n, d) of a run, drawn as usual, with row 0 the warm start
+        ``x0`` (X unchanged without one): so the run evaluates x0 first, whatever the budget
+        (a batch past the budget loses its last rows). Replaces the row in place."""
+        if self.x0 is not None:
+            X[0] = self.x0
+        return X
+
     @property
     def settings(self) -> dict:
         """The hyperparameters as a dict (JSON-ready)."""
-        return dataclasses.asdict(self)  # type: ignore[call-overload]  # subclasses are dataclasses
+        return dataclasses.asdict(self)
 
     def run(
         self,
@@ -363,29 +413,6 @@ def check_choice(name: str, value: Any, choices: Sequence[Any]) -> None:
     """ValueError naming ``name`` unless ``value`` is one of ``choices``."""
     if value not in choices:
         raise ValueError(f"{name}: expected one of {choices}, got {value!r}")
-
-
-@dataclass(frozen=True)
-class Bounds:
-    """The declared range of one hyperparameter (see :func:`setting`).
-
-    A number, and each item of a tuple, lies in [low, high] ((low, high] if ``open_low``);
-    ``per_budget``: a size also at most the run's budget (:meth:`Agent.check_run`);
-    ``choices``: the allowed strings; ``length``: (least, most) items of a ``tuple[X, ...]``.
-    """
-
-    low: float = -math.inf
-    high: float = math.inf
-    open_low: bool = False
-    per_budget: bool = False
-    choices: tuple[str, ...] = ()
-    length: tuple[int, int] = (1, 64)
-
-
-def setting(default: Any, **bounds: Any) -> Any:
-    """A hyperparameter: a dataclass field of ``default`` declaring its :class:`Bounds`
-    (keywords); its type is the field's annotation."""
-    return dataclasses.field(default=default, metadata={"bounds": Bounds(**bounds)})
 
 
 def check_settings(agent: Any) -> None:

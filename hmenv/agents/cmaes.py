@@ -84,20 +84,16 @@ class CMAES(Agent[AgentTask]):
         sigma0: initial step size in [-1, 1] units (> 0; default 0.5, a quarter of the range).
         popsize: candidates per generation; None: cma's default 4 + floor(3 ln d).
         restarts: IPOP restarts allowed (>= 0).
-        x0: warm start: the first mean, a design vector (d,) in [-1, 1] (discrete coordinates
-            start in the bin that holds them); None: uniform at random. Restarts are uniform.
+        x0: warm start (:class:`~hmenv.agents.base.Agent`): evaluated alone first (its
+            discrete coordinates at their bins' centres: the same design), not told to cma,
+            whose first mean it is (discrete coordinates start in the bin that holds them);
+            None: uniform at random. Restarts are uniform.
     """
 
     name = "cmaes"
     sigma0: float = setting(0.5, low=1e-12, high=10.0)
     popsize: int | None = setting(None, low=2, high=10**6, per_budget=True)
     restarts: int = setting(9, low=0, high=100)
-    x0: tuple[float, ...] | None = setting(None, low=-1.0, high=1.0, length=(1, 10**5))
-
-    def check_run(self, dimension: int, budget: int, force: bool = False) -> None:
-        super().check_run(dimension, budget, force)
-        if self.x0 is not None and len(self.x0) != dimension:
-            raise ValueError(f"x0: expected {dimension} coordinates, got {len(self.x0)}")
 
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
@@ -117,7 +113,8 @@ class CMAESearch(Search):
 
     def _start(self):
         lower, upper, scales, integer = integer_genotype(self.levels)
-        if self.restart == 0 and self.agent.x0 is not None:
+        warm = self.restart == 0 and self.agent.x0 is not None
+        if warm:
             u, k = np.asarray(self.agent.x0), self.levels  # the bin index of a discrete one
             x0 = np.where(k > 0, np.clip(np.floor((u + 1.0) * k / 2.0), 0, upper), u)
         else:
@@ -135,8 +132,12 @@ class CMAESearch(Search):
             self.es = _cma().CMAEvolutionStrategy(x0, self.agent.sigma0, opts)
         self.popsize = self.es.popsize
         self._asked = None
+        self._warm = x0 if warm else None
 
     def ask(self) -> np.ndarray:
+        if self._warm is not None:  # x0 alone: cma's ask and tell go in pairs
+            X, self._warm = to_unit(self._warm[None], self.levels), None
+            return X
         if self.es.stop():
             if self.restart == self.agent.restarts:
                 return np.empty((0, self.dimension))
@@ -148,7 +149,7 @@ class CMAESearch(Search):
         return to_unit(np.array(self._asked), self.levels)
 
     def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
-        if len(errors) < len(self._asked):
+        if self._asked is None or len(errors) < len(self._asked):  # x0's, or cut by the budget
             return
         with self.random.active():
             self.es.tell(self._asked, errors.tolist())

@@ -87,6 +87,8 @@ class DE(Agent[AgentTask]):
     which also drives scipy. Convergence tolerances are 0 and polishing is off, so the run
     uses its whole budget; the budget cuts the last generation (see :class:`ThreadedSearch`).
 
+    Warm start: ``x0`` is the first vector of the initial population (the others uniform).
+
     Args:
         population: vectors per generation (>= 5).
         strategy: scipy's strategy name (default ``"best1bin"``).
@@ -110,12 +112,21 @@ class DE(Agent[AgentTask]):
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
     ) -> ThreadedSearch:
-        init = uniform(rng, self.population, dimension)
+        init = self.warm_first(uniform(rng, self.population, dimension))
         lo, hi = self.mutation
 
         def minimise(objective):
+            first = True
+
+            def fun(x):  # (d, n), scipy's vectorized layout
+                # scipy's scaling to its unit box and back may move x0 by an ulp: the first
+                # call, of the initial population, evaluates x0 itself
+                nonlocal first
+                X, first = (self.warm_first(x.T.copy()) if first else x.T), False
+                return objective(X)
+
             differential_evolution(
-                lambda x: objective(x.T),
+                fun,
                 bounds=[(-1.0, 1.0)] * dimension,
                 strategy=self.strategy,
                 maxiter=budget,

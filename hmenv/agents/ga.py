@@ -81,6 +81,8 @@ class GA(Agent[AgentTask]):
     its "selection ... directly carries excellent individuals to the next generation" reads
     as elitism, and 5 (5 %) did best of 1, 2, 5, 10 and 20 on table3.
 
+    Warm start: ``x0`` is the first individual of generation 0 (the others uniform).
+
     Args:
         population: individuals per generation (paper: 100).
         pc: crossover probability per pair (paper: 0.8).
@@ -124,7 +126,7 @@ class GASearch(Search):
     def ask(self) -> np.ndarray:
         a = self.agent
         if self.population is None:
-            return uniform(self.rng, a.population, self.dimension)
+            return a.warm_first(uniform(self.rng, a.population, self.dimension))
         weights = fitness(self.errors, a.fitness, a.eps)
         parents = self.population[roulette(weights, a.population - a.elite, self.rng)]
         children = single_point_crossover(parents, a.pc, self.rng)

@@ -105,6 +105,11 @@ class _Oracle(RunTrace):
             raise _Undefined
         return float(errors[0]), grads[0]
 
+    def relaxed_start(self, x: np.ndarray) -> np.ndarray:
+        """A design x (d,) of the task's own space as the start of a relaxed local run (the
+        same design in the relaxation; x itself where the task has no set coordinates)."""
+        return x if self.levels is None else self.levels.to_relaxed(x)
+
     def result(self, *args: Any, **kwargs: Any) -> RunResult:
         if self.best_x is None and self.levels is not None and self.relaxed_x is not None:
             x = self.levels.snap(self.relaxed_x)[None]  # on the solve kept back for it
@@ -261,6 +266,16 @@ def _descend(oracle: _Oracle, x0: np.ndarray, agent: LBFGS | Memetic, relax: boo
     _level_search(oracle, levels, snapped, error, agent)
 
 
+def _warm_start(oracle: _Oracle, agent: LBFGS | Memetic, relax: bool = True) -> None:
+    """Where the ``agent`` has a warm start x0: score it (one solve), then make it the first
+    local run's start (:func:`_descend`, in the relaxation if ``relax``)."""
+    if agent.x0 is None:
+        return
+    x = np.array(agent.x0)
+    oracle.value(oracle.task, x)
+    _descend(oracle, oracle.relaxed_start(x) if relax else x, agent, relax)
+
+
 def start_run(
     agent: Agent[Any],
     task: GradientTask,
@@ -295,6 +310,8 @@ class LBFGS(LocalSettings, Agent[GradientTask]):
     """Multi-start L-BFGS-B on the exact adjoint gradient (``agents.make("lbfgs")``).
 
     Each start is uniform in the (relaxed) box; see the module docstring for set coordinates.
+    Warm start: ``x0`` is scored (one solve), then the first start (in the relaxation, the
+    same design); the later starts are uniform.
 
     Args:
         iterations: L-BFGS-B iterations per local run.
@@ -323,6 +340,7 @@ class LBFGS(LocalSettings, Agent[GradientTask]):
         oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1, force)
         rng = np.random.default_rng(seed)
         try:
+            _warm_start(oracle, self, self.relax)
             while True:
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self, self.relax)
         except _Exhausted:
@@ -338,7 +356,9 @@ class Memetic(LocalSettings, Agent[GradientTask]):
     CMA-ES (:class:`hmenv.agents.CMAES`, default settings) spends ``global_share`` of the budget;
     the ``polished`` best distinct designs it met are then each descended in the relaxed space,
     snapped to the levels and polished (module docstring), best first, while the budget lasts;
-    any budget left goes to multi-start L-BFGS-B.
+    any budget left goes to multi-start L-BFGS-B. Warm start: ``x0`` is scored (one solve) and
+    descended from first, as :class:`LBFGS`'s first start; the global search then has the
+    budget left.
 
     Args:
         global_share: fraction of the budget for the global search, in (0, 0.99].
@@ -363,6 +383,7 @@ class Memetic(LocalSettings, Agent[GradientTask]):
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2)."""
         oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 2, force)
         try:
+            _warm_start(oracle, self)
             memetic_search(oracle, self, seed)
         except _Exhausted:
             pass
@@ -387,7 +408,7 @@ def memetic_search(oracle: _Oracle, agent: Memetic, seed: int) -> None:
     CMAES().run(task, budget=max(1, int(agent.global_share * left)), seed=seed, callback=keep)
     rng = np.random.default_rng(seed)
     for x in _distinct_best(seen, agent.polished):
-        _descend(oracle, x if oracle.levels is None else oracle.levels.to_relaxed(x), agent)
+        _descend(oracle, oracle.relaxed_start(x), agent)
     while True:
         _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), agent)
 

@@ -66,6 +66,7 @@ from .gradient import (
     _Exhausted,
     _level_search,
     _Oracle,
+    _warm_start,
     memetic_search,
     start_run,
 )
@@ -215,7 +216,9 @@ class InverseStatics(Memetic):
     Its memetic part is a :class:`hmenv.agents.Memetic`: the settings ``global_share``,
     ``polished`` (the memetic search where no proposal is trusted or the task has no gap),
     ``iterations``, ``polish_iterations``, ``level_moves`` and ``level_batch`` (every local
-    run) are that agent's, with its defaults and checks.
+    run) are that agent's, with its defaults and checks. Warm start: as the memetic agent's,
+    ``x0`` is scored (one solve) and descended from first; the proposals then have the budget
+    left.
 
     Args (besides :class:`~hmenv.agents.Memetic`'s):
         candidates: designs the gap proposes in a set-valued domain with fixed fields (the
@@ -262,6 +265,7 @@ class InverseStatics(Memetic):
         rng = np.random.default_rng(seed)
         gap = equilibrium_gap(task) if isinstance(task, Task) else None
         try:
+            _warm_start(oracle, self)
             if gap is None or not self._from_proposals(oracle, gap, rng):
                 if gap is not None:
                     self._from_aligned(oracle)

@@ -60,6 +60,8 @@ class PSO(Agent[AgentTask]):
     velocity updates, whose ω follows :func:`inertia`. A particle's best and the global best
     are updated after each evaluation.
 
+    Warm start: ``x0`` is particle 0's first position (its velocity and the others as usual).
+
     Args:
         particles: swarm size (paper: 100).
         c1, c2: individual and social learning factors (paper: 2, 2).
@@ -94,7 +96,7 @@ class PSOSearch(Search):
     def __init__(self, agent: PSO, dimension: int, budget: int, rng: np.random.Generator):
         self.agent, self.rng = agent, rng
         n = agent.particles
-        self.X = uniform(rng, n, dimension)
+        self.X = agent.warm_first(uniform(rng, n, dimension))
         self.V = agent.v_max * uniform(rng, n, dimension)
         self.pbest, self.pbest_error = self.X.copy(), np.full(n, np.inf)
         self.gbest, self.gbest_error = self.X[0].copy(), np.inf

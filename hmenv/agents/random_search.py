@@ -13,6 +13,8 @@ from .base import Agent, AgentTask, Search, setting, uniform
 class RandomSearch(Agent[AgentTask]):
     """Uniform draws from [-1, 1]^d, ``batch`` per generation (one batch evaluation each).
 
+    Warm start: ``x0`` is the first candidate of the first generation (the rest uniform).
+
     Args:
         batch: candidates per generation (>= 1).
     """
@@ -23,17 +25,22 @@ class RandomSearch(Agent[AgentTask]):
     def search(
         self, dimension: int, levels: np.ndarray, budget: int, rng: np.random.Generator
     ) -> RandomSearchState:
-        return RandomSearchState(self.batch, dimension, rng)
+        return RandomSearchState(self, dimension, rng)
 
 
 class RandomSearchState(Search):
-    """No state beyond the Generator."""
+    """No state beyond the Generator (and whether the first generation was asked)."""
 
-    def __init__(self, batch: int, dimension: int, rng: np.random.Generator):
-        self.batch, self.dimension, self.rng = batch, dimension, rng
+    def __init__(self, agent: RandomSearch, dimension: int, rng: np.random.Generator):
+        self.agent, self.dimension, self.rng = agent, dimension, rng
+        self.first = True
 
     def ask(self) -> np.ndarray:
-        return uniform(self.rng, self.batch, self.dimension)
+        X = uniform(self.rng, self.agent.batch, self.dimension)
+        if self.first:
+            self.first = False
+            return self.agent.warm_first(X)
+        return X
 
     def tell(self, X: np.ndarray, errors: np.ndarray) -> None:
         pass

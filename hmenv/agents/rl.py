@@ -171,6 +171,10 @@ class RLRunResult(RunResult):
 class RLAgent(Agent["Task"]):
     """Base of the SB3 agents: a policy trained on ``HardMagBeam-v0``, then asked once.
 
+    Warm start: ``x0`` is evaluated first (one solve) and so bounds the run's best; it does
+    not seed the policy (a map from targets to designs, to which one design is no prior), so
+    training is a cold run's, one solve shorter.
+
     Args:
         n_envs: envs of the vector env (solves per vector step, >= 1).
         net_arch: hidden layer sizes of the policy's (and critics') MLP.
@@ -255,15 +259,27 @@ class RLAgent(Agent["Task"]):
         check_int("steps", steps, 0)
         check_int("seed", seed, 0)
         tracker = _Tracker(task, steps, callback)
+        return self._learn(tracker, seed, random_targets, families, target_pool), tracker
+
+    def _learn(
+        self,
+        tracker: _Tracker,
+        seed: int,
+        random_targets: bool = False,
+        families: Sequence[str] | None = None,
+        target_pool: np.ndarray | None = None,
+    ) -> BaseAlgorithm:
+        """A fresh model trained on ``tracker``'s task and books, with the solves they have
+        left (whole vector steps; arguments as in :meth:`train`)."""
         sb3_seed = _sb3_seed(seed)
         with _global_random_restored():
-            env = self.make_env(task, sb3_seed, random_targets, families, target_pool)
+            env = self.make_env(tracker.task, sb3_seed, random_targets, families, target_pool)
             model = self.algorithm("MlpPolicy", env, seed=sb3_seed, **self.model_kwargs())
-            vector_steps = steps // self.n_envs
+            vector_steps = (tracker.budget - tracker.used) // self.n_envs
             if vector_steps:
                 model.learn(vector_steps * self.n_envs, callback=tracker)
         log.debug("%s seed %d: trained on %d solves", self.name, seed, tracker.used)
-        return model, tracker
+        return model
 
     def run(
         self,
@@ -275,15 +291,21 @@ class RLAgent(Agent["Task"]):
     ) -> RLRunResult:
         """Train on ``task``'s targets with at most ``budget - 1`` solves (default
         ``task.budget``), then score the deterministic policy's design with the last one.
+        A warm start ``x0`` is the first of those solves (so ``budget`` is at least 2).
 
         ``callback(step_index, X, errors, model)`` runs after each vector step and after the
-        policy's solve; returning True stops training (the policy's solve still follows).
+        policy's solve (and with the model None after the warm start's); returning True
+        stops training (the policy's solve still follows).
         """
         budget = task.budget if budget is None else budget
-        check_int("budget", budget, 1)
+        check_int("budget", budget, 1 if self.x0 is None else 2)
         check_int("seed", seed, 0)
         self.check_run(int(task.dimension), budget, force)
-        model, tracker = self.train(task, budget - 1, seed, callback=callback)
+        tracker = _Tracker(task, budget - 1, callback)
+        if self.x0 is not None:
+            x0 = np.array(self.x0)[None]
+            tracker.add(x0, np.asarray(task.evaluate(x0), float), None)
+        model = self._learn(tracker, seed)
         x = propose(model, task, task.targets[None])
         errors = np.asarray(task.evaluate(x), float)
         tracker.add(x, errors, model)

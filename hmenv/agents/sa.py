@@ -44,6 +44,8 @@ class SA(Agent[AgentTask]):
     proposals (49 full chains at the paper's settings). It returns the best state ever
     evaluated, not the last one.
 
+    Warm start: the chain starts at S0 = ``x0``.
+
     Args:
         t0: initial temperature (paper: 200).
         chain_length: proposals per temperature (Markov chain length, paper: 100).
@@ -79,7 +81,7 @@ class SASearch(Search):
 
     def ask(self) -> np.ndarray:
         if self.x is None:
-            return uniform(self.rng, 1, self.dimension)
+            return self.agent.warm_first(uniform(self.rng, 1, self.dimension))
         r = self.rng.uniform(-1.0, 1.0, size=self.dimension)
         return reflect(self.x + r * self.T * self.agent.step_scale)[None]
 
