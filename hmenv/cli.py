@@ -1,7 +1,7 @@
 """The ``hmenv`` command: list tasks, run a design search, replay or re-solve a design file.
 
     hmenv tasks
-    hmenv design TASK --agent NAME --budget N --seed S [--rrd PATH] [--out DIR]
+    hmenv design TASK --agent NAME --budget N --seed S [--init PATH] [--rrd PATH] [--out DIR]
     hmenv replay DESIGN.json [--solver explicit [--time-step DT]] [--rrd PATH]
     hmenv simulate DESIGN.json [--solver explicit [--time-step DT]]
     hmenv export DESIGN.json [--out DIR]
@@ -240,6 +240,10 @@ def _design(args) -> int:
     task = _make_task(args.task, **overrides)  # a bad task file is reported before the imports
     agents = _import("hmenv.agents", "the agents package")
     params = dict(args.param)
+    if args.init is not None:
+        if "x0" in params:
+            raise CommandError("--init, --param x0: give one warm start, not both")
+        params["x0"] = _warm_start(args.init, task).tolist()
     try:  # every setting checked here, for this run, before any solve
         agent = agents.make(
             args.agent, budget=args.budget, dimension=task.dimension, force=args.force, **params
@@ -251,13 +255,14 @@ def _design(args) -> int:
     out = Path(args.out or f"results/{task.name}-{args.agent}-seed{args.seed}")
     rrd = Path(args.rrd) if args.rrd else out / "search.rrd"
     inputs = [args.task] if tasks.is_task_file(args.task) else []
+    inputs += [] if args.init is None else [args.init]
     _check_outputs(
         inputs, [out / "design.json", out / "magnetization.csv", out / "shapes.png", rrd]
     )
     with FolderLock(out):
         rec = rerun_log.open_recording(rrd, spawn=args.spawn, serve=args.serve)
         try:
-            code, wrote = _search_and_save(args, agent, task, overrides, out, rrd, rec)
+            code, wrote = _search_and_save(args, agent, task, params, overrides, out, rrd, rec)
         except BaseException:
             _finish(rec, False, keep=False)
             raise
@@ -265,8 +270,38 @@ def _design(args) -> int:
     return code
 
 
-def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, bool]:
-    """Run the search of ``hmenv design`` and write its files; (exit code, whether it wrote
+def _warm_start(path: str, task: tasks.Task) -> np.ndarray:
+    """The warm start x0 (d,) of ``--init PATH``: the design of a design file, encoded in
+    ``task``'s space, or, from a folder with ``designer.json``, the amortised designer's
+    proposal for ``task``'s targets; CommandError if the file is another task's."""
+    if Path(path).is_dir():
+        if not (Path(path) / "designer.json").is_file():
+            raise CommandError(
+                f"--init {path}: expected a design file or a designer's folder (designer.json)"
+            )
+        amortized = _import("hmenv.amortized", "the amortised designer")
+        try:
+            return np.asarray(amortized.load(path).propose(task.targets[None]), float)[0]
+        except ImportError as exc:  # its network's extra
+            raise CommandError(f"--init {path}: {exc}", EXIT_UNAVAILABLE) from None
+        except (ValueError, OSError) as exc:
+            raise CommandError(f"--init {path}: {exc}") from None
+    mine, design, _ = _load(path, "--init ")
+    if (
+        mine.name != task.name
+        or not np.array_equal(mine.targets, task.targets)
+        or not np.array_equal(mine.space.levels, task.space.levels)
+    ):
+        raise CommandError(
+            f"--init {path}: a design for task {mine.name!r} ({mine.dimension} coordinates), "
+            f"not for this {task.name!r} ({task.dimension})"
+        )
+    return task.space.encode(design)
+
+
+def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tuple[int, bool]:
+    """Run the search of ``hmenv design`` with the agent's hyperparameters ``params`` (as
+    given; x0 the warm start of ``--init``) and write its files; (exit code, whether it wrote
     them). An interruption keeps the best design evaluated so far."""
     from tqdm import tqdm
 
@@ -302,7 +337,8 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
         "step_errors": solved.info["step_errors"],
         "converged": solved.info["converged"],
         "agent": args.agent,
-        "hyperparameters": dict(args.param),
+        "hyperparameters": params,
+        **({} if args.init is None else {"init": args.init}),
         "seed": args.seed,
         "budget": args.budget,
         "n_evaluations": n_evaluations,
@@ -349,11 +385,12 @@ def _finish(rec, serving, keep=True) -> None:
 # --- design files ---------------------------------------------------------------------------
 
 
-def _load(path):
+def _load(path, option: str = ""):
+    """(task, design, meta) of the design file ``path`` (given as ``option``, e.g. "--init ")."""
     try:
         return load_task_design(path)
     except (ValueError, OSError) as exc:
-        raise CommandError(f"{path}: {exc}") from None
+        raise CommandError(f"{option}{path}: {exc}") from None
 
 
 def _solve_file(args, record_path: bool):
@@ -719,6 +756,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="agent hyperparameter (VALUE read as JSON, else as a string); repeatable",
+    )
+    p.add_argument(
+        "--init",
+        metavar="PATH",
+        help="warm start (the agent's x0): a design file of TASK (OUT/design.json), or an "
+        "amortised designer's folder (with designer.json), whose proposal for TASK it takes",
     )
     p.add_argument("--out", help="output directory (default results/TASK-AGENT-seedSEED)")
     p.add_argument("--rrd", help="recording file (default OUT/search.rrd)")
