@@ -48,7 +48,7 @@ def test_the_warm_start_is_evaluated_first_and_bounds_the_best(name, task):
     same = task.space.decode(first[0]), task.space.decode(x0)  # CMA-ES: x0 at its bins' centres
     np.testing.assert_array_equal(same[0].magnetization, same[1].magnetization)
     np.testing.assert_array_equal(same[0].fields, same[1].fields)
-    assert run.settings["x0"] == tuple(x0)
+    assert run.settings["x0"] == tuple(x0) and "x0" not in make(name).settings  # cold: none
 
 
 @pytest.mark.parametrize("name", agents.names())

@@ -146,7 +146,7 @@ class RunResult:
     Attributes:
         name: the agent's registry name.
         seed: the run's seed.
-        settings: the agent's hyperparameters.
+        settings: the agent's hyperparameters (:attr:`Agent.settings`).
         best_error: lowest error found (the task's units; hmenv: a fraction, 0.01 = 1 %).
         best_x: (d,) the design vector in [-1, 1]^d that reached it.
         best_design: ``task.space.decode(best_x)``.
@@ -336,8 +336,9 @@ class Agent(Generic[TaskT]):
 
     @property
     def settings(self) -> dict:
-        """The hyperparameters as a dict (JSON-ready)."""
-        return dataclasses.asdict(self)
+        """The hyperparameters as a dict (JSON-ready); ``x0`` is in it only when set, so a
+        record shows a warm start, and a cold run's has no entry for it."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if k != "x0" or v is not None}
 
     def run(
         self,
