@@ -19,6 +19,9 @@ SMALL = {
     "ppo": {"n_envs": 4, "net_arch": (16,), "n_steps": 2, "batch_size": 8, "n_epochs": 1},
 }
 HAVE_RL = importlib.util.find_spec("stable_baselines3") is not None
+#: Every registered agent; the RL agents with the slow tests (importing stable-baselines3 and
+#: torch and a first policy cost about 8 s of CPU, the other agents' cases 4 s in all).
+NAMES = [pytest.param(n, marks=pytest.mark.slow) if n in SMALL else n for n in agents.names()]
 BUDGET = 20
 
 
@@ -33,7 +36,7 @@ def task(request):
     return hmenv.tasks.make(request.param)
 
 
-@pytest.mark.parametrize("name", agents.names())
+@pytest.mark.parametrize("name", NAMES)
 def test_the_warm_start_is_evaluated_first_and_bounds_the_best(name, task):
     """x0 is the first design evaluated, and the run's best is at most its error."""
     if name in SMALL and task.name != "table1":
@@ -51,7 +54,7 @@ def test_the_warm_start_is_evaluated_first_and_bounds_the_best(name, task):
     assert run.settings["x0"] == tuple(x0) and "x0" not in make(name).settings  # cold: none
 
 
-@pytest.mark.parametrize("name", agents.names())
+@pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize(
     "kind, needle", [("length", "x0: expected"), ("nan", "x0[1]"), ("range", "x0[1]")]
 )
