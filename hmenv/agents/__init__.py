@@ -1,7 +1,9 @@
 """Search agents for hmenv tasks on one ask/tell interface (:mod:`hmenv.agents.base`).
 
 ``agents.make("pso")`` builds an agent with the paper's hyperparameters (Appendix B) unless
-overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult`.
+overridden; ``agent.run(task, budget=5000, seed=0)`` returns a :class:`RunResult`. Every agent
+takes a warm start, ``agents.make(name, x0=x)``: the design vector x is evaluated first and
+seeds the search (:class:`Agent`; each agent's docstring says how).
 
 - ``ga``, ``pso``, ``sa``: the paper's three (:class:`GA`, :class:`PSO`, :class:`SA`).
 - ``cmaes``: CMA-ES from ``cma`` (:class:`CMAES`); ``de``: scipy's differential evolution
