@@ -45,6 +45,8 @@ class Settings:
     train_solves: int = 120_000
     n_targets: int = 200
     polish_agent: str = "lbfgs"
+    #: In the task's own space: the set coordinates (|M| levels) held at the proposal's.
+    polish_settings: dict = field(default_factory=lambda: {"relax": False})
     polish_solves: int = 20
     ppo: bool = True
     out: str = "results/designer"
@@ -53,9 +55,9 @@ class Settings:
 QUICK = Settings(train_solves=6_000, n_targets=10, out="results/designer-quick")
 
 
-def _row_key(task: str, index: int, settings: Settings) -> dict:
+def _row_key(task: str, index: int, settings: Settings, agent: str = "designer") -> dict:
     return {
-        "agent": "designer",
+        "agent": agent,
         "task": task,
         "seed": index,
         "budget": settings.polish_solves,
@@ -78,22 +80,37 @@ def _ppo(task, settings: Settings, pool: np.ndarray, path: Path):
     return model, seconds
 
 
-def _target_row(task, designer, ppo_model, target, index, settings) -> dict:
+def _designer_row(task, designer, target, index, settings) -> dict:
     one = task.with_targets(target)
     proposal = designer.propose(target[None])[0]
     proposal_error = float(one.evaluate(proposal[None])[0])
-    polish = agents.make(settings.polish_agent, x0=tuple(proposal))
+    polish = agents.make(settings.polish_agent, x0=tuple(proposal), **settings.polish_settings)
     polished = polish.run(one, budget=1 + settings.polish_solves, seed=index)
-    row = {
+    return {
         **_row_key(task.name, index, settings),
         "proposal_error": proposal_error,
         "polished_error": float(min(polished.best_error, proposal_error)),
         "polish_solves": int(polished.n_evaluations),
     }
-    if ppo_model is not None:
-        x = propose(ppo_model, task, target[None])
-        row["ppo_error"] = float(one.evaluate(x)[0])
-    return row
+
+
+def _ppo_row(task, model, target, index, settings) -> dict:
+    x = propose(model, task, target[None])
+    error = float(task.with_targets(target).evaluate(x)[0])
+    return {**_row_key(task.name, index, settings, "ppo"), "proposal_error": error}
+
+
+def _rows(store: RunStore, make_row, name: str, n: int, settings: Settings, agent: str) -> list:
+    """The rows of the n held-out targets, each solved once and stored as it finishes."""
+    rows = []
+    for i in range(n):
+        key = record_key(_row_key(name, i, settings, agent))
+        if key not in store.records:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                store.append(make_row(i))
+        rows.append(store.records[key])
+    return rows
 
 
 def run(settings: Settings) -> list[dict]:
@@ -106,30 +123,33 @@ def run(settings: Settings) -> list[dict]:
         folder = out / name / "designer"
         train = amortized.TrainSettings(train_solves=settings.train_solves)
         designer = amortized.train(task, folder, train, progress=lambda p: print(p, flush=True))
-        ppo_model, ppo_seconds = None, None
+        targets = amortized.held_out_targets(task, settings.n_targets)
+        n = len(targets)
+
+        def designer_row(i, task=task, designer=designer, targets=targets):
+            return _designer_row(task, designer, targets[i], i, settings)
+
+        rows = _rows(store, designer_row, name, n, settings, "designer")
+        result = {
+            "task": name,
+            "proposal": float(np.median([r["proposal_error"] for r in rows])),
+            "polished": float(np.median([r["polished_error"] for r in rows])),
+            "designer_seconds": designer.meta["seconds"],
+            "ppo": None,
+            "ppo_seconds": None,
+        }
+        print(result, flush=True)
         if settings.ppo:
             with np.load(folder / "pool.npz") as f:
                 pool = f["targets"]
-            ppo_model, ppo_seconds = _ppo(task, settings, pool, out / name / "ppo.zip")
-        targets = amortized.held_out_targets(task, settings.n_targets)
-        rows = []
-        for i, target in enumerate(targets):
-            key = record_key(_row_key(name, i, settings))
-            if key not in store.records:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    store.append(_target_row(task, designer, ppo_model, target, i, settings))
-            rows.append(store.records[key])
-        summary.append(
-            {
-                "task": name,
-                "proposal": float(np.median([r["proposal_error"] for r in rows])),
-                "polished": float(np.median([r["polished_error"] for r in rows])),
-                "ppo": float(np.median([r["ppo_error"] for r in rows])) if settings.ppo else None,
-                "designer_seconds": designer.meta["seconds"],
-                "ppo_seconds": ppo_seconds,
-            }
-        )
+            model, result["ppo_seconds"] = _ppo(task, settings, pool, out / name / "ppo.zip")
+
+            def ppo_row(i, task=task, model=model, targets=targets):
+                return _ppo_row(task, model, targets[i], i, settings)
+
+            ppo_rows = _rows(store, ppo_row, name, n, settings, "ppo")
+            result["ppo"] = float(np.median([r["proposal_error"] for r in ppo_rows]))
+        summary.append(result)
         print(summary[-1], flush=True)
     _write_summary(out / "summary.md", settings, summary)
     return summary

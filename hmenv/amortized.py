@@ -153,6 +153,10 @@ class DesignNetwork(torch.nn.Module):
     Angles never sit at a saturated end (u = -1 and u = 1 are one design).
     """
 
+    magnitude: torch.Tensor  # (k,) int: the magnitudes that an angle follows
+    paired: torch.Tensor  # (k,) int: their angles
+    lone: torch.Tensor  # (j,) int: the other angles
+
     def __init__(self, n_inputs: int, kinds: np.ndarray, hidden: tuple[int, ...]):
         super().__init__()
         kinds = np.asarray(kinds, np.int64)
@@ -418,7 +422,7 @@ def _train_locked(task, out: Path, settings: TrainSettings, progress) -> Amortiz
     else:
         drawn = draw_pool(task, settings)
         with atomic.replacing(pool_path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, **drawn)
+            np.savez(f, **drawn)  # type: ignore[arg-type]  # numpy's stub: **kwds as allow_pickle
     pool = drawn["targets"]
     validation, training = pool[: settings.validation], pool[settings.validation :]
     torch.manual_seed(settings.seed)

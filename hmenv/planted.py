@@ -236,7 +236,9 @@ def planted_targets(task: Task, n: int, seed: int, *, force: bool = False) -> Pl
         raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
     check_cost("n", n * task.n_steps, "target_solves", "field-step solves", force)
     rng = np.random.default_rng(int(seed))
-    xs, shapes, drawn = [], [], 0
+    xs: list[np.ndarray] = []
+    shapes: list[np.ndarray] = []
+    drawn = 0
     while sum(len(x) for x in xs) < n:
         if drawn >= 4 * n + TARGET_CHUNK:
             raise ValueError(f"task: fewer than one draw in four converges ({drawn} drawn)")

@@ -113,7 +113,8 @@ def test_the_ranges_are_finite_and_documented():
     for key, span in RANGES.items():
         assert np.isfinite([span.low, span.high]).all() and span.low < span.high, key
     assert set(COSTS) == {"explicit_steps", "monte_carlo_solves", "race_solves",
-                          "planted_solves", "search_bytes"}  # fmt: skip
+                          "planted_solves", "target_solves", "train_solves",
+                          "search_bytes"}  # fmt: skip
 
 
 def edit(path, **changes):

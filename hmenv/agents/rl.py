@@ -105,8 +105,10 @@ def _sb3_seed(seed: int | np.integer) -> int:
 
 
 class PooledTargets(gym.Wrapper):
-    """Each reset draws every step's target from ``pool`` (K, N + 1, 3) m, a curve per step,
-    with the env's own generator (the env runs in fixed-target mode)."""
+    """Each reset draws its targets from ``pool`` with the env's own generator (the env runs
+    in fixed-target mode): from (K, N + 1, 3) m curves, one per step; from (K, n_steps,
+    N + 1, 3) m whole targets (the planted family's, :func:`hmenv.planted.planted_targets`),
+    one row."""
 
     def __init__(self, env: gym.Env, pool: np.ndarray):
         super().__init__(env)
@@ -118,6 +120,10 @@ class PooledTargets(gym.Wrapper):
         if seed is not None:
             self.env.reset(seed=seed)
         base: Any = self.env.unwrapped  # a HardMagBeamEnv
+        if self.pool.ndim == 4:
+            return self.env.reset(
+                options={"targets": self.pool[base.np_random.integers(len(self.pool))]}
+            )
         index = base.np_random.integers(len(self.pool), size=base.task.n_steps)
         return self.env.reset(options={"targets": self.pool[index]})
 
@@ -224,9 +230,12 @@ class RLAgent(Agent["Task"]):
         wrapper_kwargs = None
         if target_pool is not None:
             pool = np.asarray(target_pool, float)
-            if random_targets or pool.ndim != 3 or pool.shape[1:] != task.targets.shape[1:]:
+            curves = pool.ndim == 3 and pool.shape[1:] == task.targets.shape[1:]
+            whole = pool.ndim == 4 and pool.shape[1:] == task.targets.shape
+            if random_targets or not (curves or whole):
                 raise ValueError(
-                    f"target_pool: expected (K, {task.targets.shape[1]}, 3) nodes in m, and "
+                    f"target_pool: expected (K, {task.targets.shape[1]}, 3) curves or (K, "
+                    f"{', '.join(map(str, task.targets.shape))}) targets in m, and "
                     f"random_targets=False, got shape {pool.shape}"
                 )
             wrapper_kwargs = {"pool": pool}
@@ -252,7 +261,8 @@ class RLAgent(Agent["Task"]):
         ``random_targets``: goal-conditioned training on new targets at every reset, from
         ``families`` (default: all of :data:`hmenv.targets.FAMILIES`). ``target_pool``: (K,
         N + 1, 3) m curves instead, each step of an episode drawing one at random (from the
-        env's generator). Returns ``(model, tracker)``; the tracker holds ``used`` (solves),
+        env's generator), or (K, n_steps, N + 1, 3) m whole targets, each episode drawing
+        one. Returns ``(model, tracker)``; the tracker holds ``used`` (solves),
         ``best_error``/``best_x`` (the best evaluated; with random targets, against different
         targets) and ``history()``.
         """
