@@ -214,10 +214,8 @@ class HardMagBeamEnv(gym.Env):
                     "desired_goal": goal,
                 }
             )
-        straight = np.broadcast_to(self.task.structure.nodes, self.task.targets.shape)
-        self._straight = straight
-        self._design = np.zeros(d, np.float32)  # the observation of goal mode
-        self._achieved = self.goal_vector(straight, np.ones(self.task.n_steps, bool))
+        self._straight = np.broadcast_to(self.task.structure.nodes, self.task.targets.shape)
+        self._design, self._achieved = self._start()  # goal mode: observation, achieved_goal
         if self._goal_mode is not None:
             # only then: stable-baselines3 takes an env with compute_reward for a GoalEnv
             self.compute_reward = self._compute_reward
@@ -251,9 +249,14 @@ class HardMagBeamEnv(gym.Env):
         else:
             self._targets = self.task.targets
         self._info = None
-        self._design = np.zeros_like(self._design)
-        self._achieved = self.goal_vector(self._straight, np.ones(self.task.n_steps, bool))
+        self._design, self._achieved = self._start()
         return self._observation(), info
+
+    def _start(self) -> tuple[np.ndarray, np.ndarray]:
+        """Goal mode's ``observation`` and ``achieved_goal`` before the step: the zero design
+        and the undeformed beam."""
+        ok = np.ones(self.task.n_steps, bool)
+        return np.zeros(self.task.dimension, np.float32), self.goal_vector(self._straight, ok)
 
     def _pool(self) -> np.ndarray:
         """(k, n_steps, N + 1, 3) m: the goal targets, the planted pool drawn on first use."""
