@@ -111,9 +111,9 @@ class HardMagBeamEnv(gym.Env):
     where the shape is an equilibrium and 0 where its solve did not converge (the nodes of such
     a step are the undeformed beam's, never NaN). A desired goal's flags are 1.
     ``compute_reward(achieved_goal, desired_goal, info)`` (only in goal mode: stable-baselines3
-    takes any env that has it for a GoalEnv) takes goal vectors with any leading
-    batch shape and returns minus the penalised error of :func:`hmenv.objective.score`
-    computed from them alone: a step counts as converged when both flags are 1, and is
+    takes any env that has it for a GoalEnv) takes goal vectors with any leading batch shape
+    and returns minus the penalised error of :func:`hmenv.objective.score` computed from them
+    alone: a step counts as converged when both flags are 1, and is
     otherwise charged :func:`~hmenv.objective.nonconverged_error` of the desired nodes.
     ``info`` is not read, so a relabelled transition gets the right reward even where
     ``HerReplayBuffer`` keeps no infos (its default ``copy_info_dict=False``), and a shape
@@ -124,20 +124,22 @@ class HardMagBeamEnv(gym.Env):
 
     ``goals="planted"``: the desired goal is drawn uniformly from a pool of ``goal_pool``
     planted targets (:func:`hmenv.planted.planted_targets`: the solved shapes of designs drawn
-    uniformly from the task's space), solved once, at the first reset, with a seed drawn from
-    a child of ``self.np_random`` (``spawn``, which leaves its stream as it was, so that
-    ``reset(seed=s)`` draws the same goals whether or not the pool is drawn then); later resets
-    keep the pool. ``env.unwrapped.goal_pool`` holds it
-    (``x`` (k, d), ``targets`` (k, n_steps, N + 1, 3) m), and reset info ``goal_index`` names
-    the episode's row: the action ``goal_pool.x[goal_index]`` gets reward 0. ``goals=`` an array
-    (k, n_steps, N + 1, 3) of target nodes in m draws from those rows instead (reset info
-    ``goal_index`` too). ``goals="random"`` draws random curves from ``families``, as
-    ``random_targets`` does (reset info ``families``). ``reset(options={"targets": ...})``
-    still sets one episode's desired goal. Episodes stay one step long: for HER's ``"future"``,
-    ``"final"`` and ``"episode"`` strategies alike, the goal a transition is relabelled with is
-    then its own achieved shape, which is the hindsight a one-shot design needs ("the design
-    ``a`` makes shape ``g``": reward 0 at desired goal ``g``, or the penalty where ``a`` did not
-    converge).
+    uniformly from the task's space, by the static solver whatever ``solver`` is). The pool is
+    solved once, at the first reset (the default 1024 took 3 s on table3, 11 s on the two-step
+    swimmer, on 2 busy cores), with a seed drawn from a child of ``self.np_random``
+    (``spawn``, which leaves its stream as it was: ``reset(seed=s)`` draws the same goals
+    whether or not the pool is drawn then); later resets keep it. ``env.unwrapped.goal_pool``
+    holds it (``x`` (k, d), ``targets`` (k, n_steps, N + 1, 3) m), and reset info
+    ``goal_index`` names the episode's row: the action ``goal_pool.x[goal_index]`` gets reward
+    0. ``goals=`` an array (k, n_steps, N + 1, 3) of target nodes in m draws from its rows
+    instead (reset info ``goal_index`` too). ``goals="random"`` draws random curves from
+    ``families``, as ``random_targets`` does (reset info ``families``).
+    ``reset(options={"targets": ...})`` still sets one episode's desired goal.
+
+    Episodes stay one step long. For HER's ``"future"``, ``"final"`` and ``"episode"``
+    strategies alike, the goal a transition is then relabelled with is its own achieved shape:
+    the hindsight a one-shot design needs ("the design ``a`` makes the shape ``g``": reward 0
+    at desired goal ``g``, or the penalty where ``a`` did not converge).
 
     ## Vectorisation
     ``gym.make_vec("HardMagBeam-v0", num_envs=n)`` (``vectorization_mode="vector_entry_point"``,
