@@ -88,18 +88,13 @@ def test_a_planted_goal_s_own_design_scores_0(planted):
         np.testing.assert_array_equal(obs["observation"], np.float32(pool.x[info["goal_index"]]))
 
 
-def test_the_pool_and_the_goals_replay_under_a_seed(planted):
-    def goal_indices(env, seed):
-        return [env.reset(seed=seed if i == 0 else None)[1]["goal_index"] for i in range(6)]
+def test_the_goal_draws_replay_under_a_seed_and_keep_the_pool(planted):
+    def goal_indices(seed):
+        return [planted.reset(seed=seed if i == 0 else None)[1]["goal_index"] for i in range(6)]
 
-    twin = HardMagBeamEnv("table3", goals="planted", goal_pool=POOL)
-    assert goal_indices(twin, 3) == goal_indices(planted, 3)
-    np.testing.assert_array_equal(twin.goal_pool.x, planted.goal_pool.x)
-    np.testing.assert_array_equal(twin.goal_pool.targets, planted.goal_pool.targets)
-    # a later seed keeps the pool and replays the goal draws
-    pool = twin.goal_pool
-    assert goal_indices(twin, 9) == goal_indices(twin, 9)
-    assert twin.goal_pool is pool
+    pool = planted.goal_pool
+    assert goal_indices(9) == goal_indices(9) != goal_indices(10)
+    assert planted.goal_pool is pool
 
 
 def test_only_a_goal_env_has_compute_reward_and_it_pickles(planted):
@@ -159,7 +154,12 @@ def test_vector_env_with_goals_matches_single_envs(planted):
     obs, infos = venv.reset(seed=3)
     first, second = venv.unwrapped.envs
     assert second.goal_pool is first.goal_pool
-    np.testing.assert_array_equal(first.goal_pool.x, planted.goal_pool.x)  # copy 0 is seeded 3
+    # copy 0, seeded 3, draws the fixture's pool and, although it draws the pool at this reset
+    # and the fixture does not, the same goal; copy 1 is seeded 4
+    np.testing.assert_array_equal(first.goal_pool.x, planted.goal_pool.x)
+    np.testing.assert_array_equal(first.goal_pool.targets, planted.goal_pool.targets)
+    expected = [planted.reset(seed=s)[1]["goal_index"] for s in (3, 4)]
+    np.testing.assert_array_equal(infos["goal_index"], expected)
     assert venv.observation_space.contains(obs)
     actions = np.stack([planted.goal_pool.x[i] for i in infos["goal_index"]])
     obs, rewards, terminated, truncated, infos = venv.step(actions)
@@ -167,8 +167,6 @@ def test_vector_env_with_goals_matches_single_envs(planted):
     assert terminated.all() and not truncated.any() and venv.observation_space.contains(obs)
     for final in infos["final_obs"]:
         np.testing.assert_array_equal(final["achieved_goal"], final["desired_goal"])
-    _, info = planted.reset(seed=4)  # copy 1 is seeded 4 and has the same pool
-    assert info["goal_index"] == venv.reset(seed=3)[1]["goal_index"][1]
 
 
 @pytest.mark.parametrize(
@@ -207,7 +205,8 @@ def test_sac_with_her_relabels_one_step_episodes(planted):
     import torch
 
     torch.set_num_threads(1)
-    env = HardMagBeamEnv("table3", goals=planted.goal_pool.targets)
+    env = HardMagBeamEnv("table3", goals="planted", goal_pool=POOL)
+    env.goal_pool = planted.goal_pool  # the fixture's pool: no second draw
     model = sb3.SAC(
         "MultiInputPolicy",
         env,

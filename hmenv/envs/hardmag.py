@@ -196,7 +196,7 @@ class HardMagBeamEnv(gym.Env):
         self.render_mode = render_mode
         self.random_targets = bool(random_targets)
         self.families = check_families(families)
-        self.goal_pool_size = int(goal_pool)
+        self._goal_pool_size = int(goal_pool)
         #: ``goals="planted"``: the pool of planted targets, drawn at the first reset (None
         #: before, and in the other modes).
         self.goal_pool: PlantedTargets | None = None
@@ -266,7 +266,7 @@ class HardMagBeamEnv(gym.Env):
             return self._goal_targets
         if self.goal_pool is None:  # a child generator: the goal draws are the same either way
             seed = int(self.np_random.spawn(1)[0].integers(2**32))
-            self.goal_pool = planted_targets(self.task, self.goal_pool_size, seed)
+            self.goal_pool = planted_targets(self.task, self._goal_pool_size, seed)
         return self.goal_pool.targets
 
     def goal_vector(self, nodes: npt.ArrayLike, converged: npt.ArrayLike) -> np.ndarray:
