@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from hmenv import tasks
 from hmenv.envs import ENV_ID, HardMagBeamEnv, register_envs
 from hmenv.objective import nonconverged_error
 
@@ -120,19 +119,14 @@ def test_user_goals_are_drawn_row_by_row_and_reset_options_still_set_the_target(
     np.testing.assert_array_equal(env.targets, planted.goal_pool.targets[5])
 
 
-def test_a_nonconverged_step_is_flagged_in_the_goal_and_penalised(monkeypatch):
-    real = tasks.simulate_batch
-
-    def failing(structure, designs, solver="static", **options):
-        res = real(structure, designs, solver=solver, **options)
-        res.converged[:, 1] = False
-        res.nodes[:, 1] = np.nan
-        return res
-
-    monkeypatch.setattr(tasks, "simulate_batch", failing)
+def test_a_nonconverged_step_is_flagged_in_the_goal_and_penalised():
     env = HardMagBeamEnv("swimmer-parabola", goals="random")
     env.reset(seed=0)
-    obs, reward, _, _, info = env.step(np.zeros(22))
+    x = np.zeros(22)
+    _, (info,) = env.task.evaluate_detailed(x[None], targets=env.targets[None])
+    info["converged"][1] = False  # as the solver reports a second step that failed
+    info["nodes"][1] = np.nan
+    obs, reward, _, _, info = env.conclude(info, x)
     task = env.task
     a, d = obs["achieved_goal"], obs["desired_goal"]
     assert info["converged"].tolist() == [True, False]
