@@ -74,6 +74,11 @@ def test_compute_reward_is_the_step_reward_batched(planted):
     batch = planted.compute_reward(achieved.reshape(2, 3, -1), desired.reshape(2, 3, -1), {})
     np.testing.assert_array_equal(batch, rewards.reshape(2, 3))
     np.testing.assert_array_equal(planted.compute_reward(achieved, achieved, None), 0.0)
+    # Gymnasium-Robotics' multi-goal API: terminated and truncated recomputed alike
+    assert planted.compute_terminated(achieved[0], desired[0], infos[0]) is True
+    assert planted.compute_truncated(achieved[0], desired[0], infos[0]) is False
+    np.testing.assert_array_equal(planted.compute_terminated(achieved, desired, infos), True)
+    assert planted.compute_truncated(achieved.reshape(2, 3, -1), desired[0], None).shape == (2, 3)
 
 
 def test_a_planted_goal_s_own_design_scores_0(planted):

@@ -110,17 +110,19 @@ class HardMagBeamEnv(gym.Env):
     every step over L (step, node, xyz order, clipped to [-1, 1]), then one flag per step, 1
     where the shape is an equilibrium and 0 where its solve did not converge (the nodes of such
     a step are the undeformed beam's, never NaN). A desired goal's flags are 1.
-    ``compute_reward(achieved_goal, desired_goal, info)`` (only in goal mode: stable-baselines3
-    takes any env that has it for a GoalEnv) takes goal vectors with any leading batch shape
-    and returns minus the penalised error of :func:`hmenv.objective.score` computed from them
-    alone: a step counts as converged when both flags are 1, and is
+    ``compute_reward(achieved_goal, desired_goal, info)`` takes goal vectors with any leading
+    batch shape and returns minus the penalised error of :func:`hmenv.objective.score`
+    computed from them alone: a step counts as converged when both flags are 1, and is
     otherwise charged :func:`~hmenv.objective.nonconverged_error` of the desired nodes.
     ``info`` is not read, so a relabelled transition gets the right reward even where
     ``HerReplayBuffer`` keeps no infos (its default ``copy_info_dict=False``), and a shape
     that did not converge never scores as reached. The step's reward *is*
     ``compute_reward(obs["achieved_goal"], obs["desired_goal"], info)`` (and ``info``'s reward
     terms come from the same score); it differs from ``-info["error"]``, the solve's own
-    score, only by the rounding of nodes / L.
+    score, only by the rounding of nodes / L. ``compute_terminated`` (True) and
+    ``compute_truncated`` (False) of Gymnasium-Robotics' multi-goal API take the same
+    arguments. The three exist only in goal mode: stable-baselines3 takes any env with a
+    ``compute_reward`` for a goal env.
 
     ``goals="planted"``: the desired goal is drawn uniformly from a pool of ``goal_pool``
     planted targets (:func:`hmenv.planted.planted_targets`: the solved shapes of designs drawn
@@ -221,6 +223,8 @@ class HardMagBeamEnv(gym.Env):
         if self._goal_mode is not None:
             # only then: stable-baselines3 takes an env with compute_reward for a GoalEnv
             self.compute_reward = self._compute_reward
+            self.compute_terminated = self._compute_terminated
+            self.compute_truncated = self._compute_truncated
         self._targets = self.task.targets
         self._info: dict[str, Any] | None = None  # the last step's info, for render
         #: When True, each step's info also holds ``path`` (the morphing sequence, from one
@@ -287,6 +291,19 @@ class HardMagBeamEnv(gym.Env):
         Goals)."""
         sc, lead = self._goal_score(achieved_goal, desired_goal)
         return float(-sc.error[0]) if lead == () else -sc.error.reshape(lead)
+
+    def _compute_terminated(
+        self, achieved_goal: npt.ArrayLike, desired_goal: npt.ArrayLike, info: Any = None
+    ) -> bool | np.ndarray:
+        """``compute_terminated`` of goal mode: True (every episode is one step), a bool for
+        one pair, else an array of the leading shape."""
+        return _per_pair(achieved_goal, desired_goal, True)
+
+    def _compute_truncated(
+        self, achieved_goal: npt.ArrayLike, desired_goal: npt.ArrayLike, info: Any = None
+    ) -> bool | np.ndarray:
+        """``compute_truncated`` of goal mode: False, shaped as ``compute_terminated``."""
+        return _per_pair(achieved_goal, desired_goal, False)
 
     def _goal_score(
         self, achieved_goal: npt.ArrayLike, desired_goal: npt.ArrayLike
@@ -494,6 +511,12 @@ def _check_goals(goals, task: Task) -> tuple[str | None, np.ndarray | None]:
     if len(targets) == 0:
         raise ValueError("goals: expected at least one target, got an empty array")
     return "array", targets
+
+
+def _per_pair(achieved_goal: npt.ArrayLike, desired_goal: npt.ArrayLike, value: bool):
+    """``value`` for one pair of goal vectors, else an array of their leading shape."""
+    lead = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+    return value if lead == () else np.full(lead, value)
 
 
 def _check_count(name: str, value: Any) -> None:
