@@ -175,6 +175,7 @@ def test_vector_env_with_goals_matches_single_envs(planted):
         ({"goals": np.zeros((2, 1, 20, 3))}, "goals"),
         ({"goals": np.zeros((0, 1, 21, 3))}, "goals"),
         ({"goals": np.full((1, 1, 21, 3), np.nan)}, "goals"),
+        ({"goals": np.full((1, 1, 21, 3), 0.02)}, "goals"),  # 20 mm: beyond L = 17.5 mm
         ({"goals": "planted", "random_targets": True}, "random_targets"),
         ({"goals": "planted", "goal_pool": 0}, "goal_pool"),
         ({"goals": "planted", "goal_pool": True}, "goal_pool"),

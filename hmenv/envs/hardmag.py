@@ -90,8 +90,8 @@ class HardMagBeamEnv(gym.Env):
     - ``families``: target families for ``random_targets`` (or ``goals="random"``), a subset
       of ``("parabola", "cosine", "sine", "arc")``.
     - ``goals``: None (the plain env above), ``"planted"``, ``"random"`` or an array of target
-      nodes (k, n_steps, N + 1, 3) m: a goal-conditioned env (see Goals); not with
-      ``random_targets``.
+      nodes (k, n_steps, N + 1, 3) m, each coordinate within L of the origin: a
+      goal-conditioned env (see Goals); not with ``random_targets``.
     - ``goal_pool``: the number of planted targets of ``goals="planted"``, an int >= 1 (it
       costs ``goal_pool`` x n_steps field-step solves, at the first reset).
 
@@ -510,6 +510,9 @@ def _check_goals(goals, task: Task) -> tuple[str | None, np.ndarray | None]:
     targets = finite_array("goals", goals, (None, *task.targets.shape))
     if len(targets) == 0:
         raise ValueError("goals: expected at least one target, got an empty array")
+    reach = np.abs(targets).max() / task.length
+    if reach > 1.0 + 1e-9:  # a goal vector's nodes / L lie in [-1, 1]
+        raise ValueError(f"goals: a node lies {reach:.3g} L from the origin; expected <= L")
     return "array", targets
 
 
