@@ -216,7 +216,7 @@ class PlantedTargets(NamedTuple):
     targets: np.ndarray
 
 
-#: Draws :func:`planted_targets` takes in one batch solve.
+#: Draws :func:`planted_targets` takes in one batch solve, at most.
 TARGET_CHUNK = 256
 
 
@@ -242,12 +242,13 @@ def planted_targets(task: Task, n: int, seed: int, *, force: bool = False) -> Pl
     while sum(len(x) for x in xs) < n:
         if drawn >= 4 * n + TARGET_CHUNK:
             raise ValueError(f"task: fewer than one draw in four converges ({drawn} drawn)")
-        x = rng.uniform(-1.0, 1.0, (TARGET_CHUNK, task.dimension))
+        chunk = min(TARGET_CHUNK, n)  # the same draws in the same order, whatever the chunk
+        x = rng.uniform(-1.0, 1.0, (chunk, task.dimension))
         _, info = task.evaluate_detailed(x)
         ok = np.array([np.all(i["converged"]) for i in info])
         xs.append(x[ok])
         shapes.append(np.array([i["nodes"] for i, keep in zip(info, ok, strict=True) if keep]))
-        drawn += TARGET_CHUNK
+        drawn += chunk
     x = np.concatenate(xs)[:n]
     targets = np.concatenate([s.reshape(-1, *task.targets.shape) for s in shapes])[:n]
     return PlantedTargets(x, targets)
