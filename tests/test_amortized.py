@@ -128,3 +128,16 @@ def test_the_command_trains_and_reports(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "validation median error" in printed and (out / "designer.json").exists()
     assert main(["amortize", "table1", "--family", "zigzag", "--out", str(out)]) == 2
+
+
+def test_a_search_starts_from_the_designer(trained, tmp_path):
+    """hmenv design --init FOLDER: the agent's first design is the designer's proposal for
+    the task's own targets."""
+    out, designer = trained
+    result = tmp_path / "search"
+    argv = ["design", "table1", "--agent", "lbfgs", "--budget", "5", "--init", str(out),
+            "--out", str(result)]  # fmt: skip
+    assert main(argv) == 0
+    saved = json.loads((result / "design.json").read_text())
+    proposal = designer.propose(hmenv.tasks.make("table1").targets[None])[0]
+    np.testing.assert_allclose(saved["meta"]["hyperparameters"]["x0"], proposal)
