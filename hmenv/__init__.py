@@ -13,8 +13,13 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from ._startup import start_up
 from ._version import __version__
-from .envs import register_envs
+
+with start_up():  # gymnasium and numpy: most of a second of the command's start-up
+    from .envs import register_envs
+
+    register_envs()
 
 if TYPE_CHECKING:
     from . import agents as agents
@@ -122,6 +127,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | _LAZY_SUBMODULES | set(_LAZY_NAMES))
-
-
-register_envs()

@@ -33,7 +33,9 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-try:  # Ctrl-C while the command starts up: one line, no traceback
+from ._startup import EXIT_INTERRUPTED, start_up
+
+with start_up():  # Ctrl-C while the command starts up: one line, no traceback
     import numpy as np
 
     from . import taskfile, tasks
@@ -48,13 +50,9 @@ try:  # Ctrl-C while the command starts up: one line, no traceback
     from .physics.warmup import compile_groups, warm_up
     from .plotting import write_shapes_png
     from .validation import RANGES, bounded, reduced_angle
-except KeyboardInterrupt:
-    sys.stderr.write("hmenv: interrupted\n")
-    raise SystemExit(130) from None
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 1
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away (``hmenv tasks | head``)
 #: The signals handled as Ctrl-C is while a command runs (exit code 128 + the signal).
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
@@ -823,12 +821,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``hmenv`` command with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    args: Any
-    if argv[:1] in (["benchmark"], ["report"]):
-        command, args = {"benchmark": _benchmark, "report": _report}[argv[0]], argv[1:]
-    else:
-        args = build_parser().parse_args(argv)
-        command = args.func
     log = logging.getLogger("hmenv")
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("hmenv: %(levelname)s: %(message)s"))
@@ -836,6 +828,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     try:
+        args: Any
+        if argv[:1] in (["benchmark"], ["report"]):
+            command, args = {"benchmark": _benchmark, "report": _report}[argv[0]], argv[1:]
+        else:
+            args = build_parser().parse_args(argv)
+            command = args.func
         with _stop_signals_interrupt():
             code = command(args)
         sys.stdout.flush()  # a closed pipe shows here, not at exit

@@ -84,22 +84,59 @@ def test_a_stop_signal_in_another_command_exits_with_its_code(monkeypatch, capsy
     assert capsys.readouterr().err == "hmenv: interrupted (SIGTERM)\n"
 
 
-INTERRUPTED_IMPORT = """
-import sys
+#: Run first by every Python process started with its folder on PYTHONPATH: a real SIGINT
+#: (Ctrl-C) arrives when the module $CTRL_C_AT is first imported.
+CTRL_C_AT_IMPORT = """
+import os, signal, sys
 
-class CtrlC:  # Ctrl-C lands while hmenv.cli imports the solver
+class CtrlC:
     def find_spec(self, name, path=None, target=None):
-        if name == "hmenv.physics.warmup":
-            raise KeyboardInterrupt
+        if name == os.environ["CTRL_C_AT"]:
+            os.kill(os.getpid(), signal.SIGINT)
 
 sys.meta_path.insert(0, CtrlC())
+"""
+
+#: What pip writes as the ``hmenv`` console script.
+CONSOLE_SCRIPT = """
+import re
+import sys
 from hmenv.cli import main
+if __name__ == "__main__":
+    sys.argv[0] = re.sub(r"(-script\\.pyw|\\.exe)?$", "", sys.argv[0])
+    sys.exit(main())
 """
 
 
-def test_ctrl_c_during_start_up_is_one_line():
-    done = subprocess.run(
-        [sys.executable, "-c", INTERRUPTED_IMPORT], env=ENV, capture_output=True, text=True
-    )
-    assert done.returncode == 130
-    assert done.stderr == "hmenv: interrupted\n"
+def interrupted_at(tmp_path, module: str, command: list[str]) -> subprocess.CompletedProcess:
+    """``command`` (a Python process) with a Ctrl-C when ``module`` is first imported."""
+    (tmp_path / "sitecustomize.py").write_text(CTRL_C_AT_IMPORT)
+    env = {**ENV, "PYTHONPATH": f"{tmp_path}{os.pathsep}{ENV['PYTHONPATH']}", "CTRL_C_AT": module}
+    return subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "entry, module",
+    [
+        ("script", "gymnasium"),  # while `import hmenv` registers the environment
+        ("script", "hmenv.physics.warmup"),  # while hmenv.cli imports the solver
+        ("-m hmenv", "gymnasium"),
+        ("-m hmenv.cli", "hmenv.physics.warmup"),
+    ],
+)
+def test_ctrl_c_during_start_up_is_one_line(tmp_path, entry, module):
+    if entry == "script":
+        script = tmp_path / "bin" / "hmenv"
+        script.parent.mkdir()
+        script.write_text(CONSOLE_SCRIPT)
+        command = [sys.executable, str(script), "tasks"]
+    else:
+        command = [sys.executable, *entry.split(), "tasks"]
+    done = interrupted_at(tmp_path, module, command)
+    assert (done.returncode, done.stderr, done.stdout) == (130, "hmenv: interrupted\n", "")
+
+
+def test_ctrl_c_while_a_program_imports_hmenv_is_its_own(tmp_path):
+    done = interrupted_at(tmp_path, "gymnasium", [sys.executable, "-c", "import hmenv"])
+    assert done.returncode == -signal.SIGINT  # Python's own exit for an uncaught Ctrl-C
+    assert "KeyboardInterrupt" in done.stderr and "hmenv: interrupted" not in done.stderr
