@@ -1,11 +1,12 @@
 """Atomic file writes: the previous file survives any failure.
 
 Every output file hmenv writes goes through :func:`replacing`: the content is written to a
-temporary file in the same folder (``.NAME.tmp-XXXXXXXX.SUFFIX``, the suffix kept for writers
-that infer a format from it), flushed to disk (fsync), then renamed over ``path`` with
-``os.replace``. A failure on the way (a full disk, an exception, Ctrl-C) removes the temporary
-file and leaves whatever was at ``path`` untouched; a kill -9 can leave only the hidden
-temporary file, never a partial ``path``.
+temporary file in the same folder (``.NAME.tmp-PID-XXXXXXXX.SUFFIX``: the writer's process id,
+and the suffix kept for writers that infer a format from it), flushed to disk (fsync), then
+renamed over ``path`` with ``os.replace``. A failure on the way (a full disk, an exception,
+Ctrl-C) removes the temporary file and leaves whatever was at ``path`` untouched; a kill -9 can
+leave only the hidden temporary file, never a partial ``path``, and the next write of ``path``
+removes the temporary files of its writers that are no longer running.
 """
 
 from __future__ import annotations
@@ -16,16 +17,24 @@ import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
+from .folderlock import left_by_the_dead
+
 
 def temporary_path(path: str | os.PathLike[str]) -> Path:
     """A fresh, not yet existing temporary path beside ``path``, with its suffix."""
     path = Path(path)
-    return path.with_name(f".{path.name}.tmp-{secrets.token_hex(4)}{path.suffix}")
+    return path.with_name(f"{_prefix(path)}{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
+
+
+def _prefix(path: Path) -> str:
+    """The start of the names of ``path``'s temporary files, before the writer's pid."""
+    return f".{path.name}.tmp-"
 
 
 def commit(tmp: Path, path: str | os.PathLike[str]) -> Path:
     """Fsync the finished file ``tmp`` and rename it over ``path`` (then fsync the folder, so
-    the rename itself survives a power cut); returns ``path`` as a Path."""
+    the rename itself survives a power cut), and remove the temporary files of ``path`` that
+    killed writers left; returns ``path`` as a Path."""
     fd = os.open(tmp, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -38,7 +47,10 @@ def commit(tmp: Path, path: str | os.PathLike[str]) -> Path:
             os.fsync(fd)
         finally:
             os.close(fd)
-    return Path(path)
+    path = Path(path)
+    for stale in left_by_the_dead(path.parent, _prefix(path)):
+        stale.unlink(missing_ok=True)
+    return path
 
 
 @contextlib.contextmanager

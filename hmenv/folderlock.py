@@ -4,11 +4,13 @@
 ``hmenv design``, ``hmenv export``, ``hmenv benchmark`` and ``hmenv report`` while they write
 into their ``--out``; a second of them on the same folder is refused
 (:class:`FolderLockedError`) while the first one lives. A lock left by a dead process is taken
-over with a warning.
+over with a warning. :func:`left_by_the_dead` finds what a killed writer left (the temporary
+files of :mod:`hmenv.atomic`, an export's temporary folder), for the next writer to remove.
 """
 
 from __future__ import annotations
 
+import glob
 import logging
 import os
 from pathlib import Path
@@ -26,11 +28,22 @@ def alive(pid: int) -> bool:
     """Whether the process ``pid`` exists (someone else's counts)."""
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError):  # OverflowError: no process has such a pid
         return False
     except PermissionError:  # someone else's process
         return True
     return True
+
+
+def left_by_the_dead(folder: str | os.PathLike[str], prefix: str) -> list[Path]:
+    """The entries of ``folder`` named ``PREFIX<pid>-...`` whose process ``pid`` is no longer
+    running: what a writer killed midway left behind."""
+    found = []
+    for path in Path(folder).glob(f"{glob.escape(prefix)}*"):
+        pid = path.name.removeprefix(prefix).partition("-")[0]
+        if pid.isdigit() and not alive(int(pid)):
+            found.append(path)
+    return found
 
 
 class FolderLock:

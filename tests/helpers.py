@@ -3,6 +3,12 @@ target nodes built straight from the paper's formulas, apart from :mod:`hmenv.ta
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 
 import hmenv
@@ -23,6 +29,7 @@ __all__ = [
     "SIDE",
     "graph",
     "hybrid_magnetization",
+    "kill_9_midway",
     "paper_beam",
     "paper_targets",
     "planted_cantilever_task",
@@ -81,3 +88,21 @@ def planted_cantilever_task(domain, segments, seed):
         base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
     )
     return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted
+
+
+def kill_9_midway(code: str, *args: str) -> str:
+    """Run the Python ``code`` (``args`` in its ``sys.argv[1:]``) in a new process, wait for
+    the first line it prints (it then blocks midway through a write) and kill -9 it; returns
+    the line."""
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, *args], env=env, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        line = proc.stdout.readline().strip()  # type: ignore[union-attr]
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+    assert proc.returncode == -signal.SIGKILL and line, (proc.returncode, line)
+    return line

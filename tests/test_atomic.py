@@ -5,17 +5,19 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import kill_9_midway
 from matplotlib.figure import Figure
 
 import hmenv
 from hmenv import atomic, cli, designio, rerun_log
-from hmenv.folderlock import LOCK_NAME
+from hmenv.folderlock import LOCK_NAME, FolderLock
 
 
 def full_disk(monkeypatch):
@@ -56,6 +58,31 @@ def test_a_writer_that_fails_inside_the_block_leaves_the_old_file(tmp_path):
         tmp.write_text("half a tab")
         raise RuntimeError("the writer broke")
     assert path.read_text() == "old" and leftovers(tmp_path) == []
+
+
+#: A writer that blocks halfway through replacing sys.argv[1], having printed its temporary path.
+BLOCKED_WRITER = """
+import sys, time
+from hmenv import atomic
+with atomic.replacing(sys.argv[1]) as tmp:
+    tmp.write_text("half a new fi")
+    print(tmp, flush=True)
+    time.sleep(120)
+"""
+
+
+def test_the_temporary_file_of_a_killed_writer_goes_with_the_next_write(tmp_path):
+    path = tmp_path / "design.json"
+    path.write_text("old and good")
+    left = Path(kill_9_midway(BLOCKED_WRITER, str(path)))
+    assert leftovers(tmp_path) == [left.name] and path.read_text() == "old and good"
+    live = atomic.temporary_path(path)  # this process's own: a writer still at work
+    live.write_text("being written")
+    other = tmp_path / left.name.replace("design.json", "other.json")  # another file's
+    other.write_text("left by the same kill")
+    atomic.write_text(path, "new")
+    assert path.read_text() == "new"
+    assert leftovers(tmp_path) == sorted([live.name, other.name])
 
 
 def test_savefig_keeps_the_suffix_for_the_format(tmp_path):
@@ -213,3 +240,10 @@ def test_a_report_into_a_locked_out_is_refused(tmp_path, live_pid, capsys):
     code, err = run_cli(["report", sweep, "--out", out], capsys)
     assert_one_line_exit_2(code, err, f"pid {live_pid}")
     assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]
+
+
+def test_a_lock_naming_an_impossible_pid_is_stale(tmp_path, caplog):
+    (tmp_path / LOCK_NAME).write_text(f"{2**70}\n")  # was an OverflowError from os.kill
+    with FolderLock(tmp_path):
+        assert (tmp_path / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+    assert "stale lock" in caplog.text

@@ -6,11 +6,11 @@ from __future__ import annotations
 import csv
 import json
 import os
-import subprocess
-import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import kill_9_midway
 
 import hmenv
 from hmenv import cli, designio, fabrication, materials
@@ -340,6 +340,20 @@ def test_monte_carlo_at_zero_angle_error_is_the_design():
 # --- hmenv export ----------------------------------------------------------------------------
 
 
+#: An export that blocks in its temporary folder (whose path it prints) before its first file.
+BLOCKED_EXPORT = """
+import sys, time
+from hmenv import fabrication
+
+def blocked(plan, folder):
+    print(folder, flush=True)
+    time.sleep(120)
+
+fabrication.writers.write_segments_csv = blocked
+fabrication.write_plan(None, sys.argv[1])
+"""
+
+
 @pytest.fixture
 def table3_file(tmp_path):
     return designio.save_design(tmp_path / "t3.json", "table3", table3_pso(), agent="pso",
@@ -371,10 +385,10 @@ def test_export_writes_everything(table3_file, tmp_path, capsys):
     assert len(rows) == 10 and rows[0]["elements"] == "1-2"
     assert float(rows[0]["theta_M_deg"]) == pytest.approx(148.5)
     # a feasible export into the same folder replaces the infeasible template files, removes
-    # the Monte Carlo figure it does not draw, and the temporary folder of a killed export
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    (tmp_path / f".fab.export-{dead.pid}-x1y2").mkdir()
+    # the Monte Carlo figure it does not draw, and the temporary folder of an export killed
+    # (kill -9) midway
+    left = Path(kill_9_midway(BLOCKED_EXPORT, str(out)))
+    assert left.is_dir() and left.name.startswith(".fab.export-")
     (tmp_path / f".fab.export-{os.getpid()}-x1y2").mkdir()  # a live export's: kept
     assert cli.main(["export", str(table3_file), "--out", str(out), "--draws", "0",
                      "--strain-limit", "2"]) == 0  # fmt: skip

@@ -22,14 +22,13 @@ same ``out``.
 
 from __future__ import annotations
 
-import glob
 import os
 import shutil
 import tempfile
 from pathlib import Path
 
 from ..design import Design
-from ..folderlock import alive
+from ..folderlock import left_by_the_dead
 from ..tasks import Task
 from . import writers
 from .plan import Plan, design_sha256, make_plan
@@ -82,10 +81,8 @@ FILE_NAMES = ("segments.csv", "segments.json", "protocol.png", "summary.json", *
 
 def _remove_stale_folders(out: Path) -> None:
     """Remove the temporary folders of ``out`` whose export process is no longer running."""
-    for folder in out.parent.glob(f"{glob.escape(f'.{out.name}')}.export-*"):
-        pid = folder.name.removeprefix(f".{out.name}.export-").split("-")[0]
-        if pid.isdigit() and not alive(int(pid)):
-            shutil.rmtree(folder, ignore_errors=True)
+    for folder in left_by_the_dead(out.parent, f".{out.name}.export-"):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def write_plan(plan: Plan, out) -> dict[str, Path]:
