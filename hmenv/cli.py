@@ -477,8 +477,11 @@ def _export(args) -> int:
         raise CommandError(f"{out}: cannot write ({exc})") from None
     tp, tol = plan.template, plan.tolerances
     state = "feasible" if tp.feasible else "INFEASIBLE"
+    if plan.provenance["copies"] > 1:
+        print(f"{task.name}: one {plan.task.name} beam for each of its "
+              f"{plan.provenance['copies']} arms")  # fmt: skip
     print(
-        f"{task.name}: error {100 * plan.derivatives.error:.3f} %; template {state}, peak "
+        f"{plan.task.name}: error {100 * plan.derivatives.error:.3f} %; template {state}, peak "
         f"strain {tp.peak_strain:.3g} (limit {tp.strain_limit:g}, fillet "
         f"{1e3 * tp.fillet_length:.3g} mm); round trip {plan.round_trip:.1e}"
     )

@@ -641,11 +641,16 @@ class RobotCase:
     def element_count(self, **overrides: Any) -> int:
         return self.build(**overrides).structure.n_elements
 
+    def robot(self) -> robots.Robot:
+        """The robot (with zero magnetization and fields) whose arms carry ``beam_task``'s beam."""
+        beam = make(self.beam_task)
+        zero = Design(np.zeros((beam.structure.n_elements, 3)), np.zeros((beam.n_steps, 3)))
+        return self.robot_builder(zero)
+
     def build(self, **overrides: Any) -> Task:
         _check_overrides(self, overrides)
         beam = make(self.beam_task)
-        zero = Design(np.zeros((beam.structure.n_elements, 3)), np.zeros((beam.n_steps, 3)))
-        robot = self.robot_builder(zero)
+        robot = self.robot()
         space = arm_space(robot, beam.space, beam.space.fields)
         return Task(
             name=overrides.get("name", self.name),

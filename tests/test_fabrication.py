@@ -458,3 +458,55 @@ def test_adjoint_derivatives_match_the_finite_differences():
     scale = np.abs(fd.d_magnitude).max()
     np.testing.assert_allclose(exact.d_magnitude, fd.d_magnitude, rtol=0, atol=1e-4 * scale)
     assert exact.error == pytest.approx(fd.error, rel=1e-12)
+
+
+# --- robots designed whole: one beam for every arm ------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "robot, beam, arms",
+    [("swimmer-robot-sine", "swimmer-sine", 4), ("gripper-robot-quarter", "gripper-quarter", 5)],
+)
+def test_a_robot_design_is_made_as_the_beam_of_its_arms(robot, beam, arms):
+    whole = hmenv.tasks.make(robot)
+    x = np.random.default_rng(3).uniform(-1, 1, whole.dimension)
+    task, design, copies = fabrication.one_beam(whole, whole.space.decode(x))
+    assert (task.name, copies) == (beam, arms) and task.symmetry == whole.symmetry
+    expected = task.space.decode(x)  # the robot's design vector is its beam's
+    np.testing.assert_allclose(design.magnetization, expected.magnetization, atol=1e-9)
+    np.testing.assert_array_equal(design.fields, expected.fields)
+    tampered = whole.space.decode(x)
+    m = tampered.magnetization.copy()
+    m[hmenv.tasks.case(robot).robot().arm_elements[-1, -1]] += 1e3  # the last arm's tip
+    with pytest.raises(ValueError, match=r"design\.magnetization: arm \d+ of the"):
+        fabrication.one_beam(whole, hmenv.Design(m, tampered.fields))
+
+
+@pytest.mark.slow
+def test_export_of_a_design_hmenv_wrote_for_a_robot(tmp_path, capsys):
+    # was "design.magnetization: elements 1-8 of segment 1 differ" (the swimmer) and "M_y
+    # must be 0" (the gripper): the segments of a robot run over its arms, each turned
+    out = tmp_path / "run"
+    argv = ["design", "swimmer-robot-sine", "--agent", "random", "--budget", "2", "--out", out]
+    assert cli.main([str(a) for a in argv]) == 0
+    code = cli.main(
+        ["export", str(out / "design.json"), "--draws", "0", "--out", str(tmp_path / "f")]
+    )
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert "swimmer-robot-sine: one swimmer-sine beam for each of its 4 arms" in printed.out
+    summary = json.loads((tmp_path / "f" / "summary.json").read_text())
+    prov = summary["provenance"]
+    assert (prov["task"], prov["beam_task"], prov["copies"]) == (
+        "swimmer-robot-sine",
+        "swimmer-sine",
+        4,
+    )
+    meta = designio.load_design(out / "design.json")[2]
+    assert summary["error_percent"] == pytest.approx(100 * meta["error"], rel=1e-6)
+
+
+def test_export_refuses_the_chiral_network_naming_the_task():
+    task = hmenv.tasks.make("chiral-network")
+    with pytest.raises(ValueError, match="task: chiral-network is a structure of several beams"):
+        fabrication.make_plan(task, task.space.decode(np.zeros(task.dimension)), draws=0)

@@ -1,6 +1,7 @@
 """From design to fabricated beam: a magnetising template, a printing plan and tolerances.
 
-:func:`export` writes, for one beam design (``hmenv export DESIGN.json --out DIR``):
+:func:`export` writes, for one beam design (``hmenv export DESIGN.json --out DIR``; of a
+robot designed whole, the beam that each of its arms carries, :func:`one_beam`):
 
 - ``segments.csv`` / ``segments.json``: per segment, its arc-length interval, |M|, θᴹ, the
   particle fraction φ = |M| / Mp and the shear modulus Eq. 15 gives at φ, the template
@@ -32,7 +33,7 @@ from ..folderlock import left_by_the_dead
 from ..tasks import Task
 from . import writers
 from .plan import Plan, design_sha256, make_plan
-from .segments import Layers, SegmentTable, discrete_layers, segment_table
+from .segments import Layers, SegmentTable, discrete_layers, one_beam, segment_table
 from .template import Template, magnetise, magnetising_template, self_crossings
 from .tolerance import (
     Derivatives,
@@ -61,6 +62,7 @@ __all__ = [
     "magnetise",
     "magnetising_template",
     "make_plan",
+    "one_beam",
     "segment_table",
     "self_crossings",
     "write_plan",

@@ -16,7 +16,7 @@ from ..objective import score
 from ..physics.simulate import simulate
 from ..tasks import Task
 from ..validation import bounded
-from .segments import Layers, SegmentTable, discrete_layers, segment_table
+from .segments import Layers, SegmentTable, discrete_layers, one_beam, segment_table
 from .template import (
     DEFAULT_FIELD,
     DEFAULT_STRAIN_LIMIT,
@@ -82,7 +82,8 @@ class Plan:
         protocol: the ordered field steps (JSON-able dicts).
         step_info: the forward solve of the design for the protocol figure (keys of
             :meth:`hmenv.tasks.Task.evaluate_detailed` that ``render_frame`` reads).
-        provenance: task, overrides, agent, seed, hmenv version, design sha256 (JSON-able).
+        provenance: task and overrides (of the design file), the beam's task and its copies
+            (a robot's arms), agent, seed, hmenv version, design sha256 (JSON-able).
     """
 
     task: Task
@@ -183,7 +184,8 @@ def make_plan(
     seed: int = 0,
     force: bool = False,
 ) -> Plan:
-    """The fabrication :class:`Plan` of ``design`` on ``task``.
+    """The fabrication :class:`Plan` of ``design`` on ``task``: of its one beam
+    (:func:`~hmenv.fabrication.segments.one_beam`; a robot's arm, the same in every arm).
 
     ``task_overrides``, ``meta``: as in a design file (for the provenance: ``meta`` may hold
     ``agent`` and ``seed``). ``field_angle`` (rad), ``field`` (T), ``fillet_length`` (m),
@@ -194,6 +196,8 @@ def make_plan(
     """
     bounded("allowed_increase", allowed_increase)  # every option checked before any solve
     sigmas = monte_carlo_inputs(sigmas, draws, force) if draws else np.zeros(0)
+    whole, whole_design = task, design
+    task, design, copies = one_beam(task, design)
     table = segment_table(task, design)
     template = magnetising_template(
         table,
@@ -218,12 +222,14 @@ def make_plan(
     meta = meta or {}
     g_model = task.structure.shear_modulus
     provenance = {
-        "task": task.name,
+        "task": whole.name,
         "task_overrides": dict(task_overrides or {}),
+        "beam_task": task.name,
+        "copies": copies,
         "agent": meta.get("agent"),
         "seed": meta.get("seed"),
         "hmenv_version": __version__,
-        "design_sha256": design_sha256(task.name, task_overrides, design),
+        "design_sha256": design_sha256(whole.name, task_overrides, whole_design),
         "graded": bool(task.space.graded),
         # the particle fraction Eq. 15 would need for the structure's own (ungraded) modulus
         "phi_for_structure_G": None

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import spaces
+from .. import spaces, tasks
 from ..design import Design
 from ..materials import graded_shear_modulus, particle_fraction
 from ..tasks import Task
@@ -52,6 +52,45 @@ class SegmentTable:
     def lengths(self) -> np.ndarray:
         """(n_segments,) m."""
         return self.s_end - self.s_start
+
+
+def one_beam(task: Task, design: Design) -> tuple[Task, Design, int]:
+    """What is made of ``design``: one beam, in as many copies as the structure has arms.
+
+    Returns ``(task, design, 1)`` for a single beam. For a robot designed whole
+    (``swimmer-robot-*``, ``gripper-robot-*``: identical arms on a rigid body, each carrying
+    the beam design turned with it), its beam task (with the robot task's symmetry), the design
+    of that beam in its own frame (M = Qᵀ M of the first arm's elements; the same fields) and
+    the number of arms. Raises ValueError naming ``design.magnetization`` unless every arm
+    carries that design and the body none, and naming ``task`` for another structure of several
+    beams (the chiral network, whose walls of 4 kinds are joined).
+    """
+    if task.space.element_map is None:
+        return task, design, 1
+    case = tasks.case(task.name) if task.name in tasks.names() else None
+    if not isinstance(case, tasks.RobotCase):
+        raise ValueError(
+            f"task: {task.name} is a structure of several beams designed whole; export makes "
+            "one beam (of a single-beam task, or of a swimmer-robot-* or gripper-robot-* robot)"
+        )
+    design.check_fits(task.structure)
+    robot = case.robot()
+    mag = design.magnetization
+    arms = [mag[e] @ q for e, q in zip(robot.arm_elements, robot.arm_rotations, strict=True)]
+    body = np.setdiff1d(np.arange(len(mag)), robot.arm_elements.ravel())
+    scale = max(float(np.abs(mag).max()), 1.0)
+    for k, arm in enumerate(arms[1:], 2):
+        if np.any(np.abs(arm - arms[0]) > _UNIFORM_TOLERANCE * scale):
+            raise ValueError(
+                f"design.magnetization: arm {k} of the {robot.name} does not carry arm 1's "
+                "design turned with it; export makes one beam for every arm"
+            )
+    if np.any(np.abs(mag[body]) > _UNIFORM_TOLERANCE * scale):
+        raise ValueError(f"design.magnetization: the {robot.name}'s rigid body is magnetized")
+    g = design.shear_modulus
+    beam_g = None if g is None else g[robot.arm_elements[0]]
+    beam = tasks.make(case.beam_task, symmetry=task.symmetry)
+    return beam, Design(arms[0], design.fields, beam_g), len(arms)
 
 
 def segment_table(task: Task, design: Design) -> SegmentTable:
