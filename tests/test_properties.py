@@ -4,9 +4,12 @@ traceback, never a write outside ``--out``, never a change to an existing output
 command succeeds.
 
 Profiles: ``hmenv`` (seeded, 100 examples a property, the default run) and ``hmenv-slow``
-(1,000 examples, the tests marked ``slow``, the same properties). No property runs more than a
-few solves: the CLI properties stop each accepted command at its first solve (``_Accepted``);
-``test_cli`` and ``test_fabrication`` run the commands to their end.
+(1,000 examples, the tests marked ``slow``, the same properties). The CLI properties run each
+command in a folder that is also the working directory, with earlier outputs and a file of
+the user's in ``--out``, and compare everything in the folder before and after
+(:func:`check_cli`). Most stop each accepted command at its first solve (``_Accepted``), so
+that they run no more than a few solves; the ``*_to_the_end`` ones and the replayed design
+files run it to the end, with fewer examples (an export takes seconds).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import tempfile
 from pathlib import Path
 from unittest import mock
@@ -68,18 +72,27 @@ OVERRIDES = {"n_elements": 10, "segments": 5, "symmetry": "planar"}
 
 @contextlib.contextmanager
 def workdir():
-    """A fresh folder holding a valid table3 design file (10 elements): (folder, file, doc)."""
+    """A fresh folder, also the working directory, holding a valid table3 design file (10
+    elements): (folder, file, doc)."""
     with tempfile.TemporaryDirectory() as tmp:
         task = tasks.make("table3", **OVERRIDES)
         design = task.space.decode(np.random.default_rng(0).uniform(-1, 1, task.dimension))
         path = designio.save_design(Path(tmp) / "d.json", "table3", design,
                                     task_overrides=OVERRIDES, agent="pso")  # fmt: skip
-        yield Path(tmp), path, json.loads(path.read_text())
+        cwd = os.getcwd()
+        os.chdir(tmp)  # a write to a relative path lands in the folder too
+        try:
+            yield Path(tmp), path, json.loads(path.read_text())
+        finally:
+            os.chdir(cwd)
 
 
-def snapshot(folder: Path) -> dict[str, bytes]:
-    """Every file under ``folder`` (relative path -> bytes)."""
-    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+def snapshot(folder: Path) -> dict[str, bytes | None]:
+    """Everything under ``folder``: relative path -> a file's bytes, or None for a folder."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None
+        for p in folder.rglob("*")
+    }
 
 
 edits = st.lists(
@@ -223,37 +236,79 @@ design_options = st.lists(
 
 
 def check_cli(folder: Path, argv: list[str], out: Path) -> None:
-    """``hmenv ARGV`` reaches its first solve or refuses in one line with exit code 2,
-    changing no file in ``folder`` (``out`` included)."""
+    """``hmenv ARGV`` succeeds (exit code 0), reaches its first solve where a property stops it
+    (None), or refuses in one line with exit code 2. Nothing outside ``out`` changes (``folder``
+    is also the working directory), nor the user's own file in ``out``, nor anything in ``out``
+    unless the command succeeds."""
+    mine = out / "notes.txt"
+    mine.write_text("the user's own")
     before = snapshot(folder)
     code, err = run_cli(argv)
-    if code is not None:
+    after = snapshot(folder)
+    if code not in (0, None):
         assert code == 2 and len(err) == 1 and "error" in err[0], (argv, err)
-    assert snapshot(folder) == before or code is None and out.exists()
+
+    def kept(snap):
+        return {k: v for k, v in snap.items() if not (folder / k).is_relative_to(out)}
+
+    assert kept(after) == kept(before), (argv, err)
+    assert mine.read_text() == "the user's own", argv
+    assert code == 0 or after == before, (argv, err)
 
 
-def _export_options(options):
-    with (
-        workdir() as (folder, path, _),
-        mock.patch("hmenv.fabrication.plan.error_derivatives", accepted),
-    ):
+def _export(options, to_the_end):
+    """Stopped at the first solve, or ``to_the_end`` (then with ``--draws 0`` after the
+    options: a Monte Carlo among them is overridden, a bad value still refused)."""
+    stop = mock.patch("hmenv.fabrication.plan.error_derivatives", accepted)
+    with workdir() as (folder, path, _), contextlib.nullcontext() if to_the_end else stop:
         out = folder / "fab"
         out.mkdir()
         (out / "summary.json").write_text("{}")  # an earlier export's: kept unless it succeeds
         argv = ["export", str(path), "--out", str(out), *[x for kv in options for x in kv]]
-        check_cli(folder, argv, out)
+        check_cli(folder, argv + ["--draws", "0"] * to_the_end, out)
 
 
-def _design_options(options):
-    with workdir() as (folder, path, _), mock.patch.object(cli, "_search_and_save", accepted):
+def _design(options, to_the_end):
+    """Stopped at the first solve, or ``to_the_end`` (then with ``--budget 4`` after the
+    options)."""
+    stop = mock.patch.object(cli, "_search_and_save", accepted)
+    with workdir() as (folder, path, _), contextlib.nullcontext() if to_the_end else stop:
         out = folder / "run"
         out.mkdir()
-        (out / "design.json").write_bytes(path.read_bytes())
+        (out / "design.json").write_bytes(path.read_bytes())  # an earlier run's
         given_options = [x for kv in options for x in kv]
         if "--agent" not in given_options:
             given_options += ["--agent", "random"]
         argv = ["design", "table3", "--out", str(out), "--budget", "4", *given_options]
-        check_cli(folder, argv, out)
+        check_cli(folder, argv + ["--budget", "4"] * to_the_end, out)
+
+
+def _export_options(options):
+    _export(options, to_the_end=False)
+
+
+def _export_to_the_end(options):
+    _export(options, to_the_end=True)
+
+
+def _design_options(options):
+    _design(options, to_the_end=False)
+
+
+def _design_to_the_end(options):
+    _design(options, to_the_end=True)
+
+
+def _design_files_replayed(changes):
+    with workdir() as (folder, path, doc):
+        for change in changes:
+            apply(doc, change)
+        path.write_text(json.dumps(doc))
+        out = folder / "recordings"
+        out.mkdir()
+        rrd = out / "replay.rrd"
+        rrd.write_bytes(b"an earlier recording")
+        check_cli(folder, ["replay", str(path), "--rrd", str(rrd)], out)
 
 
 # --- benchmark records ----------------------------------------------------------------------
@@ -287,11 +342,18 @@ def _benchmark_records(lines):
 # --- the tests: each property in the default run and, with more examples, marked slow ------
 
 
-def both(prop, **strategies):
-    """(the default-profile test, the slow-profile test) of the property ``prop``."""
-    fast = settings(settings.get_profile("hmenv"))(given(**strategies)(prop))
-    slow = settings(settings.get_profile("hmenv-slow"))(given(**strategies)(prop))
-    return fast, pytest.mark.slow(slow)
+def both(prop, examples: tuple[int, int] | None = None, **strategies):
+    """(the default-profile test, the slow-profile test) of the property ``prop``; with
+    ``examples``, their numbers of examples (for the properties that run commands to the end)."""
+    fast, slow = settings.get_profile("hmenv"), settings.get_profile("hmenv-slow")
+    if examples is not None:
+        fast, slow = (
+            settings(p, max_examples=n) for p, n in zip((fast, slow), examples, strict=True)
+        )
+    return (
+        settings(fast)(given(**strategies)(prop)),
+        pytest.mark.slow(settings(slow)(given(**strategies)(prop))),
+    )
 
 
 test_design_files, test_design_files_slow = both(_design_files, changes=edits)
@@ -303,6 +365,16 @@ test_agent_settings, test_agent_settings_slow = both(_agent_settings, case=agent
 test_export_options, test_export_options_slow = both(_export_options, options=cli_options)
 test_design_options, test_design_options_slow = both(_design_options, options=design_options)
 test_benchmark_records, test_benchmark_records_slow = both(_benchmark_records, lines=records)
+# Run to the end: a success writes real files (an export about 3 s, a design 1 s, a replay 0.1).
+test_design_files_replayed, test_design_files_replayed_slow = both(
+    _design_files_replayed, (20, 300), changes=edits
+)
+test_export_to_the_end, test_export_to_the_end_slow = both(
+    _export_to_the_end, (1, 40), options=cli_options
+)
+test_design_to_the_end, test_design_to_the_end_slow = both(
+    _design_to_the_end, (5, 100), options=design_options
+)
 
 
 def test_the_profiles_are_seeded_and_sized():
