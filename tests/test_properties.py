@@ -283,6 +283,39 @@ def _design(options, to_the_end):
         check_cli(folder, argv + ["--budget", "4"] * to_the_end, out)
 
 
+BEAM_KEYS = ["n_elements", "segments", "length", "width", "thickness", "shear_modulus",
+             "graded", "torsion"]  # fmt: skip
+task_files = st.tuples(
+    st.dictionaries(st.sampled_from(["budget", "symmetry", "description"]), scalars, max_size=2),
+    st.dictionaries(st.sampled_from(BEAM_KEYS), scalars, max_size=3),
+)
+
+
+def toml_value(value) -> str:
+    """``value`` (not None) as TOML: nan, inf, true, 1e-310, a basic string."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float) and not np.isfinite(value):
+        return "nan" if np.isnan(value) else "inf" if value > 0 else "-inf"
+    return json.dumps(value) if isinstance(value, str) else repr(value)
+
+
+def _task_files(keys):
+    """A task file of base table3 with the keys (None: left out), designed (to the first
+    solve)."""
+    top, beam = ({k: v for k, v in d.items() if v is not None} for d in keys)
+    lines = ['format = "hmenv-task/1"', 'name = "mine"', 'base = "table3"']
+    lines += [f"{k} = {toml_value(v)}" for k, v in top.items()]
+    lines += ["[beam]", *(f"{k} = {toml_value(v)}" for k, v in beam.items())]
+    with workdir() as (folder, _, _), mock.patch.object(cli, "_search_and_save", accepted):
+        task_file = folder / "mine.toml"
+        task_file.write_text("\n".join(lines) + "\n")
+        out = folder / "run"
+        out.mkdir()
+        argv = ["design", str(task_file), "--agent", "random", "--budget", "4", "--out", str(out)]
+        check_cli(folder, argv, out)
+
+
 def _export_options(options):
     _export(options, to_the_end=False)
 
@@ -365,6 +398,7 @@ test_agent_settings, test_agent_settings_slow = both(_agent_settings, case=agent
 test_export_options, test_export_options_slow = both(_export_options, options=cli_options)
 test_design_options, test_design_options_slow = both(_design_options, options=design_options)
 test_benchmark_records, test_benchmark_records_slow = both(_benchmark_records, lines=records)
+test_task_files, test_task_files_slow = both(_task_files, (20, 500), keys=task_files)
 # Run to the end: a success writes real files (an export about 3 s, a design 1 s, a replay 0.1).
 test_design_files_replayed, test_design_files_replayed_slow = both(
     _design_files_replayed, (20, 300), changes=edits
