@@ -66,6 +66,16 @@ class Design:
             )
 
 
+def as_design(name: str, value: object, structure: Structure | None = None) -> Design:
+    """``value`` if it is a :class:`Design` (that fits ``structure``, if given); else
+    ValueError naming ``name`` (``magnetization`` for the wrong element count)."""
+    if not isinstance(value, Design):
+        raise ValueError(f"{name}: expected a hmenv.Design, got {type(value).__name__}")
+    if structure is not None:
+        value.check_fits(structure)
+    return value
+
+
 @dataclass(frozen=True, eq=False)
 class DesignBatch:
     """D designs as stacked arrays: what a population decodes to, with no Design objects.

@@ -39,7 +39,7 @@ import numpy as np
 
 from . import atomic, tasks
 from .describe import vector
-from .design import Design
+from .design import Design, as_design
 from .materials import graded_shear_modulus
 from .taskfile import TaskSource
 
@@ -241,7 +241,7 @@ def check_design(task: tasks.Task, design: Design) -> None:
     per step, each field within its step's range (what the step's spec can decode to), and
     the task's shear modulus (:func:`check_shear_modulus`).
     """
-    design.check_fits(task.structure)
+    as_design("design", design, task.structure)
     space = task.space
     if design.n_steps != space.n_steps:
         raise ValueError(

@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import paper
-from .design import Design
+from .design import Design, as_design
 from .structure import RIGID, Beam, Rod, Structure, network, rotation_about
 from .validation import finite_array, positive
 
@@ -183,11 +183,9 @@ def _assemble(name, arm_rods, body_rods, clamped, designs, kinds, rotations, fie
 
 
 def _check_design(name, design, beam) -> Design:
-    if not isinstance(design, Design):
-        raise ValueError(f"{name}: expected a Design, got {type(design).__name__}")
+    as_design(name, design, beam)
     if design.shear_modulus is not None:
         raise ValueError(f"{name}: graded designs (own shear moduli) are not supported")
-    design.check_fits(beam)
     return design
 
 

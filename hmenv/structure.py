@@ -38,7 +38,7 @@ from .layout import (
     STIFFNESS_COLUMNS,
 )
 from .materials import DEFAULT_POISSON_RATIO, young_modulus
-from .validation import bounded, bounded_array, finite_array, per_element, positive
+from .validation import bounded, bounded_array, count, finite_array, per_element, positive
 
 #: Shear stiffness of the Kirchhoff (no-shear) penalty, as a multiple of EA. Under couples alone
 #: (every uniform-field case) the shear force vanishes and the penalty changes nothing; where shear
@@ -309,7 +309,7 @@ class Rod:
 
     def nodes(self) -> np.ndarray:
         """(n_elements + 1, 3) m, equally spaced from start to end."""
-        n = _count("n_elements", self.n_elements)
+        n = count("n_elements", self.n_elements)
         a = finite_array("start", self.start, (3,))
         b = finite_array("end", self.end, (3,))
         return a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
@@ -421,14 +421,6 @@ def _node_index(nodes: list[np.ndarray], point: np.ndarray, tol: float) -> int:
     return len(nodes) - 1
 
 
-def _count(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ValueError(f"{name}: expected an int, got {value!r}")
-    if value < 1:
-        raise ValueError(f"{name}: must be >= 1, got {value}")
-    return int(value)
-
-
 class Beam(Structure):
     """A single straight rod (a chain of elements); build one with :meth:`Beam.cantilever`."""
 
@@ -453,7 +445,7 @@ class Beam(Structure):
             torsion: "saint-venant" or "polar" (see :class:`Structure`).
         """
         length = bounded("length", length)
-        n = _count("n_elements", n_elements)
+        n = count("n_elements", n_elements)
         x = np.linspace(0.0, length, n + 1)
         nodes = np.zeros((n + 1, 3))
         nodes[:, 0] = x

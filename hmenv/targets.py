@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .formula import Formula
-from .validation import finite_array, positive
+from .validation import count, finite_array, positive
 
 MM = 1e-3
 #: A polyline target may be this fraction shorter than the beam: it is extended along its last
@@ -61,6 +61,7 @@ def _arc_lengths(pts, length, n_elements):
     """Arc length (K,) m at each point of the polyline ``pts`` (K, 3) m, and the nodes' arc
     lengths (n_elements + 1,) m; ValueError if the polyline is shorter than ``length``."""
     length = float(positive("length", length))
+    n_elements = count("n_elements", n_elements)
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     if s[-1] < length * (1.0 - 1e-6):
@@ -71,6 +72,11 @@ def _arc_lengths(pts, length, n_elements):
     s_nodes = np.linspace(0.0, length, n_elements + 1)
     s_nodes[-1] = min(s_nodes[-1], s[-1])
     return s, s_nodes
+
+
+def _check_callable(name: str, value: object) -> None:
+    if not callable(value):
+        raise ValueError(f"{name}: expected a function, got {type(value).__name__}")
 
 
 def parametric(
@@ -86,6 +92,7 @@ def parametric(
     ``(a, b)`` are the in-plane coordinates in formula units (``plane="xz"``: a = x, b = z).
     The curve must start at the clamp and be at least ``length`` long.
     """
+    _check_callable("curve", curve)
     t = np.linspace(0.0, float(t_end), _DENSE)
     a, b = (np.asarray(c, float) * unit for c in curve(t))
     s, s_nodes = _arc_lengths(_embed(a, b, plane), length, n_elements)
@@ -108,6 +115,7 @@ def graph(
     ``axis="z"`` reads the formula as ``x = func(z)`` instead. The range of a is extended until
     the curve is as long as the beam.
     """
+    _check_callable("func", func)
     if axis not in ("x", "z"):
         raise ValueError(f"axis: expected 'x' or 'z', got {axis!r}")
     a_end = float(length) / unit

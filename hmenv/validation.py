@@ -185,6 +185,15 @@ def row_norms(name: str, arr: np.ndarray, key: str) -> np.ndarray:
     return arr
 
 
+def count(name: str, value: Any) -> int:
+    """``value`` as an int, or ValueError naming ``name`` unless it is an int >= 1."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name}: expected an int, got {value!r}")
+    if value < 1:
+        raise ValueError(f"{name}: must be >= 1, got {value}")
+    return int(value)
+
+
 def boolean(name: str, value: Any) -> bool:
     """``value`` if it is True or False (numpy's too), else ValueError naming ``name``: a
     string such as "no" is not taken as true."""

@@ -81,3 +81,26 @@ def test_task_sizes_are_checked_before_anything_is_built(overrides, message):
     if "n_elements" in overrides:  # also without building the task
         with pytest.raises(ValueError, match=message):
             tasks.element_count("table3", **overrides)
+
+
+def test_a_design_of_the_wrong_type_is_named_where_it_is_saved_or_made(tmp_path):
+    # was AttributeError: 'str' object has no attribute 'check_fits'
+    task = tasks.make("table3")
+    with pytest.raises(ValueError, match="design: expected a hmenv.Design, got str"):
+        hmenv.designio.save_design(tmp_path / "d.json", "table3", "x")
+    with pytest.raises(ValueError, match="design: expected a hmenv.Design, got NoneType"):
+        hmenv.fabrication.segment_table(task, None)
+    with pytest.raises(ValueError, match="design: expected a hmenv.Design, got list"):
+        hmenv.fabrication.make_plan(task, [], draws=0)
+    assert not (tmp_path / "d.json").exists()
+
+
+def test_target_curves_name_a_bad_count_or_function():
+    # were a target of no element (n_elements=0), IndexError (-1) and TypeError (None)
+    for n in (0, -1, 2.5):
+        with pytest.raises(ValueError, match="n_elements: "):
+            hmenv.targets.graph(lambda x: 0 * x, 0.0175, n)
+    with pytest.raises(ValueError, match="func: expected a function, got NoneType"):
+        hmenv.targets.graph(None, 0.0175, 10)
+    with pytest.raises(ValueError, match="curve: expected a function, got str"):
+        hmenv.targets.parametric("t", 1.0, 0.0175, 10)

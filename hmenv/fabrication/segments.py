@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import spaces, tasks
-from ..design import Design
+from ..design import Design, as_design
 from ..materials import graded_shear_modulus, particle_fraction
 from ..tasks import Task
 
@@ -65,6 +65,7 @@ def one_beam(task: Task, design: Design) -> tuple[Task, Design, int]:
     carries that design and the body none, and naming ``task`` for another structure of several
     beams (the chiral network, whose walls of 4 kinds are joined).
     """
+    as_design("design", design, task.structure)
     if task.space.element_map is None:
         return task, design, 1
     case = tasks.case(task.name) if task.name in tasks.names() else None
@@ -73,7 +74,6 @@ def one_beam(task: Task, design: Design) -> tuple[Task, Design, int]:
             f"task: {task.name} is a structure of several beams designed whole; export makes "
             "one beam (of a single-beam task, or of a swimmer-robot-* or gripper-robot-* robot)"
         )
-    design.check_fits(task.structure)
     robot = case.robot()
     mag = design.magnetization
     arms = [mag[e] @ q for e, q in zip(robot.arm_elements, robot.arm_rotations, strict=True)]
@@ -100,7 +100,7 @@ def segment_table(task: Task, design: Design) -> SegmentTable:
     one magnetization in the x-z plane (M_y = 0), as every registered domain decodes to, or if
     |M| is too large for Eq. 15 (|M| >= Mp / 3.5).
     """
-    design.check_fits(task.structure)
+    as_design("design", design, task.structure)
     mag = design.magnetization
     scale = max(float(np.abs(mag).max()), 1.0)
     if np.any(np.abs(mag[:, 1]) > _UNIFORM_TOLERANCE * scale):

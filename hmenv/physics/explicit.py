@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..design import Design
+from ..design import Design, as_design
 from ..layout import P_AREA, P_EI2, P_EI3, P_LENGTH
 from ..structure import Structure
 from ..validation import boolean, bounded, check_cost
@@ -237,9 +237,7 @@ def solve_explicit(
     """
     if not isinstance(structure, Structure):
         raise ValueError(f"structure: expected a Structure, got {type(structure).__name__}")
-    if not isinstance(design, Design):
-        raise ValueError(f"design: expected a Design, got {type(design).__name__}")
-    design.check_fits(structure)
+    as_design("design", design, structure)
     if options is None:
         options = ExplicitOptions()
     elif not isinstance(options, ExplicitOptions):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TypeVar
 
-from ..design import Design, DesignBatch
+from ..design import Design, DesignBatch, as_design
 from ..structure import Structure
 from .compilecache import announce_compile
 from .explicit import ExplicitOptions, solve_explicit, solve_explicit_batch
@@ -31,8 +31,7 @@ def _check(structure, designs, solver, symmetry) -> None:
     if not isinstance(structure, Structure):
         raise ValueError(f"structure: expected a hmenv.Structure, got {type(structure).__name__}")
     for design in designs:
-        if not isinstance(design, Design):
-            raise ValueError(f"design: expected a hmenv.Design, got {type(design).__name__}")
+        as_design("design", design)
     check_solver(solver)
     if symmetry not in SYMMETRIES:
         raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
