@@ -620,6 +620,8 @@ def _report(argv) -> int:
     args = report_parser().parse_args(argv)
     try:
         records = load_records(args.results)
+        if args.race:  # refused before the report is written
+            race.race_runs(records, args.race, args.force)
         with FolderLock(args.out):
             files = write_report(records, args.out)
             if args.race:

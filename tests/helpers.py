@@ -34,6 +34,7 @@ __all__ = [
     "paper_targets",
     "planted_cantilever_task",
     "published_design",
+    "record",
     "semicircle",
 ]
 
@@ -106,3 +107,13 @@ def kill_9_midway(code: str, *args: str) -> str:
         proc.communicate()
     assert proc.returncode == -signal.SIGKILL and line, (proc.returncode, line)
     return line
+
+
+def record(**changes) -> dict:
+    """A record of the schema a sweep writes (a random search of 10 solves on table3)."""
+    good = {
+        "agent": "random", "task": "table3", "seed": 0, "budget": 10, "hyperparameters": {},
+        "best_error": 0.05, "n_evaluations": 10, "class": "table3", "suite": None,
+        "suite_digest": None, "trace": {"solves": [1, 4], "best_error": [0.2, 0.05]},
+    }  # fmt: skip
+    return {**good, **changes}

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import record
 
 import hmenv
 from hmenv import agents, cli, designio, tasks
@@ -203,6 +204,17 @@ def test_a_race_of_a_huge_budget_is_refused_unless_forced(tmp_path):
     with pytest.raises(ValueError, match="race: this run costs 100,000,000 solves"):
         race.record_race([record], "table3", tmp_path / "r.rrd")
     assert not (tmp_path / "r.rrd").exists()
+
+
+@pytest.mark.parametrize("task", ["table3", "table1"])
+def test_report_refuses_its_race_before_writing_the_report(tmp_path, capsys, task):
+    # the report's files were written, then the race was refused (exit code 2)
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text(json.dumps(record(budget=10**8)) + "\n")
+    out = tmp_path / "report"
+    needle = "race: this run costs" if task == "table3" else "race: no run of task 'table1'"
+    one_line_refusal(capsys, ["report", str(runs), "--out", str(out), "--race", task], needle)
+    assert not out.exists()
 
 
 def test_planted_with_many_steps_is_refused_at_once():

@@ -8,21 +8,11 @@ import json
 import logging
 
 import pytest
+from helpers import record
 
 from hmenv.benchmark import RunStore, Settings
 from hmenv.benchmark.report import load_records
 from hmenv.benchmark.store import REJECTED_NAME, read_records
-
-
-def record(**changes) -> dict:
-    """A record of the schema a sweep writes (a random search of 10 solves on table3)."""
-    good = {
-        "agent": "random", "task": "table3", "seed": 0, "budget": 10, "hyperparameters": {},
-        "best_error": 0.05, "n_evaluations": 10, "class": "table3", "suite": None,
-        "suite_digest": None, "trace": {"solves": [1, 4], "best_error": [0.2, 0.05]},
-    }  # fmt: skip
-    return {**good, **changes}
-
 
 FOREIGN = {
     "no class": {k: v for k, v in record(seed=1).items() if k != "class"},

@@ -64,15 +64,10 @@ class _RaceLogger(Trace):
             self.rec.log(f"{self.prefix}/best_error", rr.Scalars(error))
 
 
-def record_race(records: list[dict], task_name: str, path, force: bool = False) -> Path:
-    """Race the runs of ``records`` on ``task_name`` again into the .rrd file ``path``.
-
-    ValueError if no record is of that task, or if their budgets add up to more than
-    ``COSTS["race_solves"]`` (1,000,000 solves) and not ``force``; both before any solve.
-    Returns ``path``.
-    """
-    from hmenv import agents
-
+def race_runs(records: list[dict], task_name: str, force: bool = False) -> list[dict]:
+    """The runs of ``records`` on ``task_name``; ValueError if there is none, or if their
+    budgets add up to more than ``COSTS["race_solves"]`` (1,000,000 solves) and not
+    ``force``."""
     runs = [r for r in records if r["task"] == task_name]
     if not runs:
         known = ", ".join(dict.fromkeys(r["task"] for r in records))
@@ -81,6 +76,17 @@ def record_race(records: list[dict], task_name: str, path, force: bool = False) 
     budgets = [r.get("budget") for r in runs]  # a bad one is refused by Agent.run
     cost = sum(b for b in budgets if isinstance(b, int) and not isinstance(b, bool))
     check_cost("race", cost, "race_solves", what, force)
+    return runs
+
+
+def record_race(records: list[dict], task_name: str, path, force: bool = False) -> Path:
+    """Race the runs of ``records`` on ``task_name`` again into the .rrd file ``path``.
+
+    Refused as :func:`race_runs` refuses, before any solve. Returns ``path``.
+    """
+    from hmenv import agents
+
+    runs = race_runs(records, task_name, force)
     task = resolve_task(task_name, runs[0].get("suite"))
     by_agent = group(runs, ("agent",))
     rec = rerun_log.open_recording(path)
