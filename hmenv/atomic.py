@@ -58,11 +58,20 @@ def replacing(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path for a writer that needs one (``savefig``, a CSV writer, a
     recording's file sink); when the block ends without an exception, the file written there
     replaces ``path`` (:func:`commit`). On an exception it is removed and ``path`` is left as
-    it was. The folder must exist."""
+    it was; an OSError that names no file, or the temporary one, is made to name ``path``
+    (a full disk: ``[Errno 28] No space left on device: 'out/design.json'``). The folder
+    must exist.
+
+    Nested, the blocks replace their files together: ``with replacing(a) as ta,
+    replacing(b) as tb:`` writes both, then replaces b and a, or neither if a writer fails."""
     tmp = temporary_path(path)
     try:
         yield tmp
         commit(tmp, path)
+    except OSError as exc:
+        if exc.filename is None or str(exc.filename) == str(tmp):
+            exc.filename = str(path)
+        raise
     finally:
         tmp.unlink(missing_ok=True)
 

@@ -38,7 +38,7 @@ from ._startup import EXIT_INTERRUPTED, start_up
 with start_up():  # Ctrl-C while the command starts up: one line, no traceback
     import numpy as np
 
-    from . import taskfile, tasks
+    from . import atomic, taskfile, tasks
     from ._version import __version__
     from .describe import vector
     from .designio import load_task_design, save_design, write_magnetization_table
@@ -309,18 +309,17 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
         "x": best_x,
     }
     files = {
-        "design": save_design(
-            out / "design.json",
-            task.name,
-            design,
-            task_overrides=overrides,
-            task_file=task.source,
-            **meta,
-        ),
-        "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
-        "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
-        "recording": rrd,
+        "design": out / "design.json",
+        "magnetization table": out / "magnetization.csv",
+        "shapes": out / "shapes.png",
     }
+    with contextlib.ExitStack() as stack:  # the three replace the earlier ones together, or none
+        tmp = {what: stack.enter_context(atomic.replacing(path)) for what, path in files.items()}
+        save_design(tmp["design"], task.name, design, task_overrides=overrides,
+                    task_file=task.source, **meta)  # fmt: skip
+        write_magnetization_table(tmp["magnetization table"], task, design)
+        write_shapes_png(tmp["shapes"], task, solved.info)
+    files["recording"] = rrd
     if interrupted is not None:
         print(
             f"hmenv: interrupted{_signal_name(interrupted)} after {n_evaluations} solves; the "

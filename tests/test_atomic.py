@@ -228,6 +228,27 @@ def test_design_writes_atomically_and_releases_its_lock(tmp_path, capsys):
     assert json.loads((out / "design.json").read_text())["meta"]["n_evaluations"] == 3
 
 
+def test_design_replaces_its_files_together_or_not_at_all(tmp_path, capsys, monkeypatch):
+    # a full disk at the PNG used to leave the new design.json and CSV beside the old PNG
+    out = tmp_path / "run"
+    argv = ["design", "table3", "--agent", "random", "--budget", "3", "--out", out]
+    assert run_cli(argv, capsys)[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def disk_full_at_the_png(path, *args):
+        Path(path).write_bytes(b"\x89PNG half of it")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(cli, "write_shapes_png", disk_full_at_the_png)
+    code, err = run_cli([*argv, "--seed", "1"], capsys)
+    last = err.strip().splitlines()[-1]
+    assert (
+        code == 2
+        and last == f"hmenv: error: [Errno 28] No space left on device: '{out}/shapes.png'"
+    )
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
 def test_a_report_into_a_locked_out_is_refused(tmp_path, live_pid, capsys):
     from hmenv.benchmark import Settings, run_sweep
 
