@@ -145,6 +145,16 @@ def test_lbfgs_returns_a_result_at_small_budgets(budget):
     assert run.best_error == pytest.approx(task.evaluate(run.best_x[None])[0])
 
 
+@pytest.mark.slow  # the sweep's figures: seconds; the cause is test_lbfgs_returns_a_result...
+def test_a_sweep_of_lbfgs_at_a_small_budget_finishes(tmp_path):
+    # lbfgs's RuntimeError at budgets of 3-30 aborted the sweep at every resume
+    from hmenv.benchmark import Settings, run_sweep
+
+    settings = Settings(agents=["lbfgs"], tasks=["table3"], seeds=[0], budget=5, out=str(tmp_path))
+    (record,) = run_sweep(settings)
+    assert record["agent"] == "lbfgs" and record["n_evaluations"] <= 5
+
+
 @pytest.mark.parametrize(
     "hyperparameters, needle",
     [
