@@ -93,6 +93,13 @@ def test_an_oversize_task_is_refused_before_it_is_built(design_file):
     assert time.perf_counter() - t0 < 1.0
 
 
+def test_a_name_among_the_task_overrides_is_refused_naming_it(design_file):
+    # was a TypeError (make() got the name twice)
+    _edit(design_file, task_overrides={"name": "other"})
+    with pytest.raises(ValueError, match="^task_overrides.name: the task is named by"):
+        designio.load_task_design(design_file)
+
+
 def test_field_range_errors_print_plain_numbers(design_file):
     _edit(design_file, fields=[[0.0, 0.0, 0.05], [0.0, 0.0, -0.01]])
     with pytest.raises(ValueError) as exc:
