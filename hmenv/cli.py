@@ -33,10 +33,12 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-try:  # Ctrl-C while the command starts up: one line, no traceback
+from ._startup import EXIT_INTERRUPTED, start_up
+
+with start_up():  # Ctrl-C while the command starts up: one line, no traceback
     import numpy as np
 
-    from . import taskfile, tasks
+    from . import atomic, taskfile, tasks
     from ._version import __version__
     from .describe import vector
     from .designio import load_task_design, save_design, write_magnetization_table
@@ -48,13 +50,9 @@ try:  # Ctrl-C while the command starts up: one line, no traceback
     from .physics.warmup import compile_groups, warm_up
     from .plotting import write_shapes_png
     from .validation import RANGES, bounded, reduced_angle
-except KeyboardInterrupt:
-    sys.stderr.write("hmenv: interrupted\n")
-    raise SystemExit(130) from None
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 1
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away (``hmenv tasks | head``)
 #: The signals handled as Ctrl-C is while a command runs (exit code 128 + the signal).
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
@@ -347,18 +345,17 @@ def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tup
         "x": best_x,
     }
     files = {
-        "design": save_design(
-            out / "design.json",
-            task.name,
-            design,
-            task_overrides=overrides,
-            task_file=task.source,
-            **meta,
-        ),
-        "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
-        "shapes": write_shapes_png(out / "shapes.png", task, solved.info),
-        "recording": rrd,
+        "design": out / "design.json",
+        "magnetization table": out / "magnetization.csv",
+        "shapes": out / "shapes.png",
     }
+    with contextlib.ExitStack() as stack:  # the three replace the earlier ones together, or none
+        tmp = {what: stack.enter_context(atomic.replacing(path)) for what, path in files.items()}
+        save_design(tmp["design"], task.name, design, task_overrides=overrides,
+                    task_file=task.source, **meta)  # fmt: skip
+        write_magnetization_table(tmp["magnetization table"], task, design)
+        write_shapes_png(tmp["shapes"], task, solved.info)
+    files["recording"] = rrd
     if interrupted is not None:
         print(
             f"hmenv: interrupted{_signal_name(interrupted)} after {n_evaluations} solves; the "
@@ -549,8 +546,11 @@ def _export(args) -> int:
         raise CommandError(f"{out}: cannot write ({exc})") from None
     tp, tol = plan.template, plan.tolerances
     state = "feasible" if tp.feasible else "INFEASIBLE"
+    if plan.provenance["copies"] > 1:
+        print(f"{task.name}: one {plan.task.name} beam for each of its "
+              f"{plan.provenance['copies']} arms")  # fmt: skip
     print(
-        f"{task.name}: error {100 * plan.derivatives.error:.3f} %; template {state}, peak "
+        f"{plan.task.name}: error {100 * plan.derivatives.error:.3f} %; template {state}, peak "
         f"strain {tp.peak_strain:.3g} (limit {tp.strain_limit:g}, fillet "
         f"{1e3 * tp.fillet_length:.3g} mm); round trip {plan.round_trip:.1e}"
     )
@@ -689,6 +689,8 @@ def _report(argv) -> int:
     args = report_parser().parse_args(argv)
     try:
         records = load_records(args.results)
+        if args.race:  # refused before the report is written
+            race.race_runs(records, args.race, args.force)
         with FolderLock(args.out):
             files = write_report(records, args.out)
             if args.race:
@@ -928,12 +930,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``hmenv`` command with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    args: Any
-    if argv[:1] in (["benchmark"], ["report"]):
-        command, args = {"benchmark": _benchmark, "report": _report}[argv[0]], argv[1:]
-    else:
-        args = build_parser().parse_args(argv)
-        command = args.func
     log = logging.getLogger("hmenv")
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("hmenv: %(levelname)s: %(message)s"))
@@ -941,6 +937,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     try:
+        args: Any
+        if argv[:1] in (["benchmark"], ["report"]):
+            command, args = {"benchmark": _benchmark, "report": _report}[argv[0]], argv[1:]
+        else:
+            args = build_parser().parse_args(argv)
+            command = args.func
         with _stop_signals_interrupt():
             code = command(args)
         sys.stdout.flush()  # a closed pipe shows here, not at exit

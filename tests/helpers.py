@@ -3,6 +3,12 @@ target nodes built straight from the paper's formulas, apart from :mod:`hmenv.ta
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 
 import hmenv
@@ -23,10 +29,12 @@ __all__ = [
     "SIDE",
     "graph",
     "hybrid_magnetization",
+    "kill_9_midway",
     "paper_beam",
     "paper_targets",
     "planted_cantilever_task",
     "published_design",
+    "record",
     "semicircle",
 ]
 
@@ -81,3 +89,31 @@ def planted_cantilever_task(domain, segments, seed):
         base.space.decode(np.random.default_rng(seed).uniform(-1, 1, base.dimension))
     )
     return base.with_targets(base.solve(planted, record_path=False).result.nodes), planted
+
+
+def kill_9_midway(code: str, *args: str) -> str:
+    """Run the Python ``code`` (``args`` in its ``sys.argv[1:]``) in a new process, wait for
+    the first line it prints (it then blocks midway through a write) and kill -9 it; returns
+    the line."""
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, *args], env=env, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        line = proc.stdout.readline().strip()  # type: ignore[union-attr]
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+    assert proc.returncode == -signal.SIGKILL and line, (proc.returncode, line)
+    return line
+
+
+def record(**changes) -> dict:
+    """A record of the schema a sweep writes (a random search of 10 solves on table3)."""
+    good = {
+        "agent": "random", "task": "table3", "seed": 0, "budget": 10, "hyperparameters": {},
+        "best_error": 0.05, "n_evaluations": 10, "class": "table3", "suite": None,
+        "suite_digest": None, "trace": {"solves": [1, 4], "best_error": [0.2, 0.05]},
+    }  # fmt: skip
+    return {**good, **changes}

@@ -5,17 +5,19 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import kill_9_midway
 from matplotlib.figure import Figure
 
 import hmenv
 from hmenv import atomic, cli, designio, rerun_log
-from hmenv.folderlock import LOCK_NAME
+from hmenv.folderlock import LOCK_NAME, FolderLock
 
 
 def full_disk(monkeypatch):
@@ -56,6 +58,31 @@ def test_a_writer_that_fails_inside_the_block_leaves_the_old_file(tmp_path):
         tmp.write_text("half a tab")
         raise RuntimeError("the writer broke")
     assert path.read_text() == "old" and leftovers(tmp_path) == []
+
+
+#: A writer that blocks halfway through replacing sys.argv[1], having printed its temporary path.
+BLOCKED_WRITER = """
+import sys, time
+from hmenv import atomic
+with atomic.replacing(sys.argv[1]) as tmp:
+    tmp.write_text("half a new fi")
+    print(tmp, flush=True)
+    time.sleep(120)
+"""
+
+
+def test_the_temporary_file_of_a_killed_writer_goes_with_the_next_write(tmp_path):
+    path = tmp_path / "design.json"
+    path.write_text("old and good")
+    left = Path(kill_9_midway(BLOCKED_WRITER, str(path)))
+    assert leftovers(tmp_path) == [left.name] and path.read_text() == "old and good"
+    live = atomic.temporary_path(path)  # this process's own: a writer still at work
+    live.write_text("being written")
+    other = tmp_path / left.name.replace("design.json", "other.json")  # another file's
+    other.write_text("left by the same kill")
+    atomic.write_text(path, "new")
+    assert path.read_text() == "new"
+    assert leftovers(tmp_path) == sorted([live.name, other.name])
 
 
 def test_savefig_keeps_the_suffix_for_the_format(tmp_path):
@@ -201,6 +228,27 @@ def test_design_writes_atomically_and_releases_its_lock(tmp_path, capsys):
     assert json.loads((out / "design.json").read_text())["meta"]["n_evaluations"] == 3
 
 
+def test_design_replaces_its_files_together_or_not_at_all(tmp_path, capsys, monkeypatch):
+    # a full disk at the PNG used to leave the new design.json and CSV beside the old PNG
+    out = tmp_path / "run"
+    argv = ["design", "table3", "--agent", "random", "--budget", "3", "--out", out]
+    assert run_cli(argv, capsys)[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def disk_full_at_the_png(path, *args):
+        Path(path).write_bytes(b"\x89PNG half of it")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(cli, "write_shapes_png", disk_full_at_the_png)
+    code, err = run_cli([*argv, "--seed", "1"], capsys)
+    last = err.strip().splitlines()[-1]
+    assert (
+        code == 2
+        and last == f"hmenv: error: [Errno 28] No space left on device: '{out}/shapes.png'"
+    )
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
 def test_a_report_into_a_locked_out_is_refused(tmp_path, live_pid, capsys):
     from hmenv.benchmark import Settings, run_sweep
 
@@ -213,3 +261,10 @@ def test_a_report_into_a_locked_out_is_refused(tmp_path, live_pid, capsys):
     code, err = run_cli(["report", sweep, "--out", out], capsys)
     assert_one_line_exit_2(code, err, f"pid {live_pid}")
     assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]
+
+
+def test_a_lock_naming_an_impossible_pid_is_stale(tmp_path, caplog):
+    (tmp_path / LOCK_NAME).write_text(f"{2**70}\n")  # was an OverflowError from os.kill
+    with FolderLock(tmp_path):
+        assert (tmp_path / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+    assert "stale lock" in caplog.text

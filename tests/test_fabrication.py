@@ -6,11 +6,11 @@ from __future__ import annotations
 import csv
 import json
 import os
-import subprocess
-import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import kill_9_midway
 
 import hmenv
 from hmenv import cli, designio, fabrication, materials
@@ -340,6 +340,20 @@ def test_monte_carlo_at_zero_angle_error_is_the_design():
 # --- hmenv export ----------------------------------------------------------------------------
 
 
+#: An export that blocks in its temporary folder (whose path it prints) before its first file.
+BLOCKED_EXPORT = """
+import sys, time
+from hmenv import fabrication
+
+def blocked(plan, folder):
+    print(folder, flush=True)
+    time.sleep(120)
+
+fabrication.writers.write_segments_csv = blocked
+fabrication.write_plan(None, sys.argv[1])
+"""
+
+
 @pytest.fixture
 def table3_file(tmp_path):
     return designio.save_design(tmp_path / "t3.json", "table3", table3_pso(), agent="pso",
@@ -371,10 +385,10 @@ def test_export_writes_everything(table3_file, tmp_path, capsys):
     assert len(rows) == 10 and rows[0]["elements"] == "1-2"
     assert float(rows[0]["theta_M_deg"]) == pytest.approx(148.5)
     # a feasible export into the same folder replaces the infeasible template files, removes
-    # the Monte Carlo figure it does not draw, and the temporary folder of a killed export
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    (tmp_path / f".fab.export-{dead.pid}-x1y2").mkdir()
+    # the Monte Carlo figure it does not draw, and the temporary folder of an export killed
+    # (kill -9) midway
+    left = Path(kill_9_midway(BLOCKED_EXPORT, str(out)))
+    assert left.is_dir() and left.name.startswith(".fab.export-")
     (tmp_path / f".fab.export-{os.getpid()}-x1y2").mkdir()  # a live export's: kept
     assert cli.main(["export", str(table3_file), "--out", str(out), "--draws", "0",
                      "--strain-limit", "2"]) == 0  # fmt: skip
@@ -444,3 +458,55 @@ def test_adjoint_derivatives_match_the_finite_differences():
     scale = np.abs(fd.d_magnitude).max()
     np.testing.assert_allclose(exact.d_magnitude, fd.d_magnitude, rtol=0, atol=1e-4 * scale)
     assert exact.error == pytest.approx(fd.error, rel=1e-12)
+
+
+# --- robots designed whole: one beam for every arm ------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "robot, beam, arms",
+    [("swimmer-robot-sine", "swimmer-sine", 4), ("gripper-robot-quarter", "gripper-quarter", 5)],
+)
+def test_a_robot_design_is_made_as_the_beam_of_its_arms(robot, beam, arms):
+    whole = hmenv.tasks.make(robot)
+    x = np.random.default_rng(3).uniform(-1, 1, whole.dimension)
+    task, design, copies = fabrication.one_beam(whole, whole.space.decode(x))
+    assert (task.name, copies) == (beam, arms) and task.symmetry == whole.symmetry
+    expected = task.space.decode(x)  # the robot's design vector is its beam's
+    np.testing.assert_allclose(design.magnetization, expected.magnetization, atol=1e-9)
+    np.testing.assert_array_equal(design.fields, expected.fields)
+    tampered = whole.space.decode(x)
+    m = tampered.magnetization.copy()
+    m[hmenv.tasks.case(robot).robot().arm_elements[-1, -1]] += 1e3  # the last arm's tip
+    with pytest.raises(ValueError, match=r"design\.magnetization: arm \d+ of the"):
+        fabrication.one_beam(whole, hmenv.Design(m, tampered.fields))
+
+
+@pytest.mark.slow
+def test_export_of_a_design_hmenv_wrote_for_a_robot(tmp_path, capsys):
+    # was "design.magnetization: elements 1-8 of segment 1 differ" (the swimmer) and "M_y
+    # must be 0" (the gripper): the segments of a robot run over its arms, each turned
+    out = tmp_path / "run"
+    argv = ["design", "swimmer-robot-sine", "--agent", "random", "--budget", "2", "--out", out]
+    assert cli.main([str(a) for a in argv]) == 0
+    code = cli.main(
+        ["export", str(out / "design.json"), "--draws", "0", "--out", str(tmp_path / "f")]
+    )
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert "swimmer-robot-sine: one swimmer-sine beam for each of its 4 arms" in printed.out
+    summary = json.loads((tmp_path / "f" / "summary.json").read_text())
+    prov = summary["provenance"]
+    assert (prov["task"], prov["beam_task"], prov["copies"]) == (
+        "swimmer-robot-sine",
+        "swimmer-sine",
+        4,
+    )
+    meta = designio.load_design(out / "design.json")[2]
+    assert summary["error_percent"] == pytest.approx(100 * meta["error"], rel=1e-6)
+
+
+def test_export_refuses_the_chiral_network_naming_the_task():
+    task = hmenv.tasks.make("chiral-network")
+    with pytest.raises(ValueError, match="task: chiral-network is a structure of several beams"):
+        fabrication.make_plan(task, task.space.decode(np.zeros(task.dimension)), draws=0)

@@ -1,6 +1,7 @@
 """From design to fabricated beam: a magnetising template, a printing plan and tolerances.
 
-:func:`export` writes, for one beam design (``hmenv export DESIGN.json --out DIR``):
+:func:`export` writes, for one beam design (``hmenv export DESIGN.json --out DIR``; of a
+robot designed whole, the beam that each of its arms carries, :func:`one_beam`):
 
 - ``segments.csv`` / ``segments.json``: per segment, its arc-length interval, |M|, θᴹ, the
   particle fraction φ = |M| / Mp and the shear modulus Eq. 15 gives at φ, the template
@@ -22,18 +23,17 @@ same ``out``.
 
 from __future__ import annotations
 
-import glob
 import os
 import shutil
 import tempfile
 from pathlib import Path
 
 from ..design import Design
-from ..folderlock import alive
+from ..folderlock import left_by_the_dead
 from ..tasks import Task
 from . import writers
 from .plan import Plan, design_sha256, make_plan
-from .segments import Layers, SegmentTable, discrete_layers, segment_table
+from .segments import Layers, SegmentTable, discrete_layers, one_beam, segment_table
 from .template import Template, magnetise, magnetising_template, self_crossings
 from .tolerance import (
     Derivatives,
@@ -62,6 +62,7 @@ __all__ = [
     "magnetise",
     "magnetising_template",
     "make_plan",
+    "one_beam",
     "segment_table",
     "self_crossings",
     "write_plan",
@@ -82,10 +83,8 @@ FILE_NAMES = ("segments.csv", "segments.json", "protocol.png", "summary.json", *
 
 def _remove_stale_folders(out: Path) -> None:
     """Remove the temporary folders of ``out`` whose export process is no longer running."""
-    for folder in out.parent.glob(f"{glob.escape(f'.{out.name}')}.export-*"):
-        pid = folder.name.removeprefix(f".{out.name}.export-").split("-")[0]
-        if pid.isdigit() and not alive(int(pid)):
-            shutil.rmtree(folder, ignore_errors=True)
+    for folder in left_by_the_dead(out.parent, f".{out.name}.export-"):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def write_plan(plan: Plan, out) -> dict[str, Path]:
