@@ -395,15 +395,21 @@ def train(
     A folder holding a checkpoint of the same settings resumes from it; one of other settings
     is refused (ValueError naming ``out``). ``force``: train above ``COSTS["train_solves"]`` solves.
     ``progress(point)`` is called with each point of the curve (step, solves, train and
-    validation median errors, seconds). Ctrl-C or SIGTERM (as the CLI raises it) saves a
+    validation median errors, seconds). The network runs on one torch thread (it is small;
+    the solves use every core). Ctrl-C or SIGTERM (as the CLI raises it) saves a
     checkpoint first.
     """
     settings = TrainSettings() if settings is None else settings
     check_cost("train_solves", settings.train_solves, "train_solves", "forward solves", force)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    with FolderLock(out):
-        return _train_locked(task, out, settings, progress)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a small network: threads only wait for each other
+    try:
+        with FolderLock(out):
+            return _train_locked(task, out, settings, progress)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _train_locked(task, out: Path, settings: TrainSettings, progress) -> AmortizedDesigner:

@@ -71,13 +71,17 @@ def write_training_png(path: str | Path, curve: list[dict], title: str) -> Path:
     batches and of the validation targets against forward solves (:mod:`hmenv.amortized`);
     a point's None is left out."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     fig = Figure(figsize=(5.5, 3.4), dpi=100, layout="constrained")
     ax = fig.subplots()
+    plain = FuncFormatter(lambda value, _: f"{value:g}")
     for key, label in (("train_median", "training batch"), ("validation_median", "validation")):
         points = [(p["solves"], 100 * p[key]) for p in curve if p[key] is not None]
         ax.plot(*zip(*points, strict=True), label=label)
     ax.set(xlabel="forward solves", ylabel="median error (%)", yscale="log")
+    ax.yaxis.set_major_formatter(plain)
+    ax.yaxis.set_minor_formatter(plain)
     ax.set_title(f"{title}: designer trained through the solver", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
