@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib
 import json
 import logging
@@ -41,6 +42,7 @@ try:  # Ctrl-C while the command starts up: one line, no traceback
     from .describe import vector
     from .designio import load_task_design, save_design, write_magnetization_table
     from .folderlock import FolderLock, FolderLockedError
+    from .makeable import Fabrication, longest_fillet
     from .physics.compilecache import KERNEL_GROUPS
     from .physics.explicit import ExplicitOptions
     from .physics.simulate import SOLVERS
@@ -237,7 +239,7 @@ def _design(args) -> int:
     from . import rerun_log
 
     overrides = {"symmetry": args.symmetry}
-    task = _make_task(args.task, **overrides)  # a bad task file is reported before the imports
+    task = _makeable(_make_task(args.task, **overrides), args)  # bad input before the imports
     agents = _import("hmenv.agents", "the agents package")
     params = dict(args.param)
     try:  # every setting checked here, for this run, before any solve
@@ -263,6 +265,25 @@ def _design(args) -> int:
             raise
         _finish(rec, args.serve and code == 0, keep=wrote)
     return code
+
+
+def _makeable(task: tasks.Task, args) -> tasks.Task:
+    """``task`` made makeable by ``--makeable`` (or a task file's ``[fabrication]``), with
+    ``--strain-limit`` and ``--fillet-length`` over its settings."""
+    given = {"strain_limit": args.strain_limit, "fillet_length": args.fillet_length}
+    given = {k: v for k, v in given.items() if v is not None}
+    if not args.makeable and task.fabrication is None:
+        if given:
+            option = "--" + next(iter(given)).replace("_", "-")
+            raise CommandError(f"{option}: needs --makeable (or a task file's [fabrication])")
+        return task
+    if "fillet_length" in given:
+        given["fillet_length"] *= 1e-3
+    settings = dataclasses.replace(task.fabrication or Fabrication(), **given)
+    try:
+        return dataclasses.replace(task, fabrication=settings)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
 
 
 def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, bool]:
@@ -317,6 +338,7 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
             design,
             task_overrides=overrides,
             task_file=task.source,
+            fabrication=task.fabrication,
             **meta,
         ),
         "magnetization table": write_magnetization_table(out / "magnetization.csv", task, design),
@@ -330,7 +352,8 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
             file=sys.stderr,
         )
         return _exit_code(interrupted), True
-    print(f"{task.name}: best error {100 * solved.error:.3f} % after {n_evaluations} solves")
+    made = " as made" if task.fabrication is not None else ""
+    print(f"{task.name}: best error{made} {100 * solved.error:.3f} % after {n_evaluations} solves")
     for what, path in files.items():
         print(f"  {what}: {path}")
     return 0, True
@@ -458,7 +481,7 @@ def _export(args) -> int:
     options = {
         "task_overrides": overrides,
         "meta": meta,
-        "field_angle": math.radians(args.field_angle),
+        "field_angle": None if args.field_angle is None else math.radians(args.field_angle),
         "field": args.field,
         "fillet_length": None if args.fillet_length is None else 1e-3 * args.fillet_length,
         "strain_limit": args.strain_limit,
@@ -485,7 +508,7 @@ def _export(args) -> int:
         f"{1e3 * tp.fillet_length:.3g} mm); round trip {plan.round_trip:.1e}"
     )
     needed = tp.shortest_feasible_fillet
-    fits = fabrication.template.longest_fillet(plan.table)
+    fits = longest_fillet(plan.table.lengths)
     print(
         f"  as made (fillets included): error {100 * plan.as_made_error:.3f} %; the strain "
         f"limit needs a fillet of {1e3 * needed:.3g} mm"
@@ -720,6 +743,21 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="agent hyperparameter (VALUE read as JSON, else as a string); repeatable",
     )
+    p.add_argument(
+        "--makeable",
+        action="store_true",
+        help="score every design as its magnetising template makes it, and only feasible "
+        "templates (peak strain within the limit, no self-crossing); saved in the design file",
+    )
+    p.add_argument(
+        "--strain-limit", type=_ranged("strain_limit"), metavar="X",
+        help="with --makeable: largest peak surface strain at a joint (default 0.5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--fillet-length", type=_ranged("length", 1e-3, "mm"), metavar="MM",
+        help="with --makeable: beam length over which each template corner is rounded, mm "
+        "(default half the shortest segment)",
+    )  # fmt: skip
     p.add_argument("--out", help="output directory (default results/TASK-AGENT-seedSEED)")
     p.add_argument("--rrd", help="recording file (default OUT/search.rrd)")
     _force_option(p, "a population, or another size, of more than 2 GiB")
@@ -758,25 +796,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--field-angle",
         type=_degrees,
-        default=0.0,
         metavar="DEG",
         help="direction of the magnetising field B_mag in the x-z plane, degrees from +x "
-        "towards +z, reduced modulo 360 (default 0)",
+        "towards +z, reduced modulo 360 (default: the design file's fabrication, else 0)",
     )
     p.add_argument(
-        "--field", type=_ranged("magnetising_field"), default=1.5, metavar="T",
-        help="|B_mag|, T (default 1.5)",
+        "--field", type=_ranged("magnetising_field"), metavar="T",
+        help="|B_mag|, T (default: the design file's fabrication, else 1.5)",
     )  # fmt: skip
     p.add_argument(
         "--fillet-length",
         type=_ranged("length", 1e-3, "mm"),
         metavar="MM",
         help="beam length over which each template corner is rounded, mm "
-        "(default half the shortest segment)",
+        "(default: the design file's fabrication, else half the shortest segment)",
     )
     p.add_argument(
-        "--strain-limit", type=_ranged("strain_limit"), default=0.5,
-        help="largest allowed peak surface strain at a joint (default 0.5)",
+        "--strain-limit", type=_ranged("strain_limit"),
+        help="largest allowed peak surface strain at a joint (default: the design file's "
+        "fabrication, else 0.5)",
     )  # fmt: skip
     p.add_argument(
         "--allowed-increase", type=_ranged("allowed_increase", 1e-2, "pp"), default=1.0,

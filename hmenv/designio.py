@@ -9,6 +9,9 @@ A design file is a JSON object::
       "task_overrides": {"n_elements": 40},    # optional: keywords of hmenv.tasks.make
       "task_file": {"path": ..., "sha256": ..., "text": ..., "files": {...}},
                                                # optional: the task file the task came from
+      "fabrication": {"process": "template", "fillet_length": ..., "strain_limit": 0.5,
+                      "field": 1.5, "field_angle": 0.0},
+                                               # optional: the design was searched as made
       "units": {"magnetization": "A/m", "fields": "T", "shear_modulus": "Pa"},
       "magnetization": [[Mx, My, Mz], ...],   # (n_elements, 3) A/m, reference configuration
       "fields": [[Bx, By, Bz], ...],          # (n_steps, 3) T, applied one after another
@@ -21,6 +24,11 @@ exactly the arrays :func:`save_design` wrote. Loading checks the file against it
 |M| within the task's domain, each field within its step's range) and raises ValueError naming
 the offending field.
 
+A design searched as made (a makeable task, :attr:`hmenv.tasks.Task.fabrication`) records
+its fabrication settings (SI: m, T, rad) under ``fabrication``; loading makes the task
+makeable again, so that its solve scores the design as made and ``hmenv export`` makes the
+template the search scored.
+
 A design for a task loaded from a task file records that file (its text and the CSV and SVG
 files it reads, each with its sha256: :class:`hmenv.taskfile.TaskSource`) under
 ``task_file``, and ``task`` is then the file's ``name``: the design file alone rebuilds the
@@ -30,6 +38,7 @@ task, on any machine.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -40,6 +49,7 @@ import numpy as np
 from . import atomic, tasks
 from .describe import vector
 from .design import Design
+from .makeable import Fabrication
 from .materials import graded_shear_modulus
 from .taskfile import TaskSource
 
@@ -64,6 +74,7 @@ KEYS = (
     "task",
     "task_overrides",
     "task_file",
+    "fabrication",
     "units",
     "magnetization",
     "fields",
@@ -97,6 +108,7 @@ def save_design(
     *,
     task_overrides: dict[str, Any] | None = None,
     task_file: TaskSource | None = None,
+    fabrication: Fabrication | None = None,
     **meta: Any,
 ) -> Path:
     """Write ``design`` for the registered task ``task_name`` to ``path`` (JSON, SI units).
@@ -105,6 +117,7 @@ def save_design(
     e.g. ``{"n_elements": 40, "segments": 20}``), so that loading rebuilds the same task.
     ``task_file``: the task file a task came from (``task.source``), recorded whole; the task
     is then rebuilt from it rather than from the registry.
+    ``fabrication``: the settings a makeable task was searched with (``task.fabrication``).
     ``meta``: extra JSON-able values (numpy arrays allowed), e.g. ``error=0.004, agent="pso"``.
     The design is checked against the task first (see :func:`check_design`). Returns the path.
     """
@@ -117,6 +130,7 @@ def save_design(
         "task": task_name,
         **({"task_overrides": overrides} if overrides else {}),
         **({"task_file": task_file.to_dict()} if task_file is not None else {}),
+        **({"fabrication": fabrication.to_dict()} if fabrication is not None else {}),
         "units": UNITS,
         "magnetization": design.magnetization.tolist(),
         "fields": design.fields.tolist(),
@@ -194,6 +208,12 @@ def load_task_design(path: str | Path) -> tuple[tasks.Task, Design, dict[str, An
         task = _task(name, overrides)
     design = Design(doc["magnetization"], doc["fields"], doc.get("shear_modulus"))
     check_design(task, design)
+    if "fabrication" in doc:
+        try:
+            made = Fabrication.from_dict(doc["fabrication"])
+            task = dataclasses.replace(task, fabrication=made)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"fabrication: {exc}") from None
     return task, design, meta
 
 

@@ -43,6 +43,7 @@ import numpy.typing as npt
 
 from .describe import vector
 from .design import Design
+from .makeable import template_directions
 from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus, graded_shear_modulus_slope
 from .validation import boolean, finite_array, real_array
 
@@ -512,6 +513,12 @@ class DesignSpace:
         rotations: (n_elements, 3, 3), turns each element's decoded magnetization, ``Q m``
             (the domain's m is in the frame of the beam an arm is a turned copy of); default
             none.
+        turn_limits: (n_segments - 1,) rad in (0, π]: the angle coordinate of each segment
+            after the first designs its *turn* from the one before, ``θ_k = θ_{k-1} +
+            turn_limits[k - 1] u`` (labels ``seg{k}.turn``), so that no two neighbours differ by
+            more than the limit (a magnetising template within its strain limit,
+            :class:`hmenv.makeable.AsMade`); for a :class:`Hybrid` or :class:`Polar` domain on
+            consecutive segments. Default None: every θ its own coordinate.
 
     Build a space over a structure's rods with :meth:`mapped`.
     """
@@ -524,6 +531,7 @@ class DesignSpace:
     element_map: Sequence[npt.ArrayLike] | None = None
     inert: npt.ArrayLike = ()
     rotations: npt.ArrayLike | None = None
+    turn_limits: npt.ArrayLike | None = None
 
     def __post_init__(self):
         n_el = self.n_elements
@@ -571,6 +579,7 @@ class DesignSpace:
             rotations.setflags(write=False)
         object.__setattr__(self, "n_elements", int(n_el))
         object.__setattr__(self, "segments", sizes)
+        object.__setattr__(self, "turn_limits", self._check_turn_limits(len(sizes), groups))
         object.__setattr__(self, "fields", fields)
         object.__setattr__(self, "element_map", groups)
         object.__setattr__(self, "rotations", rotations)
@@ -600,6 +609,36 @@ class DesignSpace:
             )
         object.__setattr__(self, "inert", tuple(sorted(inert)))
         return groups
+
+    def _check_turn_limits(self, n_segments: int, groups) -> tuple[float, ...] | None:
+        """``turn_limits`` as a tuple, or ValueError naming it."""
+        if self.turn_limits is None:
+            return None
+        if not isinstance(self.magnetization, Hybrid | Polar) or groups is not None:
+            raise ValueError(
+                "turn_limits: needs a Hybrid or Polar domain on consecutive segments, got "
+                f"{type(self.magnetization).__name__}"
+                + (" with an element_map" if groups is not None else "")
+            )
+        limits = finite_array("turn_limits", self.turn_limits, (n_segments - 1,))
+        if np.any(limits <= 0) or np.any(limits > np.pi):
+            raise ValueError(f"turn_limits: expected angles in (0, π] rad, got {limits.tolist()}")
+        return tuple(float(v) for v in limits)
+
+    @cached_property
+    def _turn_matrix(self) -> np.ndarray:
+        """(n_segments, n_segments): each segment's angle coordinate as decoded (θ = π (u + 1))
+        from the designed ones (the first angle, then the turns)."""
+        scale = np.concatenate([[1.0], np.asarray(self.turn_limits, float) / np.pi])
+        return np.tril(np.ones((self.n_segments, self.n_segments))) * scale
+
+    def _absolute(self, seg_u: np.ndarray) -> np.ndarray:
+        """The per-segment coordinates (..., n_segments, k) with designed turns made angles."""
+        if self.turn_limits is None:
+            return seg_u
+        out = seg_u.copy()
+        out[..., 1] = seg_u[..., 1] @ self._turn_matrix.T
+        return out
 
     @classmethod
     def mapped(
@@ -646,7 +685,11 @@ class DesignSpace:
     @property
     def labels(self) -> tuple:
         """(d,) names of the coordinates, e.g. ``"seg3.theta"``, ``"B1.B"``."""
-        seg = [f"seg{i}.{lab}" for i in range(self.n_segments) for lab in self.magnetization.labels]
+        seg = [
+            f"seg{i}.{'turn' if lab == 'theta' and i and self.turn_limits else lab}"
+            for i in range(self.n_segments)
+            for lab in self.magnetization.labels
+        ]
         return tuple(seg + [f"B{k}.{lab}" for k, f in enumerate(self.fields) for lab in f.labels])
 
     def element_segment(self) -> np.ndarray:
@@ -686,7 +729,8 @@ class DesignSpace:
         u = self.clip(u, "u", batched=True)
         n, k = u.shape[0], len(self.magnetization.levels)
         n_mag = k * self.n_segments
-        seg_m = self.magnetization.decode(u[:, :n_mag].reshape(n, self.n_segments, k))
+        seg_u = self._absolute(u[:, :n_mag].reshape(n, self.n_segments, k))
+        seg_m = self.magnetization.decode(seg_u)
         seg_m = np.concatenate([seg_m, np.zeros((n, 1, 3))], axis=1)  # index -1: inert
         mag = seg_m[:, self._element_segment]
         if self.rotations is not None:
@@ -730,12 +774,28 @@ class DesignSpace:
         seg_dabs = np.zeros(self.n_segments)
         np.add.at(seg_dm, seg[active], d_m[active])
         np.add.at(seg_dabs, seg[active], d_mag_abs[active])
-        parts = [self.magnetization.vjp(u[:n_mag].reshape(self.n_segments, k), seg_dm, seg_dabs)]
+        seg_u = self._absolute(u[:n_mag].reshape(self.n_segments, k))
+        d_seg = self.magnetization.vjp(seg_u, seg_dm, seg_dabs)
+        if self.turn_limits is not None:
+            d_seg[:, 1] = self._turn_matrix.T @ d_seg[:, 1]
+        parts = [d_seg]
         start = n_mag
         for j, spec in enumerate(self.fields):
             parts.append(spec.vjp(u[start : start + len(spec.levels)], d_fields[j]))
             start += len(spec.levels)
         return np.concatenate([p.ravel() for p in parts])
+
+    def _turns(self, seg_u: np.ndarray) -> np.ndarray:
+        """Absolute per-segment coordinates (n_segments, 2) with the angles made turns: the
+        unmagnetised segments' angles interpolated as a template's, each turn clipped to its
+        limit."""
+        out = seg_u.copy()
+        magnitude = np.linalg.norm(self.magnetization.decode(seg_u), axis=-1)
+        theta = np.where(magnitude > 0, angle_decode(seg_u[:, 1]), np.nan)
+        directions = template_directions(theta[None])[0][0]
+        out[0, 1] = angle_encode(directions[0])
+        out[1:, 1] = np.clip(np.diff(directions) / np.asarray(self.turn_limits), -1.0, 1.0)
+        return out
 
     def relaxed(self) -> DesignSpace:
         """The space with every set coordinate made continuous (Discrete -> Continuous between
@@ -773,6 +833,9 @@ class DesignSpace:
         seg_m = np.zeros((self.n_segments + 1, 3))
         np.add.at(seg_m, seg, m)  # index -1 collects the inert elements, dropped below
         seg_m = seg_m[:-1] / np.asarray(self.segments, float)[:, None]
-        parts = [self.magnetization.encode(seg_m).ravel()]
+        seg_u = self.magnetization.encode(seg_m)
+        if self.turn_limits is not None:
+            seg_u = self._turns(seg_u)
+        parts = [seg_u.ravel()]
         parts += [spec.encode(b) for spec, b in zip(self.fields, design.fields, strict=True)]
         return np.concatenate(parts)

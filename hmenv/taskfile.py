@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from . import spaces
 from .formula import Formula
+from .makeable import Fabrication
 from .targets import MM, Arc, FormulaCurve, Graph, Nodes, Parametric, Points
 
 if TYPE_CHECKING:
@@ -194,6 +195,16 @@ class StepKeys(_Keys):
     target: TargetKeys
 
 
+class FabricationKeys(_Keys):
+    """``[fabrication]``: the task is makeable (:class:`hmenv.makeable.Fabrication`: m, T, rad)."""
+
+    process: Literal["template"] | None = None
+    fillet_length: _Positive | None = None
+    strain_limit: _Positive | None = None
+    field: _Positive | None = None
+    field_angle: _Finite | None = None
+
+
 class TaskFileKeys(_Keys):
     """A whole task file."""
 
@@ -206,6 +217,7 @@ class TaskFileKeys(_Keys):
     beam: BeamKeys | None = None
     magnetization: MagnetizationKeys | None = None
     steps: Annotated[list[StepKeys], Field(min_length=1)] | None = None
+    fabrication: FabricationKeys | None = None
 
     @model_validator(mode="after")
     def _steps_or_base(self) -> TaskFileKeys:
@@ -371,6 +383,9 @@ def _checked_file(source: TaskSource, folder: Path | None) -> TaskFile:
         kwargs.update(keys.beam.given())
     if keys.magnetization is not None:
         kwargs["magnetization"] = _checked(keys.magnetization.domain, source.path, "magnetization")
+    if keys.fabrication is not None:
+        given = keys.fabrication.given()
+        kwargs["fabrication"] = _checked(lambda: Fabrication(**given), source.path, "fabrication")
     polylines: dict[int, float] = {}
     if keys.steps is not None:
         kwargs["fields"] = [
@@ -513,6 +528,9 @@ def dumps(task: Task, base: str | None = None) -> str:
     for k, spec in enumerate(task.space.fields):
         lines += ["", "[[steps]]", f"field = {_inline(_field_keys(spec))}"]
         lines.append(f"target = {_inline(_target_keys(curves[k], task.targets[k]))}")
+    if task.fabrication is not None:
+        lines += ["", "[fabrication]"]
+        lines += [f"{k} = {_toml(v)}" for k, v in task.fabrication.to_dict().items()]
     return "\n".join(lines) + "\n"
 
 

@@ -26,19 +26,21 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, NamedTuple, overload
+from typing import Any, NamedTuple, cast, overload
 
 import numpy as np
 import numpy.typing as npt
 
 from . import atomic, paper, robots, taskfile
 from .design import Design, DesignBatch
+from .makeable import AsMade, Fabrication, violation
 from .objective import (
     WHOLE,
     Aligned,
     Arms,
     Comparison,
     Score,
+    nonconverged_error,
     score,
 )
 from .physics.adjoint import DesignGradient, adjoint
@@ -53,7 +55,9 @@ from .spaces import (
     FieldAlong,
     FieldSpec,
     FixedField,
+    Free3D,
     Hybrid,
+    Polar,
 )
 from .structure import Beam, Structure
 from .targets import MM, Arc, Curve, Graph, resolve_targets
@@ -120,6 +124,14 @@ class Task:
             otherwise); :meth:`to_file` writes them.
         source: the task file the task was loaded from (:class:`hmenv.taskfile.TaskSource`),
             or None.
+        fabrication: how the beam is made (:class:`hmenv.makeable.Fabrication`), or None (the
+            design is scored as designed). With it the task is *makeable*: every design is
+            scored as the magnetising template makes it (:attr:`as_made`), an infeasible
+            template scores :meth:`infeasible_error` (above any feasible design's error, by its
+            :meth:`constraint` violation), and a Hybrid or Polar domain designs each segment's
+            turn from the one before within the strain limit (``DesignSpace.turn_limits``). A
+            cantilever on consecutive segments, M in the x-z plane; the fillet length is set
+            (default half the shortest segment) and checked to fit.
     """
 
     name: str
@@ -133,6 +145,7 @@ class Task:
     comparison: Comparison = WHOLE
     recipe: dict[str, Any] | None = dataclasses.field(default=None, repr=False)
     source: TaskSource | None = dataclasses.field(default=None, repr=False)
+    fabrication: Fabrication | None = None
 
     def __post_init__(self):
         st, sp = self.structure, self.space
@@ -163,6 +176,67 @@ class Task:
             raise ValueError(
                 f"comparison: expected Whole, Aligned or Arms, got {self.comparison!r}"
             )
+        object.__setattr__(self, "_as_made", None)
+        if self.fabrication is not None:
+            self._make_makeable()
+
+    def _make_makeable(self) -> None:
+        """Check the fabrication against the task, set its fillet and the turn limits."""
+        fab, sp = self.fabrication, self.space
+        if not isinstance(fab, Fabrication):
+            raise ValueError(f"fabrication: expected a Fabrication or None, got {fab!r}")
+        direction = getattr(sp.magnetization, "direction", (0.0, 0.0, 0.0))
+        if (
+            sp.element_map is not None
+            or sp.rotations is not None
+            or isinstance(sp.magnetization, Free3D)
+            or direction[1] != 0.0
+            or not isinstance(self.structure, Beam)
+        ):
+            raise ValueError(
+                "fabrication: needs a cantilever beam on consecutive segments with M in the x-z "
+                "plane (a magnetising template is planar)"
+            )
+        sizes = np.asarray(sp.segment_sizes)
+        thickness = np.maximum.reduceat(self.structure.thickness, np.cumsum(sizes) - sizes)
+        try:
+            made = AsMade(fab, self.structure.element_lengths(), sizes, thickness)
+        except ValueError as exc:
+            raise ValueError(f"fabrication.{exc}") from None
+        object.__setattr__(self, "fabrication", made.fabrication)
+        object.__setattr__(self, "_as_made", made)
+        if isinstance(sp.magnetization, Hybrid | Polar) and sp.n_segments > 1:
+            turns = dataclasses.replace(sp, turn_limits=tuple(made.turn_limits))
+            object.__setattr__(self, "space", turns)
+
+    @property
+    def as_made(self) -> AsMade | None:
+        """The task's fabrication precomputed (:class:`hmenv.makeable.AsMade`), or None."""
+        return cast(AsMade | None, self.__dict__["_as_made"])
+
+    def infeasible_error(
+        self, violation: npt.ArrayLike, targets: npt.ArrayLike | None = None
+    ) -> np.ndarray:
+        """The error charged to designs whose template violates its constraints by
+        ``violation`` (n,) > 0: 1 + the error of a design none of whose steps converge (at
+        least any feasible design's error, :func:`~hmenv.objective.nonconverged_error`) + the
+        violation, so that an infeasible design never beats a feasible one and a smaller
+        violation scores better. ``targets``: as scored (default the task's)."""
+        targets = self.targets if targets is None else targets
+        bound = nonconverged_error(targets, self.length).sum(axis=-1)
+        return 1.0 + bound + np.asarray(violation, float)
+
+    def constraint(self, X: npt.ArrayLike) -> np.ndarray:
+        """(n, m) constraints of the design vectors X (n, d), feasible where every one is
+        <= 0 (pymoo's G): per joint of the magnetising template ``strain / strain_limit - 1``,
+        then the number of pairs of its pieces that cross or touch; (n, 0) for a task without
+        ``fabrication``."""
+        X = self.space.clip(X, "X", batched=True)
+        made = self.as_made
+        if made is None:
+            return np.zeros((X.shape[0], 0))
+        mag, _, _ = self.space.decode_arrays(X)
+        return made.constraint(mag[:, made.starts])
 
     @property
     def n_steps(self) -> int:
@@ -189,8 +263,45 @@ class Task:
         else:
             targets = finite_array("targets", targets, (X.shape[0], *self.targets.shape))
         designs = DesignBatch(*self.space.decode_arrays(X))  # no Design objects per candidate
-        res = simulate_batch(self.structure, designs, solver=solver, symmetry=self.symmetry)
-        return designs, res, score(res.nodes, res.converged, targets, self.length, self.comparison)
+        made = self._made(designs.magnetization)
+        solved = (
+            designs if made is None else DesignBatch(made, designs.fields, designs.shear_modulus)
+        )
+        res = simulate_batch(self.structure, solved, solver=solver, symmetry=self.symmetry)
+        sc = score(res.nodes, res.converged, targets, self.length, self.comparison)
+        return designs, res, self._penalised(sc, designs.magnetization, targets)
+
+    def _made(self, magnetization: np.ndarray) -> np.ndarray | None:
+        """(n, n_elements, 3) the as-made magnetization of designs of ``magnetization`` (n,
+        n_elements, 3), or None without ``fabrication``; ValueError unless each segment's
+        elements carry one M."""
+        made = self.as_made
+        if made is None:
+            return None
+        seg_m = magnetization[:, made.starts]
+        scale = max(float(np.abs(magnetization).max(initial=0.0)), 1.0)
+        if np.any(np.abs(seg_m[:, made.element_segment] - magnetization) > 1e-9 * scale):
+            raise ValueError("x: each segment's elements must carry one magnetization to be made")
+        return made.magnetization(seg_m)
+
+    def _solved(self, design: Design) -> Design:
+        """The design the solver takes: ``design`` as made (as designed without
+        ``fabrication``)."""
+        made = self._made(design.magnetization[None])
+        return design if made is None else Design(made[0], design.fields, design.shear_modulus)
+
+    def _penalised(self, sc: Score, magnetization: np.ndarray, targets: np.ndarray) -> Score:
+        """``sc`` of designs of ``magnetization`` (n, n_elements, 3) scored on ``targets``,
+        with the error of every infeasible design :meth:`infeasible_error`."""
+        made = self.as_made
+        if made is None:
+            return sc
+        excess = violation(made.constraint(magnetization[:, made.starts]))
+        bad = excess > 0
+        if not bad.any():
+            return sc
+        error = np.where(bad, self.infeasible_error(excess, targets), sc.error)
+        return sc._replace(error=error, penalty=error - sc.shape_error)
 
     def evaluate(self, X: npt.ArrayLike, solver: str = "static") -> np.ndarray:
         """(n,) penalised Eq. 17 errors of the design vectors ``X`` (n, d), one batch solve.
@@ -232,6 +343,20 @@ class Task:
             "fields": design.fields,
             "shear_modulus": g.copy(),
             "nodes": res.nodes[j],
+            **self._made_info(design.magnetization),
+        }
+
+    def _made_info(self, magnetization: np.ndarray) -> dict[str, Any]:
+        """A makeable task's info keys of a design of ``magnetization`` (n_elements, 3)."""
+        made = self.as_made
+        if made is None:
+            return {}
+        seg_m = magnetization[None, made.starts]
+        constraint = made.constraint(seg_m)[0]
+        return {
+            "as_made_magnetization": made.magnetization(seg_m)[0],
+            "constraint": constraint,
+            "feasible": bool(violation(constraint) == 0),
         }
 
     def value_and_grad(self, X: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -276,25 +401,32 @@ class Task:
         if solution is None:
             solution = self.solve(x, record_path=False)
         result = solution.result
-        if isinstance(x, Design):
-            design = x
-        else:
-            x = self.space.clip(x, "x")
-            if not result.all_converged:
-                return np.full(x.shape, np.nan)
-            design = self.space.decode(x)
-        if not result.all_converged:
+        design = x if isinstance(x, Design) else self.space.decode(self.space.clip(x, "x"))
+        reason = tuple(f"the step did not converge ({why})" if why else "" for why in result.reason)
+        if solution.info.get("feasible") is False:  # its penalty has no shape to differentiate
+            reason = ("the magnetising template is infeasible",) * self.n_steps
+        if any(reason):
+            if not isinstance(x, Design):
+                return np.full(self.dimension, np.nan)
             return DesignGradient(
                 np.full(design.magnetization.shape, np.nan),
                 np.full(design.fields.shape, np.nan),
                 np.full(self.structure.n_elements, np.nan),
-                tuple(f"the step did not converge ({why})" if why else "" for why in result.reason),
+                reason,
             )
         dloss = self.comparison.gradient(result.nodes, self.targets)
-        grad = adjoint(self.structure, design, result, dloss)
+        grad = adjoint(self.structure, self._solved(design), result, dloss)
+        if self.as_made is not None:  # through the as-made map, spread over each segment
+            made = self.as_made
+            d_seg = made.vjp(design.magnetization[made.starts], grad.magnetization)
+            sizes = np.asarray(self.space.segment_sizes, float)
+            d_m = (d_seg / sizes[:, None])[made.element_segment]
+            grad = dataclasses.replace(grad, magnetization=d_m)
         if isinstance(x, Design):
             return grad
-        return self.space.decode_vjp(x, grad.magnetization, grad.fields, grad.shear_modulus)
+        return self.space.decode_vjp(
+            self.space.clip(x, "x"), grad.magnetization, grad.fields, grad.shear_modulus
+        )
 
     def relaxed(self) -> Task:
         """This task on :meth:`DesignSpace.relaxed` (every coordinate continuous)."""
@@ -334,10 +466,13 @@ class Task:
         else:
             design = self.space.decode(self.space.clip(x, "x"))
         options.setdefault("symmetry", self.symmetry)
-        result = simulate(self.structure, design, solver, record_path=record_path, **options)
+        result = simulate(
+            self.structure, self._solved(design), solver, record_path=record_path, **options
+        )
         sc = score(
             result.nodes[None], result.converged[None], self.targets, self.length, self.comparison
         )
+        sc = self._penalised(sc, design.magnetization[None], self.targets)
         info = self._info(design, sc, 0, result, slice(None))
         return Solution(info["error"], info, result)
 
@@ -361,6 +496,7 @@ class Task:
         name: str = "custom",
         description: str = "",
         symmetry: str = "auto",
+        fabrication: Fabrication | None = None,
     ) -> Task:
         """A cantilever task from target curves and field steps (defaults: the paper's beam).
 
@@ -376,7 +512,8 @@ class Task:
             length, width, thickness: m. n_elements: elements. segments: number of segments
                 of consecutive elements, or their sizes. shear_modulus: Pa (ignored where
                 ``graded``: Eq. 15 sets it from |M|). torsion: see :class:`Structure`.
-            budget, published_error, name, description, symmetry: as in :class:`Task`.
+            budget, published_error, name, description, symmetry, fabrication: as in
+                :class:`Task`.
         """
         check_count("n_elements", n_elements, MAX_ELEMENTS)  # before the beam is built
         if isinstance(segments, int | np.integer):
@@ -401,7 +538,7 @@ class Task:
         }  # fmt: skip
         return cls(
             name, beam, space, nodes, budget, published_error, description, symmetry,
-            recipe=recipe,
+            recipe=recipe, fabrication=fabrication,
         )  # fmt: skip
 
     @classmethod

@@ -3,6 +3,7 @@ first (so that bad input fails before any file is written)."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -11,21 +12,14 @@ import numpy as np
 
 from .._version import __version__
 from ..design import Design
+from ..makeable import Fabrication, longest_fillet
 from ..materials import MATRIX_SHEAR_MODULUS, graded_particle_fraction
 from ..objective import score
 from ..physics.simulate import simulate
 from ..tasks import Task
 from ..validation import bounded
 from .segments import Layers, SegmentTable, discrete_layers, segment_table
-from .template import (
-    DEFAULT_FIELD,
-    DEFAULT_STRAIN_LIMIT,
-    Template,
-    as_made_magnetization,
-    longest_fillet,
-    magnetise,
-    magnetising_template,
-)
+from .template import Template, as_made_magnetization, magnetise, magnetising_template
 from .tolerance import (
     DEFAULT_ALLOWED_INCREASE,
     DEFAULT_DRAWS,
@@ -153,7 +147,7 @@ def fillet_tradeoff(task: Task, design: Design, table: SegmentTable, template: T
             table,
             field_angle=template.field_angle,
             field=template.field,
-            fillet_length=fraction * min(longest_fillet(table), table.lengths.max()),
+            fillet_length=fraction * min(longest_fillet(table.lengths), table.lengths.max()),
             strain_limit=template.strain_limit,
         )
         rows.append(
@@ -173,10 +167,10 @@ def make_plan(
     *,
     task_overrides: dict | None = None,
     meta: dict | None = None,
-    field_angle: float = 0.0,
-    field: float = DEFAULT_FIELD,
+    field_angle: float | None = None,
+    field: float | None = None,
     fillet_length: float | None = None,
-    strain_limit: float = DEFAULT_STRAIN_LIMIT,
+    strain_limit: float | None = None,
     allowed_increase: float = DEFAULT_ALLOWED_INCREASE,
     sigmas=DEFAULT_SIGMAS,
     draws: int = DEFAULT_DRAWS,
@@ -187,20 +181,26 @@ def make_plan(
 
     ``task_overrides``, ``meta``: as in a design file (for the provenance: ``meta`` may hold
     ``agent`` and ``seed``). ``field_angle`` (rad), ``field`` (T), ``fillet_length`` (m),
-    ``strain_limit``: the template (:func:`magnetising_template`). ``allowed_increase``: ΔE
+    ``strain_limit``: the template (:func:`magnetising_template`); each not given is the
+    task's :attr:`~hmenv.tasks.Task.fabrication`'s (a makeable task: the settings it was
+    designed with), else the default. The derivatives, tolerances, Monte Carlo and protocol
+    are of the design as designed. ``allowed_increase``: ΔE
     of the tolerances. ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0``
     skips it; more than ``COSTS["monte_carlo_solves"]`` solves need ``force``). Raises
     ValueError naming the argument on bad input, before any solve.
     """
     bounded("allowed_increase", allowed_increase)  # every option checked before any solve
     sigmas = monte_carlo_inputs(sigmas, draws, force) if draws else np.zeros(0)
+    designed_with = task.fabrication
+    made = designed_with or Fabrication()
+    task = dataclasses.replace(task, fabrication=None)  # the design as designed
     table = segment_table(task, design)
     template = magnetising_template(
         table,
-        field_angle=field_angle,
-        field=field,
-        fillet_length=fillet_length,
-        strain_limit=strain_limit,
+        field_angle=made.field_angle if field_angle is None else field_angle,
+        field=made.field if field is None else field,
+        fillet_length=made.fillet_length if fillet_length is None else fillet_length,
+        strain_limit=made.strain_limit if strain_limit is None else strain_limit,
     )
     layers = discrete_layers(task, table)
     derivatives = error_derivatives(task, design, table)
@@ -224,6 +224,8 @@ def make_plan(
         "seed": meta.get("seed"),
         "hmenv_version": __version__,
         "design_sha256": design_sha256(task.name, task_overrides, design),
+        # the fabrication the design was searched with (hmenv design --makeable), or None
+        "designed_for": None if designed_with is None else designed_with.to_dict(),
         "graded": bool(task.space.graded),
         # the particle fraction Eq. 15 would need for the structure's own (ungraded) modulus
         "phi_for_structure_G": None

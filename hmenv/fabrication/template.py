@@ -22,15 +22,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import makeable
+from ..makeable import (
+    DEFAULT_FIELD,
+    DEFAULT_STRAIN_LIMIT,
+    SAMPLES,
+    check_fillet,
+    default_fillet_length,
+    local_directions,
+    polyline,
+    ramps,
+    sample_points,
+    self_crossings,
+    template_turns,
+)
 from ..materials import PARTICLE_MAGNETIZATION
 from ..validation import bounded, reduced_angle
 from .segments import SegmentTable
 
-#: Default magnetising field, T (jig protocols use about 1.1-1.8 T).
-DEFAULT_FIELD = 1.5
-#: Default limit on the peak surface strain at a joint.
-DEFAULT_STRAIN_LIMIT = 0.5
-_FILLET_SAMPLES = 16  # polyline pieces per fillet
+__all__ = [
+    "DEFAULT_FIELD",
+    "DEFAULT_STRAIN_LIMIT",
+    "Template",
+    "as_made_magnetization",
+    "magnetise",
+    "magnetising_template",
+    "self_crossings",
+    "template_directions",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,10 +103,7 @@ class Template:
 
     def tangent_angle(self, s) -> np.ndarray:
         """Tangent angle (rad) of the template at arc length ``s`` (m, any shape)."""
-        s = np.asarray(s, float)
-        f = self.fillet_length
-        ramp = np.clip((s[..., None] - (self.joint_s - 0.5 * f)) / f, 0.0, 1.0)
-        return self.tangent[0] + ramp @ self.turn
+        return self.tangent[0] + ramps(s, self.joint_s, self.fillet_length) @ self.turn
 
     @property
     def feasible(self) -> bool:
@@ -111,35 +127,10 @@ class Template:
         return out
 
 
-def default_fillet_length(table: SegmentTable) -> float:
-    """Half the shortest segment, m: every segment keeps at least half its length straight."""
-    return 0.5 * float(table.lengths.min())
-
-
-def longest_fillet(table: SegmentTable) -> float:
-    """m: the bound a fillet must stay below, the shortest inner segment or twice an end one
-    (inf for a single segment)."""
-    room = table.lengths.copy()
-    room[[0, -1]] *= 2.0  # an end segment is filleted at one end only
-    return float(room.min()) if len(room) > 1 else np.inf
-
-
 def template_directions(table: SegmentTable) -> np.ndarray:
-    """(n_segments,) θ used for the template, rad: θᴹ, interpolated where |M| = 0.
-
-    A run of unmagnetised segments takes angles spaced evenly between its magnetised
-    neighbours (along the smaller turn), or its one neighbour's angle at an end; 0 if no
-    segment is magnetised.
-    """
-    theta = table.theta.copy()
-    known = np.flatnonzero(np.isfinite(theta))
-    if known.size == 0:
-        return np.zeros_like(theta)
-    # Unwrap the magnetised angles so that each step between them is the smaller turn.
-    steps = np.angle(np.exp(1j * np.diff(theta[known])))
-    unwrapped = theta[known[0]] + np.concatenate([[0.0], np.cumsum(steps)])
-    full = np.interp(np.arange(len(theta)), known, unwrapped)
-    return np.mod(full, 2 * np.pi)
+    """(n_segments,) θ used for the template, rad in [0, 2π): θᴹ, interpolated where |M| = 0
+    (:func:`hmenv.makeable.template_directions`)."""
+    return np.mod(makeable.template_directions(table.theta[None])[0][0], 2 * np.pi)
 
 
 def magnetising_template(
@@ -162,19 +153,12 @@ def magnetising_template(
     field = bounded("field", field, "magnetising_field")
     strain_limit = bounded("strain_limit", strain_limit)
     if fillet_length is None:
-        fillet_length = default_fillet_length(table)
-    fillet_length = bounded("fillet_length", fillet_length, "length")
-    if fillet_length >= longest_fillet(table):
-        raise ValueError(
-            f"fillet_length: {fillet_length:g} m does not fit; it must be shorter than "
-            f"{longest_fillet(table):g} m (the shortest inner segment, twice an end segment), "
-            "so that every segment keeps a straight part"
-        )
-    tangent = np.mod(field_angle - template_directions(table), 2 * np.pi)
-    turn = np.angle(np.exp(1j * np.diff(tangent)))
+        fillet_length = default_fillet_length(table.lengths)
+    fillet_length = check_fillet(fillet_length, table.lengths)
+    tangent, turn = template_turns(template_directions(table), field_angle)
     thickness = np.maximum(table.thickness[:-1], table.thickness[1:])
     strain = 0.5 * thickness * np.abs(turn) / fillet_length
-    points, s, segment, straight = _polyline(
+    points, s, segment, straight = polyline(
         tangent, turn, table.s_start, table.s_end, fillet_length
     )
     return Template(
@@ -193,73 +177,6 @@ def magnetising_template(
         fillet_length=fillet_length,
         strain_limit=strain_limit,
     )
-
-
-def _polyline(tangent, turn, s_start, s_end, fillet):
-    """Points of the filleted centreline: straight parts joined by circular arcs."""
-    half = 0.5 * fillet
-    n = len(tangent)
-    pts, ss, seg, straight = [np.zeros(2)], [0.0], [0], [True]
-
-    def add(p, s, k, is_straight):
-        pts.append(p)
-        ss.append(s)
-        seg.append(k)
-        straight.append(is_straight)
-
-    for i in range(n):
-        a = tangent[i]
-        end = s_end[i] - (half if i < n - 1 else 0.0)
-        add(pts[-1] + (end - ss[-1]) * np.array([np.cos(a), np.sin(a)]), end, i, True)
-        if i == n - 1:
-            break
-        origin, s0, d = pts[-1], ss[-1], turn[i]
-        for t in np.linspace(0.0, fillet, _FILLET_SAMPLES + 1)[1:]:
-            if abs(d) < 1e-12:
-                offset = t * np.array([np.cos(a), np.sin(a)])
-            else:
-                r = fillet / d  # signed radius
-                b = a + d * t / fillet
-                offset = r * np.array([np.sin(b) - np.sin(a), np.cos(a) - np.cos(b)])
-            s = s0 + t
-            add(origin + offset, s, i if s < s_end[i] else i + 1, t == fillet)
-    return np.array(pts), np.array(ss), np.array(seg), np.array(straight)
-
-
-def self_crossings(points) -> np.ndarray:
-    """(c, 2) int: pairs (p, q), q > p + 1, of polyline pieces that intersect or touch.
-
-    ``points``: (K, 2). Piece p joins points p and p + 1; neighbours (q = p + 1) share a point
-    and are not tested.
-    """
-    p = np.asarray(points, float)
-    a, b = p[:-1], p[1:]
-    i, j = np.triu_indices(len(a), k=2)
-    scale = max(float(np.ptp(p, axis=0).max()), 1e-300)
-    tol = 1e-12 * scale * scale
-
-    def cross(o, u, v):
-        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
-            v[..., 0] - o[..., 0]
-        )
-
-    def on_box(o, u, v):  # v within the bounding box of o-u (for collinear cases)
-        lo, hi = np.minimum(o, u), np.maximum(o, u)
-        return np.all((v >= lo - 1e-12 * scale) & (v <= hi + 1e-12 * scale), axis=-1)
-
-    d1, d2 = cross(a[j], b[j], a[i]), cross(a[j], b[j], b[i])
-    d3, d4 = cross(a[i], b[i], a[j]), cross(a[i], b[i], b[j])
-    proper = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & (
-        ((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol))
-    )
-    touch = (
-        ((np.abs(d1) <= tol) & on_box(a[j], b[j], a[i]))
-        | ((np.abs(d2) <= tol) & on_box(a[j], b[j], b[i]))
-        | ((np.abs(d3) <= tol) & on_box(a[i], b[i], a[j]))
-        | ((np.abs(d4) <= tol) & on_box(a[i], b[i], b[j]))
-    )
-    hit = proper | touch
-    return np.stack([i[hit], j[hit]], axis=1)
 
 
 def magnetise(template: Template, table: SegmentTable, n_elements: int) -> np.ndarray:
@@ -282,7 +199,7 @@ def magnetise(template: Template, table: SegmentTable, n_elements: int) -> np.nd
 
 
 def as_made_magnetization(
-    template: Template, table: SegmentTable, element_lengths, samples: int = 64
+    template: Template, table: SegmentTable, element_lengths, samples: int = SAMPLES
 ) -> np.ndarray:
     """(n_elements, 3) A/m: the magnetization the template programs, fillets included.
 
@@ -291,10 +208,6 @@ def as_made_magnetization(
     with the tangent, so elements at a joint get a blend of their neighbours' directions.
     ``element_lengths``: (n_elements,) m along the beam.
     """
-    edges = np.concatenate([[0.0], np.cumsum(element_lengths)])
-    t = (np.arange(samples) + 0.5) / samples
-    s = edges[:-1, None] + np.diff(edges)[:, None] * t
-    local = template.field_angle - template.tangent_angle(s)  # B_mag's angle in the frame
-    mean = np.stack([np.cos(local).mean(axis=1), 0 * s[:, 0], np.sin(local).mean(axis=1)], 1)
+    local = template.field_angle - template.tangent_angle(sample_points(element_lengths, samples))
     phi = np.repeat(table.phi, np.diff(table.elements, axis=1)[:, 0])
-    return (phi * PARTICLE_MAGNETIZATION)[:, None] * mean
+    return (phi * PARTICLE_MAGNETIZATION)[:, None] * local_directions(local)

@@ -299,6 +299,8 @@ def summary(plan: Plan) -> dict:
         "provenance": plan.provenance,
         "error_percent": 100 * plan.derivatives.error,
         "template": {
+            "process": "template: the beam bent into it, magnetised by one uniform field",
+            "magnetising_steps": 1,
             "feasible": tp.feasible,
             "problems": tp.problems,
             "peak_strain": tp.peak_strain,
