@@ -1,0 +1,163 @@
+"""Designed to be made: searches scored as the magnetising template makes the beam (issue 38).
+
+    python -m experiments.makeable [--budget 5000] [--seeds 0 1 2] [--agents inverse cmaes]
+        [--tasks table3 swimmer-parabola swimmer-sine] [--fillet-length MM] [--out DIR]
+
+Each (task, agent, seed) searches the makeable task (``Task(fabrication=Fabrication(...))``:
+strain limit 0.5, the fillet of ``--fillet-length``, default half the shortest segment), saves
+its design file (with its fabrication settings) and evaluates the design as ``hmenv export``
+does: the template of the design file's settings (:func:`hmenv.fabrication.make_plan`'s
+:func:`~hmenv.fabrication.plan.as_made_error`), its feasibility and peak strain, and the design's
+error as designed. One JSON row per run goes to ``OUT/runs.jsonl`` as it finishes (a rerun skips
+the runs already there); the table of medians over seeds is printed at the end, and the better
+of the two agents per task beside the issue's goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hmenv import agents, tasks
+from hmenv.designio import load_task_design, save_design
+from hmenv.fabrication import magnetising_template, segment_table
+from hmenv.fabrication.plan import as_made_error
+from hmenv.makeable import Fabrication
+
+#: The issue's goals, error as made (fraction).
+GOALS = {"table3": 0.006, "swimmer-parabola": 0.020, "swimmer-sine": 0.025}
+
+
+def exported(path: Path) -> dict:
+    """The design file at ``path`` evaluated as ``hmenv export`` evaluates it: its template
+    from the file's fabrication settings, that template's as-made error, feasibility and peak
+    strain, and the design's error as designed."""
+    task, design, _ = load_task_design(path)
+    made = task.fabrication
+    assert made is not None
+    designed = dataclasses.replace(task, fabrication=None)
+    table = segment_table(designed, design)
+    template = magnetising_template(
+        table,
+        field_angle=made.field_angle,
+        field=made.field,
+        fillet_length=made.fillet_length,
+        strain_limit=made.strain_limit,
+    )
+    return {
+        "as_made_error": as_made_error(designed, design, table, template),
+        "design_error": designed.solve(design, record_path=False).error,
+        "feasible": template.feasible,
+        "peak_strain": template.peak_strain,
+        "fillet_length_mm": 1e3 * template.fillet_length,
+    }
+
+
+def run_one(name, agent_name, seed, budget, fillet_length, out: Path) -> dict:
+    task = tasks.make(name, fabrication=Fabrication(fillet_length=fillet_length))
+    start = time.perf_counter()
+    run = agents.make(agent_name).run(task, budget=budget, seed=seed)
+    wall = time.perf_counter() - start
+    design = task.space.decode(run.best_x)
+    folder = out / f"{name}-{agent_name}-seed{seed}"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = save_design(
+        folder / "design.json",
+        task.name,
+        design,
+        fabrication=task.fabrication,
+        error=run.best_error,
+        agent=agent_name,
+        seed=seed,
+        budget=budget,
+        x=run.best_x,
+    )
+    return {
+        "task": name,
+        "agent": agent_name,
+        "seed": seed,
+        "budget": budget,
+        "in_loop_error": run.best_error,
+        "n_evaluations": run.n_evaluations,
+        "wall_s": wall,
+        **exported(path),
+    }
+
+
+def table(rows: list[dict], task_names, agent_names) -> str:
+    """The medians over seeds, per task and agent, and the better agent beside the goal."""
+    lines = [
+        "| task | agent | seeds | median error as made | median as designed | feasible | "
+        "median peak strain | goal | met |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in task_names:
+        best = None
+        for agent_name in agent_names:
+            sel = [r for r in rows if r["task"] == name and r["agent"] == agent_name]
+            if not sel:
+                continue
+            made = float(np.median([r["as_made_error"] for r in sel]))
+            designed = float(np.median([r["design_error"] for r in sel]))
+            strain = float(np.median([r["peak_strain"] for r in sel]))
+            feasible = sum(r["feasible"] for r in sel)
+            goal = GOALS.get(name)
+            met = "" if goal is None else ("yes" if made <= goal else "no")
+            lines.append(
+                f"| {name} | {agent_name} | {len(sel)} | {100 * made:.2f} % | "
+                f"{100 * designed:.2f} % | {feasible}/{len(sel)} | {strain:.3f} | "
+                f"{'' if goal is None else f'{100 * goal:.1f} %'} | {met} |"
+            )
+            best = made if best is None else min(best, made)
+        if best is not None and name in GOALS:
+            met = "yes" if best <= GOALS[name] else "no"
+            lines.append(
+                f"| {name} | **better of the two** | | **{100 * best:.2f} %** | | | | "
+                f"{100 * GOALS[name]:.1f} % | **{met}** |"
+            )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--budget", type=int, default=5000)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--agents", nargs="+", default=["inverse", "cmaes"])
+    p.add_argument("--tasks", nargs="+", default=list(GOALS))
+    p.add_argument("--fillet-length", type=float, help="mm (default half the shortest segment)")
+    p.add_argument("--out", default="results/makeable")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "runs.jsonl"
+    rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
+    fillet = None if args.fillet_length is None else 1e-3 * args.fillet_length
+    for seed in args.seeds:  # every task and agent once before the next seed
+        for name in args.tasks:
+            for agent_name in args.agents:
+                key = (name, agent_name, seed, args.budget)
+                if any((r["task"], r["agent"], r["seed"], r["budget"]) == key for r in rows):
+                    continue
+                row = run_one(name, agent_name, seed, args.budget, fillet, out)
+                rows.append(row)
+                with log.open("a") as f:
+                    f.write(json.dumps(row) + "\n")
+                print(
+                    f"{name} {agent_name} seed {seed}: in loop {100 * row['in_loop_error']:.3f} %, "
+                    f"exported as made {100 * row['as_made_error']:.3f} % "
+                    f"({'feasible' if row['feasible'] else 'INFEASIBLE'}, peak strain "
+                    f"{row['peak_strain']:.3f}), as designed {100 * row['design_error']:.3f} %, "
+                    f"{row['wall_s']:.0f} s",
+                    flush=True,
+                )
+    done = [r for r in rows if r["budget"] == args.budget]
+    print(table(done, args.tasks, args.agents))
+
+
+if __name__ == "__main__":
+    main()
