@@ -304,7 +304,8 @@ class AsMade:
 
     def _angles(self, seg_m: np.ndarray, jacobian: bool = False):
         magnitude = np.linalg.norm(seg_m, axis=-1)
-        theta = np.where(magnitude > 0, np.arctan2(seg_m[..., 2], seg_m[..., 0]), np.nan)
+        theta = np.arctan2(seg_m[..., 2], seg_m[..., 0])  # in [0, 2π), as the segment table
+        theta = np.where(magnitude > 0, np.mod(theta, 2 * np.pi), np.nan)
         directions, jac = template_directions(theta, jacobian)
         return magnitude, theta, directions, jac
 

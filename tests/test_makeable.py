@@ -1,0 +1,176 @@
+"""Makeable tasks (issue 38): the as-made objective, its gradient, the template's constraints,
+the turn design space, and the fabrication settings in task files, design files and exports."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import hmenv
+from hmenv import agents, cli, designio, fabrication, tasks
+from hmenv.fabrication.plan import as_made_error
+from hmenv.makeable import Fabrication, violation
+
+TABLE3 = tasks.make("table3", symmetry="planar", fabrication=Fabrication())
+PLAIN = dataclasses.replace(TABLE3, fabrication=None)
+
+
+def random_designs(task, n, seed):
+    """(n, d) random design vectors, every third segment of the first half unmagnetised."""
+    X = np.random.default_rng(seed).uniform(-1, 1, (n, task.dimension))
+    X[: n // 2, 0:-1:6] = -1.0  # |M| = 0
+    return X
+
+
+def exported_error(task, x) -> tuple[float, bool]:
+    """The as-made error and feasibility ``hmenv export`` gives the design ``x`` of ``task``."""
+    made = task.fabrication
+    plain = dataclasses.replace(task, fabrication=None)
+    design = task.space.decode(x)
+    table = fabrication.segment_table(plain, design)
+    template = fabrication.magnetising_template(
+        table, fillet_length=made.fillet_length, strain_limit=made.strain_limit
+    )
+    return as_made_error(plain, design, table, template), template.feasible
+
+
+@pytest.mark.parametrize("name", ["table3", "swimmer-parabola"])
+def test_in_loop_error_is_the_exports_as_made_error(name):
+    task = tasks.make(name, fabrication=Fabrication(fillet_length=1.2e-3))
+    X = random_designs(task, 6, seed=3)
+    errors, infos = task.evaluate_detailed(X)
+    for x, error, info in zip(X, errors, infos, strict=True):
+        want, feasible = exported_error(task, x)
+        assert info["feasible"] is feasible
+        if feasible:
+            assert error == pytest.approx(want, abs=1e-9)
+            assert task.solve(x, record_path=False).error == pytest.approx(want, abs=1e-9)
+    assert np.array_equal(task.evaluate(X), errors)
+
+
+def test_as_made_magnetization_is_the_exports():
+    X = random_designs(TABLE3, 4, seed=5)
+    made = TABLE3.as_made
+    for x in X:
+        design = TABLE3.space.decode(x)
+        table = fabrication.segment_table(PLAIN, design)
+        template = fabrication.magnetising_template(table, fillet_length=made.fillet_length)
+        want = fabrication.template.as_made_magnetization(
+            template, table, PLAIN.structure.element_lengths()
+        )
+        got = made.magnetization(design.magnetization[None, made.starts])[0]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_the_turn_space_keeps_every_joint_within_the_strain_limit():
+    space = TABLE3.space
+    assert space.turn_limits == pytest.approx([1.0] * 9)  # 2 x 0.5 x 0.875 / 0.875 mm
+    assert space.labels[:4] == ("seg0.|M|", "seg0.theta", "seg1.|M|", "seg1.turn")
+    X = np.concatenate([random_designs(TABLE3, 40, seed=1), np.sign(np.ones((1, 20)))])
+    g = TABLE3.constraint(X)
+    assert g.shape == (41, 10) and np.all(g[:, :9] <= 0)
+    # round trip: a design of the turn space encodes back to itself
+    for x in X[::7]:
+        design = space.decode(x)
+        again = space.decode(space.encode(design))
+        np.testing.assert_allclose(again.magnetization, design.magnetization, atol=1e-6)
+
+
+def test_constraints_agree_with_the_template_and_infeasible_never_beats_feasible():
+    task = tasks.make("table2", fabrication=Fabrication())  # ±x: a sign change turns by π
+    X = np.random.default_rng(0).uniform(-1, 1, (6, task.dimension))
+    X[0] = 0.9  # every segment +x: a straight template
+    g = task.constraint(X)
+    errors, infos = task.evaluate_detailed(X)
+    for x, row, error, info in zip(X, g, errors, infos, strict=True):
+        design = task.space.decode(x)
+        template = fabrication.magnetising_template(
+            fabrication.segment_table(PLAIN, design), fillet_length=task.fabrication.fillet_length
+        )
+        strain = template.strain / template.strain_limit - 1
+        np.testing.assert_allclose(row[:-1], strain, atol=1e-12)
+        assert row[-1] == len(template.crossings)
+        assert info["feasible"] is template.feasible
+        if not template.feasible:
+            assert error == pytest.approx(task.infeasible_error(violation(row[None]))[0])
+    worst_feasible = task.infeasible_error(np.zeros(1))[0]
+    assert errors[0] < worst_feasible < errors[~np.array([i["feasible"] for i in infos])].min()
+    assert np.isnan(task.value_and_grad(X[1:2])[1]).all()  # infeasible: no gradient
+
+
+def test_gradient_is_exact_through_the_as_made_map():
+    task = TABLE3.relaxed()
+    x = np.random.default_rng(1).uniform(-0.5, 0.5, task.dimension)
+    error, grad = task.value_and_grad(x[None])
+    h = 1e-6
+    steps = np.concatenate([x + h * np.eye(x.size), x - h * np.eye(x.size)])
+    e = task.evaluate(steps)
+    fd = (e[: x.size] - e[x.size :]) / (2 * h)
+    np.testing.assert_allclose(grad[0], fd, atol=1e-6 * np.abs(fd).max())
+    # the SI gradient of a Design is the same chain
+    design = task.space.decode(x)
+    si = task.gradient(design)
+    assert np.allclose(task.space.decode_vjp(x, si.magnetization, si.fields), grad[0])
+
+
+@pytest.mark.parametrize("name", ["random", "ga", "pso", "sa", "de", "cmaes", "lbfgs", "inverse"])
+def test_no_agent_returns_an_infeasible_design(name):
+    budget = 40
+    if name in ("lbfgs", "inverse"):
+        budget = 12
+    run = agents.make(name).run(TABLE3, budget=budget, seed=2)
+    _, info = TABLE3.evaluate_one(run.best_x)
+    assert info["feasible"] and run.best_error < TABLE3.infeasible_error(np.zeros(1))[0]
+
+
+def test_bad_fabrication_is_refused():
+    with pytest.raises(ValueError, match="strain_limit"):
+        Fabrication(strain_limit=-1)
+    with pytest.raises(ValueError, match="process"):
+        Fabrication(process="glue")
+    with pytest.raises(ValueError, match="fabrication.fillet_length"):
+        tasks.make("table3", fabrication=Fabrication(fillet_length=2e-3))
+    with pytest.raises(ValueError, match="fabrication"):
+        tasks.make("swimmer-robot-parabola", fabrication=Fabrication())
+    with pytest.raises(ValueError, match="unknown key"):
+        Fabrication.from_dict({"fillet": 1e-3})
+
+
+def test_task_file_fabrication_round_trip(tmp_path):
+    path = tmp_path / "t.toml"
+    TABLE3.to_file(path)
+    assert "[fabrication]" in path.read_text()
+    back = tasks.load(path)
+    assert back.fabrication == TABLE3.fabrication
+    assert back.space.turn_limits == TABLE3.space.turn_limits
+
+
+def test_design_file_carries_the_fabrication_and_export_uses_it(tmp_path, capsys):
+    task = tasks.make("table3", fabrication=Fabrication(fillet_length=1.3e-3))
+    x = random_designs(task, 2, seed=4)[1]
+    design = task.space.decode(x)
+    error = task.solve(design, record_path=False).error
+    path = designio.save_design(tmp_path / "d.json", "table3", design,
+                                fabrication=task.fabrication)  # fmt: skip
+    assert json.loads(path.read_text())["fabrication"]["fillet_length"] == 1.3e-3
+    loaded, _, _ = designio.load_task_design(path)
+    assert loaded.fabrication == task.fabrication
+    out = tmp_path / "fab"
+    assert cli.main(["export", str(path), "--out", str(out), "--draws", "0"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["template"]["fillet_length_mm"] == pytest.approx(1.3)
+    assert summary["template"]["as_made_error_percent"] == pytest.approx(100 * error, abs=1e-7)
+    assert summary["provenance"]["designed_for"]["fillet_length"] == 1.3e-3
+    assert f"{100 * error:.3f} %" in capsys.readouterr().out
+
+
+def test_design_command_options(tmp_path, capsys):
+    assert cli.main(["design", "table3", "--agent", "random", "--budget", "3",
+                     "--strain-limit", "0.4", "--out", str(tmp_path / "a")]) == 2  # fmt: skip
+    assert "--strain-limit: needs --makeable" in capsys.readouterr().err
+    assert cli.main(["design", "table3", "--agent", "random", "--budget", "3", "--makeable",
+                     "--fillet-length", "5", "--out", str(tmp_path / "b")]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fillet_length" in err[0]
+    assert hmenv.tasks.make("table3").fabrication is None
