@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from . import envs as envs
     from . import fabrication as fabrication
     from . import formula as formula
+    from . import makeable as makeable
     from . import materials as materials
     from . import measured as measured
     from . import objective as objective
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
     from . import plotting as plotting
     from . import rerun_log as rerun_log
     from . import robots as robots
+    from . import robust as robust
     from . import spaces as spaces
     from . import suites as suites
     from . import targets as targets
@@ -91,6 +93,7 @@ _LAZY_SUBMODULES = frozenset(
         "envs",
         "fabrication",
         "formula",
+        "makeable",
         "materials",
         "measured",
         "objective",
@@ -100,6 +103,7 @@ _LAZY_SUBMODULES = frozenset(
         "plotting",
         "rerun_log",
         "robots",
+        "robust",
         "spaces",
         "suites",
         "taskfile",

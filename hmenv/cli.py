@@ -286,6 +286,16 @@ def _makeable(task: tasks.Task, args) -> tasks.Task:
         raise CommandError(str(exc)) from None
 
 
+def _robust(task: tasks.Task, args):
+    """The task the agent searches: ``task``, or its :class:`hmenv.robust.RobustTask` with
+    ``--robust``."""
+    if args.robust is None:
+        return task
+    from .robust import RobustTask
+
+    return RobustTask(task, math.radians(args.robust), args.robust_draws)
+
+
 def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, bool]:
     """Run the search of ``hmenv design`` and write its files; (exit code, whether it wrote
     them). An interruption keeps the best design evaluated so far."""
@@ -304,7 +314,10 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
                 bar.set_postfix(best=f"{100 * recorder.best_error:.3g} %", refresh=False)
 
             forced = {"force": True} if args.force else {}  # an agent of your own needs no force
-            run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback, **forced)
+            searched = _robust(task, args)
+            run = agent.run(
+                searched, budget=args.budget, seed=args.seed, callback=callback, **forced
+            )
         best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
         interrupted = None
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: keep the best evaluated
@@ -318,7 +331,15 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
     if solved is None or recorder.best_x is None or not np.array_equal(recorder.best_x, best_x):
         solved = task.solve(design)  # the file's errors and the recorded morph
     rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
+    robust = {}
+    if args.robust is not None:
+        mean, p90 = _robust(task, args).statistics(best_x[None])
+        robust = {
+            "robust": {"sigma_deg": args.robust, "draws": args.robust_draws,
+                       "mean_error": float(mean[0]), "p90_error": float(p90[0])}
+        }  # fmt: skip
     meta = {
+        **robust,
         "error": solved.error,
         "step_errors": solved.info["step_errors"],
         "converged": solved.info["converged"],
@@ -354,6 +375,12 @@ def _search_and_save(args, agent, task, overrides, out, rrd, rec) -> tuple[int, 
         return _exit_code(interrupted), True
     made = " as made" if task.fabrication is not None else ""
     print(f"{task.name}: best error{made} {100 * solved.error:.3f} % after {n_evaluations} solves")
+    if robust:
+        print(
+            f"  angle errors N(0, ({args.robust:g}°)²), {args.robust_draws} draws: mean "
+            f"{100 * robust['robust']['mean_error']:.3f} %, 90th percentile "
+            f"{100 * robust['robust']['p90_error']:.3f} %"
+        )
     for what, path in files.items():
         print(f"  {what}: {path}")
     return 0, True
@@ -757,6 +784,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--fillet-length", type=_ranged("length", 1e-3, "mm"), metavar="MM",
         help="with --makeable: beam length over which each template corner is rounded, mm "
         "(default half the shortest segment)",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust", type=_ranged("angle_error", math.pi / 180, "deg"), metavar="SIGMA_DEG",
+        help="minimise the mean error under independent N(0, SIGMA²) angle errors on every "
+        "segment (a fixed sample, the same for every design); the budget counts evaluations, "
+        "each --robust-draws solves",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-draws", type=_int_at_least(1), default=16, metavar="N",
+        help="with --robust: angle-error draws per evaluation (default 16)",
     )  # fmt: skip
     p.add_argument("--out", help="output directory (default results/TASK-AGENT-seedSEED)")
     p.add_argument("--rrd", help="recording file (default OUT/search.rrd)")

@@ -382,6 +382,15 @@ class AsMade:
         return np.concatenate([strain / self.strain_limit - 1.0, crossings[:, None]], axis=1)
 
 
+def turned(magnetization: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:
+    """``magnetization`` (..., 3) turned about +y by ``angles`` (...,) rad: θᴹ (from +x
+    towards +z) grows by the angle, M_y is kept. Its vector-Jacobian product is the turn by
+    ``-angles``."""
+    m = np.asarray(magnetization, float)
+    c, s = np.cos(angles), np.sin(angles)
+    return np.stack([c * m[..., 0] - s * m[..., 2], m[..., 1], s * m[..., 0] + c * m[..., 2]], -1)
+
+
 def violation(constraint: np.ndarray) -> np.ndarray:
     """(n,) the sum of the positive parts of the constraints ``constraint`` (n, m); 0 where
     feasible."""

@@ -33,7 +33,7 @@ import numpy.typing as npt
 
 from . import atomic, paper, robots, taskfile
 from .design import Design, DesignBatch
-from .makeable import AsMade, Fabrication, violation
+from .makeable import AsMade, Fabrication, turned, violation
 from .objective import (
     WHOLE,
     Aligned,
@@ -132,6 +132,10 @@ class Task:
             turn from the one before within the strain limit (``DesignSpace.turn_limits``). A
             cantilever on consecutive segments, M in the x-z plane; the fillet length is set
             (default half the shortest segment) and checked to fit.
+        angle_errors: (n_segments,) rad, or None: the beam solved is made with each segment's
+            magnetization turned by its angle about +y (θᴹ grows by it), after the template's
+            as-made map; the constraints are the design's own. :class:`hmenv.robust.RobustTask`
+            averages over copies of a task with random angle errors.
     """
 
     name: str
@@ -146,6 +150,7 @@ class Task:
     recipe: dict[str, Any] | None = dataclasses.field(default=None, repr=False)
     source: TaskSource | None = dataclasses.field(default=None, repr=False)
     fabrication: Fabrication | None = None
+    angle_errors: tuple[float, ...] | None = None
 
     def __post_init__(self):
         st, sp = self.structure, self.space
@@ -179,6 +184,11 @@ class Task:
         object.__setattr__(self, "_as_made", None)
         if self.fabrication is not None:
             self._make_makeable()
+        if self.angle_errors is not None:
+            if sp.rotations is not None:
+                raise ValueError("angle_errors: needs a design space without rotations")
+            errors = finite_array("angle_errors", self.angle_errors, (sp.n_segments,))
+            object.__setattr__(self, "angle_errors", tuple(float(v) for v in errors))
 
     def _make_makeable(self) -> None:
         """Check the fabrication against the task, set its fillet and the turn limits."""
@@ -272,21 +282,34 @@ class Task:
         return designs, res, self._penalised(sc, designs.magnetization, targets)
 
     def _made(self, magnetization: np.ndarray) -> np.ndarray | None:
-        """(n, n_elements, 3) the as-made magnetization of designs of ``magnetization`` (n,
-        n_elements, 3), or None without ``fabrication``; ValueError unless each segment's
+        """(n, n_elements, 3) the magnetization the solver takes for designs of
+        ``magnetization`` (n, n_elements, 3): as made (with ``fabrication``), turned by the
+        ``angle_errors``; None where the task has neither. ValueError unless each segment's
         elements carry one M."""
         made = self.as_made
-        if made is None:
+        if made is None and self.angle_errors is None:
             return None
-        seg_m = magnetization[:, made.starts]
-        scale = max(float(np.abs(magnetization).max(initial=0.0)), 1.0)
-        if np.any(np.abs(seg_m[:, made.element_segment] - magnetization) > 1e-9 * scale):
-            raise ValueError("x: each segment's elements must carry one magnetization to be made")
-        return made.magnetization(seg_m)
+        m = magnetization
+        if made is not None:
+            seg_m = magnetization[:, made.starts]
+            scale = max(float(np.abs(magnetization).max(initial=0.0)), 1.0)
+            if np.any(np.abs(seg_m[:, made.element_segment] - magnetization) > 1e-9 * scale):
+                raise ValueError(
+                    "x: each segment's elements must carry one magnetization to be made"
+                )
+            m = made.magnetization(seg_m)
+        if self.angle_errors is not None:
+            m = turned(m, self._element_angle_errors)
+        return m
+
+    @cached_property
+    def _element_angle_errors(self) -> np.ndarray:
+        """(n_elements,) rad: each element's segment's angle error (0 for an inert one)."""
+        return np.append(np.asarray(self.angle_errors, float), 0.0)[self.space.element_segment()]
 
     def _solved(self, design: Design) -> Design:
-        """The design the solver takes: ``design`` as made (as designed without
-        ``fabrication``)."""
+        """The design the solver takes: ``design`` as made, with its angle errors (as designed
+        without ``fabrication`` and ``angle_errors``)."""
         made = self._made(design.magnetization[None])
         return design if made is None else Design(made[0], design.fields, design.shear_modulus)
 
@@ -416,6 +439,10 @@ class Task:
             )
         dloss = self.comparison.gradient(result.nodes, self.targets)
         grad = adjoint(self.structure, self._solved(design), result, dloss)
+        if self.angle_errors is not None:  # back through the turn of the errors
+            grad = dataclasses.replace(
+                grad, magnetization=turned(grad.magnetization, -self._element_angle_errors)
+            )
         if self.as_made is not None:  # through the as-made map, spread over each segment
             made = self.as_made
             d_seg = made.vjp(design.magnetization[made.starts], grad.magnetization)

@@ -174,3 +174,36 @@ def test_design_command_options(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fillet_length" in err[0]
     assert hmenv.tasks.make("table3").fabrication is None
+
+
+# --- robust design ---------------------------------------------------------------------------
+
+
+def test_robust_task_is_a_fixed_sample_with_an_exact_gradient():
+    from hmenv.robust import RobustTask
+
+    robust = RobustTask(TABLE3, np.radians(5.0), draws=2).relaxed()
+    x = np.random.default_rng(1).uniform(-0.5, 0.5, robust.dimension)
+    error, grad = robust.value_and_grad(x[None])
+    assert np.array_equal(robust.evaluate(x[None]), error)  # the same draws every time
+    h = 1e-6
+    e = robust.evaluate(np.concatenate([x + h * np.eye(x.size), x - h * np.eye(x.size)]))
+    fd = (e[: x.size] - e[x.size :]) / (2 * h)
+    np.testing.assert_allclose(grad[0], fd, atol=1e-6 * np.abs(fd).max())
+    mean, p90 = robust.statistics(x[None])
+    assert mean == pytest.approx(error) and p90 >= mean
+    still = RobustTask(TABLE3, 0.0, draws=2)
+    assert still.evaluate(x[None]) == pytest.approx(TABLE3.evaluate(x[None]), abs=1e-12)
+    with pytest.raises(ValueError, match="draws"):
+        RobustTask(TABLE3, 0.1, draws=0)
+    with pytest.raises(ValueError, match="sigma"):
+        RobustTask(TABLE3, -0.1)
+
+
+def test_design_command_robust(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert cli.main(["design", "table3", "--agent", "random", "--budget", "4", "--makeable",
+                     "--robust", "5", "--robust-draws", "2", "--out", str(out)]) == 0  # fmt: skip
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["meta"]["robust"]["draws"] == 2 and "fabrication" in doc
+    assert "90th percentile" in capsys.readouterr().out

@@ -30,11 +30,12 @@ from pathlib import Path
 
 from ..design import Design
 from ..folderlock import alive
+from ..makeable import self_crossings
 from ..tasks import Task
 from . import writers
 from .plan import Plan, design_sha256, make_plan
 from .segments import Layers, SegmentTable, discrete_layers, segment_table
-from .template import Template, magnetise, magnetising_template, self_crossings
+from .template import Template, magnetise, magnetising_template
 from .tolerance import (
     Derivatives,
     Tolerances,

@@ -47,7 +47,6 @@ __all__ = [
     "as_made_magnetization",
     "magnetise",
     "magnetising_template",
-    "self_crossings",
     "template_directions",
 ]
 
