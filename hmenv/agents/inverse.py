@@ -256,15 +256,17 @@ class InverseStatics(Memetic):
         force: bool = False,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2); the gap
-        needs a :class:`hmenv.tasks.Task` (its structure and targets): on any other task this
-        is the memetic agent."""
+        needs a :class:`hmenv.tasks.Task` (its structure and targets), or a task that wraps one
+        as ``task.task`` (:class:`hmenv.robust.RobustTask`: the proposals are the wrapped
+        task's, judged on ``task``): on any other task this is the memetic agent."""
         oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1, force)
         rng = np.random.default_rng(seed)
-        gap = equilibrium_gap(task) if isinstance(task, Task) else None
+        base = getattr(task, "task", task)
+        gap = equilibrium_gap(base) if isinstance(base, Task) else None
         try:
-            if gap is None or not self._from_proposals(oracle, gap, rng):
+            if gap is None or not self._from_proposals(oracle, base, gap, rng):
                 if gap is not None:
-                    self._from_aligned(oracle)
+                    self._from_aligned(oracle, base)
                 memetic_search(oracle, self, seed)
             while True:
                 _descend(oracle, rng.uniform(-1.0, 1.0, task.dimension), self)
@@ -272,14 +274,14 @@ class InverseStatics(Memetic):
             pass
         return oracle.result(self, seed, oracle.task)
 
-    def _from_proposals(self, oracle: _Oracle, gap: EquilibriumGap, rng) -> bool:
-        """Solve the gap's proposals and refine the trusted ones; False if none was."""
-        task = oracle.task
+    def _from_proposals(self, oracle: _Oracle, task: Any, gap: EquilibriumGap, rng) -> bool:
+        """Solve the gap's proposals of ``task`` (the oracle's, or the one it wraps) and refine
+        the trusted ones; False if none was."""
         allowed = max(1, int(self.share * oracle.budget))
         count = allowed if self.candidates is None else min(self.candidates, allowed)
         lattice = _lattice_proposals(task, gap, count)
         if lattice is not None and oracle.levels is not None:  # a set-valued domain has levels
-            errors = oracle.values(task, lattice)
+            errors = oracle.values(oracle.task, lattice)
             trusted = self._trusted(task, gap, lattice, errors)
             for i in trusted:
                 _level_search(oracle, oracle.levels, lattice[i], float(errors[i]), self)
@@ -287,20 +289,20 @@ class InverseStatics(Memetic):
         # each start may become a solve: no more of them than the proposals' share pays for
         relaxed = _relaxed_proposals(task, gap, min(self.starts, allowed), rng)[:allowed]
         snapped = _snapped(task, relaxed)
-        errors = oracle.values(task, snapped)
+        errors = oracle.values(oracle.task, snapped)
         trusted = self._trusted(task, gap, snapped, errors)
         for i in trusted:
             _descend(oracle, relaxed[i], self)
         return trusted.size > 0
 
-    def _from_aligned(self, oracle: _Oracle) -> None:
-        """Solve the field-aligned starts and descend from the ``refined`` best of them."""
-        task = oracle.task
+    def _from_aligned(self, oracle: _Oracle, task: Any) -> None:
+        """Solve the field-aligned starts of ``task`` (the oracle's, or the one it wraps) and
+        descend from the ``refined`` best of them."""
         relaxed = aligned_proposals(task, self.offsets)
         if relaxed is None:
             return
         snapped = _snapped(task, relaxed)
-        errors = oracle.values(task, snapped)
+        errors = oracle.values(oracle.task, snapped)
         for i in np.argsort(errors, kind="stable")[: self.refined]:
             _descend(oracle, relaxed[i], self)
 
