@@ -2,15 +2,19 @@
 
     python -m experiments.makeable [--budget 5000] [--seeds 0 1 2] [--agents inverse cmaes]
         [--tasks table3 swimmer-parabola swimmer-sine] [--fillet-length MM] [--out DIR]
+        [--robust SIGMA_DEG [--robust-draws 16]]
 
 Each (task, agent, seed) searches the makeable task (``Task(fabrication=Fabrication(...))``:
 strain limit 0.5, the fillet of ``--fillet-length``, default half the shortest segment), saves
 its design file (with its fabrication settings) and evaluates the design as ``hmenv export``
 does: the template of the design file's settings (:func:`hmenv.fabrication.make_plan`'s
 :func:`~hmenv.fabrication.plan.as_made_error`), its feasibility and peak strain, and the design's
-error as designed. One JSON row per run goes to ``OUT/runs.jsonl`` as it finishes (a rerun skips
-the runs already there); the table of medians over seeds is printed at the end, and the better
-of the two agents per task beside the issue's goal.
+error as designed, and the export's Monte Carlo of the design (σ = 5° on every angle, 200
+draws, seed 0). With ``--robust`` the search minimises the mean error under N(0, SIGMA²) angle
+errors (:class:`hmenv.robust.RobustTask`, ``--robust-draws`` draws; the budget counts
+evaluations). One JSON row per run goes to ``OUT/runs.jsonl`` as it finishes (a rerun skips
+the runs already there, and adds the Monte Carlo to rows without it); the table of medians
+over seeds is printed at the end, and the better of the two agents per task beside the goal.
 """
 
 from __future__ import annotations
@@ -25,9 +29,13 @@ import numpy as np
 
 from hmenv import agents, tasks
 from hmenv.designio import load_task_design, save_design
-from hmenv.fabrication import magnetising_template, segment_table
+from hmenv.fabrication import angle_monte_carlo, magnetising_template, segment_table
 from hmenv.fabrication.plan import as_made_error
 from hmenv.makeable import Fabrication
+from hmenv.robust import RobustTask
+
+#: The Monte Carlo of each design: σ (degrees) and draws, as ``hmenv export`` runs it.
+MC_SIGMA_DEG, MC_DRAWS = 5.0, 200
 
 #: The issue's goals, error as made (fraction).
 GOALS = {"table3": 0.006, "swimmer-parabola": 0.020, "swimmer-sine": 0.025}
@@ -49,7 +57,10 @@ def exported(path: Path) -> dict:
         fillet_length=made.fillet_length,
         strain_limit=made.strain_limit,
     )
+    mc = angle_monte_carlo(designed, design, table, [np.radians(MC_SIGMA_DEG)], MC_DRAWS)[0]
     return {
+        "mc_mean": float(mc.mean()),
+        "mc_p90": float(np.percentile(mc, 90)),
         "as_made_error": as_made_error(designed, design, table, template),
         "design_error": designed.solve(design, record_path=False).error,
         "feasible": template.feasible,
@@ -58,13 +69,16 @@ def exported(path: Path) -> dict:
     }
 
 
-def run_one(name, agent_name, seed, budget, fillet_length, out: Path) -> dict:
+def run_one(name, agent_name, seed, budget, fillet_length, robust, out: Path) -> dict:
     task = tasks.make(name, fabrication=Fabrication(fillet_length=fillet_length))
+    sigma, draws = robust
+    searched = task if sigma is None else RobustTask(task, np.radians(sigma), draws)
     start = time.perf_counter()
-    run = agents.make(agent_name).run(task, budget=budget, seed=seed)
+    run = agents.make(agent_name).run(searched, budget=budget, seed=seed)
     wall = time.perf_counter() - start
     design = task.space.decode(run.best_x)
-    folder = out / f"{name}-{agent_name}-seed{seed}"
+    folder = out / _folder({"task": name, "agent": agent_name, "seed": seed,
+                            "robust_sigma_deg": sigma})  # fmt: skip
     folder.mkdir(parents=True, exist_ok=True)
     path = save_design(
         folder / "design.json",
@@ -82,6 +96,8 @@ def run_one(name, agent_name, seed, budget, fillet_length, out: Path) -> dict:
         "agent": agent_name,
         "seed": seed,
         "budget": budget,
+        "robust_sigma_deg": sigma,
+        "robust_draws": None if sigma is None else draws,
         "in_loop_error": run.best_error,
         "n_evaluations": run.n_evaluations,
         "wall_s": wall,
@@ -93,8 +109,8 @@ def table(rows: list[dict], task_names, agent_names) -> str:
     """The medians over seeds, per task and agent, and the better agent beside the goal."""
     lines = [
         "| task | agent | seeds | median error as made | median as designed | feasible | "
-        "median peak strain | goal | met |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"median peak strain | median MC mean, σ = {MC_SIGMA_DEG:g}° | goal | met |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in task_names:
         best = None
@@ -105,19 +121,21 @@ def table(rows: list[dict], task_names, agent_names) -> str:
             made = float(np.median([r["as_made_error"] for r in sel]))
             designed = float(np.median([r["design_error"] for r in sel]))
             strain = float(np.median([r["peak_strain"] for r in sel]))
+            mc = float(np.median([r["mc_mean"] for r in sel]))
             feasible = sum(r["feasible"] for r in sel)
             goal = GOALS.get(name)
             met = "" if goal is None else ("yes" if made <= goal else "no")
             lines.append(
                 f"| {name} | {agent_name} | {len(sel)} | {100 * made:.2f} % | "
                 f"{100 * designed:.2f} % | {feasible}/{len(sel)} | {strain:.3f} | "
+                f"{100 * mc:.2f} % | "
                 f"{'' if goal is None else f'{100 * goal:.1f} %'} | {met} |"
             )
             best = made if best is None else min(best, made)
         if best is not None and name in GOALS:
             met = "yes" if best <= GOALS[name] else "no"
             lines.append(
-                f"| {name} | **better of the two** | | **{100 * best:.2f} %** | | | | "
+                f"| {name} | **better of the two** | | **{100 * best:.2f} %** | | | | | "
                 f"{100 * GOALS[name]:.1f} % | **{met}** |"
             )
     return "\n".join(lines)
@@ -130,8 +148,11 @@ def main(argv=None) -> None:
     p.add_argument("--agents", nargs="+", default=["inverse", "cmaes"])
     p.add_argument("--tasks", nargs="+", default=list(GOALS))
     p.add_argument("--fillet-length", type=float, help="mm (default half the shortest segment)")
+    p.add_argument("--robust", type=float, metavar="SIGMA_DEG", help="robust search, σ (deg)")
+    p.add_argument("--robust-draws", type=int, default=16)
     p.add_argument("--out", default="results/makeable")
     args = p.parse_args(argv)
+    robust = (args.robust, args.robust_draws)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log = out / "runs.jsonl"
@@ -140,10 +161,10 @@ def main(argv=None) -> None:
     for seed in args.seeds:  # every task and agent once before the next seed
         for name in args.tasks:
             for agent_name in args.agents:
-                key = (name, agent_name, seed, args.budget)
-                if any((r["task"], r["agent"], r["seed"], r["budget"]) == key for r in rows):
+                key = (name, agent_name, seed, args.budget, args.robust)
+                if any(_key(r) == key for r in rows):
                     continue
-                row = run_one(name, agent_name, seed, args.budget, fillet, out)
+                row = run_one(name, agent_name, seed, args.budget, fillet, robust, out)
                 rows.append(row)
                 with log.open("a") as f:
                     f.write(json.dumps(row) + "\n")
@@ -155,8 +176,25 @@ def main(argv=None) -> None:
                     f"{row['wall_s']:.0f} s",
                     flush=True,
                 )
-    done = [r for r in rows if r["budget"] == args.budget]
+    for r in rows:  # rows of an earlier version of this script: the Monte Carlo added
+        if "mc_mean" not in r:
+            r.update(exported(out / _folder(r) / "design.json"))
+    log.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    done = [
+        r for r in rows if (r["budget"], r.get("robust_sigma_deg")) == (args.budget, args.robust)
+    ]
     print(table(done, args.tasks, args.agents))
+
+
+def _key(row: dict) -> tuple:
+    return (row["task"], row["agent"], row["seed"], row["budget"], row.get("robust_sigma_deg"))
+
+
+def _folder(row: dict) -> str:
+    sigma = row.get("robust_sigma_deg")
+    return f"{row['task']}-{row['agent']}-seed{row['seed']}" + (
+        "" if sigma is None else f"-robust{sigma:g}"
+    )
 
 
 if __name__ == "__main__":
