@@ -122,6 +122,8 @@ nav:
           - hmenv.atomic: api/hmenv.atomic.md
           - hmenv.folderlock: api/hmenv.folderlock.md
           - hmenv.fabrication: api/hmenv.fabrication.md
+          - hmenv.makeable: api/hmenv.makeable.md
+          - hmenv.robust: api/hmenv.robust.md
           - hmenv.rerun_log: api/hmenv.rerun_log.md
           - hmenv.plotting: api/hmenv.plotting.md
           - hmenv.measured: api/hmenv.measured.md
