@@ -54,6 +54,7 @@ from scipy.optimize import minimize
 from hmenv.design import Design
 from hmenv.objective import WHOLE, total_error
 from hmenv.physics.gap import EquilibriumGap, chord_rotations
+from hmenv.robust import RobustTask
 from hmenv.spaces import Discrete, FixedField, bin_centre
 from hmenv.tasks import Task
 
@@ -256,12 +257,12 @@ class InverseStatics(Memetic):
         force: bool = False,
     ) -> RunResult:
         """Minimise ``task``'s error with at most ``budget`` solves (gradients cost 2); the gap
-        needs a :class:`hmenv.tasks.Task` (its structure and targets), or a task that wraps one
-        as ``task.task`` (:class:`hmenv.robust.RobustTask`: the proposals are the wrapped
-        task's, judged on ``task``): on any other task this is the memetic agent."""
+        needs a :class:`hmenv.tasks.Task` (its structure and targets), or a
+        :class:`hmenv.robust.RobustTask` (the proposals are those of the task it wraps, judged
+        on the robust error): on any other task this is the memetic agent."""
         oracle = start_run(self, task, budget, seed, callback, GRADIENT_COST + 1, force)
         rng = np.random.default_rng(seed)
-        base = getattr(task, "task", task)
+        base = task.task if isinstance(task, RobustTask) else task
         gap = equilibrium_gap(base) if isinstance(base, Task) else None
         try:
             if gap is None or not self._from_proposals(oracle, base, gap, rng):
