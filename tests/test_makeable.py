@@ -114,7 +114,11 @@ def test_gradient_is_exact_through_the_as_made_map():
     assert np.allclose(task.space.decode_vjp(x, si.magnetization, si.fields), grad[0])
 
 
-@pytest.mark.parametrize("name", ["random", "ga", "pso", "sa", "de", "cmaes", "lbfgs", "inverse"])
+@pytest.mark.parametrize(
+    "name",
+    ["random", "ga", "pso", "sa", "de", "cmaes", "lbfgs",
+     pytest.param("inverse", marks=pytest.mark.slow)],  # its gap's proposals: seconds
+)  # fmt: skip
 def test_no_agent_returns_an_infeasible_design(name):
     budget = 40
     if name in ("lbfgs", "inverse"):
@@ -146,16 +150,31 @@ def test_task_file_fabrication_round_trip(tmp_path):
     assert back.space.turn_limits == TABLE3.space.turn_limits
 
 
-def test_design_file_carries_the_fabrication_and_export_uses_it(tmp_path, capsys):
+def made_design_file(tmp_path):
+    """A design file of a makeable table3 (fillet 1.3 mm), and its error as made."""
     task = tasks.make("table3", fabrication=Fabrication(fillet_length=1.3e-3))
-    x = random_designs(task, 2, seed=4)[1]
-    design = task.space.decode(x)
-    error = task.solve(design, record_path=False).error
+    design = task.space.decode(random_designs(task, 2, seed=4)[1])
     path = designio.save_design(tmp_path / "d.json", "table3", design,
                                 fabrication=task.fabrication)  # fmt: skip
+    return task, path, task.solve(design, record_path=False).error
+
+
+def test_design_file_carries_the_fabrication(tmp_path):
+    task, path, error = made_design_file(tmp_path)
     assert json.loads(path.read_text())["fabrication"]["fillet_length"] == 1.3e-3
-    loaded, _, _ = designio.load_task_design(path)
+    loaded, design, _ = designio.load_task_design(path)
     assert loaded.fabrication == task.fabrication
+    assert loaded.solve(design, record_path=False).error == error  # scored as made again
+    doc = json.loads(path.read_text())
+    doc["fabrication"]["strain_limit"] = -1
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="fabrication: strain_limit"):
+        designio.load_task_design(path)
+
+
+@pytest.mark.slow  # the export's direct tolerances: some hundred solves
+def test_export_uses_the_design_files_fabrication(tmp_path, capsys):
+    _, path, error = made_design_file(tmp_path)
     out = tmp_path / "fab"
     assert cli.main(["export", str(path), "--out", str(out), "--draws", "0"]) == 0
     summary = json.loads((out / "summary.json").read_text())
