@@ -700,6 +700,20 @@ def _design_file_arguments(p):
     _force_option(p, "more than 5,000,000 explicit time steps per field step")
 
 
+def _template_options(parser, when: str, default: str) -> None:
+    """``--fillet-length`` and ``--strain-limit`` of a magnetising template (``when``: the
+    help's prefix; ``default``: where the defaults come from)."""
+    parser.add_argument(
+        "--fillet-length", type=_ranged("length", 1e-3, "mm"), metavar="MM",
+        help=f"{when}beam length over which each template corner is rounded, mm (default: "
+        f"{default}half the shortest segment)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--strain-limit", type=_ranged("strain_limit"), metavar="X",
+        help=f"{when}largest peak surface strain at a joint (default: {default}0.5)",
+    )  # fmt: skip
+
+
 def _force_option(parser, cost: str) -> None:
     parser.add_argument(
         "--force", action="store_true", help=f"run even a costly run ({cost}), refused otherwise"
@@ -776,15 +790,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="score every design as its magnetising template makes it, and only feasible "
         "templates (peak strain within the limit, no self-crossing); saved in the design file",
     )
-    p.add_argument(
-        "--strain-limit", type=_ranged("strain_limit"), metavar="X",
-        help="with --makeable: largest peak surface strain at a joint (default 0.5)",
-    )  # fmt: skip
-    p.add_argument(
-        "--fillet-length", type=_ranged("length", 1e-3, "mm"), metavar="MM",
-        help="with --makeable: beam length over which each template corner is rounded, mm "
-        "(default half the shortest segment)",
-    )  # fmt: skip
+    _template_options(p, "with --makeable: ", "")
     p.add_argument(
         "--robust", type=_ranged("angle_error", math.pi / 180, "deg"), metavar="SIGMA_DEG",
         help="minimise the mean error under independent N(0, SIGMA²) angle errors on every "
@@ -841,18 +847,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--field", type=_ranged("magnetising_field"), metavar="T",
         help="|B_mag|, T (default: the design file's fabrication, else 1.5)",
     )  # fmt: skip
-    p.add_argument(
-        "--fillet-length",
-        type=_ranged("length", 1e-3, "mm"),
-        metavar="MM",
-        help="beam length over which each template corner is rounded, mm "
-        "(default: the design file's fabrication, else half the shortest segment)",
-    )
-    p.add_argument(
-        "--strain-limit", type=_ranged("strain_limit"),
-        help="largest allowed peak surface strain at a joint (default: the design file's "
-        "fabrication, else 0.5)",
-    )  # fmt: skip
+    _template_options(p, "", "the design file's fabrication, else ")
     p.add_argument(
         "--allowed-increase", type=_ranged("allowed_increase", 1e-2, "pp"), default=1.0,
         metavar="PP",

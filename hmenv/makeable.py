@@ -360,12 +360,6 @@ class AsMade:
         out[~on] = summed[~on]
         return out
 
-    def strains(self, seg_m: npt.ArrayLike) -> np.ndarray:
-        """(n, J) the peak surface strain at each joint of the templates of ``seg_m``."""
-        _, _, directions, _ = self._angles(np.asarray(seg_m, float))
-        _, turn = template_turns(directions, self.fabrication.field_angle)
-        return 0.5 * self.joint_thickness * np.abs(turn) / self.fillet_length
-
     def constraint(self, seg_m: npt.ArrayLike) -> np.ndarray:
         """(n, J + 1) G <= 0 where feasible: per joint ``strain / strain_limit - 1``, then the
         number of pairs of template pieces that cross or touch."""
