@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib
 import json
 import logging
@@ -43,6 +44,7 @@ with start_up():  # Ctrl-C while the command starts up: one line, no traceback
     from .describe import vector
     from .designio import load_task_design, save_design, write_magnetization_table
     from .folderlock import FolderLock, FolderLockedError
+    from .makeable import Fabrication, longest_fillet
     from .physics.compilecache import KERNEL_GROUPS
     from .physics.explicit import ExplicitOptions
     from .physics.simulate import SOLVERS
@@ -235,7 +237,7 @@ def _design(args) -> int:
     from . import rerun_log
 
     overrides = {"symmetry": args.symmetry}
-    task = _make_task(args.task, **overrides)  # a bad task file is reported before the imports
+    task = _makeable(_make_task(args.task, **overrides), args)  # bad input before the imports
     agents = _import("hmenv.agents", "the agents package")
     params = dict(args.param)
     if args.init is not None:
@@ -297,6 +299,35 @@ def _warm_start(path: str, task: tasks.Task) -> np.ndarray:
     return task.space.encode(design)
 
 
+def _makeable(task: tasks.Task, args) -> tasks.Task:
+    """``task`` made makeable by ``--makeable`` (or a task file's ``[fabrication]``), with
+    ``--strain-limit`` and ``--fillet-length`` over its settings."""
+    given = {"strain_limit": args.strain_limit, "fillet_length": args.fillet_length}
+    given = {k: v for k, v in given.items() if v is not None}
+    if not args.makeable and task.fabrication is None:
+        if given:
+            option = "--" + next(iter(given)).replace("_", "-")
+            raise CommandError(f"{option}: needs --makeable (or a task file's [fabrication])")
+        return task
+    if "fillet_length" in given:
+        given["fillet_length"] *= 1e-3
+    settings = dataclasses.replace(task.fabrication or Fabrication(), **given)
+    try:
+        return dataclasses.replace(task, fabrication=settings)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _robust(task: tasks.Task, args):
+    """The task the agent searches: ``task``, or its :class:`hmenv.robust.RobustTask` with
+    ``--robust``."""
+    if args.robust is None:
+        return task
+    from .robust import RobustTask
+
+    return RobustTask(task, math.radians(args.robust), args.robust_draws)
+
+
 def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tuple[int, bool]:
     """Run the search of ``hmenv design`` with the agent's hyperparameters ``params`` (as
     given; x0 the warm start of ``--init``) and write its files; (exit code, whether it wrote
@@ -316,7 +347,10 @@ def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tup
                 bar.set_postfix(best=f"{100 * recorder.best_error:.3g} %", refresh=False)
 
             forced = {"force": True} if args.force else {}  # an agent of your own needs no force
-            run = agent.run(task, budget=args.budget, seed=args.seed, callback=callback, **forced)
+            searched = _robust(task, args)
+            run = agent.run(
+                searched, budget=args.budget, seed=args.seed, callback=callback, **forced
+            )
         best_x, n_evaluations, search_best = run.best_x, run.n_evaluations, run.best_error
         interrupted = None
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: keep the best evaluated
@@ -330,7 +364,15 @@ def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tup
     if solved is None or recorder.best_x is None or not np.array_equal(recorder.best_x, best_x):
         solved = task.solve(design)  # the file's errors and the recorded morph
     rerun_log.log_morph(rec, task.structure, design, solved.result, task.targets)
+    robust = {}
+    if args.robust is not None:
+        mean, p90 = _robust(task, args).statistics(best_x[None])
+        robust = {
+            "robust": {"sigma_deg": args.robust, "draws": args.robust_draws,
+                       "mean_error": float(mean[0]), "p90_error": float(p90[0])}
+        }  # fmt: skip
     meta = {
+        **robust,
         "error": solved.error,
         "step_errors": solved.info["step_errors"],
         "converged": solved.info["converged"],
@@ -352,7 +394,7 @@ def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tup
     with contextlib.ExitStack() as stack:  # the three replace the earlier ones together, or none
         tmp = {what: stack.enter_context(atomic.replacing(path)) for what, path in files.items()}
         save_design(tmp["design"], task.name, design, task_overrides=overrides,
-                    task_file=task.source, **meta)  # fmt: skip
+                    task_file=task.source, fabrication=task.fabrication, **meta)  # fmt: skip
         write_magnetization_table(tmp["magnetization table"], task, design)
         write_shapes_png(tmp["shapes"], task, solved.info)
     files["recording"] = rrd
@@ -363,7 +405,14 @@ def _search_and_save(args, agent, task, params, overrides, out, rrd, rec) -> tup
             file=sys.stderr,
         )
         return _exit_code(interrupted), True
-    print(f"{task.name}: best error {100 * solved.error:.3f} % after {n_evaluations} solves")
+    made = " as made" if task.fabrication is not None else ""
+    print(f"{task.name}: best error{made} {100 * solved.error:.3f} % after {n_evaluations} solves")
+    if robust:
+        print(
+            f"  angle errors N(0, ({args.robust:g}°)²), {args.robust_draws} draws: mean "
+            f"{100 * robust['robust']['mean_error']:.3f} %, 90th percentile "
+            f"{100 * robust['robust']['p90_error']:.3f} %"
+        )
     for what, path in files.items():
         print(f"  {what}: {path}")
     return 0, True
@@ -525,7 +574,7 @@ def _export(args) -> int:
     options = {
         "task_overrides": overrides,
         "meta": meta,
-        "field_angle": math.radians(args.field_angle),
+        "field_angle": None if args.field_angle is None else math.radians(args.field_angle),
         "field": args.field,
         "fillet_length": None if args.fillet_length is None else 1e-3 * args.fillet_length,
         "strain_limit": args.strain_limit,
@@ -555,7 +604,7 @@ def _export(args) -> int:
         f"{1e3 * tp.fillet_length:.3g} mm); round trip {plan.round_trip:.1e}"
     )
     needed = tp.shortest_feasible_fillet
-    fits = fabrication.template.longest_fillet(plan.table)
+    fits = longest_fillet(plan.table.lengths)
     print(
         f"  as made (fillets included): error {100 * plan.as_made_error:.3f} %; the strain "
         f"limit needs a fillet of {1e3 * needed:.3g} mm"
@@ -722,6 +771,20 @@ def _design_file_arguments(p):
     _force_option(p, "more than 5,000,000 explicit time steps per field step")
 
 
+def _template_options(parser, when: str, default: str) -> None:
+    """``--fillet-length`` and ``--strain-limit`` of a magnetising template (``when``: the
+    help's prefix; ``default``: where the defaults come from)."""
+    parser.add_argument(
+        "--fillet-length", type=_ranged("length", 1e-3, "mm"), metavar="MM",
+        help=f"{when}beam length over which each template corner is rounded, mm (default: "
+        f"{default}half the shortest segment)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--strain-limit", type=_ranged("strain_limit"), metavar="X",
+        help=f"{when}largest peak surface strain at a joint (default: {default}0.5)",
+    )  # fmt: skip
+
+
 def _force_option(parser, cost: str) -> None:
     parser.add_argument(
         "--force", action="store_true", help=f"run even a costly run ({cost}), refused otherwise"
@@ -798,6 +861,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="warm start (the agent's x0): a design file of TASK (OUT/design.json), or an "
         "amortised designer's folder (with designer.json), whose proposal for TASK it takes",
     )
+    p.add_argument(
+        "--makeable",
+        action="store_true",
+        help="score every design as its magnetising template makes it, and only feasible "
+        "templates (peak strain within the limit, no self-crossing); saved in the design file",
+    )
+    _template_options(p, "with --makeable: ", "")
+    p.add_argument(
+        "--robust", type=_ranged("angle_error", math.pi / 180, "deg"), metavar="SIGMA_DEG",
+        help="minimise the mean error under independent N(0, SIGMA²) angle errors on every "
+        "segment (a fixed sample, the same for every design); the budget counts evaluations, "
+        "each --robust-draws solves",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-draws", type=_int_at_least(1), default=16, metavar="N",
+        help="with --robust: angle-error draws per evaluation (default 16)",
+    )  # fmt: skip
     p.add_argument("--out", help="output directory (default results/TASK-AGENT-seedSEED)")
     p.add_argument("--rrd", help="recording file (default OUT/search.rrd)")
     _force_option(p, "a population, or another size, of more than 2 GiB")
@@ -836,26 +916,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--field-angle",
         type=_degrees,
-        default=0.0,
         metavar="DEG",
         help="direction of the magnetising field B_mag in the x-z plane, degrees from +x "
-        "towards +z, reduced modulo 360 (default 0)",
+        "towards +z, reduced modulo 360 (default: the design file's fabrication, else 0)",
     )
     p.add_argument(
-        "--field", type=_ranged("magnetising_field"), default=1.5, metavar="T",
-        help="|B_mag|, T (default 1.5)",
+        "--field", type=_ranged("magnetising_field"), metavar="T",
+        help="|B_mag|, T (default: the design file's fabrication, else 1.5)",
     )  # fmt: skip
-    p.add_argument(
-        "--fillet-length",
-        type=_ranged("length", 1e-3, "mm"),
-        metavar="MM",
-        help="beam length over which each template corner is rounded, mm "
-        "(default half the shortest segment)",
-    )
-    p.add_argument(
-        "--strain-limit", type=_ranged("strain_limit"), default=0.5,
-        help="largest allowed peak surface strain at a joint (default 0.5)",
-    )  # fmt: skip
+    _template_options(p, "", "the design file's fabrication, else ")
     p.add_argument(
         "--allowed-increase", type=_ranged("allowed_increase", 1e-2, "pp"), default=1.0,
         metavar="PP",
