@@ -71,6 +71,9 @@ def _ppo(task, settings: Settings, pool: np.ndarray, path: Path):
 
     if path.exists():
         return PPO.load(path), json.loads(path.with_suffix(".json").read_text())["seconds"]
+    import torch
+
+    torch.set_num_threads(1)  # its small MLP: more threads only wait for each other
     agent = agents.make("ppo")
     start = time.perf_counter()
     model, _ = agent.train(task, settings.train_solves, seed=0, target_pool=pool)

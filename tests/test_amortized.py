@@ -69,6 +69,7 @@ def test_load_proposes_what_was_trained(trained, table1):
     assert np.all(np.isfinite(errors))
 
 
+@pytest.mark.slow  # two more training runs
 def test_an_interrupted_run_resumes_to_the_same_designer(trained, table1, tmp_path):
     out, designer = trained
 
@@ -122,6 +123,7 @@ def test_magnitudes_and_angles_come_out_in_polar_form():
     torch.testing.assert_close(u[:, 0], 2 * torch.tanh(torch.hypot(a, b)) - 1)
 
 
+@pytest.mark.slow  # a training run through the command
 def test_the_command_trains_and_reports(tmp_path, capsys):
     out = tmp_path / "d"
     assert main(["amortize", "table1", "--train-solves", "400", "--out", str(out)]) == 0
@@ -130,6 +132,7 @@ def test_the_command_trains_and_reports(tmp_path, capsys):
     assert main(["amortize", "table1", "--family", "zigzag", "--out", str(out)]) == 2
 
 
+@pytest.mark.slow  # a search through the command
 def test_a_search_starts_from_the_designer(trained, tmp_path):
     """hmenv design --init FOLDER: the agent's first design is the designer's proposal for
     the task's own targets."""

@@ -116,7 +116,8 @@ def test_gradient_is_exact_through_the_as_made_map():
 
 @pytest.mark.parametrize(
     "name",
-    ["random", "ga", "pso", "sa", "de", "cmaes", "lbfgs",
+    ["random", "ga", "pso", "sa", "de", "lbfgs",
+     pytest.param("cmaes", marks=pytest.mark.slow),  # its first generations: seconds
      pytest.param("inverse", marks=pytest.mark.slow)],  # its gap's proposals: seconds
 )  # fmt: skip
 def test_no_agent_returns_an_infeasible_design(name):
@@ -184,6 +185,7 @@ def test_export_uses_the_design_files_fabrication(tmp_path, capsys):
     assert f"{100 * error:.3f} %" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # two searches through the command
 def test_design_command_options(tmp_path, capsys):
     assert cli.main(["design", "table3", "--agent", "random", "--budget", "3",
                      "--strain-limit", "0.4", "--out", str(tmp_path / "a")]) == 2  # fmt: skip
