@@ -105,9 +105,9 @@ class TrainSettings:
         _check_int("warmup_epochs", self.warmup_epochs, 0)
         if self.seed == HELD_OUT_SEED:
             raise ValueError(f"seed: {HELD_OUT_SEED} is the held-out targets' seed")
-        if not (isinstance(self.pool_share, float | int) and 0 < self.pool_share < 1):
+        if not (_is_real(self.pool_share) and 0 < self.pool_share < 1):
             raise ValueError(f"pool_share: expected a number in (0, 1), got {self.pool_share!r}")
-        if not (math.isfinite(self.learning_rate) and 0 < self.learning_rate <= 1):
+        if not (_is_real(self.learning_rate) and 0 < self.learning_rate <= 1):
             raise ValueError(
                 f"learning_rate: expected a number in (0, 1], got {self.learning_rate!r}"
             )
@@ -130,6 +130,11 @@ class TrainSettings:
         per_step = self.batch + self.validation / self.validate_every
         left = self.train_solves - pool_cost - 2 * self.validation  # the first and last checks
         return max(int(left / per_step), 0)
+
+
+def _is_real(value: Any) -> bool:
+    """A finite int or float, not a bool."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _check_int(name: str, value: Any, low: int) -> None:

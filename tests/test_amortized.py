@@ -99,6 +99,8 @@ def test_other_settings_into_the_same_folder_are_refused(trained, table1):
         ({"seed": amortized.HELD_OUT_SEED}, "seed"),
         ({"batch": 0}, "batch"),
         ({"learning_rate": float("nan")}, "learning_rate"),
+        ({"learning_rate": "fast"}, "learning_rate"),
+        ({"pool_share": True}, "pool_share"),
         ({"hidden": (32, 0)}, "hidden"),
     ],
 )
