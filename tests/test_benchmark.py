@@ -334,6 +334,7 @@ def test_fight_matrix_counts_tasks_by_median_error():
     assert np.isnan(share[0, 0])
 
 
+@pytest.mark.slow  # every figure of a report
 def test_report_outputs(tmp_path, capsys):
     run_sweep(suite_settings(tmp_path))
     assert cli.main(["report", str(tmp_path), "--out", str(tmp_path / "r")]) == 0

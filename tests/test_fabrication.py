@@ -360,6 +360,7 @@ def table3_file(tmp_path):
                                 seed=7, task_overrides={"symmetry": "planar"})  # fmt: skip
 
 
+@pytest.mark.slow  # a whole export, and one killed mid-way
 def test_export_writes_everything(table3_file, tmp_path, capsys):
     out = tmp_path / "fab"
     assert cli.main(["export", str(table3_file), "--out", str(out), "--draws", "4"]) == 0
