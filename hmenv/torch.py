@@ -151,13 +151,17 @@ class _Error(torch.autograd.Function):
         return torch.from_numpy(err).to(nodes.dtype)
 
     @staticmethod
-    def backward(ctx: Any, grad_error: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, None]:
+    def backward(
+        ctx: Any, grad_error: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None, None]:
         x, t, comparison = ctx.state
         w = _to_numpy(grad_error)[:, None, None, None]
         ok = np.isfinite(x).all(axis=(1, 2, 3))[:, None, None, None]
         safe = np.where(ok, x, t)  # a NaN row gets 0 where its weight is 0, else NaN
         dead = np.where(w == 0, 0.0, np.nan)
-        d_nodes = np.where(ok, w * comparison.gradient(safe, t), dead)
-        d_targets = np.where(ok, w * comparison.target_gradient(safe, t), dead)
         dtype = grad_error.dtype
-        return torch.from_numpy(d_nodes).to(dtype), torch.from_numpy(d_targets).to(dtype), None
+        d_nodes = torch.from_numpy(np.where(ok, w * comparison.gradient(safe, t), dead)).to(dtype)
+        if not ctx.needs_input_grad[1]:  # the task's own targets, or ones held fixed
+            return d_nodes, None, None
+        d_targets = np.where(ok, w * comparison.target_gradient(safe, t), dead)
+        return d_nodes, torch.from_numpy(d_targets).to(dtype), None

@@ -119,9 +119,9 @@ def adjoint_batch(
     def row(i: int) -> DesignGradient:
         design = batch_designs[i]
         if not result.converged[i].all():
-            return _undefined(structure, design, result.converged[i])
+            return _filled(structure, design, result.converged[i], np.nan)
         if not dloss[i].any():
-            return _undefined(structure, design, result.converged[i], fill=0.0)
+            return _filled(structure, design, result.converged[i], 0.0)
         state = _State(result.nodes[i], result.rotations[i], result.jumped[i],
                        result.left_plane[i])  # fmt: skip
         return _gradient(structure, design, state, dloss[i])
@@ -141,10 +141,11 @@ class _State(NamedTuple):
     left_plane: np.ndarray  # (n_steps,) bool
 
 
-def _undefined(
-    structure: Structure, design: Design, converged: np.ndarray, fill: float = np.nan
+def _filled(
+    structure: Structure, design: Design, converged: np.ndarray, fill: float
 ) -> DesignGradient:
-    """A gradient of ``fill`` everywhere; NaN ones give the steps that did not converge."""
+    """A gradient of ``fill`` everywhere (0: no loss on the design; NaN: a step did not
+    converge, named in the reasons)."""
     reason = tuple("" if ok or fill == 0.0 else "the step did not converge" for ok in converged)
     return DesignGradient(
         np.full((structure.n_elements, 3), fill),
