@@ -117,6 +117,32 @@ JUMP_RETRIES = 3
 TURN_CUTS = 8
 # Corrector outcomes.
 _CONVERGED, _DIVERGED, _NAN = 0, 1, 2
+# Newton tunings of :func:`_minimise`: the Armijo constant of sufficient decrease; the least
+# fresh Levenberg-Marquardt shift and the largest tried (multiples of the metric); the least
+# fraction of a Newton step that backtracking tries; the step size (rad, fraction of element
+# length) below which a shifted step means a stationary point that is not a minimum; the size
+# below which an unshifted step is taken whole, without the energy check.
+ARMIJO, MIN_SHIFT, MAX_SHIFT, MIN_STEP_FRACTION = 1e-4, 1e-6, 1e12, 1e-9
+STATIONARY_STEP, FULL_STEP = 1e-4, 0.05
+#: One field step's continuation state, a record that the kernels of :func:`_ramp` read and
+#: update by name: ``load`` the fraction of the step's ramp reached, ``d_load`` the next
+#: increment to try, ``trial`` this one, ``last_load`` the previous converged increment's load,
+#: ``tol`` this increment's corrector tolerance, ``size`` its last Newton step, ``iterations``
+#: the step's Newton iterations so far, ``it`` this increment's, ``outcome`` its corrector's
+#: (_CONVERGED, ...), ``turn_cuts`` the cuts for a turning tangent; flags: ``have_factor``
+#: (``work`` holds the factor of the tangent at the state), ``plane_ok`` (the normal-plane
+#: corrector may be tried), ``tangent_ready`` (``next_tangent`` is the load tangent at the
+#: state), ``have_last`` (``last_tangent`` is the previous increment's), ``predicted``,
+#: ``on_plane`` (this increment's corrector leaves the load free), ``at_limit``,
+#: ``plane_stable`` (the last certificate) and ``stop`` (the plane is lost: stop the solve).
+RAMP = np.dtype(
+    [("load", np.float64), ("d_load", np.float64), ("trial", np.float64),
+     ("last_load", np.float64), ("tol", np.float64), ("size", np.float64),
+     ("iterations", np.int64), ("it", np.int64), ("outcome", np.int64), ("turn_cuts", np.int64),
+     ("have_factor", np.bool_), ("plane_ok", np.bool_), ("tangent_ready", np.bool_),
+     ("have_last", np.bool_), ("predicted", np.bool_), ("on_plane", np.bool_),
+     ("at_limit", np.bool_), ("plane_stable", np.bool_), ("stop", np.bool_)]
+)  # fmt: skip
 
 
 @njit(cache=True)
@@ -164,7 +190,7 @@ def _step_size(delta, dof, inv_len):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mean_rotation(delta, dof, a, b, i, scale):
     """scale times the mean of component i of the rotation increments of nodes a and b."""
     ga = dof[a, 3 + i]
@@ -248,11 +274,11 @@ def _factor(band, work, diag, shift, profile):
 def _least_shift(band, work, diag, start, precision, profile):
     """The least s with band + s diag positive definite, found from above to within the
     fraction ``precision`` (bisection from ``start``, raised fourfold until it works); -1 if
-    none up to 1e12. Overwrites ``work``."""
+    none up to MAX_SHIFT. Overwrites ``work``."""
     hi = start
     while not _factor(band, work, diag, hi, profile):
         hi *= 4.0
-        if hi > 1e12:
+        if hi > MAX_SHIFT:
             return -1.0
     lo = 0.0
     for _ in range(80):
@@ -330,90 +356,110 @@ def _negative_curvature_step(x, r, field, energy, shift, system, scratch):
     return _descend_along_mode(x, r, field, energy, MORE_DESCENTS, system, scratch)
 
 
+@njit(cache=True, inline="always")
+def _definite_shift(band, work, diag, shift, tight, profile):
+    """A Levenberg-Marquardt shift s that makes band + s diag positive definite, its factor
+    left in ``work``; -1 if none up to MAX_SHIFT. The running ``shift`` is raised fourfold until
+    it works. A fresh one is at least MIN_SHIFT, or with ``tight`` (several modes may be unstable
+    together with tiny eigenvalues, a robot's identical arms at a 3-D bifurcation, which a fixed
+    floor would dwarf) within twice the least that makes the tangent definite."""
+    if not tight:
+        shift = max(shift, MIN_SHIFT)
+    elif shift == 0.0:
+        shift = _least_shift(band, work, diag, MIN_SHIFT, 1.0, profile)
+        if shift < 0.0:
+            return -1.0
+    while not _factor(band, work, diag, shift, profile):
+        shift *= 4.0
+        if shift > MAX_SHIFT:
+            return -1.0
+    return shift
+
+
+@njit(cache=True, inline="always")
+def _backtrack(x, r, alpha, dof, scratch):
+    """Halve the pending Newton step: back to the state before it (kept in ``x_try``,
+    ``r_try``), then ``alpha / 2`` of ``delta`` unless that is below MIN_STEP_FRACTION (the
+    step is given up, the state left before it). Returns the new fraction."""
+    delta, x_try, r_try, rtmp, rout = scratch[3], scratch[4], scratch[5], scratch[7], scratch[8]
+    x[:, :] = x_try
+    r[:, :, :] = r_try
+    alpha *= 0.5
+    if alpha >= MIN_STEP_FRACTION:
+        apply_increment(x, r, dof, delta, alpha, rtmp, rout)
+    return alpha
+
+
+@njit(cache=True, inline="always")
+def _long_step(x, r, grad, dof, scratch):
+    """Take the Newton step ``delta``, scaled to at most 1 rad, keeping the state before it in
+    ``x_try``, ``r_try`` for the energy check at the next assembly. Returns (the directional
+    derivative grad . delta, the fraction of delta taken)."""
+    delta, x_try, r_try, rtmp, rout = scratch[3], scratch[4], scratch[5], scratch[7], scratch[8]
+    slope = 0.0
+    for i in range(delta.shape[0]):
+        slope += grad[i] * delta[i]
+    rot = _max_rotation(delta, dof)
+    alpha = 1.0 / rot if rot > 1.0 else 1.0  # at most 1 rad per Newton step
+    x_try[:, :] = x
+    r_try[:, :, :] = r
+    apply_increment(x, r, dof, delta, alpha, rtmp, rout)
+    return slope, alpha
+
+
 @njit(cache=True)
 def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scratch):
     """Newton iterations at a fixed field from (x, r). Returns (outcome, iterations, last step).
 
-    Where the tangent is indefinite, a Levenberg-Marquardt shift (a multiple of ``diag``) makes
-    it positive definite, and a backtracking (Armijo) check of the energy, made at the next
-    assembly so that accepted steps cost nothing extra, makes every step descend. It converges only
-    at a minimum: unshifted tangent positive definite and the Newton step below tolerance. On
-    _CONVERGED, ``work`` holds the Cholesky factor of the final tangent. ``tol`` bounds the
-    last Newton step (rad, fraction of element length). It gives up after ``max_iter``
-    iterations, or after ``stall_limit`` steps in a row that do not shrink the smallest step.
-    A fresh shift is at least 1e-6, or with ``tight_shift`` (the 3-D descents after a limit
-    point) within twice the least that makes the tangent positive definite.
+    Where the tangent is indefinite, a Levenberg-Marquardt shift (a multiple of ``diag``,
+    :func:`_definite_shift`) makes it positive definite, and a backtracking (Armijo) check of
+    the energy, made at the next assembly so that accepted steps cost nothing extra, makes every
+    step descend. It converges only at a minimum: unshifted tangent positive definite and the
+    Newton step below tolerance. On _CONVERGED, ``work`` holds the Cholesky factor of the final
+    tangent. ``tol`` bounds the last Newton step (rad, fraction of element length). It gives up
+    after ``max_iter`` iterations, or after ``stall_limit`` steps in a row that do not shrink
+    the smallest step. ``tight_shift``: the 3-D descents after a limit point.
 
     ``system`` and ``scratch`` are the tuples described at the top of this module.
     """
     rod, inv_len, diag, n, profile = system
     dof = rod.dof
-    grad, band, work, delta, x_try, r_try, ws, rtmp, rout = scratch
-    shift = 0.0
-    size = np.inf
+    grad, band, work, delta, _, _, ws, rtmp, rout = scratch
+    shift, size, best, stalled = 0.0, np.inf, np.inf, 0
     pending = False  # the last step waits for its energy check at the next assembly
-    best = np.inf
-    stalled = 0
-    e_prev = 0.0
-    slope = 0.0
-    alpha = 1.0
+    e_prev, slope, alpha = 0.0, 0.0, 1.0
     for it in range(max_iter):
         energy = assemble(x, r, rod, field, HESSIAN, grad, band, ws)
         if pending:
-            if math.isfinite(energy) and energy <= e_prev + 1e-4 * alpha * slope:  # Armijo
+            if math.isfinite(energy) and energy <= e_prev + ARMIJO * alpha * slope:
                 pending = False
                 shift *= 0.25
                 if shift < 1e-10:
                     shift = 0.0
-            else:  # back to the previous state (kept in x_try, r_try), half the step
-                x[:, :] = x_try
-                r[:, :, :] = r_try
-                alpha *= 0.5
-                if alpha < 1e-9:
+            else:
+                alpha = _backtrack(x, r, alpha, dof, scratch)
+                if alpha < MIN_STEP_FRACTION:
                     pending = False
                     shift = max(4.0 * shift, 1e-4)
-                else:
-                    apply_increment(x, r, dof, delta, alpha, rtmp, rout)
                 continue
         if not math.isfinite(energy):
             return _NAN, it, size
-        if not _factor(band, work, diag, 0.0, profile):
-            if rod.chain:  # no shifted steps: the increment is cut back (see solve_design)
+        shifted = not _factor(band, work, diag, 0.0, profile)
+        if shifted and rod.chain:  # no shifted steps: the increment is cut back (solve_design)
+            return _DIVERGED, it + 1, size
+        shift = _definite_shift(band, work, diag, shift, tight_shift, profile) if shifted else 0.0
+        if shift < 0.0:
+            return _DIVERGED, it, size
+        for i in range(n):
+            delta[i] = -grad[i]
+        cholesky_solve_inplace(work, profile, delta)
+        if shifted and _step_size(delta, dof, inv_len) < STATIONARY_STEP:
+            # Close to a stationary point that is not a minimum (a bifurcation, or a limit
+            # point): leave it along the direction of negative curvature, as any imperfection
+            # would make damped dynamics do.
+            if not _negative_curvature_step(x, r, field, energy, shift, system, scratch):
                 return _DIVERGED, it + 1, size
-            if not tight_shift:
-                shift = max(shift, 1e-6)
-                while not _factor(band, work, diag, shift, profile):
-                    shift *= 4.0
-                    if shift > 1e12:
-                        return _DIVERGED, it, size
-            else:
-                # Several modes may be unstable together with tiny eigenvalues (a robot's
-                # identical arms at a 3-D bifurcation): a fixed floor would dwarf them and
-                # crawl, so a fresh shift is within twice the least that makes the tangent
-                # definite; a running one is raised fourfold until it works.
-                if shift == 0.0:
-                    shift = _least_shift(band, work, diag, 1e-6, 1.0, profile)
-                    if shift < 0.0:
-                        return _DIVERGED, it, size
-                while not _factor(band, work, diag, shift, profile):
-                    shift *= 4.0
-                    if shift > 1e12:
-                        return _DIVERGED, it, size
-            for i in range(n):
-                delta[i] = -grad[i]
-            cholesky_solve_inplace(work, profile, delta)
-            if _step_size(delta, dof, inv_len) < 1e-4:
-                # Close to a stationary point that is not a minimum (a bifurcation, or a limit
-                # point): leave it along the direction of negative curvature, as any
-                # imperfection would make damped dynamics do.
-                if not _negative_curvature_step(x, r, field, energy, shift, system, scratch):
-                    return _DIVERGED, it + 1, size
-                continue
-        else:
-            shift = 0.0
-            for i in range(n):
-                delta[i] = -grad[i]
-            cholesky_solve_inplace(work, profile, delta)
+            continue
         size = _step_size(delta, dof, inv_len)
         if not math.isfinite(size):
             return _NAN, it, size
@@ -428,20 +474,13 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
         if shift == 0.0 and size < tol:
             apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
             return _CONVERGED, it + 1, size
-        if shift == 0.0 and size < 0.05:
+        if shift == 0.0 and size < FULL_STEP:
             apply_increment(x, r, dof, delta, 1.0, rtmp, rout)
             continue
         # A large step: take it, and check the energy decrease at the next assembly.
-        slope = 0.0
-        for i in range(n):
-            slope += grad[i] * delta[i]
-        rot = _max_rotation(delta, dof)
-        alpha = 1.0 / rot if rot > 1.0 else 1.0  # at most 1 rad per Newton step
-        x_try[:, :] = x
-        r_try[:, :, :] = r
+        slope, alpha = _long_step(x, r, grad, dof, scratch)
         e_prev = energy
         pending = True
-        apply_increment(x, r, dof, delta, alpha, rtmp, rout)
     return _DIVERGED, max_iter, size
 
 
@@ -567,6 +606,329 @@ def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
     return _minimise(x, r, field, tol, limit, limit, not system[0].planar, system, scratch)
 
 
+@njit(cache=True, inline="always")
+def _record(path, x, r, step, load):
+    """Append the state (x, r) at ``load`` of field step ``step`` to ``path`` while it has room."""
+    j = path.count[0]
+    if j < path.x.shape[0]:
+        path.x[j] = x
+        path.r[j] = r
+        path.step[j] = step
+        path.load[j] = load
+        path.count[0] = j + 1
+
+
+@njit(cache=True, inline="always")
+def _restore(x, r, backup):
+    """(x, r) = the state before this increment, ``backup`` = (x_back, r_back)."""
+    x[:, :] = backup[0]
+    r[:, :, :] = backup[1]
+
+
+@njit(cache=True, inline="always")
+def _refactor(s, x, r, ramp_fields, system, scratch):
+    """Assemble and factor the tangent at (x, r) under the ramp's field at ``s.load``, for the
+    next predictor (``s.have_factor``: it is positive definite)."""
+    rod, _, diag, _, profile = system
+    grad, band, work, ws = scratch[0], scratch[1], scratch[2], scratch[6]
+    b_prev, d_field, field = ramp_fields
+    assemble(x, r, rod, field_at(b_prev, d_field, s.load, field), HESSIAN, grad, band, ws)
+    s.have_factor = _factor(band, work, diag, 0.0, profile)
+
+
+@njit(cache=True, inline="always")
+def _predict(s, x, r, d_field, opts, system, scratch, backup, tangents, chords):
+    """Start the next increment from the converged state (x, r), kept in ``backup``.
+
+    ``s.trial`` is what is left of the ramp, at most ``s.d_load``. With a factored tangent
+    (``s.have_factor``), the predictor moves (x, r) along d(state)/d(load) = -K^-1
+    d(gradient)/d(load), kept in ``tangent`` (or the one computed at this state already,
+    ``s.tangent_ready``), bent along the path's curvature on planar paths (``s.have_last``: the
+    secant of the last two tangents), and shortens the increment so that no rotation moves
+    more than ``opts.max_rotation_increment``. The chords are then re-placed to follow the
+    rotations (:func:`_follow_rotations`). ``s.on_plane``: the corrector leaves the load free.
+    """
+    s.trial = min(s.d_load, 1.0 - s.load)
+    backup[0][:, :] = x
+    backup[1][:, :, :] = r
+    s.on_plane = False
+    s.predicted = s.have_factor
+    if not s.have_factor:
+        return
+    rod, _, _, n, profile = system
+    dof = rod.dof
+    work, delta, ws, rtmp, rout = scratch[2], scratch[3], scratch[6], scratch[7], scratch[8]
+    tangent, next_tangent, last_tangent = tangents
+    if s.tangent_ready:  # computed at (or just before) this very state
+        delta[:] = next_tangent
+    else:
+        _load_tangent(r, rod, d_field, work, n, profile, delta, ws)
+    tangent[:] = delta
+    s.tangent_ready = False
+    rate = _max_rotation(delta, dof)
+    if rate * s.trial > opts.max_rotation_increment:
+        s.trial = opts.max_rotation_increment / rate
+    if s.have_last:
+        c = 0.5 * s.trial / (s.load - s.last_load)
+        for i in range(n):
+            delta[i] += c * (tangent[i] - last_tangent[i])
+        rate = _max_rotation(delta, dof)
+        if rate * s.trial > opts.max_rotation_increment:
+            s.trial = opts.max_rotation_increment / rate
+    # Intermediate increments leave the load free (normal-plane corrector); the last one must
+    # end on the step's field.
+    s.on_plane = s.plane_ok and s.load + s.trial < 1.0
+    apply_increment(x, r, dof, delta, s.trial, rtmp, rout)
+    fit, conn, node_index, node_profile, lap, lap_rhs = chords
+    if fit:
+        _follow_rotations(x, backup[0], dof, delta, s.trial, conn, node_index, node_profile, lap,
+                          lap_rhs, rtmp)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _correct_free_load(s, x, r, ramp_fields, opts, system, scratch, backup, tangents, plane):
+    """The normal-plane corrector of an intermediate increment (:func:`_correct_on_plane`).
+    True where it converged near the path and inside the ramp: the increment ends at the load
+    it found (``s.trial``); False where it must be tried again under load control."""
+    b_prev, d_field, _ = ramp_fields
+    outcome, it, size, end = _correct_on_plane(
+        x, r, b_prev, d_field, s.load + s.trial, tangents[0], opts.path_tolerance,
+        int(opts.max_iterations), system, scratch, plane,
+    )  # fmt: skip
+    s.iterations += it
+    s.it = it
+    s.size = size
+    s.outcome = outcome
+    far = _max_rotation_between(r, backup[1]) > 2.0 * opts.max_rotation_increment
+    if outcome == _CONVERGED and not far and s.load < end < 1.0:
+        s.trial = end - s.load
+        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _correct_at_load(s, x, r, ramp_fields, opts, system, scratch, backup):
+    """Newton at the increment's field (:func:`_minimise`): intermediate increments only need to
+    stay on the path (``opts.path_tolerance``), the end of the ramp is solved to full tolerance.
+    A state that lands more than twice the rotation increment from the last one left the path:
+    a failure, cut back."""
+    b_prev, d_field, field = ramp_fields
+    field_at(b_prev, d_field, s.load + s.trial, field)
+    s.tol = opts.tolerance if s.load + s.trial >= 1.0 else opts.path_tolerance
+    outcome, it, size = _minimise(
+        x, r, field, s.tol, int(opts.max_iterations), STALL_LIMIT,
+        np.False_,  # not a literal False: one compilation, as _jump's call
+        system, scratch,
+    )  # fmt: skip
+    s.iterations += it
+    s.it = it
+    s.size = size
+    far = _max_rotation_between(r, backup[1]) > 2.0 * opts.max_rotation_increment
+    s.outcome = _DIVERGED if outcome == _CONVERGED and far else outcome
+
+
+@njit(cache=True, inline="always")
+def _jump_from_limit(s, x, r, ramp_fields, opts, system, scratch, backup):
+    """At a limit point or bifurcation (the increment is at its least and fails), follow the
+    damped (shifted) descent from the last converged state to a minimum. At the critical load
+    itself the unstable mode's curvature can be below what the energy resolves (the predictor,
+    bounded in rotation, creeps up to it in tiny increments): the descent is tried again from
+    further along the ramp, up to JUMP_RETRIES times. True if it landed."""
+    b_prev, d_field, field = ramp_fields
+    x_back, r_back = backup
+    outcome, it, size = _jump(x, r, x_back, r_back, field, s.tol, opts, system, scratch)
+    s.iterations += it
+    for _ in range(JUMP_RETRIES):
+        if outcome == _CONVERGED or s.load + s.trial >= 1.0:
+            break
+        s.trial = min(max(10.0 * s.trial, opts.min_load_increment), 1.0 - s.load)
+        s.tol = opts.tolerance if s.load + s.trial >= 1.0 else opts.path_tolerance
+        field_at(b_prev, d_field, s.load + s.trial, field)
+        outcome, it, size = _jump(x, r, x_back, r_back, field, s.tol, opts, system, scratch)
+        s.iterations += it
+    s.outcome = outcome
+    s.size = size
+    s.it = 0 if outcome == _CONVERGED else it  # after a jump the next increment may grow
+    return outcome == _CONVERGED
+
+
+@njit(cache=True, inline="always")
+def _check_tangent_turn(s, r, d_field, opts, system, scratch, tangents):
+    """In 3-D, where two branches pass close (near a bifurcation that an imperfection or an
+    asymmetry has split), the corrector of a long increment can land on the other one, both
+    stable, and nothing else would tell. The path's tangent turns sharply there: a converged
+    increment whose tangent (into ``next_tangent``) turns from the predictor's by more than
+    ``opts.max_tangent_turn`` fails, to be cut back (at most TURN_CUTS times per field step).
+    Planar paths skip it and stay as they were (the planar designs it changed that were compared
+    had agreed with the explicit solver before; docs/model.md)."""
+    rod, _, _, n, profile = system
+    checked = not rod.planar and s.predicted and not s.at_limit and s.turn_cuts < TURN_CUTS
+    if not (s.outcome == _CONVERGED and checked and s.trial > opts.min_load_increment):
+        return
+    tangent, next_tangent, _ = tangents
+    _load_tangent(r, rod, d_field, scratch[2], n, profile, next_tangent, scratch[6])
+    if _rotation_cosine(tangent, next_tangent, rod.dof) < math.cos(opts.max_tangent_turn):
+        s.outcome = _DIVERGED
+        s.turn_cuts += 1
+    else:
+        s.tangent_ready = True  # the next predictor's, at this state
+
+
+@njit(cache=True, inline="always")
+def _certify_increment(s, k, x, r, ramp_fields, opts, certify, out, certificate):
+    """The out-of-plane certificate of a converged increment of a planar model (where
+    ``certificate``'s block has rows: certify != NO_CERTIFICATE), at the end of the step or,
+    with CERTIFY_AND_STOP, at every increment: there a first loss of stability cuts the
+    increment back (under load control: the normal-plane corrector would let the load run past
+    it again) until its load is known to ``opts.exit_load_tolerance``, then records it in
+    ``out.exit_load[k]`` and stops the solve (``s.stop``)."""
+    s.stop = False
+    rod_out, band_out, profile_out, ho, zero6, grad_out = certificate
+    last = s.load + s.trial >= 1.0  # the step's final increment
+    if s.outcome != _CONVERGED or band_out.shape[0] == 0:
+        return
+    if not (certify == CERTIFY_AND_STOP or last):
+        return
+    b_prev, d_field, field = ramp_fields
+    field_at(b_prev, d_field, s.load + s.trial, field)
+    s.plane_stable = out_of_plane_stable(
+        x, r, rod_out, field, band_out, profile_out, ho, zero6, grad_out
+    )
+    if s.plane_stable or certify != CERTIFY_AND_STOP or not np.isnan(out.exit_load[k]):
+        return
+    if s.trial > opts.exit_load_tolerance:
+        s.outcome = _DIVERGED
+        s.plane_ok = False
+    else:
+        out.exit_load[k] = s.load + s.trial
+        s.stop = True
+
+
+@njit(cache=True, inline="always")
+def _accept(s, k, x, r, planar, out, path, tangents, plane):
+    """Take the converged increment: advance the load, remember the tangents the next
+    predictor needs, let the next increment double where this one took at most 4 iterations,
+    and record the state in ``path``."""
+    tangent, next_tangent, last_tangent = tangents
+    if s.on_plane and not s.tangent_ready:
+        # The normal-plane corrector's last iteration solved for the load tangent (at the
+        # state before its last, small step): the next predictor's.
+        next_tangent[:] = plane[0]
+        s.tangent_ready = True
+    # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that rounding does
+    # not decide to other branches (up to 0.16 L).
+    s.have_last = planar and s.predicted and not out.jumped[k]
+    if s.have_last:
+        last_tangent[:] = tangent
+        s.last_load = s.load
+    s.load += s.trial
+    s.plane_ok = True
+    out.residual[k] = s.size
+    s.have_factor = True
+    s.d_load = min(2.0 * s.trial, 1.0) if s.it <= 4 else s.trial
+    _record(path, x, r, k, s.load)
+
+
+@njit(cache=True, inline="always")
+def _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts):
+    """Field step k: ramp the field from ``b_prev`` by ``d_field`` (``ramp_fields``) in
+    adaptive load increments (predictor, corrector, jump at a limit point, tangent-turn check,
+    certificate, then accept or cut back), from the converged state (x, r). Writes the step's
+    status, jump flag, exit load and residual into ``out``; (x, r) ends at the step's last
+    converged state. ``parts`` = (system, scratch, backup, tangents, plane, chords,
+    certificate), built by :func:`solve`."""
+    system, scratch, backup, tangents, plane, chords, certificate = parts
+    rod, _, diag, _, profile = system
+    _start_ramp(s)
+    assemble(x, r, rod, ramp_fields[0], HESSIAN, scratch[0], scratch[1], scratch[6])
+    s.have_factor = _factor(scratch[1], scratch[2], diag, 0.0, profile)
+    while s.load < 1.0:
+        _predict(s, x, r, ramp_fields[1], opts, system, scratch, backup, tangents, chords)
+        if s.on_plane and not _correct_free_load(
+            s, x, r, ramp_fields, opts, system, scratch, backup, tangents, plane
+        ):
+            # Retry this increment under load control, which cuts back and detects limit
+            # points; refactor the tangent at the restored state first.
+            _restore(x, r, backup)
+            s.plane_ok = False
+            _refactor(s, x, r, ramp_fields, system, scratch)
+            if s.iterations > opts.max_total_iterations:
+                out.status[k] = MAX_TOTAL
+                break
+            continue
+        if not s.on_plane:
+            _correct_at_load(s, x, r, ramp_fields, opts, system, scratch, backup)
+        s.at_limit = s.outcome != _CONVERGED and s.trial <= opts.min_load_increment
+        if s.at_limit and rod.chain:
+            out.status[k] = AT_LIMIT
+            break
+        if s.at_limit and _jump_from_limit(s, x, r, ramp_fields, opts, system, scratch, backup):
+            out.jumped[k] = True
+        _check_tangent_turn(s, r, ramp_fields[1], opts, system, scratch, tangents)
+        if s.outcome == _CONVERGED and model.chain:
+            kirchhoff_positions(x, r, model.conn, model.frames, rod.props)
+        _certify_increment(s, k, x, r, ramp_fields, opts, certify, out, certificate)
+        if s.outcome == _CONVERGED:
+            _accept(s, k, x, r, rod.planar, out, path, tangents, plane)
+            if s.stop:
+                out.status[k] = LEFT_PLANE
+                break
+        else:
+            _restore(x, r, backup)
+            s.tangent_ready = False
+            if s.at_limit:  # every descent failed: nothing smaller to try
+                out.status[k] = NOT_FINITE if s.outcome == _NAN else STALLED
+                break
+            s.d_load = max(0.5 * s.trial, opts.min_load_increment)
+            # Refactor the tangent at the restored, converged state for the next predictor.
+            _refactor(s, x, r, ramp_fields, system, scratch)
+        if s.iterations > opts.max_total_iterations:
+            out.status[k] = MAX_TOTAL
+            break
+
+
+@njit(cache=True, inline="always")
+def _start_ramp(s):
+    """Reset the continuation state ``s`` (:data:`RAMP`) for a new field step."""
+    s.load = 0.0
+    s.d_load = 1.0
+    s.iterations = 0
+    s.plane_ok = True
+    s.tangent_ready = False
+    s.turn_cuts = 0
+    s.have_last = False  # last_tangent: the tangent at the previous converged increment
+    s.last_load = 0.0
+    s.plane_stable = True
+
+
+@njit(cache=True)
+def _chords(model):
+    """The chord fit of :func:`_follow_rotations`: (fit, conn, node_index, node_profile, lap,
+    lap_rhs) with the factored Laplacian ``lap`` and its scratch ``lap_rhs`` (3, m); ``fit`` is
+    False without a clamp (a floating part), where the linear predictor is left as it is."""
+    node_index = model.node_index
+    n_free_nodes = 0
+    for i in range(node_index.shape[0]):
+        if node_index[i] >= 0:
+            n_free_nodes += 1
+    lap = np.empty((n_free_nodes, model.node_bw + 1))
+    lap_rhs = np.empty((3, n_free_nodes))
+    fit = _chord_factor(model.conn, node_index, model.node_profile, lap)
+    return (fit, model.conn, node_index, model.node_profile, lap, lap_rhs)
+
+
+@njit(cache=True)
+def _certificate(model, loads, checking):
+    """The out-of-plane certificate's inputs (rod_out, band_out, profile_out, ho, zero6,
+    grad_out) of :func:`out_of_plane_stable`; ``band_out`` has no rows unless ``checking``."""
+    rod_out = Rod(
+        model.conn, model.frames, loads.props, loads.mag, model.dof_out, False, model.chain
+    )
+    band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
+    return (rod_out, band_out, model.profile_out, np.empty((6, 6)), np.zeros(6),
+            np.zeros(band_out.shape[0]))  # fmt: skip
+
+
 @njit(cache=True)
 def solve(model, loads, opts, certify, out, path):
     """All field steps of one design: a :data:`Model`, its :data:`Loads`, :data:`Options`.
@@ -577,31 +939,17 @@ def solve(model, loads, opts, certify, out, path):
     CERTIFY_AND_STOP) checks a planar model's out-of-plane stability: CERTIFY at the end of
     each step; CERTIFY_AND_STOP at every converged increment, where a loss of stability cuts
     the increment back until its load is known to ``opts.exit_load_tolerance``, records it in
-    ``out.exit_load`` and stops with status LEFT_PLANE.
+    ``out.exit_load`` and stops with status LEFT_PLANE. Each step is :func:`_ramp`.
     """
-    nodes0, conn, dof, n, bw = model.nodes0, model.conn, model.dof, model.n, model.bw
-    profile, node_index, node_bw = model.profile, model.node_index, model.node_bw
-    fields = loads.fields
-    rod = Rod(conn, model.frames, loads.props, loads.mag, dof, model.planar, model.chain)
+    n, bw, fields = model.n, model.bw, loads.fields
+    rod = Rod(model.conn, model.frames, loads.props, loads.mag, model.dof, model.planar,
+              model.chain)  # fmt: skip
     checking = certify != NO_CERTIFICATE and model.n_out > 0
-    rod_out = Rod(conn, model.frames, loads.props, loads.mag, model.dof_out, False, model.chain)
-    band_out = np.empty((model.n_out if checking else 0, model.bw_out + 1))
-    ho = np.empty((6, 6))
-    zero6 = np.zeros(6)
-    grad_out = np.zeros(band_out.shape[0])
-    n_nodes = nodes0.shape[0]
-    n_steps = fields.shape[0]
-    n_free_nodes = 0
-    for i in range(n_nodes):
-        if node_index[i] >= 0:
-            n_free_nodes += 1
-    lap = np.empty((n_free_nodes, node_bw + 1))
-    lap_rhs = np.empty((3, n_free_nodes))
-    # Without a clamp (a floating part) the linear predictor is left as it is.
-    fit_chords = _chord_factor(conn, node_index, model.node_profile, lap)
-    x = nodes0.copy()
-    r = np.zeros((n_nodes, 3, 3))
-    for i in range(n_nodes):
+    certificate = _certificate(model, loads, checking)
+    chords = _chords(model)
+    x = model.nodes0.copy()
+    r = np.zeros((x.shape[0], 3, 3))
+    for i in range(x.shape[0]):
         for k in range(3):
             r[i, k, k] = 1.0
     # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
@@ -614,248 +962,40 @@ def solve(model, loads, opts, certify, out, path):
         diag[i] = max(band[i, 0], 1e-300)
     x[:, :] = loads.x0
     r[:, :, :] = loads.r0
-    x_back = x.copy()
-    r_back = r.copy()
-    x_try = x.copy()
-    r_try = r.copy()
-    rtmp = np.empty((3, 3))
-    rout = np.empty((3, 3))
-    work = np.empty((n, bw + 1))
-    delta = np.empty(n)
-    field = np.zeros(3)
-    tangent = np.empty(n)
-    next_tangent = np.empty(n)
-    last_tangent = np.empty(n)
-    plane_scratch = (np.empty(n), np.empty(3))
-    system = (rod, model.inv_len, diag, n, profile)
-    scratch = (grad, band, work, delta, x_try, r_try, ws, rtmp, rout)
-    capacity = path.x.shape[0]
+    system = (rod, model.inv_len, diag, n, model.profile)
+    scratch = (grad, band, np.empty((n, bw + 1)), np.empty(n), x.copy(), r.copy(), ws,
+               np.empty((3, 3)), np.empty((3, 3)))  # fmt: skip
+    tangents = (np.empty(n), np.empty(n), np.empty(n))
+    parts = (system, scratch, (x.copy(), r.copy()), tangents, (np.empty(n), np.empty(3)), chords,
+             certificate)  # fmt: skip
     path.count[0] = 0
-    if capacity > 0:
-        path.x[0] = x
-        path.r[0] = r
-        path.step[0] = 0
-        path.load[0] = 0.0
-        path.count[0] = 1
-    b_prev = loads.b0.copy()
-    d_field = np.empty(3)
+    _record(path, x, r, 0, 0.0)
+    ramp_fields = (loads.b0.copy(), np.empty(3), np.zeros(3))  # b_prev, d_field, field
+    s = np.zeros(1, RAMP)[0]
     failed = False
-    for k in range(n_steps):
+    for k in range(fields.shape[0]):
         out.status[k] = OK
         out.stable[k] = True
         out.jumped[k] = False
         out.iterations[k] = 0
         out.residual[k] = 0.0
         out.exit_load[k] = np.nan
-        plane_stable = True
-        if failed:
+        if not failed:
+            for i in range(3):
+                ramp_fields[1][i] = fields[k, i] - ramp_fields[0][i]
+            _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts)
+            out.iterations[k] = s.iterations
+            if model.chain:
+                kirchhoff_positions(x, r, model.conn, model.frames, loads.props)
+            if out.status[k] != OK or not s.plane_stable:
+                out.stable[k] = False
+            failed = out.status[k] != OK
+        else:
             out.status[k] = SKIPPED
             out.stable[k] = False
-            out.x[k] = x
-            out.r[k] = r
-            continue
-        for i in range(3):
-            d_field[i] = fields[k, i] - b_prev[i]
-        load = 0.0
-        d_load = 1.0
-        iters = 0
-        assemble(x, r, rod, b_prev, HESSIAN, grad, band, ws)
-        have_factor = _factor(band, work, diag, 0.0, profile)
-        plane_ok = True
-        tangent_ready = False
-        turn_cuts = 0
-        have_last = False  # last_tangent: the tangent at the previous converged increment
-        last_load = 0.0
-        while load < 1.0:
-            trial = min(d_load, 1.0 - load)
-            x_back[:, :] = x
-            r_back[:, :, :] = r
-            # Predictor: d(state)/d(load) = -K^-1 d(gradient)/d(load), from the last factor.
-            on_plane = False
-            predicted = have_factor
-            if have_factor:
-                if tangent_ready:  # computed at (or just before) this very state
-                    delta[:] = next_tangent
-                else:
-                    _load_tangent(r, rod, d_field, work, n, profile, delta, ws)
-                tangent[:] = delta
-                tangent_ready = False
-                rate = _max_rotation(delta, dof)
-                if rate * trial > opts.max_rotation_increment:
-                    trial = opts.max_rotation_increment / rate
-                if have_last:
-                    # Second order: the tangent's rate of change, from the secant of the last
-                    # two tangents, bends the predictor along the path's curvature.
-                    c = 0.5 * trial / (load - last_load)
-                    for i in range(n):
-                        delta[i] += c * (tangent[i] - last_tangent[i])
-                    rate = _max_rotation(delta, dof)
-                    if rate * trial > opts.max_rotation_increment:
-                        trial = opts.max_rotation_increment / rate
-                # Intermediate increments leave the load free (normal-plane corrector); the
-                # last one must end on the step's field.
-                on_plane = plane_ok and load + trial < 1.0
-                apply_increment(x, r, dof, delta, trial, rtmp, rout)
-                if fit_chords:
-                    _follow_rotations(
-                        x, x_back, dof, delta, trial, conn, node_index, model.node_profile, lap,
-                        lap_rhs, rtmp,
-                    )  # fmt: skip
-            if on_plane:
-                outcome, it, size, end = _correct_on_plane(
-                    x, r, b_prev, d_field, load + trial, tangent, opts.path_tolerance,
-                    int(opts.max_iterations), system, scratch, plane_scratch,
-                )  # fmt: skip
-                iters += it
-                far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
-                if outcome == _CONVERGED and not far and load < end < 1.0:
-                    trial = end - load
-                else:
-                    # Retry this increment under load control, which cuts back and detects
-                    # limit points; refactor the tangent at the restored state first.
-                    x[:, :] = x_back
-                    r[:, :, :] = r_back
-                    plane_ok = False
-                    field_at(b_prev, d_field, load, field)
-                    assemble(x, r, rod, field, HESSIAN, grad, band, ws)
-                    have_factor = _factor(band, work, diag, 0.0, profile)
-                    if iters > opts.max_total_iterations:
-                        out.status[k] = MAX_TOTAL
-                        break
-                    continue
-            else:
-                field_at(b_prev, d_field, load + trial, field)
-                # Intermediate increments only need to stay on the path; the end of the ramp
-                # is solved to full tolerance.
-                tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
-                outcome, it, size = _minimise(
-                    x,
-                    r,
-                    field,
-                    tol,
-                    int(opts.max_iterations),
-                    STALL_LIMIT,
-                    np.False_,  # not a literal False: one compilation, as _jump's call
-                    system,
-                    scratch,
-                )
-                iters += it
-                far = _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
-                if outcome == _CONVERGED and far:
-                    outcome = _DIVERGED  # left the path: treat as a failure and cut back
-            at_limit = outcome != _CONVERGED and trial <= opts.min_load_increment
-            if at_limit and rod.chain:
-                out.status[k] = AT_LIMIT
-                break
-            if at_limit:
-                # Limit point or bifurcation: follow the damped (shifted) descent to a minimum.
-                outcome, it, size = _jump(x, r, x_back, r_back, field, tol, opts, system, scratch)
-                iters += it
-                # At the critical load itself the unstable mode's curvature can be below what
-                # the energy resolves (the predictor, bounded in rotation, creeps up to it in
-                # tiny increments): descend from a little further along the ramp instead.
-                for _ in range(JUMP_RETRIES):
-                    if outcome == _CONVERGED or load + trial >= 1.0:
-                        break
-                    trial = min(max(10.0 * trial, opts.min_load_increment), 1.0 - load)
-                    tol = opts.tolerance if load + trial >= 1.0 else opts.path_tolerance
-                    field_at(b_prev, d_field, load + trial, field)
-                    outcome, it, size = _jump(
-                        x, r, x_back, r_back, field, tol, opts, system, scratch
-                    )
-                    iters += it
-                if outcome == _CONVERGED:
-                    out.jumped[k] = True
-                    it = 0  # the next increment may grow again
-            checked = not rod.planar and predicted and not at_limit and turn_cuts < TURN_CUTS
-            if outcome == _CONVERGED and checked and trial > opts.min_load_increment:
-                # In 3-D, where two branches pass close (near a bifurcation that an
-                # imperfection or an asymmetry has split), the corrector of a long increment
-                # can land on the other one, both stable, and nothing else would tell. The
-                # path's tangent turns sharply there: cut the increment back until it turns
-                # less than opts.max_tangent_turn (at most TURN_CUTS times per field step).
-                # Planar paths skip it and stay as they were (the planar designs it changed
-                # that were compared had agreed with the explicit solver before; docs/model.md).
-                _load_tangent(r, rod, d_field, work, n, profile, next_tangent, ws)
-                if _rotation_cosine(tangent, next_tangent, dof) < math.cos(opts.max_tangent_turn):
-                    outcome = _DIVERGED
-                    turn_cuts += 1
-                else:
-                    tangent_ready = True  # the next predictor's, at this state
-            if outcome == _CONVERGED and model.chain:
-                kirchhoff_positions(x, r, conn, model.frames, loads.props)
-            stop = False
-            last = load + trial >= 1.0  # the step's final increment
-            if outcome == _CONVERGED and checking and (certify == CERTIFY_AND_STOP or last):
-                field_at(b_prev, d_field, load + trial, field)
-                plane_stable = out_of_plane_stable(
-                    x, r, rod_out, field, band_out, model.profile_out, ho, zero6, grad_out
-                )
-                stopping = certify == CERTIFY_AND_STOP
-                if not plane_stable and stopping and np.isnan(out.exit_load[k]):
-                    if trial > opts.exit_load_tolerance:
-                        # Cut back to find where the plane is lost, under load control (the
-                        # normal-plane corrector would let the load run past it again).
-                        outcome = _DIVERGED
-                        plane_ok = False
-                    else:
-                        out.exit_load[k] = load + trial
-                        stop = True
-            if outcome == _CONVERGED:
-                if on_plane and not tangent_ready:
-                    # The normal-plane corrector's last iteration solved for the load tangent
-                    # (at the state before its last, small step): the next predictor's.
-                    next_tangent[:] = plane_scratch[0]
-                    tangent_ready = True
-                # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that
-                # rounding does not decide to other branches (up to 0.16 L).
-                have_last = rod.planar and predicted and not out.jumped[k]
-                if have_last:
-                    last_tangent[:] = tangent
-                    last_load = load
-                load += trial
-                plane_ok = True
-                out.residual[k] = size
-                have_factor = True
-                if it <= 4:
-                    d_load = min(2.0 * trial, 1.0)
-                else:
-                    d_load = trial
-                if path.count[0] < capacity:
-                    j = path.count[0]
-                    path.x[j] = x
-                    path.r[j] = r
-                    path.step[j] = k
-                    path.load[j] = load
-                    path.count[0] = j + 1
-                if stop:
-                    out.status[k] = LEFT_PLANE
-                    break
-            else:
-                x[:, :] = x_back
-                r[:, :, :] = r_back
-                tangent_ready = False
-                if at_limit:  # every descent failed: nothing smaller to try
-                    out.status[k] = NOT_FINITE if outcome == _NAN else STALLED
-                    break
-                d_load = max(0.5 * trial, opts.min_load_increment)
-                # Refactor the tangent at the restored, converged state for the next predictor.
-                assemble(x, r, rod, field_at(b_prev, d_field, load, field), HESSIAN, grad, band, ws)
-                have_factor = _factor(band, work, diag, 0.0, profile)
-            if iters > opts.max_total_iterations:
-                out.status[k] = MAX_TOTAL
-                break
-        out.iterations[k] = iters
-        if model.chain:
-            kirchhoff_positions(x, r, conn, model.frames, loads.props)
-        if out.status[k] != OK or not plane_stable:
-            out.stable[k] = False
-        if out.status[k] != OK:
-            failed = True
         out.x[k] = x
         out.r[k] = r
-        for i in range(3):
-            b_prev[i] = fields[k, i]
+        ramp_fields[0][:] = fields[k]
 
 
 @njit(cache=True, inline="always")
