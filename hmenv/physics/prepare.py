@@ -119,7 +119,7 @@ def is_planar(structure: Structure, designs: Sequence[Design | DesignBatch]) -> 
     )
 
 
-class PreparedModel(NamedTuple):
+class StructureModel(NamedTuple):
     """A structure's kernel inputs: ``model`` the :data:`newton.Model` (its DOF numbering,
     bands and envelopes) and ``properties`` (n_elements, 7) its default element constants
     (layout.PROPERTY_COLUMNS, under the structure's own shear moduli)."""
@@ -129,8 +129,8 @@ class PreparedModel(NamedTuple):
 
 
 @lru_cache(maxsize=64)
-def prepared_model(structure: Structure, planar: bool) -> PreparedModel:
-    """The :class:`PreparedModel` of ``structure``, in the x-z plane's DOFs (``planar``, with
+def prepared_model(structure: Structure, planar: bool) -> StructureModel:
+    """The :class:`StructureModel` of ``structure``, in the x-z plane's DOFs (``planar``, with
     the out-of-plane numbering that certifies 3-D stability) or in all six per node; made once
     per structure."""
     dofs = DofMap.of(structure, planar=planar)
@@ -154,12 +154,12 @@ def prepared_model(structure: Structure, planar: bool) -> PreparedModel:
         profile_out=np.zeros((2, 0), np.int64) if out is None else out.profile,
         chain=False,
     )
-    return PreparedModel(model, structure.element_properties())
+    return StructureModel(model, structure.element_properties())
 
 
 def design_properties(structure: Structure, design: Design, default: np.ndarray) -> np.ndarray:
     """(n_elements, 7) element constants of ``design`` on ``structure``: ``default`` (the
-    :class:`PreparedModel`'s ``properties``) unless the design sets its own shear moduli."""
+    :class:`StructureModel`'s ``properties``) unless the design sets its own shear moduli."""
     if design.shear_modulus is None:
         return default
     return structure.element_properties(design.shear_modulus)
