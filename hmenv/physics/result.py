@@ -70,6 +70,15 @@ class SimulationResult:
     left_plane: np.ndarray
     exit_load: np.ndarray
 
+    @classmethod
+    def of(cls, fields: dict[str, object]) -> SimulationResult:
+        """The result of ``fields`` (a dict of every field by name, taken as it is), made
+        without the dataclass's ``__init__``: a fifth of its time, which a solver that calls
+        it per solve of a few tens of microseconds notices. The fields are not checked."""
+        result = object.__new__(cls)
+        object.__setattr__(result, "__dict__", fields)
+        return result
+
     @property
     def n_steps(self) -> int:
         return self.nodes.shape[0]

@@ -7,6 +7,7 @@ kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -20,7 +21,7 @@ from ..design import DesignBatch
 from ..layout import CHAIN_COMPONENTS, CHAIN_OUT_OF_PLANE_COMPONENTS
 from . import newton
 from .kernels import HESSIAN, Rod, assemble, element_workspace
-from .prepare import DofMap, design_properties, is_planar, prepared_model, structure_is_planar
+from .prepare import DofMap, is_planar, prepared_model, structure_is_planar
 from .result import BatchResult, Path, SimulationResult
 from .workqueue import thread_pool
 
@@ -141,17 +142,6 @@ def _first_model(structure: Structure, planar: bool, model: newton.Model) -> new
     return model if chain is None else chain
 
 
-def _plan(
-    structure: Structure, designs: Sequence[Design | DesignBatch], symmetry: str
-) -> tuple[bool, int]:
-    """(planar, certify): whether to solve in the x-z plane, and the kernel's ``certify``."""
-    if symmetry not in SYMMETRIES:
-        raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
-    if symmetry == "none" or not is_planar(structure, designs):
-        return False, newton.NO_CERTIFICATE
-    return True, newton.CERTIFY_AND_STOP if symmetry == "auto" else newton.CERTIFY
-
-
 def left_plane(
     structure: Structure,
     nodes: np.ndarray,
@@ -186,12 +176,29 @@ def solve_one(
     CERTIFY_AND_STOP) the planar path lost out-of-plane stability, on in 3-D by ``model3``.
     Records up to ``capacity`` converged increments. Returns (outputs, the planar path, the
     3-D continuation's path or None if there was none)."""
-    n_steps, n_nodes = loads.fields.shape[0], loads.x0.shape[0]
+    one = tuple(a[None] for a in loads)
+    plain = tuple(first), tuple(model), tuple(model3)
+    return _solve_one(plain, one, tuple(opts), certify, capacity)
+
+
+def _solve_one(
+    models: tuple[tuple, tuple, tuple],
+    loads: tuple,
+    opts: tuple,
+    certify: int,
+    capacity: int,
+) -> tuple[newton.Outputs, newton.PathBuffer, newton.PathBuffer | None]:
+    """:func:`solve_one` from the kernel's plain tuples: ``models`` (first, model, model3)
+    and ``loads`` (with the design axis, of length 1), ``opts``. Returns outputs without the
+    design axis."""
+    x0 = loads[3]
+    n_steps, n_nodes = loads[2].shape[1], x0.shape[1]
     out = _outputs((1,), n_steps, n_nodes)
     buf = _path_buffer(capacity, n_nodes) if capacity else _no_path(n_nodes)
-    one = newton.Loads(*(a[None] for a in loads))
-    inputs = _kernel_inputs(first, model, model3, one, opts, certify, out)
-    _solve_round(inputs, out, buf, in_3d=False)
+    inputs = (*models, loads, opts, certify, tuple(out))
+    # One design on the calling thread: solve_queue straight away (what _solve_round does
+    # for one design, without asking numba for its thread count).
+    newton.solve_queue(*inputs, tuple(buf), _ONE, False, np.zeros(1, np.int64))
     single = newton.Outputs(*(a[0] for a in out))
     if certify != newton.CERTIFY_AND_STOP or not np.isfinite(single.exit_load).any():
         return single, buf, None
@@ -201,11 +208,21 @@ def solve_one(
     return single, buf, buf3
 
 
-def _kernel_inputs(first, model, model3, loads, opts, certify, out) -> tuple:
-    """The leading arguments of :func:`newton.solve_queue` (those of :func:`solve_one`, and
-    ``out``), each named tuple as a plain one; ``loads`` and ``out`` with their design axis."""
-    plain = tuple(first), tuple(model), tuple(model3), tuple(loads), tuple(opts)
-    return (*plain, certify, tuple(out))
+#: ``which`` of a solve of one design (the kernel reads it only).
+_ONE = np.arange(1)
+#: newton.OK as a 0-d array: ``status == _OK`` takes half the time of ``status == 0``.
+_OK = np.array(newton.OK, np.int64)
+
+
+class _Converged(dict):
+    """n_steps -> the ``reason`` of a solve whose every step converged ("" each), made once."""
+
+    def __missing__(self, n_steps: int) -> tuple[str, ...]:
+        self[n_steps] = reasons = (REASONS[newton.OK],) * n_steps
+        return reasons
+
+
+_ALL_CONVERGED = _Converged()
 
 
 def _reference_state(
@@ -265,44 +282,227 @@ def solve_static(
             same shape error against a planar target. "planar" stays in the plane (the paper's
             idealisation); its ``stable`` tells whether each step's end state is stable in 3-D
             (checked there only, so ``exit_load`` stays NaN); "none" solves in 3-D from the start.
+
+    The same as ``static_solver(structure, options, symmetry).solve(design, ...)``
+    (:class:`StaticSolver`, made once per structure, options and symmetry).
     """
     design.check_fits(structure)
-    opts = _options(options)
-    planar, certify = _plan(structure, [design], symmetry)
-    model, props = prepared_model(structure, planar)
-    props = design_properties(structure, design, props)
-    cap = int(max_path_frames) if record_path else 0
-    loads = _loads(props, design, *_reference_state(structure))
-    first = _first_model(structure, planar, model)
-    model3 = prepared_model(structure, False).model if certify == newton.CERTIFY_AND_STOP else model
-    out, buf, buf3 = solve_one(first, model, model3, loads, opts, certify, cap)
-    parts = [(0, 0.0, buf)]
-    statuses = out.status.tolist()  # a list: a tenth of the time of array tests on a few steps
-    # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
-    in_plane = planar and buf3 is None
-    if buf3 is not None:  # it went on in 3-D from where the plane was lost
-        k = int(np.argmax(np.isfinite(out.exit_load)))
-        parts.append((k, float(out.exit_load[k]), buf3))
-    path = _path(parts, design.fields) if record_path else None
-    converged = out.status == newton.OK
-    return SimulationResult(
-        nodes=out.x,
-        rotations=out.r,
-        converged=converged,
-        stable=out.stable & converged,
-        jumped=out.jumped,
-        iterations=out.iterations,
-        residual=out.residual,
-        reason=tuple(REASONS[s] for s in statuses),
-        path=path,
-        solver="static",
-        left_plane=(
-            np.zeros(design.n_steps, bool)
-            if in_plane
-            else left_plane(structure, out.x, out.r, [design])
-        ),
-        exit_load=out.exit_load,
-    )
+    solver = static_solver(structure, options, symmetry)
+    return solver.solve(design, record_path, max_path_frames)
+
+
+def static_solver(
+    structure: Structure,
+    options: StaticOptions | Mapping[str, Any] | None = None,
+    symmetry: str = "auto",
+) -> StaticSolver:
+    """The :class:`StaticSolver` of ``structure`` under ``options`` (a :class:`StaticOptions`,
+    a dict of its fields or None for the defaults) and ``symmetry`` (one of
+    :data:`SYMMETRIES`, else ValueError naming it), made once and shared."""
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
+    if options is not None and not isinstance(options, StaticOptions):
+        options = StaticOptions(**options)
+    return _static_solver(structure, options, symmetry)
+
+
+@lru_cache(maxsize=64)
+def _static_solver(
+    structure: Structure, options: StaticOptions | None, symmetry: str
+) -> StaticSolver:
+    return StaticSolver(structure, options, symmetry)
+
+
+@dataclass(frozen=True, eq=False)
+class _Case:
+    """What every solve of one case of a :class:`StaticSolver` hands the kernel: in the x-z
+    plane (``planar``) or in 3-D. ``models`` are :func:`newton.solve_queue`'s first three
+    arguments (first, model, model3) as plain tuples, ``model`` the named one; ``properties``
+    (n_elements, 7) the default element constants (read-only); ``single`` the loads of one
+    design that do not depend on it, with the design axis: ``properties``, x0, r0, b0."""
+
+    planar: bool
+    certify: int  # newton.NO_CERTIFICATE, ... (numpy integers)
+    model: newton.Model
+    models: tuple[tuple, tuple, tuple]
+    properties: np.ndarray
+    single: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class StaticSolver:
+    """The static solves of one structure under one :class:`StaticOptions` and ``symmetry``.
+
+    What does not depend on the design (the options as the kernel reads them, the DOF
+    numbering and models of the plane and of 3-D, the default element constants, the
+    reference state, each as the plain tuples the kernel takes) is made once, so that a
+    solve does only what its design needs: :meth:`solve` gives what :func:`solve_static` gives,
+    to the bit, and :meth:`solve_batch` what :func:`solve_static_batch` gives. Made by
+    :func:`static_solver`; ``structure``, ``options`` and ``symmetry`` are not checked here.
+    """
+
+    def __init__(
+        self, structure: Structure, options: StaticOptions | None = None, symmetry: str = "auto"
+    ) -> None:
+        self.structure = structure
+        self.options = DEFAULT_OPTIONS if options is None else options
+        self.symmetry = symmetry
+        self._opts = tuple(_options(options))
+        #: Whether a design without out-of-plane parts is solved in the x-z plane.
+        self._in_plane = symmetry != "none" and structure_is_planar(structure)
+        self._cases: dict[bool, _Case] = {}
+        self._no_path = tuple(_no_path(structure.n_nodes))  # the kernel writes its count only
+
+    def _case(self, planar: bool) -> _Case:
+        """The :class:`_Case` of a solve in the plane (``planar``) or in 3-D, made once."""
+        case = self._cases.get(planar)
+        if case is None:
+            structure = self.structure
+            certify = newton.NO_CERTIFICATE
+            if planar:
+                certify = newton.CERTIFY_AND_STOP if self.symmetry == "auto" else newton.CERTIFY
+            model, props = prepared_model(structure, planar)
+            first = _first_model(structure, planar, model)
+            model3 = (
+                prepared_model(structure, False).model
+                if certify == newton.CERTIFY_AND_STOP
+                else model
+            )
+            x0, r0, b0 = _start(structure)
+            case = self._cases[planar] = _Case(
+                planar=planar,
+                certify=certify,
+                model=model,
+                models=(tuple(first), tuple(model), tuple(model3)),
+                properties=props,
+                single=(props[None], x0[None], r0[None], b0[None]),
+            )
+        return case
+
+    def solve(
+        self, design: Design, record_path: bool = True, max_path_frames: int = 200
+    ) -> SimulationResult:
+        """:func:`solve_static` of ``design`` (which must fit the structure: not checked).
+
+        Every numpy call here is a few per cent of a 20-element planar solve, so the kernel's
+        outputs are made in the result's shapes and handed to it as views with the design
+        axis, and the result is built from them with no copy.
+        """
+        structure = self.structure
+        mag, fields = design.magnetization, design.fields
+        # is_planar's test of the design, inline (its structure half is self._in_plane).
+        planar = (
+            self._in_plane
+            and not np.count_nonzero(mag[:, 1])
+            and not np.count_nonzero(fields[:, 1])
+        )
+        case = self._cases.get(planar) or self._case(planar)
+        props, x0, r0, b0 = case.single
+        if design.shear_modulus is not None:
+            props = structure.element_properties(design.shear_modulus)[None]
+        n_steps, n_nodes = fields.shape[0], x0.shape[1]
+        x = np.empty((n_steps, n_nodes, 3))
+        r = np.empty((n_steps, n_nodes, 3, 3))
+        status = np.empty(n_steps, np.int64)
+        iterations = np.empty(n_steps, np.int64)
+        stable = np.empty(n_steps, np.bool_)
+        jumped = np.empty(n_steps, np.bool_)
+        residual = np.empty(n_steps)
+        exit_load = np.empty(n_steps)
+        outputs = (x, r, status, iterations, stable, jumped, residual, exit_load)
+        out = tuple([a[None] for a in outputs])  # newton.Outputs' fields, in order
+        cap = int(max_path_frames) if record_path else 0
+        buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
+        loads = (props, mag[None], fields[None], x0, r0, b0)
+        inputs = (*case.models, loads, self._opts, case.certify, out)
+        path_in = tuple(buf) if cap else self._no_path
+        newton.solve_queue(*inputs, path_in, _ONE, False, np.zeros(1, np.int64))
+        buf3 = None
+        # Where a certified planar path lost the plane (a finite exit load), on in 3-D.
+        if case.certify == newton.CERTIFY_AND_STOP and any(map(math.isfinite, exit_load.tolist())):
+            room = max(cap - int(buf.count[0]), 0)
+            buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
+            _solve_round(inputs, newton.Outputs(*out), buf3, in_3d=True)
+        statuses = status.tolist()  # a list: a tenth of the time of array tests on a few steps
+        path = None
+        if record_path:
+            parts = [(0, 0.0, buf)]
+            if buf3 is not None:  # it went on in 3-D from where the plane was lost
+                k = int(np.argmax(np.isfinite(exit_load)))
+                parts.append((k, float(exit_load[k]), buf3))
+            path = _path(parts, fields)
+        converged = status == _OK
+        # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
+        if planar and buf3 is None:
+            left = np.zeros(n_steps, np.bool_)
+        else:
+            left = left_plane(structure, x, r, [design])
+        return SimulationResult.of(
+            {
+                "nodes": x,
+                "rotations": r,
+                "converged": converged,
+                "stable": stable & converged,
+                "jumped": jumped,
+                "iterations": iterations,
+                "residual": residual,
+                "reason": (
+                    _ALL_CONVERGED[n_steps]
+                    if statuses.count(newton.OK) == n_steps
+                    else tuple(REASONS[code] for code in statuses)
+                ),
+                "path": path,
+                "solver": "static",
+                "left_plane": left,
+                "exit_load": exit_load,
+            }
+        )
+
+    def solve_batch(self, designs: DesignBatch | Sequence[Design]) -> BatchResult:
+        """:func:`solve_static_batch` of ``designs``."""
+        structure = self.structure
+        batch = designs if isinstance(designs, DesignBatch) else DesignBatch.of(designs)
+        if batch.magnetization.shape[1] != structure.n_elements:
+            raise ValueError(
+                f"designs: magnetization has {batch.magnetization.shape[1]} elements, the "
+                f"structure {structure.n_elements}"
+            )
+        n_steps = batch.n_steps
+        if len(batch) == 1:  # no thread pool to wake: several times faster for one design
+            one = self.solve(batch[0], False)
+            return BatchResult(
+                nodes=one.nodes[None],
+                rotations=one.rotations[None],
+                converged=one.converged[None],
+                stable=one.stable[None],
+                jumped=one.jumped[None],
+                iterations=one.iterations[None],
+                left_plane=one.left_plane[None],
+                solver="static",
+            )
+        case = self._case(self._in_plane and is_planar(structure, [batch]))
+        # Designs that lose the plane go on in 3-D inside the same parallel loop.
+        n_designs = len(batch)
+        if batch.shear_modulus is None:
+            props = np.repeat(case.properties[None], n_designs, axis=0)
+        else:
+            props = np.stack([structure.element_properties(g) for g in batch.shear_modulus])
+        props.setflags(write=False)  # read-only, as a single solve's: one compilation for both
+        out = _outputs((n_designs,), n_steps, structure.n_nodes)
+        x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
+        loads = (props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
+        inputs = (*case.models, loads, self._opts, case.certify, tuple(out))
+        _solve_many(inputs, out, case.certify)
+        converged = out.status == newton.OK
+        return BatchResult(
+            nodes=out.x,
+            rotations=out.r,
+            converged=converged,
+            stable=out.stable & converged,
+            jumped=out.jumped,
+            iterations=out.iterations,
+            left_plane=left_plane(structure, out.x, out.r, [batch]),
+            solver="static",
+        )
 
 
 def _loads(
@@ -375,52 +575,7 @@ def solve_static_batch(
     ``designs``: a :class:`~hmenv.design.DesignBatch` (stacked arrays, as a population decodes
     to) or a sequence of :class:`~hmenv.design.Design` with the same number of field steps.
     """
-    batch = designs if isinstance(designs, DesignBatch) else DesignBatch.of(designs)
-    if batch.magnetization.shape[1] != structure.n_elements:
-        raise ValueError(
-            f"designs: magnetization has {batch.magnetization.shape[1]} elements, the structure "
-            f"{structure.n_elements}"
-        )
-    n_steps = batch.n_steps
-    if len(batch) == 1:  # no thread pool to wake: several times faster for one design
-        one = solve_static(structure, batch[0], False, options=options, symmetry=symmetry)
-        return BatchResult(
-            nodes=one.nodes[None],
-            rotations=one.rotations[None],
-            converged=one.converged[None],
-            stable=one.stable[None],
-            jumped=one.jumped[None],
-            iterations=one.iterations[None],
-            left_plane=one.left_plane[None],
-            solver="static",
-        )
-    opts = _options(options)
-    planar, certify = _plan(structure, [batch], symmetry)
-    model, default = prepared_model(structure, planar)
-    # Designs that lose the plane go on in 3-D inside the same parallel loop.
-    model3 = prepared_model(structure, False).model if certify == newton.CERTIFY_AND_STOP else model
-    n_designs = len(batch)
-    if batch.shear_modulus is None:
-        props = np.repeat(default[None], n_designs, axis=0)
-    else:
-        props = np.stack([structure.element_properties(g) for g in batch.shear_modulus])
-    props.setflags(write=False)  # read-only, as a single solve's: one compilation for both
-    out = _outputs((n_designs,), n_steps, structure.n_nodes)
-    x0, r0, b0 = (np.ascontiguousarray(a) for a in _reference_state(structure, (n_designs,)))
-    loads = newton.Loads(props, batch.magnetization, np.ascontiguousarray(batch.fields), x0, r0, b0)
-    first = _first_model(structure, planar, model)
-    _solve_many(_kernel_inputs(first, model, model3, loads, opts, certify, out), out, certify)
-    converged = out.status == newton.OK
-    return BatchResult(
-        nodes=out.x,
-        rotations=out.r,
-        converged=converged,
-        stable=out.stable & converged,
-        jumped=out.jumped,
-        iterations=out.iterations,
-        left_plane=left_plane(structure, out.x, out.r, [batch]),
-        solver="static",
-    )
+    return static_solver(structure, options, symmetry).solve_batch(designs)
 
 
 def _solve_many(inputs: tuple, out: newton.Outputs, certify: int) -> None:
