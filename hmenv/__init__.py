@@ -50,7 +50,15 @@ if TYPE_CHECKING:
     from . import validation as validation
     from .design import Design
     from .objective import relative_error, total_error
-    from .physics import BatchResult, Path, SimulationResult, simulate, simulate_batch
+    from .physics import (
+        BatchResult,
+        Path,
+        PreparedModel,
+        SimulationResult,
+        prepare,
+        simulate,
+        simulate_batch,
+    )
     from .physics.adjoint import DesignGradient, adjoint
     from .structure import Beam, Structure
 
@@ -61,9 +69,11 @@ __all__ = [
     "DesignGradient",
     "Design",
     "Path",
+    "PreparedModel",
     "SimulationResult",
     "Structure",
     "adjoint",
+    "prepare",
     "relative_error",
     "register_envs",
     "robots",
@@ -82,9 +92,11 @@ _LAZY_NAMES = {
     "Design": "design",
     "DesignGradient": "physics.adjoint",
     "Path": "physics",
+    "PreparedModel": "physics",
     "SimulationResult": "physics",
     "Structure": "structure",
     "adjoint": "physics.adjoint",
+    "prepare": "physics",
     "relative_error": "objective",
     "simulate": "physics",
     "simulate_batch": "physics",

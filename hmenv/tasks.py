@@ -277,6 +277,8 @@ class Task:
         solved = (
             designs if made is None else DesignBatch(made, designs.fields, designs.shear_modulus)
         )
+        # simulate_batch is the structure's prepared model (hmenv.prepare, made once and
+        # cached), which checks only the designs per call; tests patch it here.
         res = simulate_batch(self.structure, solved, solver=solver, symmetry=self.symmetry)
         sc = score(res.nodes, res.converged, targets, self.length, self.comparison)
         return designs, res, self._penalised(sc, designs.magnetization, targets)

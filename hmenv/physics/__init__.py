@@ -2,7 +2,7 @@
 
 from .explicit import ExplicitOptions
 from .result import BatchResult, Path, SimulationResult
-from .simulate import simulate, simulate_batch
+from .simulate import PreparedModel, prepare, simulate, simulate_batch
 from .static import StaticOptions
 from .warmup import warm_up
 
@@ -10,8 +10,10 @@ __all__ = [
     "BatchResult",
     "ExplicitOptions",
     "Path",
+    "PreparedModel",
     "SimulationResult",
     "StaticOptions",
+    "prepare",
     "simulate",
     "simulate_batch",
     "warm_up",
