@@ -8,11 +8,12 @@ kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from numba import get_num_threads
@@ -214,6 +215,36 @@ _ONE = np.arange(1)
 _OK = np.array(newton.OK, np.int64)
 
 
+def _entry_point(args: tuple) -> Callable[..., None]:
+    """The compiled :func:`newton.solve_queue` for the types of ``args`` (those of a single
+    solve that has just run through the dispatcher), called without the dispatcher.
+
+    Every argument of a case's single solves has the same type (its models, the read-only
+    element constants, outputs and buffers made here), but for the design's arrays, which a
+    :class:`Design` makes C-contiguous, aligned, writable float64 ones (:func:`_plain`). The
+    dispatcher finds the compiled function by typing every argument, tuples of arrays
+    included: about a twentieth of a 20-element planar solve, which this skips. Where numba
+    keeps no such entry (another version), the dispatcher's own call.
+    """
+    try:
+        compiled = newton.solve_queue.overloads[tuple(numba.typeof(a) for a in args)]
+        return compiled.entry_point  # type: ignore[attr-defined]  # numba's CompileResult
+    except (AttributeError, KeyError):
+        return newton.solve_queue
+
+
+def _plain(array: np.ndarray) -> bool:
+    """Whether ``array`` is what a :class:`Design` makes (the type :func:`_entry_point`'s
+    entry was compiled for): a C-contiguous, aligned, writable float64 ndarray."""
+    if type(array) is not np.ndarray or array.dtype is not _FLOAT64:
+        return False
+    flags = array.flags
+    return flags.c_contiguous and flags.aligned and flags.writeable
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
 class _Converged(dict):
     """n_steps -> the ``reason`` of a solve whose every step converged ("" each), made once."""
 
@@ -351,6 +382,8 @@ class StaticSolver:
         self._in_plane = symmetry != "none" and structure_is_planar(structure)
         self._cases: dict[bool, _Case] = {}
         self._no_path = tuple(_no_path(structure.n_nodes))  # the kernel writes its count only
+        #: planar -> :func:`_entry_point` of this case's single solves (made by the first).
+        self._entries: dict[bool, Callable[..., None]] = {}
 
     def _case(self, planar: bool) -> _Case:
         """The :class:`_Case` of a solve in the plane (``planar``) or in 3-D, made once."""
@@ -414,8 +447,14 @@ class StaticSolver:
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
         loads = (props, mag[None], fields[None], x0, r0, b0)
         inputs = (*case.models, loads, self._opts, case.certify, out)
-        path_in = tuple(buf) if cap else self._no_path
-        newton.solve_queue(*inputs, path_in, _ONE, False, np.zeros(1, np.int64))
+        args = (*inputs, tuple(buf) if cap else self._no_path, _ONE, False, np.zeros(1, np.int64))
+        entry = self._entries.get(planar)
+        if entry is not None and _plain(mag) and _plain(fields):
+            entry(*args)
+        else:
+            newton.solve_queue(*args)
+            if entry is None:
+                self._entries[planar] = _entry_point(args)
         buf3 = None
         # Where a certified planar path lost the plane (a finite exit load), on in 3-D.
         if case.certify == newton.CERTIFY_AND_STOP and any(map(math.isfinite, exit_load.tolist())):
