@@ -1,8 +1,14 @@
 """Speed of the static solver, every figure measured in one run, side by side.
 
 * Table 3 PSO design (20 elements, 30 mT along +x), one core, in the paper's planar idealisation
-  (in 3-D the design leaves the plane): time per solve, Newton iterations, time per iteration,
-  and the ratio to the paper's explicit scheme (``solver="explicit"``) on the same design;
+  (in 3-D the design leaves the plane), the front door against the kernel
+  (:func:`front_door_figures`): the kernel's own time per solve (``simulate_batch`` of 400
+  copies on one thread), the kernel called alone once per solve (its arguments made once),
+  ``hmenv.prepare(...).solve`` and ``hmenv.simulate`` per call, their ratios to the kernel's
+  time, and the ratio of the paper's explicit scheme (``solver="explicit"``) to the static
+  solve, both through ``hmenv.simulate`` as a user calls them; Newton iterations and time per
+  iteration (``--front-door``: these alone; with ``--base DIR``, both checkouts' in fresh
+  processes, alternating for ``--rounds``, :func:`compare_front_door`);
 * random hybrid designs at 30 mT: the same, against the explicit solver's time per solve (which
   does not depend on the design: a fixed number of time steps);
 * cost against the element count, 20 to 640 elements (the same design, refined);
@@ -17,16 +23,18 @@
   ``--save-reference FILE`` wrote with another version of the code (largest node distance, L,
   over the designs whose equilibrium is continuous at the scale of rounding; the others are
   counted apart, :func:`rounding_sensitivity`);
-* with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): the Table 3
-  PSO and random hybrid planar solves above, a 5000-solve CMA-ES search on table3, and the solves
-  of given designs (``--designs FILE``, an .npz with X, e.g. the best designs of a long search,
-  which ``--save-sa-designs FILE`` writes), timed in both checkouts, alternating; with
+* with ``--base DIR`` (another checkout, e.g. ``git worktree add ../base main``): the front
+  door's figures above (this script's :func:`front_door_figures` run on that checkout's
+  hmenv), the Table 3 PSO and random hybrid planar solves above, a 5000-solve CMA-ES search on
+  table3, and the solves of given designs (``--designs FILE``, an .npz with X, e.g. the best
+  designs of a long search, which ``--save-sa-designs FILE`` writes), timed in both
+  checkouts, alternating; with
   ``--bursts`` instead, planar solves at 20, 80 and 640 elements in two live processes taking
   turns at short bursts (:func:`alternate_bursts`, for changes of a few per cent).
 
-    python -m experiments.bench_static [--repeats 200] [--batch 200]
+    python -m experiments.bench_static [--repeats 200] [--batch 200] [--copies 400]
         [--save-reference FILE | --reference FILE]
-        [--base DIR [--designs FILE] [--only-base | --bursts]]
+        [--base DIR [--designs FILE] [--only-base | --bursts]] [--front-door [--rounds 3]]
     python -m experiments.bench_static --save-sa-designs FILE [--sa-budget 50000]
 
 Compilation is excluded (one warm-up call each). Absolute times depend on the machine and on
@@ -49,6 +57,7 @@ import numpy as np
 
 import hmenv
 from experiments.cases import hybrid_design, table3_pso
+from hmenv.design import DesignBatch
 
 #: Random designs per task in a reference file (17 tasks: 1003 solves).
 REFERENCE_PER_TASK = 59
@@ -214,6 +223,115 @@ def compare_to_reference(path):
         f"equilibria against {path}: largest node distance {worst:.1e} L over {count} solves "
         f"continuous at the scale of rounding; {n_sensitive} more are not"
     )
+
+
+def kernel_call(beam, design):
+    """A function that runs :func:`hmenv.physics.newton.solve_queue` on the planar solve of
+    ``design`` (no path, the options' defaults) with every argument but its counter made once:
+    the kernel called alone, its dispatch and the unboxing of its arguments included, and
+    none of the Python around it (the internals it reads are those of every release since the
+    kernel took plain tuples)."""
+    from hmenv.physics import newton, static
+    from hmenv.physics.prepare import prepared_model
+
+    model, props = prepared_model(beam, True)
+    first = static._first_model(beam, True, model)
+    x0, r0, b0 = static._start(beam)
+    loads = tuple(a[None] for a in (props, design.magnetization, design.fields, x0, r0, b0))
+    head = (
+        tuple(first), tuple(model), tuple(model), loads, tuple(static._DEFAULT_KERNEL_OPTIONS),
+        newton.CERTIFY, tuple(static._outputs((1,), design.n_steps, beam.n_nodes)),
+        tuple(static._no_path(beam.n_nodes)), np.arange(1), False,
+    )  # fmt: skip
+    return lambda: newton.solve_queue(*head, np.zeros(1, np.int64))
+
+
+def front_door_figures(repeats=200, copies=400, batches=BATCHES):
+    """{figure: s per solve} of Table 3 PSO in the plane on one core, batches alternating
+    (:func:`per_call`): ``kernel`` (``simulate_batch`` of ``copies`` copies, per solve),
+    ``call`` (:func:`kernel_call`), ``prepared`` (``hmenv.prepare(...).solve``; absent where
+    the checkout has no ``hmenv.prepare``), ``simulate`` (``hmenv.simulate``, no path) and
+    ``explicit`` (``hmenv.simulate(..., solver="explicit")``, no path); ``iterations``, the
+    Newton iterations of the solve. Only public names and :func:`kernel_call`'s internals: it
+    runs on another checkout's hmenv too (``--base``)."""
+    numba.set_num_threads(1)
+    beam, design = table3_pso()
+    batch = DesignBatch.of([design] * copies)
+    jobs = {
+        "kernel": (lambda: hmenv.simulate_batch(beam, batch, symmetry="planar"), 1),
+        "call": (kernel_call(beam, design), repeats),
+    }
+    if hasattr(hmenv, "prepare"):
+        prepared = hmenv.prepare(beam, symmetry="planar")
+        jobs["prepared"] = (lambda: prepared.solve(design, record_path=False), repeats)
+    jobs["simulate"] = (
+        lambda: hmenv.simulate(beam, design, record_path=False, symmetry="planar"),
+        repeats,
+    )
+    jobs["explicit"] = (
+        lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False),
+        1,
+    )
+    times = dict(zip(jobs, per_call(*jobs.values(), batches=batches), strict=True))
+    times["kernel"] /= copies
+    result = hmenv.simulate(beam, design, record_path=False, symmetry="planar")
+    times["iterations"] = float(result.iterations.sum())
+    return times
+
+
+def front_door_line(times):
+    """One line of :func:`front_door_figures`'s figures: µs per solve and ratios."""
+    kernel = times["kernel"]
+    parts = [f"kernel {1e6 * kernel:.1f} us (simulate_batch of copies, per solve)"]
+    for key, label in (("call", "kernel alone"), ("prepared", "prepared.solve"),
+                       ("simulate", "hmenv.simulate")):  # fmt: skip
+        if key in times:
+            parts.append(f"{label} {1e6 * times[key]:.1f} us ({times[key] / kernel:.2f}x)")
+    return (
+        ", ".join(parts) + f"; explicit {times['explicit']:.3f} s through hmenv.simulate: "
+        f"{times['explicit'] / times['simulate']:,.0f}x hmenv.simulate"
+    )
+
+
+_FRONT_JOB = """
+import importlib.util, json, sys
+spec = importlib.util.spec_from_file_location("bench_here", sys.argv[1])
+bench = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(bench)  # this checkout's script on the hmenv of PYTHONPATH
+print(json.dumps(bench.front_door_figures(int(sys.argv[2]), int(sys.argv[3]))))
+"""
+
+
+def compare_front_door(base, rounds=3, repeats=200, copies=400):
+    """:func:`front_door_figures` in ``base`` and in this checkout, each in a fresh process,
+    alternating for ``rounds``; prints each run's figures, and the median over the runs of
+    each ratio to the kernel's time measured in the same run (a shared host's speed swings
+    between runs, not between the alternating batches of one)."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    runs = {"before": [], "after": []}
+    for _ in range(rounds):
+        for label, checkout in (("before", base), ("after", here)):
+            env = dict(os.environ, PYTHONPATH=checkout, NUMBA_NUM_THREADS="1")
+            done = subprocess.run(
+                [sys.executable, "-c", _FRONT_JOB, os.path.abspath(__file__), str(repeats),
+                 str(copies)],
+                cwd=checkout, env=env, capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            runs[label].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    for label, times in runs.items():
+        checkout = base if label == "before" else here
+        print(f"front door, Table 3 PSO planar, one core, {label} ({checkout}):")
+        for t in times:
+            print(f"  {front_door_line(t)}")
+        ratios = []
+        for key in ("call", "prepared", "simulate"):
+            if key in times[0]:
+                median = np.median([t[key] / t["kernel"] for t in times])
+                ratios.append(f"{key} {median:.2f}x")
+        explicit = np.median([t["explicit"] / t["simulate"] for t in times])
+        print(
+            f"  median of {rounds} runs: {', '.join(ratios)} the kernel; explicit {explicit:,.0f}x"
+        )
 
 
 _BASE_JOB = """
@@ -387,6 +505,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--batch", type=int, default=200)
+    parser.add_argument(
+        "--copies", type=int, default=400, help="copies in the kernel's batch figure"
+    )
     parser.add_argument("--explicit-designs", type=int, default=3)
     parser.add_argument("--save-reference", metavar="FILE")
     parser.add_argument("--reference", metavar="FILE")
@@ -400,6 +521,12 @@ def main(argv=None):
         "--save-sa-designs", metavar="FILE", help="save the 50 best designs of SA on table3"
     )
     parser.add_argument("--sa-budget", type=int, default=50_000)
+    parser.add_argument(
+        "--front-door",
+        action="store_true",
+        help="only the front door's figures (with --base: both checkouts, alternating)",
+    )
+    parser.add_argument("--rounds", type=int, default=3, help="runs per checkout with --base")
     args = parser.parse_args(argv)
     if args.save_sa_designs:
         save_search_designs(args.save_sa_designs, budget=args.sa_budget)
@@ -411,23 +538,24 @@ def main(argv=None):
     if args.bursts:
         alternate_bursts(args.base)
         return
+    if args.front_door and args.base:
+        compare_front_door(args.base, args.rounds, args.repeats, args.copies)
+        return
     if args.only_base:
         compare_checkouts(args.base, args.designs, cmaes=not args.designs, planar=not args.designs)
         return
 
     beam, design = table3_pso()
-    numba.set_num_threads(1)
-    planar = {"symmetry": "planar"}
-    t, t_exp = per_call(
-        (lambda: hmenv.simulate(beam, design, record_path=False, **planar), args.repeats),
-        (lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False), 1),
-    )
-    iters = int(hmenv.simulate(beam, design, **planar).iterations.sum())
+    times = front_door_figures(args.repeats, args.copies)
+    t, iters = times["simulate"], int(times["iterations"])
     print(
-        f"Table 3 PSO, 20 elements, one core: {1e3 * t:.3f} ms per solve, "
-        f"{1 / t:,.0f} solves/s ({iters} Newton iterations, {1e6 * t / iters:.1f} us each); "
-        f"explicit {t_exp:.3f} s: ratio {t_exp / t:,.0f}x"
+        f"Table 3 PSO, 20 elements, planar, one core: {front_door_line(times)}\n"
+        f"  {1 / t:,.0f} solves/s through hmenv.simulate ({iters} Newton iterations, "
+        f"{1e6 * times['kernel'] / iters:.1f} us each in the kernel)"
     )
+    if args.front_door:
+        return
+    planar = {"symmetry": "planar"}
 
     designs = random_hybrid_designs(args.batch)
     some = designs[: args.explicit_designs]
@@ -516,6 +644,7 @@ def main(argv=None):
         compare_to_reference(args.reference)
     if args.base:
         print()
+        compare_front_door(args.base, args.rounds, args.repeats, args.copies)
         compare_checkouts(args.base, args.designs)
 
 
