@@ -55,11 +55,11 @@ if TYPE_CHECKING:
         Path,
         PreparedModel,
         SimulationResult,
-        prepare,
         simulate,
         simulate_batch,
     )
     from .physics.adjoint import DesignGradient, adjoint
+    from .physics.simulate import prepare
     from .structure import Beam, Structure
 
 __all__ = [
@@ -96,7 +96,7 @@ _LAZY_NAMES = {
     "SimulationResult": "physics",
     "Structure": "structure",
     "adjoint": "physics.adjoint",
-    "prepare": "physics",
+    "prepare": "physics.simulate",  # hmenv.physics.prepare is a module
     "relative_error": "objective",
     "simulate": "physics",
     "simulate_batch": "physics",

@@ -1,8 +1,12 @@
-"""The forward model: numba kernels at the bottom, thin Python above."""
+"""The forward model: numba kernels at the bottom, thin Python above.
+
+``hmenv.prepare`` lives in :mod:`hmenv.physics.simulate` and is not re-exported here, where its
+name would hide the module :mod:`hmenv.physics.prepare`.
+"""
 
 from .explicit import ExplicitOptions
 from .result import BatchResult, Path, SimulationResult
-from .simulate import PreparedModel, prepare, simulate, simulate_batch
+from .simulate import PreparedModel, simulate, simulate_batch
 from .static import StaticOptions
 from .warmup import warm_up
 
@@ -13,7 +17,6 @@ __all__ = [
     "PreparedModel",
     "SimulationResult",
     "StaticOptions",
-    "prepare",
     "simulate",
     "simulate_batch",
     "warm_up",
