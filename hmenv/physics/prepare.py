@@ -1,8 +1,10 @@
-"""The prepared model: what the static solver, the adjoint and the equilibrium gap share.
+"""The structure's kernel model: what the static solver, the adjoint and the equilibrium gap share.
 
 A structure's free-DOF numbering (:class:`DofMap`), the kernel :data:`newton.Model` built from it
-and the default element constants are made once per structure (structures are immutable) and
-cached here, so every caller factors the same tangent in the same DOF order.
+and the default element constants (a :class:`StructureModel`) are made once per structure
+(structures are immutable) and cached here, so every caller factors the same tangent in the same
+DOF order. The public prepared model, :class:`hmenv.PreparedModel` (``hmenv.prepare``), builds
+on it.
 """
 
 from __future__ import annotations

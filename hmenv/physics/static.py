@@ -2,7 +2,9 @@
 
 The thin Python layer over :mod:`hmenv.physics.newton`: it orders the degrees of freedom for a
 narrow band (reverse Cuthill-McKee over the node graph), packs the options, calls one compiled
-kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`.
+kernel for the whole solve and wraps the arrays into a :class:`SimulationResult`. A
+:class:`StaticSolver` (one per structure, options and symmetry: :func:`static_solver`) makes
+what does not depend on the design once, so that a solve does only what its design needs.
 """
 
 from __future__ import annotations
