@@ -267,4 +267,7 @@ def simulate_batch(
     :func:`simulate` (no paths are recorded). Returns a :class:`BatchResult` whose arrays gain
     a leading design axis.
     """
-    return prepare(structure, solver, options=options, symmetry=symmetry).solve_batch(designs)
+    prepared = prepare(structure, solver, options=options, symmetry=symmetry)
+    if isinstance(designs, Design):
+        raise ValueError("designs: expected a sequence of designs, got one Design (use simulate)")
+    return prepared.solve_batch(designs)
