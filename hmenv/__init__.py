@@ -50,8 +50,16 @@ if TYPE_CHECKING:
     from . import validation as validation
     from .design import Design
     from .objective import relative_error, total_error
-    from .physics import BatchResult, Path, SimulationResult, simulate, simulate_batch
+    from .physics import (
+        BatchResult,
+        Path,
+        PreparedModel,
+        SimulationResult,
+        simulate,
+        simulate_batch,
+    )
     from .physics.adjoint import DesignGradient, adjoint
+    from .physics.simulate import prepare
     from .structure import Beam, Structure
 
 __all__ = [
@@ -61,9 +69,11 @@ __all__ = [
     "DesignGradient",
     "Design",
     "Path",
+    "PreparedModel",
     "SimulationResult",
     "Structure",
     "adjoint",
+    "prepare",
     "relative_error",
     "register_envs",
     "robots",
@@ -82,9 +92,11 @@ _LAZY_NAMES = {
     "Design": "design",
     "DesignGradient": "physics.adjoint",
     "Path": "physics",
+    "PreparedModel": "physics",
     "SimulationResult": "physics",
     "Structure": "structure",
     "adjoint": "physics.adjoint",
+    "prepare": "physics.simulate",  # hmenv.physics.prepare is a module
     "relative_error": "objective",
     "simulate": "physics",
     "simulate_batch": "physics",
