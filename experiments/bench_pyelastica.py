@@ -67,8 +67,8 @@ TIME_STEP_FRACTION = 0.95
 #: to 0.01 % L at 50 of a ``--tune`` scan (50 to 200 1/s), twice the first bending mode's
 #: angular frequency (62 rad/s): its critical damping.
 DAMPING = 125.0
-#: s of simulated time of a PyElastica run, about four times its time to 0.01 % L at DAMPING
-#: (the run prints how far the tip moves over its last tenth).
+#: s of simulated time of a PyElastica run, about three times its time to 0.01 % L at 50
+#: elements (the run prints how far the tip moves over its last tenth).
 DURATION = 0.4
 #: PyElastica steps between checks of the tip.
 CHECK_EVERY = 10
@@ -280,11 +280,12 @@ def main():
         for accuracy in ACCURACIES:
             k = settled(p_error, accuracy)
             p = None if k is None else ((k + 1) * CHECK_EVERY, p_wall[k])
-            rows.append((accuracy, n, (iterations, h_time) if h_error <= accuracy else None, p))
+            h = (iterations, h_time) if h_error <= accuracy else None
+            rows.append((accuracy, n, h, p, h_error, p_error[-1]))
     print("\naccuracy   elements   hmenv (iterations, time)   PyElastica (steps, time)   ratio")
-    for accuracy, n, h, p in rows:
-        h_text = "not reached" if h is None else f"{h[0]:3d}, {1e3 * h[1]:8.3f} ms"
-        p_text = "not reached" if p is None else f"{p[0]:6d}, {p[1]:7.3f} s"
+    for accuracy, n, h, p, h_error, p_error in rows:  # not reached: the error at equilibrium
+        h_text = f"not reached ({h_error:.1e} L)" if h is None else f"{h[0]}, {1e3 * h[1]:.3f} ms"
+        p_text = f"not reached ({p_error:.1e} L)" if p is None else f"{p[0]}, {p[1]:.3f} s"
         ratio = f"{p[1] / h[1]:,.0f}x" if h and p else ""
         print(f"{100 * accuracy:6g} % L   {n:8d}   {h_text:>25s}   {p_text:>24s}   {ratio}")
 
