@@ -419,8 +419,8 @@ class StaticSolver:
         """:func:`solve_static` of ``design`` (which must fit the structure: not checked).
 
         Every numpy call here is a few per cent of a 20-element planar solve, so the kernel's
-        outputs are made in the result's shapes and handed to it as views with the design
-        axis, and the result is built from them with no copy.
+        outputs are made with a design axis of 1 and the result is built from views of them,
+        with no copy.
         """
         structure = self.structure
         mag, fields = design.magnetization, design.fields
@@ -435,16 +435,8 @@ class StaticSolver:
         if design.shear_modulus is not None:
             props = structure.element_properties(design.shear_modulus)[None]
         n_steps, n_nodes = fields.shape[0], x0.shape[1]
-        x = np.empty((n_steps, n_nodes, 3))
-        r = np.empty((n_steps, n_nodes, 3, 3))
-        status = np.empty(n_steps, np.int64)
-        iterations = np.empty(n_steps, np.int64)
-        stable = np.empty(n_steps, np.bool_)
-        jumped = np.empty(n_steps, np.bool_)
-        residual = np.empty(n_steps)
-        exit_load = np.empty(n_steps)
-        outputs = (x, r, status, iterations, stable, jumped, residual, exit_load)
-        out = tuple([a[None] for a in outputs])  # newton.Outputs' fields, in order
+        out = tuple(_outputs((1,), n_steps, n_nodes))  # a plain tuple, as the kernel takes
+        x, r, status, iterations, stable, jumped, residual, exit_load = [a[0] for a in out]
         cap = int(max_path_frames) if record_path else 0
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
         loads = (props, mag[None], fields[None], x0, r0, b0)
