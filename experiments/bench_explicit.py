@@ -30,7 +30,8 @@ from hmenv.physics.explicit import solve_explicit
 
 #: What each checkout's worker times, one burst per line read ("job repeats"); it answers with
 #: the time per call (s). It runs on the code of either checkout: the options object is passed
-#: positionally, which both the old and the new solve_explicit take.
+#: positionally, which both the old and the new solve_explicit take, with imperfection 0 (the
+#: paper's planar run in both, not this design's default 3-D run).
 _BURST_WORKER = """
 import sys, time
 import numba
@@ -39,8 +40,8 @@ from experiments.cases import table3_pso
 from hmenv.physics.explicit import ExplicitOptions, solve_explicit
 numba.set_num_threads(1)
 beam, design = table3_pso()
-paper = ExplicitOptions(duration=0.2)
-rod = ExplicitOptions(duration=0.2, element="rod")
+paper = ExplicitOptions(duration=0.2, imperfection=0.0)
+rod = ExplicitOptions(duration=0.2, element="rod", imperfection=0.0)
 jobs = {
     "paper": lambda: solve_explicit(beam, design, paper, record_path=False),
     "rod": lambda: solve_explicit(beam, design, rod, record_path=False),
@@ -100,9 +101,10 @@ def main():
         return
     numba.set_num_threads(1)
     beam, design = table3_pso()
-    res = solve_explicit(beam, design, record_path=False)
+    planar = {"record_path": False, "symmetry": "planar"}  # the paper's scheme, in the plane
+    res = solve_explicit(beam, design, **planar)
     t_explicit, t_static = per_call(
-        (lambda: solve_explicit(beam, design, record_path=False), 1),
+        (lambda: solve_explicit(beam, design, **planar), 1),
         (lambda: hmenv.simulate(beam, design, record_path=False), 200),
     )
     element_steps = beam.n_elements * int(res.iterations.sum())

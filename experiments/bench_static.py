@@ -420,7 +420,7 @@ def main(argv=None):
     planar = {"symmetry": "planar"}
     t, t_exp = per_call(
         (lambda: hmenv.simulate(beam, design, record_path=False, **planar), args.repeats),
-        (lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False), 1),
+        (lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False, **planar), 1),
     )
     iters = int(hmenv.simulate(beam, design, **planar).iterations.sum())
     print(
@@ -431,9 +431,13 @@ def main(argv=None):
 
     designs = random_hybrid_designs(args.batch)
     some = designs[: args.explicit_designs]
+
+    def explicit(d):  # the paper's scheme, in the plane
+        return hmenv.simulate(beam, d, solver="explicit", record_path=False, **planar)
+
     t_rand, t_rand_exp = per_call(
         (lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in designs], 1),
-        (lambda: [hmenv.simulate(beam, d, solver="explicit", record_path=False) for d in some], 1),
+        (lambda: [explicit(d) for d in some], 1),
     )
     t_rand /= args.batch
     t_rand_exp /= len(some)

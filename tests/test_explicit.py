@@ -139,7 +139,7 @@ def beam():
 @pytest.fixture(scope="module")
 def table3(beam):
     design = published_design("table3-pso")
-    return design, solve_explicit(beam, design)
+    return design, solve_explicit(beam, design, symmetry="planar")
 
 
 # --- independent references -------------------------------------------------------------------
@@ -243,7 +243,8 @@ def test_frame_invariance_in_3d():
 
 def test_two_identical_fields_give_the_same_equilibrium_twice(beam, table3):
     design, single = table3
-    res = solve_explicit(beam, Design(design.magnetization, np.repeat(TABLE3_FIELD, 2, 0)))
+    fields = np.repeat(TABLE3_FIELD, 2, 0)
+    res = solve_explicit(beam, Design(design.magnetization, fields), symmetry="planar")
     assert res.converged.all()
     np.testing.assert_allclose(res.nodes[0], single.nodes[0], atol=1e-12)
     # Step 2 starts from step 1's equilibrium and holds the field: it never moves away.
@@ -254,7 +255,8 @@ def test_two_identical_fields_give_the_same_equilibrium_twice(beam, table3):
 
 def test_a_field_then_zero_returns_to_straight(beam, table3):
     design, _ = table3
-    res = solve_explicit(beam, Design(design.magnetization, [TABLE3_FIELD[0], [0, 0, 0]]))
+    fields = [TABLE3_FIELD[0], [0, 0, 0]]
+    res = solve_explicit(beam, Design(design.magnetization, fields), symmetry="planar")
     assert res.converged.all()
     assert np.abs(res.nodes[0] - beam.nodes).max() > 0.5 * L  # really bent first
     assert np.abs(res.nodes[1] - beam.nodes).max() < 2e-6 * L  # the decayed transient
@@ -316,7 +318,7 @@ def test_paper_damping_read_as_absolute_does_not_settle(beam, table3):
     # that barely moves in 2 s. The mass-proportional reading settles (fixture).
     design, settled = table3
     absolute = ExplicitOptions(damping_model="absolute", duration=0.2)
-    res = solve_explicit(beam, design, absolute, record_path=False)
+    res = solve_explicit(beam, design, absolute, record_path=False, symmetry="planar")
     assert settled.converged.all()
     assert not res.converged.any() and "residual" in res.reason[0]
 
@@ -404,8 +406,10 @@ def agreement_designs():
 )
 def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name, element):
     # "auto" takes the paper's element here (planar problems); "rod" the rod model's forces.
+    # In the plane, as the static reference (tests/test_solver_agreement.py: the defaults).
     design = agreement_designs()[name]
-    expl = solve_explicit(beam, design, ExplicitOptions(element=element), record_path=False)
+    opts = ExplicitOptions(element=element)
+    expl = solve_explicit(beam, design, opts, record_path=False, symmetry="planar")
     stat = static(beam, design)
     assert expl.converged.all() and stat.converged.all()
     assert (mean_distance(expl.nodes, stat.nodes) / L < 2e-3).all()
@@ -449,7 +453,9 @@ def test_simulate_dispatches_to_the_explicit_solver(beam, static):
 
     design = published_design("table3-pso")
     opts = ExplicitOptions(duration=0.2)
-    res = hmenv.simulate(beam, design, solver="explicit", options=opts, record_path=False)
+    res = hmenv.simulate(
+        beam, design, solver="explicit", options=opts, record_path=False, symmetry="planar"
+    )
     assert res.solver == "explicit" and res.path is None
     np.testing.assert_array_equal(res.iterations, [20_000])
 

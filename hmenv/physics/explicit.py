@@ -25,7 +25,7 @@ from ..structure import Structure
 from ..validation import boolean, bounded, check_cost
 from . import explicit_kernels as ek
 from .result import BatchResult, Path, SimulationResult
-from .static import is_planar, left_plane
+from .static import SYMMETRIES, is_planar, left_plane, solve_static
 
 _log = logging.getLogger(__name__)
 #: s, the paper's time step (Appendix A).
@@ -41,6 +41,10 @@ DAMPING_MODELS = ("mass", "absolute")
 #: Internal force models: "auto" (the paper's element where the problem is symmetric about the
 #: x-z plane, the rod model's otherwise), the rod model's energy, the paper's incremental element.
 ELEMENTS = ("auto", "rod", "paper")
+#: Out-of-plane field part (fraction of each step's |B|, along +y) that ``symmetry="auto"``
+#: and ``"none"`` give a problem symmetric about the x-z plane unless
+#: ``ExplicitOptions.imperfection`` says otherwise (docs/model.md, "The explicit scheme").
+DEFAULT_IMPERFECTION = 1e-4
 
 
 def _scalar(name, value):
@@ -161,11 +165,15 @@ class ExplicitOptions:
         element: the internal forces: "rod", the rod model's energy (the discrete rod the
             static solver uses, ``kernels.element_terms``), "paper", the paper's incremental
             co-rotational element, or "auto" (default): "paper" for a problem symmetric about
-            the x-z plane, "rod" otherwise (docs/model.md, "The explicit scheme").
+            the x-z plane (the imperfection included) solved with ``symmetry`` "auto" or
+            "planar", "rod" otherwise (docs/model.md, "The explicit scheme").
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
-            (e.g. 1e-4): the small imperfection that lets a beam symmetric about the x-z plane
-            leave it where the plane is unstable, as a real beam would (the perfect dynamics
-            never does). 0 keeps the paper's fields.
+            (dimensionless): the small imperfection that lets a beam symmetric about the x-z
+            plane leave it where the plane is unstable, as a real beam would (the perfect
+            dynamics never does). None (default) takes it from the solve's ``symmetry``:
+            :data:`DEFAULT_IMPERFECTION` (1e-4 |B|) for "auto" and "none" on a problem
+            symmetric about the x-z plane, 0 for "planar" and for a problem without that
+            symmetry. A number (0 keeps the paper's fields) is used whatever ``symmetry`` says.
         force: run even if duration / time_step exceeds ``COSTS["explicit_steps"]``
             (5,000,000 time steps per field step; the paper's runs take 200,000), which
             otherwise raises ValueError before any time step.
@@ -181,7 +189,7 @@ class ExplicitOptions:
     tolerance: float = DEFAULT_TOLERANCE
     jump_energy: float = DEFAULT_JUMP_ENERGY
     element: str = "auto"
-    imperfection: float = 0.0
+    imperfection: float | None = None
     force: bool = False
 
     def __post_init__(self):
@@ -190,10 +198,13 @@ class ExplicitOptions:
             object.__setattr__(self, name, _scalar(name, getattr(self, name)))
         if self.time_step is not None:
             object.__setattr__(self, "time_step", bounded("time_step", self.time_step))
-        imperfection = float(self.imperfection)
-        if not math.isfinite(imperfection) or imperfection < 0:
-            raise ValueError(f"imperfection: expected a finite number >= 0, got {imperfection!r}")
-        object.__setattr__(self, "imperfection", imperfection)
+        if self.imperfection is not None:
+            imperfection = float(self.imperfection)
+            if not math.isfinite(imperfection) or imperfection < 0:
+                raise ValueError(
+                    f"imperfection: expected None or a finite number >= 0, got {imperfection!r}"
+                )
+            object.__setattr__(self, "imperfection", imperfection)
         if self.damping_model not in DAMPING_MODELS:
             raise ValueError(
                 f"damping_model: expected one of {DAMPING_MODELS}, got {self.damping_model!r}"
@@ -204,14 +215,63 @@ class ExplicitOptions:
             raise ValueError(f"element: expected one of {ELEMENTS}, got {self.element!r}")
 
 
-def resolve_element(structure: Structure, design: Design, element: str = "auto") -> str:
+def resolve_element(
+    structure: Structure, design: Design, element: str = "auto", symmetry: str = "auto"
+) -> str:
     """ "rod" or "paper": ``element`` (one of :data:`ELEMENTS`) with "auto" resolved for
-    ``design`` (fields as applied, imperfection included) on ``structure``."""
+    ``design`` (fields as applied, imperfection included) on ``structure`` under ``symmetry``
+    ("none" always takes "rod")."""
     if element not in ELEMENTS:
         raise ValueError(f"element: expected one of {ELEMENTS}, got {element!r}")
     if element == "auto":
-        return "paper" if is_planar(structure, [design]) else "rod"
+        return "paper" if symmetry != "none" and is_planar(structure, [design]) else "rod"
     return element
+
+
+def resolve_imperfection(
+    structure: Structure, design: Design, options: ExplicitOptions, symmetry: str = "auto"
+) -> float:
+    """The out-of-plane field part along y (signed fraction of each step's |B|) a solve of
+    ``design`` on ``structure`` under ``symmetry`` applies (docs/model.md, "The explicit
+    scheme").
+
+    ``options.imperfection`` where it is given (along +y). Otherwise 0 for "planar" and for a
+    problem without the x-z plane's symmetry. For "auto" and "none" the static solver's default
+    (planar with the out-of-plane certificate, 3-D where the plane is lost; milliseconds beside
+    the dynamic run) decides: :data:`DEFAULT_IMPERFECTION`, signed so that the imperfect field
+    favours the mirror side the static solve took (see :func:`_static_side`), where it left the
+    plane or lost the plane's stability along a ramp, and for "none" everywhere; 0 under "auto"
+    where the plane stayed stable throughout, so that the run is the paper's planar scheme.
+    """
+    if symmetry not in SYMMETRIES:
+        raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
+    if options.imperfection is not None:
+        return options.imperfection
+    if symmetry == "planar" or not is_planar(structure, [design]):
+        return 0.0
+    static = solve_static(structure, design, record_path=False, symmetry="auto")
+    lost = bool(static.left_plane.any() or np.isfinite(static.exit_load).any())
+    if symmetry == "auto" and not lost:
+        return 0.0
+    return _static_side(structure, design, static) * DEFAULT_IMPERFECTION
+
+
+def _static_side(structure: Structure, design: Design, static: SimulationResult) -> float:
+    """+1 or -1: the sign of the y field part that lowers the magnetic energy
+    -sum_e A l0 (R M)_e . B of the static end state of the first step that left the plane
+    (R M the mean of the element's two nodal m = R M), i.e. the sign of sum_e A l0 (R M)_e,y.
+    Near the bifurcation that energy is the imperfection's work along the unstable mode, so this
+    sign makes the imperfect dynamics leave to the static solve's side of a mirror pair; +1
+    where no step ended out of the plane."""
+    left = np.flatnonzero(static.left_plane)
+    if not len(left):
+        return 1.0
+    rot = static.rotations[left[0]]
+    a, b = structure.elements[:, 0], structure.elements[:, 1]
+    m = 0.5 * np.einsum("eij,ej->ei", rot[a] + rot[b], design.magnetization)
+    props = structure.element_properties(design.shear_modulus)
+    moment = float((props[:, P_AREA] * props[:, P_LENGTH] * m[:, 1]).sum())
+    return -1.0 if moment < 0.0 else 1.0
 
 
 def solve_explicit(
@@ -220,6 +280,7 @@ def solve_explicit(
     options: ExplicitOptions | None = None,
     *,
     record_path: bool = True,
+    symmetry: str = "auto",
 ) -> SimulationResult:
     """Equilibria of ``design`` on ``structure`` by the paper's explicit dynamics (Appendix A).
 
@@ -229,6 +290,12 @@ def solve_explicit(
         design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
         options: an :class:`ExplicitOptions` (default: the paper's settings).
         record_path: record ``result.path``; False leaves it None (faster, less memory).
+        symmetry: "auto" (default) or "none": a problem symmetric about the x-z plane gets
+            the out-of-plane imperfection :data:`DEFAULT_IMPERFECTION` (unless ``options``
+            gives one), so that it leaves the plane where the plane is unstable, as the static
+            solver's default does ("none" also takes the rod model's forces throughout);
+            "planar": the paper's perfect fields, held in the plane by symmetry. See
+            docs/model.md, "The explicit scheme".
 
     Returns:
         A :class:`SimulationResult` with solver "explicit": ``iterations`` counts time steps,
@@ -242,8 +309,8 @@ def solve_explicit(
         options = ExplicitOptions()
     elif not isinstance(options, ExplicitOptions):
         raise ValueError(f"options: expected ExplicitOptions, got {type(options).__name__}")
-    applied = _with_imperfection(design, options.imperfection)
-    element = resolve_element(structure, applied, options.element)
+    applied = _with_imperfection(design, resolve_imperfection(structure, design, options, symmetry))
+    element = resolve_element(structure, applied, options.element, symmetry)
     if options.axial_magnetic_force and element != "paper":
         raise ValueError(
             "axial_magnetic_force: Eq. 13's axial force belongs to element='paper' (the rod "
@@ -280,8 +347,8 @@ def solve_explicit(
 
 
 def _with_imperfection(design: Design, imperfection: float) -> Design:
-    """``design`` with an out-of-plane field part along +y of ``imperfection`` times each
-    step's |B| (the design itself for 0)."""
+    """``design`` with an out-of-plane field part along y of ``imperfection`` (signed: > 0
+    along +y) times each step's |B| (the design itself for 0)."""
     if not imperfection:
         return design
     tilt = imperfection * np.linalg.norm(design.fields, axis=1)
@@ -467,13 +534,17 @@ def _path(fields, ends, stride, n_time, time_step, outputs):
 
 
 def solve_explicit_batch(
-    structure: Structure, designs: Iterable[Design], options: ExplicitOptions | None = None
+    structure: Structure,
+    designs: Iterable[Design],
+    options: ExplicitOptions | None = None,
+    *,
+    symmetry: str = "auto",
 ) -> BatchResult:
     """:func:`solve_explicit` for each of ``designs`` (same number of field steps), in threads.
 
     The compiled solve releases the GIL, so the designs run in parallel on all cores.
-    ``options`` is an :class:`ExplicitOptions` (default: the paper's settings); no path is
-    recorded.
+    ``options`` is an :class:`ExplicitOptions` (default: the paper's settings) and
+    ``symmetry`` that of :func:`solve_explicit`; no path is recorded.
     """
     batch = list(designs)
     if not batch:
@@ -482,7 +553,7 @@ def solve_explicit_batch(
         raise ValueError("designs: every design needs the same number of field steps")
 
     def solve(design: Design) -> SimulationResult:
-        return solve_explicit(structure, design, options, record_path=False)
+        return solve_explicit(structure, design, options, record_path=False, symmetry=symmetry)
 
     with ThreadPoolExecutor(max_workers=min(len(batch), os.cpu_count() or 1)) as pool:
         results = list(pool.map(solve, batch))

@@ -69,9 +69,10 @@ def simulate(
             takes the defaults. Another type raises ValueError naming ``options``.
         symmetry: "auto" (the default: planar where stable in 3-D, else 3-D), "planar" (the
             paper's planar idealisation) or "none" (3-D throughout); see
-            :func:`hmenv.physics.static.solve_static`. The explicit dynamics of a problem
-            symmetric about the x-z plane never leaves it unless its options give an
-            ``imperfection``, so it takes ``symmetry`` only to check it.
+            :func:`hmenv.physics.static.solve_static`. The explicit solver under "auto" and
+            "none" gives a problem symmetric about the x-z plane a small out-of-plane
+            imperfection, so that it too leaves the plane where the plane is unstable; see
+            :func:`hmenv.physics.explicit.solve_explicit`.
         record_path: keep the morphing sequence along each ramp in ``result.path``.
         max_path_frames: the most frames a static solve's path keeps (default 200); the
             explicit solver records one every ``ExplicitOptions.record_every`` s instead and
@@ -86,7 +87,9 @@ def simulate(
                 "max_path_frames: applies to solver='static' only (the explicit solver records "
                 "a frame every ExplicitOptions.record_every s)"
             )
-        return solve_explicit(structure, design, explicit, record_path=record_path)
+        return solve_explicit(
+            structure, design, explicit, record_path=record_path, symmetry=symmetry
+        )
     static = _solver_options(StaticOptions, solver, options)
     frames = DEFAULT_PATH_FRAMES if max_path_frames is None else max_path_frames
     return solve_static(structure, design, record_path, frames, static, symmetry)
@@ -114,6 +117,6 @@ def simulate_batch(
         raise ValueError("designs: expected a sequence of designs, got one Design (use simulate)")
     if solver == "explicit":
         explicit = _solver_options(ExplicitOptions, solver, options)
-        return solve_explicit_batch(structure, designs, explicit)
+        return solve_explicit_batch(structure, designs, explicit, symmetry=symmetry)
     static = _solver_options(StaticOptions, solver, options)
     return solve_static_batch(structure, designs, static, symmetry)
