@@ -341,10 +341,11 @@ def test_time_step_above_the_critical_one_raises(beam, table3):
     dt_crit = critical_time_step(beam, design)
     assert 1.5e-5 < dt_crit < 2.5e-5  # the paper's 1e-5 s is stable at 2000 kg/m^3
     with pytest.raises(ValueError, match="time_step") as info:
-        solve_explicit(beam, design, ExplicitOptions(time_step=1.05 * dt_crit))
+        too_long = ExplicitOptions(time_step=1.05 * dt_crit)
+        solve_explicit(beam, design, too_long, symmetry="planar")
     assert f"{dt_crit:.3g}" in str(info.value)
     opts = ExplicitOptions(time_step=dt_crit, duration=0.1)
-    ok = solve_explicit(beam, design, opts, record_path=False)
+    ok = solve_explicit(beam, design, opts, record_path=False, symmetry="planar")
     assert np.isfinite(ok.nodes).all() and ok.residual[0] < 1.0
     # Lighter beams need smaller steps.
     assert critical_time_step(beam, design, density=500.0) < dt_crit
@@ -372,7 +373,7 @@ def test_a_blow_up_returns_the_last_finite_state(beam):
     # -10 T along M with Eq. 13's axial force: a compressive stress above E collapses elements.
     design = Design(np.tile([M_MAX, 0, 0], (N_EL, 1)), [[-10.0, 0, 0], [0.01, 0, 0]])
     opts = ExplicitOptions(axial_magnetic_force=True, element="paper", density=5000.0, duration=0.2)
-    res = solve_explicit(beam, design, opts)
+    res = solve_explicit(beam, design, opts, symmetry="planar")
     assert not res.converged.any() and not res.stable.any()
     assert "non-finite" in res.reason[0] and "not run" in res.reason[1]
     assert np.isfinite(res.nodes).all() and np.isfinite(res.rotations).all()

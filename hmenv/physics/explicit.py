@@ -41,9 +41,10 @@ DAMPING_MODELS = ("mass", "absolute")
 #: Internal force models: "auto" (the paper's element where the problem is symmetric about the
 #: x-z plane, the rod model's otherwise), the rod model's energy, the paper's incremental element.
 ELEMENTS = ("auto", "rod", "paper")
-#: Out-of-plane field part (fraction of each step's |B|, along +y) that ``symmetry="auto"``
-#: and ``"none"`` give a problem symmetric about the x-z plane unless
-#: ``ExplicitOptions.imperfection`` says otherwise (docs/model.md, "The explicit scheme").
+#: Out-of-plane field part (fraction of each step's |B|, along +y or -y) that
+#: ``symmetry="auto"`` and ``"none"`` give a problem symmetric about the x-z plane unless
+#: ``ExplicitOptions.imperfection`` says otherwise (:func:`resolve_imperfection`;
+#: docs/model.md, "The explicit scheme").
 DEFAULT_IMPERFECTION = 1e-4
 
 
@@ -170,10 +171,13 @@ class ExplicitOptions:
         imperfection: an out-of-plane field part along +y, as a fraction of each step's |B|
             (dimensionless): the small imperfection that lets a beam symmetric about the x-z
             plane leave it where the plane is unstable, as a real beam would (the perfect
-            dynamics never does). None (default) takes it from the solve's ``symmetry``:
-            :data:`DEFAULT_IMPERFECTION` (1e-4 |B|) for "auto" and "none" on a problem
-            symmetric about the x-z plane, 0 for "planar" and for a problem without that
-            symmetry. A number (0 keeps the paper's fields) is used whatever ``symmetry`` says.
+            dynamics never does). None (default) takes it from the solve's ``symmetry``
+            (:func:`resolve_imperfection`): :data:`DEFAULT_IMPERFECTION` (1e-4 |B|, signed
+            towards the static solve's side) under "auto" from the first field step where
+            the static solver's certificate finds the plane lost (none where it stays
+            stable), under "none" on every step; 0 for "planar" and for a problem without
+            the plane's symmetry. A number (0 keeps the paper's fields) is applied along +y on
+            every step whatever ``symmetry`` says.
         force: run even if duration / time_step exceeds ``COSTS["explicit_steps"]``
             (5,000,000 time steps per field step; the paper's runs take 200,000), which
             otherwise raises ValueError before any time step.
@@ -230,30 +234,34 @@ def resolve_element(
 
 def resolve_imperfection(
     structure: Structure, design: Design, options: ExplicitOptions, symmetry: str = "auto"
-) -> float:
-    """The out-of-plane field part along y (signed fraction of each step's |B|) a solve of
-    ``design`` on ``structure`` under ``symmetry`` applies (docs/model.md, "The explicit
-    scheme").
+) -> np.ndarray:
+    """(n_steps,): the out-of-plane field part along y (a signed fraction of the step's |B|)
+    each field step of a solve of ``design`` on ``structure`` under ``symmetry`` applies
+    (docs/model.md, "The explicit scheme").
 
-    ``options.imperfection`` where it is given (along +y). Otherwise 0 for "planar" and for a
-    problem without the x-z plane's symmetry. For "auto" and "none" the static solver's default
-    (planar with the out-of-plane certificate, 3-D where the plane is lost; milliseconds beside
-    the dynamic run) decides: :data:`DEFAULT_IMPERFECTION`, signed so that the imperfect field
-    favours the mirror side the static solve took (see :func:`_static_side`), where it left the
-    plane or lost the plane's stability along a ramp, and for "none" everywhere; 0 under "auto"
-    where the plane stayed stable throughout, so that the run is the paper's planar scheme.
+    ``options.imperfection`` on every step where it is given (along +y). Otherwise 0 for
+    "planar" and for a problem without the x-z plane's symmetry. For "auto" and "none" the
+    static solver's default (planar with the out-of-plane certificate, 3-D where the plane is
+    lost; milliseconds beside the dynamic run) decides: :data:`DEFAULT_IMPERFECTION`, signed so
+    that the imperfect field favours the mirror side the static solve took (see
+    :func:`_static_side`). "auto" applies it from the first step whose static solve left the
+    plane or lost the plane's stability along its ramp, and none at all where the plane stayed
+    stable throughout (the paper's planar run); "none" on every step.
     """
     if symmetry not in SYMMETRIES:
         raise ValueError(f"symmetry: expected one of {SYMMETRIES}, got {symmetry!r}")
+    steps = np.zeros(design.n_steps)
     if options.imperfection is not None:
-        return options.imperfection
+        return steps + options.imperfection
     if symmetry == "planar" or not is_planar(structure, [design]):
-        return 0.0
+        return steps
     static = solve_static(structure, design, record_path=False, symmetry="auto")
-    lost = bool(static.left_plane.any() or np.isfinite(static.exit_load).any())
-    if symmetry == "auto" and not lost:
-        return 0.0
-    return _static_side(structure, design, static) * DEFAULT_IMPERFECTION
+    lost = static.left_plane | np.isfinite(static.exit_load)
+    if symmetry == "auto" and not lost.any():
+        return steps
+    first = 0 if symmetry == "none" else int(np.argmax(lost))
+    steps[first:] = _static_side(structure, design, static) * DEFAULT_IMPERFECTION
+    return steps
 
 
 def _static_side(structure: Structure, design: Design, static: SimulationResult) -> float:
@@ -290,12 +298,14 @@ def solve_explicit(
         design: magnetization (n_elements, 3) A/m and fields (n_steps, 3) T.
         options: an :class:`ExplicitOptions` (default: the paper's settings).
         record_path: record ``result.path``; False leaves it None (faster, less memory).
-        symmetry: "auto" (default) or "none": a problem symmetric about the x-z plane gets
-            the out-of-plane imperfection :data:`DEFAULT_IMPERFECTION` (unless ``options``
-            gives one), so that it leaves the plane where the plane is unstable, as the static
-            solver's default does ("none" also takes the rod model's forces throughout);
-            "planar": the paper's perfect fields, held in the plane by symmetry. See
-            docs/model.md, "The explicit scheme".
+        symmetry: "auto" (default): a problem symmetric about the x-z plane whose plane the
+            static solver's certificate finds lost gets the out-of-plane imperfection
+            :data:`DEFAULT_IMPERFECTION` from that field step on (unless ``options`` gives
+            one), so that it leaves the plane as the static default does; one whose plane
+            stays stable runs the paper's planar scheme. "none": the imperfection on every
+            step and the rod model's forces. "planar": the paper's perfect fields, held in
+            the plane by symmetry. See :func:`resolve_imperfection` and docs/model.md, "The
+            explicit scheme".
 
     Returns:
         A :class:`SimulationResult` with solver "explicit": ``iterations`` counts time steps,
@@ -346,10 +356,10 @@ def solve_explicit(
     )
 
 
-def _with_imperfection(design: Design, imperfection: float) -> Design:
-    """``design`` with an out-of-plane field part along y of ``imperfection`` (signed: > 0
-    along +y) times each step's |B| (the design itself for 0)."""
-    if not imperfection:
+def _with_imperfection(design: Design, imperfection: np.ndarray) -> Design:
+    """``design`` with an out-of-plane field part along y of ``imperfection`` (n_steps,)
+    (signed: > 0 along +y) times each step's |B| (the design itself where all are 0)."""
+    if not imperfection.any():
         return design
     tilt = imperfection * np.linalg.norm(design.fields, axis=1)
     return Design(
