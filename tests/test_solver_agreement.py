@@ -62,7 +62,7 @@ def test_the_table3_pso_design_leaves_the_plane_in_both_solvers_by_default(pso):
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "index"), [("table3", 22), ("swimmer-parabola", 1)])
 def test_random_designs_that_leave_the_plane_agree_by_default(name, index):
-    # table3 22 snaps through (static jumped) and leaves the plane at 72 % of its ramp;
+    # table3 22 leaves the plane at 72 % of its ramp through a static jump (result.jumped);
     # swimmer-parabola 1 leaves it in its second field step, at 70 % of the ramp.
     task, design = random_design(name, index)
     static = hmenv.simulate(task.structure, design, record_path=False)
