@@ -251,7 +251,8 @@ def front_door_figures(repeats=200, copies=400, batches=BATCHES):
     (:func:`per_call`): ``kernel`` (``simulate_batch`` of ``copies`` copies, per solve),
     ``call`` (:func:`kernel_call`), ``prepared`` (``hmenv.prepare(...).solve``; absent where
     the checkout has no ``hmenv.prepare``), ``simulate`` (``hmenv.simulate``, no path) and
-    ``explicit`` (``hmenv.simulate(..., solver="explicit")``, no path); ``iterations``, the
+    ``explicit`` (``hmenv.simulate(..., solver="explicit", symmetry="planar")``, no path);
+    ``iterations``, the
     Newton iterations of the solve. Only public names and :func:`kernel_call`'s internals: it
     runs on another checkout's hmenv too (``--base``)."""
     numba.set_num_threads(1)
@@ -269,7 +270,9 @@ def front_door_figures(repeats=200, copies=400, batches=BATCHES):
         repeats,
     )
     jobs["explicit"] = (
-        lambda: hmenv.simulate(beam, design, solver="explicit", record_path=False),
+        lambda: hmenv.simulate(
+            beam, design, solver="explicit", record_path=False, symmetry="planar"
+        ),
         1,
     )
     times = dict(zip(jobs, per_call(*jobs.values(), batches=batches), strict=True))
@@ -559,9 +562,13 @@ def main(argv=None):
 
     designs = random_hybrid_designs(args.batch)
     some = designs[: args.explicit_designs]
+
+    def explicit(d):  # the paper's scheme, in the plane
+        return hmenv.simulate(beam, d, solver="explicit", record_path=False, **planar)
+
     t_rand, t_rand_exp = per_call(
         (lambda: [hmenv.simulate(beam, d, record_path=False, **planar) for d in designs], 1),
-        (lambda: [hmenv.simulate(beam, d, solver="explicit", record_path=False) for d in some], 1),
+        (lambda: [explicit(d) for d in some], 1),
     )
     t_rand /= args.batch
     t_rand_exp /= len(some)

@@ -155,7 +155,13 @@ class PreparedModel:
                     "max_path_frames: applies to solver='static' only (the explicit solver "
                     "records a frame every ExplicitOptions.record_every s)"
                 )
-            result = solve_explicit(self.structure, design, self._explicit, record_path=record_path)
+            result = solve_explicit(
+                self.structure,
+                design,
+                self._explicit,
+                record_path=record_path,
+                symmetry=self.symmetry,
+            )
         else:
             frames = DEFAULT_PATH_FRAMES if max_path_frames is None else max_path_frames
             result = static.solve(design, record_path, frames)
@@ -172,7 +178,9 @@ class PreparedModel:
         if isinstance(designs, Design):
             raise ValueError("designs: expected a sequence of designs, got one Design (use solve)")
         if self._static is None:
-            return solve_explicit_batch(self.structure, designs, self._explicit)
+            return solve_explicit_batch(
+                self.structure, designs, self._explicit, symmetry=self.symmetry
+            )
         return self._static.solve_batch(designs)
 
 
@@ -234,9 +242,10 @@ def simulate(
             takes the defaults. Another type raises ValueError naming ``options``.
         symmetry: "auto" (the default: planar where stable in 3-D, else 3-D), "planar" (the
             paper's planar idealisation) or "none" (3-D throughout); see
-            :func:`hmenv.physics.static.solve_static`. The explicit dynamics of a problem
-            symmetric about the x-z plane never leaves it unless its options give an
-            ``imperfection``, so it takes ``symmetry`` only to check it.
+            :func:`hmenv.physics.static.solve_static`. The explicit solver under "auto" and
+            "none" gives a problem symmetric about the x-z plane a small out-of-plane
+            imperfection, so that it too leaves the plane where the plane is unstable; see
+            :func:`hmenv.physics.explicit.solve_explicit`.
         record_path: keep the morphing sequence along each ramp in ``result.path``.
         max_path_frames: the most frames a static solve's path keeps (default 200); the
             explicit solver records one every ``ExplicitOptions.record_every`` s instead and
