@@ -252,9 +252,8 @@ def front_door_figures(repeats=200, copies=400, batches=BATCHES):
     ``call`` (:func:`kernel_call`), ``prepared`` (``hmenv.prepare(...).solve``; absent where
     the checkout has no ``hmenv.prepare``), ``simulate`` (``hmenv.simulate``, no path) and
     ``explicit`` (``hmenv.simulate(..., solver="explicit", symmetry="planar")``, no path);
-    ``iterations``, the
-    Newton iterations of the solve. Only public names and :func:`kernel_call`'s internals: it
-    runs on another checkout's hmenv too (``--base``)."""
+    ``iterations``, the Newton iterations of the solve. Only public names and
+    :func:`kernel_call`'s internals: it runs on another checkout's hmenv too (``--base``)."""
     numba.set_num_threads(1)
     beam, design = table3_pso()
     batch = DesignBatch.of([design] * copies)
