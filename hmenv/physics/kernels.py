@@ -359,6 +359,116 @@ def _bending_hessian(psi, mu, prop, jinv, hs, s3, v3):
 
 
 @njit(cache=True)
+def _stretch_gradient(c, clen, eps, prop, ge, tdir):
+    """ge (12,) += the stretch gradient (N) on x_A, x_B, from the chord ``c`` (3,) m, its
+    length ``clen`` m and the strain ``eps``; ``tdir`` (3,) receives the chord's direction."""
+    ea = prop[P_EA]
+    for i in range(3):
+        tdir[i] = c[i] / clen
+        ge[6 + i] += ea * eps * tdir[i]
+        ge[i] -= ea * eps * tdir[i]
+
+
+@njit(cache=True)
+def _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, cr, dk):
+    """Add the shear penalty's gradient to ``ge`` (12,) and (mode HESSIAN) its Hessian to
+    ``he`` (12, 12), from the nodal triads ``da``, ``db`` (3, 3), the chord ``c`` (3,) m and
+    the shear strains ``gam`` (2,). The gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0), h/l0,
+    (d^B x c)/(2 l0)); ``grad`` (12,) receives it, ``cr``, ``dk`` (3,) are scratch."""
+    l0 = prop[P_LENGTH]
+    ks = prop[P_SHEAR]
+    for k in range(2):
+        sk = ks * l0 * gam[k]
+        for i in range(3):
+            h = 0.5 * (da[i, k + 1] + db[i, k + 1]) / l0
+            grad[i] = -h
+            grad[6 + i] = h
+        _shear_director_terms(da, k, 3, c, l0, sk, mode, he, grad, cr, dk)
+        _shear_director_terms(db, k, 9, c, l0, sk, mode, he, grad, cr, dk)
+        if mode == HESSIAN:
+            for i in range(12):
+                for j in range(12):
+                    he[i, j] += ks * l0 * grad[i] * grad[j]
+        for i in range(12):
+            ge[i] += sk * grad[i]
+
+
+@njit(cache=True)
+def _shear_director_terms(d, k, o, c, l0, sk, mode, he, grad, cr, dk):
+    """The part of shear strain gamma_k (k = 0, 1: across the width, the thickness) through
+    one node's director d_k = d[:, k + 1] (``d`` (3, 3) the node's triad; ``o`` its rotation
+    entries, 3 or 9): grad[o:o+3] = (d_k x c) / (2 l0) and (mode HESSIAN) he (12, 12) += its
+    second variation times ``sk`` = k_s l0 gamma_k (N). ``cr``, ``dk`` (3,) are scratch."""
+    for i in range(3):
+        dk[i] = d[i, k + 1]
+    _cross(dk, c, cr)
+    for i in range(3):
+        grad[o + i] = 0.5 * cr[i] / l0
+    if mode == HESSIAN:
+        _director_hessian(he, o, dk, c, 0.5 * sk / l0)
+        # d/dc of (a x d) . c / (2 l0) = -[d]x a / (2 l0): rows x_B (+), x_A (-).
+        _add_skew_block(he, 6, o, dk, -0.5 * sk / l0)
+        _add_skew_block(he, 0, o, dk, 0.5 * sk / l0)
+        _add_skew_block(he, o, 6, dk, 0.5 * sk / l0)
+        _add_skew_block(he, o, 0, dk, -0.5 * sk / l0)
+
+
+@njit(cache=True)
+def _bending_gradient(psi, mu, db, ge, jinv, rho, ms):
+    """ge (12,) += the bending and twist gradient (N m): the moment ms = D_B Jr^-T(psi) mu at
+    B, its opposite at A. ``jinv`` (3, 3) receives Jr^-1(psi), ``ms`` (3,) the moment;
+    ``rho`` (3,) is scratch."""
+    jr_inv_into(psi, jinv)
+    for i in range(3):
+        rho[i] = jinv[0, i] * mu[0] + jinv[1, i] * mu[1] + jinv[2, i] * mu[2]
+    for i in range(3):
+        ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
+        ge[9 + i] += ms[i]
+        ge[3 + i] -= ms[i]
+
+
+@njit(cache=True)
+def _stretch_hessian(clen, eps, prop, tdir, he):
+    """he (12, 12) += the stretch Hessian (N/m) on x_A, x_B, from the chord's length ``clen``
+    m, the strain ``eps`` and the chord's direction ``tdir`` (3,)."""
+    l0 = prop[P_LENGTH]
+    ea = prop[P_EA]
+    n_axial = ea * eps
+    for i in range(3):
+        for j in range(3):
+            kc = (ea / l0 - n_axial / clen) * tdir[i] * tdir[j]
+            if i == j:
+                kc += n_axial / clen
+            he[i, j] += kc
+            he[6 + i, 6 + j] += kc
+            he[i, 6 + j] -= kc
+            he[6 + i, j] -= kc
+
+
+@njit(cache=True)
+def _add_bending_hessian(psi, mu, db, ms, prop, jinv, he, s3, v3):
+    """he (12, 12) += the bending and twist Hessian (N m) on the rotations: K_s = D_B H D_B^T
+    (H of :func:`_bending_hessian`) on aa and bb, -K_s on ab and ba, and the spins of the
+    moment ``ms`` (3,) at B, +[m_s]/2 on ab, -[m_s]/2 on ba. ``jinv`` (3, 3) = Jr^-1(psi);
+    s3[4:8] and v3[10:13] are scratch."""
+    hs = s3[5]
+    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
+    tmp = s3[7]
+    for i in range(3):
+        for j in range(3):
+            tmp[i, j] = db[i, 0] * hs[0, j] + db[i, 1] * hs[1, j] + db[i, 2] * hs[2, j]
+    for i in range(3):
+        for j in range(3):
+            ksij = tmp[i, 0] * db[j, 0] + tmp[i, 1] * db[j, 1] + tmp[i, 2] * db[j, 2]
+            he[3 + i, 3 + j] += ksij
+            he[9 + i, 9 + j] += ksij
+            he[3 + i, 9 + j] -= ksij
+            he[9 + i, 3 + j] -= ksij
+    _add_skew_block(he, 3, 9, ms, 0.5)
+    _add_skew_block(he, 9, 3, ms, -0.5)
+
+
+@njit(cache=True)
 def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3, grad, sm, vm):
     """Energy (J) of one element; fills ``ge`` (12,) and ``he`` (12, 12) by ``mode``.
 
@@ -394,95 +504,21 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
 
     for i in range(12):
         ge[i] = 0.0
-    # Stretch.
     tdir = v3[8]
-    for i in range(3):
-        tdir[i] = c[i] / clen
-        ge[6 + i] += ea * eps * tdir[i]
-        ge[i] -= ea * eps * tdir[i]
-    # Shear penalty: gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0), h/l0, (d^B x c)/(2 l0)).
-    cr = v3[6]
-    dk = v3[7]
+    _stretch_gradient(c, clen, eps, prop, ge, tdir)
     if mode == HESSIAN:
         for i in range(12):
             for j in range(12):
                 he[i, j] = 0.0
-    for k in range(2):
-        sk = ks * l0 * gam[k]
-        for i in range(3):
-            h = 0.5 * (da[i, k + 1] + db[i, k + 1]) / l0
-            grad[i] = -h
-            grad[6 + i] = h
-        for i in range(3):
-            dk[i] = da[i, k + 1]
-        _cross(dk, c, cr)
-        for i in range(3):
-            grad[3 + i] = 0.5 * cr[i] / l0
-        if mode == HESSIAN:
-            _director_hessian(he, 3, dk, c, 0.5 * sk / l0)
-            # d/dc of (a x d^A) . c / (2 l0) = -[d^A]x a / (2 l0): rows x_B (+), x_A (-).
-            _add_skew_block(he, 6, 3, dk, -0.5 * sk / l0)
-            _add_skew_block(he, 0, 3, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 3, 6, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 3, 0, dk, -0.5 * sk / l0)
-        for i in range(3):
-            dk[i] = db[i, k + 1]
-        _cross(dk, c, cr)
-        for i in range(3):
-            grad[9 + i] = 0.5 * cr[i] / l0
-        if mode == HESSIAN:
-            _director_hessian(he, 9, dk, c, 0.5 * sk / l0)
-            _add_skew_block(he, 6, 9, dk, -0.5 * sk / l0)
-            _add_skew_block(he, 0, 9, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 9, 6, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 9, 0, dk, -0.5 * sk / l0)
-            for i in range(12):
-                for j in range(12):
-                    he[i, j] += ks * l0 * grad[i] * grad[j]
-        for i in range(12):
-            ge[i] += sk * grad[i]
-
-    # Bending: moment at B is D_B Jr^-T(psi) mu, at A its opposite.
+    _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3[6], v3[7])
     jinv = s3[3]
-    jr_inv_into(psi, jinv)
-    rho = v3[9]
-    for i in range(3):
-        rho[i] = jinv[0, i] * mu[0] + jinv[1, i] * mu[1] + jinv[2, i] * mu[2]
     ms = v3[6]
-    for i in range(3):
-        ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
-        ge[9 + i] += ms[i]
-        ge[3 + i] -= ms[i]
+    _bending_gradient(psi, mu, db, ge, jinv, v3[9], ms)
     if mode == GRADIENT:
         return energy + magnetic_terms(ra, rb, mag, field, w, GRADIENT, ge, he, sm, vm)
 
-    # Stretch Hessian.
-    n_axial = ea * eps
-    for i in range(3):
-        for j in range(3):
-            kc = (ea / l0 - n_axial / clen) * tdir[i] * tdir[j]
-            if i == j:
-                kc += n_axial / clen
-            he[i, j] += kc
-            he[6 + i, 6 + j] += kc
-            he[i, 6 + j] -= kc
-            he[6 + i, j] -= kc
-    hs = s3[5]
-    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
-    # K_s = D_B H D_B^T, then the spins: aa, bb: +K_s; ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2.
-    tmp = s3[7]
-    for i in range(3):
-        for j in range(3):
-            tmp[i, j] = db[i, 0] * hs[0, j] + db[i, 1] * hs[1, j] + db[i, 2] * hs[2, j]
-    for i in range(3):
-        for j in range(3):
-            ksij = tmp[i, 0] * db[j, 0] + tmp[i, 1] * db[j, 1] + tmp[i, 2] * db[j, 2]
-            he[3 + i, 3 + j] += ksij
-            he[9 + i, 9 + j] += ksij
-            he[3 + i, 9 + j] -= ksij
-            he[9 + i, 3 + j] -= ksij
-    _add_skew_block(he, 3, 9, ms, 0.5)
-    _add_skew_block(he, 9, 3, ms, -0.5)
+    _stretch_hessian(clen, eps, prop, tdir, he)
+    _add_bending_hessian(psi, mu, db, ms, prop, jinv, he, s3, v3)
     return energy + magnetic_terms(ra, rb, mag, field, w, HESSIAN, ge, he, sm, vm)
 
 
