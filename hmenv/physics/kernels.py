@@ -182,8 +182,24 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     trp = pm[0, 0] + pm[1, 1] + pm[2, 2]
     beta = vm[4]
     _cross(field, k0, beta)
-    ua = vm[5]
-    ub = vm[6]
+    _correction_gradient(pm, trp, tau, ma, mb, beta, c, ge, vm[5], vm[6])
+    if mode == GRADIENT:
+        return energy
+    # The Hessian: (i) the second-order terms of P, (ii) V(P1) . tau1, (iii) k0 . tau2.
+    _correction_hessian_p2_diagonal(pm, tau, c, he, sm)
+    _correction_hessian_p2_cross(pm, tau, k0, c, he, vm[7])
+    _correction_hessian_p1_tau1(pm, trp, ma, mb, field, c, he, sm)
+    _correction_hessian_k0_tau2(ma, mb, beta, c, he)
+    return energy
+
+
+@njit(cache=True)
+def _correction_gradient(pm, trp, tau, ma, mb, beta, c, ge, ua, ub):
+    """ge (12,) += the gradient (N m) of :func:`magnetic_correction` on the rotations:
+    g_b = (tr P tau - P^T tau) / 2 + m_B x beta, g_a = -(tr P tau - P tau) / 2 - m_A x beta,
+    times ``c`` = w / 6. ``pm`` (3, 3) P = R_B R_A^T, ``trp`` its trace, ``tau`` (3,) =
+    (m_B - m_A) x B, ``ma``, ``mb`` (3,) A/m the current magnetizations, ``beta`` (3,) = B x
+    k0; ``ua``, ``ub`` (3,) are scratch."""
     _cross(ma, beta, ua)
     _cross(mb, beta, ub)
     # g_b = (tr P tau - P^T tau) / 2 + m_B x (B x k0); g_a = -(tr P tau - P tau) / 2 - m_A x ...
@@ -192,9 +208,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
         pt = pm[i, 0] * tau[0] + pm[i, 1] * tau[1] + pm[i, 2] * tau[2]
         ge[9 + i] += c * (0.5 * (trp * tau[i] - ptt) + ub[i])
         ge[3 + i] += c * (-0.5 * (trp * tau[i] - pt) - ua[i])
-    if mode == GRADIENT:
-        return energy
-    # (i) second-order terms of P: 1/2 [b]^2 P + 1/2 P [a]^2 - [b] P [a].
+
+
+@njit(cache=True)
+def _correction_hessian_p2_diagonal(pm, tau, c, he, sm):
+    """(i) of :func:`magnetic_correction`'s Hessian, the second-order terms of P (1/2 [b]^2 P
+    + 1/2 P [a]^2 - [b] P [a]) against ``tau`` (3,), their aa and bb blocks into ``he`` (12,
+    12), times ``c`` = w / 6; ``pm`` (3, 3) P; sm[1:4] are scratch."""
     x = sm[1]
     _trace_skew_into(pm, tau, x)  # P [tau]
     tr_x = x[0, 0] + x[1, 1] + x[2, 2]
@@ -212,7 +232,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     for i in range(3):
         for j in range(3):
             he[3 + i, 3 + j] -= c * 0.5 * (-0.5 * (y[i, j] + y[j, i]) + (tr_y if i == j else 0.0))
-    ptau = vm[7]
+
+
+@njit(cache=True)
+def _correction_hessian_p2_cross(pm, tau, k0, c, he, ptau):
+    """(i) of :func:`magnetic_correction`'s Hessian, its ab and ba blocks: X = [P^T tau] +
+    2 tau k0^T, H_ba += X / 2, H_ab += X^T / 2, times ``c`` = w / 6, into ``he`` (12, 12);
+    ``pm`` (3, 3) P, ``tau``, ``k0`` (3,); ``ptau`` (3,) is scratch."""
     for i in range(3):
         ptau[i] = pm[0, i] * tau[0] + pm[1, i] * tau[1] + pm[2, i] * tau[2]
     # X = [P^T tau] + 2 tau k0^T; H_ba += X / 2, H_ab += X^T / 2.
@@ -223,7 +249,14 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + j, 9 + i] += c * 0.5 * xij
     _add_skew_block(he, 9, 3, ptau, 0.5 * c)
     _add_skew_block(he, 3, 9, ptau, -0.5 * c)
-    # (ii) V(P1) . tau1 with V(P1) = G_b b - G_a a, tau1 = T_b b - T_a a.
+
+
+@njit(cache=True)
+def _correction_hessian_p1_tau1(pm, trp, ma, mb, field, c, he, sm):
+    """(ii) of :func:`magnetic_correction`'s Hessian, V(P1) . tau1 with V(P1) = G_b b - G_a a,
+    tau1 = T_b b - T_a a, times ``c`` = w / 6, into ``he`` (12, 12). ``pm`` (3, 3) P, ``trp``
+    its trace, ``ma``, ``mb`` (3,) A/m the current magnetizations, ``field`` (3,) T; sm[4:8]
+    are scratch."""
     gb = sm[4]
     ga = sm[5]
     for i in range(3):
@@ -256,7 +289,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + i, 3 + j] += c * saa
             he[9 + i, 3 + j] -= c * sba
             he[3 + j, 9 + i] -= c * sba
-    # (iii) k0 . tau2: H_bb += sym(m_B beta^T) - (m_B . beta) I; H_aa -= the same with m_A.
+
+
+@njit(cache=True)
+def _correction_hessian_k0_tau2(ma, mb, beta, c, he):
+    """(iii) of :func:`magnetic_correction`'s Hessian, k0 . tau2: H_bb += sym(m_B beta^T) -
+    (m_B . beta) I, H_aa -= the same with m_A, times ``c`` = w / 6, into ``he`` (12, 12);
+    ``ma``, ``mb`` (3,) A/m the current magnetizations, ``beta`` (3,) = B x k0."""
     mbe = mb[0] * beta[0] + mb[1] * beta[1] + mb[2] * beta[2]
     mae = ma[0] * beta[0] + ma[1] * beta[1] + ma[2] * beta[2]
     for i in range(3):
@@ -265,7 +304,6 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + i, 3 + j] -= c * 0.5 * (ma[i] * beta[j] + beta[i] * ma[j])
         he[9 + i, 9 + i] -= c * mbe
         he[3 + i, 3 + i] += c * mae
-    return energy
 
 
 @njit(cache=True)
