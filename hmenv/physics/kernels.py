@@ -1063,7 +1063,6 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b = rod.conn[e, 1]
     frames, props = rod.frames, rod.props
     l0 = props[e, P_LENGTH]
-    ks = props[e, P_SHEAR]
     w = 0.5 * props[e, P_AREA] * l0
     s2 = frames[e, 1, 1]  # d2 = s2 y at both nodes
     t1x, t1z, t3x, t3z = frames[e, 0, 0], frames[e, 2, 0], frames[e, 0, 2], frames[e, 2, 2]
@@ -1078,8 +1077,25 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b3z = b20 * t3x + b22 * t3z
     cx = x[b, 0] - x[a, 0]
     cz = x[b, 2] - x[a, 2]
-    clen = math.sqrt(cx * cx + cz * cz)
     ho[:, :] = 0.0
+    _out_of_plane_stretch_and_shear(props, e, s2, cx, cz, a3x, a3z, b3x, b3z, rod.chain, ho)
+    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+    _out_of_plane_bending(props, e, s2, sb, cb, b1x, b1z, b3x, b3z, ho)
+    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
+    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
+    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
+    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
+
+
+@njit(cache=True)
+def _out_of_plane_stretch_and_shear(props, e, s2, cx, cz, a3x, a3z, b3x, b3z, chain, ho):
+    """Add the stretch's and the shear penalty's part of :func:`element_out_of_plane_hessian`
+    to ``ho`` (6, 6), for element ``e`` (``props`` (e, 7)) with d2 = ``s2`` y, the chord (cx,
+    0, cz) m and the x-z components of the directors d3 at A (a3x, a3z) and B (b3x, b3z);
+    ``chain`` leaves out the width-wise shear's term."""
+    l0 = props[e, P_LENGTH]
+    ks = props[e, P_SHEAR]
+    clen = math.sqrt(cx * cx + cz * cz)
     # Stretch: the axial force's geometric stiffness across the plane, N / |c|.
     kn = props[e, P_EA] * (clen / l0 - 1.0) / clen
     ho[0, 0] += kn
@@ -1088,7 +1104,7 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     ho[3, 0] -= kn
     # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
     grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
-    for i in range(0 if rod.chain else 6):
+    for i in range(0 if chain else 6):
         gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
         for j in range(6):
             gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
@@ -1106,10 +1122,20 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
             ho[o, row] += sign * t * dz
             ho[row, o + 1] -= sign * t * dx
             ho[o + 1, row] -= sign * t * dx
-    # Bending and twist. With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
-    # q = 1 - c phi^2, and mu = (0, m, 0), the Hessian of _bending_hessian on the local axes
-    # d1 and d3 is [[h11, h13], [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
-    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+
+
+@njit(cache=True)
+def _out_of_plane_bending(props, e, s2, sb, cb, b1x, b1z, b3x, b3z, ho):
+    """Add the bending and twist part of :func:`element_out_of_plane_hessian` to ``ho`` (6,
+    6), for element ``e`` (``props`` (e, 7)) with d2 = ``s2`` y, the relative rotation's sine
+    and cosine ``sb``, ``cb`` and the x-z components of the directors d1 (b1x, b1z) and d3
+    (b3x, b3z) at B.
+
+    With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]], q = 1 - c phi^2, and mu =
+    (0, m, 0), the Hessian of _bending_hessian on the local axes d1 and d3 is [[h11, h13],
+    [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
+    """
+    l0 = props[e, P_LENGTH]
     dbeta = math.atan2(sb, cb)
     phi = s2 * dbeta
     cc, _ = jr_inv_coefficients(abs(phi))
@@ -1135,10 +1161,6 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     ho[5, 1] += 0.5 * m_y
     ho[2, 4] -= 0.5 * m_y
     ho[4, 2] -= 0.5 * m_y
-    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
-    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
-    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
-    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
 
 
 @njit(cache=True, inline="always")
