@@ -164,22 +164,9 @@ def element_forces(
         rot_bx = ux * p1x + uy * p1y + uz * p1z
         rot_by = ux * p2x + uy * p2y + uz * p2z
         rot_bz = ux * p3x + uy * p3y + uz * p3z
-        # Eq. 23-25 in Eq. 5: linear increments of the local forces (cubic bending).
-        k2 = props[e, P_EI2] / l0
-        k3 = props[e, P_EI3] / l0
-        tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
-        m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
-        m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
-        m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
-        m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
-        # Axial: the sum of the increments EA dl / l0 is EA (l - l0) / l0 exactly.
-        axial = props[e, P_EA] * (length - l0) / l0
-        elem_force[e, 0] = axial
-        elem_force[e, 1] = tor
-        elem_force[e, 2] = m_ay
-        elem_force[e, 3] = m_by
-        elem_force[e, 4] = m_az
-        elem_force[e, 5] = m_bz
+        axial, tor, m_ay, m_by, m_az, m_bz = _advance_local_forces(
+            elem_force, e, props, length, rot_ay, rot_az, rot_bx, rot_by, rot_bz
+        )
         if axial_magnetic:
             # Eq. 13, first line: -A B1 M1 along d1 (M1: reference axial component of M).
             b1 = field[0] * e1x + field[1] * e1y + field[2] * e1z
@@ -225,30 +212,70 @@ def element_forces(
         elem_frame[e, 0, 2] = d3x
         elem_frame[e, 1, 2] = d3y
         elem_frame[e, 2, 2] = d3z
-        # Eq. 26: local nodal forces to global. Shear from moment balance on the current chord.
-        f_bz = (m_ay + m_by) / length
-        f_by = -(m_az + m_bz) / length
-        fx = axial * e1x + f_by * d2x + f_bz * d3x
-        fy = axial * e1y + f_by * d2y + f_bz * d3y
-        fz = axial * e1z + f_by * d2z + f_bz * d3z
-        force[a, 0] += fx
-        force[a, 1] += fy
-        force[a, 2] += fz
-        force[b, 0] -= fx
-        force[b, 1] -= fy
-        force[b, 2] -= fz
-        torque[a, 0] -= -tor * e1x + m_ay * d2x + m_az * d3x
-        torque[a, 1] -= -tor * e1y + m_ay * d2y + m_az * d3y
-        torque[a, 2] -= -tor * e1z + m_ay * d2z + m_az * d3z
-        torque[b, 0] -= tor * e1x + m_by * d2x + m_bz * d3x
-        torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
-        torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
+        _add_element_loads(
+            force, torque, a, b, length, (axial, tor, m_ay, m_by, m_az, m_bz), (e1x, e1y, e1z),
+            (d2x, d2y, d2z), (d3x, d3y, d3z),
+        )  # fmt: skip
         # Eq. 13, second line, lumped: each node gets (A l0 / 2) (R_i M) x B.
         half = 0.5 * props[e, P_AREA] * l0
         for node in (a, b):
             couple, _ = magnetic_couple(rot[node], mag[e], field)
             for i in range(3):
                 torque[node, i] += half * couple[i]
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _advance_local_forces(elem_force, e, props, length, rot_ay, rot_az, rot_bx, rot_by, rot_bz):
+    """Eq. 23-25 in Eq. 5: element ``e``'s local forces elem_force[e] (6,) advanced by the
+    linear increments (cubic bending) of its rotations without the rigid part (Eq. 22, rad:
+    about d2 and d3 at A, about d1, d2 and d3 at B), the axial force from the chord's
+    ``length`` m. Returns them, (N, T, M_Ay, M_By, M_Az, M_Bz) (N, N m)."""
+    l0 = props[e, P_LENGTH]
+    k2 = props[e, P_EI2] / l0
+    k3 = props[e, P_EI3] / l0
+    tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
+    m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
+    m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
+    m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
+    m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
+    # Axial: the sum of the increments EA dl / l0 is EA (l - l0) / l0 exactly.
+    axial = props[e, P_EA] * (length - l0) / l0
+    elem_force[e, 0] = axial
+    elem_force[e, 1] = tor
+    elem_force[e, 2] = m_ay
+    elem_force[e, 3] = m_by
+    elem_force[e, 4] = m_az
+    elem_force[e, 5] = m_bz
+    return axial, tor, m_ay, m_by, m_az, m_bz
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _add_element_loads(force, torque, a, b, length, local, e1, d2, d3):
+    """Eq. 26: subtract an element's local nodal forces ``local`` (N, T, M_Ay, M_By, M_Az,
+    M_Bz) (N, N m), turned to global on its new triad ``e1``, ``d2``, ``d3`` (3 floats each),
+    from ``force`` and ``torque`` (n, 3) at its nodes ``a`` and ``b``, with the shear from
+    moment balance on the current chord of ``length`` m."""
+    axial, tor, m_ay, m_by, m_az, m_bz = local
+    e1x, e1y, e1z = e1
+    d2x, d2y, d2z = d2
+    d3x, d3y, d3z = d3
+    f_bz = (m_ay + m_by) / length
+    f_by = -(m_az + m_bz) / length
+    fx = axial * e1x + f_by * d2x + f_bz * d3x
+    fy = axial * e1y + f_by * d2y + f_bz * d3y
+    fz = axial * e1z + f_by * d2z + f_bz * d3z
+    force[a, 0] += fx
+    force[a, 1] += fy
+    force[a, 2] += fz
+    force[b, 0] -= fx
+    force[b, 1] -= fy
+    force[b, 2] -= fz
+    torque[a, 0] -= -tor * e1x + m_ay * d2x + m_az * d3x
+    torque[a, 1] -= -tor * e1y + m_ay * d2y + m_az * d3y
+    torque[a, 2] -= -tor * e1z + m_ay * d2z + m_az * d3z
+    torque[b, 0] -= tor * e1x + m_by * d2x + m_bz * d3x
+    torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
+    torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
 
 
 @njit(cache=True, error_model="numpy")
