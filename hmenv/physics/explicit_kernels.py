@@ -334,51 +334,15 @@ def node_update(
     kinetic = 0.0
     finite = True
     for i in range(pos.shape[0]):
-        c1 = trans_coef[i, 1]
-        if c1 != 0.0:  # the position is free
-            c0 = trans_coef[i, 0]
-            s2 = 0.0
-            for j in range(3):
-                kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
-                vj = c0 * vel[i, j] + c1 * force[i, j]
-                vel[i, j] = vj
-                pos[i, j] += time_step * vj
-                s2 += vj * vj
+        if trans_coef[i, 1] != 0.0:  # the position is free
+            kinetic, s2 = _step_position(pos, vel, force, trans_coef, mass, time_step, i, kinetic)
             if not s2 < 1e300:
                 finite = False
         if rot_coef[i, 1, 0, 0] == 0.0:  # the rotation is held (a clamp)
             continue
-        # Body-frame torque minus the gyroscopic term, then the damped update.
-        for j in range(3):
-            work_v[j] = (
-                rot[i, 0, j] * torque[i, 0]
-                + rot[i, 1, j] * torque[i, 1]
-                + rot[i, 2, j] * torque[i, 2]
-            )
-        jw0 = inertia[i, 0, 0] * omega[i, 0] + inertia[i, 0, 1] * omega[i, 1]
-        jw0 += inertia[i, 0, 2] * omega[i, 2]
-        jw1 = inertia[i, 1, 0] * omega[i, 0] + inertia[i, 1, 1] * omega[i, 1]
-        jw1 += inertia[i, 1, 2] * omega[i, 2]
-        jw2 = inertia[i, 2, 0] * omega[i, 0] + inertia[i, 2, 1] * omega[i, 1]
-        jw2 += inertia[i, 2, 2] * omega[i, 2]
-        work_v[0] -= omega[i, 1] * jw2 - omega[i, 2] * jw1
-        work_v[1] -= omega[i, 2] * jw0 - omega[i, 0] * jw2
-        work_v[2] -= omega[i, 0] * jw1 - omega[i, 1] * jw0
-        o0, o1, o2 = omega[i, 0], omega[i, 1], omega[i, 2]
-        kinetic += 0.5 * (o0 * jw0 + o1 * jw1 + o2 * jw2)
-        for j in range(3):
-            omega[i, j] = (
-                rot_coef[i, 0, j, 0] * o0
-                + rot_coef[i, 0, j, 1] * o1
-                + rot_coef[i, 0, j, 2] * o2
-                + rot_coef[i, 1, j, 0] * work_v[0]
-                + rot_coef[i, 1, j, 1] * work_v[1]
-                + rot_coef[i, 1, j, 2] * work_v[2]
-            )
-        for j in range(3):
-            dth[i, j] = time_step * (
-                rot[i, j, 0] * omega[i, 0] + rot[i, j, 1] * omega[i, 1] + rot[i, j, 2] * omega[i, 2]
-            )
+        kinetic = _step_angular_velocity(
+            rot, omega, dth, torque, rot_coef, inertia, time_step, i, kinetic, work_v
+        )
         exp_into(dth[i], work_m)
         for k in range(3):
             r0, r1, r2 = rot[i, 0, k], rot[i, 1, k], rot[i, 2, k]
@@ -386,6 +350,63 @@ def node_update(
                 rot[i, j, k] = work_m[j, 0] * r0 + work_m[j, 1] * r1 + work_m[j, 2] * r2
     if not finite:
         return math.inf
+    return kinetic
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _step_position(pos, vel, force, trans_coef, mass, time_step, i, kinetic):
+    """Node ``i``'s central-difference step in position (v_new = c0 v_old + c1 f, x += dt
+    v_new; :func:`node_update`'s arguments). Returns (``kinetic`` J plus the node's kinetic
+    energy of translation before the step, |v_new|^2 (m/s)^2)."""
+    c0 = trans_coef[i, 0]
+    c1 = trans_coef[i, 1]
+    s2 = 0.0
+    for j in range(3):
+        kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
+        vj = c0 * vel[i, j] + c1 * force[i, j]
+        vel[i, j] = vj
+        pos[i, j] += time_step * vj
+        s2 += vj * vj
+    return kinetic, s2
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _step_angular_velocity(
+    rot, omega, dth, torque, rot_coef, inertia, time_step, i, kinetic, work_v
+):
+    """Node ``i``'s central-difference step in rotation: omega_new = A omega_old + B (R^T m -
+    omega x J omega) and its spatial rotation increment dth[i] = dt R omega_new (rad); R
+    itself is left to the caller (:func:`node_update`'s arguments). Returns ``kinetic`` J plus
+    the node's kinetic energy of rotation before the step; ``work_v`` (3,) is scratch."""
+    # Body-frame torque minus the gyroscopic term, then the damped update.
+    for j in range(3):
+        work_v[j] = (
+            rot[i, 0, j] * torque[i, 0] + rot[i, 1, j] * torque[i, 1] + rot[i, 2, j] * torque[i, 2]
+        )
+    jw0 = inertia[i, 0, 0] * omega[i, 0] + inertia[i, 0, 1] * omega[i, 1]
+    jw0 += inertia[i, 0, 2] * omega[i, 2]
+    jw1 = inertia[i, 1, 0] * omega[i, 0] + inertia[i, 1, 1] * omega[i, 1]
+    jw1 += inertia[i, 1, 2] * omega[i, 2]
+    jw2 = inertia[i, 2, 0] * omega[i, 0] + inertia[i, 2, 1] * omega[i, 1]
+    jw2 += inertia[i, 2, 2] * omega[i, 2]
+    work_v[0] -= omega[i, 1] * jw2 - omega[i, 2] * jw1
+    work_v[1] -= omega[i, 2] * jw0 - omega[i, 0] * jw2
+    work_v[2] -= omega[i, 0] * jw1 - omega[i, 1] * jw0
+    o0, o1, o2 = omega[i, 0], omega[i, 1], omega[i, 2]
+    kinetic += 0.5 * (o0 * jw0 + o1 * jw1 + o2 * jw2)
+    for j in range(3):
+        omega[i, j] = (
+            rot_coef[i, 0, j, 0] * o0
+            + rot_coef[i, 0, j, 1] * o1
+            + rot_coef[i, 0, j, 2] * o2
+            + rot_coef[i, 1, j, 0] * work_v[0]
+            + rot_coef[i, 1, j, 1] * work_v[1]
+            + rot_coef[i, 1, j, 2] * work_v[2]
+        )
+    for j in range(3):
+        dth[i, j] = time_step * (
+            rot[i, j, 0] * omega[i, 0] + rot[i, j, 1] * omega[i, 1] + rot[i, j, 2] * omega[i, 2]
+        )
     return kinetic
 
 
