@@ -54,6 +54,9 @@ N_SCRATCH = 13
 ENERGY, GRADIENT, HESSIAN = np.int64(0), np.int64(1), np.int64(2)
 #: :func:`assemble_chain`'s HESSIAN plus the magnetic gradient under a field rate.
 HESSIAN_AND_RATE = np.int64(3)
+#: The local entries of the rotations at node A and at node B (theta_A, theta_B) in an
+#: element's vector and matrix; numpy integers, for one compilation of the helpers they select.
+_THETA_A, _THETA_B = np.int64(3), np.int64(9)
 
 #: What one assembly reads besides the state and the field (e elements, n_nodes nodes):
 #: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,
@@ -421,8 +424,8 @@ def _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, cr, dk):
             h = 0.5 * (da[i, k + 1] + db[i, k + 1]) / l0
             grad[i] = -h
             grad[6 + i] = h
-        _shear_director_terms(da, k, 3, c, l0, sk, mode, he, grad, cr, dk)
-        _shear_director_terms(db, k, 9, c, l0, sk, mode, he, grad, cr, dk)
+        _shear_director_terms(da, k, _THETA_A, c, l0, sk, mode, he, grad, cr, dk)
+        _shear_director_terms(db, k, _THETA_B, c, l0, sk, mode, he, grad, cr, dk)
         if mode == HESSIAN:
             for i in range(12):
                 for j in range(12):
