@@ -164,22 +164,9 @@ def element_forces(
         rot_bx = ux * p1x + uy * p1y + uz * p1z
         rot_by = ux * p2x + uy * p2y + uz * p2z
         rot_bz = ux * p3x + uy * p3y + uz * p3z
-        # Eq. 23-25 in Eq. 5: linear increments of the local forces (cubic bending).
-        k2 = props[e, P_EI2] / l0
-        k3 = props[e, P_EI3] / l0
-        tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
-        m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
-        m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
-        m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
-        m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
-        # Axial: the sum of the increments EA dl / l0 is EA (l - l0) / l0 exactly.
-        axial = props[e, P_EA] * (length - l0) / l0
-        elem_force[e, 0] = axial
-        elem_force[e, 1] = tor
-        elem_force[e, 2] = m_ay
-        elem_force[e, 3] = m_by
-        elem_force[e, 4] = m_az
-        elem_force[e, 5] = m_bz
+        axial, tor, m_ay, m_by, m_az, m_bz = _advance_local_forces(
+            elem_force, e, props, length, rot_ay, rot_az, rot_bx, rot_by, rot_bz
+        )
         if axial_magnetic:
             # Eq. 13, first line: -A B1 M1 along d1 (M1: reference axial component of M).
             b1 = field[0] * e1x + field[1] * e1y + field[2] * e1z
@@ -225,30 +212,70 @@ def element_forces(
         elem_frame[e, 0, 2] = d3x
         elem_frame[e, 1, 2] = d3y
         elem_frame[e, 2, 2] = d3z
-        # Eq. 26: local nodal forces to global. Shear from moment balance on the current chord.
-        f_bz = (m_ay + m_by) / length
-        f_by = -(m_az + m_bz) / length
-        fx = axial * e1x + f_by * d2x + f_bz * d3x
-        fy = axial * e1y + f_by * d2y + f_bz * d3y
-        fz = axial * e1z + f_by * d2z + f_bz * d3z
-        force[a, 0] += fx
-        force[a, 1] += fy
-        force[a, 2] += fz
-        force[b, 0] -= fx
-        force[b, 1] -= fy
-        force[b, 2] -= fz
-        torque[a, 0] -= -tor * e1x + m_ay * d2x + m_az * d3x
-        torque[a, 1] -= -tor * e1y + m_ay * d2y + m_az * d3y
-        torque[a, 2] -= -tor * e1z + m_ay * d2z + m_az * d3z
-        torque[b, 0] -= tor * e1x + m_by * d2x + m_bz * d3x
-        torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
-        torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
+        _add_element_loads(
+            force, torque, a, b, length, (axial, tor, m_ay, m_by, m_az, m_bz), (e1x, e1y, e1z),
+            (d2x, d2y, d2z), (d3x, d3y, d3z),
+        )  # fmt: skip
         # Eq. 13, second line, lumped: each node gets (A l0 / 2) (R_i M) x B.
         half = 0.5 * props[e, P_AREA] * l0
         for node in (a, b):
             couple, _ = magnetic_couple(rot[node], mag[e], field)
             for i in range(3):
                 torque[node, i] += half * couple[i]
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _advance_local_forces(elem_force, e, props, length, rot_ay, rot_az, rot_bx, rot_by, rot_bz):
+    """Eq. 23-25 in Eq. 5: element ``e``'s local forces elem_force[e] (6,) advanced by the
+    linear increments (cubic bending) of its rotations without the rigid part (Eq. 22, rad:
+    about d2 and d3 at A, about d1, d2 and d3 at B), the axial force from the chord's
+    ``length`` m. Returns them, (N, T, M_Ay, M_By, M_Az, M_Bz) (N, N m)."""
+    l0 = props[e, P_LENGTH]
+    k2 = props[e, P_EI2] / l0
+    k3 = props[e, P_EI3] / l0
+    tor = elem_force[e, 1] + props[e, P_GJ] / l0 * rot_bx
+    m_ay = elem_force[e, 2] + k2 * (4.0 * rot_ay + 2.0 * rot_by)
+    m_by = elem_force[e, 3] + k2 * (2.0 * rot_ay + 4.0 * rot_by)
+    m_az = elem_force[e, 4] + k3 * (4.0 * rot_az + 2.0 * rot_bz)
+    m_bz = elem_force[e, 5] + k3 * (2.0 * rot_az + 4.0 * rot_bz)
+    # Axial: the sum of the increments EA dl / l0 is EA (l - l0) / l0 exactly.
+    axial = props[e, P_EA] * (length - l0) / l0
+    elem_force[e, 0] = axial
+    elem_force[e, 1] = tor
+    elem_force[e, 2] = m_ay
+    elem_force[e, 3] = m_by
+    elem_force[e, 4] = m_az
+    elem_force[e, 5] = m_bz
+    return axial, tor, m_ay, m_by, m_az, m_bz
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _add_element_loads(force, torque, a, b, length, local, e1, d2, d3):
+    """Eq. 26: subtract an element's local nodal forces ``local`` (N, T, M_Ay, M_By, M_Az,
+    M_Bz) (N, N m), turned to global on its new triad ``e1``, ``d2``, ``d3`` (3 floats each),
+    from ``force`` and ``torque`` (n, 3) at its nodes ``a`` and ``b``, with the shear from
+    moment balance on the current chord of ``length`` m."""
+    axial, tor, m_ay, m_by, m_az, m_bz = local
+    e1x, e1y, e1z = e1
+    d2x, d2y, d2z = d2
+    d3x, d3y, d3z = d3
+    f_bz = (m_ay + m_by) / length
+    f_by = -(m_az + m_bz) / length
+    fx = axial * e1x + f_by * d2x + f_bz * d3x
+    fy = axial * e1y + f_by * d2y + f_bz * d3y
+    fz = axial * e1z + f_by * d2z + f_bz * d3z
+    force[a, 0] += fx
+    force[a, 1] += fy
+    force[a, 2] += fz
+    force[b, 0] -= fx
+    force[b, 1] -= fy
+    force[b, 2] -= fz
+    torque[a, 0] -= -tor * e1x + m_ay * d2x + m_az * d3x
+    torque[a, 1] -= -tor * e1y + m_ay * d2y + m_az * d3y
+    torque[a, 2] -= -tor * e1z + m_ay * d2z + m_az * d3z
+    torque[b, 0] -= tor * e1x + m_by * d2x + m_bz * d3x
+    torque[b, 1] -= tor * e1y + m_by * d2y + m_bz * d3y
+    torque[b, 2] -= tor * e1z + m_by * d2z + m_bz * d3z
 
 
 @njit(cache=True, error_model="numpy")
@@ -307,51 +334,15 @@ def node_update(
     kinetic = 0.0
     finite = True
     for i in range(pos.shape[0]):
-        c1 = trans_coef[i, 1]
-        if c1 != 0.0:  # the position is free
-            c0 = trans_coef[i, 0]
-            s2 = 0.0
-            for j in range(3):
-                kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
-                vj = c0 * vel[i, j] + c1 * force[i, j]
-                vel[i, j] = vj
-                pos[i, j] += time_step * vj
-                s2 += vj * vj
+        if trans_coef[i, 1] != 0.0:  # the position is free
+            kinetic, s2 = _step_position(pos, vel, force, trans_coef, mass, time_step, i, kinetic)
             if not s2 < 1e300:
                 finite = False
         if rot_coef[i, 1, 0, 0] == 0.0:  # the rotation is held (a clamp)
             continue
-        # Body-frame torque minus the gyroscopic term, then the damped update.
-        for j in range(3):
-            work_v[j] = (
-                rot[i, 0, j] * torque[i, 0]
-                + rot[i, 1, j] * torque[i, 1]
-                + rot[i, 2, j] * torque[i, 2]
-            )
-        jw0 = inertia[i, 0, 0] * omega[i, 0] + inertia[i, 0, 1] * omega[i, 1]
-        jw0 += inertia[i, 0, 2] * omega[i, 2]
-        jw1 = inertia[i, 1, 0] * omega[i, 0] + inertia[i, 1, 1] * omega[i, 1]
-        jw1 += inertia[i, 1, 2] * omega[i, 2]
-        jw2 = inertia[i, 2, 0] * omega[i, 0] + inertia[i, 2, 1] * omega[i, 1]
-        jw2 += inertia[i, 2, 2] * omega[i, 2]
-        work_v[0] -= omega[i, 1] * jw2 - omega[i, 2] * jw1
-        work_v[1] -= omega[i, 2] * jw0 - omega[i, 0] * jw2
-        work_v[2] -= omega[i, 0] * jw1 - omega[i, 1] * jw0
-        o0, o1, o2 = omega[i, 0], omega[i, 1], omega[i, 2]
-        kinetic += 0.5 * (o0 * jw0 + o1 * jw1 + o2 * jw2)
-        for j in range(3):
-            omega[i, j] = (
-                rot_coef[i, 0, j, 0] * o0
-                + rot_coef[i, 0, j, 1] * o1
-                + rot_coef[i, 0, j, 2] * o2
-                + rot_coef[i, 1, j, 0] * work_v[0]
-                + rot_coef[i, 1, j, 1] * work_v[1]
-                + rot_coef[i, 1, j, 2] * work_v[2]
-            )
-        for j in range(3):
-            dth[i, j] = time_step * (
-                rot[i, j, 0] * omega[i, 0] + rot[i, j, 1] * omega[i, 1] + rot[i, j, 2] * omega[i, 2]
-            )
+        kinetic = _step_angular_velocity(
+            rot, omega, dth, torque, rot_coef, inertia, time_step, i, kinetic, work_v
+        )
         exp_into(dth[i], work_m)
         for k in range(3):
             r0, r1, r2 = rot[i, 0, k], rot[i, 1, k], rot[i, 2, k]
@@ -359,6 +350,63 @@ def node_update(
                 rot[i, j, k] = work_m[j, 0] * r0 + work_m[j, 1] * r1 + work_m[j, 2] * r2
     if not finite:
         return math.inf
+    return kinetic
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _step_position(pos, vel, force, trans_coef, mass, time_step, i, kinetic):
+    """Node ``i``'s central-difference step in position (v_new = c0 v_old + c1 f, x += dt
+    v_new; :func:`node_update`'s arguments). Returns (``kinetic`` J plus the node's kinetic
+    energy of translation before the step, |v_new|^2 (m/s)^2)."""
+    c0 = trans_coef[i, 0]
+    c1 = trans_coef[i, 1]
+    s2 = 0.0
+    for j in range(3):
+        kinetic += 0.5 * mass[i] * vel[i, j] * vel[i, j]
+        vj = c0 * vel[i, j] + c1 * force[i, j]
+        vel[i, j] = vj
+        pos[i, j] += time_step * vj
+        s2 += vj * vj
+    return kinetic, s2
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _step_angular_velocity(
+    rot, omega, dth, torque, rot_coef, inertia, time_step, i, kinetic, work_v
+):
+    """Node ``i``'s central-difference step in rotation: omega_new = A omega_old + B (R^T m -
+    omega x J omega) and its spatial rotation increment dth[i] = dt R omega_new (rad); R
+    itself is left to the caller (:func:`node_update`'s arguments). Returns ``kinetic`` J plus
+    the node's kinetic energy of rotation before the step; ``work_v`` (3,) is scratch."""
+    # Body-frame torque minus the gyroscopic term, then the damped update.
+    for j in range(3):
+        work_v[j] = (
+            rot[i, 0, j] * torque[i, 0] + rot[i, 1, j] * torque[i, 1] + rot[i, 2, j] * torque[i, 2]
+        )
+    jw0 = inertia[i, 0, 0] * omega[i, 0] + inertia[i, 0, 1] * omega[i, 1]
+    jw0 += inertia[i, 0, 2] * omega[i, 2]
+    jw1 = inertia[i, 1, 0] * omega[i, 0] + inertia[i, 1, 1] * omega[i, 1]
+    jw1 += inertia[i, 1, 2] * omega[i, 2]
+    jw2 = inertia[i, 2, 0] * omega[i, 0] + inertia[i, 2, 1] * omega[i, 1]
+    jw2 += inertia[i, 2, 2] * omega[i, 2]
+    work_v[0] -= omega[i, 1] * jw2 - omega[i, 2] * jw1
+    work_v[1] -= omega[i, 2] * jw0 - omega[i, 0] * jw2
+    work_v[2] -= omega[i, 0] * jw1 - omega[i, 1] * jw0
+    o0, o1, o2 = omega[i, 0], omega[i, 1], omega[i, 2]
+    kinetic += 0.5 * (o0 * jw0 + o1 * jw1 + o2 * jw2)
+    for j in range(3):
+        omega[i, j] = (
+            rot_coef[i, 0, j, 0] * o0
+            + rot_coef[i, 0, j, 1] * o1
+            + rot_coef[i, 0, j, 2] * o2
+            + rot_coef[i, 1, j, 0] * work_v[0]
+            + rot_coef[i, 1, j, 1] * work_v[1]
+            + rot_coef[i, 1, j, 2] * work_v[2]
+        )
+    for j in range(3):
+        dth[i, j] = time_step * (
+            rot[i, j, 0] * omega[i, 0] + rot[i, j, 1] * omega[i, 1] + rot[i, j, 2] * omega[i, 2]
+        )
     return kinetic
 
 

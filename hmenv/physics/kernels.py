@@ -54,6 +54,9 @@ N_SCRATCH = 13
 ENERGY, GRADIENT, HESSIAN = np.int64(0), np.int64(1), np.int64(2)
 #: :func:`assemble_chain`'s HESSIAN plus the magnetic gradient under a field rate.
 HESSIAN_AND_RATE = np.int64(3)
+#: The local entries of the rotations at node A and at node B (theta_A, theta_B) in an
+#: element's vector and matrix; numpy integers, for one compilation of the helpers they select.
+_THETA_A, _THETA_B = np.int64(3), np.int64(9)
 
 #: What one assembly reads besides the state and the field (e elements, n_nodes nodes):
 #: ``conn`` (e, 2) int node indices; ``frames`` (e, 3, 3) reference triads (columns d1, d2,
@@ -182,8 +185,24 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     trp = pm[0, 0] + pm[1, 1] + pm[2, 2]
     beta = vm[4]
     _cross(field, k0, beta)
-    ua = vm[5]
-    ub = vm[6]
+    _correction_gradient(pm, trp, tau, ma, mb, beta, c, ge, vm[5], vm[6])
+    if mode == GRADIENT:
+        return energy
+    # The Hessian: (i) the second-order terms of P, (ii) V(P1) . tau1, (iii) k0 . tau2.
+    _correction_hessian_p2_diagonal(pm, tau, c, he, sm)
+    _correction_hessian_p2_cross(pm, tau, k0, c, he, vm[7])
+    _correction_hessian_p1_tau1(pm, trp, ma, mb, field, c, he, sm)
+    _correction_hessian_k0_tau2(ma, mb, beta, c, he)
+    return energy
+
+
+@njit(cache=True)
+def _correction_gradient(pm, trp, tau, ma, mb, beta, c, ge, ua, ub):
+    """ge (12,) += the gradient (N m) of :func:`magnetic_correction` on the rotations:
+    g_b = (tr P tau - P^T tau) / 2 + m_B x beta, g_a = -(tr P tau - P tau) / 2 - m_A x beta,
+    times ``c`` = w / 6. ``pm`` (3, 3) P = R_B R_A^T, ``trp`` its trace, ``tau`` (3,) =
+    (m_B - m_A) x B, ``ma``, ``mb`` (3,) A/m the current magnetizations, ``beta`` (3,) = B x
+    k0; ``ua``, ``ub`` (3,) are scratch."""
     _cross(ma, beta, ua)
     _cross(mb, beta, ub)
     # g_b = (tr P tau - P^T tau) / 2 + m_B x (B x k0); g_a = -(tr P tau - P tau) / 2 - m_A x ...
@@ -192,9 +211,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
         pt = pm[i, 0] * tau[0] + pm[i, 1] * tau[1] + pm[i, 2] * tau[2]
         ge[9 + i] += c * (0.5 * (trp * tau[i] - ptt) + ub[i])
         ge[3 + i] += c * (-0.5 * (trp * tau[i] - pt) - ua[i])
-    if mode == GRADIENT:
-        return energy
-    # (i) second-order terms of P: 1/2 [b]^2 P + 1/2 P [a]^2 - [b] P [a].
+
+
+@njit(cache=True)
+def _correction_hessian_p2_diagonal(pm, tau, c, he, sm):
+    """(i) of :func:`magnetic_correction`'s Hessian, the second-order terms of P (1/2 [b]^2 P
+    + 1/2 P [a]^2 - [b] P [a]) against ``tau`` (3,), their aa and bb blocks into ``he`` (12,
+    12), times ``c`` = w / 6; ``pm`` (3, 3) P; sm[1:4] are scratch."""
     x = sm[1]
     _trace_skew_into(pm, tau, x)  # P [tau]
     tr_x = x[0, 0] + x[1, 1] + x[2, 2]
@@ -212,7 +235,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     for i in range(3):
         for j in range(3):
             he[3 + i, 3 + j] -= c * 0.5 * (-0.5 * (y[i, j] + y[j, i]) + (tr_y if i == j else 0.0))
-    ptau = vm[7]
+
+
+@njit(cache=True)
+def _correction_hessian_p2_cross(pm, tau, k0, c, he, ptau):
+    """(i) of :func:`magnetic_correction`'s Hessian, its ab and ba blocks: X = [P^T tau] +
+    2 tau k0^T, H_ba += X / 2, H_ab += X^T / 2, times ``c`` = w / 6, into ``he`` (12, 12);
+    ``pm`` (3, 3) P, ``tau``, ``k0`` (3,); ``ptau`` (3,) is scratch."""
     for i in range(3):
         ptau[i] = pm[0, i] * tau[0] + pm[1, i] * tau[1] + pm[2, i] * tau[2]
     # X = [P^T tau] + 2 tau k0^T; H_ba += X / 2, H_ab += X^T / 2.
@@ -223,7 +252,14 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + j, 9 + i] += c * 0.5 * xij
     _add_skew_block(he, 9, 3, ptau, 0.5 * c)
     _add_skew_block(he, 3, 9, ptau, -0.5 * c)
-    # (ii) V(P1) . tau1 with V(P1) = G_b b - G_a a, tau1 = T_b b - T_a a.
+
+
+@njit(cache=True)
+def _correction_hessian_p1_tau1(pm, trp, ma, mb, field, c, he, sm):
+    """(ii) of :func:`magnetic_correction`'s Hessian, V(P1) . tau1 with V(P1) = G_b b - G_a a,
+    tau1 = T_b b - T_a a, times ``c`` = w / 6, into ``he`` (12, 12). ``pm`` (3, 3) P, ``trp``
+    its trace, ``ma``, ``mb`` (3,) A/m the current magnetizations, ``field`` (3,) T; sm[4:8]
+    are scratch."""
     gb = sm[4]
     ga = sm[5]
     for i in range(3):
@@ -256,7 +292,13 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + i, 3 + j] += c * saa
             he[9 + i, 3 + j] -= c * sba
             he[3 + j, 9 + i] -= c * sba
-    # (iii) k0 . tau2: H_bb += sym(m_B beta^T) - (m_B . beta) I; H_aa -= the same with m_A.
+
+
+@njit(cache=True)
+def _correction_hessian_k0_tau2(ma, mb, beta, c, he):
+    """(iii) of :func:`magnetic_correction`'s Hessian, k0 . tau2: H_bb += sym(m_B beta^T) -
+    (m_B . beta) I, H_aa -= the same with m_A, times ``c`` = w / 6, into ``he`` (12, 12);
+    ``ma``, ``mb`` (3,) A/m the current magnetizations, ``beta`` (3,) = B x k0."""
     mbe = mb[0] * beta[0] + mb[1] * beta[1] + mb[2] * beta[2]
     mae = ma[0] * beta[0] + ma[1] * beta[1] + ma[2] * beta[2]
     for i in range(3):
@@ -265,7 +307,6 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
             he[3 + i, 3 + j] -= c * 0.5 * (ma[i] * beta[j] + beta[i] * ma[j])
         he[9 + i, 9 + i] -= c * mbe
         he[3 + i, 3 + i] += c * mae
-    return energy
 
 
 @njit(cache=True)
@@ -359,6 +400,116 @@ def _bending_hessian(psi, mu, prop, jinv, hs, s3, v3):
 
 
 @njit(cache=True)
+def _stretch_gradient(c, clen, eps, prop, ge, tdir):
+    """ge (12,) += the stretch gradient (N) on x_A, x_B, from the chord ``c`` (3,) m, its
+    length ``clen`` m and the strain ``eps``; ``tdir`` (3,) receives the chord's direction."""
+    ea = prop[P_EA]
+    for i in range(3):
+        tdir[i] = c[i] / clen
+        ge[6 + i] += ea * eps * tdir[i]
+        ge[i] -= ea * eps * tdir[i]
+
+
+@njit(cache=True)
+def _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, cr, dk):
+    """Add the shear penalty's gradient to ``ge`` (12,) and (mode HESSIAN) its Hessian to
+    ``he`` (12, 12), from the nodal triads ``da``, ``db`` (3, 3), the chord ``c`` (3,) m and
+    the shear strains ``gam`` (2,). The gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0), h/l0,
+    (d^B x c)/(2 l0)); ``grad`` (12,) receives it, ``cr``, ``dk`` (3,) are scratch."""
+    l0 = prop[P_LENGTH]
+    ks = prop[P_SHEAR]
+    for k in range(2):
+        sk = ks * l0 * gam[k]
+        for i in range(3):
+            h = 0.5 * (da[i, k + 1] + db[i, k + 1]) / l0
+            grad[i] = -h
+            grad[6 + i] = h
+        _shear_director_terms(da, k, _THETA_A, c, l0, sk, mode, he, grad, cr, dk)
+        _shear_director_terms(db, k, _THETA_B, c, l0, sk, mode, he, grad, cr, dk)
+        if mode == HESSIAN:
+            for i in range(12):
+                for j in range(12):
+                    he[i, j] += ks * l0 * grad[i] * grad[j]
+        for i in range(12):
+            ge[i] += sk * grad[i]
+
+
+@njit(cache=True)
+def _shear_director_terms(d, k, o, c, l0, sk, mode, he, grad, cr, dk):
+    """The part of shear strain gamma_k (k = 0, 1: across the width, the thickness) through
+    one node's director d_k = d[:, k + 1] (``d`` (3, 3) the node's triad; ``o`` its rotation
+    entries, 3 or 9): grad[o:o+3] = (d_k x c) / (2 l0) and (mode HESSIAN) he (12, 12) += its
+    second variation times ``sk`` = k_s l0 gamma_k (N). ``cr``, ``dk`` (3,) are scratch."""
+    for i in range(3):
+        dk[i] = d[i, k + 1]
+    _cross(dk, c, cr)
+    for i in range(3):
+        grad[o + i] = 0.5 * cr[i] / l0
+    if mode == HESSIAN:
+        _director_hessian(he, o, dk, c, 0.5 * sk / l0)
+        # d/dc of (a x d) . c / (2 l0) = -[d]x a / (2 l0): rows x_B (+), x_A (-).
+        _add_skew_block(he, 6, o, dk, -0.5 * sk / l0)
+        _add_skew_block(he, 0, o, dk, 0.5 * sk / l0)
+        _add_skew_block(he, o, 6, dk, 0.5 * sk / l0)
+        _add_skew_block(he, o, 0, dk, -0.5 * sk / l0)
+
+
+@njit(cache=True)
+def _bending_gradient(psi, mu, db, ge, jinv, rho, ms):
+    """ge (12,) += the bending and twist gradient (N m): the moment ms = D_B Jr^-T(psi) mu at
+    B, its opposite at A. ``jinv`` (3, 3) receives Jr^-1(psi), ``ms`` (3,) the moment;
+    ``rho`` (3,) is scratch."""
+    jr_inv_into(psi, jinv)
+    for i in range(3):
+        rho[i] = jinv[0, i] * mu[0] + jinv[1, i] * mu[1] + jinv[2, i] * mu[2]
+    for i in range(3):
+        ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
+        ge[9 + i] += ms[i]
+        ge[3 + i] -= ms[i]
+
+
+@njit(cache=True)
+def _stretch_hessian(clen, eps, prop, tdir, he):
+    """he (12, 12) += the stretch Hessian (N/m) on x_A, x_B, from the chord's length ``clen``
+    m, the strain ``eps`` and the chord's direction ``tdir`` (3,)."""
+    l0 = prop[P_LENGTH]
+    ea = prop[P_EA]
+    n_axial = ea * eps
+    for i in range(3):
+        for j in range(3):
+            kc = (ea / l0 - n_axial / clen) * tdir[i] * tdir[j]
+            if i == j:
+                kc += n_axial / clen
+            he[i, j] += kc
+            he[6 + i, 6 + j] += kc
+            he[i, 6 + j] -= kc
+            he[6 + i, j] -= kc
+
+
+@njit(cache=True)
+def _add_bending_hessian(psi, mu, db, ms, prop, jinv, he, s3, v3):
+    """he (12, 12) += the bending and twist Hessian (N m) on the rotations: K_s = D_B H D_B^T
+    (H of :func:`_bending_hessian`) on aa and bb, -K_s on ab and ba, and the spins of the
+    moment ``ms`` (3,) at B, +[m_s]/2 on ab, -[m_s]/2 on ba. ``jinv`` (3, 3) = Jr^-1(psi);
+    s3[4:8] and v3[10:13] are scratch."""
+    hs = s3[5]
+    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
+    tmp = s3[7]
+    for i in range(3):
+        for j in range(3):
+            tmp[i, j] = db[i, 0] * hs[0, j] + db[i, 1] * hs[1, j] + db[i, 2] * hs[2, j]
+    for i in range(3):
+        for j in range(3):
+            ksij = tmp[i, 0] * db[j, 0] + tmp[i, 1] * db[j, 1] + tmp[i, 2] * db[j, 2]
+            he[3 + i, 3 + j] += ksij
+            he[9 + i, 9 + j] += ksij
+            he[3 + i, 9 + j] -= ksij
+            he[9 + i, 3 + j] -= ksij
+    _add_skew_block(he, 3, 9, ms, 0.5)
+    _add_skew_block(he, 9, 3, ms, -0.5)
+
+
+@njit(cache=True)
 def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3, grad, sm, vm):
     """Energy (J) of one element; fills ``ge`` (12,) and ``he`` (12, 12) by ``mode``.
 
@@ -394,95 +545,21 @@ def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3,
 
     for i in range(12):
         ge[i] = 0.0
-    # Stretch.
     tdir = v3[8]
-    for i in range(3):
-        tdir[i] = c[i] / clen
-        ge[6 + i] += ea * eps * tdir[i]
-        ge[i] -= ea * eps * tdir[i]
-    # Shear penalty: gradient of gamma_k is (-h/l0, (d^A x c)/(2 l0), h/l0, (d^B x c)/(2 l0)).
-    cr = v3[6]
-    dk = v3[7]
+    _stretch_gradient(c, clen, eps, prop, ge, tdir)
     if mode == HESSIAN:
         for i in range(12):
             for j in range(12):
                 he[i, j] = 0.0
-    for k in range(2):
-        sk = ks * l0 * gam[k]
-        for i in range(3):
-            h = 0.5 * (da[i, k + 1] + db[i, k + 1]) / l0
-            grad[i] = -h
-            grad[6 + i] = h
-        for i in range(3):
-            dk[i] = da[i, k + 1]
-        _cross(dk, c, cr)
-        for i in range(3):
-            grad[3 + i] = 0.5 * cr[i] / l0
-        if mode == HESSIAN:
-            _director_hessian(he, 3, dk, c, 0.5 * sk / l0)
-            # d/dc of (a x d^A) . c / (2 l0) = -[d^A]x a / (2 l0): rows x_B (+), x_A (-).
-            _add_skew_block(he, 6, 3, dk, -0.5 * sk / l0)
-            _add_skew_block(he, 0, 3, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 3, 6, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 3, 0, dk, -0.5 * sk / l0)
-        for i in range(3):
-            dk[i] = db[i, k + 1]
-        _cross(dk, c, cr)
-        for i in range(3):
-            grad[9 + i] = 0.5 * cr[i] / l0
-        if mode == HESSIAN:
-            _director_hessian(he, 9, dk, c, 0.5 * sk / l0)
-            _add_skew_block(he, 6, 9, dk, -0.5 * sk / l0)
-            _add_skew_block(he, 0, 9, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 9, 6, dk, 0.5 * sk / l0)
-            _add_skew_block(he, 9, 0, dk, -0.5 * sk / l0)
-            for i in range(12):
-                for j in range(12):
-                    he[i, j] += ks * l0 * grad[i] * grad[j]
-        for i in range(12):
-            ge[i] += sk * grad[i]
-
-    # Bending: moment at B is D_B Jr^-T(psi) mu, at A its opposite.
+    _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, v3[6], v3[7])
     jinv = s3[3]
-    jr_inv_into(psi, jinv)
-    rho = v3[9]
-    for i in range(3):
-        rho[i] = jinv[0, i] * mu[0] + jinv[1, i] * mu[1] + jinv[2, i] * mu[2]
     ms = v3[6]
-    for i in range(3):
-        ms[i] = db[i, 0] * rho[0] + db[i, 1] * rho[1] + db[i, 2] * rho[2]
-        ge[9 + i] += ms[i]
-        ge[3 + i] -= ms[i]
+    _bending_gradient(psi, mu, db, ge, jinv, v3[9], ms)
     if mode == GRADIENT:
         return energy + magnetic_terms(ra, rb, mag, field, w, GRADIENT, ge, he, sm, vm)
 
-    # Stretch Hessian.
-    n_axial = ea * eps
-    for i in range(3):
-        for j in range(3):
-            kc = (ea / l0 - n_axial / clen) * tdir[i] * tdir[j]
-            if i == j:
-                kc += n_axial / clen
-            he[i, j] += kc
-            he[6 + i, 6 + j] += kc
-            he[i, 6 + j] -= kc
-            he[6 + i, j] -= kc
-    hs = s3[5]
-    _bending_hessian(psi, mu, prop, jinv, hs, s3, v3)
-    # K_s = D_B H D_B^T, then the spins: aa, bb: +K_s; ab: -K_s + [m_s]/2; ba: -K_s - [m_s]/2.
-    tmp = s3[7]
-    for i in range(3):
-        for j in range(3):
-            tmp[i, j] = db[i, 0] * hs[0, j] + db[i, 1] * hs[1, j] + db[i, 2] * hs[2, j]
-    for i in range(3):
-        for j in range(3):
-            ksij = tmp[i, 0] * db[j, 0] + tmp[i, 1] * db[j, 1] + tmp[i, 2] * db[j, 2]
-            he[3 + i, 3 + j] += ksij
-            he[9 + i, 9 + j] += ksij
-            he[3 + i, 9 + j] -= ksij
-            he[9 + i, 3 + j] -= ksij
-    _add_skew_block(he, 3, 9, ms, 0.5)
-    _add_skew_block(he, 9, 3, ms, -0.5)
+    _stretch_hessian(clen, eps, prop, tdir, he)
+    _add_bending_hessian(psi, mu, db, ms, prop, jinv, he, s3, v3)
     return energy + magnetic_terms(ra, rb, mag, field, w, HESSIAN, ge, he, sm, vm)
 
 
@@ -989,7 +1066,6 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b = rod.conn[e, 1]
     frames, props = rod.frames, rod.props
     l0 = props[e, P_LENGTH]
-    ks = props[e, P_SHEAR]
     w = 0.5 * props[e, P_AREA] * l0
     s2 = frames[e, 1, 1]  # d2 = s2 y at both nodes
     t1x, t1z, t3x, t3z = frames[e, 0, 0], frames[e, 2, 0], frames[e, 0, 2], frames[e, 2, 2]
@@ -1004,8 +1080,25 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     b3z = b20 * t3x + b22 * t3z
     cx = x[b, 0] - x[a, 0]
     cz = x[b, 2] - x[a, 2]
-    clen = math.sqrt(cx * cx + cz * cz)
     ho[:, :] = 0.0
+    _out_of_plane_stretch_and_shear(props, e, s2, cx, cz, a3x, a3z, b3x, b3z, rod.chain, ho)
+    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+    _out_of_plane_bending(props, e, s2, sb, cb, b1x, b1z, b3x, b3z, ho)
+    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
+    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
+    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
+    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
+
+
+@njit(cache=True)
+def _out_of_plane_stretch_and_shear(props, e, s2, cx, cz, a3x, a3z, b3x, b3z, chain, ho):
+    """Add the stretch's and the shear penalty's part of :func:`element_out_of_plane_hessian`
+    to ``ho`` (6, 6), for element ``e`` (``props`` (e, 7)) with d2 = ``s2`` y, the chord (cx,
+    0, cz) m and the x-z components of the directors d3 at A (a3x, a3z) and B (b3x, b3z);
+    ``chain`` leaves out the width-wise shear's term."""
+    l0 = props[e, P_LENGTH]
+    ks = props[e, P_SHEAR]
+    clen = math.sqrt(cx * cx + cz * cz)
     # Stretch: the axial force's geometric stiffness across the plane, N / |c|.
     kn = props[e, P_EA] * (clen / l0 - 1.0) / clen
     ho[0, 0] += kn
@@ -1014,7 +1107,7 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     ho[3, 0] -= kn
     # Width-wise shear: gamma_2 = 0 in the plane, so only k_s l0 grad grad^T, all out of plane.
     grad2 = (-s2 / l0, 0.5 * s2 * cz / l0, -0.5 * s2 * cx / l0)
-    for i in range(0 if rod.chain else 6):
+    for i in range(0 if chain else 6):
         gi = grad2[i % 3] * (-1.0 if (i == 3) else 1.0)
         for j in range(6):
             gj = grad2[j % 3] * (-1.0 if (j == 3) else 1.0)
@@ -1032,10 +1125,20 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
             ho[o, row] += sign * t * dz
             ho[row, o + 1] -= sign * t * dx
             ho[o + 1, row] -= sign * t * dx
-    # Bending and twist. With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]],
-    # q = 1 - c phi^2, and mu = (0, m, 0), the Hessian of _bending_hessian on the local axes
-    # d1 and d3 is [[h11, h13], [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
-    sb, cb = _relative_sine_cosine(a00, a20, b00, b02, b20, b22)
+
+
+@njit(cache=True)
+def _out_of_plane_bending(props, e, s2, sb, cb, b1x, b1z, b3x, b3z, ho):
+    """Add the bending and twist part of :func:`element_out_of_plane_hessian` to ``ho`` (6,
+    6), for element ``e`` (``props`` (e, 7)) with d2 = ``s2`` y, the relative rotation's sine
+    and cosine ``sb``, ``cb`` and the x-z components of the directors d1 (b1x, b1z) and d3
+    (b3x, b3z) at B.
+
+    With Jr^-1(psi) = [[q, 0, phi/2], [0, 1, 0], [-phi/2, 0, q]], q = 1 - c phi^2, and mu =
+    (0, m, 0), the Hessian of _bending_hessian on the local axes d1 and d3 is [[h11, h13],
+    [h13, h33]]; K_s = D_B H D_B^T on the rotations about x and z.
+    """
+    l0 = props[e, P_LENGTH]
     dbeta = math.atan2(sb, cb)
     phi = s2 * dbeta
     cc, _ = jr_inv_coefficients(abs(phi))
@@ -1061,10 +1164,6 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     ho[5, 1] += 0.5 * m_y
     ho[2, 4] -= 0.5 * m_y
     ho[4, 2] -= 0.5 * m_y
-    m0, m2 = rod.mag[e, 0], rod.mag[e, 2]
-    max_, maz = a00 * m0 + a02 * m2, a20 * m0 + a22 * m2
-    mbx, mbz = b00 * m0 + b02 * m2, b20 * m0 + b22 * m2
-    _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
 
 
 @njit(cache=True, inline="always")
