@@ -122,48 +122,13 @@ def element_forces(
     for e in range(conn.shape[0]):
         a = conn[e, 0]
         b = conn[e, 1]
-        l0 = props[e, P_LENGTH]
-        # Eq. 18-19: current chord length and direction.
-        cx = pos[b, 0] - pos[a, 0]
-        cy = pos[b, 1] - pos[a, 1]
-        cz = pos[b, 2] - pos[a, 2]
-        length = math.sqrt(cx * cx + cy * cy + cz * cz)
-        e1x = cx / length
-        e1y = cy / length
-        e1z = cz / length
-        p1x, p1y, p1z = elem_frame[e, 0, 0], elem_frame[e, 1, 0], elem_frame[e, 2, 0]
-        p2x, p2y, p2z = elem_frame[e, 0, 1], elem_frame[e, 1, 1], elem_frame[e, 2, 1]
-        p3x, p3y, p3z = elem_frame[e, 0, 2], elem_frame[e, 1, 2], elem_frame[e, 2, 2]
-        # Eq. 20: rigid rotation = the swing taking d1^a to d1^b plus node A's twist about d1^a.
-        sx = p1y * e1z - p1z * e1y
-        sy = p1z * e1x - p1x * e1z
-        sz = p1x * e1y - p1y * e1x
-        sin_ab = math.sqrt(sx * sx + sy * sy + sz * sz)
-        cos_ab = p1x * e1x + p1y * e1y + p1z * e1z
-        if sin_ab < 1e-3 and cos_ab > 0.0:  # angle / sin(angle) by its series, to 1e-19
-            s2 = sin_ab * sin_ab
-            scale = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0)))
-        else:
-            scale = math.atan2(sin_ab, cos_ab) / sin_ab
-        gsx = scale * sx
-        gsy = scale * sy
-        gsz = scale * sz
-        twist = dth[a, 0] * p1x + dth[a, 1] * p1y + dth[a, 2] * p1z
-        gx = twist * p1x + gsx
-        gy = twist * p1y + gsy
-        gz = twist * p1z + gsz
-        # Eq. 22: nodal rotation increments without the rigid part, in the old local frame.
-        ux = dth[a, 0] - gx
-        uy = dth[a, 1] - gy
-        uz = dth[a, 2] - gz
-        rot_ay = ux * p2x + uy * p2y + uz * p2z
-        rot_az = ux * p3x + uy * p3y + uz * p3z
-        ux = dth[b, 0] - gx
-        uy = dth[b, 1] - gy
-        uz = dth[b, 2] - gz
-        rot_bx = ux * p1x + uy * p1y + uz * p1z
-        rot_by = ux * p2x + uy * p2y + uz * p2z
-        rot_bz = ux * p3x + uy * p3y + uz * p3z
+        length, e1x, e1y, e1z = _chord(pos, a, b)
+        sx, sy, sz, cos_ab, twist, gx, gy, gz = _rigid_rotation(
+            elem_frame, e, dth, a, e1x, e1y, e1z
+        )
+        rot_ay, rot_az, rot_bx, rot_by, rot_bz = _deformational_rotations(
+            elem_frame, e, dth, a, b, gx, gy, gz
+        )
         axial, tor, m_ay, m_by, m_az, m_bz = _advance_local_forces(
             elem_force, e, props, length, rot_ay, rot_az, rot_bx, rot_by, rot_bz
         )
@@ -173,51 +138,12 @@ def element_forces(
             m1 = mag[e, 0] * frames[e, 0, 0] + mag[e, 1] * frames[e, 1, 0]
             m1 += mag[e, 2] * frames[e, 2, 0]
             axial -= props[e, P_AREA] * b1 * m1
-        # New triad: twist d2 about d1^a, then swing it with the smallest rotation taking d1^a
-        # to d1^b, I + [s]x + [s]x^2 / (1 + cos_ab) with s = d1^a x d1^b; re-orthogonalise.
-        if abs(twist) < 1e-4:  # cos and sin by their series, exact to double precision
-            t2 = twist * twist
-            ct = 1.0 - t2 * (0.5 - t2 / 24.0)
-            st = twist * (1.0 - t2 / 6.0)
-        else:
-            ct = math.cos(twist)
-            st = math.sin(twist)
-        qx = ct * p2x + st * p3x
-        qy = ct * p2y + st * p3y
-        qz = ct * p2z + st * p3z
-        wx = sy * qz - sz * qy
-        wy = sz * qx - sx * qz
-        wz = sx * qy - sy * qx
-        inv = 1.0 / (1.0 + cos_ab)
-        d2x = qx + wx + (sy * wz - sz * wy) * inv
-        d2y = qy + wy + (sz * wx - sx * wz) * inv
-        d2z = qz + wz + (sx * wy - sy * wx) * inv
-        dot = d2x * e1x + d2y * e1y + d2z * e1z
-        d2x -= dot * e1x
-        d2y -= dot * e1y
-        d2z -= dot * e1z
-        inv = 1.0 / math.sqrt(d2x * d2x + d2y * d2y + d2z * d2z)
-        d2x *= inv
-        d2y *= inv
-        d2z *= inv
-        d3x = e1y * d2z - e1z * d2y
-        d3y = e1z * d2x - e1x * d2z
-        d3z = e1x * d2y - e1y * d2x
-        elem_frame[e, 0, 0] = e1x
-        elem_frame[e, 1, 0] = e1y
-        elem_frame[e, 2, 0] = e1z
-        elem_frame[e, 0, 1] = d2x
-        elem_frame[e, 1, 1] = d2y
-        elem_frame[e, 2, 1] = d2z
-        elem_frame[e, 0, 2] = d3x
-        elem_frame[e, 1, 2] = d3y
-        elem_frame[e, 2, 2] = d3z
-        _add_element_loads(
-            force, torque, a, b, length, (axial, tor, m_ay, m_by, m_az, m_bz), (e1x, e1y, e1z),
-            (d2x, d2y, d2z), (d3x, d3y, d3z),
-        )  # fmt: skip
+        e1 = (e1x, e1y, e1z)
+        d2, d3 = _advance_triad(elem_frame, e, twist, sx, sy, sz, cos_ab, e1x, e1y, e1z)
+        local = (axial, tor, m_ay, m_by, m_az, m_bz)
+        _add_element_loads(force, torque, a, b, length, local, e1, d2, d3)
         # Eq. 13, second line, lumped: each node gets (A l0 / 2) (R_i M) x B.
-        half = 0.5 * props[e, P_AREA] * l0
+        half = 0.5 * props[e, P_AREA] * props[e, P_LENGTH]
         for node in (a, b):
             couple, _ = magnetic_couple(rot[node], mag[e], field)
             for i in range(3):
@@ -225,11 +151,71 @@ def element_forces(
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _chord(pos, a, b):
+    """Eq. 18-19: (length m, unit direction (3 floats)) of the current chord from node ``a``
+    to node ``b`` of ``pos`` (n, 3) m."""
+    cx = pos[b, 0] - pos[a, 0]
+    cy = pos[b, 1] - pos[a, 1]
+    cz = pos[b, 2] - pos[a, 2]
+    length = math.sqrt(cx * cx + cy * cy + cz * cz)
+    return length, cx / length, cy / length, cz / length
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _rigid_rotation(elem_frame, e, dth, a, e1x, e1y, e1z):
+    """Eq. 20: element ``e``'s rigid rotation increment g (rad), the swing taking its old
+    d1^a (elem_frame[e] (3, 3), column 0) to the chord's direction d1^b = (e1x, e1y, e1z)
+    plus node ``a``'s twist about d1^a (from ``dth`` (n, 3) rad). Returns (s = d1^a x d1^b
+    (3 floats), the swing's cosine, the twist rad, g (3 floats))."""
+    p1x, p1y, p1z = elem_frame[e, 0, 0], elem_frame[e, 1, 0], elem_frame[e, 2, 0]
+    sx = p1y * e1z - p1z * e1y
+    sy = p1z * e1x - p1x * e1z
+    sz = p1x * e1y - p1y * e1x
+    sin_ab = math.sqrt(sx * sx + sy * sy + sz * sz)
+    cos_ab = p1x * e1x + p1y * e1y + p1z * e1z
+    if sin_ab < 1e-3 and cos_ab > 0.0:  # angle / sin(angle) by its series, to 1e-19
+        s2 = sin_ab * sin_ab
+        scale = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0)))
+    else:
+        scale = math.atan2(sin_ab, cos_ab) / sin_ab
+    gsx = scale * sx
+    gsy = scale * sy
+    gsz = scale * sz
+    twist = dth[a, 0] * p1x + dth[a, 1] * p1y + dth[a, 2] * p1z
+    gx = twist * p1x + gsx
+    gy = twist * p1y + gsy
+    gz = twist * p1z + gsz
+    return sx, sy, sz, cos_ab, twist, gx, gy, gz
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _deformational_rotations(elem_frame, e, dth, a, b, gx, gy, gz):
+    """Eq. 22: the rotation increments of nodes ``a`` and ``b`` (``dth`` (n, 3) rad) without
+    the rigid part (gx, gy, gz) rad, in element ``e``'s old local frame (elem_frame[e] (3,
+    3)): (about d2 and d3 at a, about d1, d2 and d3 at b) (rad)."""
+    p1x, p1y, p1z = elem_frame[e, 0, 0], elem_frame[e, 1, 0], elem_frame[e, 2, 0]
+    p2x, p2y, p2z = elem_frame[e, 0, 1], elem_frame[e, 1, 1], elem_frame[e, 2, 1]
+    p3x, p3y, p3z = elem_frame[e, 0, 2], elem_frame[e, 1, 2], elem_frame[e, 2, 2]
+    ux = dth[a, 0] - gx
+    uy = dth[a, 1] - gy
+    uz = dth[a, 2] - gz
+    rot_ay = ux * p2x + uy * p2y + uz * p2z
+    rot_az = ux * p3x + uy * p3y + uz * p3z
+    ux = dth[b, 0] - gx
+    uy = dth[b, 1] - gy
+    uz = dth[b, 2] - gz
+    rot_bx = ux * p1x + uy * p1y + uz * p1z
+    rot_by = ux * p2x + uy * p2y + uz * p2z
+    rot_bz = ux * p3x + uy * p3y + uz * p3z
+    return rot_ay, rot_az, rot_bx, rot_by, rot_bz
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _advance_local_forces(elem_force, e, props, length, rot_ay, rot_az, rot_bx, rot_by, rot_bz):
     """Eq. 23-25 in Eq. 5: element ``e``'s local forces elem_force[e] (6,) advanced by the
-    linear increments (cubic bending) of its rotations without the rigid part (Eq. 22, rad:
-    about d2 and d3 at A, about d1, d2 and d3 at B), the axial force from the chord's
-    ``length`` m. Returns them, (N, T, M_Ay, M_By, M_Az, M_Bz) (N, N m)."""
+    linear increments (cubic bending) of its deformational rotations (rad, as returned by
+    :func:`_deformational_rotations`), the axial force from the chord's ``length`` m. Returns
+    them, (N, T, M_Ay, M_By, M_Az, M_Bz) (N, N m)."""
     l0 = props[e, P_LENGTH]
     k2 = props[e, P_EI2] / l0
     k3 = props[e, P_EI3] / l0
@@ -247,6 +233,54 @@ def _advance_local_forces(elem_force, e, props, length, rot_ay, rot_az, rot_bx, 
     elem_force[e, 4] = m_az
     elem_force[e, 5] = m_bz
     return axial, tor, m_ay, m_by, m_az, m_bz
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _advance_triad(elem_frame, e, twist, sx, sy, sz, cos_ab, e1x, e1y, e1z):
+    """Element ``e``'s new co-rotated triad into elem_frame[e] (3, 3): twist the old d2 about
+    d1^a by ``twist`` rad, then swing it with the smallest rotation taking d1^a to d1^b =
+    (e1x, e1y, e1z), I + [s]x + [s]x^2 / (1 + cos_ab) with s = d1^a x d1^b = (sx, sy, sz);
+    re-orthogonalise against d1^b; d3 = d1 x d2."""
+    p2x, p2y, p2z = elem_frame[e, 0, 1], elem_frame[e, 1, 1], elem_frame[e, 2, 1]
+    p3x, p3y, p3z = elem_frame[e, 0, 2], elem_frame[e, 1, 2], elem_frame[e, 2, 2]
+    if abs(twist) < 1e-4:  # cos and sin by their series, exact to double precision
+        t2 = twist * twist
+        ct = 1.0 - t2 * (0.5 - t2 / 24.0)
+        st = twist * (1.0 - t2 / 6.0)
+    else:
+        ct = math.cos(twist)
+        st = math.sin(twist)
+    qx = ct * p2x + st * p3x
+    qy = ct * p2y + st * p3y
+    qz = ct * p2z + st * p3z
+    wx = sy * qz - sz * qy
+    wy = sz * qx - sx * qz
+    wz = sx * qy - sy * qx
+    inv = 1.0 / (1.0 + cos_ab)
+    d2x = qx + wx + (sy * wz - sz * wy) * inv
+    d2y = qy + wy + (sz * wx - sx * wz) * inv
+    d2z = qz + wz + (sx * wy - sy * wx) * inv
+    dot = d2x * e1x + d2y * e1y + d2z * e1z
+    d2x -= dot * e1x
+    d2y -= dot * e1y
+    d2z -= dot * e1z
+    inv = 1.0 / math.sqrt(d2x * d2x + d2y * d2y + d2z * d2z)
+    d2x *= inv
+    d2y *= inv
+    d2z *= inv
+    d3x = e1y * d2z - e1z * d2y
+    d3y = e1z * d2x - e1x * d2z
+    d3z = e1x * d2y - e1y * d2x
+    elem_frame[e, 0, 0] = e1x
+    elem_frame[e, 1, 0] = e1y
+    elem_frame[e, 2, 0] = e1z
+    elem_frame[e, 0, 1] = d2x
+    elem_frame[e, 1, 1] = d2y
+    elem_frame[e, 2, 1] = d2z
+    elem_frame[e, 0, 2] = d3x
+    elem_frame[e, 1, 2] = d3y
+    elem_frame[e, 2, 2] = d3z
+    return (d2x, d2y, d2z), (d3x, d3y, d3z)
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
