@@ -196,7 +196,7 @@ def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     return energy
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correction_gradient(pm, trp, tau, ma, mb, beta, c, ge, ua, ub):
     """ge (12,) += the gradient (N m) of :func:`magnetic_correction` on the rotations:
     g_b = (tr P tau - P^T tau) / 2 + m_B x beta, g_a = -(tr P tau - P tau) / 2 - m_A x beta,
@@ -213,7 +213,7 @@ def _correction_gradient(pm, trp, tau, ma, mb, beta, c, ge, ua, ub):
         ge[3 + i] += c * (-0.5 * (trp * tau[i] - pt) - ua[i])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correction_hessian_p2_diagonal(pm, tau, c, he, sm):
     """(i) of :func:`magnetic_correction`'s Hessian, the second-order terms of P (1/2 [b]^2 P
     + 1/2 P [a]^2 - [b] P [a]) against ``tau`` (3,), their aa and bb blocks into ``he`` (12,
@@ -237,7 +237,7 @@ def _correction_hessian_p2_diagonal(pm, tau, c, he, sm):
             he[3 + i, 3 + j] -= c * 0.5 * (-0.5 * (y[i, j] + y[j, i]) + (tr_y if i == j else 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correction_hessian_p2_cross(pm, tau, k0, c, he, ptau):
     """(i) of :func:`magnetic_correction`'s Hessian, its ab and ba blocks: X = [P^T tau] +
     2 tau k0^T, H_ba += X / 2, H_ab += X^T / 2, times ``c`` = w / 6, into ``he`` (12, 12);
@@ -254,7 +254,7 @@ def _correction_hessian_p2_cross(pm, tau, k0, c, he, ptau):
     _add_skew_block(he, 3, 9, ptau, -0.5 * c)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correction_hessian_p1_tau1(pm, trp, ma, mb, field, c, he, sm):
     """(ii) of :func:`magnetic_correction`'s Hessian, V(P1) . tau1 with V(P1) = G_b b - G_a a,
     tau1 = T_b b - T_a a, times ``c`` = w / 6, into ``he`` (12, 12). ``pm`` (3, 3) P, ``trp``
@@ -294,7 +294,7 @@ def _correction_hessian_p1_tau1(pm, trp, ma, mb, field, c, he, sm):
             he[3 + j, 9 + i] -= c * sba
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correction_hessian_k0_tau2(ma, mb, beta, c, he):
     """(iii) of :func:`magnetic_correction`'s Hessian, k0 . tau2: H_bb += sym(m_B beta^T) -
     (m_B . beta) I, H_aa -= the same with m_A, times ``c`` = w / 6, into ``he`` (12, 12);
@@ -399,7 +399,7 @@ def _bending_hessian(psi, mu, prop, jinv, hs, s3, v3):
             hs[i, j] += 0.5 * (x[i, j] + x[j, i])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stretch_gradient(c, clen, eps, prop, ge, tdir):
     """ge (12,) += the stretch gradient (N) on x_A, x_B, from the chord ``c`` (3,) m, its
     length ``clen`` m and the strain ``eps``; ``tdir`` (3,) receives the chord's direction."""
@@ -410,7 +410,7 @@ def _stretch_gradient(c, clen, eps, prop, ge, tdir):
         ge[i] -= ea * eps * tdir[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, cr, dk):
     """Add the shear penalty's gradient to ``ge`` (12,) and (mode HESSIAN) its Hessian to
     ``he`` (12, 12), from the nodal triads ``da``, ``db`` (3, 3), the chord ``c`` (3,) m and
@@ -434,7 +434,7 @@ def _shear_terms(da, db, c, gam, prop, mode, ge, he, grad, cr, dk):
             ge[i] += sk * grad[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _shear_director_terms(d, k, o, c, l0, sk, mode, he, grad, cr, dk):
     """The part of shear strain gamma_k (k = 0, 1: across the width, the thickness) through
     one node's director d_k = d[:, k + 1] (``d`` (3, 3) the node's triad; ``o`` its rotation
@@ -454,7 +454,7 @@ def _shear_director_terms(d, k, o, c, l0, sk, mode, he, grad, cr, dk):
         _add_skew_block(he, o, 0, dk, -0.5 * sk / l0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _bending_gradient(psi, mu, db, ge, jinv, rho, ms):
     """ge (12,) += the bending and twist gradient (N m): the moment ms = D_B Jr^-T(psi) mu at
     B, its opposite at A. ``jinv`` (3, 3) receives Jr^-1(psi), ``ms`` (3,) the moment;
@@ -468,7 +468,7 @@ def _bending_gradient(psi, mu, db, ge, jinv, rho, ms):
         ge[3 + i] -= ms[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stretch_hessian(clen, eps, prop, tdir, he):
     """he (12, 12) += the stretch Hessian (N/m) on x_A, x_B, from the chord's length ``clen``
     m, the strain ``eps`` and the chord's direction ``tdir`` (3,)."""
@@ -486,7 +486,7 @@ def _stretch_hessian(clen, eps, prop, tdir, he):
             he[6 + i, j] -= kc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_bending_hessian(psi, mu, db, ms, prop, jinv, he, s3, v3):
     """he (12, 12) += the bending and twist Hessian (N m) on the rotations: K_s = D_B H D_B^T
     (H of :func:`_bending_hessian`) on aa and bb, -K_s on ab and ba, and the spins of the
@@ -1090,7 +1090,7 @@ def element_out_of_plane_hessian(x, r, rod, e, field, ho):
     _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, field[0], field[2], w, sb, cb, ho)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _out_of_plane_stretch_and_shear(props, e, s2, cx, cz, a3x, a3z, b3x, b3z, chain, ho):
     """Add the stretch's and the shear penalty's part of :func:`element_out_of_plane_hessian`
     to ``ho`` (6, 6), for element ``e`` (``props`` (e, 7)) with d2 = ``s2`` y, the chord (cx,
@@ -1127,7 +1127,7 @@ def _out_of_plane_stretch_and_shear(props, e, s2, cx, cz, a3x, a3z, b3x, b3z, ch
             ho[o + 1, row] -= sign * t * dx
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _out_of_plane_bending(props, e, s2, sb, cb, b1x, b1z, b3x, b3z, ho):
     """Add the bending and twist part of :func:`element_out_of_plane_hessian` to ``ho`` (6,
     6), for element ``e`` (``props`` (e, 7)) with d2 = ``s2`` y, the relative rotation's sine
