@@ -57,8 +57,9 @@ KERNEL_GROUPS = {
         ),
     )
 }  # fmt: skip
-#: The groups a run with each solver needs (the static one's adjoint only for gradients).
-SOLVER_GROUPS = {"static": ("static", "batch"), "explicit": ("explicit",)}
+#: The groups a run with each solver needs (the static one's adjoint only for gradients; the
+#: explicit one's default imperfection is decided by a static solve).
+SOLVER_GROUPS = {"static": ("static", "batch"), "explicit": ("static", "explicit")}
 
 
 def groups(names: Iterable[str]) -> list[KernelGroup]:

@@ -63,7 +63,9 @@ def _adjoint() -> None:
 def _explicit() -> None:
     beam, design = _cantilever()
     for element in ("paper", "rod"):
-        options = ExplicitOptions(duration=_EXPLICIT_DURATION, element=element)
+        # A given imperfection (0) keeps the static solve, which decides the default one under
+        # symmetry="auto", out of this group: it is the static group's.
+        options = ExplicitOptions(duration=_EXPLICIT_DURATION, element=element, imperfection=0.0)
         simulate(beam, design, "explicit", record_path=False, options=options)
 
 
