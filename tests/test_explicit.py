@@ -176,6 +176,7 @@ def test_closed_form_elastica_q1(beam):
     assert res.nodes[0, -1, 2] / L == pytest.approx(0.30172, abs=5e-4)
 
 
+@pytest.mark.slow
 def test_elastica_error_falls_with_element_count():
     # q = 5: tip (0.61237, 0.71379) L. 40 elements need a smaller time step (stability).
     errors = []
@@ -402,7 +403,12 @@ def agreement_designs():
 
 @pytest.mark.parametrize(
     ("name", "element"),
-    [(name, "auto") for name in agreement_designs()]
+    [
+        (name, "auto")
+        if name == "table3-pso"
+        else pytest.param(name, "auto", marks=pytest.mark.slow)
+        for name in agreement_designs()
+    ]
     + [pytest.param(name, "rod", marks=pytest.mark.slow) for name in ("table3-pso", "random-0")],
 )
 def test_explicit_and_static_agree_within_0_2_percent_of_L(beam, static, name, element):
@@ -422,7 +428,7 @@ REVERSED = 30e-3 * np.array([-np.cos(TILT), 0.0, np.sin(TILT)])
 
 @pytest.mark.parametrize(
     "fields",
-    [[REVERSED], [[30e-3, 0, 0], REVERSED]],
+    [[REVERSED], pytest.param([[30e-3, 0, 0], REVERSED], marks=pytest.mark.slow)],
     ids=["ramped-antiparallel", "reversed-from-parallel"],
 )
 def test_reversal_with_a_5_degree_tilt_lands_on_the_same_branch(beam, static, fields):
@@ -436,6 +442,7 @@ def test_reversal_with_a_5_degree_tilt_lands_on_the_same_branch(beam, static, fi
     assert mean_distance(expl.nodes[-1], stat.nodes[-1]) / L < 2e-3
 
 
+@pytest.mark.slow
 def test_snap_through_off_a_vanishing_branch_is_flagged_by_both(beam, static):
     # Bent down by -z, then the field turns to 135 deg: the downward branch disappears on the
     # way and the beam snaps up. The explicit solver follows the damped motion.

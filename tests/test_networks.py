@@ -239,7 +239,7 @@ def test_frame_invariance_of_a_whole_network():
     )
 
 
-@pytest.mark.parametrize("solver", ["static", "explicit"])
+@pytest.mark.parametrize("solver", ["static", pytest.param("explicit", marks=pytest.mark.slow)])
 def test_simulate_batch_on_a_network_matches_single_solves(solver):
     beam10 = make("network-1", n_elements=10).structure
     net = robots.chiral_network(network_designs(10), beam=beam10, cells=(1, 1))
