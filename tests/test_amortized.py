@@ -33,6 +33,7 @@ def trained(table1, tmp_path_factory):
     return out, amortized.train(table1, out, TINY)
 
 
+@pytest.mark.slow
 def test_training_lowers_the_solved_error(trained):
     out, designer = trained
     curve = json.loads((out / "curve.json").read_text())

@@ -377,6 +377,7 @@ def test_race_recording(tmp_path):
 # --- settings, backends and the command line ------------------------------------------------
 
 
+@pytest.mark.slow
 def test_outputs_and_settings_file(tmp_path):
     s = settings(tmp_path, agents=["random", "pso"], seeds=[0, 1])
     records = run_sweep(s)

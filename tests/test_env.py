@@ -257,6 +257,7 @@ def test_complex_or_text_actions_are_refused():
         env.step(["0.5"] * env.action_space.shape[0])
 
 
+@pytest.mark.slow
 def test_explicit_env_steps_a_task_whose_walls_need_a_shorter_time_step():
     # network-1's 8.75 mm wide walls bend fast in their plane: above the paper's 1e-5 s the
     # explicit scheme is unstable, and the solver picks 0.9 of the limit itself.

@@ -28,6 +28,11 @@ from hmenv.physics.explicit import (
 from hmenv.physics.rotations import exp_map
 from hmenv.structure import Beam
 
+# The explicit solver's own checks take minutes of dynamics: they run with the slow ones (the
+# default run keeps test_explicit_3d, test_solver_agreement and the env's and CLI's explicit
+# checks).
+pytestmark = pytest.mark.slow
+
 L, W, H, G = 17.5e-3, 0.875e-3, 0.875e-3, 303e3
 N_EL = 20
 M_MAX = 114e3

@@ -95,6 +95,7 @@ TASK_OF = {"table3": "table3", "parabola": "swimmer-parabola", "sine": "swimmer-
         ("sine-ga", 200.0),
     ],
 )
+@pytest.mark.slow
 def test_round_trip_through_the_written_template(case, field_angle, tmp_path):
     """Magnetise the written polyline in silico: each segment's straight part gives its frame
     (d1 along it, d2 = +y, d3 = d1 x d2); |M| times B_mag's direction in that frame is M."""
@@ -123,6 +124,7 @@ def circumradius(a, b, c) -> float:
     return ab * bc * ca / (4 * area)
 
 
+@pytest.mark.slow
 def test_template_geometry_keeps_the_beam_length_and_rounds_corners():
     plan = fabrication.make_plan(TABLE3, table3_pso(), draws=0)
     tp = plan.template

@@ -106,6 +106,7 @@ def test_the_level_moves_are_the_one_and_two_coordinate_neighbours_best_ranked_f
 SEVEN_LEVELS = Discrete((-114e3, -76e3, -38e3, 0, 38e3, 76e3, 114e3))  # Table 2's M_x
 
 
+@pytest.mark.slow
 def test_lbfgs_finds_a_planted_discrete_optimum():
     # Five segments of Table 2's seven levels: 16,807 designs, one of error 0. The level search
     # after the snap reaches it from every start tried (measured: seeds 0-2); random search

@@ -315,6 +315,7 @@ def _explicit_against_static(net, time_step):
     return np.linalg.norm(explicit.nodes - static.nodes, axis=-1).mean() / LENGTH
 
 
+@pytest.mark.slow
 def test_explicit_and_static_agree_on_a_coarse_chiral_cell_at_50_mt():
     beam10 = make("network-1", n_elements=10).structure
     net = robots.chiral_network(

@@ -259,6 +259,7 @@ time.sleep(120)
 
 
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # killed before close() wrote it
+@pytest.mark.slow
 def test_a_killed_process_leaves_its_finished_episodes(tmp_path):
     path = tmp_path / "killed.rrd"
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}

@@ -37,6 +37,7 @@ def wait_for_solves(proc, at_least: int, timeout: float = 240.0) -> str:
     "signum, code",
     [(signal.SIGTERM, 143), pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow)],
 )
+@pytest.mark.slow
 def test_a_stop_signal_during_design_saves_the_best_so_far(tmp_path, signum, code):
     out = tmp_path / "run"
     argv = ["design", "table3", "--agent", "random", "--budget", "100000", "--out", str(out)]

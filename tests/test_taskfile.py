@@ -377,6 +377,7 @@ def test_a_task_file_goes_through_design_replay_and_export(tmp_path):
     assert (tmp_path / "fab" / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_a_bad_task_file_on_the_command_line_is_one_line_and_rc_2(tmp_path):
     write(tmp_path, MINIMAL + "[beam]\nlenght = 0.02\n", "bad.toml")
     done = hmenv_command("design", "bad.toml", "--agent", "random", "--budget", "4",
