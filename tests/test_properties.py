@@ -31,6 +31,9 @@ import hmenv
 from hmenv import agents, cli, designio, tasks
 from hmenv.physics.explicit import ExplicitOptions
 
+# Whole-folder property runs through the commands take seconds an example: with the slow ones.
+pytestmark = pytest.mark.slow
+
 settings.register_profile(
     "hmenv",
     max_examples=100,

@@ -103,6 +103,9 @@ CONSOLE_SCRIPT = """
 import re
 import sys
 from hmenv.cli import main
+
+# Each check runs a real hmenv command and signals it: with the slow ones.
+pytestmark = pytest.mark.slow
 if __name__ == "__main__":
     sys.argv[0] = re.sub(r"(-script\\.pyw|\\.exe)?$", "", sys.argv[0])
     sys.exit(main())
