@@ -21,6 +21,10 @@ from hmenv.paper import PUBLISHED_DESIGNS
 from hmenv.physics.explicit import ExplicitOptions, _lumped, critical_time_step, solve_explicit
 from hmenv.physics.static import tangent_stiffness
 
+# 3-D dynamics take seconds a check: with the slow ones (the default run keeps
+# test_solver_agreement's and the env's explicit checks).
+pytestmark = pytest.mark.slow
+
 #: y -> -y: the mirror image in the x-z plane.
 MIRROR = np.array([1.0, -1.0, 1.0])
 STALLED = Path(__file__).parent / "data" / "stalled_designs.json"
