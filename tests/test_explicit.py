@@ -191,7 +191,9 @@ def test_elastica_error_falls_with_element_count():
         design = Design(
             np.tile([M_MAX, 0, 0], (n_el, 1)), [[0, 0, 5.0 * ei / (area * M_MAX * L**2)]]
         )
-        res = solve_explicit(beam, design, ExplicitOptions(time_step=dt), record_path=False)
+        res = solve_explicit(
+            beam, design, ExplicitOptions(time_step=dt), record_path=False, symmetry="planar"
+        )
         tip = res.nodes[0, -1] / L
         errors.append(np.hypot(tip[0] - 0.61237, tip[2] - 0.71379))
     assert errors[0] < 2e-3
@@ -215,7 +217,9 @@ def test_table3_pso_mesh_convergence_against_the_planar_ode():
         beam = cantilever(n_el)
         ei, area = section(beam)
         design = published_design("table3-pso", n_el)
-        res = solve_explicit(beam, design, ExplicitOptions(time_step=dt), record_path=False)
+        res = solve_explicit(
+            beam, design, ExplicitOptions(time_step=dt), record_path=False, symmetry="planar"
+        )
         mag = np.array(TABLE3_PSO[0]) * 1e3
         theta = np.deg2rad(TABLE3_PSO[1])
         ref = planar_reference(mag, theta, TABLE3_FIELD[0], ei, area, n_el + 1, tip_angle(res))
