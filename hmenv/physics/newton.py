@@ -627,61 +627,62 @@ def _restore(x, r, backup):
 
 @njit(cache=True, inline="always")
 def _refactor(s, x, r, ramp_fields, system, scratch):
-    """Assemble and factor the tangent at (x, r) under the ramp's field at ``s.load``, for the
-    next predictor (``s.have_factor``: it is positive definite)."""
+    """Assemble and factor the tangent at (x, r) under the ramp's field at ``s["load"]``, for the
+    next predictor (``s["have_factor"]``: it is positive definite)."""
     rod, _, diag, _, profile = system
     grad, band, work, ws = scratch[0], scratch[1], scratch[2], scratch[6]
     b_prev, d_field, field = ramp_fields
-    assemble(x, r, rod, field_at(b_prev, d_field, s.load, field), HESSIAN, grad, band, ws)
-    s.have_factor = _factor(band, work, diag, 0.0, profile)
+    assemble(x, r, rod, field_at(b_prev, d_field, s["load"], field), HESSIAN, grad, band, ws)
+    s["have_factor"] = _factor(band, work, diag, 0.0, profile)
 
 
 @njit(cache=True, inline="always")
 def _predict(s, x, r, d_field, opts, system, scratch, backup, tangents, chords):
     """Start the next increment from the converged state (x, r), kept in ``backup``.
 
-    ``s.trial`` is what is left of the ramp, at most ``s.d_load``. With a factored tangent
-    (``s.have_factor``), the predictor moves (x, r) along d(state)/d(load) = -K^-1
+    ``s["trial"]`` is what is left of the ramp, at most ``s["d_load"]``. With a factored tangent
+    (``s["have_factor"]``), the predictor moves (x, r) along d(state)/d(load) = -K^-1
     d(gradient)/d(load), kept in ``tangent`` (or the one computed at this state already,
-    ``s.tangent_ready``), bent along the path's curvature on planar paths (``s.have_last``: the
-    secant of the last two tangents), and shortens the increment so that no rotation moves
-    more than ``opts.max_rotation_increment``. The chords are then re-placed to follow the
-    rotations (:func:`_follow_rotations`). ``s.on_plane``: the corrector leaves the load free.
+    ``s["tangent_ready"]``), bent along the path's curvature on planar paths
+    (``s["have_last"]``: the secant of the last two tangents), and shortens the increment so
+    that no rotation moves more than ``opts.max_rotation_increment``. The chords are then
+    re-placed to follow the rotations (:func:`_follow_rotations`). ``s["on_plane"]``: the
+    corrector leaves the load free.
     """
-    s.trial = min(s.d_load, 1.0 - s.load)
+    s["trial"] = min(s["d_load"], 1.0 - s["load"])
     backup[0][:, :] = x
     backup[1][:, :, :] = r
-    s.on_plane = False
-    s.predicted = s.have_factor
-    if not s.have_factor:
+    s["on_plane"] = False
+    s["predicted"] = s["have_factor"]
+    if not s["have_factor"]:
         return
     rod, _, _, n, profile = system
     dof = rod.dof
     work, delta, ws, rtmp, rout = scratch[2], scratch[3], scratch[6], scratch[7], scratch[8]
     tangent, next_tangent, last_tangent = tangents
-    if s.tangent_ready:  # computed at (or just before) this very state
+    if s["tangent_ready"]:  # computed at (or just before) this very state
         delta[:] = next_tangent
     else:
         _load_tangent(r, rod, d_field, work, n, profile, delta, ws)
     tangent[:] = delta
-    s.tangent_ready = False
+    s["tangent_ready"] = False
     rate = _max_rotation(delta, dof)
-    if rate * s.trial > opts.max_rotation_increment:
-        s.trial = opts.max_rotation_increment / rate
-    if s.have_last:
-        c = 0.5 * s.trial / (s.load - s.last_load)
+    if rate * s["trial"] > opts.max_rotation_increment:
+        s["trial"] = opts.max_rotation_increment / rate
+    if s["have_last"]:
+        c = 0.5 * s["trial"] / (s["load"] - s["last_load"])
         for i in range(n):
             delta[i] += c * (tangent[i] - last_tangent[i])
         rate = _max_rotation(delta, dof)
-        if rate * s.trial > opts.max_rotation_increment:
-            s.trial = opts.max_rotation_increment / rate
+        if rate * s["trial"] > opts.max_rotation_increment:
+            s["trial"] = opts.max_rotation_increment / rate
     # Intermediate increments leave the load free (normal-plane corrector); the last one must
     # end on the step's field.
-    s.on_plane = s.plane_ok and s.load + s.trial < 1.0
-    apply_increment(x, r, dof, delta, s.trial, rtmp, rout)
+    s["on_plane"] = s["plane_ok"] and s["load"] + s["trial"] < 1.0
+    apply_increment(x, r, dof, delta, s["trial"], rtmp, rout)
     fit, conn, node_index, node_profile, lap, lap_rhs = chords
     if fit:
-        _follow_rotations(x, backup[0], dof, delta, s.trial, conn, node_index, node_profile, lap,
+        _follow_rotations(x, backup[0], dof, delta, s["trial"], conn, node_index, node_profile, lap,
                           lap_rhs, rtmp)  # fmt: skip
 
 
@@ -689,19 +690,19 @@ def _predict(s, x, r, d_field, opts, system, scratch, backup, tangents, chords):
 def _correct_free_load(s, x, r, ramp_fields, opts, system, scratch, backup, tangents, plane):
     """The normal-plane corrector of an intermediate increment (:func:`_correct_on_plane`).
     True where it converged near the path and inside the ramp: the increment ends at the load
-    it found (``s.trial``); False where it must be tried again under load control."""
+    it found (``s["trial"]``); False where it must be tried again under load control."""
     b_prev, d_field, _ = ramp_fields
     outcome, it, size, end = _correct_on_plane(
-        x, r, b_prev, d_field, s.load + s.trial, tangents[0], opts.path_tolerance,
+        x, r, b_prev, d_field, s["load"] + s["trial"], tangents[0], opts.path_tolerance,
         int(opts.max_iterations), system, scratch, plane,
     )  # fmt: skip
-    s.iterations += it
-    s.it = it
-    s.size = size
-    s.outcome = outcome
+    s["iterations"] += it
+    s["it"] = it
+    s["size"] = size
+    s["outcome"] = outcome
     far = _max_rotation_between(r, backup[1]) > 2.0 * opts.max_rotation_increment
-    if outcome == _CONVERGED and not far and s.load < end < 1.0:
-        s.trial = end - s.load
+    if outcome == _CONVERGED and not far and s["load"] < end < 1.0:
+        s["trial"] = end - s["load"]
         return True
     return False
 
@@ -713,18 +714,18 @@ def _correct_at_load(s, x, r, ramp_fields, opts, system, scratch, backup):
     A state that lands more than twice the rotation increment from the last one left the path:
     a failure, cut back."""
     b_prev, d_field, field = ramp_fields
-    field_at(b_prev, d_field, s.load + s.trial, field)
-    s.tol = opts.tolerance if s.load + s.trial >= 1.0 else opts.path_tolerance
+    field_at(b_prev, d_field, s["load"] + s["trial"], field)
+    s["tol"] = opts.tolerance if s["load"] + s["trial"] >= 1.0 else opts.path_tolerance
     outcome, it, size = _minimise(
-        x, r, field, s.tol, int(opts.max_iterations), STALL_LIMIT,
+        x, r, field, s["tol"], int(opts.max_iterations), STALL_LIMIT,
         np.False_,  # not a literal False: one compilation, as _jump's call
         system, scratch,
     )  # fmt: skip
-    s.iterations += it
-    s.it = it
-    s.size = size
+    s["iterations"] += it
+    s["it"] = it
+    s["size"] = size
     far = _max_rotation_between(r, backup[1]) > 2.0 * opts.max_rotation_increment
-    s.outcome = _DIVERGED if outcome == _CONVERGED and far else outcome
+    s["outcome"] = _DIVERGED if outcome == _CONVERGED and far else outcome
 
 
 @njit(cache=True, inline="always")
@@ -736,19 +737,19 @@ def _jump_from_limit(s, x, r, ramp_fields, opts, system, scratch, backup):
     further along the ramp, up to JUMP_RETRIES times. True if it landed."""
     b_prev, d_field, field = ramp_fields
     x_back, r_back = backup
-    outcome, it, size = _jump(x, r, x_back, r_back, field, s.tol, opts, system, scratch)
-    s.iterations += it
+    outcome, it, size = _jump(x, r, x_back, r_back, field, s["tol"], opts, system, scratch)
+    s["iterations"] += it
     for _ in range(JUMP_RETRIES):
-        if outcome == _CONVERGED or s.load + s.trial >= 1.0:
+        if outcome == _CONVERGED or s["load"] + s["trial"] >= 1.0:
             break
-        s.trial = min(max(10.0 * s.trial, opts.min_load_increment), 1.0 - s.load)
-        s.tol = opts.tolerance if s.load + s.trial >= 1.0 else opts.path_tolerance
-        field_at(b_prev, d_field, s.load + s.trial, field)
-        outcome, it, size = _jump(x, r, x_back, r_back, field, s.tol, opts, system, scratch)
-        s.iterations += it
-    s.outcome = outcome
-    s.size = size
-    s.it = 0 if outcome == _CONVERGED else it  # after a jump the next increment may grow
+        s["trial"] = min(max(10.0 * s["trial"], opts.min_load_increment), 1.0 - s["load"])
+        s["tol"] = opts.tolerance if s["load"] + s["trial"] >= 1.0 else opts.path_tolerance
+        field_at(b_prev, d_field, s["load"] + s["trial"], field)
+        outcome, it, size = _jump(x, r, x_back, r_back, field, s["tol"], opts, system, scratch)
+        s["iterations"] += it
+    s["outcome"] = outcome
+    s["size"] = size
+    s["it"] = 0 if outcome == _CONVERGED else it  # after a jump the next increment may grow
     return outcome == _CONVERGED
 
 
@@ -762,16 +763,16 @@ def _check_tangent_turn(s, r, d_field, opts, system, scratch, tangents):
     Planar paths skip it and stay as they were (the planar designs it changed that were compared
     had agreed with the explicit solver before; docs/model.md)."""
     rod, _, _, n, profile = system
-    checked = not rod.planar and s.predicted and not s.at_limit and s.turn_cuts < TURN_CUTS
-    if not (s.outcome == _CONVERGED and checked and s.trial > opts.min_load_increment):
+    checked = not rod.planar and s["predicted"] and not s["at_limit"] and s["turn_cuts"] < TURN_CUTS
+    if not (s["outcome"] == _CONVERGED and checked and s["trial"] > opts.min_load_increment):
         return
     tangent, next_tangent, _ = tangents
     _load_tangent(r, rod, d_field, scratch[2], n, profile, next_tangent, scratch[6])
     if _rotation_cosine(tangent, next_tangent, rod.dof) < math.cos(opts.max_tangent_turn):
-        s.outcome = _DIVERGED
-        s.turn_cuts += 1
+        s["outcome"] = _DIVERGED
+        s["turn_cuts"] += 1
     else:
-        s.tangent_ready = True  # the next predictor's, at this state
+        s["tangent_ready"] = True  # the next predictor's, at this state
 
 
 @njit(cache=True, inline="always")
@@ -781,27 +782,27 @@ def _certify_increment(s, k, x, r, ramp_fields, opts, certify, out, certificate)
     with CERTIFY_AND_STOP, at every increment: there a first loss of stability cuts the
     increment back (under load control: the normal-plane corrector would let the load run past
     it again) until its load is known to ``opts.exit_load_tolerance``, then records it in
-    ``out.exit_load[k]`` and stops the solve (``s.stop``)."""
-    s.stop = False
+    ``out.exit_load[k]`` and stops the solve (``s["stop"]``)."""
+    s["stop"] = False
     rod_out, band_out, profile_out, ho, zero6, grad_out = certificate
-    last = s.load + s.trial >= 1.0  # the step's final increment
-    if s.outcome != _CONVERGED or band_out.shape[0] == 0:
+    last = s["load"] + s["trial"] >= 1.0  # the step's final increment
+    if s["outcome"] != _CONVERGED or band_out.shape[0] == 0:
         return
     if not (certify == CERTIFY_AND_STOP or last):
         return
     b_prev, d_field, field = ramp_fields
-    field_at(b_prev, d_field, s.load + s.trial, field)
-    s.plane_stable = out_of_plane_stable(
+    field_at(b_prev, d_field, s["load"] + s["trial"], field)
+    s["plane_stable"] = out_of_plane_stable(
         x, r, rod_out, field, band_out, profile_out, ho, zero6, grad_out
     )
-    if s.plane_stable or certify != CERTIFY_AND_STOP or not np.isnan(out.exit_load[k]):
+    if s["plane_stable"] or certify != CERTIFY_AND_STOP or not np.isnan(out.exit_load[k]):
         return
-    if s.trial > opts.exit_load_tolerance:
-        s.outcome = _DIVERGED
-        s.plane_ok = False
+    if s["trial"] > opts.exit_load_tolerance:
+        s["outcome"] = _DIVERGED
+        s["plane_ok"] = False
     else:
-        out.exit_load[k] = s.load + s.trial
-        s.stop = True
+        out.exit_load[k] = s["load"] + s["trial"]
+        s["stop"] = True
 
 
 @njit(cache=True, inline="always")
@@ -810,23 +811,23 @@ def _accept(s, k, x, r, planar, out, path, tangents, plane):
     predictor needs, let the next increment double where this one took at most 4 iterations,
     and record the state in ``path``."""
     tangent, next_tangent, last_tangent = tangents
-    if s.on_plane and not s.tangent_ready:
+    if s["on_plane"] and not s["tangent_ready"]:
         # The normal-plane corrector's last iteration solved for the load tangent (at the
         # state before its last, small step): the next predictor's.
         next_tangent[:] = plane[0]
-        s.tangent_ready = True
+        s["tangent_ready"] = True
     # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that rounding does
     # not decide to other branches (up to 0.16 L).
-    s.have_last = planar and s.predicted and not out.jumped[k]
-    if s.have_last:
+    s["have_last"] = planar and s["predicted"] and not out.jumped[k]
+    if s["have_last"]:
         last_tangent[:] = tangent
-        s.last_load = s.load
-    s.load += s.trial
-    s.plane_ok = True
-    out.residual[k] = s.size
-    s.have_factor = True
-    s.d_load = min(2.0 * s.trial, 1.0) if s.it <= 4 else s.trial
-    _record(path, x, r, k, s.load)
+        s["last_load"] = s["load"]
+    s["load"] += s["trial"]
+    s["plane_ok"] = True
+    out.residual[k] = s["size"]
+    s["have_factor"] = True
+    s["d_load"] = min(2.0 * s["trial"], 1.0) if s["it"] <= 4 else s["trial"]
+    _record(path, x, r, k, s["load"])
 
 
 @njit(cache=True, inline="always")
@@ -841,48 +842,48 @@ def _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts):
     rod, _, diag, _, profile = system
     _start_ramp(s)
     assemble(x, r, rod, ramp_fields[0], HESSIAN, scratch[0], scratch[1], scratch[6])
-    s.have_factor = _factor(scratch[1], scratch[2], diag, 0.0, profile)
-    while s.load < 1.0:
+    s["have_factor"] = _factor(scratch[1], scratch[2], diag, 0.0, profile)
+    while s["load"] < 1.0:
         _predict(s, x, r, ramp_fields[1], opts, system, scratch, backup, tangents, chords)
-        if s.on_plane and not _correct_free_load(
+        if s["on_plane"] and not _correct_free_load(
             s, x, r, ramp_fields, opts, system, scratch, backup, tangents, plane
         ):
             # Retry this increment under load control, which cuts back and detects limit
             # points; refactor the tangent at the restored state first.
             _restore(x, r, backup)
-            s.plane_ok = False
+            s["plane_ok"] = False
             _refactor(s, x, r, ramp_fields, system, scratch)
-            if s.iterations > opts.max_total_iterations:
+            if s["iterations"] > opts.max_total_iterations:
                 out.status[k] = MAX_TOTAL
                 break
             continue
-        if not s.on_plane:
+        if not s["on_plane"]:
             _correct_at_load(s, x, r, ramp_fields, opts, system, scratch, backup)
-        s.at_limit = s.outcome != _CONVERGED and s.trial <= opts.min_load_increment
-        if s.at_limit and rod.chain:
+        s["at_limit"] = s["outcome"] != _CONVERGED and s["trial"] <= opts.min_load_increment
+        if s["at_limit"] and rod.chain:
             out.status[k] = AT_LIMIT
             break
-        if s.at_limit and _jump_from_limit(s, x, r, ramp_fields, opts, system, scratch, backup):
+        if s["at_limit"] and _jump_from_limit(s, x, r, ramp_fields, opts, system, scratch, backup):
             out.jumped[k] = True
         _check_tangent_turn(s, r, ramp_fields[1], opts, system, scratch, tangents)
-        if s.outcome == _CONVERGED and model.chain:
+        if s["outcome"] == _CONVERGED and model.chain:
             kirchhoff_positions(x, r, model.conn, model.frames, rod.props)
         _certify_increment(s, k, x, r, ramp_fields, opts, certify, out, certificate)
-        if s.outcome == _CONVERGED:
+        if s["outcome"] == _CONVERGED:
             _accept(s, k, x, r, rod.planar, out, path, tangents, plane)
-            if s.stop:
+            if s["stop"]:
                 out.status[k] = LEFT_PLANE
                 break
         else:
             _restore(x, r, backup)
-            s.tangent_ready = False
-            if s.at_limit:  # every descent failed: nothing smaller to try
-                out.status[k] = NOT_FINITE if s.outcome == _NAN else STALLED
+            s["tangent_ready"] = False
+            if s["at_limit"]:  # every descent failed: nothing smaller to try
+                out.status[k] = NOT_FINITE if s["outcome"] == _NAN else STALLED
                 break
-            s.d_load = max(0.5 * s.trial, opts.min_load_increment)
+            s["d_load"] = max(0.5 * s["trial"], opts.min_load_increment)
             # Refactor the tangent at the restored, converged state for the next predictor.
             _refactor(s, x, r, ramp_fields, system, scratch)
-        if s.iterations > opts.max_total_iterations:
+        if s["iterations"] > opts.max_total_iterations:
             out.status[k] = MAX_TOTAL
             break
 
@@ -890,15 +891,15 @@ def _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts):
 @njit(cache=True, inline="always")
 def _start_ramp(s):
     """Reset the continuation state ``s`` (:data:`RAMP`) for a new field step."""
-    s.load = 0.0
-    s.d_load = 1.0
-    s.iterations = 0
-    s.plane_ok = True
-    s.tangent_ready = False
-    s.turn_cuts = 0
-    s.have_last = False  # last_tangent: the tangent at the previous converged increment
-    s.last_load = 0.0
-    s.plane_stable = True
+    s["load"] = 0.0
+    s["d_load"] = 1.0
+    s["iterations"] = 0
+    s["plane_ok"] = True
+    s["tangent_ready"] = False
+    s["turn_cuts"] = 0
+    s["have_last"] = False  # last_tangent: the tangent at the previous converged increment
+    s["last_load"] = 0.0
+    s["plane_stable"] = True
 
 
 @njit(cache=True)
@@ -984,10 +985,10 @@ def solve(model, loads, opts, certify, out, path):
             for i in range(3):
                 ramp_fields[1][i] = fields[k, i] - ramp_fields[0][i]
             _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts)
-            out.iterations[k] = s.iterations
+            out.iterations[k] = s["iterations"]
             if model.chain:
                 kirchhoff_positions(x, r, model.conn, model.frames, loads.props)
-            if out.status[k] != OK or not s.plane_stable:
+            if out.status[k] != OK or not s["plane_stable"]:
                 out.stable[k] = False
             failed = out.status[k] != OK
         else:
