@@ -12,6 +12,7 @@ A design file is a JSON object::
       "fabrication": {"process": "template", "fillet_length": ..., "strain_limit": 0.5,
                       "field": 1.5, "field_angle": 0.0},
                                                # optional: the design was searched as made
+                                               # ("bonded": no fillet_length, strain_limit)
       "units": {"magnetization": "A/m", "fields": "T", "shear_modulus": "Pa"},
       "magnetization": [[Mx, My, Mz], ...],   # (n_elements, 3) A/m, reference configuration
       "fields": [[Bx, By, Bz], ...],          # (n_steps, 3) T, applied one after another

@@ -1,27 +1,39 @@
-"""Designs that can be made: the beam a magnetising template makes, in the search loop.
+"""Designs that can be made: the beam a fabrication process makes, in the search loop.
 
-A :class:`Fabrication` names how a cantilever is magnetised (the settings of
-:func:`hmenv.fabrication.magnetising_template`); :class:`AsMade` is that process for one
-task's segments, precomputed once: for a population of designs it gives the magnetization the
-template programs (each element's M averaged along the bent template, fillets included, as
-``hmenv export`` computes it), its vector-Jacobian product, and the template's feasibility as
-constraints ``G <= 0`` (pymoo's convention).
+A :class:`Fabrication` names how a cantilever is made, by one of two processes:
 
-The map (angles in rad, from +x towards +z): segment k's designed M_k has |M_k| and θ_k; the
-template's directions ψ_k are the θ_k, a run of unmagnetised segments interpolated between
-its magnetised neighbours along the smaller turn (:func:`template_directions`); each joint
-turns the template's tangent by ``wrap(ψ_k - ψ_{k+1})`` over a fillet of ``fillet_length``
-centred on the joint; along the beam B_mag's angle in the local frame, ψ(s), is ψ_0 plus the
-ramped turns, and element e made of segment k carries ``|M_k| mean_s (cos ψ(s), 0,
-sin ψ(s))``. For a fixed set of magnetised segments ψ(s) is affine in the θ_k (the unwrapping
+- ``"template"``: the beam is bent into a magnetising template and magnetised by one uniform
+  field (the settings of :func:`hmenv.fabrication.magnetising_template`): one magnetising step,
+  but the template's rounded corners are magnetised too and its joints strain;
+- ``"bonded"``: each segment is cut from a straight strip magnetised on its own along its
+  designed direction, and the segments are bonded end to end: as made = as designed, at one
+  magnetising step per distinct segment magnetization and one bonding step per joint
+  (:func:`hmenv.fabrication.bonding`).
+
+:func:`as_made` is that process for one task's segments, precomputed once (an
+:class:`AsMade`): for a population of designs it gives the magnetization the process programs,
+its vector-Jacobian product, and the process's feasibility as constraints ``G <= 0`` (pymoo's
+convention). The bonded map is the identity with no constraint (:class:`AsMade`); the
+template's (:class:`TemplateMade`) averages each element's M along the bent template, fillets
+included, as ``hmenv export`` computes it, and its constraints are the template's.
+
+The template's map (angles in rad, from +x towards +z): segment k's designed M_k has |M_k|
+and θ_k; the template's directions ψ_k are the θ_k, a run of unmagnetised segments interpolated
+between its magnetised neighbours along the smaller turn (:func:`template_directions`); each
+joint turns the template's tangent by ``wrap(ψ_k - ψ_{k+1})`` over a fillet of
+``fillet_length`` centred on the joint; along the beam B_mag's angle in the local frame, ψ(s),
+is ψ_0 plus the ramped turns, and element e made of segment k carries ``|M_k| mean_s (cos ψ(s),
+0, sin ψ(s))``. For a fixed set of magnetised segments ψ(s) is affine in the θ_k (the unwrapping
 adds multiples of 2π), so the as-made M is linear in |M_k| and a sum of sines and cosines of
-the θ_k: not linear in the designed M, but exactly differentiable (:meth:`AsMade.vjp`). B_mag's
-direction and strength change neither: the template turns with the field.
+the θ_k: not linear in the designed M, but exactly differentiable
+(:meth:`TemplateMade.vjp`). B_mag's direction and strength change neither: the template turns
+with the field.
 
-Feasibility: a joint's peak surface strain ``(thickness / 2) |turn| / fillet_length`` at most
-``strain_limit``, and a template that does not cross or touch itself. A design space can keep
-every turn within the strain limit by construction (:attr:`AsMade.turn_limits`, the turns a
-:class:`~hmenv.spaces.DesignSpace` with ``turn_limits`` designs).
+The template's feasibility: a joint's peak surface strain ``(thickness / 2) |turn| /
+fillet_length`` at most ``strain_limit``, and a template that does not cross or touch itself.
+A design space can keep every turn within the strain limit by construction
+(:attr:`TemplateMade.turn_limits`, the turns a :class:`~hmenv.spaces.DesignSpace` with
+``turn_limits`` designs).
 """
 
 from __future__ import annotations
@@ -39,8 +51,11 @@ from .validation import bounded, reduced_angle
 DEFAULT_FIELD = 1.5
 #: Default limit on the peak surface strain at a joint.
 DEFAULT_STRAIN_LIMIT = 0.5
-#: Processes a :class:`Fabrication` knows: the beam bent into one template, one magnetising step.
-PROCESSES = ("template",)
+#: Processes a :class:`Fabrication` knows: the beam bent into one template, one magnetising step;
+#: or its segments magnetised one by one and bonded end to end.
+PROCESSES = ("template", "bonded")
+#: The settings of the template process alone (a bonded beam is bent into no template).
+TEMPLATE_ONLY = ("fillet_length", "strain_limit")
 #: Samples per element of the mean along the bent template.
 SAMPLES = 64
 _FILLET_SAMPLES = 16  # polyline pieces per fillet
@@ -52,14 +67,18 @@ class Fabrication:
 
     Attributes:
         process: ``"template"``: the beam is bent into a magnetising template and magnetised by
-            one uniform field (:func:`hmenv.fabrication.magnetising_template`).
+            one uniform field (:func:`hmenv.fabrication.magnetising_template`); ``"bonded"``:
+            each segment is cut from a straight strip magnetised on its own along its designed
+            direction, then the segments are bonded end to end (:func:`hmenv.fabrication.bonding`).
         fillet_length: m of beam over which each template corner is rounded; None: half the
-            shortest segment (the task sets it).
-        strain_limit: the largest peak surface strain a joint may take.
+            shortest segment (the task sets it). Template only.
+        strain_limit: the largest peak surface strain a joint may take. Template only.
         field: |B_mag|, T, and field_angle: its direction from +x towards +z (reduced into
-            [0, 2π)); they place the template, not the beam it makes.
+            [0, 2π)); they place the template (or each strip in its fixture), not the beam it
+            makes.
 
-    Raises ValueError naming the attribute (each in its :data:`~hmenv.validation.RANGES`).
+    Raises ValueError naming the attribute (each in its :data:`~hmenv.validation.RANGES`; a
+    template-only one, :data:`TEMPLATE_ONLY`, other than its default for another process).
     """
 
     process: str = "template"
@@ -71,6 +90,8 @@ class Fabrication:
     def __post_init__(self):
         if self.process not in PROCESSES:
             raise ValueError(f"process: expected one of {PROCESSES}, got {self.process!r}")
+        if self.process != "template":
+            self._refuse_template_settings()
         if self.fillet_length is not None:
             fillet = bounded("fillet_length", self.fillet_length, "length")
             object.__setattr__(self, "fillet_length", fillet)
@@ -79,9 +100,33 @@ class Fabrication:
         angle = reduced_angle("field_angle", self.field_angle, 2 * np.pi)
         object.__setattr__(self, "field_angle", angle)
 
+    def _refuse_template_settings(self) -> None:
+        """ValueError naming a :data:`TEMPLATE_ONLY` setting that is not its default."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in TEMPLATE_ONLY and value != f.default:
+                raise ValueError(
+                    f"{f.name}: applies to the template process only, not to {self.process!r} "
+                    f"(which bends no template), got {value!r}"
+                )
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready, SI (a design file's ``fabrication``)."""
-        return dataclasses.asdict(self)
+        """JSON-ready, SI (a design file's ``fabrication``): the settings of its process
+        (without :data:`TEMPLATE_ONLY` for another process)."""
+        doc = dataclasses.asdict(self)
+        return {
+            k: v for k, v in doc.items() if self.process == "template" or k not in TEMPLATE_ONLY
+        }
+
+    def replaced(self, **given: Any) -> Fabrication:
+        """These settings with the ``given`` ones (keywords of :class:`Fabrication`; None: not
+        given) over them. A ``process`` other than this one keeps only the field (``field``,
+        ``field_angle``): the other settings are that process's defaults."""
+        given = {k: v for k, v in given.items() if v is not None}
+        base = self
+        if given.get("process", self.process) != self.process:
+            base = Fabrication(field=self.field, field_angle=self.field_angle)
+        return dataclasses.replace(base, **given)
 
     @classmethod
     def from_dict(cls, doc: Any) -> Fabrication:
@@ -255,10 +300,66 @@ def self_crossings(points) -> np.ndarray:
 
 class AsMade:
     """The :class:`Fabrication` ``fabrication`` of a cantilever of ``element_lengths`` (m),
-    its segments ``segment_sizes`` (elements each, in order from the clamp) of ``thickness``
-    (m, the largest section side along d3 of each segment's elements), precomputed.
+    its segments ``segment_sizes`` (elements each, in order from the clamp), precomputed: for a
+    process that makes every segment as designed (``"bonded"``), so that its map is the
+    identity and it has no constraint. :class:`TemplateMade` is the template's;
+    :func:`as_made` makes the one of a fabrication's process.
 
     Attributes:
+        fabrication: the settings (the task takes them).
+        s_start, s_end: (n_segments,) m, each segment's arc-length interval from the clamp.
+        starts: (n_segments,) int, each segment's first element.
+        element_segment: (n_elements,) int, the segment of each element.
+        turn_limits: (J,) rad, the largest turn each of the J joints may take, or None (no
+            limit).
+    """
+
+    turn_limits: np.ndarray | None = None
+
+    def __init__(
+        self,
+        fabrication: Fabrication,
+        element_lengths: npt.ArrayLike,
+        segment_sizes: npt.ArrayLike,
+    ):
+        lengths = np.asarray(element_lengths, float)
+        sizes = np.asarray(segment_sizes, np.int64)
+        edges = np.concatenate([[0.0], np.cumsum(lengths)])
+        stops = np.cumsum(sizes)
+        self.s_start, self.s_end = edges[stops - sizes], edges[stops]
+        self.starts = stops - sizes
+        self.element_segment = np.repeat(np.arange(len(sizes)), sizes)
+        self.fabrication = fabrication
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.s_start)
+
+    def magnetization(self, seg_m: npt.ArrayLike) -> np.ndarray:
+        """(n, n_elements, 3) A/m: the magnetization the process programs for designs whose
+        segments carry ``seg_m`` (n, n_segments, 3) A/m: each element its segment's."""
+        return np.asarray(seg_m, float)[:, self.element_segment]
+
+    def vjp(self, seg_m: npt.ArrayLike, d_made: npt.ArrayLike) -> np.ndarray:
+        """dL/d(designed M_k) (n_segments, 3) of one design whose segments carry ``seg_m``
+        (n_segments, 3) A/m, from dL/d(as-made M) ``d_made`` (n_elements, 3): the sum of each
+        segment's elements' dL/dM."""
+        summed = np.zeros((self.n_segments, 3))
+        np.add.at(summed, self.element_segment, np.asarray(d_made, float))
+        return summed
+
+    def constraint(self, seg_m: npt.ArrayLike) -> np.ndarray:
+        """(n, 0): no constraint (every design of ``seg_m`` (n, n_segments, 3) is feasible)."""
+        return np.zeros((len(np.asarray(seg_m)), 0))
+
+
+class TemplateMade(AsMade):
+    """The template process (a :class:`Fabrication` of ``process="template"``) of a cantilever
+    of ``element_lengths`` (m), its segments ``segment_sizes`` of ``thickness`` (m, the
+    largest section side along d3 of each segment's elements), precomputed: the magnetization
+    the template programs, its exact vector-Jacobian product and its feasibility.
+
+    Attributes (and :class:`AsMade`'s):
         fillet_length: m (the fabrication's, or half the shortest segment), checked to fit.
         strain_limit: the fabrication's.
         joint_thickness: (J,) m, the thicker of the two segments at each of the J joints.
@@ -274,11 +375,7 @@ class AsMade:
         thickness: npt.ArrayLike,
         samples: int = SAMPLES,
     ):
-        lengths = np.asarray(element_lengths, float)
-        sizes = np.asarray(segment_sizes, np.int64)
-        edges = np.concatenate([[0.0], np.cumsum(lengths)])
-        stops = np.cumsum(sizes)
-        self.s_start, self.s_end = edges[stops - sizes], edges[stops]
+        super().__init__(fabrication, element_lengths, segment_sizes)
         seg_lengths = self.s_end - self.s_start
         fillet = fabrication.fillet_length
         self.fillet_length = check_fillet(
@@ -286,8 +383,6 @@ class AsMade:
         )
         self.fabrication = dataclasses.replace(fabrication, fillet_length=self.fillet_length)
         self.strain_limit = fabrication.strain_limit
-        self.element_segment = np.repeat(np.arange(len(sizes)), sizes)
-        self.starts = stops - sizes
         thick = np.asarray(thickness, float)
         self.joint_thickness = np.maximum(thick[:-1], thick[1:])
         # a hair inside the limit: a turn at it keeps its strain within it despite rounding
@@ -296,11 +391,8 @@ class AsMade:
             np.pi,
         )
         # (n_elements, samples, J): the ramps at each element's sample points
+        lengths = np.asarray(element_lengths, float)
         self.ramp = ramps(sample_points(lengths, samples), self.s_end[:-1], self.fillet_length)
-
-    @property
-    def n_segments(self) -> int:
-        return len(self.s_start)
 
     def _angles(self, seg_m: np.ndarray, jacobian: bool = False):
         magnitude = np.linalg.norm(seg_m, axis=-1)
@@ -355,9 +447,7 @@ class AsMade:
         unit = seg_m[on] / mag[on, None]
         across = np.stack([-np.sin(theta[0, on]), np.zeros(on.sum()), np.cos(theta[0, on])], 1)
         out[on] = d_mag[on, None] * unit + (d_theta[on] / mag[on])[:, None] * across
-        summed = np.zeros((self.n_segments, 3))
-        np.add.at(summed, seg, g)
-        out[~on] = summed[~on]
+        out[~on] = super().vjp(seg_m, g)[~on]
         return out
 
     def constraint(self, seg_m: npt.ArrayLike) -> np.ndarray:
@@ -374,6 +464,21 @@ class AsMade:
             points = polyline(tangent[r], turn[r], self.s_start, self.s_end, self.fillet_length)
             crossings[r] = len(self_crossings(points[0]))
         return np.concatenate([strain / self.strain_limit - 1.0, crossings[:, None]], axis=1)
+
+
+def as_made(
+    fabrication: Fabrication,
+    element_lengths: npt.ArrayLike,
+    segment_sizes: npt.ArrayLike,
+    thickness: npt.ArrayLike,
+) -> AsMade:
+    """The :class:`AsMade` of ``fabrication``'s process for a cantilever of ``element_lengths``
+    (m), its segments ``segment_sizes`` of ``thickness`` (m) (:class:`TemplateMade` for the
+    template; the identity for ``"bonded"``, which takes no thickness). Raises ValueError
+    naming a setting that does not fit the segments."""
+    if fabrication.process == "template":
+        return TemplateMade(fabrication, element_lengths, segment_sizes, thickness)
+    return AsMade(fabrication, element_lengths, segment_sizes)
 
 
 def turned(magnetization: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:

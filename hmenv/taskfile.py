@@ -198,7 +198,7 @@ class StepKeys(_Keys):
 class FabricationKeys(_Keys):
     """``[fabrication]``: the task is makeable (:class:`hmenv.makeable.Fabrication`: m, T, rad)."""
 
-    process: Literal["template"] | None = None
+    process: Literal["template", "bonded"] | None = None
     fillet_length: _Positive | None = None
     strain_limit: _Positive | None = None
     field: _Positive | None = None

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple, cast, overload
 import numpy as np
 import numpy.typing as npt
 
-from . import atomic, paper, robots, taskfile
+from . import atomic, makeable, paper, robots, taskfile
 from .design import Design, DesignBatch
 from .makeable import AsMade, Fabrication, turned, violation
 from .objective import (
@@ -126,12 +126,13 @@ class Task:
             or None.
         fabrication: how the beam is made (:class:`hmenv.makeable.Fabrication`), or None (the
             design is scored as designed). With it the task is *makeable*: every design is
-            scored as the magnetising template makes it (:attr:`as_made`), an infeasible
-            template scores :meth:`infeasible_error` (above any feasible design's error, by its
-            :meth:`constraint` violation), and a Hybrid or Polar domain designs each segment's
-            turn from the one before within the strain limit (``DesignSpace.turn_limits``). A
-            cantilever on consecutive segments, M in the x-z plane; the fillet length is set
-            (default half the shortest segment) and checked to fit.
+            scored as its process makes it (:attr:`as_made`). With the template process an
+            infeasible template scores :meth:`infeasible_error` (above any feasible design's
+            error, by its :meth:`constraint` violation), and a Hybrid or Polar domain designs
+            each segment's turn from the one before within the strain limit
+            (``DesignSpace.turn_limits``); the fillet length is set (default half the shortest
+            segment) and checked to fit. A bonded beam is made as designed, with no
+            constraint. A cantilever on consecutive segments, M in the x-z plane.
         angle_errors: (n_segments,) rad, or None: the beam solved is made with each segment's
             magnetization turned by its angle about +y (θᴹ grows by it), after the template's
             as-made map; the constraints are the design's own. :class:`hmenv.robust.RobustTask`
@@ -191,7 +192,8 @@ class Task:
             object.__setattr__(self, "angle_errors", tuple(float(v) for v in errors))
 
     def _make_makeable(self) -> None:
-        """Check the fabrication against the task, set its fillet and the turn limits."""
+        """Check the fabrication against the task, set its settings (a template's fillet) and
+        its process's turn limits."""
         fab, sp = self.fabrication, self.space
         if not isinstance(fab, Fabrication):
             raise ValueError(f"fabrication: expected a Fabrication or None, got {fab!r}")
@@ -205,29 +207,30 @@ class Task:
         ):
             raise ValueError(
                 "fabrication: needs a cantilever beam on consecutive segments with M in the x-z "
-                "plane (a magnetising template is planar)"
+                "plane (a magnetising template, and the export's segment table, are planar)"
             )
         sizes = np.asarray(sp.segment_sizes)
         thickness = np.maximum.reduceat(self.structure.thickness, np.cumsum(sizes) - sizes)
         try:
-            made = AsMade(fab, self.structure.element_lengths(), sizes, thickness)
+            made = makeable.as_made(fab, self.structure.element_lengths(), sizes, thickness)
         except ValueError as exc:
             raise ValueError(f"fabrication.{exc}") from None
         object.__setattr__(self, "fabrication", made.fabrication)
         object.__setattr__(self, "_as_made", made)
         if isinstance(sp.magnetization, Hybrid | Polar) and sp.n_segments > 1:
-            turns = dataclasses.replace(sp, turn_limits=tuple(made.turn_limits))
-            object.__setattr__(self, "space", turns)
+            # the process's limits, none for a bonded beam (a space a template limited is freed)
+            limits = None if made.turn_limits is None else tuple(made.turn_limits)
+            object.__setattr__(self, "space", dataclasses.replace(sp, turn_limits=limits))
 
     @property
     def as_made(self) -> AsMade | None:
-        """The task's fabrication precomputed (:class:`hmenv.makeable.AsMade`), or None."""
+        """The task's fabrication precomputed (:func:`hmenv.makeable.as_made`), or None."""
         return cast(AsMade | None, self.__dict__["_as_made"])
 
     def infeasible_error(
         self, violation: npt.ArrayLike, targets: npt.ArrayLike | None = None
     ) -> np.ndarray:
-        """The error charged to designs whose template violates its constraints by
+        """The error charged to designs whose fabrication violates its constraints by
         ``violation`` (n,) > 0: 1 + the error of a design none of whose steps converge (at
         least any feasible design's error, :func:`~hmenv.objective.nonconverged_error`) + the
         violation, so that an infeasible design never beats a feasible one and a smaller
@@ -240,7 +243,7 @@ class Task:
         """(n, m) constraints of the design vectors X (n, d), feasible where every one is
         <= 0 (pymoo's G): per joint of the magnetising template ``strain / strain_limit - 1``,
         then the number of pairs of its pieces that cross or touch; (n, 0) for a task without
-        ``fabrication``."""
+        ``fabrication`` or with a bonded one."""
         X = self.space.clip(X, "X", batched=True)
         made = self.as_made
         if made is None:

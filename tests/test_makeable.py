@@ -1,5 +1,6 @@
 """Makeable tasks (issue 38): the as-made objective, its gradient, the template's constraints,
-the turn design space, and the fabrication settings in task files, design files and exports."""
+the turn design space, the bonded process, and the fabrication settings in task files, design
+files and exports."""
 
 import dataclasses
 import json
@@ -10,7 +11,7 @@ import pytest
 import hmenv
 from hmenv import agents, cli, designio, fabrication, tasks
 from hmenv.fabrication.plan import as_made_error
-from hmenv.makeable import Fabrication, violation
+from hmenv.makeable import AsMade, Fabrication, TemplateMade, violation
 
 TABLE3 = tasks.make("table3", symmetry="planar", fabrication=Fabrication())
 PLAIN = dataclasses.replace(TABLE3, fabrication=None)
@@ -195,6 +196,90 @@ def test_design_command_options(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fillet_length" in err[0]
     assert hmenv.tasks.make("table3").fabrication is None
+
+
+# --- bonded segments: made as designed ------------------------------------------------------
+
+
+BONDED = Fabrication(process="bonded")
+
+
+@pytest.mark.parametrize("name", ["table3", "swimmer-parabola"])
+def test_bonded_in_loop_error_is_the_designs(name):
+    task = tasks.make(name, fabrication=Fabrication(process="bonded", field_angle=0.7))
+    plain = dataclasses.replace(task, fabrication=None)
+    assert type(task.as_made) is AsMade and task.space.turn_limits is None
+    X = random_designs(task, 6, seed=3)
+    errors, infos = task.evaluate_detailed(X)
+    np.testing.assert_array_equal(errors, plain.evaluate(X))
+    assert task.constraint(X).shape == (6, 0)
+    for x, error, info in zip(X, errors, infos, strict=True):
+        assert info["feasible"] is True and info["constraint"].shape == (0,)
+        np.testing.assert_array_equal(info["as_made_magnetization"], info["magnetization"])
+
+
+def test_bonded_gradient_is_the_designs():
+    task = tasks.make("table3", symmetry="planar", fabrication=BONDED).relaxed()
+    plain = dataclasses.replace(task, fabrication=None)
+    X = random_designs(task, 2, seed=6) * 0.5
+    error, grad = task.value_and_grad(X)
+    want_error, want_grad = plain.value_and_grad(X)
+    np.testing.assert_array_equal(error, want_error)
+    np.testing.assert_allclose(grad, want_grad, rtol=0, atol=1e-12 * np.abs(want_grad).max())
+    # the map's VJP is the identity's: each segment sums its elements' dL/dM
+    made, g = task.as_made, np.random.default_rng(0).normal(size=(task.structure.n_elements, 3))
+    seg_m = task.space.decode(X[0]).magnetization[made.starts]
+    want = np.array([g[made.element_segment == k].sum(axis=0) for k in range(made.n_segments)])
+    np.testing.assert_allclose(made.vjp(seg_m, g), want, rtol=1e-12)
+
+
+def test_a_bonded_task_frees_the_turns_a_template_limited():
+    bonded = dataclasses.replace(TABLE3, fabrication=BONDED)
+    assert TABLE3.space.turn_limits is not None and bonded.space.turn_limits is None
+    assert bonded.space.labels[:4] == ("seg0.|M|", "seg0.theta", "seg1.|M|", "seg1.theta")
+    assert isinstance(TABLE3.as_made, TemplateMade)
+    back = dataclasses.replace(bonded, fabrication=Fabrication())
+    assert back.space.turn_limits == TABLE3.space.turn_limits
+
+
+def test_bonded_settings_refuse_the_templates():
+    with pytest.raises(ValueError, match="strain_limit: applies to the template process only"):
+        Fabrication(process="bonded", strain_limit=0.3)
+    with pytest.raises(ValueError, match="fillet_length: applies to the template process only"):
+        Fabrication(process="bonded", fillet_length=1e-3)
+    with pytest.raises(ValueError, match="field"):
+        Fabrication(process="bonded", field=-1.0)
+    assert BONDED.to_dict() == {"process": "bonded", "field": 1.5, "field_angle": 0.0}
+    assert Fabrication.from_dict(BONDED.to_dict()) == BONDED
+    made = TABLE3.fabrication  # its fillet set by the task
+    switched = made.replaced(process="bonded", field=1.2)
+    assert switched == Fabrication(process="bonded", field=1.2)
+    assert switched.replaced(process="template", strain_limit=None) == Fabrication(field=1.2)
+    assert made.replaced(strain_limit=0.4).fillet_length == made.fillet_length
+
+
+def test_a_bonded_search_returns_its_design_error():
+    task = tasks.make("table3", symmetry="planar", fabrication=BONDED)
+    run = agents.make("lbfgs").run(task, budget=12, seed=2)
+    plain = dataclasses.replace(task, fabrication=None)
+    assert run.best_error == plain.evaluate(run.best_x[None])[0]
+
+
+def test_task_file_bonded_round_trip(tmp_path):
+    task = tasks.make("table3", fabrication=Fabrication(process="bonded", field_angle=0.25))
+    path = tmp_path / "t.toml"
+    task.to_file(path)
+    text = path.read_text()
+    assert 'process = "bonded"' in text and "strain_limit" not in text
+    back = tasks.load(path)
+    assert back.fabrication == task.fabrication and back.space.turn_limits is None
+    bad = text.replace('process = "bonded"', 'process = "bonded"\nstrain_limit = 0.3')
+    path.write_text(bad)
+    with pytest.raises(ValueError, match=r"t\.toml: fabrication: strain_limit: applies"):
+        tasks.load(path)
+    path.write_text(text.replace('"bonded"', '"glue"'))
+    with pytest.raises(ValueError, match="fabrication.process"):
+        tasks.load(path)
 
 
 # --- robust design ---------------------------------------------------------------------------
