@@ -44,7 +44,7 @@ with start_up():  # Ctrl-C while the command starts up: one line, no traceback
     from .describe import vector
     from .designio import load_task_design, save_design, write_magnetization_table
     from .folderlock import FolderLock, FolderLockedError
-    from .makeable import Fabrication, longest_fillet
+    from .makeable import PROCESSES, TEMPLATE_ONLY, Fabrication, longest_fillet
     from .physics.compilecache import KERNEL_GROUPS
     from .physics.explicit import ExplicitOptions
     from .physics.simulate import SOLVERS
@@ -301,8 +301,12 @@ def _warm_start(path: str, task: tasks.Task) -> np.ndarray:
 
 def _makeable(task: tasks.Task, args) -> tasks.Task:
     """``task`` made makeable by ``--makeable`` (or a task file's ``[fabrication]``), with
-    ``--strain-limit`` and ``--fillet-length`` over its settings."""
-    given = {"strain_limit": args.strain_limit, "fillet_length": args.fillet_length}
+    ``--process``, ``--strain-limit`` and ``--fillet-length`` over its settings."""
+    given = {
+        "process": args.process,
+        "strain_limit": args.strain_limit,
+        "fillet_length": args.fillet_length,
+    }
     given = {k: v for k, v in given.items() if v is not None}
     if not args.makeable and task.fabrication is None:
         if given:
@@ -311,11 +315,21 @@ def _makeable(task: tasks.Task, args) -> tasks.Task:
         return task
     if "fillet_length" in given:
         given["fillet_length"] *= 1e-3
-    settings = dataclasses.replace(task.fabrication or Fabrication(), **given)
+    made = task.fabrication or Fabrication()
+    _template_only(args, args.process or made.process)
     try:
-        return dataclasses.replace(task, fabrication=settings)
+        return dataclasses.replace(task, fabrication=made.replaced(**given))
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+
+
+def _template_only(args, process: str) -> None:
+    """CommandError naming ``--fillet-length`` or ``--strain-limit`` if given for a
+    ``process`` that bends no template."""
+    for name in TEMPLATE_ONLY:
+        if process != "template" and getattr(args, name) is not None:
+            option = "--" + name.replace("_", "-")
+            raise CommandError(f"{option}: applies to --process template only, not {process}")
 
 
 def _robust(task: tasks.Task, args):
@@ -570,10 +584,12 @@ def _export(args) -> int:
     out = Path(args.out) if args.out else Path(args.design).with_name("fabrication")
     _check_outputs([args.design], [out / name for name in fabrication.FILE_NAMES])
     task, design, meta = _load(args.design)
+    _template_only(args, args.process or (task.fabrication or Fabrication()).process)
     overrides = json.loads(Path(args.design).read_text()).get("task_overrides")
     options = {
         "task_overrides": overrides,
         "meta": meta,
+        "process": args.process,
         "field_angle": None if args.field_angle is None else math.radians(args.field_angle),
         "field": args.field,
         "fillet_length": None if args.fillet_length is None else 1e-3 * args.fillet_length,
@@ -593,11 +609,31 @@ def _export(args) -> int:
             files = fabrication.write_plan(plan, out)
     except OSError as exc:
         raise CommandError(f"{out}: cannot write ({exc})") from None
-    tp, tol = plan.template, plan.tolerances
-    state = "feasible" if tp.feasible else "INFEASIBLE"
     if plan.provenance["copies"] > 1:
         print(f"{task.name}: one {plan.task.name} beam for each of its "
               f"{plan.provenance['copies']} arms")  # fmt: skip
+    if plan.template is None:
+        _print_bonded(plan)
+    else:
+        _print_template(plan, plan.template)
+    tol = plan.tolerances
+    worst = tol.worst_segment
+    limits = tol.first_order if tol.direct is None else tol.direct
+    print(
+        f"  worst segment {worst + 1}: ±{math.degrees(limits[worst]):.3g}° for "
+        f"+{100 * tol.allowed_increase:g} percentage point(s)"
+    )
+    for what, path in files.items():
+        print(f"  {what}: {path}")
+    if plan.template is not None and not plan.template.feasible:
+        print(f"hmenv: warning: the template is infeasible; see {out / 'summary.json'}",
+              file=sys.stderr)  # fmt: skip
+    return 0
+
+
+def _print_template(plan, tp) -> None:
+    """The export's lines on the template ``tp`` of ``plan``: feasibility, as-made error."""
+    state = "feasible" if tp.feasible else "INFEASIBLE"
     print(
         f"{plan.task.name}: error {100 * plan.derivatives.error:.3f} %; template {state}, peak "
         f"strain {tp.peak_strain:.3g} (limit {tp.strain_limit:g}, fillet "
@@ -612,18 +648,16 @@ def _export(args) -> int:
     )
     for problem in tp.problems:
         print(f"  infeasible: {problem}")
-    worst = tol.worst_segment
-    limits = tol.first_order if tol.direct is None else tol.direct
+
+
+def _print_bonded(plan) -> None:
+    """The export's lines on a bonded ``plan``: its steps and as-made error."""
     print(
-        f"  worst segment {worst + 1}: ±{math.degrees(limits[worst]):.3g}° for "
-        f"+{100 * tol.allowed_increase:g} percentage point(s)"
+        f"{plan.task.name}: error {100 * plan.derivatives.error:.3f} %; bonded: "
+        f"{plan.magnetising_steps} magnetising step(s), {plan.bonding_steps} bonding step(s); "
+        f"round trip {plan.round_trip:.1e}"
     )
-    for what, path in files.items():
-        print(f"  {what}: {path}")
-    if not tp.feasible:
-        print(f"hmenv: warning: the template is infeasible; see {out / 'summary.json'}",
-              file=sys.stderr)  # fmt: skip
-    return 0
+    print(f"  as made (as designed): error {100 * plan.as_made_error:.3f} %")
 
 
 # --- benchmark and report --------------------------------------------------------------------
@@ -772,16 +806,23 @@ def _design_file_arguments(p):
 
 
 def _template_options(parser, when: str, default: str) -> None:
-    """``--fillet-length`` and ``--strain-limit`` of a magnetising template (``when``: the
-    help's prefix; ``default``: where the defaults come from)."""
+    """``--process``, and ``--fillet-length`` and ``--strain-limit`` of a magnetising template
+    (``when``: the help's prefix; ``default``: where the defaults come from)."""
+    parser.add_argument(
+        "--process", choices=PROCESSES,
+        help=f"{when}how the beam is made: template (bent into one magnetising template, "
+        "magnetised by one uniform field) or bonded (segments magnetised one by one, then "
+        f"bonded end to end; made as designed) (default: {default}template)",
+    )  # fmt: skip
     parser.add_argument(
         "--fillet-length", type=_ranged("length", 1e-3, "mm"), metavar="MM",
         help=f"{when}beam length over which each template corner is rounded, mm (default: "
-        f"{default}half the shortest segment)",
+        f"{default}half the shortest segment); template only",
     )  # fmt: skip
     parser.add_argument(
         "--strain-limit", type=_ranged("strain_limit"), metavar="X",
-        help=f"{when}largest peak surface strain at a joint (default: {default}0.5)",
+        help=f"{when}largest peak surface strain at a joint (default: {default}0.5); template "
+        "only",
     )  # fmt: skip
 
 
@@ -864,8 +905,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--makeable",
         action="store_true",
-        help="score every design as its magnetising template makes it, and only feasible "
-        "templates (peak strain within the limit, no self-crossing); saved in the design file",
+        help="score every design as its process makes it (--process), and with the template "
+        "only feasible templates (peak strain within the limit, no self-crossing); saved in the "
+        "design file",
     )
     _template_options(p, "with --makeable: ", "")
     p.add_argument(
@@ -906,10 +948,11 @@ def build_parser() -> argparse.ArgumentParser:
         "export",
         help="fabrication files of a design: segment table, magnetising template, tolerances",
         description="Write OUT/segments.csv and .json (per segment: arc length, |M|, theta_M, "
-        "particle fraction, Eq. 15 modulus, derivatives, tolerances), the magnetising template "
-        "(SVG at 1:1 in mm, polyline CSV, PNG; named template-INFEASIBLE.* if infeasible), "
-        "OUT/protocol.png, OUT/tolerance.png and OUT/summary.json (provenance, feasibility, "
-        "field protocol). Nothing is written if the design file is refused.",
+        "particle fraction, Eq. 15 modulus, magnetising step, derivatives, tolerances), for "
+        "the template process the magnetising template (SVG at 1:1 in mm, polyline CSV, PNG; "
+        "named template-INFEASIBLE.* if infeasible), OUT/protocol.png, OUT/tolerance.png and "
+        "OUT/summary.json (provenance, the process and its steps, feasibility, field "
+        "protocol). Nothing is written if the design file is refused.",
     )
     p.add_argument("design", help="a design file (hmenv design writes OUT/design.json)")
     p.add_argument("--out", help="output directory (default: fabrication/ beside the design)")

@@ -13,7 +13,7 @@ import pytest
 from helpers import kill_9_midway
 
 import hmenv
-from hmenv import cli, designio, fabrication, materials
+from hmenv import atomic, cli, designio, fabrication, makeable, materials
 from hmenv.fabrication import tolerance
 from hmenv.paper import published_design
 
@@ -513,3 +513,135 @@ def test_export_refuses_the_chiral_network_naming_the_task():
     task = hmenv.tasks.make("chiral-network")
     with pytest.raises(ValueError, match="task: chiral-network is a structure of several beams"):
         fabrication.make_plan(task, task.space.decode(np.zeros(task.dimension)), draws=0)
+
+
+# --- bonded segments -------------------------------------------------------------------------
+
+
+def bonded_design():
+    """A table3 design of 4 distinct magnetizations (|M| kA/m, θᴹ deg) on 8 segments, with 2
+    unmagnetised ones: strips (1-based) 1 1 2 - 1 3 2 - 4 1."""
+    magnitude = [114, 114, 76, 0, 114, 114, 76, 0, 38, 114]
+    theta = [0, 0, 90, 0, 0, 180, 90, 45, 10, 0]
+    return in_plane_design(TABLE3, magnitude, theta, [[0.03, 0, 0]])
+
+
+def test_strips_share_within_the_tolerance():
+    m = np.array([[1e5, 0, 2e4], [1e5 * (1 + 5e-10), 0, 2e4], [1e5 * (1 + 1e-8), 0, 2e4],
+                  [0, 0, 0], [-1e5, 0, 2e4], [1e5, 0, 2e4 + 1e-5]])  # fmt: skip
+    assert fabrication.bonded.strips(m).tolist() == [0, 0, 1, -1, 2, 0]
+    assert fabrication.bonded.strips(np.zeros((3, 3))).tolist() == [-1, -1, -1]
+
+
+def test_bonding_counts_its_steps_and_magnetises_the_design():
+    table = fabrication.segment_table(TABLE3, bonded_design())
+    made = fabrication.bonding(table, field_angle=np.radians(400.0), field=1.2)
+    assert made.strip.tolist() == [0, 0, 1, -1, 0, 2, 1, -1, 3, 0]
+    assert (made.magnetising_steps, made.bonding_steps) == (4, 9)
+    np.testing.assert_allclose(made.magnitude, [114e3, 76e3, 114e3, 38e3])
+    np.testing.assert_allclose(np.degrees(made.theta), [0, 90, 180, 10])
+    # each strip lies at B_mag's angle less its θᴹ: 40° - θᴹ, in [0, 360)
+    np.testing.assert_allclose(np.degrees(made.tangent), [40, 310, 220, 30], atol=1e-12)
+    assert (made.field, made.field_angle) == (1.2, pytest.approx(np.radians(40.0)))
+    # B_mag in each strip's frame, times |M|, is the design: the round trip
+    m = fabrication.magnetise_strips(made, table, TABLE3.structure.n_elements)
+    np.testing.assert_allclose(m, bonded_design().magnetization, rtol=0, atol=1e-9)
+    assert not m[6:8].any() and not m[14:16].any()  # segments 4 and 8
+    with pytest.raises(ValueError, match="field"):
+        fabrication.bonding(table, field=0.0)
+
+
+@pytest.fixture
+def quick_exports(monkeypatch):
+    """Exports without the direct tolerance search (some hundred solves) and with empty
+    figures, which the tests that take this fixture do not read."""
+    monkeypatch.setattr(fabrication.plan, "direct_angle_tolerances", lambda *args: None)
+
+    def empty(name):
+        return lambda plan, out: atomic.write_text(Path(out) / name(plan), "")
+
+    monkeypatch.setattr(fabrication.writers, "write_protocol_png", empty(lambda _: "protocol.png"))
+    stem = fabrication.writers.template_stem
+    monkeypatch.setattr(
+        fabrication.writers, "write_template_png", empty(lambda p: f"{stem(p)}.png")
+    )
+
+
+def test_bonded_plan_refuses_the_templates_settings(quick_exports):
+    design = bonded_design()
+    with pytest.raises(ValueError, match="strain_limit: applies to the template process only"):
+        fabrication.make_plan(TABLE3, design, process="bonded", strain_limit=0.4, draws=0)
+    with pytest.raises(ValueError, match="process"):
+        fabrication.make_plan(TABLE3, design, process="glue", draws=0)
+    with pytest.raises(ValueError, match="no template"):
+        fabrication.writers.template_stem(
+            fabrication.make_plan(TABLE3, design, process="bonded", draws=0)
+        )
+
+
+@pytest.fixture
+def bonded_file(tmp_path):
+    task = hmenv.tasks.make("table3", symmetry="planar",
+                            fabrication=makeable.Fabrication(process="bonded"))  # fmt: skip
+    path = designio.save_design(tmp_path / "b.json", "table3", bonded_design(),
+                                task_overrides={"symmetry": "planar"},
+                                fabrication=task.fabrication)  # fmt: skip
+    return path, task.solve(bonded_design(), record_path=False).error
+
+
+def test_bonded_export_names_its_process_and_steps(bonded_file, tmp_path, capsys, quick_exports):
+    path, error = bonded_file
+    out = tmp_path / "fab"
+    assert cli.main(["export", str(path), "--out", str(out), "--process", "template",
+                     "--draws", "0"]) == 0  # fmt: skip
+    template = json.loads((out / "summary.json").read_text())
+    assert template["process"] == "template" and "bonded" not in template
+    assert (template["template"]["magnetising_steps"], template["template"]["bonding_steps"]) == (
+        1,
+        0,
+    )
+    capsys.readouterr()
+    assert cli.main(["export", str(path), "--out", str(out), "--draws", "0"]) == 0  # its own
+    printed = capsys.readouterr().out
+    assert "bonded: 4 magnetising step(s), 9 bonding step(s)" in printed
+    assert sorted(p.name for p in out.iterdir()) == sorted(  # the template's files removed
+        ["segments.csv", "segments.json", "summary.json", "protocol.png"]
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    bonded = summary["bonded"]
+    assert summary["process"] == "bonded" and "template" not in summary
+    assert bonded["process"] == "bonded: segments magnetised one by one and bonded end to end"
+    assert (bonded["magnetising_steps"], bonded["bonding_steps"]) == (4, 9)
+    assert bonded["unmagnetised_segments"] == [4, 8]
+    assert bonded["as_made_error_percent"] == pytest.approx(100 * error, abs=1e-7)
+    assert summary["error_percent"] == pytest.approx(100 * error, abs=1e-7)
+    assert f"as made (as designed): error {100 * error:.3f} %" in printed
+    steps = bonded["steps"]
+    assert [s["step"] for s in steps] == list(range(1, 14))
+    assert [s["segments"] for s in steps[:4]] == [[1, 2, 5, 10], [3, 7], [6], [9]]
+    assert [s["strip_tangent_deg"] for s in steps[:4]] == [0.0, 270.0, 180.0, 350.0]
+    assert [s["M_kA_per_m"] for s in steps[:4]] == [114.0, 76.0, 114.0, 38.0]
+    assert {s["action"] for s in steps[4:]} == {"bond"}
+    assert [s["segments"] for s in steps[4:6]] == [[1, 2], [2, 3]]
+    assert steps[-1]["joint_s_mm"] == pytest.approx(15.75)
+    with open(out / "segments.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    steps = ["1", "1", "2", "", "1", "3", "2", "", "4", "1"]
+    assert [r["magnetising_step"] for r in rows] == steps
+    assert {r["template_tangent_deg"] for r in rows} == {""}
+
+
+def test_bonded_export_refuses_the_templates_options(bonded_file, tmp_path, capsys):
+    path, _ = bonded_file
+    out = tmp_path / "never"
+    for options, needle in [
+        (["--strain-limit", "0.4"], "--strain-limit: applies to --process template only"),
+        (["--fillet-length", "1", "--process", "bonded"], "--fillet-length: applies to"),
+    ]:
+        assert cli.main(["export", str(path), "--out", str(out), *options]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["export", str(path), "--out", str(out), "--process", "glue"])
+    assert exc.value.code == 2 and "--process" in capsys.readouterr().err
+    assert not out.exists()

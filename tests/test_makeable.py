@@ -10,7 +10,7 @@ import pytest
 
 import hmenv
 from hmenv import agents, cli, designio, fabrication, tasks
-from hmenv.fabrication.plan import as_made_error
+from hmenv.fabrication.plan import as_made_error, made_error
 from hmenv.makeable import AsMade, Fabrication, TemplateMade, violation
 
 TABLE3 = tasks.make("table3", symmetry="planar", fabrication=Fabrication())
@@ -204,8 +204,19 @@ def test_design_command_options(tmp_path, capsys):
 BONDED = Fabrication(process="bonded")
 
 
+def bonded_export_error(task, x) -> float:
+    """The as-made error ``hmenv export`` gives the design ``x`` of a bonded ``task``: its
+    strips magnetised in silico, bonded."""
+    plain = dataclasses.replace(task, fabrication=None)
+    design = task.space.decode(x)
+    table = fabrication.segment_table(plain, design)
+    strips = fabrication.bonding(table, field_angle=task.fabrication.field_angle)
+    made = fabrication.magnetise_strips(strips, table, plain.structure.n_elements)
+    return made_error(plain, design, made)
+
+
 @pytest.mark.parametrize("name", ["table3", "swimmer-parabola"])
-def test_bonded_in_loop_error_is_the_designs(name):
+def test_bonded_in_loop_error_is_the_exports_and_the_designs(name):
     task = tasks.make(name, fabrication=Fabrication(process="bonded", field_angle=0.7))
     plain = dataclasses.replace(task, fabrication=None)
     assert type(task.as_made) is AsMade and task.space.turn_limits is None
@@ -216,6 +227,7 @@ def test_bonded_in_loop_error_is_the_designs(name):
     for x, error, info in zip(X, errors, infos, strict=True):
         assert info["feasible"] is True and info["constraint"].shape == (0,)
         np.testing.assert_array_equal(info["as_made_magnetization"], info["magnetization"])
+        assert error == pytest.approx(bonded_export_error(task, x), abs=1e-9)
 
 
 def test_bonded_gradient_is_the_designs():
@@ -280,6 +292,40 @@ def test_task_file_bonded_round_trip(tmp_path):
     path.write_text(text.replace('"bonded"', '"glue"'))
     with pytest.raises(ValueError, match="fabrication.process"):
         tasks.load(path)
+
+
+def test_design_command_process_refusals(tmp_path, capsys):
+    base = ["design", "table3", "--agent", "random", "--budget", "3"]
+    refused = [
+        (["--process", "bonded"], "--process: needs --makeable"),
+        (["--makeable", "--process", "bonded", "--fillet-length", "1"],
+         "--fillet-length: applies to --process template only, not bonded"),
+    ]  # fmt: skip
+    for options, needle in refused:
+        assert cli.main([*base, *options, "--out", str(tmp_path / "never")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.slow  # a search and an export through the command
+def test_design_command_bonded_and_its_export(tmp_path):
+    base = ["design", "table3", "--agent", "random", "--budget", "3"]
+    out = tmp_path / "b"
+    assert cli.main([*base, "--makeable", "--process", "bonded", "--out", str(out)]) == 0
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["fabrication"] == {"process": "bonded", "field": 1.5, "field_angle": 0.0}
+    task, design, meta = designio.load_task_design(out / "design.json")
+    plain = dataclasses.replace(task, fabrication=None)
+    assert task.fabrication.process == "bonded"
+    assert meta["error"] == pytest.approx(plain.solve(design, record_path=False).error, abs=1e-12)
+    fab = tmp_path / "fab"
+    assert cli.main(["export", str(out / "design.json"), "--out", str(fab), "--draws", "3"]) == 0
+    summary = json.loads((fab / "summary.json").read_text())
+    assert summary["bonded"]["as_made_error_percent"] == pytest.approx(100 * meta["error"])
+    assert summary["provenance"]["designed_for"] == doc["fabrication"]
+    assert (fab / "protocol.png").stat().st_size and (fab / "tolerance.png").stat().st_size
+    assert not list(fab.glob("template*"))
 
 
 # --- robust design ---------------------------------------------------------------------------

@@ -222,7 +222,13 @@ def run_cli(argv) -> tuple[int | None, list[str]]:
 
 EXPORT_OPTIONS = ["--field-angle", "--field", "--fillet-length", "--strain-limit",
                   "--allowed-increase", "--sigmas", "--draws", "--seed"]  # fmt: skip
-cli_options = st.lists(st.tuples(st.sampled_from(EXPORT_OPTIONS), option_values), max_size=4)
+cli_options = st.lists(
+    st.one_of(
+        st.tuples(st.sampled_from(EXPORT_OPTIONS), option_values),
+        st.tuples(st.just("--process"), st.sampled_from(["template", "bonded", "glue"])),
+    ),
+    max_size=4,
+)
 DESIGN_OPTIONS = ["--budget", "--seed", "--symmetry", "--agent", "--param"]
 param = st.tuples(st.sampled_from(["batch", "particles", "c1", "population", "x"]), values).map(
     lambda kv: f"{kv[0]}={json.dumps(kv[1]) if not isinstance(kv[1], str) else kv[1]}"

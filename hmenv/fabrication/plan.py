@@ -18,6 +18,7 @@ from ..objective import score
 from ..physics.simulate import simulate
 from ..tasks import Task
 from ..validation import bounded
+from .bonded import Bonding, bonding, magnetise_strips
 from .segments import Layers, SegmentTable, discrete_layers, one_beam, segment_table
 from .template import Template, as_made_magnetization, magnetise, magnetising_template
 from .tolerance import (
@@ -61,14 +62,19 @@ class Plan:
 
     Attributes:
         task, design: what is made.
+        fabrication: how (:class:`~hmenv.makeable.Fabrication`: its process, field and, for
+            the template, the fillet and strain limit as given; None: the template's default).
         table: the per-segment :class:`SegmentTable`.
-        template: the magnetising :class:`Template`.
-        round_trip: max |M_template - M_design| / max |M_design| of the in-silico
-            magnetisation of the template's straight parts (0 for an unmagnetised design).
-        as_made_error: the error (Eq. 17) of the beam the template makes, fillets included
-            (:func:`~hmenv.fabrication.template.as_made_magnetization`), the fields as designed.
+        template: the magnetising :class:`Template` (the template process), else None.
+        bonding: the strips and steps of the bonded process (:class:`Bonding`), else None.
+        round_trip: max |M_made - M_design| / max |M_design| of the in-silico magnetisation of
+            the template's straight parts, or of the bonded strips (0 for an unmagnetised
+            design).
+        as_made_error: the error (Eq. 17) of the beam the process makes, the fields as
+            designed: the template's fillets included
+            (:func:`~hmenv.fabrication.template.as_made_magnetization`); the strips' M bonded.
         fillet_tradeoff: for a few fillet lengths (:data:`FILLET_FRACTIONS`), the peak strain,
-            feasibility and as-made error (JSON-able dicts).
+            feasibility and as-made error of the template (JSON-able dicts; none if bonded).
         layers: the 3-layer build of a discrete-domain design, else None.
         derivatives, tolerances: see :mod:`hmenv.fabrication.tolerance`.
         sigmas: (n,) rad and mc_errors: (n, draws), the Monte Carlo of angle errors (n = 0:
@@ -82,8 +88,10 @@ class Plan:
 
     task: Task
     design: Design
+    fabrication: Fabrication
     table: SegmentTable
-    template: Template
+    template: Template | None
+    bonding: Bonding | None
     round_trip: float
     as_made_error: float
     fillet_tradeoff: list
@@ -95,6 +103,24 @@ class Plan:
     protocol: list
     step_info: dict
     provenance: dict
+
+    @property
+    def magnetising_step(self) -> np.ndarray:
+        """(n_segments,) int: the magnetising step (0-based) of each segment, -1 for an
+        unmagnetised one (the template magnetises every segment in one step)."""
+        if self.bonding is not None:
+            return self.bonding.strip
+        return np.where(self.table.magnitude > 0, 0, -1)
+
+    @property
+    def magnetising_steps(self) -> int:
+        """How many magnetising steps the process takes."""
+        return len(np.unique(self.magnetising_step[self.magnetising_step >= 0]))
+
+    @property
+    def bonding_steps(self) -> int:
+        """How many bonding steps the process takes (0 for the template)."""
+        return 0 if self.bonding is None else self.bonding.bonding_steps
 
 
 def _protocol(task: Task, design: Design) -> tuple[list, dict]:
@@ -130,13 +156,34 @@ def _protocol(task: Task, design: Design) -> tuple[list, dict]:
     return steps, info
 
 
-def as_made_error(task: Task, design: Design, table: SegmentTable, template: Template) -> float:
-    """Error (Eq. 17) of the beam ``template`` makes (fillets included), ``design``'s fields."""
-    m = as_made_magnetization(template, table, task.structure.element_lengths())
-    made = Design(m, design.fields, design.shear_modulus)
+def made_error(task: Task, design: Design, magnetization: np.ndarray) -> float:
+    """Error (Eq. 17) of ``design`` made with ``magnetization`` (n_elements, 3) A/m (its fields
+    and shear modulus)."""
+    made = Design(magnetization, design.fields, design.shear_modulus)
     result = simulate(task.structure, made, record_path=False, symmetry=task.symmetry)
     sc = score(result.nodes[None], result.converged[None], task.targets, task.length)
     return float(sc.error[0])
+
+
+def as_made_error(task: Task, design: Design, table: SegmentTable, template: Template) -> float:
+    """Error (Eq. 17) of the beam ``template`` makes (fillets included), ``design``'s fields."""
+    m = as_made_magnetization(template, table, task.structure.element_lengths())
+    return made_error(task, design, m)
+
+
+def magnetised(
+    task: Task, table: SegmentTable, template: Template | None, strips: Bonding | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(programmed, made), each (n_elements, 3) A/m: in silico, the magnetization the
+    ``template`` programs on its straight parts and the beam it makes, fillets included; or
+    (both) the beam the bonded ``strips`` make."""
+    n = task.structure.n_elements
+    if template is None:
+        assert strips is not None
+        made = magnetise_strips(strips, table, n)
+        return made, made
+    made = as_made_magnetization(template, table, task.structure.element_lengths())
+    return magnetise(template, table, n), made
 
 
 def fillet_tradeoff(task: Task, design: Design, table: SegmentTable, template: Template) -> list:
@@ -168,6 +215,7 @@ def make_plan(
     *,
     task_overrides: dict | None = None,
     meta: dict | None = None,
+    process: str | None = None,
     field_angle: float | None = None,
     field: float | None = None,
     fillet_length: float | None = None,
@@ -182,30 +230,42 @@ def make_plan(
     (:func:`~hmenv.fabrication.segments.one_beam`; a robot's arm, the same in every arm).
 
     ``task_overrides``, ``meta``: as in a design file (for the provenance: ``meta`` may hold
-    ``agent`` and ``seed``). ``field_angle`` (rad), ``field`` (T), ``fillet_length`` (m),
-    ``strain_limit``: the template (:func:`magnetising_template`); each not given is the
-    task's :attr:`~hmenv.tasks.Task.fabrication`'s (a makeable task: the settings it was
-    designed with), else the default. The derivatives, tolerances, Monte Carlo and protocol
-    are of the design as designed. ``allowed_increase``: ΔE
-    of the tolerances. ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0``
-    skips it; more than ``COSTS["monte_carlo_solves"]`` solves need ``force``). Raises
-    ValueError naming the argument on bad input, before any solve.
+    ``agent`` and ``seed``). ``process`` (``"template"``: :func:`magnetising_template`;
+    ``"bonded"``: :func:`~hmenv.fabrication.bonded.bonding`), ``field_angle`` (rad), ``field``
+    (T), ``fillet_length`` (m), ``strain_limit`` (the last two of the template only): each not
+    given is the task's :attr:`~hmenv.tasks.Task.fabrication`'s (a makeable task: the settings
+    it was designed with; another process than its own keeps only its field), else the default
+    (:meth:`hmenv.makeable.Fabrication.replaced`). The derivatives, tolerances, Monte Carlo and
+    protocol are of the design as designed. ``allowed_increase``: ΔE of the tolerances.
+    ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0`` skips it; more than
+    ``COSTS["monte_carlo_solves"]`` solves need ``force``). Raises ValueError naming the
+    argument on bad input, before any solve.
     """
     bounded("allowed_increase", allowed_increase)  # every option checked before any solve
     sigmas = monte_carlo_inputs(sigmas, draws, force) if draws else np.zeros(0)
     designed_with = task.fabrication
-    made = designed_with or Fabrication()
+    made = (designed_with or Fabrication()).replaced(
+        process=process,
+        field_angle=field_angle,
+        field=field,
+        fillet_length=fillet_length,
+        strain_limit=strain_limit,
+    )
     whole, whole_design = task, design
     # the design as designed; a robot's as the beam each of its arms carries
     task, design, copies = one_beam(dataclasses.replace(task, fabrication=None), design)
     table = segment_table(task, design)
-    template = magnetising_template(
-        table,
-        field_angle=made.field_angle if field_angle is None else field_angle,
-        field=made.field if field is None else field,
-        fillet_length=made.fillet_length if fillet_length is None else fillet_length,
-        strain_limit=made.strain_limit if strain_limit is None else strain_limit,
-    )
+    template, strips = None, None
+    if made.process == "template":
+        template = magnetising_template(
+            table,
+            field_angle=made.field_angle,
+            field=made.field,
+            fillet_length=made.fillet_length,
+            strain_limit=made.strain_limit,
+        )
+    else:
+        strips = bonding(table, field_angle=made.field_angle, field=made.field)
     layers = discrete_layers(task, table)
     derivatives = error_derivatives(task, design, table)
     direct = direct_angle_tolerances(task, design, table, allowed_increase)
@@ -215,13 +275,45 @@ def make_plan(
         if draws
         else np.zeros((0, 0))
     )
-    programmed = magnetise(template, table, task.structure.n_elements)
+    programmed, as_made = magnetised(task, table, template, strips)
     scale = float(np.abs(design.magnetization).max())
     round_trip = float(np.abs(programmed - design.magnetization).max() / scale) if scale else 0.0
     protocol, info = _protocol(task, design)
+    return Plan(
+        task=task,
+        design=design,
+        fabrication=made,
+        table=table,
+        template=template,
+        bonding=strips,
+        round_trip=round_trip,
+        as_made_error=made_error(task, design, as_made),
+        fillet_tradeoff=[] if template is None else fillet_tradeoff(task, design, table, template),
+        layers=layers,
+        derivatives=derivatives,
+        tolerances=tolerances,
+        sigmas=sigmas,
+        mc_errors=mc,
+        protocol=protocol,
+        step_info=info,
+        provenance=_provenance(whole, whole_design, task, copies, task_overrides, meta),
+    )
+
+
+def _provenance(
+    whole: Task,
+    whole_design: Design,
+    task: Task,
+    copies: int,
+    task_overrides: dict | None,
+    meta: dict | None,
+) -> dict:
+    """The plan's provenance (JSON-able) of ``whole_design`` on ``whole``, made as the beam of
+    ``task`` in ``copies``."""
     meta = meta or {}
     g_model = task.structure.shear_modulus
-    provenance = {
+    designed_with = whole.fabrication
+    return {
         "task": whole.name,
         "task_overrides": dict(task_overrides or {}),
         "beam_task": task.name,
@@ -238,20 +330,3 @@ def make_plan(
         if task.space.graded or np.any(g_model < MATRIX_SHEAR_MODULUS)
         else float(graded_particle_fraction(g_model.mean())),
     }
-    return Plan(
-        task=task,
-        design=design,
-        table=table,
-        template=template,
-        round_trip=round_trip,
-        as_made_error=as_made_error(task, design, table, template),
-        fillet_tradeoff=fillet_tradeoff(task, design, table, template),
-        layers=layers,
-        derivatives=derivatives,
-        tolerances=tolerances,
-        sigmas=sigmas,
-        mc_errors=mc,
-        protocol=protocol,
-        step_info=info,
-        provenance=provenance,
-    )

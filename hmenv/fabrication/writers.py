@@ -1,6 +1,7 @@
 """Writers of a fabrication :class:`~hmenv.fabrication.plan.Plan`: tables (CSV, JSON), the
-template (SVG at 1:1 scale in mm, polyline CSV, PNG), the protocol and tolerance figures, and
-the JSON summary. Each takes the plan and a directory and returns the path it wrote."""
+template (SVG at 1:1 scale in mm, polyline CSV, PNG; the template process only), the protocol
+and tolerance figures, and the JSON summary. Each takes the plan and a directory and returns
+the path it wrote."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 
 from .. import atomic
 from .plan import Plan
+from .template import Template
 
 #: Columns of the per-segment table (elements 1-based and inclusive; angles in degrees).
 SEGMENT_COLUMNS = (
@@ -24,6 +26,7 @@ SEGMENT_COLUMNS = (
     "phi",
     "G_eq15_kPa",
     "G_model_kPa",
+    "magnetising_step",
     "template_tangent_deg",
     "dE_dtheta_pp_per_deg",
     "dE_dM_pp_per_kA_per_m",
@@ -32,6 +35,11 @@ SEGMENT_COLUMNS = (
     "layers",
 )
 _PP_PER_DEG = 100.0 * np.pi / 180.0  # dE/dθ (1/rad) -> percentage points per degree
+#: How each process makes the beam, as the summary names it.
+PROCESS_DESCRIPTIONS = {
+    "template": "template: the beam bent into it, magnetised by one uniform field",
+    "bonded": "bonded: segments magnetised one by one and bonded end to end",
+}
 
 
 def _number(value, digits=6):
@@ -40,14 +48,23 @@ def _number(value, digits=6):
     return float(f"{value + 0.0:.{digits}g}") if np.isfinite(value) else None
 
 
+def _template(plan: Plan) -> Template:
+    """The plan's template; ValueError for a process without one."""
+    if plan.template is None:
+        raise ValueError(f"the {plan.fabrication.process} process has no template")
+    return plan.template
+
+
 def template_stem(plan: Plan) -> str:
     """``template`` or, for an infeasible template, ``template-INFEASIBLE``."""
-    return "template" if plan.template.feasible else "template-INFEASIBLE"
+    return "template" if _template(plan).feasible else "template-INFEASIBLE"
 
 
 def segment_rows(plan: Plan) -> list[dict]:
     """One dict per segment, keyed by :data:`SEGMENT_COLUMNS` (None: not defined)."""
     t, tol, der = plan.table, plan.tolerances, plan.derivatives
+    tangent = np.full(t.n_segments, np.nan) if plan.template is None else plan.template.tangent
+    step = plan.magnetising_step
     rows = []
     for k in range(t.n_segments):
         a, b = t.elements[k]
@@ -66,7 +83,8 @@ def segment_rows(plan: Plan) -> list[dict]:
                 "phi": _number(t.phi[k]),
                 "G_eq15_kPa": _number(t.g_eq15[k] / 1e3),
                 "G_model_kPa": _number(t.g_model[k] / 1e3),
-                "template_tangent_deg": _number(np.degrees(plan.template.tangent[k])),
+                "magnetising_step": int(step[k]) + 1 if step[k] >= 0 else None,
+                "template_tangent_deg": _number(np.degrees(tangent[k])),
                 "dE_dtheta_pp_per_deg": _number(der.d_theta[k] * _PP_PER_DEG, 4),
                 "dE_dM_pp_per_kA_per_m": _number(100e3 * der.d_magnitude[k], 4),
                 "tol_theta_first_order_deg": _number(np.degrees(tol.first_order[k]), 4),
@@ -96,6 +114,10 @@ def write_segments_json(plan: Plan, out: Path) -> Path:
             "phi": "particle volume fraction |M| / Mp, Mp = 513 kA/m",
             "G_eq15_kPa": "Eq. 15: G0 exp(2.5 phi / (1 - 3.5 phi)), G0 = 137 kPa",
             "G_model_kPa": "the shear modulus the design was solved with",
+            "magnetising_step": "the step (1-based) that magnetises the segment: the template's "
+            "one, or the strip it is cut from (bonded); null where |M| = 0",
+            "template_tangent_deg": "the tangent of the segment's straight part in the template; "
+            "null for a bonded beam",
             "tol_theta": "angle error of that segment alone that adds the allowed increase; "
             "null: none found (or |M| = 0)",
             "layers": "discrete domain only: magnetising direction of layers 1-3 from -z up",
@@ -110,7 +132,7 @@ def write_segments_json(plan: Plan, out: Path) -> Path:
 def write_template_csv(plan: Plan, out: Path) -> Path:
     """Polyline points: arc length, x, z (mm, full precision), segment (1-based) and
     straight/fillet."""
-    tp = plan.template
+    tp = _template(plan)
     path = Path(out) / f"{template_stem(plan)}.csv"
     with atomic.replacing(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.writer(fh)
@@ -123,7 +145,7 @@ def write_template_csv(plan: Plan, out: Path) -> Path:
 
 
 def _status(plan: Plan) -> str:
-    tp = plan.template
+    tp = _template(plan)
     head = "feasible" if tp.feasible else "INFEASIBLE"
     return (
         f"{head}: peak strain {tp.peak_strain:.3g} (limit {tp.strain_limit:g}), fillet "
@@ -135,7 +157,7 @@ def _status(plan: Plan) -> str:
 def write_template_svg(plan: Plan, out: Path) -> Path:
     """The template at 1:1 scale (mm; z up): the beam as a stroke of its thickness, joints
     marked (red above the strain limit), the B_mag direction and the feasibility."""
-    tp = plan.template
+    tp = _template(plan)
     pts = 1e3 * tp.points * np.array([1.0, -1.0])  # SVG's y points down
     thick = 1e3 * float(plan.table.thickness.max())
     margin = 3.0 + thick
@@ -193,7 +215,7 @@ def template_figure(plan: Plan):
     """A matplotlib Figure: the straight beam with its M arrows (above), and the template with
     the same arrows turned into it, all along B_mag, joints labelled with their peak strain
     (red above the limit)."""
-    tp, t = plan.template, plan.table
+    tp, t = _template(plan), plan.table
     fig = _figure(8.0, 6.4)
     straight_ax, template_ax = fig.subplots(2, 1, height_ratios=[1, 3])
     mid = 1e3 * 0.5 * (t.s_start + t.s_end)
@@ -278,9 +300,76 @@ def write_tolerance_png(plan: Plan, out: Path) -> Path:
     return atomic.savefig(tolerance_figure(plan), path)
 
 
+def template_summary(plan: Plan) -> dict:
+    """The summary's ``template``: its feasibility, strains, field, round trip, as-made error."""
+    tp = _template(plan)
+    return {
+        "process": PROCESS_DESCRIPTIONS["template"],
+        "magnetising_steps": plan.magnetising_steps,
+        "bonding_steps": plan.bonding_steps,
+        "feasible": tp.feasible,
+        "problems": tp.problems,
+        "peak_strain": tp.peak_strain,
+        "strain_limit": tp.strain_limit,
+        "joint_strain": tp.strain.tolist(),
+        "joint_turn_deg": np.degrees(tp.turn).tolist(),
+        "fillet_length_mm": 1e3 * tp.fillet_length,
+        "shortest_feasible_fillet_mm": 1e3 * tp.shortest_feasible_fillet,
+        "self_crossings": len(tp.crossings),
+        "field_T": tp.field,
+        "field_angle_deg": float(np.degrees(tp.field_angle)),
+        "round_trip_relative_error": plan.round_trip,
+        "as_made_error_percent": 100 * plan.as_made_error,
+        "fillet_tradeoff": plan.fillet_tradeoff,
+    }
+
+
+def bonding_protocol(plan: Plan) -> list[dict]:
+    """The bonded process's steps in order: each strip magnetised (its segments, 1-based; its
+    M; its axis in the fixture, from +x towards +z, B_mag at the field angle), then the
+    segments bonded one after another from the clamp."""
+    b = plan.bonding
+    if b is None:
+        raise ValueError(f"the {plan.fabrication.process} process bonds no segments")
+    steps = [
+        {
+            "action": "magnetise",
+            "strip": i + 1,
+            "segments": (b.segments(i) + 1).tolist(),
+            "M_kA_per_m": _number(b.magnitude[i] / 1e3),
+            "theta_M_deg": _number(np.degrees(b.theta[i])),
+            "strip_tangent_deg": _number(np.degrees(b.tangent[i])),
+            "field_T": b.field,
+        }
+        for i in range(b.magnetising_steps)
+    ]
+    steps += [
+        {"action": "bond", "segments": [j + 1, j + 2], "joint_s_mm": _number(1e3 * s)}
+        for j, s in enumerate(plan.table.s_end[:-1])
+    ]
+    return [{"step": k + 1, **step} for k, step in enumerate(steps)]
+
+
+def bonded_summary(plan: Plan) -> dict:
+    """The summary's ``bonded``: its counts of steps, field, round trip, as-made error and
+    the ordered steps (:func:`bonding_protocol`)."""
+    return {
+        "process": PROCESS_DESCRIPTIONS["bonded"],
+        "magnetising_steps": plan.magnetising_steps,
+        "bonding_steps": plan.bonding_steps,
+        "unmagnetised_segments": (np.flatnonzero(plan.magnetising_step < 0) + 1).tolist(),
+        "field_T": plan.fabrication.field,
+        "field_angle_deg": float(np.degrees(plan.fabrication.field_angle)),
+        "round_trip_relative_error": plan.round_trip,
+        "as_made_error_percent": 100 * plan.as_made_error,
+        "steps": bonding_protocol(plan),
+    }
+
+
 def summary(plan: Plan) -> dict:
-    """The JSON-able summary: provenance, template, round trip, tolerances, protocol."""
-    tp, tol = plan.template, plan.tolerances
+    """The JSON-able summary: provenance, the process (``template`` or ``bonded``: its steps,
+    round trip and as-made error), tolerances, protocol."""
+    tol = plan.tolerances
     direct = tol.direct
     mc = {
         "distribution": "normal N(0, sigma^2), independent on every segment's theta_M",
@@ -293,29 +382,14 @@ def summary(plan: Plan) -> dict:
         if plan.mc_errors.size
         else [],
     }
+    process = plan.fabrication.process
     return {
         "format": "hmenv-fabrication",
         "version": 1,
         "provenance": plan.provenance,
         "error_percent": 100 * plan.derivatives.error,
-        "template": {
-            "process": "template: the beam bent into it, magnetised by one uniform field",
-            "magnetising_steps": 1,
-            "feasible": tp.feasible,
-            "problems": tp.problems,
-            "peak_strain": tp.peak_strain,
-            "strain_limit": tp.strain_limit,
-            "joint_strain": tp.strain.tolist(),
-            "joint_turn_deg": np.degrees(tp.turn).tolist(),
-            "fillet_length_mm": 1e3 * tp.fillet_length,
-            "shortest_feasible_fillet_mm": 1e3 * tp.shortest_feasible_fillet,
-            "self_crossings": len(tp.crossings),
-            "field_T": tp.field,
-            "field_angle_deg": float(np.degrees(tp.field_angle)),
-            "round_trip_relative_error": plan.round_trip,
-            "as_made_error_percent": 100 * plan.as_made_error,
-            "fillet_tradeoff": plan.fillet_tradeoff,
-        },
+        "process": process,
+        process: template_summary(plan) if process == "template" else bonded_summary(plan),
         "tolerances": {
             "allowed_increase_pp": 100 * tol.allowed_increase,
             "derivatives": plan.derivatives.method,
