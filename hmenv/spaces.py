@@ -517,8 +517,8 @@ class DesignSpace:
             after the first designs its *turn* from the one before, ``θ_k = θ_{k-1} +
             turn_limits[k - 1] u`` (labels ``seg{k}.turn``), so that no two neighbours differ by
             more than the limit (a magnetising template within its strain limit,
-            :class:`hmenv.makeable.AsMade`); for a :class:`Hybrid` or :class:`Polar` domain on
-            consecutive segments. Default None: every θ its own coordinate.
+            :class:`hmenv.makeable.TemplateMade`); for a :class:`Hybrid` or :class:`Polar`
+            domain on consecutive segments. Default None: every θ its own coordinate.
 
     Build a space over a structure's rods with :meth:`mapped`.
     """
