@@ -171,6 +171,22 @@ def as_made_error(task: Task, design: Design, table: SegmentTable, template: Tem
     return made_error(task, design, m)
 
 
+def made_by(table: SegmentTable, made: Fabrication) -> tuple[Template | None, Bonding | None]:
+    """(template, None) for the template process, (None, its :class:`Bonding`) for
+    ``"bonded"``: ``table``'s design made with the settings ``made`` (ValueError naming one
+    that does not fit)."""
+    if made.process == "template":
+        template = magnetising_template(
+            table,
+            field_angle=made.field_angle,
+            field=made.field,
+            fillet_length=made.fillet_length,
+            strain_limit=made.strain_limit,
+        )
+        return template, None
+    return None, bonding(table, field_angle=made.field_angle, field=made.field)
+
+
 def magnetised(
     task: Task, table: SegmentTable, template: Template | None, strips: Bonding | None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -255,17 +271,7 @@ def make_plan(
     # the design as designed; a robot's as the beam each of its arms carries
     task, design, copies = one_beam(dataclasses.replace(task, fabrication=None), design)
     table = segment_table(task, design)
-    template, strips = None, None
-    if made.process == "template":
-        template = magnetising_template(
-            table,
-            field_angle=made.field_angle,
-            field=made.field,
-            fillet_length=made.fillet_length,
-            strain_limit=made.strain_limit,
-        )
-    else:
-        strips = bonding(table, field_angle=made.field_angle, field=made.field)
+    template, strips = made_by(table, made)
     layers = discrete_layers(task, table)
     derivatives = error_derivatives(task, design, table)
     direct = direct_angle_tolerances(task, design, table, allowed_increase)
