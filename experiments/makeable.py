@@ -10,9 +10,9 @@ default half the shortest segment; bonded: made as designed), saves its design f
 fabrication settings) and evaluates the design as ``hmenv export`` does: the template or the
 bonded strips of the design file's settings (:func:`hmenv.fabrication.plan.made_by`), the
 beam's as-made error, the template's feasibility and peak strain, and the design's error as
-designed, and the export's Monte Carlo of the design (σ = 5° on every angle, 200 draws, seed
-0). With ``--robust`` the search minimises the mean error under N(0, SIGMA²) angle
-errors (:class:`hmenv.robust.RobustTask`, ``--robust-draws`` draws; the budget counts
+designed, and the export's Monte Carlo of the beam as made (σ = 5° on every segment's angle,
+200 draws, seed 0). With ``--robust`` the search minimises the mean error under N(0, SIGMA²)
+angle errors (:class:`hmenv.robust.RobustTask`, ``--robust-draws`` draws; the budget counts
 evaluations). One JSON row per run goes to ``OUT/runs.jsonl`` as it finishes (a rerun skips
 the runs already there, and adds the Monte Carlo to rows without it); the table of medians
 over seeds is printed at the end, and the better of the two agents per task beside the goal.
@@ -30,7 +30,7 @@ import numpy as np
 
 from hmenv import agents, tasks
 from hmenv.designio import load_task_design, save_design
-from hmenv.fabrication import angle_monte_carlo, segment_table
+from hmenv.fabrication import made_monte_carlo, segment_table
 from hmenv.fabrication.plan import made_by, made_error, magnetised
 from hmenv.makeable import PROCESSES, Fabrication
 from hmenv.robust import RobustTask
@@ -53,13 +53,12 @@ def exported(path: Path) -> dict:
     designed = dataclasses.replace(task, fabrication=None)
     table = segment_table(designed, design)
     template, strips = made_by(table, made)
-    mc = angle_monte_carlo(designed, design, table, [np.radians(MC_SIGMA_DEG)], MC_DRAWS)[0]
+    as_made = magnetised(designed, table, template, strips)[1]
+    mc = made_monte_carlo(designed, design, as_made, [np.radians(MC_SIGMA_DEG)], MC_DRAWS)[0]
     return {
         "mc_mean": float(mc.mean()),
         "mc_p90": float(np.percentile(mc, 90)),
-        "as_made_error": made_error(
-            designed, design, magnetised(designed, table, template, strips)[1]
-        ),
+        "as_made_error": made_error(designed, design, as_made),
         "design_error": designed.solve(design, record_path=False).error,
         "feasible": template is None or template.feasible,
         "peak_strain": None if template is None else template.peak_strain,

@@ -483,11 +483,12 @@ def as_made(
 
 def turned(magnetization: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:
     """``magnetization`` (..., 3) turned about +y by ``angles`` (...,) rad: θᴹ (from +x
-    towards +z) grows by the angle, M_y is kept. Its vector-Jacobian product is the turn by
-    ``-angles``."""
+    towards +z) grows by the angle, M_y is kept; the two broadcast against each other. Its
+    vector-Jacobian product is the turn by ``-angles``."""
     m = np.asarray(magnetization, float)
     c, s = np.cos(angles), np.sin(angles)
-    return np.stack([c * m[..., 0] - s * m[..., 2], m[..., 1], s * m[..., 0] + c * m[..., 2]], -1)
+    x, z = c * m[..., 0] - s * m[..., 2], s * m[..., 0] + c * m[..., 2]
+    return np.stack([x, np.broadcast_to(m[..., 1], x.shape), z], -1)
 
 
 def violation(constraint: np.ndarray) -> np.ndarray:

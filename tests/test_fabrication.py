@@ -339,6 +339,20 @@ def test_monte_carlo_at_zero_angle_error_is_the_design():
     assert np.all(e[1] != e[0])
 
 
+
+def test_monte_carlo_of_a_beam_made_as_designed_is_the_twins():
+    """Two ways to the same draws: the design's angles perturbed and re-encoded on the
+    continuous twin, and the made beam's elements turned segment by segment."""
+    design = table3_pso()
+    table = fabrication.segment_table(TABLE3, design)
+    sigmas = np.radians([2.0, 5.0])
+    twin = fabrication.angle_monte_carlo(TABLE3, design, table, sigmas, draws=6, seed=4)
+    made = fabrication.made_monte_carlo(
+        TABLE3, design, design.magnetization, sigmas, draws=6, seed=4
+    )
+    np.testing.assert_allclose(made, twin, rtol=0, atol=1e-9)
+    assert np.ptp(made[1]) > 1e-3  # the draws differ
+
 # --- hmenv export ----------------------------------------------------------------------------
 
 

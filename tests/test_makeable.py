@@ -64,6 +64,28 @@ def test_as_made_magnetization_is_the_exports():
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
 
 
+
+def test_exports_monte_carlo_is_the_robust_searchs_mean():
+    """The export's Monte Carlo is of the beam the template makes, with the robust search's
+    draws: its mean is the in-loop robust error of the same sample."""
+    sigma, draws = np.radians(5.0), 6
+    robust = hmenv.robust.RobustTask(TABLE3, sigma, draws=draws, seed=2)
+    compared = 0
+    for x in random_designs(TABLE3, 3, seed=8):
+        design = TABLE3.space.decode(x)
+        table = fabrication.segment_table(PLAIN, design)
+        template = fabrication.magnetising_template(
+            table, fillet_length=TABLE3.fabrication.fillet_length
+        )
+        made = fabrication.template.as_made_magnetization(
+            template, table, PLAIN.structure.element_lengths()
+        )
+        mc = fabrication.made_monte_carlo(PLAIN, design, made, [sigma], draws, seed=2)[0]
+        if template.feasible:
+            np.testing.assert_allclose(robust.errors(x[None])[0], mc, rtol=0, atol=1e-9)
+            compared += 1
+    assert compared >= 2
+
 def test_the_turn_space_keeps_every_joint_within_the_strain_limit():
     space = TABLE3.space
     assert space.turn_limits == pytest.approx([1.0] * 9)  # 2 x 0.5 x 0.875 / 0.875 mm

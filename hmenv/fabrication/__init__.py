@@ -51,6 +51,7 @@ from .tolerance import (
     angle_tolerances,
     direct_angle_tolerances,
     error_derivatives,
+    made_monte_carlo,
 )
 
 __all__ = [
@@ -68,6 +69,7 @@ __all__ = [
     "direct_angle_tolerances",
     "discrete_layers",
     "error_derivatives",
+    "made_monte_carlo",
     "FILE_NAMES",
     "export",
     "magnetise",

@@ -27,10 +27,10 @@ from .tolerance import (
     DEFAULT_SIGMAS,
     Derivatives,
     Tolerances,
-    angle_monte_carlo,
     angle_tolerances,
     direct_angle_tolerances,
     error_derivatives,
+    made_monte_carlo,
     monte_carlo_inputs,
 )
 
@@ -251,11 +251,12 @@ def make_plan(
     (T), ``fillet_length`` (m), ``strain_limit`` (the last two of the template only): each not
     given is the task's :attr:`~hmenv.tasks.Task.fabrication`'s (a makeable task: the settings
     it was designed with; another process than its own keeps only its field), else the default
-    (:meth:`hmenv.makeable.Fabrication.replaced`). The derivatives, tolerances, Monte Carlo and
-    protocol are of the design as designed. ``allowed_increase``: ΔE of the tolerances.
-    ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0`` skips it; more than
-    ``COSTS["monte_carlo_solves"]`` solves need ``force``). Raises ValueError naming the
-    argument on bad input, before any solve.
+    (:meth:`hmenv.makeable.Fabrication.replaced`). The derivatives, tolerances and protocol
+    are of the design as designed; the Monte Carlo is of the beam as made
+    (:func:`~hmenv.fabrication.tolerance.made_monte_carlo`). ``allowed_increase``: ΔE of the
+    tolerances. ``sigmas`` (rad), ``draws``, ``seed``: the Monte Carlo (``draws=0`` skips it;
+    more than ``COSTS["monte_carlo_solves"]`` solves need ``force``). Raises ValueError naming
+    the argument on bad input, before any solve.
     """
     bounded("allowed_increase", allowed_increase)  # every option checked before any solve
     sigmas = monte_carlo_inputs(sigmas, draws, force) if draws else np.zeros(0)
@@ -276,12 +277,12 @@ def make_plan(
     derivatives = error_derivatives(task, design, table)
     direct = direct_angle_tolerances(task, design, table, allowed_increase)
     tolerances = angle_tolerances(derivatives, allowed_increase, direct)
+    programmed, as_made = magnetised(task, table, template, strips)
     mc = (
-        angle_monte_carlo(task, design, table, sigmas, draws, seed, force)
+        made_monte_carlo(task, design, as_made, sigmas, draws, seed, force)
         if draws
         else np.zeros((0, 0))
     )
-    programmed, as_made = magnetised(task, table, template, strips)
     scale = float(np.abs(design.magnetization).max())
     round_trip = float(np.abs(programmed - design.magnetization).max() / scale) if scale else 0.0
     protocol, info = _protocol(task, design)

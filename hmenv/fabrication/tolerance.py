@@ -32,9 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import spaces
-from ..design import Design
+from ..design import Design, DesignBatch
+from ..makeable import turned
 from ..materials import PARTICLE_MAGNETIZATION, graded_shear_modulus_slope
+from ..objective import score
 from ..physics.adjoint import DesignGradient
+from ..physics.simulate import simulate_batch
 from ..tasks import Task
 from ..validation import bounded, bounded_array, check_cost, finite_array
 from .segments import SegmentTable
@@ -299,4 +302,39 @@ def angle_monte_carlo(
     for i, sigma in enumerate(sigmas):
         noisy = theta + sigma * rng.standard_normal((draws, table.n_segments))
         out[i] = twin.evaluate(_vectors(twin, design, in_plane(table.magnitude, noisy)))
+    return out
+
+
+def made_monte_carlo(
+    task: Task,
+    design: Design,
+    magnetization: np.ndarray,
+    sigmas=DEFAULT_SIGMAS,
+    draws: int = DEFAULT_DRAWS,
+    seed: int = 0,
+    force: bool = False,
+) -> np.ndarray:
+    """(len(sigmas), draws) errors of the beam as made, with a normal angle error N(0, σ²) on
+    every segment.
+
+    ``magnetization`` (n_elements, 3) A/m is the beam the process makes (``design``'s fields
+    and shear modulus); a draw turns all of a segment's elements about +y by that segment's
+    error, as :attr:`hmenv.tasks.Task.angle_errors` does in the search loop
+    (:class:`hmenv.robust.RobustTask`). The draws are those of :func:`angle_monte_carlo`
+    (one ``numpy`` generator seeded with ``seed``, σ by σ), so a beam made as designed scores
+    as it does there. Inputs and cost as in :func:`monte_carlo_inputs`.
+    """
+    sigmas = monte_carlo_inputs(sigmas, draws, force)
+    rng = np.random.default_rng(seed)
+    element_segment = task.space.element_segment()  # -1 for an inert element: no error
+    fields = np.repeat(design.fields[None], draws, axis=0)
+    shear = design.shear_modulus
+    shear = None if shear is None else np.repeat(shear[None], draws, axis=0)
+    out = np.empty((len(sigmas), draws))
+    for i, sigma in enumerate(sigmas):
+        errors = sigma * rng.standard_normal((draws, task.space.n_segments))
+        turns = np.concatenate([errors, np.zeros((draws, 1))], axis=1)[:, element_segment]
+        batch = DesignBatch(turned(magnetization[None], turns), fields, shear)
+        res = simulate_batch(task.structure, batch, symmetry=task.symmetry)
+        out[i] = score(res.nodes, res.converged, task.targets, task.length, task.comparison).error
     return out
