@@ -124,7 +124,9 @@ def test_design_without_agents(tmp_path, monkeypatch, capsys):
     assert "agents package is not available" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("solver, timelines", [("static", 2), ("explicit", 3)])
+@pytest.mark.parametrize(
+    "solver, timelines", [("static", 2), pytest.param("explicit", 3, marks=pytest.mark.slow)]
+)
 def test_replay(design_file, tmp_path, solver, timelines, capsys):
     rrd = tmp_path / f"{solver}.rrd"
     assert cli.main(["replay", str(design_file), "--solver", solver, "--rrd", str(rrd)]) == 0

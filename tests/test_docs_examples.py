@@ -43,8 +43,14 @@ def test_the_readme_and_the_tutorials_have_python_examples():
     assert {f"docs/tutorials/{t}.md" for t in ("first-design", "own-agent", "robot")} <= names
 
 
-#: Pages whose examples train a policy or a designer: run with the slow tests.
-SLOW_PAGES = {"docs/tutorials/stable-baselines3.md", "docs/tutorials/one-pass.md"}
+#: Pages whose examples train a policy or a designer, or take over 4 s (a benchmark, an
+#: export): run with the slow tests.
+SLOW_PAGES = {
+    "docs/tutorials/stable-baselines3.md",
+    "docs/tutorials/one-pass.md",
+    "docs/how-to/benchmarking.md",
+    "docs/how-to/fabrication.md",
+}
 
 
 @pytest.mark.parametrize(

@@ -339,7 +339,6 @@ def test_monte_carlo_at_zero_angle_error_is_the_design():
     assert np.all(e[1] != e[0])
 
 
-
 def test_monte_carlo_of_a_beam_made_as_designed_is_the_twins():
     """Two ways to the same draws: the design's angles perturbed and re-encoded on the
     continuous twin, and the made beam's elements turned segment by segment."""
@@ -352,6 +351,7 @@ def test_monte_carlo_of_a_beam_made_as_designed_is_the_twins():
     )
     np.testing.assert_allclose(made, twin, rtol=0, atol=1e-9)
     assert np.ptp(made[1]) > 1e-3  # the draws differ
+
 
 # --- hmenv export ----------------------------------------------------------------------------
 
@@ -447,6 +447,7 @@ def test_bad_design_file_is_refused_writing_nothing(table3_file, tmp_path, chang
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
+@pytest.mark.slow
 def test_bad_options_are_refused_writing_nothing(table3_file, tmp_path, capsys):
     out = tmp_path / "never"
     assert cli.main(["export", str(table3_file), "--out", str(out),

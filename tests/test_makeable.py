@@ -64,7 +64,6 @@ def test_as_made_magnetization_is_the_exports():
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
 
 
-
 def test_exports_monte_carlo_is_the_robust_searchs_mean():
     """The export's Monte Carlo is of the beam the template makes, with the robust search's
     draws: its mean is the in-loop robust error of the same sample."""
@@ -85,6 +84,7 @@ def test_exports_monte_carlo_is_the_robust_searchs_mean():
             np.testing.assert_allclose(robust.errors(x[None])[0], mc, rtol=0, atol=1e-9)
             compared += 1
     assert compared >= 2
+
 
 def test_the_turn_space_keeps_every_joint_within_the_strain_limit():
     space = TABLE3.space

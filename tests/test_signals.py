@@ -18,6 +18,9 @@ from hmenv import cli, designio
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
 
+# Each check runs a real hmenv command and signals it: with the slow ones.
+pytestmark = pytest.mark.slow
+
 
 def wait_for_solves(proc, at_least: int, timeout: float = 240.0) -> str:
     """Read the progress bar on ``proc``'s stderr until it shows ``at_least`` solves."""
@@ -104,8 +107,6 @@ import re
 import sys
 from hmenv.cli import main
 
-# Each check runs a real hmenv command and signals it: with the slow ones.
-pytestmark = pytest.mark.slow
 if __name__ == "__main__":
     sys.argv[0] = re.sub(r"(-script\\.pyw|\\.exe)?$", "", sys.argv[0])
     sys.exit(main())

@@ -174,6 +174,7 @@ def test_the_arm_error_is_the_mean_of_each_arm_in_its_own_frame():
     assert sc.step_errors[0, 1] == 0.0
 
 
+@pytest.mark.slow
 def test_robot_tasks_solve_the_whole_robot_in_3d():
     task = tasks.make("gripper-robot-quarter")
     assert task.symmetry == "auto" and task.structure.n_elements == 120

@@ -387,6 +387,7 @@ def test_a_bad_task_file_on_the_command_line_is_one_line_and_rc_2(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_tasks_show_toml_prints_a_file_that_loads_back(tmp_path):
     done = hmenv_command("tasks", "show", "swimmer-sine", "--toml", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
