@@ -60,6 +60,7 @@ def test_the_warm_up_on_the_planted_designs_starts_lower(table1, tmp_path):
     assert first[1]["validation_median"] < 0.8 * first[0]["validation_median"]
 
 
+@pytest.mark.slow
 def test_load_proposes_what_was_trained(trained, table1):
     out, designer = trained
     targets = amortized.held_out_targets(table1, 5)

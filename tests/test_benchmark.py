@@ -264,6 +264,7 @@ def test_suite_records_hold_the_suite_its_class_and_the_whole_trace(tmp_path):
     assert r["settings"] == {"batch": 100}
 
 
+@pytest.mark.slow
 def test_results_of_another_suite_version_are_refused(tmp_path, capsys):
     run_sweep(suite_settings(tmp_path, agents=["random"], seeds=[0]))
     path = tmp_path / "runs.jsonl"

@@ -66,6 +66,7 @@ def fake_agents(monkeypatch):
     monkeypatch.setitem(sys.modules, "hmenv.agents", module)
 
 
+@pytest.mark.slow
 def test_help_of_every_subcommand(capsys):
     out = subprocess.run(
         [sys.executable, "-m", "hmenv.cli", "--help"], capture_output=True, text=True, check=True
@@ -553,6 +554,7 @@ def test_design_solves_the_winner_once(tmp_path, fake_agents, monkeypatch, capsy
     assert len(winner) == 1
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_is_no_traceback():
     proc = subprocess.Popen(
         [sys.executable, "-m", "hmenv.cli", "tasks", "-v"],

@@ -267,6 +267,7 @@ def test_explicit_env_steps_a_task_whose_walls_need_a_shorter_time_step():
     assert terminated and np.isfinite(reward) and info["converged"].all()
 
 
+@pytest.mark.slow
 def test_registered_on_import_hmenv_in_a_fresh_process():
     code = (
         "import gymnasium as gym\n"

@@ -211,6 +211,7 @@ def test_self_crossings_of_simple_polylines():
     assert fabrication.self_crossings(touching).tolist() == [[0, 3]]
 
 
+@pytest.mark.slow
 def test_unmagnetised_segments_split_the_turn():
     # parabola-pso: segments 5-9 have |M| = 0 between 39.7 and 359.5 deg: 6 equal turns
     plan = fabrication.make_plan(hmenv.tasks.make("swimmer-parabola"),
@@ -291,6 +292,7 @@ def test_derivatives_against_the_tasks_own_coordinates():
     assert der.d_magnitude[k] == pytest.approx((errors[0] - errors[1]) / (2 * dm), rel=1e-3)
 
 
+@pytest.mark.slow
 def test_direct_tolerance_against_re_evaluation():
     """Turning the worst segment by its tolerance (through the task's own angle coordinate)
     adds the allowed 1 percentage point, and nothing less than it does."""

@@ -72,6 +72,7 @@ def test_random_designs_that_leave_the_plane_agree_by_default(name, index):
     assert (mean_distance(explicit.nodes, static.nodes, task.length) < AGREEMENT).all()
 
 
+@pytest.mark.slow
 def test_a_design_whose_plane_stays_stable_stays_planar_and_agrees():
     task, design = random_design("table3", 0)
     static = hmenv.simulate(task.structure, design, record_path=False)

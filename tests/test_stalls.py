@@ -80,6 +80,7 @@ def test_stalled_beams_reach_a_stable_equilibrium(index):
     _solve_and_check(BEAMS[index])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(QUICK_ROBOTS)))
 def test_stalled_robots_reach_a_stable_equilibrium(index):
     _solve_and_check(QUICK_ROBOTS[index])
