@@ -491,6 +491,14 @@ def turned(magnetization: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:
     return np.stack([x, np.broadcast_to(m[..., 1], x.shape), z], -1)
 
 
+def element_turns(errors: npt.ArrayLike, element_segment: np.ndarray) -> np.ndarray:
+    """(..., n_elements) rad: each element its segment's angle error, from ``errors``
+    (..., n_segments) rad and ``element_segment`` (n_elements,) int (-1 for an inert element,
+    which takes none)."""
+    e = np.asarray(errors, float)
+    return np.concatenate([e, np.zeros((*e.shape[:-1], 1))], axis=-1)[..., element_segment]
+
+
 def violation(constraint: np.ndarray) -> np.ndarray:
     """(n,) the sum of the positive parts of the constraints ``constraint`` (n, m); 0 where
     feasible."""

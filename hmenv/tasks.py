@@ -33,7 +33,7 @@ import numpy.typing as npt
 
 from . import atomic, makeable, paper, robots, taskfile
 from .design import Design, DesignBatch
-from .makeable import AsMade, Fabrication, turned, violation
+from .makeable import AsMade, Fabrication, element_turns, turned, violation
 from .objective import (
     WHOLE,
     Aligned,
@@ -310,7 +310,8 @@ class Task:
     @cached_property
     def _element_angle_errors(self) -> np.ndarray:
         """(n_elements,) rad: each element's segment's angle error (0 for an inert one)."""
-        return np.append(np.asarray(self.angle_errors, float), 0.0)[self.space.element_segment()]
+        assert self.angle_errors is not None  # read only where the task has them
+        return element_turns(self.angle_errors, self.space.element_segment())
 
     def _solved(self, design: Design) -> Design:
         """The design the solver takes: ``design`` as made, with its angle errors (as designed

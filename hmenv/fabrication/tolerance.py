@@ -33,7 +33,7 @@ import numpy as np
 
 from .. import spaces
 from ..design import Design, DesignBatch
-from ..makeable import turned
+from ..makeable import element_turns, turned
 from ..materials import PARTICLE_MAGNETIZATION, graded_shear_modulus_slope
 from ..objective import score
 from ..physics.adjoint import DesignGradient
@@ -326,14 +326,14 @@ def made_monte_carlo(
     """
     sigmas = monte_carlo_inputs(sigmas, draws, force)
     rng = np.random.default_rng(seed)
-    element_segment = task.space.element_segment()  # -1 for an inert element: no error
+    element_segment = task.space.element_segment()
     fields = np.repeat(design.fields[None], draws, axis=0)
     shear = design.shear_modulus
     shear = None if shear is None else np.repeat(shear[None], draws, axis=0)
     out = np.empty((len(sigmas), draws))
     for i, sigma in enumerate(sigmas):
         errors = sigma * rng.standard_normal((draws, task.space.n_segments))
-        turns = np.concatenate([errors, np.zeros((draws, 1))], axis=1)[:, element_segment]
+        turns = element_turns(errors, element_segment)
         batch = DesignBatch(turned(magnetization[None], turns), fields, shear)
         res = simulate_batch(task.structure, batch, symmetry=task.symmetry)
         out[i] = score(res.nodes, res.converged, task.targets, task.length, task.comparison).error
