@@ -26,8 +26,8 @@ from numba import get_num_threads
 from ..design import Design, DesignBatch
 from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
-from .kernels import HESSIAN, Rod, assemble, design_sensitivities, element_workspace
-from .prepare import design_properties, is_planar, prepared_model
+from .kernels import HESSIAN, assemble, design_sensitivities, element_workspace
+from .prepare import design_properties, is_planar, kernel_rod, prepared_model
 from .result import BatchResult, SimulationResult
 from .workqueue import thread_pool
 
@@ -175,8 +175,7 @@ def _gradient(
         # it: the out-of-plane response then contributes nothing (d/dM_y = d/dB_y = 0).
         planar = symmetric and not state.left_plane[k] and not dloss[k, :, 1].any()
         model = prepared_model(structure, planar).model  # the solver's DOF numbering
-        rod = Rod(structure.elements, structure.frames, props, design.magnetization, model.dof,
-                  planar, False)  # fmt: skip
+        rod = kernel_rod(structure, props, design.magnetization, model.dof, planar)
         x = np.ascontiguousarray(state.nodes[k])
         r = np.ascontiguousarray(state.rotations[k])
         field = np.ascontiguousarray(design.fields[k], float)

@@ -45,7 +45,7 @@ KERNEL_GROUPS = {
     for group in (
         KernelGroup(
             "static", "the static solver, planar and 3-D",
-            ("banded", "kernels", "newton", "rotations"), 141.0,
+            ("arrays", "banded", "kernels", "newton", "rotations"), 141.0,
         ),
         KernelGroup("batch", "the parallel batch solve", ("newton",), 5.0, ("static",)),
         KernelGroup(
@@ -53,7 +53,8 @@ KERNEL_GROUPS = {
             7.0, ("static",),
         ),
         KernelGroup(
-            "explicit", "the explicit dynamics", ("explicit_kernels", "kernels", "rotations"), 29.0,
+            "explicit", "the explicit dynamics",
+            ("arrays", "explicit_kernels", "kernels", "rotations"), 29.0,
         ),
     )
 }  # fmt: skip

@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from ..layout import P_AREA, P_EA, P_EI2, P_EI3, P_GJ, P_LENGTH
+from .arrays import copy_into
 from .kernels import GRADIENT, element_terms, element_workspace, magnetic_couple
 from .rotations import exp_into
 
@@ -558,8 +559,8 @@ def _field_step(model, state, outputs, scratch, k, frame):
     s_rec = frame
     for i in range(n_time):
         if i % CHECK_STRIDE == 0:
-            s_pos[:] = pos
-            s_rot[:] = rot
+            copy_into(s_pos, pos)
+            copy_into(s_rot, rot)
             s_i = i
             s_rec = frame
         kinetic = node_update(
@@ -567,8 +568,8 @@ def _field_step(model, state, outputs, scratch, k, frame):
             time_step, work_v, work_m,
         )  # fmt: skip
         if kinetic == math.inf:
-            pos[:] = s_pos
-            rot[:] = s_rot
+            copy_into(pos, s_pos)
+            copy_into(rot, s_rot)
             return i + 1, kmax, s_rec, True, s_i * time_step
         if kinetic > kmax:
             kmax = kinetic

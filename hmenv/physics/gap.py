@@ -34,7 +34,7 @@ from ..layout import STIFFNESS_COLUMNS
 from ..validation import finite_array
 from .banded import cholesky_inplace, cholesky_solve_inplace
 from .kernels import GRADIENT, HESSIAN, Rod, assemble, element_workspace, magnetic_gradient
-from .prepare import prepared_model, structure_is_planar
+from .prepare import kernel_rod, prepared_model, structure_is_planar
 
 if TYPE_CHECKING:
     from ..structure import Structure
@@ -119,8 +119,7 @@ class EquilibriumGap:
         zero = np.zeros((n_el, 3))
 
         def planar_rod(properties: np.ndarray, magnetization: np.ndarray) -> Rod:
-            return Rod(structure.elements, structure.frames, properties, magnetization, model.dof,
-                       True, False)  # fmt: skip
+            return kernel_rod(structure, properties, magnetization, model.dof, True)
 
         for k in range(steps):
             x, r = kirchhoff_state(structure, targets[k])

@@ -37,6 +37,7 @@ from ..layout import (
     P_SHEAR,
     PLANAR_COMPONENTS,
 )
+from .arrays import copy_into
 from .rotations import (
     exp_coefficients,
     exp_components_into,
@@ -75,7 +76,7 @@ def _cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # called with literal offsets: one compile each otherwise
 def _add_skew_block(h, r0, c0, v, scale):
     """h[r0:r0+3, c0:c0+3] += scale * [v]x."""
     h[r0 + 0, c0 + 1] -= scale * v[2]
@@ -153,7 +154,7 @@ def magnetic_terms(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     return energy + magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def magnetic_correction(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     """Euler-Maclaurin end correction of the trapezoidal magnetic potential; returns energy (J).
 
@@ -774,7 +775,7 @@ def _scatter(eq, mode, ge, he, grad, band):
                 band[uintp(gp), uintp(gp - gq)] += he[p, q]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws):
     """:func:`assemble` with :func:`element_terms_planar` (kept apart from the 3-D loop, which
     would otherwise slow this one down about threefold)."""
@@ -791,7 +792,7 @@ def _assemble_planar(x, r, conn, frames, props, mag, dof, field, mode, grad, ban
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, band, ws):
     """:func:`assemble` with :func:`element_terms` (full 3-D)."""
     ge, he, s3, v3, g12, sm, vm = ws
@@ -1044,7 +1045,7 @@ def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
                     + rot_tmp[i, 1] * r[node, 1, j]
                     + rot_tmp[i, 2] * r[node, 2, j]
                 )
-        r[node, :, :] = rot_out
+        copy_into(r[node], rot_out)
 
 
 @njit(cache=True, inline="always")

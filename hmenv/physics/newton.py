@@ -25,6 +25,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .arrays import copy_into
 from .banded import (
     cholesky_inplace,
     cholesky_shifted_into,
@@ -96,7 +97,7 @@ PathBuffer = namedtuple("PathBuffer", ["x", "r", "step", "load", "count"])
 
 # Status codes per step (see static.py: REASONS). LEFT_PLANE: a planar path lost out-of-plane
 # stability and the solve stopped there, for the caller to continue in 3-D.
-# AT_LIMIT: a chain model reached a limit point and stopped there, for :func:`solve_design` to
+# AT_LIMIT: a chain model reached a limit point and stopped there, for :func:`solve_queue` to
 # solve the design again by the full model.
 OK, MAX_TOTAL, NOT_FINITE, STALLED, SKIPPED, LEFT_PLANE, AT_LIMIT = 0, 1, 2, 3, 4, 5, 6
 #: ``certify`` values of :func:`solve`: no out-of-plane check (3-D models); check the end of
@@ -322,13 +323,13 @@ def _descend_along_mode(x, r, field, energy, iterations, system, scratch):
     scale = 0.2 / _step_size(v, dof, inv_len)
     for _ in range(40):
         for sign in (1.0, -1.0):
-            x_try[:, :] = x
-            r_try[:, :, :] = r
+            copy_into(x_try, x)
+            copy_into(r_try, r)
             apply_increment(x_try, r_try, dof, v, sign * scale, rtmp, rout)
             e_try = assemble(x_try, r_try, rod, field, ENERGY, tmp, band, ws)  # fmt: skip
             if e_try < energy:
-                x[:, :] = x_try
-                r[:, :, :] = r_try
+                copy_into(x, x_try)
+                copy_into(r, r_try)
                 return True
         scale *= 0.5
     return False
@@ -382,8 +383,8 @@ def _backtrack(x, r, alpha, dof, scratch):
     ``r_try``), then ``alpha / 2`` of ``delta`` unless that is below MIN_STEP_FRACTION (the
     step is given up, the state left before it). Returns the new fraction."""
     delta, x_try, r_try, rtmp, rout = scratch[3], scratch[4], scratch[5], scratch[7], scratch[8]
-    x[:, :] = x_try
-    r[:, :, :] = r_try
+    copy_into(x, x_try)
+    copy_into(r, r_try)
     alpha *= 0.5
     if alpha >= MIN_STEP_FRACTION:
         apply_increment(x, r, dof, delta, alpha, rtmp, rout)
@@ -401,8 +402,8 @@ def _long_step(x, r, grad, dof, scratch):
         slope += grad[i] * delta[i]
     rot = _max_rotation(delta, dof)
     alpha = 1.0 / rot if rot > 1.0 else 1.0  # at most 1 rad per Newton step
-    x_try[:, :] = x
-    r_try[:, :, :] = r
+    copy_into(x_try, x)
+    copy_into(r_try, r)
     apply_increment(x, r, dof, delta, alpha, rtmp, rout)
     return slope, alpha
 
@@ -445,7 +446,7 @@ def _minimise(x, r, field, tol, max_iter, stall_limit, tight_shift, system, scra
         if not math.isfinite(energy):
             return _NAN, it, size
         shifted = not _factor(band, work, diag, 0.0, profile)
-        if shifted and rod.chain:  # no shifted steps: the increment is cut back (solve_design)
+        if shifted and rod.chain:  # no shifted steps: the increment is cut back (_settled)
             return _DIVERGED, it + 1, size
         shift = _definite_shift(band, work, diag, shift, tight_shift, profile) if shifted else 0.0
         if shift < 0.0:
@@ -600,8 +601,8 @@ def field_at(b_prev, d_field, load, out):
 def _jump(x, r, x_back, r_back, field, tol, opts, system, scratch):
     """The shifted descent at ``field`` from (x_back, r_back) into (x, r) after a limit point
     or bifurcation; returns :func:`_minimise`'s (outcome, iterations, last step)."""
-    x[:, :] = x_back
-    r[:, :, :] = r_back
+    copy_into(x, x_back)
+    copy_into(r, r_back)
     limit = int(opts.max_shifted_iterations)
     return _minimise(x, r, field, tol, limit, limit, not system[0].planar, system, scratch)
 
@@ -611,8 +612,8 @@ def _record(path, x, r, step, load):
     """Append the state (x, r) at ``load`` of field step ``step`` to ``path`` while it has room."""
     j = path.count[0]
     if j < path.x.shape[0]:
-        path.x[j] = x
-        path.r[j] = r
+        copy_into(path.x[j], x)
+        copy_into(path.r[j], r)
         path.step[j] = step
         path.load[j] = load
         path.count[0] = j + 1
@@ -621,8 +622,8 @@ def _record(path, x, r, step, load):
 @njit(cache=True, inline="always")
 def _restore(x, r, backup):
     """(x, r) = the state before this increment, ``backup`` = (x_back, r_back)."""
-    x[:, :] = backup[0]
-    r[:, :, :] = backup[1]
+    copy_into(x, backup[0])
+    copy_into(r, backup[1])
 
 
 @njit(cache=True, inline="always")
@@ -650,8 +651,8 @@ def _predict(s, x, r, d_field, opts, system, scratch, backup, tangents, chords):
     corrector leaves the load free.
     """
     s["trial"] = min(s["d_load"], 1.0 - s["load"])
-    backup[0][:, :] = x
-    backup[1][:, :, :] = r
+    copy_into(backup[0], x)
+    copy_into(backup[1], r)
     s["on_plane"] = False
     s["predicted"] = s["have_factor"]
     if not s["have_factor"]:
@@ -661,10 +662,10 @@ def _predict(s, x, r, d_field, opts, system, scratch, backup, tangents, chords):
     work, delta, ws, rtmp, rout = scratch[2], scratch[3], scratch[6], scratch[7], scratch[8]
     tangent, next_tangent, last_tangent = tangents
     if s["tangent_ready"]:  # computed at (or just before) this very state
-        delta[:] = next_tangent
+        copy_into(delta, next_tangent)
     else:
         _load_tangent(r, rod, d_field, work, n, profile, delta, ws)
-    tangent[:] = delta
+    copy_into(tangent, delta)
     s["tangent_ready"] = False
     rate = _max_rotation(delta, dof)
     if rate * s["trial"] > opts.max_rotation_increment:
@@ -814,13 +815,13 @@ def _accept(s, k, x, r, planar, out, path, tangents, plane):
     if s["on_plane"] and not s["tangent_ready"]:
         # The normal-plane corrector's last iteration solved for the load tangent (at the
         # state before its last, small step): the next predictor's.
-        next_tangent[:] = plane[0]
+        copy_into(next_tangent, plane[0])
         s["tangent_ready"] = True
     # Planar paths only: on 3-D paths it moved two gripper-robot equilibria that rounding does
     # not decide to other branches (up to 0.16 L).
     s["have_last"] = planar and s["predicted"] and not out.jumped[k]
     if s["have_last"]:
-        last_tangent[:] = tangent
+        copy_into(last_tangent, tangent)
         s["last_load"] = s["load"]
     s["load"] += s["trial"]
     s["plane_ok"] = True
@@ -930,7 +931,7 @@ def _certificate(model, loads, checking):
             np.zeros(band_out.shape[0]))  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve(model, loads, opts, certify, out, path):
     """All field steps of one design: a :data:`Model`, its :data:`Loads`, :data:`Options`.
 
@@ -961,8 +962,8 @@ def solve(model, loads, opts, certify, out, path):
     diag = np.empty(n)
     for i in range(n):
         diag[i] = max(band[i, 0], 1e-300)
-    x[:, :] = loads.x0
-    r[:, :, :] = loads.r0
+    copy_into(x, loads.x0)
+    copy_into(r, loads.r0)
     system = (rod, model.inv_len, diag, n, model.profile)
     scratch = (grad, band, np.empty((n, bw + 1)), np.empty(n), x.copy(), r.copy(), ws,
                np.empty((3, 3)), np.empty((3, 3)))  # fmt: skip
@@ -994,16 +995,14 @@ def solve(model, loads, opts, certify, out, path):
         else:
             out.status[k] = SKIPPED
             out.stable[k] = False
-        out.x[k] = x
-        out.r[k] = r
-        ramp_fields[0][:] = fields[k]
+        copy_into(out.x[k], x)
+        copy_into(out.r[k], r)
+        copy_into(ramp_fields[0], fields[k])
 
 
 @njit(cache=True, inline="always")
-def solve_design(first, model, loads, opts, certify, out, path):
-    """:func:`solve` by ``first`` where it is a chain model (:data:`Model` ``chain``), and
-    again by the full ``model`` if a field step of that solve did not converge; else by
-    ``model`` alone.
+def _settled(out):
+    """Whether every field step of a chain model's solve ended OK or LEFT_PLANE.
 
     The chain's equilibria and their stability are the full model's (kernels.assemble_chain),
     so along a path of stable equilibria both solves follow the same curve and agree to
@@ -1013,55 +1012,40 @@ def solve_design(first, model, loads, opts, certify, out, path):
     down to the least increment, where the chain solve stops (status AT_LIMIT) and the full
     model's solve decides, as it always has.
     """
-    if first.chain:
-        solve(first, loads, opts, certify, out, path)
-        settled = True
-        for k in range(out.status.shape[0]):
-            if out.status[k] != OK and out.status[k] != LEFT_PLANE:
-                settled = False
-        if settled:
-            return
-        path.count[0] = 0
-    solve(model, loads, opts, certify, out, path)
+    for k in range(out.status.shape[0]):
+        if out.status[k] != OK and out.status[k] != LEFT_PLANE:
+            return False
+    return True
 
 
 @njit(cache=True, inline="always")
-def continue_in_3d(model3, loads, opts, out, path):
-    """Where a certified planar solve (:func:`solve` with ``loads`` into ``out``) stopped with
-    LEFT_PLANE at step k, go on in full 3-D (``model3``) from that state and the field where the
-    plane was lost, and write steps k on into ``out`` (k's iterations and jump flag add to the
-    planar part's); the 3-D part's converged increments go to ``path``. Nothing if none did."""
-    n_steps = out.status.shape[0]
-    k = -1
-    for j in range(n_steps):
-        if out.status[j] == LEFT_PLANE:
-            k = j
-            break
-    if k < 0:
-        return
+def _left_plane_at(out):
+    """The first field step of ``out`` that stopped with LEFT_PLANE, or -1."""
+    for k in range(out.status.shape[0]):
+        if out.status[k] == LEFT_PLANE:
+            return k
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _continuation(loads, out, k):
+    """(:data:`Loads`, :data:`Outputs`) of the 3-D continuation of a certified planar solve
+    (``loads`` into ``out``) that stopped with LEFT_PLANE at step k: from that state and the
+    field where the plane was lost, into views of ``out`` from step k on (the planar exit loads
+    stay; x0 and r0 are copies, since the solve overwrites step k)."""
     fields = loads.fields
     start = np.zeros(3) if k == 0 else fields[k - 1].copy()
     b_exit = start + out.exit_load[k] * (fields[k] - start)
-    m = n_steps - k
-    n_nodes = out.x.shape[1]
     rest = Outputs(
-        np.empty((m, n_nodes, 3)), np.empty((m, n_nodes, 3, 3)), np.empty(m, np.int64),
-        np.empty(m, np.int64), np.empty(m, np.bool_), np.empty(m, np.bool_), np.empty(m),
-        np.empty(m),
+        out.x[k:], out.r[k:], out.status[k:], out.iterations[k:], out.stable[k:],
+        out.jumped[k:], out.residual[k:], np.empty(fields.shape[0] - k),
     )  # fmt: skip
     sub = Loads(loads.props, loads.mag, fields[k:], out.x[k].copy(), out.r[k].copy(), b_exit)
-    solve(model3, sub, opts, NO_CERTIFICATE, rest, path)
-    iterations = out.iterations[k]
-    jumped = out.jumped[k]
-    out.x[k:] = rest.x
-    out.r[k:] = rest.r
-    out.status[k:] = rest.status
-    out.iterations[k:] = rest.iterations
-    out.stable[k:] = rest.stable
-    out.jumped[k:] = rest.jumped
-    out.residual[k:] = rest.residual
-    out.iterations[k] += iterations
-    out.jumped[k] |= jumped
+    return sub, rest
+
+
+#: The solves of one design in :func:`solve_queue`, in order.
+_CHAIN, _FULL, _IN_3D, _DONE = 0, 1, 2, 3
 
 
 @njit(cache=True)
@@ -1084,10 +1068,13 @@ def solve_queue(first, model, model3, loads, opts, certify, out, path, which, in
     """The one compiled entry of every static solve: a worker that takes the next unclaimed
     index j of ``which`` (``claimed``: an int64 counter (1,) shared by every worker of the
     batch, :func:`workqueue.next_index`) until none is left, and solves design ``which[j]``:
-    its planar or chain solve (:func:`solve_design` by ``first``, then ``model``), or
-    (``in_3d``) the 3-D continuation of that solve (:func:`continue_in_3d` with ``model3``).
-    It runs without the GIL, so threads run it side by side; a design's result is the same
-    whichever worker solves it.
+    by ``first`` where it is a chain model (:data:`Model` ``chain``), and again by the full
+    ``model`` if a field step of that solve did not settle (:func:`_settled`); else by
+    ``model`` alone. With ``in_3d``, it continues a certified planar solve that stopped with
+    LEFT_PLANE at step k in full 3-D (``model3``, :func:`_continuation`): steps k on are
+    written into ``out``, and k's iterations and jump flag add to the planar part's. It runs
+    without the GIL, so threads run it side by side; a design's result is the same whichever
+    worker solves it.
 
     Each named tuple (:data:`Model` three times, :data:`Loads`, :data:`Options`,
     :data:`Outputs`, :data:`PathBuffer`) comes as a plain tuple of its fields in order:
@@ -1097,9 +1084,10 @@ def solve_queue(first, model, model3, loads, opts, certify, out, path, which, in
     (D, n_steps, 3)). ``path`` records the converged increments where ``which`` holds one
     design (capacity 0 for none); a batch of more records none.
 
-    (One entry, with :func:`solve_design` and :func:`continue_in_3d` inlined into it: numba
-    optimises each compiled function together with everything it calls, so every extra
-    compiled layer above :func:`solve` costs its whole call tree again at compile time.)
+    (One entry, with :func:`solve` inlined into it at a single call: numba optimises and
+    emits each compiled function together with everything it calls, so every compiled layer
+    above a kernel, and every call site of an inlined one, costs its whole call tree again at
+    compile time.)
     """
     first, model, model3 = Model(*first), Model(*model), Model(*model3)
     loads, opts, out = Loads(*loads), Options(*opts), Outputs(*out)
@@ -1121,10 +1109,30 @@ def solve_queue(first, model, model3, loads, opts, certify, out, path, which, in
             out.x[d], out.r[d], out.status[d], out.iterations[d], out.stable[d],
             out.jumped[d], out.residual[d], out.exit_load[d],
         )  # fmt: skip
+        stage = _FULL
+        k, iterations, jumped = -1, 0, False
         if in_3d:
-            continue_in_3d(model3, one, opts, res, record)
-        else:
-            solve_design(first, model, one, opts, certify, res, record)
+            k = _left_plane_at(res)
+            stage = _IN_3D if k >= 0 else _DONE
+        elif first.chain:
+            stage = _CHAIN
+        while stage != _DONE:
+            solve_model, solve_loads, solve_out, solve_certify = model, one, res, certify
+            if stage == _CHAIN:
+                solve_model = first
+            elif stage == _IN_3D:
+                solve_model, solve_certify = model3, NO_CERTIFICATE
+                solve_loads, solve_out = _continuation(one, res, k)
+                iterations, jumped = res.iterations[k], res.jumped[k]
+            solve(solve_model, solve_loads, opts, solve_certify, solve_out, record)
+            if stage == _CHAIN and not _settled(res):
+                record.count[0] = 0
+                stage = _FULL
+            else:
+                if stage == _IN_3D:  # step k's planar part adds to its 3-D part
+                    res.iterations[k] += iterations
+                    res.jumped[k] |= jumped
+                stage = _DONE
         j = next_index(claimed)
 
 

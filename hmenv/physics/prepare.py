@@ -20,6 +20,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..layout import OUT_OF_PLANE_COMPONENTS, PLANAR_COMPONENTS, SPATIAL_COMPONENTS
 from . import newton
+from .kernels import Rod
 
 if TYPE_CHECKING:
     from ..design import Design, DesignBatch
@@ -157,6 +158,24 @@ def prepared_model(structure: Structure, planar: bool) -> StructureModel:
         chain=False,
     )
     return StructureModel(model, structure.element_properties())
+
+
+def kernel_rod(
+    structure: Structure,
+    properties: np.ndarray,
+    magnetization: np.ndarray,
+    dof: np.ndarray,
+    planar: bool,
+) -> Rod:
+    """The kernels' :data:`~hmenv.physics.kernels.Rod` of ``structure`` (not a chain), with
+    ``properties`` (n_elements, 7) and ``magnetization`` (n_elements, 3) A/m under the DOF
+    numbering ``dof`` (n_nodes, 6), its arrays of the types the solver's own rod has (the
+    properties read-only): a kernel called from Python then reuses the solver's compiled code,
+    where another type would compile it again (about 20 s cold)."""
+    props = np.ascontiguousarray(properties, float).view()
+    props.setflags(write=False)
+    mag = np.array(magnetization, float, order="C")
+    return Rod(structure.elements, structure.frames, props, mag, dof, planar, False)
 
 
 def design_properties(structure: Structure, design: Design, default: np.ndarray) -> np.ndarray:

@@ -23,8 +23,8 @@ from numba import get_num_threads
 from ..design import DesignBatch
 from ..layout import CHAIN_COMPONENTS, CHAIN_OUT_OF_PLANE_COMPONENTS
 from . import newton
-from .kernels import HESSIAN, Rod, assemble, element_workspace
-from .prepare import DofMap, is_planar, prepared_model, structure_is_planar
+from .kernels import HESSIAN, assemble, element_workspace
+from .prepare import DofMap, is_planar, kernel_rod, prepared_model, structure_is_planar
 from .result import BatchResult, Path, SimulationResult
 from .workqueue import thread_pool
 
@@ -660,10 +660,8 @@ def tangent_stiffness(
     n, bw = dofs.n_dofs, dofs.bandwidth
     grad = np.empty(n)
     band = np.empty((n, bw + 1))
-    rod = Rod(
-        structure.elements, structure.frames, structure.element_properties(design.shear_modulus),
-        design.magnetization, dofs.index, planar, False,
-    )  # fmt: skip
+    props = structure.element_properties(design.shear_modulus)
+    rod = kernel_rod(structure, props, design.magnetization, dofs.index, planar)
     assemble(
         np.ascontiguousarray(nodes, float), np.ascontiguousarray(rotations, float), rod,
         np.ascontiguousarray(field, float), HESSIAN, grad, band, element_workspace(),
