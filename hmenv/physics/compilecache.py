@@ -28,7 +28,7 @@ class KernelGroup:
         description: what it compiles, for a progress line.
         modules: the modules of :mod:`hmenv.physics` whose kernels it compiles.
         cold_seconds: its compile time after the groups before it in :data:`KERNEL_GROUPS`,
-            measured on a quiet 2-core machine (``experiments/bench_compile.py``), s.
+            measured on a 2-core machine (``experiments/bench_compile.py``, ``all``), s.
         needs: the groups whose kernels it calls, compiled before it in the same process.
     """
 
@@ -45,16 +45,16 @@ KERNEL_GROUPS = {
     for group in (
         KernelGroup(
             "static", "the static solver, planar and 3-D",
-            ("arrays", "banded", "kernels", "newton", "rotations"), 141.0,
+            ("arrays", "banded", "kernels", "newton", "rotations"), 131.0,
         ),
-        KernelGroup("batch", "the parallel batch solve", ("newton",), 5.0, ("static",)),
+        KernelGroup("batch", "the parallel batch solve", ("newton",), 5.1, ("static",)),
         KernelGroup(
             "adjoint", "the adjoint gradient and the equilibrium gap", ("banded", "kernels"),
-            7.0, ("static",),
+            7.3, ("static",),
         ),
         KernelGroup(
             "explicit", "the explicit dynamics",
-            ("arrays", "explicit_kernels", "kernels", "rotations"), 29.0,
+            ("arrays", "explicit_kernels", "kernels", "rotations"), 31.5,
         ),
     )
 }  # fmt: skip
