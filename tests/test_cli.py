@@ -491,6 +491,35 @@ print(json.dumps([solves, changed(before)]))
     assert json.loads(run.stdout) == [{}, {}]
 
 
+@pytest.mark.slow
+def test_kernels_called_from_python_reuse_the_solvers_compiled_assembly():
+    # In a fresh process (only the signatures a process uses are loaded from the cache): the
+    # tangent, the adjoint and the equilibrium gap build their rod with prepare.kernel_rod, so
+    # they call the assembly with the solver's own argument types and compile it no second time.
+    code = """
+import hmenv
+from hmenv.physics import kernels
+from hmenv.physics.adjoint import adjoint
+from hmenv.physics.gap import EquilibriumGap
+from hmenv.physics.static import tangent_stiffness
+import numpy as np
+beam = hmenv.Beam.cantilever(10e-3, 1e-3, 1e-3, 4, 100e3)
+design = hmenv.Design(np.tile([100e3, 0.0, 0.0], (4, 1)), np.array([[0.0, 0.0, 10e-3]]))
+from hmenv.physics import newton
+result = hmenv.simulate(beam, design, record_path=False)
+adjoint(beam, design, result, np.ones_like(result.nodes))
+EquilibriumGap(beam, result.nodes)
+tangent_stiffness(beam, design, result.nodes[0], result.rotations[0], design.fields[0])
+# The solver's rod takes its properties and magnetization from its loads (D, ...) by design.
+loads = newton.solve_queue.signatures[0][3]
+rods = [sig[2] for sig in kernels.assemble.signatures]
+same = [(rod[2].mutable, rod[3].mutable) == (loads[0].mutable, loads[1].mutable) for rod in rods]
+print(len(rods), all(same))
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split() == ["1", "True"]
+
+
 def test_warm_up_refuses_an_unknown_solver():
     with pytest.raises(ValueError, match="solver: expected one of"):
         warmup.warm_up("implicit")
