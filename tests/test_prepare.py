@@ -67,6 +67,20 @@ def test_task_designs_solve_as_simulate_solves_them(name):
     )
 
 
+def test_a_single_solves_per_step_fields_are_the_batch_solves():
+    """A single solve makes its per-step fields when they are first read (the result's
+    ``lazy``); a batch makes them at once, from its own outputs: both agree, on designs that
+    stay in the plane and on designs that leave it."""
+    task, designs = _designs("swimmer-parabola", n=10, seed=3)
+    batch = hmenv.simulate_batch(task.structure, designs, symmetry=task.symmetry)
+    assert batch.left_plane.any() and not batch.left_plane.all()
+    for i, design in enumerate(designs):
+        one = hmenv.simulate(task.structure, design, symmetry=task.symmetry, record_path=False)
+        for name in ("left_plane", "stable", "converged", "jumped", "iterations"):
+            assert np.array_equal(getattr(one, name), getattr(batch, name)[i]), (i, name)
+        assert np.array_equal(one.nodes, batch.nodes[i])
+
+
 def test_options_and_a_batch_of_one(beam):
     design = published_design("table3-pso")
     options = StaticOptions(max_rotation_increment=0.1)

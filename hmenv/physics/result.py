@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,13 +72,31 @@ class SimulationResult:
     exit_load: np.ndarray
 
     @classmethod
-    def of(cls, fields: dict[str, object]) -> SimulationResult:
-        """The result of ``fields`` (a dict of every field by name, taken as it is), made
-        without the dataclass's ``__init__``: a fifth of its time, which a solver that calls
-        it per solve of a few tens of microseconds notices. The fields are not checked."""
+    def of(
+        cls, fields: dict[str, object], lazy: Callable[[str], np.ndarray] | None = None
+    ) -> SimulationResult:
+        """The result of ``fields`` (a dict of fields by name, taken as it is), made without
+        the dataclass's ``__init__``: a fifth of its time, which a solver that calls it per
+        solve of a few tens of microseconds notices. The fields are not checked.
+
+        ``lazy``: a field that ``fields`` lacks is made by ``lazy(name)`` when it is first
+        read, and the result keeps it (a user who reads the nodes alone does not pay for the
+        per-step flags).
+        """
         result = object.__new__(cls)
+        if lazy is not None:
+            fields["_lazy"] = lazy
         object.__setattr__(result, "__dict__", fields)
         return result
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        # Called only for a name not in the instance's dict: a field left to ``of``'s lazy.
+        lazy = self.__dict__.get("_lazy")
+        if lazy is None or name not in SimulationResult.__dataclass_fields__:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = lazy(name)
+        object.__setattr__(self, name, value)
+        return value
 
     @property
     def n_steps(self) -> int:

@@ -9,7 +9,6 @@ what does not depend on the design once, so that a solve does only what its desi
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -245,6 +244,41 @@ def _plain(array: np.ndarray) -> bool:
 
 
 _FLOAT64 = np.dtype(np.float64)
+_INT64 = np.dtype(np.int64)
+
+try:  # numpy's count in C, without np.count_nonzero's dispatch: 0.8 µs less per call
+    from numpy._core.multiarray import count_nonzero as _count_nonzero
+except ImportError:  # numpy < 2
+    from numpy.core.multiarray import count_nonzero as _count_nonzero  # type: ignore[no-redef]
+
+
+class _SingleOutputs:
+    """The per-step fields of a single solve's :class:`SimulationResult`, made from the
+    kernel's outputs when first read (:meth:`SimulationResult.of`'s ``lazy``): views of
+    ``out`` (:data:`newton.Outputs` with the design axis of 1), ``converged``, ``stable`` and
+    ``left_plane`` (n_steps,) bool. ``left``: None where no step can have left the plane, else
+    (structure, design) for :func:`left_plane`."""
+
+    __slots__ = ("left", "out")
+
+    def __init__(self, out: tuple, left: tuple | None) -> None:
+        self.out, self.left = out, left
+
+    def __call__(self, name: str) -> np.ndarray:
+        out = self.out
+        if name in _OUTPUT_INDEX:
+            return out[_OUTPUT_INDEX[name]][0]
+        if name == "left_plane":
+            if self.left is None:
+                return np.zeros(out[2].shape[1], np.bool_)
+            structure, design = self.left
+            return left_plane(structure, out[0][0], out[1][0], [design])
+        converged = out[2][0] == _OK
+        return converged if name == "converged" else out[4][0] & converged
+
+
+#: Result field -> its index in :data:`newton.Outputs`.
+_OUTPUT_INDEX = {"jumped": 5, "iterations": 3, "residual": 6, "exit_load": 7}
 
 
 class _Converged(dict):
@@ -383,6 +417,8 @@ class StaticSolver:
         #: Whether a design without out-of-plane parts is solved in the x-z plane.
         self._in_plane = symmetry != "none" and structure_is_planar(structure)
         self._cases: dict[bool, _Case] = {}
+        #: n_steps -> :meth:`_shape`.
+        self._shapes: dict[int, tuple[tuple[int, ...], tuple[int, ...], tuple[int, int]]] = {}
         self._no_path = tuple(_no_path(structure.n_nodes))  # the kernel writes its count only
         #: planar -> :func:`_entry_point` of this case's single solves (made by the first).
         self._entries: dict[bool, Callable[..., None]] = {}
@@ -420,24 +456,27 @@ class StaticSolver:
 
         Every numpy call here is a few per cent of a 20-element planar solve, so the kernel's
         outputs are made with a design axis of 1 and the result is built from views of them,
-        with no copy.
+        with no copy; its per-step fields (``converged``, ``iterations``, ...) are made when
+        first read (:class:`_SingleOutputs`).
         """
-        structure = self.structure
         mag, fields = design.magnetization, design.fields
         # is_planar's test of the design, inline (its structure half is self._in_plane).
         planar = (
-            self._in_plane
-            and not np.count_nonzero(mag[:, 1])
-            and not np.count_nonzero(fields[:, 1])
+            self._in_plane and not _count_nonzero(mag[:, 1]) and not _count_nonzero(fields[:, 1])
         )
         case = self._cases.get(planar) or self._case(planar)
         props, x0, r0, b0 = case.single
         if design.shear_modulus is not None:
-            props = structure.element_properties(design.shear_modulus)[None]
-        n_steps, n_nodes = fields.shape[0], x0.shape[1]
-        out = tuple(_outputs((1,), n_steps, n_nodes))  # a plain tuple, as the kernel takes
-        x, r, status, iterations, stable, jumped, residual, exit_load = [a[0] for a in out]
+            props = self.structure.element_properties(design.shear_modulus)[None]
+        n_steps = fields.shape[0]
+        x_shape, r_shape, step_shape = self._shapes.get(n_steps) or self._shape(n_steps)
+        x, r = np.empty(x_shape), np.empty(r_shape)
+        status, iterations = np.empty(step_shape, _INT64), np.empty(step_shape, _INT64)
+        stable, jumped = np.empty(step_shape, np.bool_), np.empty(step_shape, np.bool_)
+        residual, exit_load = np.empty(step_shape), np.empty(step_shape)
+        out = (x, r, status, iterations, stable, jumped, residual, exit_load)
         cap = int(max_path_frames) if record_path else 0
+        n_nodes = x_shape[2]
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
         loads = (props, mag[None], fields[None], x0, r0, b0)
         inputs = (*case.models, loads, self._opts, case.certify, out)
@@ -449,46 +488,46 @@ class StaticSolver:
             newton.solve_queue(*args)
             if entry is None:
                 self._entries[planar] = _entry_point(args)
+        statuses = status[0].tolist()  # a list: a tenth of the time of array tests on a few steps
+        all_ok = statuses.count(newton.OK) == n_steps
         buf3 = None
-        # Where a certified planar path lost the plane (a finite exit load), on in 3-D.
-        if case.certify == newton.CERTIFY_AND_STOP and any(map(math.isfinite, exit_load.tolist())):
+        # Where a certified planar path lost the plane (status LEFT_PLANE, at a finite exit
+        # load), on in 3-D.
+        if not all_ok and case.certify == newton.CERTIFY_AND_STOP and newton.LEFT_PLANE in statuses:
             room = max(cap - int(buf.count[0]), 0)
             buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
             _solve_round(inputs, newton.Outputs(*out), buf3, in_3d=True)
-        statuses = status.tolist()  # a list: a tenth of the time of array tests on a few steps
+            statuses = status[0].tolist()
+            all_ok = statuses.count(newton.OK) == n_steps
         path = None
         if record_path:
             parts = [(0, 0.0, buf)]
             if buf3 is not None:  # it went on in 3-D from where the plane was lost
-                k = int(np.argmax(np.isfinite(exit_load)))
-                parts.append((k, float(exit_load[k]), buf3))
+                k = int(np.argmax(np.isfinite(exit_load[0])))
+                parts.append((k, float(exit_load[0, k]), buf3))
             path = _path(parts, fields)
-        converged = status == _OK
         # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
-        if planar and buf3 is None:
-            left = np.zeros(n_steps, np.bool_)
-        else:
-            left = left_plane(structure, x, r, [design])
+        left = None if planar and buf3 is None else (self.structure, design)
         return SimulationResult.of(
             {
-                "nodes": x,
-                "rotations": r,
-                "converged": converged,
-                "stable": stable & converged,
-                "jumped": jumped,
-                "iterations": iterations,
-                "residual": residual,
+                "nodes": x[0],
+                "rotations": r[0],
                 "reason": (
-                    _ALL_CONVERGED[n_steps]
-                    if statuses.count(newton.OK) == n_steps
-                    else tuple(REASONS[code] for code in statuses)
+                    _ALL_CONVERGED[n_steps] if all_ok else tuple(REASONS[code] for code in statuses)
                 ),
                 "path": path,
                 "solver": "static",
-                "left_plane": left,
-                "exit_load": exit_load,
-            }
+            },
+            lazy=_SingleOutputs(out, left),
         )
+
+    def _shape(self, n_steps: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, int]]:
+        """The shapes of a single solve's outputs over ``n_steps`` steps (with the kernel's
+        design axis of 1): nodes, rotations and the per-step arrays, made once."""
+        n_nodes = self.structure.n_nodes
+        shapes = (1, n_steps, n_nodes, 3), (1, n_steps, n_nodes, 3, 3), (1, n_steps)
+        self._shapes[n_steps] = shapes
+        return shapes
 
     def solve_batch(self, designs: DesignBatch | Sequence[Design]) -> BatchResult:
         """:func:`solve_static_batch` of ``designs``."""
