@@ -52,6 +52,7 @@ from experiments.bench_static import per_call
 from experiments.cases import paper_beam
 from experiments.mesh_convergence import elastica_tip
 from hmenv.layout import P_AREA, P_EI2
+from hmenv.physics.static import StaticOptions
 
 #: The load q = A M B L^2 / (E I) and the field's angle to the beam's axis (rad).
 Q, PHI = 2.0, np.pi / 2
@@ -72,6 +73,15 @@ DAMPING = 125.0
 DURATION = 0.4
 #: PyElastica steps between checks of the tip.
 CHECK_EVERY = 10
+#: Element counts of a run: each code is compared at its fastest count within an accuracy
+#: (second order in the element length, 0.1 % L takes hmenv 12 elements and PyElastica 14,
+#: 0.01 % L 35 and 40).
+ELEMENTS = (10, 12, 14, 16, 20, 30, 35, 40, 50)
+#: hmenv's settings for this problem, as PyElastica's damping and time step are its own
+#: (``--tune-hmenv`` scans them): the whole field in one load increment (the path has no
+#: limit point) and a Newton tolerance of 1e-4 rad (quadratic convergence: the tip is where
+#: the default 1e-6 puts it, to the printed digits).
+TUNED = StaticOptions(max_rotation_increment=np.pi, tolerance=1e-4)
 
 
 def exact_tip():
@@ -88,19 +98,23 @@ def hmenv_case(n):
     return beam, hmenv.Design(mag, [[b * np.cos(PHI), 0.0, b * np.sin(PHI)]])
 
 
-def hmenv_tip_error(n):
-    """(tip error / L, Newton iterations) of the static solve on ``n`` elements."""
+def hmenv_tip_error(n, options=None):
+    """(tip error / L, Newton iterations) of the static solve on ``n`` elements under
+    ``options`` (a StaticOptions; None: the defaults)."""
     beam, design = hmenv_case(n)
-    result = hmenv.simulate(beam, design, record_path=False)
+    result = hmenv.simulate(beam, design, options=options, record_path=False)
     tip = result.nodes[0, -1, [0, 2]] / beam.length
     return float(np.linalg.norm(tip - exact_tip())), int(result.iterations.sum())
 
 
-def hmenv_time(n, repeats):
-    """s per static solve on ``n`` elements: the best of ``repeats`` batches of 20."""
+def hmenv_time(n, repeats, options=None):
+    """s per static solve on ``n`` elements under ``options``, through ``hmenv.simulate``
+    as a user calls it: the best of ``repeats`` batches of 20."""
     beam, design = hmenv_case(n)
+    hmenv.simulate(beam, design, options=options, record_path=False)  # compiled, prepared
     (seconds,) = per_call(
-        (lambda: hmenv.simulate(beam, design, record_path=False), 20), batches=repeats
+        (lambda: hmenv.simulate(beam, design, options=options, record_path=False), 20),
+        batches=repeats,
     )
     return seconds
 
@@ -236,38 +250,79 @@ def tune(elements=(20, 50), dampings=(50.0, 75.0, 100.0, 110.0, 125.0, 140.0, 15
             )
 
 
+def hmenv_tune(elements=(12, 20, 35, 50), increments=(0.25, 0.5, 1.0, np.pi),
+               tolerances=(1e-6, 1e-4, 1e-3), repeats=10):  # fmt: skip
+    """Print hmenv's tip error, Newton iterations and time per solve on each element count
+    under each largest rotation increment (rad) and Newton tolerance."""
+    for n in elements:
+        print(f"{n} elements")
+        for increment in increments:
+            for tolerance in tolerances:
+                options = StaticOptions(max_rotation_increment=increment, tolerance=tolerance)
+                error, iterations = hmenv_tip_error(n, options)
+                seconds = hmenv_time(n, repeats, options)
+                print(
+                    f"  max_rotation_increment {increment:.2f} rad, tolerance {tolerance:g}: "
+                    f"tip error {error:.3e} L, {iterations} iterations, {1e6 * seconds:.1f} us"
+                )
+
+
+def _cheapest(rows, code, accuracy):
+    """(elements, steps, s) of ``code``'s fastest run within ``accuracy`` over the element
+    counts of ``rows`` ({(code, n): (error, {accuracy: (steps, s) or None})}), or None."""
+    runs = [(n, *got[accuracy]) for (c, n), (_, got) in rows.items() if c == code and got[accuracy]]
+    return min(runs, key=lambda run: run[2], default=None)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--elements", type=int, nargs="+", default=[20, 50])
+    parser.add_argument("--elements", type=int, nargs="+", default=list(ELEMENTS))
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--tune", action="store_true", help="scan PyElastica's damping")
+    parser.add_argument("--tune-hmenv", action="store_true", help="scan hmenv's options")
     args = parser.parse_args()
     if args.tune:
         tune()
+        return
+    if args.tune_hmenv:
+        hmenv_tune()
         return
     print(
         f"the magnetic elastica cantilever, q = {Q:g}, field at {np.degrees(PHI):g} deg; "
         f"exact tip x/L, z/L = {exact_tip()[0]:.6f}, {exact_tip()[1]:.6f}"
     )
-    rows = []
+    settings = {"hmenv, default options": None, "hmenv, tuned options": TUNED}
+    rows = {}  # (code, elements) -> (error at equilibrium, {accuracy: (steps, s) or None})
     for n in args.elements:
-        h_error, iterations = hmenv_tip_error(n)
+        solved = {code: hmenv_tip_error(n, options) for code, options in settings.items()}
         time_step = TIME_STEP_FRACTION * stable_time_step(n)
-        h_time, p_walls = np.inf, []
-        for _ in range(args.repeats):  # alternate the codes: a swing of the load hits both
-            h_time = min(h_time, hmenv_time(n, 15))
+        h_times, p_walls = dict.fromkeys(settings, np.inf), []
+        for _ in range(args.repeats):  # alternate the codes: a swing of the load hits all
+            for code, options in settings.items():
+                h_times[code] = min(h_times[code], hmenv_time(n, 15, options))
             wall, tips = pyelastica_run(n, time_step)
             p_walls.append(wall)
         # Each chunk of CHECK_EVERY steps at its best over the repeats, as hmenv's best batch.
         p_wall = np.cumsum(np.min(np.diff(p_walls, axis=1, prepend=0.0), axis=0))
         p_error = tip_error(tips)
         own = np.linalg.norm(tips - tips[-1], axis=-1)  # to its own equilibrium
+        for code, (error, iterations) in solved.items():
+            reached = {a: (iterations, h_times[code]) if error <= a else None for a in ACCURACIES}
+            rows[(code, n)] = (error, reached)
+        reached = {}
+        for accuracy in ACCURACIES:
+            k = settled(p_error, accuracy)
+            reached[accuracy] = None if k is None else ((k + 1) * CHECK_EVERY, p_wall[k])
+        rows[("PyElastica", n)] = (p_error[-1], reached)
+        hm = "; ".join(
+            f"{code.removeprefix('hmenv, ')}: {iterations} iterations, "
+            f"{1e3 * h_times[code]:.3f} ms" for code, (_, iterations) in solved.items()
+        )  # fmt: skip
         print(
-            f"{n} elements: hmenv tip error {h_error:.2e} L, {iterations} Newton iterations, "
-            f"{1e3 * h_time:.3f} ms per solve; PyElastica time step {time_step:.3e} s, tip "
-            f"error {p_error[-1]:.2e} L after {DURATION:g} s ({len(p_error) * CHECK_EVERY} "
-            f"steps, {p_wall[-1]:.2f} s), moving {own[-len(own) // 10]:.0e} L "
-            f"over the last tenth"
+            f"{n} elements: hmenv tip error {solved['hmenv, default options'][0]:.2e} L ({hm}); "
+            f"PyElastica time step {time_step:.3e} s, tip error {p_error[-1]:.2e} L after "
+            f"{DURATION:g} s ({len(p_error) * CHECK_EVERY} steps, {p_wall[-1]:.2f} s), "
+            f"moving {own[-len(own) // 10]:.0e} L over the last tenth"
         )
         k = settled(own, 2e-3)
         print(
@@ -277,17 +332,33 @@ def main():
         if n == args.elements[0]:
             at_root = tip_error(pyelastica_run(n, time_step, offset=False)[1])[-1]
             print(f"  PyElastica clamped at node 0 instead: tip error {at_root:.2e} L")
-        for accuracy in ACCURACIES:
-            k = settled(p_error, accuracy)
-            p = None if k is None else ((k + 1) * CHECK_EVERY, p_wall[k])
-            h = (iterations, h_time) if h_error <= accuracy else None
-            rows.append((accuracy, n, h, p, h_error, p_error[-1]))
-    print("\naccuracy   elements   hmenv (iterations, time)   PyElastica (steps, time)   ratio")
-    for accuracy, n, h, p, h_error, p_error in rows:  # not reached: the error at equilibrium
-        h_text = f"not reached ({h_error:.1e} L)" if h is None else f"{h[0]}, {1e3 * h[1]:.3f} ms"
-        p_text = f"not reached ({p_error:.1e} L)" if p is None else f"{p[0]}, {p[1]:.3f} s"
-        ratio = f"{p[1] / h[1]:,.0f}x" if h and p else ""
-        print(f"{100 * accuracy:6g} % L   {n:8d}   {h_text:>25s}   {p_text:>24s}   {ratio}")
+    codes = (*settings, "PyElastica")
+    print("\nelements   " + "   ".join(f"{code:>32s}" for code in codes))
+    for accuracy in ACCURACIES:
+        print(f"within {100 * accuracy:g} % L (steps or iterations, time):")
+        for n in args.elements:
+            cells = []
+            for code in codes:
+                error, reached = rows[(code, n)]
+                got = reached[accuracy]
+                cells.append(
+                    f"not reached ({error:.1e} L)" if got is None
+                    else f"{got[0]}, {1e3 * got[1]:.3f} ms"
+                )  # fmt: skip
+            print(f"{n:8d}   " + "   ".join(f"{cell:>32s}" for cell in cells))
+    print("\neach code at its fastest element count within the accuracy (equal accuracy):")
+    for accuracy in ACCURACIES:
+        best = {code: _cheapest(rows, code, accuracy) for code in codes}
+        p = best["PyElastica"]
+        parts = []
+        for code in settings:
+            h = best[code]
+            if h and p:
+                parts.append(f"{code} {h[0]} elements, {1e3 * h[2]:.3f} ms: {p[2] / h[2]:,.0f}x")
+            else:
+                parts.append(f"{code} not reached")
+        p_text = "not reached" if p is None else f"{p[0]} elements, {p[2]:.3f} s"
+        print(f"  {100 * accuracy:g} % L: PyElastica {p_text}; " + "; ".join(parts))
 
 
 if __name__ == "__main__":

@@ -26,6 +26,9 @@ def test_both_codes_reach_the_exact_elastica_within_their_discretisation():
     n = 10
     hmenv_error, iterations = bench.hmenv_tip_error(n)
     assert hmenv_error < 1.3e-3 and iterations < 20
+    # The tuned settings (one load increment, a looser Newton tolerance) find the same tip.
+    tuned_error, tuned_iterations = bench.hmenv_tip_error(n, bench.TUNED)
+    assert abs(tuned_error - hmenv_error) < 1e-7 and tuned_iterations < iterations
     time_step = bench.stable_time_step(n)
     _, tips = bench.pyelastica_run(n, bench.TIME_STEP_FRACTION * time_step, duration=0.25)
     error = bench.tip_error(tips)
