@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import TYPE_CHECKING, Any
 
 import numba
@@ -252,29 +252,21 @@ except ImportError:  # numpy < 2
     from numpy.core.multiarray import count_nonzero as _count_nonzero  # type: ignore[no-redef]
 
 
-class _SingleOutputs:
-    """The per-step fields of a single solve's :class:`SimulationResult`, made from the
-    kernel's outputs when first read (:meth:`SimulationResult.of`'s ``lazy``): views of
-    ``out`` (:data:`newton.Outputs` with the design axis of 1), ``converged``, ``stable`` and
-    ``left_plane`` (n_steps,) bool. ``left``: None where no step can have left the plane, else
-    (structure, design) for :func:`left_plane`."""
-
-    __slots__ = ("left", "out")
-
-    def __init__(self, out: tuple, left: tuple | None) -> None:
-        self.out, self.left = out, left
-
-    def __call__(self, name: str) -> np.ndarray:
-        out = self.out
-        if name in _OUTPUT_INDEX:
-            return out[_OUTPUT_INDEX[name]][0]
-        if name == "left_plane":
-            if self.left is None:
-                return np.zeros(out[2].shape[1], np.bool_)
-            structure, design = self.left
-            return left_plane(structure, out[0][0], out[1][0], [design])
-        converged = out[2][0] == _OK
-        return converged if name == "converged" else out[4][0] & converged
+def _single_field(out: tuple, left: tuple | None, name: str) -> np.ndarray:
+    """A per-step field of a single solve's :class:`SimulationResult`, made from the kernel's
+    outputs when first read (``SimulationResult.of``'s ``lazy``, a partial of this): a view of
+    ``out`` (:data:`newton.Outputs` with the design axis of 1), or ``converged``, ``stable``
+    or ``left_plane`` (n_steps,) bool. ``left``: None where no step can have left the plane,
+    else (structure, design) for :func:`left_plane`."""
+    if name in _OUTPUT_INDEX:
+        return out[_OUTPUT_INDEX[name]][0]
+    if name == "left_plane":
+        if left is None:
+            return np.zeros(out[2].shape[1], np.bool_)
+        structure, design = left
+        return left_plane(structure, out[0][0], out[1][0], [design])
+    converged = out[2][0] == _OK
+    return converged if name == "converged" else out[4][0] & converged
 
 
 #: Result field -> its index in :data:`newton.Outputs`.
@@ -457,7 +449,7 @@ class StaticSolver:
         Every numpy call here is a few per cent of a 20-element planar solve, so the kernel's
         outputs are made with a design axis of 1 and the result is built from views of them,
         with no copy; its per-step fields (``converged``, ``iterations``, ...) are made when
-        first read (:class:`_SingleOutputs`).
+        first read (:func:`_single_field`).
         """
         mag, fields = design.magnetization, design.fields
         # is_planar's test of the design, inline (its structure half is self._in_plane).
@@ -518,7 +510,7 @@ class StaticSolver:
                 "path": path,
                 "solver": "static",
             },
-            lazy=_SingleOutputs(out, left),
+            lazy=partial(_single_field, out, left),
         )
 
     def _shape(self, n_steps: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, int]]:
