@@ -214,6 +214,8 @@ def _solve_one(
 _ONE = np.arange(1)
 #: newton.OK as a 0-d array: ``status == _OK`` takes half the time of ``status == 0``.
 _OK = np.array(newton.OK, np.int64)
+if newton.OK != 0:  # a single solve counts the nonzero statuses to tell that all converged
+    raise ImportError(f"newton.OK is {newton.OK}, not 0")
 
 
 def _entry_point(args: tuple) -> Callable[..., None]:
@@ -410,7 +412,7 @@ class StaticSolver:
         self._in_plane = symmetry != "none" and structure_is_planar(structure)
         self._cases: dict[bool, _Case] = {}
         #: n_steps -> :meth:`_shape`.
-        self._shapes: dict[int, tuple[tuple[int, ...], tuple[int, ...], tuple[int, int]]] = {}
+        self._shapes: dict[int, tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]] = {}
         self._no_path = tuple(_no_path(structure.n_nodes))  # the kernel writes its count only
         #: planar -> :func:`_entry_point` of this case's single solves (made by the first).
         self._entries: dict[bool, Callable[..., None]] = {}
@@ -463,9 +465,16 @@ class StaticSolver:
         n_steps = fields.shape[0]
         x_shape, r_shape, step_shape = self._shapes.get(n_steps) or self._shape(n_steps)
         x, r = np.empty(x_shape), np.empty(r_shape)
-        status, iterations = np.empty(step_shape, _INT64), np.empty(step_shape, _INT64)
-        stable, jumped = np.empty(step_shape, np.bool_), np.empty(step_shape, np.bool_)
-        residual, exit_load = np.empty(step_shape), np.empty(step_shape)
+        # The per-step outputs in pairs of one dtype, each pair one array (a view of its
+        # first axis is as C-contiguous as an array of its own, and cheaper to make).
+        ints, bools, floats = (
+            np.empty(step_shape, _INT64),
+            np.empty(step_shape, np.bool_),
+            np.empty(step_shape),
+        )
+        status, iterations = ints[0], ints[1]
+        stable, jumped = bools[0], bools[1]
+        residual, exit_load = floats[0], floats[1]
         out = (x, r, status, iterations, stable, jumped, residual, exit_load)
         cap = int(max_path_frames) if record_path else 0
         n_nodes = x_shape[2]
@@ -480,17 +489,19 @@ class StaticSolver:
             newton.solve_queue(*args)
             if entry is None:
                 self._entries[planar] = _entry_point(args)
-        statuses = status[0].tolist()  # a list: a tenth of the time of array tests on a few steps
-        all_ok = statuses.count(newton.OK) == n_steps
+        all_ok = not _count_nonzero(status)  # newton.OK is 0
         buf3 = None
         # Where a certified planar path lost the plane (status LEFT_PLANE, at a finite exit
         # load), on in 3-D.
-        if not all_ok and case.certify == newton.CERTIFY_AND_STOP and newton.LEFT_PLANE in statuses:
+        if (
+            not all_ok
+            and case.certify == newton.CERTIFY_AND_STOP
+            and newton.LEFT_PLANE in status[0].tolist()
+        ):
             room = max(cap - int(buf.count[0]), 0)
             buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
             _solve_round(inputs, newton.Outputs(*out), buf3, in_3d=True)
-            statuses = status[0].tolist()
-            all_ok = statuses.count(newton.OK) == n_steps
+            all_ok = not _count_nonzero(status)
         path = None
         if record_path:
             parts = [(0, 0.0, buf)]
@@ -505,7 +516,9 @@ class StaticSolver:
                 "nodes": x[0],
                 "rotations": r[0],
                 "reason": (
-                    _ALL_CONVERGED[n_steps] if all_ok else tuple(REASONS[code] for code in statuses)
+                    _ALL_CONVERGED[n_steps]
+                    if all_ok
+                    else tuple(REASONS[c] for c in status[0].tolist())
                 ),
                 "path": path,
                 "solver": "static",
@@ -513,11 +526,11 @@ class StaticSolver:
             lazy=partial(_single_field, out, left),
         )
 
-    def _shape(self, n_steps: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, int]]:
+    def _shape(self, n_steps: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
         """The shapes of a single solve's outputs over ``n_steps`` steps (with the kernel's
-        design axis of 1): nodes, rotations and the per-step arrays, made once."""
+        design axis of 1), made once: nodes, rotations, and a pair of per-step arrays."""
         n_nodes = self.structure.n_nodes
-        shapes = (1, n_steps, n_nodes, 3), (1, n_steps, n_nodes, 3, 3), (1, n_steps)
+        shapes = (1, n_steps, n_nodes, 3), (1, n_steps, n_nodes, 3, 3), (2, 1, n_steps)
         self._shapes[n_steps] = shapes
         return shapes
 
