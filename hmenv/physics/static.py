@@ -463,21 +463,10 @@ class StaticSolver:
         if design.shear_modulus is not None:
             props = self.structure.element_properties(design.shear_modulus)[None]
         n_steps = fields.shape[0]
-        x_shape, r_shape, step_shape = self._shapes.get(n_steps) or self._shape(n_steps)
-        x, r = np.empty(x_shape), np.empty(r_shape)
-        # The per-step outputs in pairs of one dtype, each pair one array (a view of its
-        # first axis is as C-contiguous as an array of its own, and cheaper to make).
-        ints, bools, floats = (
-            np.empty(step_shape, _INT64),
-            np.empty(step_shape, np.bool_),
-            np.empty(step_shape),
-        )
-        status, iterations = ints[0], ints[1]
-        stable, jumped = bools[0], bools[1]
-        residual, exit_load = floats[0], floats[1]
-        out = (x, r, status, iterations, stable, jumped, residual, exit_load)
+        out = self._single_outputs(n_steps)
+        x, r, status, exit_load = out[0], out[1], out[2], out[7]
         cap = int(max_path_frames) if record_path else 0
-        n_nodes = x_shape[2]
+        n_nodes = x.shape[2]
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
         loads = (props, mag[None], fields[None], x0, r0, b0)
         inputs = (*case.models, loads, self._opts, case.certify, out)
@@ -525,6 +514,19 @@ class StaticSolver:
             },
             lazy=partial(_single_field, out, left),
         )
+
+    def _single_outputs(self, n_steps: int) -> tuple[np.ndarray, ...]:
+        """Empty :data:`newton.Outputs` of a single solve over ``n_steps`` steps, as the plain
+        tuple the kernel takes (with its design axis of 1), from shapes made once per step
+        count. The six per-step arrays are three arrays of pairs: a view of a first axis is as
+        C-contiguous as an array of its own, and cheaper to make."""
+        x_shape, r_shape, step_shape = self._shapes.get(n_steps) or self._shape(n_steps)
+        ints, bools = np.empty(step_shape, _INT64), np.empty(step_shape, np.bool_)
+        floats = np.empty(step_shape)
+        return (
+            np.empty(x_shape), np.empty(r_shape), ints[0], ints[1], bools[0], bools[1],
+            floats[0], floats[1],
+        )  # fmt: skip
 
     def _shape(self, n_steps: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
         """The shapes of a single solve's outputs over ``n_steps`` steps (with the kernel's
