@@ -19,6 +19,17 @@ def test_settled_is_the_first_check_from_which_the_error_stays_within():
     assert bench.settled(np.array([0.05, np.inf]), 0.1) is None
 
 
+def test_each_code_is_compared_on_its_fastest_element_count_within_the_accuracy():
+    rows = {
+        ("a", 10): (2e-3, {1e-3: None}),
+        ("a", 20): (5e-4, {1e-3: (5, 0.2)}),
+        ("a", 30): (2e-4, {1e-3: (5, 0.1)}),
+        ("b", 10): (2e-3, {1e-3: None}),
+    }
+    assert bench._cheapest(rows, "a", 1e-3) == (30, 5, 0.1)
+    assert bench._cheapest(rows, "b", 1e-3) is None
+
+
 @pytest.mark.slow
 def test_both_codes_reach_the_exact_elastica_within_their_discretisation():
     # At 10 elements the tip errors are 1.1e-3 L (hmenv) and 1.7e-3 L (PyElastica); at 20,
