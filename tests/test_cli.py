@@ -533,11 +533,11 @@ def test_compile_runs_the_static_and_the_explicit_lanes_side_by_side():
     everything = list(compilecache.KERNEL_GROUPS.values())
     lanes = warmup._lanes(everything, 2)
     assert [[g.name for g in lane] for lane in lanes] == [
-        ["static", "batch", "adjoint"],
-        ["explicit"],
+        ["static", "batch"],
+        ["explicit", "adjoint"],
     ]
     assert warmup._lanes(everything, 1) == [everything]
-    assert len(warmup._lanes(everything, 8)) == 2  # a lane per group that needs no other
+    assert len(warmup._lanes(everything, 8)) == 3  # a lane per group that needs no other
 
 
 def test_compile_fills_the_cache_group_by_group(capsys):

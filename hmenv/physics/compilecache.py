@@ -50,7 +50,7 @@ KERNEL_GROUPS = {
         KernelGroup("batch", "the parallel batch solve", ("newton",), 5.1, ("static",)),
         KernelGroup(
             "adjoint", "the adjoint gradient and the equilibrium gap", ("banded", "kernels"),
-            7.3, ("static",),
+            7.3,
         ),
         KernelGroup(
             "explicit", "the explicit dynamics",

@@ -20,6 +20,7 @@ from ..design import Design
 from ..structure import Beam
 from .compilecache import SOLVER_GROUPS, KernelGroup, announce_compile, expect_compile, groups
 from .explicit import ExplicitOptions
+from .result import SimulationResult
 from .simulate import check_solver, simulate, simulate_batch
 
 log = logging.getLogger(__name__)
@@ -48,16 +49,34 @@ def _batch() -> None:
     simulate_batch(beam, [design, design])
 
 
+def _at_rest(beam: Beam) -> tuple[Design, SimulationResult]:
+    """The cantilever's design under a zero field and its static result, made by hand: the
+    reference state, the equilibrium of any magnetization without a field. The adjoint's
+    warm-up so needs no static solve, and compiles in a lane of its own."""
+    design = Design(np.tile([100e3, 0.0, 0.0], (beam.n_elements, 1)), np.zeros((1, 3)))
+    steps = np.zeros(1, np.bool_)
+    result = SimulationResult(
+        nodes=beam.nodes[None].copy(),
+        rotations=np.tile(np.eye(3), (1, beam.n_nodes, 1, 1)),
+        converged=~steps, stable=~steps, jumped=steps.copy(), iterations=np.zeros(1, np.int64),
+        residual=np.zeros(1), reason=("",), path=None, solver="static",
+        left_plane=steps.copy(), exit_load=np.full(1, np.nan),
+    )  # fmt: skip
+    return design, result
+
+
 def _adjoint() -> None:
     from .adjoint import adjoint
     from .gap import EquilibriumGap
 
-    beam, design = _cantilever()
-    for symmetry in ("auto", "none"):
-        result = simulate(beam, design, symmetry=symmetry, record_path=False)
-        adjoint(beam, design, result, np.ones_like(result.nodes))
-    # The inverse agent's proposals: the equilibrium gap to the planar solve's own shape.
-    EquilibriumGap(beam, simulate(beam, design, record_path=False).nodes)
+    beam, _ = _cantilever()
+    design, result = _at_rest(beam)
+    in_plane = np.ones_like(result.nodes)
+    in_plane[..., 1] = 0.0
+    for dloss in (in_plane, np.ones_like(result.nodes)):  # the planar tangent, and the 3-D one
+        adjoint(beam, design, result, dloss)
+    # The inverse agent's proposals: the equilibrium gap to a target shape.
+    EquilibriumGap(beam, result.nodes)
 
 
 def _explicit() -> None:
@@ -80,7 +99,8 @@ def compile_groups(names: Iterable[str], progress: Progress | None = None, jobs:
     Groups that need none of the others (``KernelGroup.needs``) start a lane each, and every
     other group joins the lane of what it needs; the longest lane compiles in this process and
     the others each in a child process beside it (numba's cache takes concurrent writers), so
-    two idle cores compile the static and the explicit solver at once.
+    two idle cores compile the static solver in one and the explicit one and the adjoint in
+    the other.
     """
     todo = groups(names)
     expect_compile()
