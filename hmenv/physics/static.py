@@ -246,6 +246,7 @@ def _plain(array: np.ndarray) -> bool:
 
 
 _FLOAT64 = np.dtype(np.float64)
+_INT64 = np.dtype(np.int64)
 
 try:  # numpy's count in C, without np.count_nonzero's dispatch: 0.8 µs less per call
     from numpy._core.multiarray import count_nonzero as _count_nonzero
@@ -256,24 +257,22 @@ except ImportError:  # numpy < 2
 def _single_field(out: tuple, left: tuple | None, name: str) -> np.ndarray:
     """A per-step field of a single solve's :class:`SimulationResult`, made from the kernel's
     outputs when first read (``SimulationResult.of``'s ``lazy``, a partial of this): a view of
-    ``out`` (:data:`newton.Outputs` with the design axis of 1) where the result's field is one
-    of its own, else ``converged``, ``stable`` or ``left_plane`` (n_steps,) bool. ``left``: None
-    where no step can have left the plane, else (structure, design) for :func:`left_plane`."""
-    outputs = newton.Outputs(*out)
-    if name in _VIEWS:
-        return getattr(outputs, name)[0]
+    ``out`` (:data:`newton.Outputs` with the design axis of 1), or ``converged``, ``stable``
+    or ``left_plane`` (n_steps,) bool. ``left``: None where no step can have left the plane,
+    else (structure, design) for :func:`left_plane`."""
+    if name in _OUTPUT_INDEX:
+        return out[_OUTPUT_INDEX[name]][0]
     if name == "left_plane":
         if left is None:
-            return np.zeros(outputs.status.shape[1], np.bool_)
+            return np.zeros(out[2].shape[1], np.bool_)
         structure, design = left
-        return left_plane(structure, outputs.x[0], outputs.r[0], [design])
-    converged = outputs.status[0] == _OK
-    return converged if name == "converged" else outputs.stable[0] & converged
+        return left_plane(structure, out[0][0], out[1][0], [design])
+    converged = out[2][0] == _OK
+    return converged if name == "converged" else out[4][0] & converged
 
 
-#: The result's fields that are the kernel's own outputs (:data:`newton.Outputs`), by name:
-#: ``stable`` is not, as a result's is stable and converged.
-_VIEWS = frozenset(("iterations", "jumped", "residual", "exit_load"))
+#: Result field -> its index in :data:`newton.Outputs`.
+_OUTPUT_INDEX = {"jumped": 5, "iterations": 3, "residual": 6, "exit_load": 7}
 
 
 class _Converged(dict):
@@ -412,7 +411,7 @@ class StaticSolver:
         #: Whether a design without out-of-plane parts is solved in the x-z plane.
         self._in_plane = symmetry != "none" and structure_is_planar(structure)
         self._cases: dict[bool, _Case] = {}
-        #: n_steps -> the :func:`_output_shapes` of a single solve.
+        #: n_steps -> :meth:`_shape`.
         self._shapes: dict[int, tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]] = {}
         self._no_path = tuple(_no_path(structure.n_nodes))  # the kernel writes its count only
         #: planar -> :func:`_entry_point` of this case's single solves (made by the first).
@@ -465,7 +464,7 @@ class StaticSolver:
             props = self.structure.element_properties(design.shear_modulus)[None]
         n_steps = fields.shape[0]
         out = self._single_outputs(n_steps)
-        x, r, status, _iterations, _stable, _jumped, _residual, exit_load = out
+        x, r, status, exit_load = out[0], out[1], out[2], out[7]
         cap = int(max_path_frames) if record_path else 0
         n_nodes = x.shape[2]
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
@@ -516,13 +515,26 @@ class StaticSolver:
             lazy=partial(_single_field, out, left),
         )
 
-    def _single_outputs(self, n_steps: int) -> tuple:
-        """:func:`_empty_outputs` of a single solve over ``n_steps`` steps (the kernel's design
-        axis of 1), from shapes made once per step count."""
-        shapes = self._shapes.get(n_steps)
-        if shapes is None:
-            shapes = self._shapes[n_steps] = _output_shapes((1,), n_steps, self.structure.n_nodes)
-        return _empty_outputs(shapes)
+    def _single_outputs(self, n_steps: int) -> tuple[np.ndarray, ...]:
+        """Empty :data:`newton.Outputs` of a single solve over ``n_steps`` steps, as the plain
+        tuple the kernel takes (with its design axis of 1), from shapes made once per step
+        count. The six per-step arrays are three arrays of pairs: a view of a first axis is as
+        C-contiguous as an array of its own, and cheaper to make."""
+        x_shape, r_shape, step_shape = self._shapes.get(n_steps) or self._shape(n_steps)
+        ints, bools = np.empty(step_shape, _INT64), np.empty(step_shape, np.bool_)
+        floats = np.empty(step_shape)
+        return (
+            np.empty(x_shape), np.empty(r_shape), ints[0], ints[1], bools[0], bools[1],
+            floats[0], floats[1],
+        )  # fmt: skip
+
+    def _shape(self, n_steps: int) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
+        """The shapes of a single solve's outputs over ``n_steps`` steps (with the kernel's
+        design axis of 1), made once: nodes, rotations, and a pair of per-step arrays."""
+        n_nodes = self.structure.n_nodes
+        shapes = (1, n_steps, n_nodes, 3), (1, n_steps, n_nodes, 3, 3), (2, 1, n_steps)
+        self._shapes[n_steps] = shapes
+        return shapes
 
     def solve_batch(self, designs: DesignBatch | Sequence[Design]) -> BatchResult:
         """:func:`solve_static_batch` of ``designs``."""
@@ -616,32 +628,19 @@ def _path(parts: list[tuple[int, float, newton.PathBuffer]], fields: np.ndarray)
     return Path(step, load, field, np.concatenate(xs), np.concatenate(rs))
 
 
-def _output_shapes(
-    lead: tuple[int, ...], n_steps: int, n_nodes: int
-) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
-    """The shapes of :func:`_empty_outputs` with leading axes ``lead`` before n_steps: nodes,
-    rotations, and a pair of per-step arrays."""
-    shape = (*lead, n_steps)
-    return (*shape, n_nodes, 3), (*shape, n_nodes, 3, 3), (2, *shape)
-
-
-def _empty_outputs(shapes: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]) -> tuple:
-    """Empty :data:`newton.Outputs` of :func:`_output_shapes` ``shapes``, as the plain tuple
-    the kernel takes. The six per-step arrays are three arrays of pairs (status and
-    iterations, stable and jumped, residual and exit load): a view of a first axis is as
-    C-contiguous as an array of its own, and cheaper to make."""
-    x_shape, r_shape, pair_shape = shapes
-    ints, bools = np.empty(pair_shape, np.int64), np.empty(pair_shape, np.bool_)
-    floats = np.empty(pair_shape)
-    return (
-        np.empty(x_shape), np.empty(r_shape), ints[0], ints[1], bools[0], bools[1],
-        floats[0], floats[1],
-    )  # fmt: skip
-
-
 def _outputs(lead: tuple[int, ...], n_steps: int, n_nodes: int) -> newton.Outputs:
     """Empty :data:`newton.Outputs` with leading axes ``lead`` (a tuple) before n_steps."""
-    return newton.Outputs(*_empty_outputs(_output_shapes(lead, n_steps, n_nodes)))
+    shape = (*lead, n_steps)
+    return newton.Outputs(
+        x=np.empty((*shape, n_nodes, 3)),
+        r=np.empty((*shape, n_nodes, 3, 3)),
+        status=np.empty(shape, np.int64),
+        iterations=np.empty(shape, np.int64),
+        stable=np.empty(shape, np.bool_),
+        jumped=np.empty(shape, np.bool_),
+        residual=np.empty(shape),
+        exit_load=np.empty(shape),
+    )
 
 
 def solve_static_batch(

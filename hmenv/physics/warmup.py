@@ -22,7 +22,6 @@ from .compilecache import SOLVER_GROUPS, KernelGroup, announce_compile, expect_c
 from .explicit import ExplicitOptions
 from .result import SimulationResult
 from .simulate import check_solver, simulate, simulate_batch
-from .static import _reference_state
 
 log = logging.getLogger(__name__)
 
@@ -55,11 +54,10 @@ def _at_rest(beam: Beam) -> tuple[Design, SimulationResult]:
     reference state, the equilibrium of any magnetization without a field. The adjoint's
     warm-up so needs no static solve, and compiles in a lane of its own."""
     design = Design(np.tile([100e3, 0.0, 0.0], (beam.n_elements, 1)), np.zeros((1, 3)))
-    nodes, rotations, _ = (np.ascontiguousarray(a) for a in _reference_state(beam, (1,)))
     steps = np.zeros(1, np.bool_)
     result = SimulationResult(
-        nodes=nodes,
-        rotations=rotations,
+        nodes=beam.nodes[None].copy(),
+        rotations=np.tile(np.eye(3), (1, beam.n_nodes, 1, 1)),
         converged=~steps, stable=~steps, jumped=steps.copy(), iterations=np.zeros(1, np.int64),
         residual=np.zeros(1), reason=("",), path=None, solver="static",
         left_plane=steps.copy(), exit_load=np.full(1, np.nan),
