@@ -81,6 +81,21 @@ def test_a_single_solves_per_step_fields_are_the_batch_solves():
         assert np.array_equal(one.nodes, batch.nodes[i])
 
 
+def test_a_single_solves_empty_outputs_have_the_batch_outputs_layout(beam):
+    """A single solve makes its kernel outputs from shapes kept per step count (three arrays
+    of pairs, for speed); each must have the dtype, shape and C layout of the batch's, or the
+    kernel would compile a second signature."""
+    from hmenv.physics import newton
+    from hmenv.physics.static import _outputs, static_solver
+
+    solver = static_solver(beam)
+    for n_steps in (1, 3, 1):
+        made = newton.Outputs(*solver._single_outputs(n_steps))
+        want = _outputs((1,), n_steps, beam.n_nodes)
+        for name, a, b in zip(newton.Outputs._fields, made, want, strict=True):
+            assert (a.dtype, a.shape, a.flags.c_contiguous) == (b.dtype, b.shape, True), name
+
+
 def test_options_and_a_batch_of_one(beam):
     design = published_design("table3-pso")
     options = StaticOptions(max_rotation_increment=0.1)

@@ -260,19 +260,23 @@ def _single_field(out: tuple, left: tuple | None, name: str) -> np.ndarray:
     ``out`` (:data:`newton.Outputs` with the design axis of 1), or ``converged``, ``stable``
     or ``left_plane`` (n_steps,) bool. ``left``: None where no step can have left the plane,
     else (structure, design) for :func:`left_plane`."""
-    if name in _OUTPUT_INDEX:
-        return out[_OUTPUT_INDEX[name]][0]
+    if name in _AS_OUTPUT:
+        return out[_AT[name]][0]
+    status = out[_AT["status"]][0]
     if name == "left_plane":
         if left is None:
-            return np.zeros(out[2].shape[1], np.bool_)
+            return np.zeros(status.shape, np.bool_)
         structure, design = left
-        return left_plane(structure, out[0][0], out[1][0], [design])
-    converged = out[2][0] == _OK
-    return converged if name == "converged" else out[4][0] & converged
+        return left_plane(structure, out[_AT["x"]][0], out[_AT["r"]][0], [design])
+    converged = status == _OK
+    return converged if name == "converged" else out[_AT["stable"]][0] & converged
 
 
-#: Result field -> its index in :data:`newton.Outputs`.
-_OUTPUT_INDEX = {"jumped": 5, "iterations": 3, "residual": 6, "exit_load": 7}
+#: Each of :data:`newton.Outputs`' names -> its index in the tuple; the result fields that are
+#: those outputs as they are.
+_AT = {name: i for i, name in enumerate(newton.Outputs._fields)}
+_AS_OUTPUT = frozenset({"jumped", "iterations", "residual", "exit_load"})
+_X, _R, _STATUS, _EXIT_LOAD = (_AT[name] for name in ("x", "r", "status", "exit_load"))
 
 
 class _Converged(dict):
@@ -464,7 +468,7 @@ class StaticSolver:
             props = self.structure.element_properties(design.shear_modulus)[None]
         n_steps = fields.shape[0]
         out = self._single_outputs(n_steps)
-        x, r, status, exit_load = out[0], out[1], out[2], out[7]
+        x, r, status, exit_load = out[_X], out[_R], out[_STATUS], out[_EXIT_LOAD]
         cap = int(max_path_frames) if record_path else 0
         n_nodes = x.shape[2]
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
