@@ -10,11 +10,17 @@ from helpers import planted_cantilever_task
 
 import hmenv
 from hmenv import agents
-from hmenv.agents.inverse import aligned_proposals, best_lattice_points
+from hmenv.agents.inverse import (
+    aligned_proposals,
+    best_lattice_points,
+    equilibrium_gap,
+    least_squares_proposal,
+)
 from hmenv.paper import published_design
 from hmenv.physics.gap import EquilibriumGap, kirchhoff_state
 from hmenv.physics.kernels import Rod, assemble, element_workspace
 from hmenv.physics.prepare import prepared_model
+from hmenv.planted import planted_targets
 from hmenv.spaces import Discrete
 
 SEVEN_LEVELS = Discrete((-114e3, -76e3, -38e3, 0, 38e3, 76e3, 114e3))  # Table 2's M_x
@@ -123,6 +129,50 @@ def test_the_inverse_agent_proposes_a_planted_discrete_optimum_first():
     run = agents.make("inverse").run(task, budget=40, seed=0)
     np.testing.assert_array_equal(run.best_x, planted)
     assert run.history.n_evaluations[0] <= 24  # found in the first batch of proposals
+
+
+def _planar_planted(name: str, n: int):
+    """(task with the target, planted x) for the first ``n`` planted targets of the task
+    ``name`` that lie in the x-z plane (the gap's scope)."""
+    task = hmenv.tasks.make(name)
+    planted = planted_targets(task, 3 * n, seed=11)
+    out = []
+    for x, target in zip(planted.x, planted.targets, strict=True):
+        if np.abs(target[..., 1]).max() == 0.0 and len(out) < n:
+            out.append((task.with_targets(target), x))
+    return out
+
+
+@pytest.mark.parametrize("name", ["table3", "swimmer-parabola"])
+def test_the_least_squares_proposal_recovers_a_planted_hybrid_design(name):
+    # The planted design holds its solved shape exactly, so its gap is 0. Table 3's field is
+    # fixed (a linear least-squares problem); the swimmer's two field magnitudes are designed
+    # (variable projection), and only the product of M and B is fixed by the shape: the levels
+    # of |M| pick the scale.
+    for one, planted in _planar_planted(name, 4):
+        proposal = least_squares_proposal(one, equilibrium_gap(one))
+        assert one.evaluate(proposal[None])[0] < 1e-6  # the planted design's shape, solved
+        made, truth = one.space.decode(proposal), one.space.decode(planted)
+        torque = [np.einsum("ei,kj->keij", d.magnetization, d.fields) for d in (made, truth)]
+        np.testing.assert_allclose(torque[0], torque[1], atol=1e-6 * np.abs(torque[1]).max())
+
+
+def test_the_least_squares_proposal_recovers_planted_designs_with_signed_fields():
+    # planted-v1's steps2: two designed fields of either sign along drawn x-z directions, so
+    # that reversing both M and B is the same design too (the scale may be negative).
+    suite = hmenv.suites.make("planted-v1")
+    for i in range(5):
+        task = suite.tasks[f"steps2-{i}"]
+        proposal = least_squares_proposal(task, equilibrium_gap(task))
+        assert task.evaluate(proposal[None])[0] < 1e-6
+
+
+def test_the_inverse_agent_takes_the_least_squares_proposal_after_its_warm_start():
+    # A warm start far from the planted design: the proposal is the second solve, and wins.
+    (one, _), *_ = _planar_planted("swimmer-parabola", 1)
+    run = agents.make("inverse", x0=tuple(np.zeros(one.dimension))).run(one, budget=5, seed=0)
+    assert run.history.n_evaluations[0] == 1 and run.history.best_error[0] > 0.01
+    assert run.history.evaluations_to(1e-6) == 2
 
 
 def test_the_inverse_agent_beats_the_papers_best_on_table2_in_300_solves():

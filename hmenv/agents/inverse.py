@@ -5,6 +5,16 @@ move the beam off its target, to first order, from the equilibrium equations at 
 shape: microseconds and no solve. This agent lets the gap propose designs and the true solver
 judge them:
 
+0. *The least-squares proposal.* Where each segment's magnetization is free in direction (a
+   Hybrid or Polar domain) and each field is fixed or designed in magnitude along a direction,
+   the gap's minimum over the whole space is found exactly: linear least squares in the
+   magnetizations, variable projection over the field magnitudes
+   (:func:`least_squares_proposal`). A target that some design of the space holds in
+   equilibrium (a planted target, a shape measured on a real beam) is so recovered exactly,
+   unless a segment is a single element: then the target fixes only its torque, not its
+   magnetization's component along the field.
+   It is solved right after the warm start, and the first local run starts from it where it
+   beats x0 (or, without x0, is trusted as below).
 1. *Proposals.* Where the magnetization is a set of values along one direction and the fields
    are fixed (Table 2), the gap is a least-squares form in the segments' values, and the
    ``candidates`` designs of smallest gap are found exactly among all |levels|^segments of
@@ -44,6 +54,7 @@ the budget (a proposal phase costs about a second of wall time, which the histor
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -53,9 +64,9 @@ from scipy.optimize import minimize
 
 from hmenv.design import Design
 from hmenv.objective import WHOLE, total_error
-from hmenv.physics.gap import EquilibriumGap, chord_rotations
+from hmenv.physics.gap import IN_PLANE, EquilibriumGap, chord_rotations
 from hmenv.robust import RobustTask
-from hmenv.spaces import Discrete, FixedField, bin_centre
+from hmenv.spaces import Discrete, FieldAlong, FixedField, Hybrid, Polar, bin_centre
 from hmenv.tasks import Task
 
 from .base import Callback, GradientTask, RunResult, setting
@@ -67,7 +78,6 @@ from .gradient import (
     _Exhausted,
     _level_search,
     _Oracle,
-    _warm_start,
     memetic_search,
     start_run,
 )
@@ -157,6 +167,137 @@ def _lattice_proposals(task: Any, gap: EquilibriumGap, count: int) -> np.ndarray
     return bin_centre(index, len(levels))
 
 
+def least_squares_proposal(
+    task: Any, gap: EquilibriumGap, fields: np.ndarray | None = None
+) -> np.ndarray | None:
+    """(d,) the design of ``task``'s own space nearest the gap's least-squares minimum; None
+    where the space has coordinates this does not cover (a domain other than Hybrid or Polar,
+    a graded shear modulus, a field other than fixed or along one direction).
+
+    At fixed fields the gap is linear in each segment's in-plane magnetization, a linear
+    least-squares problem solved exactly. The magnitudes of the fields along their directions
+    enter bilinearly: they are found by variable projection, L-BFGS-B over the magnitudes alone
+    on the log of the least-squares residual and its exact gradient, from ``fields`` (n_steps,
+    3) T (a warm start's) and from a quarter and three quarters along each bound. Where every
+    field is designed the gap fixes only the product of M and B, and the scale (of either sign)
+    is taken that puts the segments' |M| nearest the domain's levels (or within its bound). A
+    target that a design of the space holds in equilibrium is so recovered exactly, unless a
+    segment is a single element (then its magnetization's component along the field is free).
+    A magnetization beyond the domain's largest |M| is shortened to it.
+    """
+    space = task.space
+    specs = space.fields
+    if (
+        not isinstance(space.magnetization, Hybrid | Polar)
+        or space.graded
+        or not all(isinstance(f, FixedField | FieldAlong) for f in specs)
+    ):
+        return None
+    directions = np.array([f.field if isinstance(f, FixedField) else f.direction for f in specs])
+    free = np.array([isinstance(f, FieldAlong) for f in specs])
+    a, jac = gap.linear_form(directions)  # the free steps' rows at a unit field
+    n_seg, segment = space.n_segments, space.element_segment()
+    turn = np.broadcast_to(np.eye(3), (space.n_elements, 3, 3))
+    if space.rotations is not None:
+        turn = np.asarray(space.rotations, float)
+    basis = np.zeros((a.size, n_seg, 2))
+    for e in np.flatnonzero(segment >= 0):
+        basis[:, segment[e]] += jac[:, e] @ turn[e][np.ix_(IN_PLANE, IN_PLANE)]
+    basis = basis.reshape(gap.n_steps, -1, 2 * n_seg)  # rows by step
+    a = a.reshape(gap.n_steps, -1)
+
+    def fit(beta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        scaled = np.where(free, beta, 1.0)[:, None, None] * basis
+        m, *_ = np.linalg.lstsq(scaled.reshape(a.size, -1), a.ravel(), rcond=None)
+        residual = a - scaled @ m
+        return float((residual**2).sum()), m, residual
+
+    low = np.array([f.low if isinstance(f, FieldAlong) else 1.0 for f in specs])
+    high = np.array([f.high if isinstance(f, FieldAlong) else 1.0 for f in specs])
+    unit = np.maximum(np.abs(low), np.abs(high))  # t = beta / unit, of order 1
+    tiny = 1e-300
+
+    def projected(t: np.ndarray) -> tuple[float, np.ndarray]:
+        """log of the residual (its minimum is many decades deep, and narrow) and its gradient
+        in t, by variable projection."""
+        value, m, residual = fit(np.where(free, t * unit, 1.0))
+        grad = -2.0 * np.einsum("kp,kp->k", residual, basis @ m) * unit
+        return np.log(value + tiny), np.where(free, grad, 0.0) / (value + tiny)
+
+    beta = np.ones(len(specs))
+    if free.any():
+        # a quarter and three quarters of the way along each free bound (not 0, where a step's
+        # rows vanish), and the warm start's
+        index = np.flatnonzero(free)
+        corners = (
+            itertools.product((0.25, 0.75), repeat=index.size)
+            if index.size <= 3
+            else [(0.25,) * index.size, (0.75,) * index.size]
+        )
+        starts = []
+        for q in corners:
+            start = np.ones(len(specs))
+            start[index] = low[index] + np.array(q) * (high[index] - low[index])
+            starts.append(start)
+        if fields is not None:
+            starts.insert(0, np.clip(np.einsum("kc,kc->k", fields, directions), low, high))
+        found = [
+            minimize(projected, x / unit, jac=True, method="L-BFGS-B",
+                     bounds=list(zip(low / unit, high / unit, strict=True)))
+            for x in starts
+        ]  # fmt: skip
+        beta = min(found, key=lambda r: r.fun).x * unit
+    _, m, _ = fit(beta)
+    seg_m = m.reshape(n_seg, 2)
+    if free.all():
+        scale = _magnitude_scale(space.magnetization, np.hypot(*seg_m.T), beta, low, high)
+        seg_m, beta = seg_m / scale, beta * scale
+    if not np.isfinite(seg_m).all():
+        return None
+    # within the domain's largest |M| (for a target no design holds, the minimum can be anywhere)
+    magnitude = np.hypot(*seg_m.T)
+    largest = space.magnetization.max_magnitude
+    seg_m *= (np.minimum(magnitude, largest) / np.maximum(magnitude, tiny))[:, None]
+    seg_m3 = np.zeros((n_seg, 3))
+    seg_m3[:, IN_PLANE] = seg_m
+    magnetization = np.zeros((space.n_elements, 3))
+    inside = segment >= 0
+    magnetization[inside] = np.einsum("eij,ej->ei", turn[inside], seg_m3[segment[inside]])
+    designed = np.where(free, beta, 1.0)[:, None] * directions
+    return space.encode(Design(magnetization=magnetization, fields=designed))
+
+
+def _magnitude_scale(
+    domain: Hybrid | Polar, magnitudes: np.ndarray, beta: np.ndarray, low, high
+) -> float:
+    """The factor c (of either sign: a field and a magnetization both reversed give the same
+    torques) that takes (M, B) to (M / c, c B) so that the segments' ``magnitudes`` (n_seg,) A/m
+    lie nearest the Hybrid domain's levels, or within the Polar domain's bound, with every field
+    magnitude c ``beta`` (n_steps,) T within [``low``, ``high``]; the one nearest 1 among
+    equals."""
+    lo, hi = -np.inf, np.inf
+    for b, bottom, top in zip(beta, low, high, strict=True):
+        if b != 0.0:
+            ends = sorted((bottom / b, top / b))
+            lo, hi = max(lo, ends[0]), min(hi, ends[1])
+    if isinstance(domain, Polar):
+        ratios = [1.0, magnitudes.max(initial=0.0) / domain.high]
+    else:
+        levels = np.asarray(domain.magnitudes, float)
+        ratios = [1.0, *(m / v for m in magnitudes for v in levels if m > 0.0 and v > 0.0)]
+    candidates = np.clip(np.concatenate([ratios, np.negative(ratios)]), lo, hi)
+    candidates = candidates[np.abs(candidates) > 1e-12]
+    if candidates.size == 0:
+        return 1.0
+    scaled = magnitudes[None, :] / np.abs(candidates)[:, None]
+    if isinstance(domain, Polar):
+        misfit = np.maximum(scaled - domain.high, 0.0)
+    else:
+        misfit = np.abs(scaled[..., None] - levels).min(-1)
+    order = np.lexsort((np.abs(np.log(np.abs(candidates))), (misfit**2).sum(axis=1)))
+    return float(candidates[order[0]])
+
+
 def _relaxed_proposals(
     task: Any, gap: EquilibriumGap, starts: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
@@ -217,9 +358,10 @@ class InverseStatics(Memetic):
     Its memetic part is a :class:`hmenv.agents.Memetic`: the settings ``global_share``,
     ``polished`` (the memetic search where no proposal is trusted or the task has no gap),
     ``iterations``, ``polish_iterations``, ``level_moves`` and ``level_batch`` (every local
-    run) are that agent's, with its defaults and checks. Warm start: as the memetic agent's,
-    ``x0`` is scored (one solve) and descended from first; the proposals then have the budget
-    left.
+    run) are that agent's, with its defaults and checks. Warm start: ``x0`` is scored (one
+    solve), then the least-squares proposal (one more, where the space has one), and the
+    first local run descends from the better of them (x0 in the relaxation, as the memetic
+    agent's); the proposals then have the budget left.
 
     Args (besides :class:`~hmenv.agents.Memetic`'s):
         candidates: designs the gap proposes in a set-valued domain with fixed fields (the
@@ -268,7 +410,7 @@ class InverseStatics(Memetic):
         base = task.task if isinstance(task, RobustTask) else task
         gap = equilibrium_gap(base) if isinstance(base, Task) else None
         try:
-            _warm_start(oracle, self)
+            self._first_runs(oracle, base, gap)
             if gap is None or not self._from_proposals(oracle, base, gap, rng):
                 if gap is not None:
                     self._from_aligned(oracle, base)
@@ -278,6 +420,25 @@ class InverseStatics(Memetic):
         except _Exhausted:
             pass
         return oracle.result(self, seed, oracle.task)
+
+    def _first_runs(self, oracle: _Oracle, task: Any, gap: EquilibriumGap | None) -> None:
+        """Score the warm start x0 and the gap's least-squares proposal (one solve each, where
+        there are), and make the first local run's start the better of them: the proposal
+        with its levels held, if it beats x0 or, without x0, is trusted; x0 in the relaxation
+        otherwise."""
+        x0 = None if self.x0 is None else np.array(self.x0)
+        x0_error = math.inf if x0 is None else oracle.value(oracle.task, x0)
+        fields = None if x0 is None else task.space.decode(x0).fields
+        proposal = None if gap is None else least_squares_proposal(task, gap, fields)
+        if proposal is not None:
+            error = oracle.value(oracle.task, proposal)
+            if error < x0_error and (
+                x0 is not None or self._trusted(task, gap, proposal[None], np.array([error])).size
+            ):
+                _descend(oracle, proposal, self, relax=False)
+                return
+        if x0 is not None:
+            _descend(oracle, oracle.relaxed_start(x0), self)
 
     def _from_proposals(self, oracle: _Oracle, task: Any, gap: EquilibriumGap, rng) -> bool:
         """Solve the gap's proposals of ``task`` (the oracle's, or the one it wraps) and refine

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from ..structure import Structure
 
 #: The in-plane components (x, z) of magnetizations and fields the gap is linear in.
-_IN_PLANE = (0, 2)
+IN_PLANE = (0, 2)
 
 
 def _chain_clamped_at_0(structure: Structure) -> bool:
@@ -114,7 +114,7 @@ class EquilibriumGap:
         self.offset = np.zeros((steps, n_nodes, 3))
         self.elastic = np.zeros((steps, n_nodes, 3, n_el))
         self.magnetic = np.zeros((steps, n_nodes, 3, n_el, 2, 2))
-        place = [(node, c, model.dof[node, c]) for node in range(n_nodes) for c in _IN_PLANE]
+        place = [(node, c, model.dof[node, c]) for node in range(n_nodes) for c in IN_PLANE]
         place = [(node, c, g) for node, c, g in place if g >= 0]
         zero = np.zeros((n_el, 3))
 
@@ -139,11 +139,11 @@ class EquilibriumGap:
                 g = np.zeros(n)
                 assemble(x, r, planar_rod(alone, zero), np.zeros(3), GRADIENT, g, no_band, ws)
                 displacement(g, self.elastic[k, :, :, e])
-                for i, mc in enumerate(_IN_PLANE):
+                for i, mc in enumerate(IN_PLANE):
                     unit = zero.copy()
                     unit[e, mc] = 1.0
                     rod = planar_rod(props, unit)
-                    for j, bc in enumerate(_IN_PLANE):
+                    for j, bc in enumerate(IN_PLANE):
                         field = np.zeros(3)
                         field[bc] = 1.0
                         magnetic_gradient(r, rod, field, g, ws)
@@ -167,7 +167,7 @@ class EquilibriumGap:
         s = np.ones(n_el)
         if shear_modulus is not None:
             s = finite_array("shear_modulus", shear_modulus, (n_el,)) / self.shear_modulus
-        return m[:, _IN_PLANE], b[:, _IN_PLANE], s
+        return m[:, IN_PLANE], b[:, IN_PLANE], s
 
     def offsets(
         self, magnetization: np.ndarray, fields: np.ndarray, shear_modulus: np.ndarray | None = None
@@ -197,8 +197,8 @@ class EquilibriumGap:
         d_m = np.zeros((self.structure.n_elements, 3))
         d_b = np.zeros((self.n_steps, 3))
         mb = np.einsum("knc,knceij->keij", weighted, self.magnetic, optimize=True)
-        d_m[:, _IN_PLANE] = -np.einsum("keij,kj->ei", mb, b)
-        d_b[:, _IN_PLANE] = -np.einsum("keij,ei->kj", mb, m)
+        d_m[:, IN_PLANE] = -np.einsum("keij,kj->ei", mb, b)
+        d_b[:, IN_PLANE] = -np.einsum("keij,ei->kj", mb, m)
         d_g = -np.einsum("knc,knce->e", weighted, self.elastic) / self.shear_modulus
         return value, d_m, d_b, d_g
 
