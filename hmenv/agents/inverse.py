@@ -424,8 +424,8 @@ class InverseStatics(Memetic):
     def _first_runs(self, oracle: _Oracle, task: Any, gap: EquilibriumGap | None) -> None:
         """Score the warm start x0 and the gap's least-squares proposal (one solve each, where
         there are), and make the first local run's start the better of them: the proposal
-        with its levels held, if it beats x0 or, without x0, is trusted; x0 in the relaxation
-        otherwise."""
+        with its levels held, if it beats x0 or, without x0, is trusted (:meth:`_trusted`);
+        x0 in the relaxation otherwise."""
         x0 = None if self.x0 is None else np.array(self.x0)
         x0_error = math.inf if x0 is None else oracle.value(oracle.task, x0)
         fields = None if x0 is None else task.space.decode(x0).fields
