@@ -7,10 +7,13 @@ import itertools
 import numpy as np
 import pytest
 from helpers import planted_cantilever_task
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hmenv
 from hmenv import agents
 from hmenv.agents.inverse import (
+    _magnitude_scale,
     aligned_proposals,
     best_lattice_points,
     equilibrium_gap,
@@ -21,7 +24,7 @@ from hmenv.physics.gap import EquilibriumGap, kirchhoff_state
 from hmenv.physics.kernels import Rod, assemble, element_workspace
 from hmenv.physics.prepare import prepared_model
 from hmenv.planted import planted_targets
-from hmenv.spaces import Discrete
+from hmenv.spaces import Discrete, Hybrid
 
 SEVEN_LEVELS = Discrete((-114e3, -76e3, -38e3, 0, 38e3, 76e3, 114e3))  # Table 2's M_x
 
@@ -165,6 +168,37 @@ def test_the_least_squares_proposal_recovers_planted_designs_with_signed_fields(
         task = suite.tasks[f"steps2-{i}"]
         proposal = least_squares_proposal(task, equilibrium_gap(task))
         assert task.evaluate(proposal[None])[0] < 1e-6
+
+
+@settings(max_examples=200, derandomize=True, deadline=None)
+@given(
+    levels=st.lists(st.integers(0, 3), min_size=1, max_size=10).filter(any),
+    scale=st.floats(0.3, 3.0),
+    negative=st.booleans(),
+    signed=st.booleans(),
+    fractions=st.lists(st.floats(0.05, 1.0), min_size=2, max_size=2),
+)
+def test_the_magnitude_scale_puts_every_segment_on_a_level(
+    levels, scale, negative, signed, fractions
+):
+    # A design on the levels, seen only through the product of M and B: |M| * c and B / c for
+    # an unknown c of either sign. The factor found must
+    # take every |M| back onto a level with every field within its bounds (not necessarily c:
+    # |M| all in {0, 38} kA/m is also {0, 76} kA/m at half the field).
+    domain = Hybrid()
+    true_m = np.asarray(domain.magnitudes)[levels]
+    if signed:  # planted-v1's steps2: either sign on each step
+        low, high = np.full(2, -0.03), np.full(2, 0.03)
+    else:  # the swimmer's: up, then down
+        low, high = np.array([0.0, -0.03]), np.array([0.03, 0.0])
+    true_b = np.asarray(fractions) * np.where(high > 0, 0.03, -0.03)
+    c = -scale if negative else scale  # the least squares may land on either sign
+    found = _magnitude_scale(domain, true_m * abs(c), true_b / c, low, high)
+    magnitudes = true_m * abs(c) / abs(found)
+    misfit = np.abs(magnitudes[:, None] - np.asarray(domain.magnitudes)).min(axis=1)
+    assert misfit.max() < 1e-6 * domain.max_magnitude
+    fields = true_b / c * found
+    assert np.all(fields >= low - 1e-12) and np.all(fields <= high + 1e-12)
 
 
 def test_the_inverse_agent_takes_the_least_squares_proposal_after_its_warm_start():
