@@ -360,8 +360,8 @@ class InverseStatics(Memetic):
     ``iterations``, ``polish_iterations``, ``level_moves`` and ``level_batch`` (every local
     run) are that agent's, with its defaults and checks. Warm start: ``x0`` is scored (one
     solve), then the least-squares proposal (one more, where the space has one), and the
-    first local run descends from the better of them (x0 in the relaxation, as the memetic
-    agent's); the proposals then have the budget left.
+    first local run descends from the better of them, its levels held; the proposals then
+    have the budget left.
 
     Args (besides :class:`~hmenv.agents.Memetic`'s):
         candidates: designs the gap proposes in a set-valued domain with fixed fields (the
@@ -425,7 +425,9 @@ class InverseStatics(Memetic):
         """Score the warm start x0 and the gap's least-squares proposal (one solve each, where
         there are), and make the first local run's start the better of them: the proposal
         with its levels held, if it beats x0 or, without x0, is trusted (:meth:`_trusted`);
-        x0 in the relaxation otherwise."""
+        otherwise x0, with its levels held too (a warm start is taken to be near: on the 3-D
+        planted swimmer targets, from the designer's proposals, 4.12 % against 4.44 % for a
+        descent in the relaxation)."""
         x0 = None if self.x0 is None else np.array(self.x0)
         x0_error = math.inf if x0 is None else oracle.value(oracle.task, x0)
         fields = None if x0 is None else task.space.decode(x0).fields
@@ -438,7 +440,7 @@ class InverseStatics(Memetic):
                 _descend(oracle, proposal, self, relax=False)
                 return
         if x0 is not None:
-            _descend(oracle, oracle.relaxed_start(x0), self)
+            _descend(oracle, x0, self, relax=False)
 
     def _from_proposals(self, oracle: _Oracle, task: Any, gap: EquilibriumGap, rng) -> bool:
         """Solve the gap's proposals of ``task`` (the oracle's, or the one it wraps) and refine
