@@ -223,10 +223,8 @@ def _write_summary(path: Path, settings: Settings, summary: list[dict]) -> None:
     )
     lines = []
     for s in summary:
-        for part in ("all", "planar", "3-D"):
-            count = {"all": settings.n_targets, "planar": s["n_planar"]}.get(
-                part, settings.n_targets - s["n_planar"]
-            )
+        n, planar = settings.n_targets, s["n_planar"]
+        for part, count in (("all", n), ("planar", planar), ("3-D", n - planar)):
             ppo = "-" if s["ppo"] is None else _percent(s["ppo"][part])
             polished = " | ".join(_percent(s["polished"][label][part]) for label in labels)
             times = ("-", "-")

@@ -157,14 +157,22 @@ def _lattice_proposals(task: Any, gap: EquilibriumGap, count: int) -> np.ndarray
         return None
     fields = np.array([f.field for f in space.fields])
     a, jac = gap.linear_form(fields)
-    segment = space.element_segment()
-    basis = np.zeros((a.size, space.n_segments))
-    for e in np.flatnonzero(segment >= 0):
-        basis[:, segment[e]] += jac[:, e] @ directions[e, [0, 2]]
+    basis = _segment_basis(space, jac, directions[:, IN_PLANE, None])[..., 0]
     levels = np.asarray(domain.values, float)
     _, values = best_lattice_points(a, basis, levels, count)
     index = np.abs(values[..., None] - levels).argmin(axis=-1)
     return bin_centre(index, len(levels))
+
+
+def _segment_basis(space: Any, jac: np.ndarray, maps: np.ndarray) -> np.ndarray:
+    """(p, n_seg, k): the gap's linear form ``jac`` (p, n_el, 2) in each segment's k
+    coordinates, ``maps`` (n_el, 2, k) taking them to the element's in-plane M (inert elements
+    left out)."""
+    segment = space.element_segment()
+    basis = np.zeros((jac.shape[0], space.n_segments, maps.shape[2]))
+    for e in np.flatnonzero(segment >= 0):
+        basis[:, segment[e]] += jac[:, e] @ maps[e]
+    return basis
 
 
 def least_squares_proposal(
@@ -200,10 +208,8 @@ def least_squares_proposal(
     turn = np.broadcast_to(np.eye(3), (space.n_elements, 3, 3))
     if space.rotations is not None:
         turn = np.asarray(space.rotations, float)
-    basis = np.zeros((a.size, n_seg, 2))
-    for e in np.flatnonzero(segment >= 0):
-        basis[:, segment[e]] += jac[:, e] @ turn[e][np.ix_(IN_PLANE, IN_PLANE)]
-    basis = basis.reshape(gap.n_steps, -1, 2 * n_seg)  # rows by step
+    in_plane = turn[:, IN_PLANE][:, :, IN_PLANE]  # (n_el, 2, 2): segment's M_xz -> element's
+    basis = _segment_basis(space, jac, in_plane).reshape(gap.n_steps, -1, 2 * n_seg)  # by step
     a = a.reshape(gap.n_steps, -1)
 
     def fit(beta: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
