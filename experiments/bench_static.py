@@ -30,11 +30,15 @@
   designs of a long search, which ``--save-sa-designs FILE`` writes), timed in both
   checkouts, alternating; with
   ``--bursts`` instead, planar solves at 20, 80 and 640 elements in two live processes taking
-  turns at short bursts (:func:`alternate_bursts`, for changes of a few per cent).
+  turns at short bursts (:func:`alternate_bursts`, for changes of a few per cent);
+* with ``--three-d`` alone: what leaving the plane costs (:func:`three_d_figures`): on table3
+  and swimmer-parabola, the random designs that leave the plane solved by default against in
+  the plane, and a 5000-solve CMA-ES search with the default physics against in the plane.
 
     python -m experiments.bench_static [--repeats 200] [--batch 200] [--copies 400]
         [--save-reference FILE | --reference FILE]
         [--base DIR [--designs FILE] [--only-base | --bursts]] [--front-door [--rounds 3]]
+    python -m experiments.bench_static --three-d
     python -m experiments.bench_static --save-sa-designs FILE [--sa-budget 50000]
 
 Compilation is excluded (one warm-up call each). Absolute times depend on the machine and on
@@ -484,6 +488,59 @@ def alternate_bursts(base, sizes=(20, 80, 640), rounds=80):
         )
 
 
+#: The tasks, random designs per task and their seed of :func:`three_d_figures`.
+THREE_D_TASKS, THREE_D_DESIGNS, THREE_D_SEED = ("table3", "swimmer-parabola"), 120, 0
+
+
+def three_d_figures(names=THREE_D_TASKS, n=THREE_D_DESIGNS, budget=5000):
+    """What leaving the plane costs, per task: of ``n`` random designs (uniform in the design
+    space, seed THREE_D_SEED), those that leave it, each design's default solve against its
+    solve in the plane (``symmetry="planar"``) on one core, their mean ratio and Newton
+    iterations; then a ``budget``-solve CMA-ES search (seed 0) with the default physics
+    against the same search in the plane."""
+    from hmenv import agents
+
+    numba.set_num_threads(1)
+    for name in names:
+        task = hmenv.tasks.make(name)
+        x = np.random.default_rng(THREE_D_SEED).uniform(-1, 1, (n, task.dimension))
+        auto = hmenv.prepare(task.structure)
+        planar = hmenv.prepare(task.structure, symmetry="planar")
+        ratios, iterations = [], []
+        for design in task.space.decode_batch(x):
+            result = auto.solve(design, record_path=False)
+            if not result.left_plane.any():
+                continue
+            t_auto, t_planar = per_call(
+                (lambda d=design, m=auto: m.solve(d, record_path=False), 1),
+                (lambda d=design, m=planar: m.solve(d, record_path=False), 1),
+                batches=5,
+            )
+            ratios.append(t_auto / t_planar)
+            iterations.append(
+                (result.iterations.sum(), planar.solve(design, record_path=False).iterations.sum())
+            )
+        its = np.mean(iterations, axis=0)
+        print(
+            f"{name}: {len(ratios)} of {n} random designs leave the plane; default against "
+            f"planar solve, one core: mean {np.mean(ratios):.1f}x (median "
+            f"{np.median(ratios):.1f}x, {min(ratios):.1f}-{max(ratios):.1f}x), {its[0]:.0f} "
+            f"against {its[1]:.0f} Newton iterations"
+        )
+        seconds = {}
+        for symmetry in ("auto", "planar"):
+            searched = hmenv.tasks.make(name, symmetry=symmetry)
+            t0 = time.perf_counter()
+            run = agents.make("cmaes").run(searched, budget=budget, seed=0)
+            seconds[symmetry] = (time.perf_counter() - t0, run.best_error)
+        (t_auto, e_auto), (t_planar, e_planar) = seconds["auto"], seconds["planar"]
+        print(
+            f"  CMA-ES, {budget} solves, seed 0: default {t_auto:.2f} s (best "
+            f"{100 * e_auto:.3f} %), planar {t_planar:.2f} s ({100 * e_planar:.3f} %): "
+            f"{t_auto / t_planar:.2f}x"
+        )
+
+
 def save_search_designs(path, agent="sa", budget=50_000, keep=50, seed=0):
     """Run ``agent`` on table3 for ``budget`` solves and save the ``keep`` best distinct
     designs it evaluated to ``path`` (an .npz with X (keep, d) and their errors), the designs
@@ -529,9 +586,17 @@ def main(argv=None):
         help="only the front door's figures (with --base: both checkouts, alternating)",
     )
     parser.add_argument("--rounds", type=int, default=3, help="runs per checkout with --base")
+    parser.add_argument(
+        "--three-d",
+        action="store_true",
+        help="only what leaving the plane costs: random designs and CMA-ES, default and planar",
+    )
     args = parser.parse_args(argv)
     if args.save_sa_designs:
         save_search_designs(args.save_sa_designs, budget=args.sa_budget)
+        return
+    if args.three_d:
+        three_d_figures()
         return
     if args.save_reference:
         np.savez(args.save_reference, **reference_solves())

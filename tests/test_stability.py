@@ -74,6 +74,23 @@ def test_designs_that_leave_the_plane_match_the_full_3d_solve(name):
     assert left > 0
 
 
+def test_the_3d_solve_leaves_the_plane_at_the_exit_load_along_its_unstable_mode():
+    # Random design 55 of swimmer-parabola loses the plane at 98.5 % of its second step's ramp.
+    # There the planar state is a saddle in 3-D: the solve leaves it along the unstable mode at
+    # once, in place of load increments that fail at the saddle and are cut back to the least
+    # one (before, 108 Newton iterations in that step, 60 of them in five failed increments;
+    # now 41).
+    task, designs = _designs("swimmer-parabola", 56)
+    design = designs[55]
+    auto = hmenv.simulate(task.structure, design, record_path=False)
+    full = hmenv.simulate(task.structure, design, symmetry="none", record_path=False)
+    assert auto.all_converged and auto.stable.all() and list(auto.left_plane) == [False, True]
+    assert auto.exit_load[1] == pytest.approx(0.985, abs=2e-3) and not auto.jumped.any()
+    assert auto.iterations[1] <= 50
+    # The same state as the full 3-D solve from the start, which takes another path.
+    assert _mirror_distance(auto.nodes[1], full.nodes[1]) < 1e-8
+
+
 def test_the_published_table3_pso_design_leaves_the_plane_in_3d():
     published = PUBLISHED_DESIGNS["table3-pso"]
     beam, design = paper_beam(), published.design()

@@ -122,7 +122,13 @@ def test_past_buckling_the_solver_finds_the_buckled_elastica():
     # For phi = 180 the elastica gives sqrt(q) = K(sin^2(theta_L / 2)).
     q = 4.0
     res = hmenv.simulate(paper_beam(40), axial_design(q, 180.0, 40))
-    assert res.all_converged and res.stable[0] and res.jumped[0]
+    assert res.all_converged and res.stable[0]
+    # The straight beam of square section buckles in and out of the plane at once, at
+    # q = pi^2 / 4: the certificate stops the planar ramp there, and the 3-D solve leaves the
+    # straight state along its buckling mode and follows the buckled branch, which grows from
+    # it continuously (a supercritical pitchfork: no snap, so no jump).
+    assert res.exit_load[0] * q == pytest.approx(np.pi**2 / 4, rel=0.02)
+    assert not res.jumped[0]
     theta = abs(tip_angle(res))
     assert np.sqrt(q) == pytest.approx(ellipk(np.sin(theta / 2) ** 2), rel=5e-3)
     below = hmenv.simulate(paper_beam(), axial_design(0.9 * np.pi**2 / 4, 180.0))

@@ -932,7 +932,34 @@ def _certificate(model, loads, checking):
 
 
 @njit(cache=True, inline="always")
-def solve(model, loads, opts, certify, out, path):
+def _leave_plane(x, r, field, opts, system, scratch, backup):
+    """Leave the planar state (x, r) where a certified planar path lost the plane, under
+    ``field``: a saddle in 3-D, just past the load at which its out-of-plane mode went
+    unstable. The shifted descent (:func:`_jump`) leaves it along that mode at once and lands
+    on the 3-D branch at this field, converged to ``opts.tolerance`` (a landing known only to
+    the path tolerance starts the ramp with a tangent that sends its first increments astray),
+    so the ramp that follows starts from a stable state, in place of load increments that fail
+    at the saddle and are cut back, down to the least one, before the same descent. Where it
+    does not converge, (x, r) is left as it was.
+
+    Returns the descent's iterations, negated where it landed far off (a rotation of more
+    than twice ``opts.max_rotation_increment``: a snap, which the step reports as a jump), or
+    0 where it failed. ``backup`` = (x_back, r_back) is overwritten.
+    """
+    x_back, r_back = backup
+    copy_into(x_back, x)
+    copy_into(r_back, r)
+    outcome, it, _ = _jump(x, r, x_back, r_back, field, opts.tolerance, opts, system, scratch)
+    if outcome != _CONVERGED:
+        _restore(x, r, backup)
+        return 0
+    if _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment:
+        return -it
+    return it
+
+
+@njit(cache=True, inline="always")
+def solve(model, loads, opts, certify, out, path, leave_plane):
     """All field steps of one design: a :data:`Model`, its :data:`Loads`, :data:`Options`.
 
     Writes the end state of step k into ``out`` (:data:`Outputs`) at k, and the converged
@@ -941,7 +968,8 @@ def solve(model, loads, opts, certify, out, path):
     CERTIFY_AND_STOP) checks a planar model's out-of-plane stability: CERTIFY at the end of
     each step; CERTIFY_AND_STOP at every converged increment, where a loss of stability cuts
     the increment back until its load is known to ``opts.exit_load_tolerance``, records it in
-    ``out.exit_load`` and stops with status LEFT_PLANE. Each step is :func:`_ramp`.
+    ``out.exit_load`` and stops with status LEFT_PLANE. Each step is :func:`_ramp`, after
+    :func:`_leave_plane` where ``leave_plane`` (a 3-D continuation from such a stop).
     """
     n, bw, fields = model.n, model.bw, loads.fields
     rod = Rod(model.conn, model.frames, loads.props, loads.mag, model.dof, model.planar,
@@ -975,6 +1003,7 @@ def solve(model, loads, opts, certify, out, path):
     ramp_fields = (loads.b0.copy(), np.empty(3), np.zeros(3))  # b_prev, d_field, field
     s = np.zeros(1, RAMP)[0]
     failed = False
+    left = _leave_plane(x, r, loads.b0, opts, system, scratch, parts[2]) if leave_plane else 0
     for k in range(fields.shape[0]):
         out.status[k] = OK
         out.stable[k] = True
@@ -987,6 +1016,9 @@ def solve(model, loads, opts, certify, out, path):
                 ramp_fields[1][i] = fields[k, i] - ramp_fields[0][i]
             _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts)
             out.iterations[k] = s["iterations"]
+            if k == 0 and left != 0:  # the descent off the plane: its iterations, and a snap
+                out.iterations[k] += abs(left)
+                out.jumped[k] |= left < 0
             if model.chain:
                 kirchhoff_positions(x, r, model.conn, model.frames, loads.props)
             if out.status[k] != OK or not s["plane_stable"]:
@@ -1124,7 +1156,7 @@ def solve_queue(first, model, model3, loads, opts, certify, out, path, which, in
                 solve_model, solve_certify = model3, NO_CERTIFICATE
                 solve_loads, solve_out = _continuation(one, res, k)
                 iterations, jumped = res.iterations[k], res.jumped[k]
-            solve(solve_model, solve_loads, opts, solve_certify, solve_out, record)
+            solve(solve_model, solve_loads, opts, solve_certify, solve_out, record, stage == _IN_3D)
             if stage == _CHAIN and not _settled(res):
                 record.count[0] = 0
                 stage = _FULL
