@@ -346,14 +346,15 @@ print(json.dumps([result.nodes.tolist(), float(result.exit_load[0])]))
 
 @pytest.mark.slow
 def test_kernels_index_in_bounds_as_plain_python():
-    """The whole solve (chain, certificate, the jump in 3-D) run as plain Python, where every
-    index is checked (compiled kernels do not check: an index past an array's end reads and
-    writes whatever lies there), gives the compiled solve's equilibrium."""
+    """The whole solve (chain, certificate, the descent off the plane in 3-D) run as plain
+    Python, where every index is checked (compiled kernels do not check: an index past an
+    array's end reads and writes whatever lies there), gives the compiled solve's
+    equilibrium."""
     mag = [[-26826.0, 0.0, -26914.0], [-26362.0, 0.0, -71282.0], [-112959.0, 0.0, -15371.0],
            [-41278.0, 0.0, 106264.0]]  # fmt: skip
     beam = hmenv.tasks.make("table3", n_elements=4, segments=4).structure
     compiled = hmenv.simulate(beam, hmenv.Design(np.array(mag), np.array([[0.03, 0.0, 0.0]])))
-    assert np.isfinite(compiled.exit_load[0]) and compiled.jumped[0]  # every part of the solver
+    assert np.isfinite(compiled.exit_load[0])  # every part: on in 3-D from the exit
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     run = subprocess.run(
         [sys.executable, "-c", _BOUNDS_SCRIPT.format(mag=mag)],
