@@ -942,9 +942,9 @@ def _leave_plane(x, r, field, opts, system, scratch, backup):
     at the saddle and are cut back, down to the least one, before the same descent. Where it
     does not converge, (x, r) is left as it was.
 
-    Returns the descent's iterations, negated where it landed far off (a rotation of more
-    than twice ``opts.max_rotation_increment``: a snap, which the step reports as a jump), or
-    0 where it failed. ``backup`` = (x_back, r_back) is overwritten.
+    Returns (the descent's iterations, whether it snapped: landed more than twice
+    ``opts.max_rotation_increment`` of rotation away, which the step reports as a jump);
+    (0, False) where it failed. ``backup`` = (x_back, r_back) is overwritten.
     """
     x_back, r_back = backup
     copy_into(x_back, x)
@@ -952,10 +952,8 @@ def _leave_plane(x, r, field, opts, system, scratch, backup):
     outcome, it, _ = _jump(x, r, x_back, r_back, field, opts.tolerance, opts, system, scratch)
     if outcome != _CONVERGED:
         _restore(x, r, backup)
-        return 0
-    if _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment:
-        return -it
-    return it
+        return 0, False
+    return it, _max_rotation_between(r, r_back) > 2.0 * opts.max_rotation_increment
 
 
 @njit(cache=True, inline="always")
@@ -1003,7 +1001,9 @@ def solve(model, loads, opts, certify, out, path, leave_plane):
     ramp_fields = (loads.b0.copy(), np.empty(3), np.zeros(3))  # b_prev, d_field, field
     s = np.zeros(1, RAMP)[0]
     failed = False
-    left = _leave_plane(x, r, loads.b0, opts, system, scratch, parts[2]) if leave_plane else 0
+    descent, snapped = 0, False
+    if leave_plane:
+        descent, snapped = _leave_plane(x, r, loads.b0, opts, system, scratch, parts[2])
     for k in range(fields.shape[0]):
         out.status[k] = OK
         out.stable[k] = True
@@ -1016,9 +1016,9 @@ def solve(model, loads, opts, certify, out, path, leave_plane):
                 ramp_fields[1][i] = fields[k, i] - ramp_fields[0][i]
             _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts)
             out.iterations[k] = s["iterations"]
-            if k == 0 and left != 0:  # the descent off the plane: its iterations, and a snap
-                out.iterations[k] += abs(left)
-                out.jumped[k] |= left < 0
+            if k == 0:  # the descent off the plane: its iterations, and a snap
+                out.iterations[k] += descent
+                out.jumped[k] |= snapped
             if model.chain:
                 kirchhoff_positions(x, r, model.conn, model.frames, loads.props)
             if out.status[k] != OK or not s["plane_stable"]:
