@@ -5,10 +5,13 @@
 Each kernel group of ``hmenv.physics.compilecache.KERNEL_GROUPS`` runs its warm-up solve
 (``hmenv.physics.warmup.RUNS``) alone in a fresh ``python -c`` with an empty
 ``NUMBA_CACHE_DIR``, so it pays the whole compile of what it calls, as a fresh installation does.
-``all`` compiles every group in one process, as ``hmenv compile`` does (shared callees compile
-once), and prints each group's share: the figures ``KernelGroup.cold_seconds`` records.
-``quickstart`` times the README's Quick start command, cold. Columns: wall s, numba
-compilations, and functions compiled for more than one signature.
+``all`` compiles every group in one process, one after the other (shared callees compile
+once), and prints each group's share; ``lanes`` compiles every group as ``hmenv compile`` does
+on two cores (:func:`hmenv.physics.warmup.compile_groups`: two processes, the static solver's
+continuation in one and the assembly it links in beside it) and prints each group's time in
+its lane: the figures ``KernelGroup.cold_seconds`` records. ``quickstart`` times the README's
+Quick start command, cold. Columns: wall s, numba compilations (of this process; -1 where not
+counted), and functions compiled for more than one signature.
 """
 
 from __future__ import annotations
@@ -53,13 +56,29 @@ print(json.dumps({"wall": time.perf_counter() - t0, "shares": shares,
 """
 
 
+_LANES = """
+import json, time
+t0 = time.perf_counter()
+from hmenv.physics.compilecache import KERNEL_GROUPS
+from hmenv.physics.warmup import compile_groups
+shares = {}
+def progress(i, n, group, seconds):
+    if seconds is not None:
+        shares[group.name] = seconds
+compile_groups(list(KERNEL_GROUPS), progress, jobs=2)
+print(json.dumps({"wall": time.perf_counter() - t0, "shares": shares, "compilations": -1,
+                  "multi": -1}))
+"""
+
+
 def _fresh_env(cache: str) -> dict[str, str]:
     return {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
 
 
-def run_groups(names: list[str]) -> dict:
-    """Compile ``names`` in order in one fresh process with an empty cache: its JSON line."""
-    code = _PROBE.replace("NAMES", repr(names))
+def run_groups(names: list[str] | None) -> dict:
+    """Compile ``names`` in order in one fresh process with an empty cache (None: every group
+    in two processes, :data:`_LANES`): its JSON line."""
+    code = _LANES if names is None else _PROBE.replace("NAMES", repr(names))
     with tempfile.TemporaryDirectory() as cache:
         done = subprocess.run(
             [sys.executable, "-c", code], env=_fresh_env(cache), cwd=ROOT,
@@ -84,7 +103,7 @@ def run_quickstart() -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    names = [*KERNEL_GROUPS, "all", "quickstart"]
+    names = [*KERNEL_GROUPS, "all", "lanes", "quickstart"]
     parser.add_argument("--groups", default=",".join(names), help="of " + ", ".join(names))
     parser.add_argument("--json", type=Path, help="also write the table here")
     args = parser.parse_args()
@@ -93,6 +112,8 @@ def main() -> None:
     for name in args.groups.split(","):
         if name == "quickstart":
             row = run_quickstart()
+        elif name == "lanes":
+            row = run_groups(None)
         else:
             row = run_groups(list(KERNEL_GROUPS) if name == "all" else [name])
         rows[name] = row
@@ -100,7 +121,7 @@ def main() -> None:
             f"{name:12s} {row['wall']:8.1f} {row['compilations']:13d} {row['multi']:16d}",
             flush=True,
         )
-        if name == "all":
+        if name in ("all", "lanes"):
             for group, seconds in row["shares"].items():
                 print(f"  then {group:8s} {seconds:6.1f}", flush=True)
     if args.json:

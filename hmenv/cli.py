@@ -45,7 +45,7 @@ with start_up():  # Ctrl-C while the command starts up: one line, no traceback
     from .designio import load_task_design, save_design, write_magnetization_table
     from .folderlock import FolderLock, FolderLockedError
     from .makeable import PROCESSES, TEMPLATE_ONLY, Fabrication, longest_fillet
-    from .physics.compilecache import KERNEL_GROUPS
+    from .physics.compilecache import KERNEL_GROUPS, compile_jobs
     from .physics.explicit import ExplicitOptions
     from .physics.simulate import SOLVERS
     from .physics.static import SYMMETRIES
@@ -1027,7 +1027,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"kernel groups to compile, of {', '.join(KERNEL_GROUPS)} (default all)",
     )  # fmt: skip
     p.add_argument(
-        "-j", "--jobs", type=_int_at_least(1), default=min(2, os.cpu_count() or 1),
+        "-j", "--jobs", type=_int_at_least(1), default=compile_jobs(),
         help="processes compiling side by side (default: 2 where there are 2 cores)",
     )  # fmt: skip
     p.set_defaults(func=_compile)

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
+import threading
 import types
 
 import numpy as np
@@ -424,11 +426,13 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
         f"about {estimate:.0f} s on 2 cores" in err
     )
     groups = [line for line in err.splitlines() if "compiling kernels" in line]
+    # This process's lane as it goes, then the other lane's groups (compile_jobs() lanes).
+    names = compilecache.SOLVER_GROUPS["static"]
+    planned = [g for lane in compilecache.lanes(names, compilecache.compile_jobs()) for g in lane]
     assert groups == [
-        "hmenv: INFO: compiling kernels 1/2: the static solver, planar and 3-D (about "
-        f"{compilecache.KERNEL_GROUPS['static'].cold_seconds:.0f} s)",
-        "hmenv: INFO: compiling kernels 2/2: the parallel batch solve (about "
-        f"{compilecache.KERNEL_GROUPS['batch'].cold_seconds:.0f} s)",
+        f"hmenv: INFO: compiling kernels {i}/{len(names)}: {g.description} (about "
+        f"{g.cold_seconds:.0f} s)"
+        for i, g in enumerate(planned, 1)
     ]
     assert order == ["warm_up static gradient=False", "bar"]  # the ETA starts after compiling
 
@@ -462,9 +466,9 @@ import numpy as np
 import hmenv
 from hmenv.physics import warm_up
 
-def signatures():
+def signatures():  # by kernel: a kernel imported into several modules counts once
     return {
-        f"{name}.{attr}": len(value.signatures)
+        f"{value.py_func.__module__}.{value.py_func.__qualname__}": len(value.signatures)
         for name, module in list(sys.modules.items()) if name.startswith("hmenv.physics.")
         for attr, value in vars(module).items()
         if isinstance(value, numba.core.dispatcher.Dispatcher)
@@ -529,15 +533,76 @@ def test_every_kernel_group_has_its_warm_up_solve():
     assert list(warmup.RUNS) == list(compilecache.KERNEL_GROUPS)
 
 
-def test_compile_runs_the_static_and_the_explicit_lanes_side_by_side():
-    everything = list(compilecache.KERNEL_GROUPS.values())
-    lanes = warmup._lanes(everything, 2)
+def test_compile_runs_the_continuation_and_the_assembly_it_links_in_side_by_side():
+    everything = list(compilecache.KERNEL_GROUPS)
+    lanes = compilecache.lanes(everything, 2)
     assert [[g.name for g in lane] for lane in lanes] == [
-        ["static", "batch"],
-        ["explicit", "adjoint"],
+        ["parts", "static", "batch"],
+        ["assembly", "rate", "adjoint", "explicit"],
     ]
-    assert warmup._lanes(everything, 1) == [everything]
-    assert len(warmup._lanes(everything, 8)) == 3  # a lane per group that needs no other
+    assert compilecache.lanes(everything, 1) == [list(compilecache.KERNEL_GROUPS.values())]
+    assert len(compilecache.lanes(everything, 8)) == 4  # a lane per group that needs no other
+    # The estimate on two cores is the longer lane's.
+    longer = max(sum(g.cold_seconds for g in lane) for lane in lanes)
+    assert compilecache.cold_seconds(everything, 2) == longer
+
+
+def test_a_kernel_another_lane_compiles_is_waited_for_then_loaded(monkeypatch):
+    # While the child's group is not done, this lane's compile of one of its entries waits;
+    # it goes on once the child reports the group, and the compile it wrapped is back after.
+    from hmenv.physics import childlanes, kernels
+
+    calls = []
+    monkeypatch.setattr(kernels.assemble, "compile", lambda sig: calls.append(sig) or "loaded")
+
+    class Child:
+        lane = [compilecache.KERNEL_GROUPS["assembly"]]
+        done = {"assembly": threading.Event()}
+
+    results = []
+    with childlanes.waiting_for([Child]):
+        caller = threading.Thread(target=lambda: results.append(kernels.assemble.compile("s")))
+        caller.start()
+        caller.join(0.5)
+        assert caller.is_alive() and calls == []  # waiting for the child's group
+        Child.done["assembly"].set()
+        caller.join(30)
+    assert results == ["loaded"] and calls == ["s"]
+    assert kernels.assemble.compile("t") == "loaded" and calls == ["s", "t"]
+
+
+@pytest.mark.slow
+def test_two_lanes_compile_each_kernel_once(tmp_path):
+    # A cold cache, two lanes as a first run has them: the static solver's continuation
+    # compiles in this process, linking in the parts it compiled first (one signature each:
+    # the warm-up calls them with the solver's own types) and the assembly and the load rate
+    # that the child compiled, loaded from the cache (compiled here: none of them).
+    code = """
+import collections, json
+from numba.core import event
+from hmenv.physics import compilecache, childlanes
+from hmenv.physics.warmup import compile_groups
+names = compilecache.SOLVER_GROUPS["static"]
+with event.install_recorder("numba:compile") as rec:
+    compile_groups(names, jobs=2)
+here = collections.Counter(
+    f"{e.data['dispatcher'].py_func.__module__.split('.')[-1]}."
+    f"{e.data['dispatcher'].py_func.__name__}"
+    for _, e in rec.buffer if e.is_start and isinstance(e.data, dict)
+    and e.data.get("dispatcher") is not None
+)
+lanes = compilecache.lanes(names, 2)
+mine = [p for g in lanes[0] for p in g.entries]
+theirs = [p for g in lanes[1] for p in g.entries]
+print(json.dumps({"mine": {p: here[p] for p in mine}, "theirs": {p: here[p] for p in theirs}}))
+"""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    run = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    counts = json.loads(run.stdout.strip().splitlines()[-1])
+    assert set(counts["mine"].values()) == {1}, counts["mine"]
+    assert set(counts["theirs"].values()) == {0}, counts["theirs"]
 
 
 def test_compile_fills_the_cache_group_by_group(capsys):
@@ -545,7 +610,7 @@ def test_compile_fills_the_cache_group_by_group(capsys):
     assert code == 0
     lines = out.splitlines()
     assert lines[0].startswith("compiling 2 kernel groups into ")
-    assert lines[1].startswith("[1/2] the static solver, planar and 3-D ... ")
+    assert lines[1].startswith("[1/2] the static solver's continuation, planar and 3-D ... ")
     assert lines[2].startswith("[2/2] the adjoint gradient and the equilibrium gap ... ")
     assert lines[2].endswith(" s")
 

@@ -371,6 +371,7 @@ def test_batches_continue_in_3d_the_earliest_exit_first():
     """simulate_batch's second loop takes the designs that left the plane (and only those),
     the one that left earliest along its field steps first."""
     from hmenv.physics import newton
+    from hmenv.physics.static import continuation_order
 
     status = np.array([[0, 0], [0, 5], [5, 4], [0, 0], [5, 4], [0, 5]])
     exit_load = np.full((6, 2), np.nan)
@@ -379,4 +380,4 @@ def test_batches_continue_in_3d_the_earliest_exit_first():
         np.empty((6, 2, 1, 3)), np.empty((6, 2, 1, 3, 3)), status, np.zeros((6, 2), np.int64),
         np.ones((6, 2), bool), np.zeros((6, 2), bool), np.zeros((6, 2)), exit_load,
     )  # fmt: skip
-    assert newton.continuation_order(out).tolist() == [4, 2, 5, 1]
+    assert continuation_order(out).tolist() == [4, 2, 5, 1]

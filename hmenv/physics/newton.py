@@ -1080,21 +1080,6 @@ def _continuation(loads, out, k):
 _CHAIN, _FULL, _IN_3D, _DONE = 0, 1, 2, 3
 
 
-@njit(cache=True)
-def continuation_order(out):
-    """Indices of the designs that stopped with LEFT_PLANE, the longest 3-D path first: by the
-    step the plane was lost at, then by the load fraction of that step it was lost at."""
-    n_designs, n_steps = out.status.shape
-    lost_at = np.full(n_designs, np.inf)
-    for d in range(n_designs):
-        for k in range(n_steps):
-            if out.status[d, k] == LEFT_PLANE:
-                lost_at[d] = k + out.exit_load[d, k]
-                break
-    order = np.argsort(lost_at, kind="mergesort")
-    return order[: np.sum(np.isfinite(lost_at))]
-
-
 @njit(cache=True, nogil=True)
 def solve_queue(first, model, model3, loads, opts, certify, out, path, which, in_3d, claimed):
     """The one compiled entry of every static solve: a worker that takes the next unclaimed

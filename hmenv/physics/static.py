@@ -666,7 +666,7 @@ def _solve_many(inputs: tuple, out: newton.Outputs, certify: int) -> None:
     ``numba.get_num_threads()`` threads, each running :func:`newton.solve_queue` without the
     GIL. With CERTIFY_AND_STOP the designs whose planar path lost out-of-plane stability go on
     in 3-D in a second round, the longest continuation handed out first
-    (:func:`newton.continuation_order`): they are a few designs in ten but most of the work,
+    (:func:`continuation_order`): they are a few designs in ten but most of the work,
     and one of them drawn last would keep one thread busy alone."""
     path = _no_path(out.x.shape[-2])
     _solve_round(inputs, out, path, in_3d=False)
@@ -674,11 +674,22 @@ def _solve_many(inputs: tuple, out: newton.Outputs, certify: int) -> None:
         _solve_round(inputs, out, path, in_3d=True)
 
 
+def continuation_order(out: newton.Outputs) -> np.ndarray:
+    """(m,) int64 indices of the designs of ``out`` that stopped with LEFT_PLANE, the longest
+    3-D path first: by the step the plane was lost at, then by the load fraction of that step
+    it was lost at (ties in design order)."""
+    left = out.status == newton.LEFT_PLANE
+    lost = left.any(axis=1)
+    step = left.argmax(axis=1)
+    lost_at = np.where(lost, step + out.exit_load[np.arange(step.size), step], np.inf)
+    return np.argsort(lost_at, kind="stable")[: np.count_nonzero(lost)]
+
+
 def _solve_round(inputs: tuple, out: newton.Outputs, path: newton.PathBuffer, in_3d: bool) -> None:
     """One round of :func:`newton.solve_queue` over every design of ``out``, or (``in_3d``)
     over the 3-D continuations, on up to ``numba.get_num_threads()`` threads; ``path`` records
     the increments of a round of one design."""
-    which = newton.continuation_order(out) if in_3d else np.arange(out.status.shape[0])
+    which = continuation_order(out) if in_3d else np.arange(out.status.shape[0])
     n_workers = min(get_num_threads(), len(which))
     args = (*inputs, tuple(path), which, in_3d, np.zeros(1, np.int64))
     if n_workers <= 1:

@@ -2,15 +2,15 @@
 
 Each :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` group is compiled by solving a tiny
 structure: a 4-element cantilever (10 mm, 1 mm square, G = 100 kPa) with M = 100 kA/m along +x
-under B = 10 mT along +z. :func:`warm_up` pays for the groups a run needs up front, e.g. before
-a progress bar's clock starts; ``hmenv compile`` (:func:`compile_groups`) for all of them.
+under B = 10 mT along +z, or (the static solver's ``parts`` and ``assembly``) by calling its
+kernels on it with the solver's own argument types. :func:`warm_up` pays for the groups a run
+needs up front, e.g. before a progress bar's clock starts; ``hmenv compile``
+(:func:`compile_groups`) for all of them.
 """
 
 from __future__ import annotations
 
 import logging
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterable
 
@@ -18,8 +18,19 @@ import numpy as np
 
 from ..design import Design
 from ..structure import Beam
-from .compilecache import SOLVER_GROUPS, KernelGroup, announce_compile, expect_compile, groups
+from . import banded, compilecache, kernels, newton
+from .childlanes import DONE, ChildLane, waiting_for
+from .compilecache import (
+    SOLVER_GROUPS,
+    KernelGroup,
+    announce_compile,
+    compile_jobs,
+    expect_compile,
+    groups,
+    lanes,
+)
 from .explicit import ExplicitOptions
+from .prepare import kernel_rod, prepared_model
 from .result import SimulationResult
 from .simulate import check_solver, simulate, simulate_batch
 
@@ -36,6 +47,68 @@ def _cantilever() -> tuple[Beam, Design]:
     beam = Beam.cantilever(10e-3, 1e-3, 1e-3, 4, 100e3)
     design = Design(np.tile([100e3, 0.0, 0.0], (beam.n_elements, 1)), np.array([[0.0, 0.0, 10e-3]]))
     return beam, design
+
+
+class _AtRest:
+    """The cantilever's planar kernel inputs at rest, of the types the static solver passes
+    its kernels (its rod from :func:`kernel_rod`, contiguous float64 and int64 arrays), so that
+    a kernel called here is the one the solver links in, loaded from numba's cache."""
+
+    def __init__(self) -> None:
+        beam, design = _cantilever()
+        model, props = prepared_model(beam, True)
+        self.model = model
+        self.rod = kernel_rod(beam, props, design.magnetization, model.dof, True)
+        self.rod_out = kernel_rod(beam, props, design.magnetization, model.dof_out, True)
+        self.x = beam.nodes.copy()
+        self.r = np.tile(np.eye(3), (beam.n_nodes, 1, 1))
+        self.field = np.array([0.0, 0.0, 1e-3])
+        self.grad = np.zeros(model.n)
+        self.band = np.zeros((model.n, model.bw + 1))
+        self.ws = kernels.element_workspace()
+
+
+def _parts() -> None:
+    """The solver's kernels that need no assembly: the banded factor and its solves, the
+    increment and the chord fit that follows it, the out-of-plane certificate, the chain's
+    positions."""
+    s = _AtRest()
+    n, profile = s.model.n, s.model.profile.copy()
+    band = np.zeros((n, s.model.bw + 1))
+    band[:, 0] = 1.0  # the identity, in band storage (column 0: the diagonal)
+    banded.cholesky_shifted_into(band, np.empty_like(band), profile, np.ones(n), 1.0)
+    banded.cholesky_inplace(band, profile)
+    b1, b2 = np.ones(n), np.ones(n)
+    banded.cholesky_solve_inplace(band, profile, b1)
+    banded.cholesky_solve2_inplace(band, profile, b1, b2)
+    rot = np.empty((3, 3))
+    kernels.apply_increment(s.x, s.r, s.model.dof.copy(), np.zeros(n), 1.0, rot, rot.copy())
+    out = np.zeros((s.model.n_out, s.model.bw_out + 1))
+    block = (out, s.model.profile_out, np.empty((6, 6)), np.zeros(6), np.zeros(s.model.n_out))
+    newton.out_of_plane_stable(s.x, s.r, s.rod_out, s.field, *block)
+    _, conn, node_index, node_profile, lap, lap_rhs = newton._chords(s.model)
+    newton._follow_rotations(
+        s.x, s.x.copy(), s.model.dof, np.zeros(n), 1.0, conn, node_index, node_profile, lap,
+        lap_rhs, rot,
+    )  # fmt: skip
+    kernels.kirchhoff_positions(s.x, s.r, conn, s.model.frames, s.rod.props)
+
+
+def _assembly() -> None:
+    """The element assembly, planar and 3-D."""
+    s = _AtRest()
+    kernels.assemble(s.x, s.r, s.rod, s.field, kernels.HESSIAN, s.grad, s.band, s.ws)
+
+
+def _rate() -> None:
+    """The magnetic load's gradient, and the assembly with its rate under the load."""
+    s = _AtRest()
+    kernels.magnetic_gradient(s.r, s.rod, s.field, s.grad, s.ws)
+    rate = np.zeros_like(s.grad)
+    kernels.assemble_with_rate(s.x, s.r, s.rod, s.field, s.field, s.grad, rate, s.band, s.ws)
+    factor = np.zeros_like(s.band)
+    factor[:, 0] = 1.0
+    newton._load_tangent(s.r, s.rod, s.field, factor, s.model.n, s.model.profile, rate, s.ws)
 
 
 def _static() -> None:
@@ -89,70 +162,69 @@ def _explicit() -> None:
 
 
 #: The solve that compiles each kernel group.
-RUNS = {"static": _static, "batch": _batch, "adjoint": _adjoint, "explicit": _explicit}
+RUNS = {
+    "parts": _parts,
+    "assembly": _assembly,
+    "rate": _rate,
+    "static": _static,
+    "batch": _batch,
+    "adjoint": _adjoint,
+    "explicit": _explicit,
+}
 
 
-def compile_groups(names: Iterable[str], progress: Progress | None = None, jobs: int = 1) -> None:
+def compile_groups(
+    names: Iterable[str], progress: Progress | None = None, jobs: int | None = None
+) -> None:
     """Compile (or load) the kernel groups ``names``, in
-    :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` order, in up to ``jobs`` processes.
+    :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` order, in up to ``jobs`` processes
+    (default :func:`~hmenv.physics.compilecache.compile_jobs`: two where two cores are free).
 
-    Groups that need none of the others (``KernelGroup.needs``) start a lane each, and every
-    other group joins the lane of what it needs; the longest lane compiles in this process and
-    the others each in a child process beside it (numba's cache takes concurrent writers), so
-    two idle cores compile the static solver in one and the explicit one and the adjoint in
-    the other.
+    The groups are split into lanes (:func:`~hmenv.physics.compilecache.lanes`): the longest
+    compiles in this process and the others each in a child process beside it (numba's cache
+    takes concurrent writers). A kernel that this lane links in and a child compiles
+    (``KernelGroup.entries``) is waited for and then loaded from the cache
+    (:func:`~hmenv.physics.childlanes.waiting_for`). On two cores the static solver's parts
+    and then its continuation compile here while the other process compiles the element
+    assembly and the load rate that the continuation links in, then the adjoint and the
+    explicit solver. ``progress`` reports this lane's groups as they go and the children's
+    when they end, each with its own compile time.
     """
     todo = groups(names)
     expect_compile()
-    lanes = _lanes(todo, max(1, jobs))
-    children = [
-        (lane, subprocess.Popen([sys.executable, "-c", _CHILD.format([g.name for g in lane])]))
-        for lane in lanes[1:]
-    ]
+    planned = lanes([g.name for g in todo], compile_jobs() if jobs is None else max(1, jobs))
+    children = [ChildLane(lane, _CHILD) for lane in planned[1:]]
     done = 0
-    t0 = time.perf_counter()
-    for group in lanes[0]:
-        done += 1
-        if progress is not None:
-            progress(done, len(todo), group, None)
-        t = time.perf_counter()
-        RUNS[group.name]()
-        if progress is not None:
-            progress(done, len(todo), group, time.perf_counter() - t)
-    for lane, child in children:
-        if child.wait():
-            failed = [g.name for g in lane]
-            raise RuntimeError(f"compiling {failed} failed (exit {child.returncode})")
-        for group in lane:  # each child's groups, reported with its wall time since the start
+    with waiting_for(children):
+        for group in planned[0]:
             done += 1
             if progress is not None:
                 progress(done, len(todo), group, None)
-                progress(done, len(todo), group, time.perf_counter() - t0)
+            t = time.perf_counter()
+            RUNS[group.name]()
+            if progress is not None:
+                progress(done, len(todo), group, time.perf_counter() - t)
+    for child in children:
+        child.wait()
+        for group in child.lane:  # each child's groups, with the times that it reported
+            done += 1
+            if progress is not None:
+                progress(done, len(todo), group, None)
+                progress(done, len(todo), group, child.seconds[group.name])
+
+
+def run_lane(names: Iterable[str]) -> None:
+    """Compile the groups ``names`` in order, in a child process of :func:`compile_groups`:
+    a line on stdout as each is done (:data:`~hmenv.physics.childlanes.DONE`)."""
+    expect_compile()
+    for name in names:
+        t = time.perf_counter()
+        RUNS[name]()
+        print(f"{DONE}{name} {time.perf_counter() - t:.3f}", flush=True)
 
 
 #: What a child process of :func:`compile_groups` runs.
-_CHILD = "from hmenv.physics.warmup import compile_groups; compile_groups({})"
-
-
-def _lanes(todo: list[KernelGroup], jobs: int) -> list[list[KernelGroup]]:
-    """``todo`` split into at most ``jobs`` lanes, the longest (by ``cold_seconds``) first."""
-    if jobs == 1:
-        return [todo]
-    names = {group.name for group in todo}
-    roots: dict[str, list[KernelGroup]] = {}
-    for group in todo:
-        root = next((need for need in group.needs if need in names), group.name)
-        roots.setdefault(root, []).append(group)
-
-    def length(lane: list[KernelGroup]) -> float:
-        return -sum(group.cold_seconds for group in lane)
-
-    lanes = sorted(roots.values(), key=length)
-    while len(lanes) > jobs:  # merge the two shortest
-        shortest = lanes.pop()
-        lanes[-1] += shortest
-        lanes.sort(key=length)
-    return lanes
+_CHILD = "from hmenv.physics.warmup import run_lane; run_lane({})"
 
 
 def _log_progress(i: int, n: int, group: KernelGroup, seconds: float | None) -> None:
@@ -165,10 +237,13 @@ def warm_up(solver: str = "static", gradient: bool = False) -> None:
     """Compile, or load from numba's cache, every kernel a run of ``solver`` needs: its
     :data:`~hmenv.physics.compilecache.SOLVER_GROUPS`, and with ``gradient`` the adjoint's.
 
-    A cold cache compiles once per installation: a WARNING gives the measured estimate
+    A cold cache compiles once per installation, in two processes where two cores are free
+    (:func:`compile_groups`): a WARNING gives the measured estimate
     (:func:`~hmenv.physics.compilecache.announce_compile`) and an INFO line counts the kernel
     groups as each starts. A warm cache takes about a second, the first time in a process.
     """
     check_solver(solver)
     names = SOLVER_GROUPS[solver] + (("adjoint",) if gradient and solver == "static" else ())
-    compile_groups(names, _log_progress if announce_compile(solver, names) else None)
+    cold = not compilecache.kernels_cached(names)
+    announced = announce_compile(solver, names)
+    compile_groups(names, _log_progress if announced else None, None if cold else 1)
