@@ -71,6 +71,7 @@ KERNEL_GROUPS = {
             "rate", "the static solver's load rate", ("kernels", "newton"), 7.3, ("assembly",),
             entries=(
                 "kernels.magnetic_gradient", "kernels.assemble_with_rate", "newton._load_tangent",
+                "newton._correct_on_plane",
             ),
         ),
         KernelGroup(

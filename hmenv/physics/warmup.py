@@ -101,14 +101,26 @@ def _assembly() -> None:
 
 
 def _rate() -> None:
-    """The magnetic load's gradient, and the assembly with its rate under the load."""
+    """The magnetic load's gradient, the assembly with its rate under the load, the load
+    tangent and the corrector with the load free (:func:`newton._correct_on_plane`)."""
     s = _AtRest()
     kernels.magnetic_gradient(s.r, s.rod, s.field, s.grad, s.ws)
-    rate = np.zeros_like(s.grad)
+    n, profile = s.model.n, s.model.profile
+    rate = np.zeros(n)
     kernels.assemble_with_rate(s.x, s.r, s.rod, s.field, s.field, s.grad, rate, s.band, s.ws)
     factor = np.zeros_like(s.band)
     factor[:, 0] = 1.0
-    newton._load_tangent(s.r, s.rod, s.field, factor, s.model.n, s.model.profile, rate, s.ws)
+    newton._load_tangent(s.r, s.rod, s.field, factor, n, profile, rate, s.ws)
+    # The solver's system (rod, inv_len, diag, n, profile) and scratch tuples (newton.solve).
+    system = (s.rod, s.model.inv_len, np.ones(n), n, profile)
+    rot = np.empty((3, 3))
+    scratch = (
+        s.grad, s.band, factor, np.empty(n), s.x.copy(), s.r.copy(), s.ws, rot, rot.copy()
+    )  # fmt: skip
+    newton._correct_on_plane(
+        s.x, s.r, np.zeros(3), s.field, 0.0, np.ones(n), 1e-6, 1, system, scratch,
+        (rate, np.empty(3)),
+    )  # fmt: skip
 
 
 def _static() -> None:
