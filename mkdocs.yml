@@ -111,6 +111,7 @@ nav:
           - hmenv.physics.result: api/hmenv.physics.result.md
           - hmenv.physics.warmup: api/hmenv.physics.warmup.md
           - hmenv.physics.compilecache: api/hmenv.physics.compilecache.md
+          - hmenv.physics.childlanes: api/hmenv.physics.childlanes.md
       - Agents and benchmarks:
           - hmenv.agents: api/hmenv.agents.md
           - hmenv.callbacks: api/hmenv.callbacks.md
