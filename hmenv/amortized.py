@@ -37,7 +37,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
+
+from .extras import TORCH
+
+try:
+    import torch
+except ImportError as exc:  # without the torch extra
+    raise ImportError(f"hmenv.amortized {TORCH} ({exc})") from exc
 
 from . import atomic
 from . import torch as hmtorch

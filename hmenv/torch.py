@@ -32,7 +32,13 @@ import warnings
 from typing import Any
 
 import numpy as np
-import torch
+
+from .extras import TORCH
+
+try:
+    import torch
+except ImportError as exc:  # without the torch extra
+    raise ImportError(f"hmenv.torch {TORCH} ({exc})") from exc
 
 from .design import DesignBatch
 from .objective import step_errors

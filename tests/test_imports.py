@@ -11,10 +11,13 @@ module, and importing ``a.b.c`` also runs ``a.b``'s ``__init__`` (an arrow to ``
 from __future__ import annotations
 
 import ast
+import importlib.util
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "hmenv"
 
@@ -239,7 +242,12 @@ def test_the_front_door_names_are_reachable_and_seen_by_type_checkers():
     lazy = set(hmenv._LAZY_NAMES) | hmenv._LAZY_SUBMODULES
     assert _type_checking_names(PACKAGE / "__init__.py") == lazy
     assert set(hmenv.__all__) - {"__version__", "register_envs"} <= lazy
-    for name in sorted(lazy | set(hmenv.__all__)):
+    # The torch extra's modules, where it is not installed, say how to install it.
+    needs_torch = set() if importlib.util.find_spec("torch") else {"torch", "amortized"}
+    for name in sorted(needs_torch):
+        with pytest.raises(ImportError, match=r"hmenv\.\w+ needs torch, the optional 'torch'"):
+            getattr(hmenv, name)
+    for name in sorted((lazy | set(hmenv.__all__)) - needs_torch):
         assert getattr(hmenv, name) is not None, name
         assert name in dir(hmenv), name
     assert hmenv.Design is __import__("hmenv.design").design.Design
