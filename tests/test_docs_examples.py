@@ -167,7 +167,9 @@ LINK_TARGET = re.compile(r"\]\([^)]*\)")
 
 
 def resolves(dotted: str) -> bool:
-    """Whether ``hmenv.a.b.c`` names a module or an attribute reached from one."""
+    """Whether ``hmenv.a.b.c`` names a module or an attribute reached from one (True, as
+    unchecked, under a module of an optional extra that is not installed: hmenv.torch without
+    torch)."""
     parts = dotted.split(".")
     for i in range(len(parts), 0, -1):
         try:
@@ -179,6 +181,8 @@ def resolves(dotted: str) -> bool:
                 obj = getattr(obj, name)
         except AttributeError:
             return False
+        except ImportError as exc:  # a lazy submodule whose extra is missing
+            return "optional" in str(exc)
         return True
     return False
 
