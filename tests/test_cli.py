@@ -571,6 +571,25 @@ def test_a_kernel_another_lane_compiles_is_waited_for_then_loaded(monkeypatch):
     assert kernels.assemble.compile("t") == "loaded" and calls == ["s", "t"]
 
 
+def test_an_interrupted_compile_stops_its_child(monkeypatch):
+    # Ctrl-C (or an error) in this process's lane ends the child lane too, at once.
+    started = []
+
+    class Slow(warmup.ChildLane):
+        def __init__(self, lane, code):
+            super().__init__(lane, "import time; time.sleep(60)  # {}")
+            started.append(self)
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(warmup, "ChildLane", Slow)
+    monkeypatch.setitem(warmup.RUNS, "parts", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        warmup.compile_groups(["parts", "static", "assembly"], jobs=2)
+    assert len(started) == 1 and started[0].process.poll() is not None
+
+
 @pytest.mark.slow
 def test_two_lanes_compile_each_kernel_once(tmp_path):
     # A cold cache, two lanes as a first run has them: the static solver's continuation

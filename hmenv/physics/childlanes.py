@@ -54,6 +54,12 @@ class ChildLane:
         for event in self.done.values():  # it ended: nothing more to wait for
             event.set()
 
+    def stop(self) -> None:
+        """End the child now (this lane failed or was interrupted: its work is only a cache)."""
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
     def wait(self) -> None:
         """Wait for the child to end; RuntimeError if it failed."""
         if self.process.wait():

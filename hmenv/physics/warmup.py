@@ -11,6 +11,7 @@ needs up front, e.g. before a progress bar's clock starts; ``hmenv compile``
 from __future__ import annotations
 
 import logging
+import signal
 import time
 from collections.abc import Callable, Iterable
 
@@ -207,15 +208,20 @@ def compile_groups(
     planned = lanes([g.name for g in todo], compile_jobs() if jobs is None else max(1, jobs))
     children = [ChildLane(lane, _CHILD) for lane in planned[1:]]
     done = 0
-    with waiting_for(children):
-        for group in planned[0]:
-            done += 1
-            if progress is not None:
-                progress(done, len(todo), group, None)
-            t = time.perf_counter()
-            RUNS[group.name]()
-            if progress is not None:
-                progress(done, len(todo), group, time.perf_counter() - t)
+    try:
+        with waiting_for(children):
+            for group in planned[0]:
+                done += 1
+                if progress is not None:
+                    progress(done, len(todo), group, None)
+                t = time.perf_counter()
+                RUNS[group.name]()
+                if progress is not None:
+                    progress(done, len(todo), group, time.perf_counter() - t)
+    except BaseException:  # an error, Ctrl-C or a stop signal here: no child goes on alone
+        for child in children:
+            child.stop()
+        raise
     for child in children:
         child.wait()
         for group in child.lane:  # each child's groups, with the times that it reported
@@ -227,7 +233,9 @@ def compile_groups(
 
 def run_lane(names: Iterable[str]) -> None:
     """Compile the groups ``names`` in order, in a child process of :func:`compile_groups`:
-    a line on stdout as each is done (:data:`~hmenv.physics.childlanes.DONE`)."""
+    a line on stdout as each is done (:data:`~hmenv.physics.childlanes.DONE`). Ctrl-C at a
+    terminal reaches the child too: it leaves the decision to its parent, which stops it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     expect_compile()
     for name in names:
         t = time.perf_counter()
