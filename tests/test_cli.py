@@ -571,6 +571,19 @@ def test_a_kernel_another_lane_compiles_is_waited_for_then_loaded(monkeypatch):
     assert kernels.assemble.compile("t") == "loaded" and calls == ["s", "t"]
 
 
+def test_without_child_processes_one_process_compiles_every_lane(monkeypatch):
+    ran = []
+
+    def no_process(lane, code):
+        raise OSError("no child processes here")
+
+    monkeypatch.setattr(warmup, "ChildLane", no_process)
+    for name in ("parts", "static", "assembly", "rate"):
+        monkeypatch.setitem(warmup.RUNS, name, lambda name=name: ran.append(name))
+    warmup.compile_groups(["parts", "static", "assembly", "rate"], jobs=2)
+    assert ran == ["parts", "static", "assembly", "rate"]
+
+
 def test_an_interrupted_compile_stops_its_child(monkeypatch):
     # Ctrl-C (or an error) in this process's lane ends the child lane too, at once.
     started = []

@@ -206,11 +206,16 @@ def compile_groups(
     todo = groups(names)
     expect_compile()
     planned = lanes([g.name for g in todo], compile_jobs() if jobs is None else max(1, jobs))
-    children = [ChildLane(lane, _CHILD) for lane in planned[1:]]
+    here, children = list(planned[0]), []
+    for lane in planned[1:]:
+        try:
+            children.append(ChildLane(lane, _CHILD))
+        except OSError:  # no child process can start here: this one compiles the lane too
+            here += lane
     done = 0
     try:
         with waiting_for(children):
-            for group in planned[0]:
+            for group in here:
                 done += 1
                 if progress is not None:
                     progress(done, len(todo), group, None)
