@@ -420,10 +420,12 @@ def test_cold_kernels_are_announced_and_compiled_before_the_progress_bar(
     argv = ["design", "table3", "--agent", "fake", "--budget", "10", "--out", str(tmp_path)]
     code, _, err = run_cli(argv, capsys)
     assert code == 0
-    estimate = compilecache.cold_seconds(compilecache.SOLVER_GROUPS["static"])
+    jobs = compilecache.compile_jobs()
+    estimate = compilecache.cold_seconds(compilecache.SOLVER_GROUPS["static"], jobs)
+    side_by_side = f" in {jobs} processes side by side" if jobs > 1 else ""
     assert (
         "hmenv: WARNING: compiling the static solver's kernels, once per installation: "
-        f"about {estimate:.0f} s on 2 cores" in err
+        f"about {estimate:.0f} s{side_by_side} (`hmenv compile`" in err
     )
     groups = [line for line in err.splitlines() if "compiling kernels" in line]
     # This process's lane as it goes, then the other lane's groups (compile_jobs() lanes).

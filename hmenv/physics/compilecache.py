@@ -190,19 +190,22 @@ def expect_compile() -> None:
     _announced.update(SOLVER_GROUPS)
 
 
-def announce_compile(solver: str, names: Iterable[str] | None = None) -> bool:
+def announce_compile(solver: str, names: Iterable[str] | None = None, jobs: int = 1) -> bool:
     """Once per process and solver: warn if the kernel groups ``names`` (default ``solver``'s
     :data:`SOLVER_GROUPS`) are not in the cache yet, so that the call about to compile them is
-    not taken for a hang. Returns whether it warned."""
+    not taken for a hang, with the measured estimate for ``jobs`` processes (1: a first call
+    that compiles them in this process; :func:`hmenv.physics.warm_up` passes its lanes').
+    Returns whether it warned."""
     if solver in _announced:
         return False
     _announced.add(solver)
     names = SOLVER_GROUPS[solver] if names is None else tuple(names)
     if kernels_cached(names):
         return False
+    side_by_side = f" in {jobs} processes side by side" if jobs > 1 else ""
     log.warning(
-        "compiling the %s solver's kernels, once per installation: about %.0f s on 2 cores "
+        "compiling the %s solver's kernels, once per installation: about %.0f s%s "
         "(`hmenv compile` or hmenv.physics.warm_up() does it ahead)",
-        solver, cold_seconds(names),
+        solver, cold_seconds(names, jobs), side_by_side,
     )  # fmt: skip
     return True

@@ -269,6 +269,6 @@ def warm_up(solver: str = "static", gradient: bool = False) -> None:
     """
     check_solver(solver)
     names = SOLVER_GROUPS[solver] + (("adjoint",) if gradient and solver == "static" else ())
-    cold = not compilecache.kernels_cached(names)
-    announced = announce_compile(solver, names)
-    compile_groups(names, _log_progress if announced else None, None if cold else 1)
+    jobs = compile_jobs() if not compilecache.kernels_cached(names) else 1
+    announced = announce_compile(solver, names, jobs)
+    compile_groups(names, _log_progress if announced else None, jobs)
