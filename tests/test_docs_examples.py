@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 import hmenv
+from hmenv.extras import RL, TORCH
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -181,8 +182,8 @@ def resolves(dotted: str) -> bool:
                 obj = getattr(obj, name)
         except AttributeError:
             return False
-        except ImportError as exc:  # a lazy submodule whose extra is missing
-            return "optional" in str(exc)
+        except ImportError as exc:  # a lazy submodule whose optional extra is missing
+            return any(message in str(exc) for message in (TORCH, RL))
         return True
     return False
 

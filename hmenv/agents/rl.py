@@ -52,6 +52,7 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
+from ..extras import RL
 from .base import Agent, Callback, RunResult, RunTrace, check_int, setting
 
 if TYPE_CHECKING:
@@ -64,12 +65,6 @@ log = logging.getLogger(__name__)
 
 #: The env id with its module, so that any process imports hmenv before making it.
 ENV_ID = "hmenv:HardMagBeam-v0"
-INSTALL = (
-    "the RL agents need stable-baselines3 and torch, the optional 'rl' extra: "
-    "pip install -e '.[rl]' in a checkout (or pip install 'hmenv[rl]'), which pins the CPU "
-    "build torch==2.13.0; with a GPU, first install the CUDA build of torch 2.13.0 by "
-    "PyTorch's instructions"
-)
 
 
 def require_rl() -> ModuleType:
@@ -78,7 +73,7 @@ def require_rl() -> ModuleType:
         import stable_baselines3
         import torch  # noqa: F401
     except ImportError as exc:
-        raise ImportError(f"{INSTALL} ({exc})") from exc
+        raise ImportError(f"{RL} ({exc})") from exc
     return stable_baselines3
 
 

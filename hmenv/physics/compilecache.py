@@ -144,10 +144,9 @@ def lanes(names: Iterable[str], jobs: int) -> list[list[KernelGroup]]:
     process of its own: first the lane of the costliest group (by ``cold_seconds``: the static
     solver's continuation, which links in the kernels that the other lanes make, and so
     compiles in the process that waits for them), then the others, longest first. A group
-    that needs another
-    of them (``KernelGroup.needs``, followed through) goes in its lane, the groups that need
-    none start one each, and the two shortest lanes merge until ``jobs`` are left. Each lane
-    keeps the :data:`KERNEL_GROUPS` order."""
+    that needs another of them (``KernelGroup.needs``, followed through) goes in its lane,
+    the groups that need none start one each, and the two shortest lanes merge until
+    ``jobs`` are left. Each lane keeps the :data:`KERNEL_GROUPS` order."""
     todo = groups(names)
     if jobs <= 1:
         return [todo]

@@ -2,9 +2,9 @@
 
 Each :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` group is compiled by solving a tiny
 structure: a 4-element cantilever (10 mm, 1 mm square, G = 100 kPa) with M = 100 kA/m along +x
-under B = 10 mT along +z, or (the static solver's ``parts`` and ``assembly``) by calling its
-kernels on it with the solver's own argument types. :func:`warm_up` pays for the groups a run
-needs up front, e.g. before a progress bar's clock starts; ``hmenv compile``
+under B = 10 mT along +z, or (the static solver's ``parts``, ``assembly`` and ``rate``) by
+calling its kernels on it with the solver's own argument types. :func:`warm_up` pays for the
+groups a run needs up front, e.g. before a progress bar's clock starts; ``hmenv compile``
 (:func:`compile_groups`) for all of them.
 """
 
@@ -68,6 +68,12 @@ class _AtRest:
         self.band = np.zeros((model.n, model.bw + 1))
         self.ws = kernels.element_workspace()
 
+    def identity(self) -> np.ndarray:
+        """The n x n identity in the solver's band storage (column 0: the diagonal)."""
+        band = np.zeros_like(self.band)
+        band[:, 0] = 1.0
+        return band
+
 
 def _parts() -> None:
     """The solver's kernels that need no assembly: the banded factor and its solves, the
@@ -75,8 +81,7 @@ def _parts() -> None:
     positions."""
     s = _AtRest()
     n, profile = s.model.n, s.model.profile.copy()
-    band = np.zeros((n, s.model.bw + 1))
-    band[:, 0] = 1.0  # the identity, in band storage (column 0: the diagonal)
+    band = s.identity()
     banded.cholesky_shifted_into(band, np.empty_like(band), profile, np.ones(n), 1.0)
     banded.cholesky_inplace(band, profile)
     b1, b2 = np.ones(n), np.ones(n)
@@ -109,8 +114,7 @@ def _rate() -> None:
     n, profile = s.model.n, s.model.profile
     rate = np.zeros(n)
     kernels.assemble_with_rate(s.x, s.r, s.rod, s.field, s.field, s.grad, rate, s.band, s.ws)
-    factor = np.zeros_like(s.band)
-    factor[:, 0] = 1.0
+    factor = s.identity()
     newton._load_tangent(s.r, s.rod, s.field, factor, n, profile, rate, s.ws)
     # The solver's system (rod, inv_len, diag, n, profile) and scratch tuples (newton.solve).
     system = (s.rod, s.model.inv_len, np.ones(n), n, profile)
@@ -193,10 +197,10 @@ def compile_groups(
     :data:`~hmenv.physics.compilecache.KERNEL_GROUPS` order, in up to ``jobs`` processes
     (default :func:`~hmenv.physics.compilecache.compile_jobs`: two where two cores are free).
 
-    The groups are split into lanes (:func:`~hmenv.physics.compilecache.lanes`): the longest
-    compiles in this process and the others each in a child process beside it (numba's cache
-    takes concurrent writers). A kernel that this lane links in and a child compiles
-    (``KernelGroup.entries``) is waited for and then loaded from the cache
+    The groups are split into lanes (:func:`~hmenv.physics.compilecache.lanes`): the lane of
+    the costliest group compiles in this process and the others each in a child process
+    beside it (numba's cache takes concurrent writers). A kernel that this lane links in and
+    a child compiles (``KernelGroup.entries``) is waited for and then loaded from the cache
     (:func:`~hmenv.physics.childlanes.waiting_for`). On two cores the static solver's parts
     and then its continuation compile here while the other process compiles the element
     assembly and the load rate that the continuation links in, then the adjoint and the
