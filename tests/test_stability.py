@@ -91,6 +91,24 @@ def test_the_3d_solve_leaves_the_plane_at_the_exit_load_along_its_unstable_mode(
     assert _mirror_distance(auto.nodes[1], full.nodes[1]) < 1e-8
 
 
+def test_a_3d_path_that_meets_the_plane_again_returns_to_it():
+    # Random design 51 of table3 loses the plane at 31 % of its ramp, swings out of it and
+    # meets it again before the ramp's end, past which the planar state is stable again. The
+    # continuation used to follow the vanishing branch into the meeting in ever smaller
+    # increments (585 Newton iterations); it now returns to the plane there (428).
+    task, designs = _designs("table3", 52)
+    design = designs[51]
+    auto = hmenv.simulate(task.structure, design, record_path=False)
+    full = hmenv.simulate(task.structure, design, symmetry="none", record_path=False)
+    assert auto.all_converged and auto.stable.all() and not auto.jumped.any()
+    assert auto.exit_load[0] == pytest.approx(0.308, abs=2e-3) and not auto.left_plane[0]
+    assert auto.iterations[0] <= 450
+    # Back on the plane exactly, in the state that the full 3-D solve from the start reaches
+    # by following the branch to its end.
+    assert np.abs(auto.nodes[0, :, 1]).max() == 0.0
+    assert _mirror_distance(auto.nodes[0], full.nodes[0]) < 1e-8
+
+
 def test_the_published_table3_pso_design_leaves_the_plane_in_3d():
     published = PUBLISHED_DESIGNS["table3-pso"]
     beam, design = paper_beam(), published.design()

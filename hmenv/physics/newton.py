@@ -125,6 +125,11 @@ _CONVERGED, _DIVERGED, _NAN = 0, 1, 2
 # below which an unshifted step is taken whole, without the energy check.
 ARMIJO, MIN_SHIFT, MAX_SHIFT, MIN_STEP_FRACTION = 1e-4, 1e-6, 1e12, 1e-9
 STATIONARY_STEP, FULL_STEP = 1e-4, 0.05
+#: A 3-D continuation of a problem symmetric about the x-z plane whose path comes back towards
+#: the plane tries to return to it (:func:`_return_to_plane`) once it is this close to it
+#: (:func:`_off_plane`: rad, fraction of element length), and takes the return where the state
+#: it lands on is planar to PLANAR_AMPLITUDE.
+RETURN_AMPLITUDE, PLANAR_AMPLITUDE = 0.5, 1e-9
 #: One field step's continuation state, a record that the kernels of :func:`_ramp` read and
 #: update by name: ``load`` the fraction of the step's ramp reached, ``d_load`` the next
 #: increment to try, ``trial`` this one, ``last_load`` the previous converged increment's load,
@@ -135,10 +140,13 @@ STATIONARY_STEP, FULL_STEP = 1e-4, 0.05
 #: corrector may be tried), ``tangent_ready`` (``next_tangent`` is the load tangent at the
 #: state), ``have_last`` (``last_tangent`` is the previous increment's), ``predicted``,
 #: ``on_plane`` (this increment's corrector leaves the load free), ``at_limit``,
-#: ``plane_stable`` (the last certificate) and ``stop`` (the plane is lost: stop the solve).
+#: ``plane_stable`` (the last certificate) and ``stop`` (the plane is lost: stop the solve);
+#: ``off_plane`` the last converged state's :func:`_off_plane` and ``return_below`` the
+#: amplitude below which the next return to the plane is tried (:func:`_return_to_plane`).
 RAMP = np.dtype(
     [("load", np.float64), ("d_load", np.float64), ("trial", np.float64),
      ("last_load", np.float64), ("tol", np.float64), ("size", np.float64),
+     ("off_plane", np.float64), ("return_below", np.float64),
      ("iterations", np.int64), ("it", np.int64), ("outcome", np.int64), ("turn_cuts", np.int64),
      ("have_factor", np.bool_), ("plane_ok", np.bool_), ("tangent_ready", np.bool_),
      ("have_last", np.bool_), ("predicted", np.bool_), ("on_plane", np.bool_),
@@ -831,14 +839,95 @@ def _accept(s, k, x, r, planar, out, path, tangents, plane):
     _record(path, x, r, k, s["load"])
 
 
+@njit(cache=True)
+def _off_plane(x, r, inv_len):
+    """How far the state (x, r) is from the x-z plane: the largest over nodes of |y| / l (l the
+    node's shortest element, ``inv_len`` = 1 / l) and of the out-of-plane entries of its
+    rotation (the sines of its turns out of the plane); 0 for a planar state."""
+    a = 0.0
+    for i in range(x.shape[0]):
+        turn = max(abs(r[i, 0, 1]), abs(r[i, 1, 0]), abs(r[i, 1, 2]), abs(r[i, 2, 1]))
+        a = max(a, abs(x[i, 1]) * inv_len[i], turn)
+    return a
+
+
+@njit(cache=True)
+def _project_on_plane(x, r):
+    """(x, r) <- the nearest planar state: y = 0, and each rotation the rotation about y whose
+    angle its x-z entries give."""
+    for i in range(x.shape[0]):
+        x[i, 1] = 0.0
+        angle = math.atan2(r[i, 0, 2] - r[i, 2, 0], r[i, 0, 0] + r[i, 2, 2])
+        c, s = math.cos(angle), math.sin(angle)
+        r[i, 0, 0], r[i, 0, 1], r[i, 0, 2] = c, 0.0, s
+        r[i, 1, 0], r[i, 1, 1], r[i, 1, 2] = 0.0, 1.0, 0.0
+        r[i, 2, 0], r[i, 2, 1], r[i, 2, 2] = -s, 0.0, c
+
+
 @njit(cache=True, inline="always")
-def _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts):
+def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out, path):
+    """After a converged increment of a 3-D continuation of a problem symmetric about the x-z
+    plane: where the path comes back towards the plane, try to return to it.
+
+    A branch that left the plane at a pitchfork can meet the plane again at a second one,
+    past which the planar state is stable again. Its out-of-plane amplitude a vanishes there
+    as the square root of the distance in load, so load increments that follow it shrink
+    without end (hundreds of Newton iterations for the last per cent of a).
+
+    Near such a meeting a^2 is linear in the load: extrapolated from this increment (a from
+    ``s["off_plane"]`` to :func:`_off_plane` of (x, r), over ``s["trial"]``), it puts the plane
+    ``ahead`` of this load. Once a is below ``s["return_below"]`` (RETURN_AMPLITUDE at first)
+    and shrinking, Newton at the load 2 ``ahead`` further on (at least the least increment,
+    at most the ramp's end) starts from (x, r) put on the plane (:func:`_project_on_plane`).
+    Where it converges to a minimum that is planar (to PLANAR_AMPLITUDE: a minimum of the
+    symmetric problem reached from a planar state stays planar only where that planar state is
+    stable), the increment is taken; else (x, r) is restored, and the next try waits until a
+    has halved. ``backup`` is overwritten.
+    """
+    inv_len = system[1]
+    a, a_prev = _off_plane(x, r, inv_len), s["off_plane"]
+    s["off_plane"] = a
+    if a >= RETURN_AMPLITUDE:
+        s["return_below"] = RETURN_AMPLITUDE
+    if not (a < a_prev and a < s["return_below"] and s["load"] < 1.0):
+        return
+    ahead = a * a * s["trial"] / (a_prev * a_prev - a * a)
+    trial = min(max(2.0 * ahead, opts.min_load_increment), 1.0 - s["load"])
+    copy_into(backup[0], x)
+    copy_into(backup[1], r)
+    _project_on_plane(x, r)
+    b_prev, d_field, field = ramp_fields
+    field_at(b_prev, d_field, s["load"] + trial, field)
+    tol = opts.tolerance if s["load"] + trial >= 1.0 else opts.path_tolerance
+    outcome, it, size = _minimise(
+        x, r, field, tol, int(opts.max_iterations), STALL_LIMIT, np.False_, system, scratch
+    )
+    s["iterations"] += it
+    if outcome == _CONVERGED and _off_plane(x, r, inv_len) < PLANAR_AMPLITUDE:
+        s["load"] += trial
+        s["trial"] = trial
+        s["d_load"] = min(2.0 * trial, 1.0)
+        s["have_factor"] = True  # _minimise left the factor of the tangent at (x, r)
+        s["tangent_ready"] = False
+        s["off_plane"] = 0.0
+        out.residual[k] = size
+        _record(path, x, r, k, s["load"])
+    else:
+        _restore(x, r, backup)
+        s["return_below"] = 0.5 * a
+        _refactor(s, x, r, ramp_fields, system, scratch)
+
+
+@njit(cache=True, inline="always")
+def _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts, may_return):
     """Field step k: ramp the field from ``b_prev`` by ``d_field`` (``ramp_fields``) in
     adaptive load increments (predictor, corrector, jump at a limit point, tangent-turn check,
     certificate, then accept or cut back), from the converged state (x, r). Writes the step's
     status, jump flag, exit load and residual into ``out``; (x, r) ends at the step's last
     converged state. ``parts`` = (system, scratch, backup, tangents, plane, chords,
-    certificate), built by :func:`solve`."""
+    certificate), built by :func:`solve`. ``may_return``: a 3-D continuation of a problem
+    symmetric about the x-z plane, which returns to the plane where its path meets it again
+    (:func:`_return_to_plane`)."""
     system, scratch, backup, tangents, plane, chords, certificate = parts
     rod, _, diag, _, profile = system
     _start_ramp(s)
@@ -875,6 +964,9 @@ def _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts):
             if s["stop"]:
                 out.status[k] = LEFT_PLANE
                 break
+            if may_return:
+                _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out,
+                                 path)  # fmt: skip
         else:
             _restore(x, r, backup)
             s["tangent_ready"] = False
@@ -901,6 +993,8 @@ def _start_ramp(s):
     s["have_last"] = False  # last_tangent: the tangent at the previous converged increment
     s["last_load"] = 0.0
     s["plane_stable"] = True
+    s["off_plane"] = 0.0
+    s["return_below"] = RETURN_AMPLITUDE
 
 
 @njit(cache=True)
@@ -967,7 +1061,8 @@ def solve(model, loads, opts, certify, out, path, leave_plane):
     each step; CERTIFY_AND_STOP at every converged increment, where a loss of stability cuts
     the increment back until its load is known to ``opts.exit_load_tolerance``, records it in
     ``out.exit_load`` and stops with status LEFT_PLANE. Each step is :func:`_ramp`, after
-    :func:`_leave_plane` where ``leave_plane`` (a 3-D continuation from such a stop).
+    :func:`_leave_plane` where ``leave_plane`` (a 3-D continuation from such a stop, which
+    returns to the plane where its path meets it again).
     """
     n, bw, fields = model.n, model.bw, loads.fields
     rod = Rod(model.conn, model.frames, loads.props, loads.mag, model.dof, model.planar,
@@ -1014,7 +1109,7 @@ def solve(model, loads, opts, certify, out, path, leave_plane):
         if not failed:
             for i in range(3):
                 ramp_fields[1][i] = fields[k, i] - ramp_fields[0][i]
-            _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts)
+            _ramp(s, k, x, r, ramp_fields, model, opts, certify, out, path, parts, leave_plane)
             out.iterations[k] = s["iterations"]
             if k == 0:  # the descent off the plane: its iterations, and a snap
                 out.iterations[k] += descent
