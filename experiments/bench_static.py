@@ -32,7 +32,8 @@
   ``--bursts`` instead, planar solves at 20, 80 and 640 elements in two live processes taking
   turns at short bursts (:func:`alternate_bursts`, for changes of a few per cent);
 * with ``--three-d`` alone: what leaving the plane costs (:func:`three_d_figures`): on table3
-  and swimmer-parabola, the random designs that leave the plane solved by default against in
+  and swimmer-parabola, the random designs that leave the plane (or leave it and come back)
+  solved by default against in
   the plane, and a 5000-solve CMA-ES search with the default physics against in the plane.
 
     python -m experiments.bench_static [--repeats 200] [--batch 200] [--copies 400]
@@ -494,10 +495,11 @@ THREE_D_TASKS, THREE_D_DESIGNS, THREE_D_SEED = ("table3", "swimmer-parabola"), 1
 
 def three_d_figures(names=THREE_D_TASKS, n=THREE_D_DESIGNS, budget=5000):
     """What leaving the plane costs, per task: of ``n`` random designs (uniform in the design
-    space, seed THREE_D_SEED), those that leave it, each design's default solve against its
-    solve in the plane (``symmetry="planar"``) on one core, their mean ratio and Newton
-    iterations; then a ``budget``-solve CMA-ES search (seed 0) with the default physics
-    against the same search in the plane."""
+    space, seed THREE_D_SEED), those that leave it (a step ends out of it) and those that
+    leave it and meet it again (a finite exit load, every step ending on it), each design's
+    default solve against its solve in the plane (``symmetry="planar"``) on one core, their
+    mean ratio and Newton iterations; then a ``budget``-solve CMA-ES search (seed 0) with the
+    default physics against the same search in the plane."""
     from hmenv import agents
 
     numba.set_num_threads(1)
@@ -506,27 +508,36 @@ def three_d_figures(names=THREE_D_TASKS, n=THREE_D_DESIGNS, budget=5000):
         x = np.random.default_rng(THREE_D_SEED).uniform(-1, 1, (n, task.dimension))
         auto = hmenv.prepare(task.structure)
         planar = hmenv.prepare(task.structure, symmetry="planar")
-        ratios, iterations = [], []
+        ratios, iterations = {"leave": [], "return": []}, {"leave": [], "return": []}
         for design in task.space.decode_batch(x):
             result = auto.solve(design, record_path=False)
-            if not result.left_plane.any():
+            if result.left_plane.any():
+                kind = "leave"
+            elif np.isfinite(result.exit_load).any():  # left it, and met it again
+                kind = "return"
+            else:
                 continue
             t_auto, t_planar = per_call(
                 (lambda d=design, m=auto: m.solve(d, record_path=False), 1),
                 (lambda d=design, m=planar: m.solve(d, record_path=False), 1),
                 batches=5,
             )
-            ratios.append(t_auto / t_planar)
-            iterations.append(
+            ratios[kind].append(t_auto / t_planar)
+            iterations[kind].append(
                 (result.iterations.sum(), planar.solve(design, record_path=False).iterations.sum())
             )
-        its = np.mean(iterations, axis=0)
-        print(
-            f"{name}: {len(ratios)} of {n} random designs leave the plane; default against "
-            f"planar solve, one core: mean {np.mean(ratios):.1f}x (median "
-            f"{np.median(ratios):.1f}x, {min(ratios):.1f}-{max(ratios):.1f}x), {its[0]:.0f} "
-            f"against {its[1]:.0f} Newton iterations"
-        )
+        for kind, text in (("leave", "leave the plane"),
+                           ("return", "leave it and end on it again")):  # fmt: skip
+            if not ratios[kind]:
+                print(f"{name}: none of {n} random designs {text}")
+                continue
+            its, got = np.mean(iterations[kind], axis=0), ratios[kind]
+            print(
+                f"{name}: {len(got)} of {n} random designs {text}; default against planar "
+                f"solve, one core: mean {np.mean(got):.1f}x (median {np.median(got):.1f}x, "
+                f"{min(got):.1f}-{max(got):.1f}x), {its[0]:.0f} against {its[1]:.0f} Newton "
+                "iterations"
+            )
         seconds = {}
         for symmetry in ("auto", "planar"):
             searched = hmenv.tasks.make(name, symmetry=symmetry)

@@ -95,7 +95,7 @@ def test_a_3d_path_that_meets_the_plane_again_returns_to_it():
     # Random design 51 of table3 loses the plane at 31 % of its ramp, swings out of it and
     # meets it again before the ramp's end, past which the planar state is stable again. The
     # continuation used to follow the vanishing branch into the meeting in ever smaller
-    # increments (585 Newton iterations); it now returns to the plane there (428).
+    # increments (585 Newton iterations); it now returns to the plane there (423).
     task, designs = _designs("table3", 52)
     design = designs[51]
     auto = hmenv.simulate(task.structure, design, record_path=False)

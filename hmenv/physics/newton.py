@@ -881,8 +881,9 @@ def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out
     at most the ramp's end) starts from (x, r) put on the plane (:func:`_project_on_plane`).
     Where it converges to a minimum that is planar (to PLANAR_AMPLITUDE: a minimum of the
     symmetric problem reached from a planar state stays planar only where that planar state is
-    stable), the increment is taken; else (x, r) is restored, and the next try waits until a
-    has halved. ``backup`` is overwritten.
+    stable), the increment is taken, and the ramp goes on with a whole increment (which the
+    predictor bounds by rotation); else (x, r) is restored, and the next try waits until a has
+    halved. ``backup`` is overwritten.
     """
     inv_len = system[1]
     a, a_prev = _off_plane(x, r, inv_len), s["off_plane"]
@@ -906,7 +907,7 @@ def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out
     if outcome == _CONVERGED and _off_plane(x, r, inv_len) < PLANAR_AMPLITUDE:
         s["load"] += trial
         s["trial"] = trial
-        s["d_load"] = min(2.0 * trial, 1.0)
+        s["d_load"] = 1.0  # the return's own increment says how near the meeting was, no more
         s["have_factor"] = True  # _minimise left the factor of the tangent at (x, r)
         s["tangent_ready"] = False
         s["off_plane"] = 0.0
