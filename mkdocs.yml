@@ -112,6 +112,7 @@ nav:
           - hmenv.physics.warmup: api/hmenv.physics.warmup.md
           - hmenv.physics.compilecache: api/hmenv.physics.compilecache.md
           - hmenv.physics.childlanes: api/hmenv.physics.childlanes.md
+          - hmenv.physics.cachestamp: api/hmenv.physics.cachestamp.md
       - Agents and benchmarks:
           - hmenv.agents: api/hmenv.agents.md
           - hmenv.callbacks: api/hmenv.callbacks.md

@@ -16,6 +16,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from .cachestamp import cache_folders
+
 log = logging.getLogger(__name__)
 
 
@@ -121,11 +123,7 @@ def kernels_cached(names: Iterable[str] = SOLVER_GROUPS["static"]) -> bool:
     for name in sorted(modules):
         module = importlib.import_module(f"{__package__}.{name}")
         source = Path(module.__file__ or "")
-        folders = {
-            Path(path)
-            for value in vars(module).values()
-            if (path := getattr(getattr(value, "_cache", None), "_cache_path", None))
-        } or {source.parent / "__pycache__"}
+        folders = cache_folders(module) or {source.parent / "__pycache__"}
         stamp = source.stat().st_mtime
         if not any(f.stat().st_mtime >= stamp for d in folders for f in d.glob(f"{name}.*.nbi")):
             return False
