@@ -130,6 +130,9 @@ STATIONARY_STEP, FULL_STEP = 1e-4, 0.05
 #: (:func:`_off_plane`: rad, fraction of element length), and takes the return where the state
 #: it lands on is planar to PLANAR_AMPLITUDE.
 RETURN_AMPLITUDE, PLANAR_AMPLITUDE = 0.5, 1e-9
+#: Newton iterations a return may take: one past the meeting converges in two or three, from
+#: a planar state next to the planar equilibrium; one short of it drifts off the plane slowly.
+RETURN_ITERATIONS = 4
 #: One field step's continuation state, a record that the kernels of :func:`_ramp` read and
 #: update by name: ``load`` the fraction of the step's ramp reached, ``d_load`` the next
 #: increment to try, ``trial`` this one, ``last_load`` the previous converged increment's load,
@@ -877,8 +880,10 @@ def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out
     Near such a meeting a^2 is linear in the load: extrapolated from this increment (a from
     ``s["off_plane"]`` to :func:`_off_plane` of (x, r), over ``s["trial"]``), it puts the plane
     ``ahead`` of this load. Once a is below ``s["return_below"]`` (RETURN_AMPLITUDE at first)
-    and shrinking, Newton at the load 2 ``ahead`` further on (at least the least increment,
-    at most the ramp's end) starts from (x, r) put on the plane (:func:`_project_on_plane`).
+    and shrinking, Newton at the load 2 ``ahead`` further on (at least the least increment)
+    starts from (x, r) put on the plane (:func:`_project_on_plane`), for at most
+    RETURN_ITERATIONS iterations; not where that load is past the ramp's end (the plane is met
+    near the end or after it: a design on the stability boundary, whose branch is followed on).
     Where it converges to a minimum that is planar (to PLANAR_AMPLITUDE: a minimum of the
     symmetric problem reached from a planar state stays planar only where that planar state is
     stable), the increment is taken, and the ramp goes on with a whole increment (which the
@@ -893,7 +898,9 @@ def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out
     if not (a < a_prev and a < s["return_below"] and s["load"] < 1.0):
         return
     ahead = a * a * s["trial"] / (a_prev * a_prev - a * a)
-    trial = min(max(2.0 * ahead, opts.min_load_increment), 1.0 - s["load"])
+    trial = max(2.0 * ahead, opts.min_load_increment)
+    if s["load"] + trial > 1.0:  # the plane met near the ramp's end, or past it: follow on
+        return
     copy_into(backup[0], x)
     copy_into(backup[1], r)
     _project_on_plane(x, r)
@@ -901,7 +908,7 @@ def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out
     field_at(b_prev, d_field, s["load"] + trial, field)
     tol = opts.tolerance if s["load"] + trial >= 1.0 else opts.path_tolerance
     outcome, it, size = _minimise(
-        x, r, field, tol, int(opts.max_iterations), STALL_LIMIT, np.False_, system, scratch
+        x, r, field, tol, RETURN_ITERATIONS, STALL_LIMIT, np.False_, system, scratch
     )
     s["iterations"] += it
     if outcome == _CONVERGED and _off_plane(x, r, inv_len) < PLANAR_AMPLITUDE:
