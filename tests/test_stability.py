@@ -10,9 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from helpers import paper_beam
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 import hmenv
 from hmenv.paper import PUBLISHED_DESIGNS
+from hmenv.physics import newton
 from hmenv.physics.static import tangent_stiffness
 
 LENGTH = 17.5e-3
@@ -107,6 +111,39 @@ def test_a_3d_path_that_meets_the_plane_again_returns_to_it():
     # by following the branch to its end.
     assert np.abs(auto.nodes[0, :, 1]).max() == 0.0
     assert _mirror_distance(auto.nodes[0], full.nodes[0]) < 1e-8
+
+
+@settings(max_examples=100, derandomize=True, deadline=None)
+@given(
+    angles=st.lists(st.floats(-3.1, 3.1), min_size=1, max_size=6),
+    tilt=st.floats(0.0, 0.3),
+    seed=st.integers(0, 2**16),
+)
+def test_a_state_put_on_the_plane_keeps_its_in_plane_turns(angles, tilt, seed):
+    # Node frames turned about y by `angles`, then tilted out of the plane by rotations of size
+    # up to `tilt` about axes in the x-z plane (scipy builds both, not the kernels' code).
+    rng = np.random.default_rng(seed)
+    n = len(angles)
+    axes = rng.standard_normal((n, 3)) * np.array([1.0, 0.0, 1.0])
+    axes /= np.maximum(np.linalg.norm(axes, axis=1, keepdims=True), 1e-12)
+    out = tilt * rng.uniform(0.0, 1.0, (n, 1)) * axes
+    in_plane = Rotation.from_rotvec(np.outer(angles, [0.0, 1.0, 0.0]))
+    r = (Rotation.from_rotvec(out) * in_plane).as_matrix()
+    x = rng.standard_normal((n, 3))
+    inv_len = np.ones(n)
+    assert newton._off_plane(x, r, inv_len) > 0.0
+    newton._project_on_plane(x, r)
+    assert np.all(x[:, 1] == 0.0) and newton._off_plane(x, r, inv_len) == 0.0
+    np.testing.assert_allclose(r @ np.swapaxes(r, 1, 2), np.tile(np.eye(3), (n, 1, 1)), atol=1e-14)
+    # Each node keeps its turn about y to second order in its tilt (no first-order part).
+    turned = Rotation.from_matrix(r).as_rotvec()
+    np.testing.assert_allclose(turned[:, [0, 2]], 0.0, atol=1e-15)
+    change = np.angle(np.exp(1j * (turned[:, 1] - np.array(angles))))
+    assert np.all(np.abs(change) <= np.sum(out**2, axis=1) + 1e-14)
+    # And a planar state stays as it is.
+    again = r.copy()
+    newton._project_on_plane(x, again)
+    np.testing.assert_allclose(again, r, atol=1e-15)
 
 
 def test_the_published_table3_pso_design_leaves_the_plane_in_3d():
