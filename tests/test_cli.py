@@ -610,7 +610,9 @@ def test_two_lanes_compile_each_kernel_once(tmp_path):
     # A cold cache, two lanes as a first run has them: the static solver's continuation
     # compiles in this process, linking in the parts it compiled first (one signature each:
     # the warm-up calls them with the solver's own types) and the assembly and the load rate
-    # that the child compiled, loaded from the cache (compiled here: none of them).
+    # that the child compiled, loaded from the cache (compiled here: none of them). No kernel
+    # of hmenv's compiles twice here but copy_into, once per array rank it copies (a literal
+    # Python int passed as an argument compiles a second signature: int64 constants only).
     code = """
 import collections, json
 from numba.core import event
@@ -620,15 +622,17 @@ names = compilecache.SOLVER_GROUPS["static"]
 with event.install_recorder("numba:compile") as rec:
     compile_groups(names, jobs=2)
 here = collections.Counter(
-    f"{e.data['dispatcher'].py_func.__module__.split('.')[-1]}."
-    f"{e.data['dispatcher'].py_func.__name__}"
+    f"{e.data['dispatcher'].py_func.__module__}.{e.data['dispatcher'].py_func.__name__}"
+    .removeprefix("hmenv.physics.")
     for _, e in rec.buffer if e.is_start and isinstance(e.data, dict)
     and e.data.get("dispatcher") is not None
 )
 lanes = compilecache.lanes(names, 2)
 mine = [p for g in lanes[0] for p in g.entries]
 theirs = [p for g in lanes[1] for p in g.entries]
-print(json.dumps({"mine": {p: here[p] for p in mine}, "theirs": {p: here[p] for p in theirs}}))
+twice = sorted(p for p, n in here.items() if n > 1 and not p.startswith("numba."))
+print(json.dumps({"mine": {p: here[p] for p in mine}, "theirs": {p: here[p] for p in theirs},
+                  "twice": twice}))
 """
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     run = subprocess.run(
@@ -637,6 +641,7 @@ print(json.dumps({"mine": {p: here[p] for p in mine}, "theirs": {p: here[p] for 
     counts = json.loads(run.stdout.strip().splitlines()[-1])
     assert set(counts["mine"].values()) == {1}, counts["mine"]
     assert set(counts["theirs"].values()) == {0}, counts["theirs"]
+    assert counts["twice"] == ["arrays.copy_into"], counts["twice"]
 
 
 def test_compile_fills_the_cache_group_by_group(capsys):

@@ -132,7 +132,8 @@ STATIONARY_STEP, FULL_STEP = 1e-4, 0.05
 RETURN_AMPLITUDE, PLANAR_AMPLITUDE = 0.5, 1e-9
 #: Newton iterations a return may take: one past the meeting converges in two or three, from
 #: a planar state next to the planar equilibrium; one short of it drifts off the plane slowly.
-RETURN_ITERATIONS = 4
+#: (A numpy integer, as STALL_LIMIT: a Python one would compile :func:`_minimise` again.)
+RETURN_ITERATIONS = np.int64(4)
 #: One field step's continuation state, a record that the kernels of :func:`_ramp` read and
 #: update by name: ``load`` the fraction of the step's ramp reached, ``d_load`` the next
 #: increment to try, ``trial`` this one, ``last_load`` the previous converged increment's load,
