@@ -876,7 +876,7 @@ def _return_to_plane(s, k, x, r, ramp_fields, opts, system, scratch, backup, out
     A branch that left the plane at a pitchfork can meet the plane again at a second one,
     past which the planar state is stable again. Its out-of-plane amplitude a vanishes there
     as the square root of the distance in load, so load increments that follow it shrink
-    without end (hundreds of Newton iterations for the last per cent of a).
+    without end (table3's random design 51 spent 162 of its 585 Newton iterations so).
 
     Near such a meeting a^2 is linear in the load: extrapolated from this increment (a from
     ``s["off_plane"]`` to :func:`_off_plane` of (x, r), over ``s["trial"]``), it puts the plane
