@@ -7,10 +7,11 @@ runs the old callee, which the first run below shows before the stamp is checked
 from __future__ import annotations
 
 import ast
-import importlib
 import subprocess
 import sys
 from pathlib import Path
+
+from test_imports import explicit_imports, module_files
 
 from hmenv.physics import cachestamp
 
@@ -85,31 +86,11 @@ def _defines_kernels(source: str) -> bool:
     return False
 
 
-def _hmenv_imports(module: str) -> set[str]:
-    """The hmenv modules that ``module`` imports from (relative or absolute)."""
-    path = Path(importlib.import_module(module).__file__)
-    package = module.rpartition(".")[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                found.add(".".join(base + ([node.module] if node.module else [])))
-            elif (node.module or "").startswith("hmenv"):
-                found.add(node.module)
-        elif isinstance(node, ast.Import):
-            found |= {a.name for a in node.names if a.name.startswith("hmenv")}
-    return found
-
-
 def test_the_kernel_sources_are_every_module_that_kernels_are_compiled_from():
     listed = set(cachestamp.KERNEL_SOURCES)
-    defining = set()
-    for path in PACKAGE.rglob("*.py"):
-        name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
-        if _defines_kernels(path.read_text()):
-            defining.add(name)
+    modules = module_files(PACKAGE)
+    defining = {name for name, path in modules.items() if _defines_kernels(path.read_text())}
     assert defining <= listed, defining - listed
     # And what they import from, whose constants numba compiles in.
-    imported = set().union(*(_hmenv_imports(m) for m in listed))
+    imported = set().union(*(explicit_imports(m, modules) for m in listed))
     assert imported <= listed, imported - listed
