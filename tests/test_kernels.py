@@ -21,6 +21,7 @@ from hmenv.physics.banded import (
     full_profile,
 )
 from hmenv.physics.kernels import (
+    HESSIAN,
     Rod,
     assemble,
     element_out_of_plane_hessian,
@@ -311,6 +312,45 @@ def test_magnetic_gradient_is_the_field_part_of_the_assembled_gradient(planar):
     g_mag = np.empty(dofs.n_dofs)
     magnetic_gradient(rotations, rod, field, g_mag, ws)
     np.testing.assert_allclose(g_mag, grads[0] - grads[1], rtol=1e-9, atol=1e-12 * abs(g_mag).max())
+
+
+def test_3d_assembly_is_the_sum_of_its_elements():
+    """The 3-D assembly's energy, gradient and banded Hessian against each element's terms
+    summed here into a dense matrix, on a bent, twisted and stretched state."""
+    rng = np.random.default_rng(7)
+    beam = hmenv.Beam.cantilever(10e-3, 1e-3, 1e-3, 5, 300e3)
+    n_el = beam.n_elements
+    mag = rng.normal(size=(n_el, 3)) * 1e5
+    field = rng.normal(size=3) * 0.02
+    rotations = np.stack([exp_map(a) for a in rng.normal(size=(n_el + 1, 3)) * 0.4])
+    nodes = beam.nodes + rng.normal(size=beam.nodes.shape) * 1e-4
+    dofs = DofMap.of(beam)
+    props = beam.element_properties()
+    rod = Rod(beam.elements, beam.frames, props, mag, dofs.index, False, False)
+    grad = np.empty(dofs.n_dofs)
+    band = np.empty((dofs.n_dofs, dofs.bandwidth + 1))
+    energy = assemble(nodes, rotations, rod, field, HESSIAN, grad, band, element_workspace())
+
+    want_energy, want_grad = 0.0, np.zeros(dofs.n_dofs)
+    want_k = np.zeros((dofs.n_dofs, dofs.n_dofs))
+    for e, (a, b) in enumerate(beam.elements):
+        state = nodes[a], nodes[b], rotations[a], rotations[b], mag[e], field
+        xa, xb, ra, rb, m, f = state
+        ge, he, s3, v3, g12, sm, vm = element_workspace()
+        want_energy += element_terms(
+            xa, xb, ra, rb, beam.frames[e], props[e], m, f, HESSIAN, ge, he, s3, v3, g12, sm, vm
+        )
+        eq = np.concatenate([dofs.index[a], dofs.index[b]])
+        kept = eq >= 0
+        want_grad[eq[kept]] += ge[kept]
+        want_k[np.ix_(eq[kept], eq[kept])] += he[np.ix_(kept, kept)]
+    rows, cols = np.tril_indices(dofs.n_dofs)
+    inside = rows - cols <= dofs.bandwidth
+    rows, cols = rows[inside], cols[inside]
+    assert energy == pytest.approx(want_energy, rel=1e-14)
+    np.testing.assert_allclose(grad, want_grad, rtol=1e-14, atol=1e-14 * abs(want_grad).max())
+    scale = 1e-14 * abs(want_k).max()
+    np.testing.assert_allclose(band[rows, rows - cols], want_k[rows, cols], rtol=1e-14, atol=scale)
 
 
 @njit(nogil=True)
