@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -53,6 +54,20 @@ class Design:
             g = _modulus(self.shear_modulus, (mag.shape[0],))
             object.__setattr__(self, "shear_modulus", g)
 
+    @classmethod
+    def _of_checked(
+        cls, magnetization: np.ndarray, fields: np.ndarray, shear_modulus: np.ndarray | None
+    ) -> Design:
+        """The Design of arrays that have passed :meth:`__post_init__`'s checks already (a
+        :class:`DesignBatch`'s rows): copies of them, not checked again (the checks take
+        about 60 µs, as long as a small planar solve)."""
+        design = object.__new__(cls)
+        object.__setattr__(design, "magnetization", magnetization.copy())
+        object.__setattr__(design, "fields", fields.copy())
+        g = None if shear_modulus is None else shear_modulus.copy()
+        object.__setattr__(design, "shear_modulus", g)
+        return design
+
     @property
     def n_steps(self) -> int:
         return self.fields.shape[0]
@@ -93,8 +108,8 @@ class DesignBatch:
     shear_modulus: np.ndarray | None = None
 
     def __post_init__(self):
-        mag = np.array(_ranged("magnetization", self.magnetization, (None, None, 3)))
-        fields = np.array(_ranged("fields", self.fields, (mag.shape[0], None, 3), "field"))
+        mag = _ranged("magnetization", self.magnetization, (None, None, 3))  # new arrays
+        fields = _ranged("fields", self.fields, (mag.shape[0], None, 3), "field")
         if mag.shape[0] == 0:
             raise ValueError("designs: at least one design is needed")
         if fields.shape[1] == 0:
@@ -102,7 +117,7 @@ class DesignBatch:
         object.__setattr__(self, "magnetization", mag)
         object.__setattr__(self, "fields", fields)
         if self.shear_modulus is not None:
-            g = np.array(_modulus(self.shear_modulus, mag.shape[:2]))
+            g = _modulus(self.shear_modulus, mag.shape[:2])
             object.__setattr__(self, "shear_modulus", g)
 
     @classmethod
@@ -131,8 +146,9 @@ class DesignBatch:
         return self.magnetization.shape[0]
 
     def __getitem__(self, i: int) -> Design:
+        i = operator.index(i)  # one design: a slice or a list of indices is a TypeError
         g = None if self.shear_modulus is None else self.shear_modulus[i]
-        return Design(self.magnetization[i], self.fields[i], g)
+        return Design._of_checked(self.magnetization[i], self.fields[i], g)
 
     def __iter__(self):
         return (self[i] for i in range(len(self)))

@@ -200,6 +200,27 @@ def test_simulate_batch_takes_stacked_arrays_as_it_takes_designs():
         DesignBatch.of([designs[0], hmenv.Design(designs[1].magnetization, designs[1].fields)])
 
 
+def test_a_batch_row_is_the_design_of_its_arrays_and_owns_them():
+    """batch[i] skips the checks its arrays passed with the batch's: it must still be what
+    Design(...) of the same rows makes, hold copies, and refuse a slice."""
+    from hmenv.design import DesignBatch
+
+    task = hmenv.tasks.make("table1")  # graded: a shear modulus per design
+    batch = DesignBatch(
+        *task.space.decode_arrays(np.random.default_rng(6).uniform(-1, 1, (3, task.dimension)))
+    )
+    row = batch[-1]
+    checked = hmenv.Design(batch.magnetization[2], batch.fields[2], batch.shear_modulus[2])
+    for name in ("magnetization", "fields", "shear_modulus"):
+        got, want = getattr(row, name), getattr(checked, name)
+        np.testing.assert_array_equal(got, want)
+        assert got.dtype == want.dtype and got.flags.c_contiguous and got.flags.owndata
+    batch.magnetization[2] += 1.0
+    np.testing.assert_array_equal(row.magnetization, checked.magnetization)
+    with pytest.raises(TypeError):
+        batch[0:2]
+
+
 @pytest.mark.parametrize(
     "options, name",
     [
