@@ -70,7 +70,7 @@ def finite_array(
         if not ok:
             want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
             raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
-    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains NaN or inf")
     return arr
 
@@ -176,10 +176,11 @@ def row_norms(name: str, arr: np.ndarray, key: str) -> np.ndarray:
     subnormal, else ValueError naming ``name`` and the row."""
     span = RANGES[key]
     rows = arr.reshape(-1, arr.shape[-1])
-    with np.errstate(over="ignore"):
-        norms = np.linalg.norm(rows, axis=1)
-    bad = np.flatnonzero((norms < span.low) | (norms > span.high) | _subnormal(rows).any(axis=1))
-    if bad.size:
+    norms = np.sqrt(np.einsum("ij,ij->i", rows, rows))  # inf past overflow, and no warning
+    outside = (norms < span.low) | (norms > span.high)
+    subnormal = _subnormal(rows)
+    if outside.any() or subnormal.any():  # which row, worked out only where one fails
+        bad = np.flatnonzero(outside | subnormal.any(axis=1))
         raise ValueError(
             f"{name}: row {bad[0] + 1} = {_short(rows[bad[0]].tolist())}: its length must lie "
             f"in {span.describe()}, with no subnormal entry"
