@@ -42,7 +42,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .describe import vector
-from .design import Design
+from .design import Design, DesignBatch
 from .makeable import template_directions
 from .materials import PARTICLE_MAGNETIZATION, graded_shear_modulus, graded_shear_modulus_slope
 from .validation import boolean, finite_array, real_array
@@ -71,7 +71,7 @@ def bin_index(u: npt.ArrayLike, k: npt.ArrayLike) -> np.ndarray:
     broadcasts against u)."""
     k = np.asarray(k)
     i = np.floor((np.asarray(u, float) + 1.0) * (0.5 * k)).astype(np.int64)
-    return np.clip(i, 0, k - 1)
+    return np.minimum(np.maximum(i, 0), k - 1)  # np.clip's, without its slower dispatch
 
 
 def bin_centre(i: npt.ArrayLike, k: npt.ArrayLike) -> np.ndarray:
@@ -265,7 +265,10 @@ class Hybrid:
     def decode(self, u: np.ndarray) -> np.ndarray:
         mag = np.asarray(self.magnitudes)[bin_index(u[..., 0], len(self.magnitudes))]
         theta = angle_decode(u[..., 1])
-        return mag[..., None] * np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], -1)
+        out = np.zeros((*theta.shape, 3))
+        np.multiply(mag, np.cos(theta), out=out[..., 0])
+        np.multiply(mag, np.sin(theta), out=out[..., 2])
+        return out
 
     def encode(self, m: np.ndarray) -> np.ndarray:
         i = _nearest(self.magnitudes, np.linalg.norm(m, axis=-1))
@@ -397,7 +400,7 @@ class FixedField:
         return f"fixed {vector(self.field, 1e3)} mT"
 
     def decode(self, u: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(np.array(self.field), (*u.shape[:-1], 3))
+        return np.full((*u.shape[:-1], 3), self.field)
 
     def encode(self, b: np.ndarray) -> np.ndarray:
         return np.zeros((*np.shape(b)[:-1], 0))
@@ -726,7 +729,11 @@ class DesignSpace:
         ``u``: (n, d). Returns magnetization (n, n_elements, 3) A/m, fields (n, n_steps, 3) T
         and shear modulus (n, n_elements) Pa, or None when not graded.
         """
-        u = self.clip(u, "u", batched=True)
+        return self.decode_clipped(self.clip(u, "u", batched=True))
+
+    def decode_clipped(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """:meth:`decode_arrays` of ``u`` that :meth:`clip` (``batched``) has made already:
+        (n, d) float64 in [-1, 1], not checked again."""
         n, k = u.shape[0], len(self.magnetization.levels)
         n_mag = k * self.n_segments
         seg_u = self._absolute(u[:, :n_mag].reshape(n, self.n_segments, k))
@@ -807,9 +814,8 @@ class DesignSpace:
         return dataclasses.replace(self, magnetization=domain)
 
     def decode_batch(self, u: npt.ArrayLike) -> list[Design]:
-        """(n, d) -> n Designs."""
-        mag, fields, g = self.decode_arrays(u)
-        return [Design(mag[i], fields[i], None if g is None else g[i]) for i in range(mag.shape[0])]
+        """(n, d) -> n Designs (their arrays checked together, as a :class:`DesignBatch`)."""
+        return list(DesignBatch(*self.decode_arrays(u)))
 
     def decode(self, u: npt.ArrayLike) -> Design:
         """(d,) -> one Design."""

@@ -275,7 +275,7 @@ class Task:
             targets = self.targets
         else:
             targets = finite_array("targets", targets, (X.shape[0], *self.targets.shape))
-        designs = DesignBatch(*self.space.decode_arrays(X))  # no Design objects per candidate
+        designs = DesignBatch(*self.space.decode_clipped(X))  # no Design objects per candidate
         made = self._made(designs.magnetization)
         solved = (
             designs if made is None else DesignBatch(made, designs.fields, designs.shear_modulus)
