@@ -290,6 +290,13 @@ class Score(NamedTuple):
     converged: np.ndarray  # (D, S) bool: converged with finite nodes and error
 
 
+def _mean_of_parts(errors: np.ndarray) -> np.ndarray:
+    """The mean over the last axis (a comparison's parts): ``errors.mean(axis=-1)`` to the
+    bit (numpy's mean is this sum and division), without its Python wrapper, which costs
+    more than the sum on a few steps of one design."""
+    return errors.sum(axis=-1) / errors.shape[-1]
+
+
 def score(
     nodes: npt.ArrayLike,
     converged: npt.ArrayLike,
@@ -307,10 +314,9 @@ def score(
     ok = np.asarray(converged, bool) & np.isfinite(nodes).all(axis=(-2, -1))
     with np.errstate(over="ignore", invalid="ignore"):
         x, t = comparison.parts(np.where(ok[..., None, None], nodes, 0.0), np.asarray(targets))
-        raw = relative_error(x, t).mean(axis=-1)  # step_errors, keeping the parts for the bound
+        raw = _mean_of_parts(relative_error(x, t))  # step_errors, keeping the parts for the bound
     ok &= np.isfinite(raw)
-    bound = nonconverged_error(t, comparison.reach(length)).mean(axis=-1)
-    bound = np.broadcast_to(bound, ok.shape)
+    bound = _mean_of_parts(nonconverged_error(t, comparison.reach(length)))  # broadcasts to ok
     shape_error = np.where(ok, raw, 0.0).sum(axis=-1)
     penalty = np.where(ok, 0.0, bound).sum(axis=-1)
     return Score(shape_error + penalty, shape_error, penalty, np.where(ok, raw, bound), ok)
