@@ -452,10 +452,48 @@ class StaticSolver:
     ) -> SimulationResult:
         """:func:`solve_static` of ``design`` (which must fit the structure: not checked).
 
-        Every numpy call here is a few per cent of a 20-element planar solve, so the kernel's
-        outputs are made with a design axis of 1 and the result is built from views of them,
-        with no copy; its per-step fields (``converged``, ``iterations``, ...) are made when
-        first read (:func:`_single_field`).
+        The result is built from views of the kernel's outputs (:meth:`_run`), with no copy;
+        its per-step fields (``converged``, ``iterations``, ...) are made when first read
+        (:func:`_single_field`).
+        """
+        cap = int(max_path_frames) if record_path else 0
+        out, buf, buf3, planar, all_ok = self._run(design, cap)
+        status, fields = out[_STATUS], design.fields
+        path = None
+        if record_path:
+            parts = [(0, 0.0, buf)]
+            if buf3 is not None:  # it went on in 3-D from where the plane was lost
+                exit_load = out[_EXIT_LOAD]
+                k = int(np.argmax(np.isfinite(exit_load[0])))
+                parts.append((k, float(exit_load[0, k]), buf3))
+            path = _path(parts, fields)
+        # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
+        left = None if planar and buf3 is None else (self.structure, design)
+        return SimulationResult.of(
+            {
+                "nodes": out[_X][0],
+                "rotations": out[_R][0],
+                "reason": (
+                    _ALL_CONVERGED[fields.shape[0]]
+                    if all_ok
+                    else tuple(REASONS[c] for c in status[0].tolist())
+                ),
+                "path": path,
+                "solver": "static",
+            },
+            lazy=partial(_single_field, out, left),
+        )
+
+    def _run(
+        self, design: Design, cap: int
+    ) -> tuple[tuple[np.ndarray, ...], newton.PathBuffer, newton.PathBuffer | None, bool, bool]:
+        """The kernel's solve of one design, recording up to ``cap`` converged increments.
+
+        Returns (the :data:`newton.Outputs` as a plain tuple, with the design axis of 1; the
+        path buffer; the 3-D continuation's, or None where the solve stayed in the plane or
+        was 3-D from the start; whether it was solved in the plane's model; whether every step
+        converged). Every numpy call here is a few per cent of a 20-element planar solve, so
+        each array is made once, in the shape the kernel takes.
         """
         mag, fields = design.magnetization, design.fields
         # is_planar's test of the design, inline (its structure half is self._in_plane).
@@ -466,11 +504,9 @@ class StaticSolver:
         props, x0, r0, b0 = case.single
         if design.shear_modulus is not None:
             props = self.structure.element_properties(design.shear_modulus)[None]
-        n_steps = fields.shape[0]
-        out = self._single_outputs(n_steps)
-        x, r, status, exit_load = out[_X], out[_R], out[_STATUS], out[_EXIT_LOAD]
-        cap = int(max_path_frames) if record_path else 0
-        n_nodes = x.shape[2]
+        out = self._single_outputs(fields.shape[0])
+        status = out[_STATUS]
+        n_nodes = out[_X].shape[2]
         buf = _path_buffer(cap, n_nodes) if cap else _no_path(n_nodes)
         loads = (props, mag[None], fields[None], x0, r0, b0)
         inputs = (*case.models, loads, self._opts, case.certify, out)
@@ -495,29 +531,7 @@ class StaticSolver:
             buf3 = _path_buffer(room, n_nodes) if room else _no_path(n_nodes)
             _solve_round(inputs, newton.Outputs(*out), buf3, in_3d=True)
             all_ok = not _count_nonzero(status)
-        path = None
-        if record_path:
-            parts = [(0, 0.0, buf)]
-            if buf3 is not None:  # it went on in 3-D from where the plane was lost
-                k = int(np.argmax(np.isfinite(exit_load[0])))
-                parts.append((k, float(exit_load[0, k]), buf3))
-            path = _path(parts, fields)
-        # A planar solve keeps y = 0 and rotations about y exactly: only a 3-D one can leave.
-        left = None if planar and buf3 is None else (self.structure, design)
-        return SimulationResult.of(
-            {
-                "nodes": x[0],
-                "rotations": r[0],
-                "reason": (
-                    _ALL_CONVERGED[n_steps]
-                    if all_ok
-                    else tuple(REASONS[c] for c in status[0].tolist())
-                ),
-                "path": path,
-                "solver": "static",
-            },
-            lazy=partial(_single_field, out, left),
-        )
+        return out, buf, buf3, planar, all_ok
 
     def _single_outputs(self, n_steps: int) -> tuple[np.ndarray, ...]:
         """Empty :data:`newton.Outputs` of a single solve over ``n_steps`` steps, as the plain
@@ -551,15 +565,21 @@ class StaticSolver:
             )
         n_steps = batch.n_steps
         if len(batch) == 1:  # no thread pool to wake: several times faster for one design
-            one = self.solve(batch[0], False)
+            design = batch[0]
+            out, _, buf3, planar, _ = self._run(design, 0)
+            converged = out[_STATUS] == _OK
+            if planar and buf3 is None:  # see solve: only a 3-D solve can leave the plane
+                left = np.zeros(converged.shape, np.bool_)
+            else:
+                left = left_plane(structure, out[_X], out[_R], [design])
             return BatchResult(
-                nodes=one.nodes[None],
-                rotations=one.rotations[None],
-                converged=one.converged[None],
-                stable=one.stable[None],
-                jumped=one.jumped[None],
-                iterations=one.iterations[None],
-                left_plane=one.left_plane[None],
+                nodes=out[_X],
+                rotations=out[_R],
+                converged=converged,
+                stable=out[_AT["stable"]] & converged,
+                jumped=out[_AT["jumped"]],
+                iterations=out[_AT["iterations"]],
+                left_plane=left,
                 solver="static",
             )
         case = self._case(self._in_plane and is_planar(structure, [batch]))
