@@ -255,7 +255,8 @@ def front_door_figures(repeats=200, copies=400, batches=BATCHES):
     """{figure: s per solve} of Table 3 PSO in the plane on one core, batches alternating
     (:func:`per_call`): ``kernel`` (``simulate_batch`` of ``copies`` copies, per solve),
     ``call`` (:func:`kernel_call`), ``prepared`` (``hmenv.prepare(...).solve``; absent where
-    the checkout has no ``hmenv.prepare``), ``simulate`` (``hmenv.simulate``, no path) and
+    the checkout has no ``hmenv.prepare``), ``simulate`` (``hmenv.simulate``, no path),
+    ``evaluate`` (``Task.evaluate`` of the design alone, on table3 in the plane) and
     ``explicit`` (``hmenv.simulate(..., solver="explicit", symmetry="planar")``, no path);
     ``iterations``, the Newton iterations of the solve. Only public names and
     :func:`kernel_call`'s internals: it runs on another checkout's hmenv too (``--base``)."""
@@ -273,6 +274,11 @@ def front_door_figures(repeats=200, copies=400, batches=BATCHES):
         lambda: hmenv.simulate(beam, design, record_path=False, symmetry="planar"),
         repeats,
     )
+    # A search agent's call for one design (SA, a line search): the task decodes, checks,
+    # solves and scores it.
+    task = dataclasses.replace(hmenv.tasks.make("table3"), symmetry="planar")
+    x = task.space.encode(design)[None]
+    jobs["evaluate"] = (lambda: task.evaluate(x), repeats)
     jobs["explicit"] = (
         lambda: hmenv.simulate(
             beam, design, solver="explicit", record_path=False, symmetry="planar"
@@ -291,7 +297,8 @@ def front_door_line(times):
     kernel = times["kernel"]
     parts = [f"kernel {1e6 * kernel:.1f} us (simulate_batch of copies, per solve)"]
     for key, label in (("call", "kernel alone"), ("prepared", "prepared.solve"),
-                       ("simulate", "hmenv.simulate")):  # fmt: skip
+                       ("simulate", "hmenv.simulate"),
+                       ("evaluate", "Task.evaluate of one design")):  # fmt: skip
         if key in times:
             parts.append(f"{label} {1e6 * times[key]:.1f} us ({times[key] / kernel:.2f}x)")
     return (
@@ -331,7 +338,7 @@ def compare_front_door(base, rounds=3, repeats=200, copies=400):
         for t in times:
             print(f"  {front_door_line(t)}")
         ratios = []
-        for key in ("call", "prepared", "simulate"):
+        for key in ("call", "prepared", "simulate", "evaluate"):
             if key in times[0]:
                 median = np.median([t[key] / t["kernel"] for t in times])
                 ratios.append(f"{key} {median:.2f}x")
