@@ -819,7 +819,7 @@ class DesignSpace:
 
     def decode(self, u: npt.ArrayLike) -> Design:
         """(d,) -> one Design."""
-        return self.decode_batch(self.clip(u, "u")[None])[0]
+        return DesignBatch(*self.decode_clipped(self.clip(u, "u")[None]))[0]
 
     def encode(self, design: Design) -> np.ndarray:
         """(d,) coordinates of ``design`` (projected onto the space, see the module docstring)."""
