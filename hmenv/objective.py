@@ -316,6 +316,9 @@ def score(
         x, t = comparison.parts(np.where(ok[..., None, None], nodes, 0.0), np.asarray(targets))
         raw = _mean_of_parts(relative_error(x, t))  # step_errors, keeping the parts for the bound
     ok &= np.isfinite(raw)
+    if ok.all():  # no step to charge: the bound, made from the targets, is not needed
+        shape_error = raw.sum(axis=-1)
+        return Score(shape_error.copy(), shape_error, np.zeros(shape_error.shape), raw, ok)
     bound = _mean_of_parts(nonconverged_error(t, comparison.reach(length)))  # broadcasts to ok
     shape_error = np.where(ok, raw, 0.0).sum(axis=-1)
     penalty = np.where(ok, 0.0, bound).sum(axis=-1)
