@@ -58,6 +58,24 @@ def test_set_coordinates_encode_to_bin_centres_exactly(name):
         assert np.all((u >= -1) & (u <= 1))
 
 
+@pytest.mark.parametrize("name", SPACES)
+def test_one_design_decodes_as_its_batch_and_a_clipped_vector_as_it_is(name):
+    """decode (one vector), decode_arrays (a batch) and decode_clipped (a batch that clip has
+    made) give the same designs, to the bit, with vectors beyond [-1, 1] among them."""
+    space = SPACES[name]
+    u = _population(space, n=8, seed=3)
+    mag, fields, g = space.decode_arrays(u)
+    clipped = space.decode_clipped(space.clip(u, batched=True))
+    for want, got in zip((mag, fields, g), clipped, strict=True):
+        np.testing.assert_array_equal(got, want)
+    for i, row in enumerate(u):
+        one = space.decode(row)
+        np.testing.assert_array_equal(one.magnetization, mag[i])
+        np.testing.assert_array_equal(one.fields, fields[i])
+        if g is not None:
+            np.testing.assert_array_equal(one.shear_modulus, g[i])
+
+
 @pytest.mark.parametrize("k", [1, 4, 7])
 def test_bin_boundaries(k):
     edges = -1.0 + 2.0 * np.arange(1, k) / k
