@@ -262,21 +262,23 @@ def _single_field(out: tuple, left: tuple | None, name: str) -> np.ndarray:
     else (structure, design) for :func:`left_plane`."""
     if name in _AS_OUTPUT:
         return out[_AT[name]][0]
-    status = out[_AT["status"]][0]
+    status = out[_STATUS][0]
     if name == "left_plane":
         if left is None:
             return np.zeros(status.shape, np.bool_)
         structure, design = left
-        return left_plane(structure, out[_AT["x"]][0], out[_AT["r"]][0], [design])
+        return left_plane(structure, out[_X][0], out[_R][0], [design])
     converged = status == _OK
-    return converged if name == "converged" else out[_AT["stable"]][0] & converged
+    return converged if name == "converged" else out[_STABLE][0] & converged
 
 
 #: Each of :data:`newton.Outputs`' names -> its index in the tuple; the result fields that are
 #: those outputs as they are.
 _AT = {name: i for i, name in enumerate(newton.Outputs._fields)}
 _AS_OUTPUT = frozenset({"jumped", "iterations", "residual", "exit_load"})
-_X, _R, _STATUS, _EXIT_LOAD = (_AT[name] for name in ("x", "r", "status", "exit_load"))
+_X, _R, _STATUS, _EXIT_LOAD, _STABLE, _JUMPED, _ITERATIONS = (
+    _AT[name] for name in ("x", "r", "status", "exit_load", "stable", "jumped", "iterations")
+)
 
 
 class _Converged(dict):
@@ -576,9 +578,9 @@ class StaticSolver:
                 nodes=out[_X],
                 rotations=out[_R],
                 converged=converged,
-                stable=out[_AT["stable"]] & converged,
-                jumped=out[_AT["jumped"]],
-                iterations=out[_AT["iterations"]],
+                stable=out[_STABLE] & converged,
+                jumped=out[_JUMPED],
+                iterations=out[_ITERATIONS],
                 left_plane=left,
                 solver="static",
             )
