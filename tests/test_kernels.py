@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 from numba import njit
+from numba.core.runtime import _nrt_python, rtsys
 
 import hmenv
 from hmenv.physics.banded import (
@@ -359,6 +360,75 @@ def _claim_all(counter, claims):
     while i < claims.shape[0]:
         claims[i] += 1
         i = next_index(counter)
+
+
+def _bend_in_3d_and_in_the_plane() -> None:
+    """A 3-D and a planar static solve of an 8-element cantilever, each bent by its field."""
+    beam = hmenv.Beam.cantilever(10e-3, 1e-3, 1e-3, 8, 300e3)
+    magnetization = np.tile([1e5, 0.0, 0.0], (8, 1))
+    for symmetry, field, axis in (("none", [0.0, 4e-3, 8e-3], 1), ("planar", [0.0, 0.0, 8e-3], 2)):
+        result = hmenv.simulate(
+            beam, hmenv.Design(magnetization, [field]), symmetry=symmetry, record_path=False
+        )
+        assert result.converged.all()
+        assert abs(result.nodes[-1, -1, axis]) > 1e-4
+
+
+def test_kernels_without_reference_counts_keep_numbas_allocations_balanced():
+    """Kernels compiled without reference counts (arrays.njit_uncounted) take their callers'
+    arrays without counting them. Across a 3-D and a planar solve, numba's allocations and
+    releases balance: a count lost or taken twice would free memory early or never."""
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats()
+        _bend_in_3d_and_in_the_plane()
+        after = rtsys.get_allocation_stats()
+    finally:
+        _nrt_python.memsys_disable_stats()
+    assert after.alloc - before.alloc == after.free - before.free > 0
+    assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free
+
+
+_RETURN_TYPES = """
+import importlib, json, sys
+from numba import types
+from numba.core.dispatcher import Dispatcher
+from hmenv.physics.cachestamp import KERNEL_SOURCES
+sys.path.insert(0, sys.argv[1])
+from test_kernels import _bend_in_3d_and_in_the_plane
+
+def holds_array(t):
+    if isinstance(t, types.Array):
+        return True
+    return isinstance(t, types.BaseTuple) and any(holds_array(u) for u in t.types)
+
+_bend_in_3d_and_in_the_plane()
+found = {}
+for name in KERNEL_SOURCES:
+    for value in vars(importlib.import_module(name)).values():
+        if isinstance(value, Dispatcher) and value.targetoptions.get("_nrt") is False:
+            key = f"{value.py_func.__module__}.{value.py_func.__name__}"
+            found[key] = [[str(s.return_type), holds_array(s.return_type)]
+                          for s in value.nopython_signatures]
+print(json.dumps(found))
+"""
+
+
+@pytest.mark.slow
+def test_kernels_without_reference_counts_return_no_array(tmp_path):
+    """A kernel compiled without reference counts that returned an array would hand its
+    caller a reference it never took. Compiled afresh (an empty cache, so that every kernel's
+    signatures are typed in this process) for a 3-D and a planar solve, none of them does."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    run = subprocess.run(
+        [sys.executable, "-c", _RETURN_TYPES, os.path.dirname(__file__)],
+        capture_output=True, text=True, check=True, env=env,
+    )  # fmt: skip
+    found = json.loads(run.stdout.strip().splitlines()[-1])
+    assert found["hmenv.physics.kernels.element_terms"] == [["float64", False]]
+    assert found["hmenv.physics.banded.cholesky_shifted_into"]
+    arrays = {name: sigs for name, sigs in found.items() if any(a for _, a in sigs)}
+    assert not arrays
 
 
 def test_work_queue_hands_out_every_index_once():

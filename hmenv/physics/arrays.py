@@ -1,4 +1,12 @@
-"""A numba helper for the kernels' array copies.
+"""numba helpers for the kernels' arrays: a decorator that compiles a kernel without reference
+counts, and the kernels' array copy.
+
+:func:`njit_uncounted` compiles a function without numba's reference counting (NRT). numba
+counts a reference to an array's memory each time a compiled function takes it as an argument
+or makes a view of it (``x[a]``, ``ws[3]``), with an atomic increment and decrement. The 3-D
+element code does that a few hundred times per element and per Newton iteration: a fifth of a
+3-D static solve's time went to those atomic operations. A kernel that allocates no array and
+returns none needs no count: its arrays are its caller's, which keeps them alive for the call.
 
 numba compiles ``dst[...] = src`` (a slice assigned from an array) with a shape check whose error
 message is built from strings: about 2 s of compile time for each pair of array ranks, and the
@@ -7,10 +15,22 @@ static solver had six. :func:`copy_into` is one flat loop, compiled in a fractio
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from numba import njit
 
 
-@njit(cache=True)
+def njit_uncounted(**options: Any) -> Callable[[Callable], Any]:
+    """``numba.njit(cache=True, **options)`` without reference counting (numba's ``_nrt``
+    target option off), for a kernel that allocates no array (numba refuses to compile one
+    that does) and returns no array, nor a tuple holding one: its caller would release a
+    reference that was never taken (tests/test_kernels.py checks every such kernel's return
+    types)."""
+    return njit(cache=True, _nrt=False, **options)
+
+
+@njit_uncounted()
 def copy_into(dst, src):
     """``dst[...] = src`` for two C-contiguous arrays of the same shape (any rank)."""
     flat_dst = dst.reshape(dst.size)

@@ -25,6 +25,8 @@ import math
 import numpy as np
 from numba import njit, uintp
 
+from .arrays import njit_uncounted
+
 
 @njit(cache=True)
 def full_profile(n, bw):
@@ -93,7 +95,7 @@ def _factor_row(band, first, i):
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit_uncounted(nogil=True)
 def cholesky_inplace(band, profile):
     """Overwrite ``band`` with its Cholesky factor L (A = L L^T), diagonal as reciprocals.
 
@@ -109,7 +111,7 @@ def cholesky_inplace(band, profile):
     return -1
 
 
-@njit(cache=True)
+@njit_uncounted()
 def cholesky_shifted_into(source, band, profile, diag, shift):
     """:func:`cholesky_inplace` of ``source + shift diag(diag)`` into ``band``, ``source``
     kept: each row is copied just before it is factored, the same floating-point result as
@@ -212,7 +214,7 @@ def _column_terms2_at(sa, sb, band, xa, xb, i, m):
     return _column_terms2(sa, sb, band, xa, xb, i, m)
 
 
-@njit(cache=True, nogil=True)
+@njit_uncounted(nogil=True)
 def cholesky_solve_inplace(band, profile, rhs):
     """Solve L L^T x = rhs in place, with ``band`` holding L from :func:`cholesky_inplace`."""
     n = band.shape[0]
@@ -225,7 +227,7 @@ def cholesky_solve_inplace(band, profile, rhs):
         rhs[uintp(i)] = s * band[uintp(i), 0]
 
 
-@njit(cache=True)
+@njit_uncounted()
 def cholesky_solve2_inplace(band, profile, rhs_a, rhs_b):
     """:func:`cholesky_solve_inplace` for two right-hand sides in one pass over the factor
     (the same floating-point results; their two chains of dependent operations overlap)."""

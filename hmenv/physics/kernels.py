@@ -37,7 +37,7 @@ from ..layout import (
     P_SHEAR,
     PLANAR_COMPONENTS,
 )
-from .arrays import copy_into
+from .arrays import copy_into, njit_uncounted
 from .rotations import (
     exp_coefficients,
     exp_components_into,
@@ -87,7 +87,7 @@ def _add_skew_block(h, r0, c0, v, scale):
     h[r0 + 2, c0 + 1] += scale * v[0]
 
 
-@njit(cache=True)
+@njit_uncounted()
 def _director_hessian(h, r0, d, c, scale):
     """h[r0:, r0:] (3x3) += scale * (sym(d c^T) - (d . c) I), the second variation of d . c."""
     dc = d[0] * c[0] + d[1] * c[1] + d[2] * c[2]
@@ -119,7 +119,7 @@ def magnetic_couple(rot, mag, field):
     return couple, m0 * field[0] + m1 * field[1] + m2 * field[2]
 
 
-@njit(cache=True)
+@njit_uncounted()
 def magnetic_terms(ra, rb, mag, field, w, mode, ge, he, sm, vm):
     """Magnetic potential of one element (J), fourth-order in h; adds its derivatives.
 
@@ -510,7 +510,7 @@ def _add_bending_hessian(psi, mu, db, ms, prop, jinv, he, s3, v3):
     _add_skew_block(he, 9, 3, ms, -0.5)
 
 
-@njit(cache=True)
+@njit_uncounted()
 def element_terms(xa, xb, ra, rb, frame, prop, mag, field, mode, ge, he, s3, v3, grad, sm, vm):
     """Energy (J) of one element; fills ``ge`` (12,) and ``he`` (12, 12) by ``mode``.
 
@@ -716,7 +716,7 @@ def element_workspace():
     )
 
 
-@njit(cache=True, nogil=True)
+@njit_uncounted(nogil=True)
 def assemble(x, r, rod, field, mode, grad, band, ws):
     """Total energy (J); fills the free-DOF gradient ``grad`` (n,) and banded Hessian ``band``.
 
@@ -809,7 +809,7 @@ def _assemble_spatial(x, r, conn, frames, props, mag, dof, field, mode, grad, ba
     return total
 
 
-@njit(cache=True)
+@njit_uncounted()
 def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
     """:func:`assemble` (mode HESSIAN) and :func:`magnetic_gradient` under ``d_field`` into
     ``rate`` (n,), in one pass over the elements of a planar rod (which then share each
@@ -852,7 +852,7 @@ def assemble_with_rate(x, r, rod, field, d_field, grad, rate, band, ws):
     return total
 
 
-@njit(cache=True)
+@njit_uncounted()
 def assemble_chain(r, conn, props, mag, dof, field, mode, grad, band, d_field, rate):
     """:func:`assemble` of a planar chain in its nodal rotations alone (``dof`` numbers
     component 4, the rotation about y, only; ``grad`` and ``band`` (n, 2) as in assemble, and
@@ -955,7 +955,7 @@ def planar_relative_rotation(ra, rb):
     return math.atan2(lam02, lam00)
 
 
-@njit(cache=True)
+@njit_uncounted()
 def element_magnetic_gradient(r, rod, e, mag, field, ge, ws):
     """Gradient (N m) of element ``e``'s magnetic potential under ``mag`` (3,) A/m and ``field``
     (3,) T, into ``ge``: 12 local entries [x_A, theta_A, x_B, theta_B] in 3-D, the leading 6
@@ -976,7 +976,7 @@ def element_magnetic_gradient(r, rod, e, mag, field, ge, ws):
     magnetic_terms(r[a], r[b], mag, field, w, GRADIENT, ge, he, sm, vm)
 
 
-@njit(cache=True)
+@njit_uncounted()
 def magnetic_gradient(r, rod, field, grad, ws):
     """grad (n,) = gradient of the magnetic potential alone under ``field`` (no elastic part).
 
@@ -1019,7 +1019,7 @@ def rotate_about_y(r, node, angle):
         r[node, 2, j] = -s * r0 + c * r2
 
 
-@njit(cache=True)
+@njit_uncounted()
 def apply_increment(x, r, dof, delta, scale, rot_tmp, rot_out):
     """x += scale * dx and R <- exp(scale * dtheta) R for every node (held components: 0)."""
     for node in range(x.shape[0]):
@@ -1220,7 +1220,7 @@ def _planar_magnetic_out_of_plane(max_, maz, mbx, mbz, bx, bz, w, sb, cb, ho):
             ho[idx[i], idx[j]] += c * (u[i] * p[j] + p[i] * u[j])
 
 
-@njit(cache=True)
+@njit_uncounted()
 def assemble_out_of_plane(x, r, rod_out, field, band, ho, zero6, grad):
     """The tangent's out-of-plane block at a planar state into ``band`` (n_out, bw + 1).
 

@@ -11,10 +11,12 @@ import math
 import numpy as np
 from numba import njit
 
+from .arrays import njit_uncounted
+
 _SMALL = 0.05  # below this angle (rad) series expansions replace the closed forms
 
 
-@njit(cache=True)
+@njit_uncounted()
 def exp_into(v, out):
     """out = exp([v]x) (Rodrigues' formula)."""
     exp_components_into(v[0], v[1], v[2], out)
@@ -30,7 +32,7 @@ def exp_coefficients(th2):
     return math.sin(th) / th, (1.0 - math.cos(th)) / th2
 
 
-@njit(cache=True)
+@njit_uncounted()
 def exp_components_into(x, y, z, out):
     """out = exp([v]x) for v = (x, y, z), taken as scalars so that callers allocate nothing."""
     a, b = exp_coefficients(x * x + y * y + z * z)
@@ -45,7 +47,7 @@ def exp_components_into(x, y, z, out):
     out[2, 1] = a * x + b * y * z
 
 
-@njit(cache=True)
+@njit_uncounted()
 def log_into(r, out):
     """out = log(R) as a rotation vector, angle in [0, pi]; robust near 0 and near pi."""
     # Quaternion by Shepperd's method, then psi = 2 atan2(|q_v|, q_w) q_v / |q_v|.
@@ -86,7 +88,7 @@ def log_into(r, out):
     out[2] = k * qz
 
 
-@njit(cache=True)
+@njit_uncounted()
 def jr_inv_coefficients(phi):
     """(c, c'/phi) of the right-Jacobian inverse ``Jr^-1(psi) = I + [psi]/2 + c [psi]^2``.
 
@@ -103,7 +105,7 @@ def jr_inv_coefficients(phi):
     return c, dc / phi
 
 
-@njit(cache=True)
+@njit_uncounted()
 def jr_inv_into(psi, out):
     """out = Jr^-1(psi), the inverse right Jacobian of SO(3)."""
     phi = math.sqrt(psi[0] ** 2 + psi[1] ** 2 + psi[2] ** 2)
