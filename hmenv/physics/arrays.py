@@ -18,7 +18,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic, overload
 
 
 def njit_uncounted(**options: Any) -> Callable[[Callable], Any]:
@@ -37,3 +39,42 @@ def copy_into(dst, src):
     flat_src = src.reshape(src.size)
     for i in range(flat_dst.size):
         flat_dst[i] = flat_src[i]
+
+
+def borrowed(array):
+    """``array`` itself, as a view that numba does not count (no memory owner): its views and
+    the tuples that hold it cost no atomic count either. The caller must keep ``array``'s
+    owner alive while the view is in use. In plain Python (``NUMBA_DISABLE_JIT=1``), the
+    array."""
+    return array
+
+
+@overload(borrowed)
+def _borrowed_compiled(array):
+    if isinstance(array, types.Array):
+        return lambda array: _without_owner(array)
+    return None
+
+
+@intrinsic
+def _without_owner(typingctx, array):
+    """``array`` with its meminfo and parent set to null."""
+    if not isinstance(array, types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        source = context.make_array(array)(context, builder, value=args[0])
+        view = context.make_array(array)(context, builder)
+        for name in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(view, name, getattr(source, name))
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+
+    return array(array), codegen
+
+
+@njit(cache=True)
+def keep_alive(owners):
+    """Nothing: a use of ``owners`` (a tuple of arrays) that keeps them alive to this call,
+    for the :func:`borrowed` views of them made before it."""

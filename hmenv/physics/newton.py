@@ -25,7 +25,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .arrays import copy_into
+from .arrays import borrowed, copy_into, keep_alive
 from .banded import (
     cholesky_inplace,
     cholesky_shifted_into,
@@ -1035,6 +1035,58 @@ def _certificate(model, loads, checking):
 
 
 @njit(cache=True, inline="always")
+def _workspace(model, loads, rod, certify):
+    """The arrays of :func:`solve`'s steps, at the state (x0, r0) of ``loads``: (owners, x, r,
+    parts, ramp_fields), ``parts`` as :func:`_ramp` takes them and ``ramp_fields`` (b_prev = b0,
+    d_field, field).
+
+    They are borrowed views (:func:`arrays.borrowed`), which the steps unpack from their tuples
+    without atomic counts: the model's and the loads' are the caller's, and those made here,
+    grouped by shape, are kept alive by ``owners``, which the caller holds to its end.
+    """
+    n, bw, n_nodes = model.n, model.bw, model.nodes0.shape[0]
+    checking = certify != NO_CERTIFICATE and model.n_out > 0
+    vectors = np.empty((7, n))  # grad, diag, delta, the three tangents, the corrector's rate
+    bands = np.empty((2, n, bw + 1))  # the tangent, its factor
+    states = np.empty((3, n_nodes, 3)), np.empty((3, n_nodes, 3, 3))  # (x, r), tries, backups
+    fields3 = np.zeros((4, 3))  # b_prev, d_field, field, the corrector's field
+    rotations33 = np.empty((2, 3, 3))
+    ws_own = element_workspace()
+    owners = (vectors, bands, states, fields3, rotations33, ws_own)
+    grad, diag, delta = borrowed(vectors[0]), borrowed(vectors[1]), borrowed(vectors[2])
+    band = borrowed(bands[0])
+    x, r = borrowed(states[0][0]), borrowed(states[1][0])
+    ws = (borrowed(ws_own[0]), borrowed(ws_own[1]), borrowed(ws_own[2]), borrowed(ws_own[3]),
+          borrowed(ws_own[4]), borrowed(ws_own[5]), borrowed(ws_own[6]))  # fmt: skip
+    # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
+    copy_into(x, model.nodes0)
+    r[:] = 0.0
+    for i in range(n_nodes):
+        for k in range(3):
+            r[i, k, k] = 1.0
+    assemble(x, r, rod, fields3[2], HESSIAN, grad, band, ws)
+    for i in range(n):
+        diag[i] = max(band[i, 0], 1e-300)
+    copy_into(x, loads.x0)
+    copy_into(r, loads.r0)
+    for j in (1, 2):
+        copy_into(states[0][j], x)
+        copy_into(states[1][j], r)
+    copy_into(fields3[0], loads.b0)
+    system = (rod, borrowed(model.inv_len), diag, n, borrowed(model.profile))
+    scratch = (grad, band, borrowed(bands[1]), delta, borrowed(states[0][1]),
+               borrowed(states[1][1]), ws, borrowed(rotations33[0]),
+               borrowed(rotations33[1]))  # fmt: skip
+    tangents = (borrowed(vectors[3]), borrowed(vectors[4]), borrowed(vectors[5]))
+    backup = (borrowed(states[0][2]), borrowed(states[1][2]))
+    plane = (borrowed(vectors[6]), borrowed(fields3[3]))
+    parts = (system, scratch, backup, tangents, plane, _chords(model),
+             _certificate(model, loads, checking))  # fmt: skip
+    ramp_fields = (borrowed(fields3[0]), borrowed(fields3[1]), borrowed(fields3[2]))
+    return owners, x, r, parts, ramp_fields
+
+
+@njit(cache=True, inline="always")
 def _leave_plane(x, r, field, opts, system, scratch, backup):
     """Leave the planar state (x, r) where a certified planar path lost the plane, under
     ``field``: a saddle in 3-D, just past the load at which its out-of-plane mode went
@@ -1073,36 +1125,13 @@ def solve(model, loads, opts, certify, out, path, leave_plane):
     :func:`_leave_plane` where ``leave_plane`` (a 3-D continuation from such a stop, which
     returns to the plane where its path meets it again).
     """
-    n, bw, fields = model.n, model.bw, loads.fields
-    rod = Rod(model.conn, model.frames, loads.props, loads.mag, model.dof, model.planar,
-              model.chain)  # fmt: skip
-    checking = certify != NO_CERTIFICATE and model.n_out > 0
-    certificate = _certificate(model, loads, checking)
-    chords = _chords(model)
-    x = model.nodes0.copy()
-    r = np.zeros((x.shape[0], 3, 3))
-    for i in range(x.shape[0]):
-        for k in range(3):
-            r[i, k, k] = 1.0
-    # Metric for Levenberg-Marquardt shifts: the tangent's diagonal at rest (positive).
-    grad = np.empty(n)
-    band = np.empty((n, bw + 1))
-    ws = element_workspace()
-    assemble(x, r, rod, np.zeros(3), HESSIAN, grad, band, ws)
-    diag = np.empty(n)
-    for i in range(n):
-        diag[i] = max(band[i, 0], 1e-300)
-    copy_into(x, loads.x0)
-    copy_into(r, loads.r0)
-    system = (rod, model.inv_len, diag, n, model.profile)
-    scratch = (grad, band, np.empty((n, bw + 1)), np.empty(n), x.copy(), r.copy(), ws,
-               np.empty((3, 3)), np.empty((3, 3)))  # fmt: skip
-    tangents = (np.empty(n), np.empty(n), np.empty(n))
-    parts = (system, scratch, (x.copy(), r.copy()), tangents, (np.empty(n), np.empty(3)), chords,
-             certificate)  # fmt: skip
+    fields = loads.fields
+    rod = Rod(borrowed(model.conn), borrowed(model.frames), borrowed(loads.props),
+              borrowed(loads.mag), borrowed(model.dof), model.planar, model.chain)  # fmt: skip
+    owners, x, r, parts, ramp_fields = _workspace(model, loads, rod, certify)
+    system, scratch = parts[0], parts[1]
     path.count[0] = 0
     _record(path, x, r, 0, 0.0)
-    ramp_fields = (loads.b0.copy(), np.empty(3), np.zeros(3))  # b_prev, d_field, field
     s = np.zeros(1, RAMP)[0]
     failed = False
     descent, snapped = 0, False
@@ -1134,6 +1163,7 @@ def solve(model, loads, opts, certify, out, path, leave_plane):
         copy_into(out.x[k], x)
         copy_into(out.r[k], r)
         copy_into(ramp_fields[0], fields[k])
+    keep_alive(owners)
 
 
 @njit(cache=True, inline="always")
