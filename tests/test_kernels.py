@@ -14,6 +14,7 @@ from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
 import hmenv
+from hmenv.physics.arrays import borrowed
 from hmenv.physics.banded import (
     cholesky_inplace,
     cholesky_shifted_into,
@@ -387,6 +388,31 @@ def test_kernels_without_reference_counts_keep_numbas_allocations_balanced():
         _nrt_python.memsys_disable_stats()
     assert after.alloc - before.alloc == after.free - before.free > 0
     assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free
+
+
+@njit
+def _write_through_borrowed(array, value):
+    view = borrowed(array)
+    row = view[1]  # a view of a borrowed view
+    row[0] = value
+    return array[1, 0], view.shape[0] * view.shape[1]
+
+
+def test_a_borrowed_view_is_its_array_and_releases_nothing():
+    """arrays.borrowed: a write through a view of the borrowed view reaches the array, the
+    shapes are the array's, and numba releases all it allocates (the argument's unboxing): a
+    borrowed view that numba released would free an owner it never counted."""
+    array = np.zeros((3, 2))
+    _write_through_borrowed(array, 1.5)  # compiled, before the counts
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats()
+        assert _write_through_borrowed(array, 2.5) == (2.5, 6)
+        after = rtsys.get_allocation_stats()
+    finally:
+        _nrt_python.memsys_disable_stats()
+    assert array[1, 0] == 2.5
+    assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free == 1
 
 
 _RETURN_TYPES = """
