@@ -29,7 +29,7 @@ def njit_uncounted(**options: Any) -> Callable[[Callable], Any]:
     that does) and returns no array, nor a tuple holding one: its caller would release a
     reference that was never taken (tests/test_kernels.py checks every such kernel's return
     types)."""
-    return njit(cache=True, _nrt=False, **options)
+    return njit(cache=True, _nrt=False, **options)  # type: ignore[call-overload]  # a target option numba keeps private
 
 
 @njit_uncounted()
