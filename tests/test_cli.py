@@ -611,8 +611,10 @@ def test_two_lanes_compile_each_kernel_once(tmp_path):
     # compiles in this process, linking in the parts it compiled first (one signature each:
     # the warm-up calls them with the solver's own types) and the assembly and the load rate
     # that the child compiled, loaded from the cache (compiled here: none of them). No kernel
-    # of hmenv's compiles twice here but copy_into, once per array rank it copies (a literal
-    # Python int passed as an argument compiles a second signature: int64 constants only).
+    # of hmenv's compiles twice here but copy_into, once per array rank it copies, and
+    # arrays.borrowed's compiled form (the lambda of its overload), once per array type it
+    # lends (a literal Python int passed as an argument compiles a second signature: int64
+    # constants only).
     code = """
 import collections, json
 from numba.core import event
@@ -641,7 +643,7 @@ print(json.dumps({"mine": {p: here[p] for p in mine}, "theirs": {p: here[p] for 
     counts = json.loads(run.stdout.strip().splitlines()[-1])
     assert set(counts["mine"].values()) == {1}, counts["mine"]
     assert set(counts["theirs"].values()) == {0}, counts["theirs"]
-    assert counts["twice"] == ["arrays.copy_into"], counts["twice"]
+    assert counts["twice"] == ["arrays.<lambda>", "arrays.copy_into"], counts["twice"]
 
 
 def test_compile_fills_the_cache_group_by_group(capsys):
