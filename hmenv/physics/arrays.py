@@ -1,5 +1,5 @@
 """numba helpers for the kernels' arrays: a decorator that compiles a kernel without reference
-counts, and the kernels' array copy.
+counts, views that numba does not count, and the kernels' array copy.
 
 :func:`njit_uncounted` compiles a function without numba's reference counting (NRT). numba
 counts a reference to an array's memory each time a compiled function takes it as an argument
@@ -7,6 +7,8 @@ or makes a view of it (``x[a]``, ``ws[3]``), with an atomic increment and decrem
 element code does that a few hundred times per element and per Newton iteration: a fifth of a
 3-D static solve's time went to those atomic operations. A kernel that allocates no array and
 returns none needs no count: its arrays are its caller's, which keeps them alive for the call.
+A kernel that must allocate (the static solve) hands its steps :func:`borrowed` views of its
+arrays instead, and holds the arrays themselves to its end (:func:`keep_alive`).
 
 numba compiles ``dst[...] = src`` (a slice assigned from an array) with a shape check whose error
 message is built from strings: about 2 s of compile time for each pair of array ranks, and the
